@@ -29,9 +29,10 @@ in ``shift`` is what makes it hold "up to the forward/lateral position".
 
 Saltation: exactly as for AMBER. ``J_Delta`` uses the exact impact Jacobian, a lifted block of
 variables defined by ``K(q-) M = -dG/dx-`` (implicit-function theorem, no inverse), ``F-`` /
-``F+`` are the trajectory's own ``(dq, ddq)`` at the last / first node, ``S_e / kappa`` is lifted
-(36 x 37) and the Schatten-2p surrogate of ``sigma_max^2`` is minimised; its exact (dense) Hessian
-comes from :mod:`hzd_core.trajopt.atalante_surrogate`. :func:`atalante_gait_metrics` reports the
+``F+`` are the trajectory's own ``(dq, ddq)`` at the last / first node. ``S_e`` stays an expression
+of the ~740 variables it depends on (not lifted) and the Schatten-2p surrogate of ``sigma_max^2``
+is minimised; its exact Hessian (dense over those variables) is evaluated numerically by
+:class:`hzd_core.trajopt.atalante_surrogate.SaltationSurrogateHessian`. :func:`atalante_gait_metrics` reports the
 true ``sigma_max`` with ``J_Delta`` obtained independently, by AD of the reset map.
 
 Solving: IPOPT, exact Hessian, MUMPS; a continuation as for AMBER: the torque-only gait (1, 0)
@@ -55,12 +56,7 @@ from hzd_core.models.atalante_gaits import standing_posture
 from hzd_core.models.atalante_symbolic import AtalanteSymbolic
 from hzd_core.saltation import extended_saltation, largest_singular_value, schatten_norm
 from hzd_core.trajopt.amber_gait import _IterationReporter
-from hzd_core.trajopt.atalante_surrogate import (
-    GramSchattenHessian,
-    gram_basis,
-    gram_schatten_value,
-    symmetric_from_upper,
-)
+from hzd_core.trajopt.atalante_surrogate import SaltationSurrogateHessian, schatten_value
 from hzd_core.trajopt.layout import ConstraintList, VariableLayout
 
 DEGREE = 7
@@ -183,6 +179,10 @@ class AtalanteGaitProblem:
         ipopt = {"print_level": 0, "sb": "yes", "linear_solver": "mumps", "tol": 1e-8, "constr_viol_tol": 1e-9,
                  "max_iter": 500, "mu_strategy": "adaptive", "hessian_approximation": "exact",
                  "mumps_pivot_order": 0}
+        if self.with_saltation:
+            # METIS orders the KKT matrix with its dense ~730 saltation block twice as well as AMD
+            # (0.22 s against 0.5 s an iteration)
+            ipopt["mumps_pivot_order"] = 5
         if not self.with_saltation:
             # the torque cost is O(0.1) and every row is in SI units: IPOPT's gradient scaling only
             # slowed it down (223 iterations against 62 from the stepping guess)
@@ -204,11 +204,8 @@ class AtalanteGaitProblem:
         T = layout.add("T", 1)
         alpha = layout.add("alpha", m, DEGREE + 1)
         impulse = layout.add("impulse", 6)
-        if self.with_saltation:     # the lifted saltation blocks come last (the torque-only NLP is a prefix)
+        if self.with_saltation:     # the lifted impact Jacobian comes last (the torque-only NLP is a prefix)
             sensitivity = layout.add("impact_jacobian", n + 6, 2 * n)
-            s_top = layout.add("S_scaled", 2 * n, 2 * n + 1)
-            gram_size = 2 * n + 1
-            gram_upper = layout.add("gram", gram_size * (gram_size + 1) // 2)   # last: the Hessian callback's
         parameters = ca.SX.sym("p", 3)                        # (w1, w2, kappa)
         w1, w2, kappa = parameters[0], parameters[1], parameters[2]
         self.layout = layout
@@ -247,13 +244,10 @@ class AtalanteGaitProblem:
             # exact impact Jacobian M: K(q-) M = -dG/d(q-, dq-)
             g.add("impact_jacobian", kin.impact_kkt(qN) @ sensitivity + residual_jacobian)
             S_top = self._saltation(qN, dqN, ddQ[:, K - 1], dq0, ddQ[:, 0], sensitivity)
-            g.add("saltation", s_top - S_top / kappa)
-            full = ca.vertcat(s_top, ca.horzcat(ca.SX.zeros(1, 2 * n), 1 / kappa))     # S_e / kappa
-            rows, cols = gram_basis(gram_size)
-            products = full.T @ full
-            g.add("gram", gram_upper - ca.vertcat(*[products[r, c] for r, c in zip(rows, cols, strict=True)]))
-            surrogate_squared = kappa**2 * gram_schatten_value(symmetric_from_upper(gram_upper, gram_size),
-                                                               self.schatten_p)
+            # S_e / kappa is O(1) (kappa: ||S_e|| of the guess); kappa^2 phi(S_e / kappa) = phi(S_e)
+            bottom = ca.horzcat(ca.SX.zeros(1, 2 * n), 1 / kappa)
+            surrogate_squared = kappa**2 * schatten_value(S_top / kappa, bottom, self.schatten_p)
+            self._saltation_hessian = SaltationSurrogateHessian(layout.vector(), S_top, self.schatten_p)
             self.saltation_top_fn = ca.Function("saltation_top", [qN, dqN, ddQ[:, K - 1], dq0, ddQ[:, 0],
                                                                   sensitivity], [S_top])
 
@@ -337,15 +331,9 @@ class AtalanteGaitProblem:
             return {"hess_lag": ca.Function("nlp_hess_l", [z, parameters, lam_f, lam_g], [hessian_rest],
                                             ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
                     "jac_g": jac_g, "grad_f": grad_f}
-        block = layout.slice("gram")
-        if block.stop != layout.size:
-            raise AssertionError("gram must be the last block of the layout")
-        self._schatten_hessian = GramSchattenHessian(2 * self.kin.n + 1, self.schatten_p)
         x, p = ca.MX.sym("x", layout.size), ca.MX.sym("p", 3)
         lf, lg = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", constraints.shape[0])
-        kappa = p[2]
-        surrogate_block = self._schatten_hessian(x[block.start:block.stop]) * (lf * p[1] * kappa**2)
-        full = rest(x, p, lf, lg) + ca.diagcat(ca.MX(block.start, block.start), surrogate_block)
+        full = rest(x, p, lf, lg) + self._saltation_hessian(x, p[2], lf * p[1])
         del w2
         return {
             "hess_lag": ca.Function("nlp_hess_l", [x, p, lf, lg], [full], ["x", "p", "lam_f", "lam_g"],
@@ -375,7 +363,7 @@ class AtalanteGaitProblem:
         layout.set(upper, "u", np.tile(torque[:, None], (1, K)))
         layout.set(lower, "T", STEP_TIME_RANGE[0])
         layout.set(upper, "T", STEP_TIME_RANGE[1])
-        for name in ("impulse", "impact_jacobian", "S_scaled", "gram", "lambda"):
+        for name in ("impulse", "impact_jacobian", "lambda"):
             if name not in layout.names():
                 continue
             layout.set(lower, name, -np.inf)
@@ -457,17 +445,13 @@ class AtalanteGaitProblem:
         return impulse, sensitivity, s_top / kappa
 
     def fill_lifted(self, flat, kappa) -> None:
-        """Set the lifted variables (impulse, M, S_e / kappa, its Gram matrix) consistently with the trajectory."""
+        """Set the lifted variables (impulse, impact Jacobian M) consistently with the trajectory."""
         if not self.with_saltation:
             self.layout.set(flat, "impulse", self._impulse(flat))
             return
-        impulse, sensitivity, s_top = self._lifted_values(flat, kappa)
+        impulse, sensitivity, _ = self._lifted_values(flat, kappa)
         self.layout.set(flat, "impulse", impulse)
         self.layout.set(flat, "impact_jacobian", sensitivity)
-        self.layout.set(flat, "S_scaled", s_top)
-        full = np.vstack([s_top, np.eye(1, s_top.shape[1], s_top.shape[1] - 1) / kappa])
-        rows, cols = gram_basis(full.shape[1])
-        self.layout.set(flat, "gram", (full.T @ full)[rows, cols])
 
     @property
     def torque_problem(self) -> AtalanteGaitProblem:
