@@ -187,3 +187,20 @@ def test_a_push_during_the_first_step_changes_the_walk(torque_gait):
     pushed = evaluate_gait(gait, steps=2, engine="hybrid", perturbation="push:0.2@0")
     assert pushed.perturbation == "push:0.2:0:0@0"
     assert abs(pushed.records[1].post_impact[1] - calm.records[1].post_impact[1]) > 0.01
+
+
+def test_study_gait_planning_resumes_from_the_files_it_finds(tmp_path):
+    """Existing gait files are kept (no solve); the command says how many gaits the folder holds."""
+    import dataclasses
+
+    from hzd_core.evaluation.atalante_study import STUDY_WEIGHTS, plan_study_gaits, study_gait_name
+    from hzd_core.models.atalante_gaits import standing_gait
+    from hzd_planner.evaluate_cli import main
+
+    for w1, w2 in STUDY_WEIGHTS:
+        dataclasses.replace(standing_gait(), weights={"w1": w1, "w2": w2}).save(
+            tmp_path / study_gait_name(0, w1, w2))
+    records = plan_study_gaits(tmp_path, count=1, seed=3)
+    assert [(r["w1"], r["w2"], r["status"]) for r in records] == [(w1, w2, "kept") for w1, w2 in STUDY_WEIGHTS]
+    assert (tmp_path / "planning.json").is_file()
+    assert main(["atalante-gaits", "--subjects", "1", "--out", str(tmp_path)]) == 0

@@ -17,7 +17,8 @@ from pathlib import Path
 from hzd_core.gait import Gait
 
 # Bump when the NLP changes in a way that makes cached gaits stale.
-PLANNER_CACHE_VERSION = 3  # 2: Simpson weights of the torque cost; 3: swing and normal-force margins
+PLANNER_CACHE_VERSION = 4  # 2: Simpson weights of the torque cost; 3: swing and normal-force margins;
+#                            4: Atalante S_e not lifted (other local optima)
 
 log = logging.getLogger(__name__)
 

@@ -6,6 +6,7 @@
     hzd-evaluate first-passage GAIT.yaml ... [--amplitudes 0.01 0.02] [--seeds 0 1 2] [--max-steps 30]
     hzd-evaluate study --out docs/results [--workers 2] [--steps 20] [--replan]
     hzd-evaluate sweep --out docs/results [--ratios 0 0.1 1 inf] [--workers 2]
+    hzd-evaluate atalante-gaits --subjects 6 --workers 2 --out docs/results/atalante/gaits   # plan them
     hzd-evaluate atalante-study GAIT.yaml ... --out docs/results/atalante   # 20 s cap, COM < 0.4 m
 
 Exit status: 0 on success, 2 for bad arguments or unreadable gait files (with a message saying which).
@@ -118,6 +119,19 @@ def cmd_atalante_study(args, argv) -> int:
     return 0
 
 
+def cmd_atalante_gaits(args) -> int:
+    from hzd_core.evaluation.atalante_study import plan_study_gaits
+
+    records = plan_study_gaits(args.out, count=args.subjects, seed=args.seed, time_limit=args.time_limit,
+                               workers=args.workers)
+    for record in records:
+        print(json.dumps(record, default=str))
+    failed = [r for r in records if r["status"] == "failed"]
+    print(f"{len(records) - len(failed)} of {len(records)} gaits in {args.out}" + (
+        f"; failed: {', '.join(Path(r['file']).name for r in failed)}" if failed else ""))
+    return 1 if failed else 0
+
+
 def _given(args, **names) -> dict:
     """Keyword arguments for the options the user gave (the library's defaults apply to the others)."""
     values = {key: getattr(args, attribute) for key, attribute in names.items()}
@@ -194,6 +208,13 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--num-nodes", type=int, default=None)
     sweep.add_argument("--replan", action="store_true")
 
+    plan = commands.add_parser("atalante-gaits", help="Atalante: plan the study's gaits (wearers x 3 weightings)")
+    plan.add_argument("--out", default="docs/results/atalante/gaits")
+    plan.add_argument("--subjects", type=_positive_int, default=6, help="number of random wearers")
+    plan.add_argument("--seed", type=int, default=0, help="wearer generator seed")
+    plan.add_argument("--time-limit", type=float, default=900.0, help="solver seconds per gait")
+    plan.add_argument("--workers", type=_positive_int, default=1, help="processes (one wearer each)")
+
     exo = commands.add_parser("atalante-study", help="Atalante: time to failure vs torque squared per weighting")
     exo.add_argument("gaits", nargs="+")
     exo.add_argument("--out", default="docs/results/atalante")
@@ -216,6 +237,8 @@ def main(argv=None) -> int:
             return cmd_study(args, argv)
         if args.command == "atalante-study":
             return cmd_atalante_study(args, argv)
+        if args.command == "atalante-gaits":
+            return cmd_atalante_gaits(args)
         return cmd_sweep(args, argv)
     except ValueError as error:
         print(f"hzd-evaluate: {error}", file=sys.stderr)

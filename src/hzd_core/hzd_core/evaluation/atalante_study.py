@@ -6,8 +6,11 @@ COM below 0.4 m. Each run is a marker at (torque squared per step, time until fa
 did not fail); each weighting gets a 2-sigma ellipse (the paper's Fig. "exo_sim"). Writes
 ``atalante.md``, ``atalante.json`` and ``atalante_time_vs_torque.png`` into ``out_dir``.
 
-The gaits themselves must come from the exoskeleton's 3D gait optimisation; this module only
-evaluates them.
+The gaits come from the exoskeleton's 3D gait optimisation: :func:`plan_study_gaits` plans the
+paper's three weightings for ``count`` seeded random wearers (one job per wearer, in parallel,
+resumable: existing gait files are kept). Per wearer the saltation-only gait (0, 1e6) starts from
+that wearer's (1e-6, 1e6) gait -- the two optima differ by a 1e-12 torque weight, so IPOPT needs
+~20 iterations instead of ~400 from the torque gait.
 """
 
 from __future__ import annotations
@@ -22,6 +25,55 @@ from hzd_core.evaluation.parallel import run_jobs
 from hzd_core.gait import Gait
 
 MAX_TIME = 20.0          # s, the paper's cap
+STUDY_WEIGHTS = ((1e-6, 0.0), (1e-6, 1e6), (0.0, 1e6))     # the paper's Atalante weightings (w1, w2)
+
+
+def study_gait_name(index: int, w1: float, w2: float) -> str:
+    return f"atalante_subject{index}_w1_{w1:g}_w2_{w2:g}.yaml"
+
+
+def _plan_subject(index: int, subject: dict, out_dir: str, time_limit: float) -> list[dict]:
+    """The three weightings for one wearer, in order; the (0, w2) gait warm-starts from the (w1, w2) one."""
+    from hzd_core.planning import PlanRequest, plan_gait
+
+    records, robust = [], None
+    for w1, w2 in STUDY_WEIGHTS:
+        path = Path(out_dir) / study_gait_name(index, w1, w2)
+        record = {"subject": index, "w1": w1, "w2": w2, "file": str(path)}
+        if path.is_file():
+            gait = Gait.load(path)
+            record.update(status="kept", wall_time=0.0, iterations=0)
+        else:
+            guess = robust if w2 > 0 and robust is not None else None
+            result = plan_gait(PlanRequest(robot="atalante", w1=w1, w2=w2, subject=subject, time_limit=time_limit,
+                                           initial_guess=guess))
+            record.update(status="planned" if result.success else "failed", message=result.message,
+                          wall_time=round(result.wall_time, 2), iterations=result.iterations,
+                          warm_started=guess is not None)
+            gait = result.gait
+            if gait is not None:
+                gait.save(path)
+        if gait is not None:
+            record.update(saltation_norm=gait.metrics.get("saltation_norm"),
+                          torque_cost=gait.metrics.get("torque_cost"))
+            robust = gait if w2 > 0 else robust
+        records.append(record)
+    return records
+
+
+def plan_study_gaits(out_dir, *, count: int = 6, seed: int = 0, time_limit: float = 900.0,
+                     workers: int = 1) -> list[dict]:
+    """Gait files for ``count`` random wearers (``random_subjects(count, seed)``) x STUDY_WEIGHTS."""
+    from hzd_core.human import random_subjects
+
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
+    subjects = [{"height": s.height, "mass": s.mass, "thigh_length": s.thigh_length, "shank_length": s.shank_length}
+                for s in random_subjects(count, seed)]
+    jobs = [(_plan_subject, dict(index=i, subject=subject, out_dir=str(out_dir), time_limit=time_limit))
+            for i, subject in enumerate(subjects)]
+    records = [record for subject_records in run_jobs(jobs, workers=workers) for record in subject_records]
+    (Path(out_dir) / "planning.json").write_text(json.dumps(records, indent=1, default=str))
+    return records
 
 
 def _run(path: str, max_time: float) -> dict:
@@ -31,8 +83,10 @@ def _run(path: str, max_time: float) -> dict:
     fell = not result.walked and not result.reached_time_cap
     time_walked = result.time_to_failure if fell else max_time
     subject = (gait.targets or {}).get("subject")
+    if isinstance(subject, dict):
+        subject = f"{subject['height']:.2f} m, {subject['mass']:.0f} kg"
     return {"file": str(path), "w1": gait.weights.get("w1"), "w2": gait.weights.get("w2"),
-            "subject": subject if not isinstance(subject, dict) else subject.get("name", str(subject)),
+            "subject": subject or "empty exoskeleton",
             "time_to_failure": time_walked, "fell": fell, "steps": result.steps,
             "torque_squared_per_step": result.torque_squared_per_step,
             "nominal_torque_cost": gait.metrics.get("torque_cost"), "failure": result.failure}

@@ -177,7 +177,8 @@ class AtalanteGaitProblem:
         self._lock = threading.Lock()
         self._reporter = _IterationReporter(self.layout.size, self.lbg.size, 3, self.lbg, self.ubg)
         ipopt = {"print_level": 0, "sb": "yes", "linear_solver": "mumps", "tol": 1e-8, "constr_viol_tol": 1e-9,
-                 "max_iter": 500, "mu_strategy": "adaptive", "hessian_approximation": "exact",
+                 "max_iter": 3000 if with_saltation else 500, "mu_strategy": "adaptive",
+                 "hessian_approximation": "exact",
                  "mumps_pivot_order": 0}
         if self.with_saltation:
             # METIS orders the KKT matrix with its dense ~730 saltation block twice as well as AMD
