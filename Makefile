@@ -4,7 +4,7 @@ ROOT := $(abspath .)
 STAMP := ros2_ws/install/.setup-stamp
 SOURCES := $(shell find src -name package.xml -o -name setup.py -o -name CMakeLists.txt -o -name '*.msg' -o -name '*.srv' 2>/dev/null)
 
-.PHONY: setup demo test lint bench clean
+.PHONY: setup demo demo-exo test lint bench clean
 
 $(STAMP): ros2_ws/requirements.txt ros2_ws/bootstrap.sh ros2_ws/fix_wheels.py $(SOURCES)
 	bash ros2_ws/bootstrap.sh
@@ -14,6 +14,10 @@ setup: $(STAMP)
 
 demo: $(STAMP)
 	bash ros2_ws/demo.sh
+
+# the same stack on the simulated Atalante exoskeleton (empty; add SUBJECT=1.75,70 for a wearer)
+demo-exo: $(STAMP)
+	bash ros2_ws/demo.sh --robot atalante --steps 10 --out out/demo_exo $(if $(SUBJECT),--subject $(SUBJECT))
 
 test: $(STAMP)
 	bash ros2_ws/run_tests.sh

@@ -4,9 +4,11 @@
 
 Prints, per gait: IPOPT status, iterations, wall time, and where the time went (IPOPT's own
 linear algebra vs the Hessian / Jacobian / gradient evaluations, from CasADi's solver stats), the
-true sigma_max(S_e) and the torque cost. The robust gaits ((1e-6, 1e6) and (0, 1e6), the paper's
-Atalante weights) are a two-stage continuation from the torque gait; ``--robust`` runs them
-(minutes on the 2-core machine), without it only the builds and the torque gait run.
+true sigma_max(S_e) and the torque cost. The robust gaits are a two-stage continuation from the torque gait:
+the balanced (1, 1e-3) (both normalised terms count) and the paper's (1e-6, 1e6); then (0, 1e6)
+twice, cold (from the torque gait) and warm-started from the (1e-6, 1e6) gait (as the study and a
+gait library plan it). ``--robust`` runs them (minutes on the 2-core machine), without it only the
+builds and the torque gait run.
 """
 
 from __future__ import annotations
@@ -62,11 +64,16 @@ def main() -> None:
     start = time.perf_counter()
     problem = AtalanteGaitProblem(model)
     problem._torque_problem = torque_problem
-    print(f"build full NLP (lifted impact Jacobian, S_e, Gram matrix): {time.perf_counter() - start:.1f} s "
+    print(f"build full NLP (lifted impact Jacobian, S_e an expression of it): {time.perf_counter() - start:.1f} s "
           f"({problem.layout.size} variables, {problem.lbg.size} constraints)")
-    for w1, w2 in PAPER_WEIGHTS[1:]:
-        solution = problem.solve(w1=w1, w2=w2, time_limit=args.time_limit)
-        report(f"gait w = ({w1:g}, {w2:g})", problem, solution, problem.warm_solver, args.save_dir, (w1, w2))
+    solutions = {}
+    for w1, w2 in [(1.0, 1e-3), *PAPER_WEIGHTS[1:]]:
+        solutions[w1, w2] = solution = problem.solve(w1=w1, w2=w2, time_limit=args.time_limit)
+        report(f"gait w = ({w1:g}, {w2:g}), cold", problem, solution, problem.warm_solver, args.save_dir, (w1, w2))
+    paper = solutions[PAPER_WEIGHTS[1]]
+    if paper.converged:
+        solution = problem.solve(w1=0.0, w2=1e6, guess=paper.variables, time_limit=args.time_limit)
+        report("gait w = (0, 1e6), warm-started from (1e-6, 1e6)", problem, solution, problem.solver, None, (0.0, 1e6))
 
 
 if __name__ == "__main__":

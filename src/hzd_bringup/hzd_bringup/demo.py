@@ -1,12 +1,14 @@
 """The demo: plan a robust gait, serve it, walk it in closed loop, log it and plot it.
 
-Starts, as separate processes: the planner node, the MCAP recorder, the simulated AMBER-3M
-(MuJoCo behind the motor-board UDP protocol) and the controller node (which runs the AMBER UDP
-driver in its own process, ros2_control style: no DDS hop per 1 kHz tick). Requests the gait over
-the ``plan_gait`` service, walks until ``--steps`` footstrikes (or a fall, or the time cap), stops
-everything, runs the analysis and prints a summary.
+Starts, as separate processes: the planner node, the MCAP recorder, the simulated robot (MuJoCo
+behind its low-level UDP protocol: AMBER-3M's motor boards, or the Atalante exoskeleton's motor
+drivers) and the controller node (which runs the robot's UDP driver in its own process,
+ros2_control style: no DDS hop per 1 kHz tick). Requests the gait over the ``plan_gait`` service,
+walks until ``--steps`` footstrikes (or a fall, or the time cap), stops everything, runs the
+analysis and prints a summary.
 
     python -m hzd_bringup.demo --steps 20 --w1 1 --w2 1 --out out/demo
+    python -m hzd_bringup.demo --robot atalante --steps 10 [--subject 1.75,70] --out out/demo_exo
 """
 
 from __future__ import annotations
@@ -32,6 +34,16 @@ from hzd_bringup.processes import ProcessGroup, python_module
 from hzd_interfaces.srv import PlanGait
 from hzd_planner.client import call
 from hzd_planner.conversions import msg_to_gait
+
+# Per robot: the default weights, the controller's hardware and gains, and the simulator. Atalante's
+# (1, 1e-3) balances its two normalised cost terms (the paper's (1e-6, 1e6) saturates the actuators
+# and falls in this model: docs/evaluation.md); its joints need stiffer gains than AMBER's.
+ROBOTS = {
+    "amber3m": {"weights": (1.0, 1.0), "hardware": "amber_udp", "gains": (), "sim": "amber_driver.sim_board",
+                "name": "AMBER-3M"},
+    "atalante": {"weights": (1.0, 1e-3), "hardware": "atalante_udp", "gains": ("kp:=3000.0", "kd:=60.0"),
+                 "sim": "atalante_driver.sim_exo", "name": "Atalante exoskeleton"},
+}
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -68,9 +80,12 @@ def free_udp_port() -> int:
 def parse_args(argv):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=20, help="footstrikes to walk (default 20)")
-    parser.add_argument("--w1", type=float, default=1.0)
-    parser.add_argument("--w2", type=float, default=1.0)
-    parser.add_argument("--terrain", default="flat", help="sim terrain: flat | slope:DEG | step:H@X | rough:AMP:SEED")
+    parser.add_argument("--robot", choices=sorted(ROBOTS), default="amber3m")
+    parser.add_argument("--w1", type=float, help="torque weight (default 1)")
+    parser.add_argument("--w2", type=float, help="saltation weight (default 1 for AMBER-3M, 1e-3 for Atalante)")
+    parser.add_argument("--subject", help="Atalante wearer HEIGHT,MASS (m, kg); default: the empty exoskeleton")
+    parser.add_argument("--terrain", default="flat",
+                        help="AMBER-3M sim terrain: flat | slope:DEG | step:H@X | rough:AMP:SEED (Atalante: flat)")
     parser.add_argument("--out", type=Path, default=Path("out/demo"), help="output folder (replaced)")
     parser.add_argument("--cache-dir", type=Path, help="planner cache (default ~/.cache/hzd/gaits)")
     parser.add_argument("--time-limit", type=float, default=120.0, help="s for the gait solve")
@@ -83,12 +98,41 @@ def parse_args(argv):
     parser.add_argument("--stale-timeout", type=float, default=0.02,
                         help="s: state older than this puts the controller into damping (default 20 ms)")
     parser.add_argument("--no-record", action="store_true", help="skip the MCAP recording and the analysis")
-    return parser.parse_args(argv)
+    args = parser.parse_args(argv)
+    default_w1, default_w2 = ROBOTS[args.robot]["weights"]
+    args.w1 = default_w1 if args.w1 is None else args.w1
+    args.w2 = default_w2 if args.w2 is None else args.w2
+    if args.robot == "atalante" and args.terrain != "flat":
+        parser.error("the simulated exoskeleton walks on flat ground only (--terrain flat)")
+    args.subject_values = ()
+    if args.subject:
+        if args.robot != "atalante":
+            parser.error("--subject is for --robot atalante")
+        try:
+            args.subject_values = tuple(float(v) for v in args.subject.split(","))
+        except ValueError:
+            parser.error(f"--subject takes HEIGHT,MASS in m and kg, e.g. 1.75,70; got {args.subject!r}")
+        if len(args.subject_values) != 2:
+            parser.error(f"--subject takes HEIGHT,MASS in m and kg, e.g. 1.75,70; got {args.subject!r}")
+    return args
 
 
 def request_gait(node: Node, args) -> PlanGait.Response:
-    request = PlanGait.Request(robot="amber3m", w1=args.w1, w2=args.w2, time_limit=args.time_limit)
+    request = PlanGait.Request(robot=args.robot, w1=args.w1, w2=args.w2, time_limit=args.time_limit)
+    if args.subject_values:
+        request.subject_height, request.subject_mass = args.subject_values
     return call(node, "plan_gait", request, wait=60, timeout=args.time_limit * 3 + 60)
+
+
+def sim_arguments(args, board_port: int, driver_port: int, gait_file: Path, out: Path) -> list:
+    """The simulator's command line: the same UDP ports and start state for both robots."""
+    if args.robot == "atalante":
+        subject = ["--subject", args.subject] if args.subject else []
+        return ["--bridge-port", board_port, "--driver-port", driver_port, "--initial-gait", gait_file,
+                "--hold-until-command", "--summary", out / "sim_summary.json", *subject]
+    return ["--board-port", board_port, "--driver-port", driver_port, "--initial-gait", gait_file,
+            "--terrain", args.terrain, "--summary", out / "sim_summary.json", "--realtime-priority",
+            args.realtime_priority]
 
 
 def walk(node: Node, monitor: WalkMonitor, group: ProcessGroup, watched, *, steps: int, max_time: float) -> str:
@@ -157,18 +201,20 @@ def main(argv=None) -> int:
         # The controller first: it waits (zero torque) until the board's state arrives, and the board
         # holds the robot until the first enabled command, so nothing moves before both are up and
         # the recorder has subscribed to the controller's topics.
-        print("== demo: starting the controller (1 kHz loop, AMBER UDP driver in-process)")
+        robot = ROBOTS[args.robot]
+        print(f"== demo: starting the controller (1 kHz loop, {robot['hardware']} driver in-process)")
+        gains = [item for gain in robot["gains"] for item in ("-p", gain)]
         controller = group.start("controller", python_module(
-            "hzd_controller.node", "--ros-args", "-p", f"gait_file:={gait_file}", "-p", "hardware:=amber_udp",
-            "-p", f"board_port:={board_port}", "-p", f"local_port:={driver_port}",
+            "hzd_controller.node", "--ros-args", "-p", f"gait_file:={gait_file}",
+            "-p", f"hardware:={robot['hardware']}", "-p", f"board_port:={board_port}",
+            "-p", f"local_port:={driver_port}", *gains,
             "-p", f"realtime_priority:={args.realtime_priority}", "-p", f"stale_timeout:={args.stale_timeout}"))
         if not args.no_record and not group.wait_for_log(recorder, "recording /controller/state", timeout=30):
             raise RuntimeError(f"the recorder did not see the controller's topics:\n{recorder.log()}")
-        print(f"== demo: starting the simulated AMBER-3M (MuJoCo, {args.terrain} terrain), udp 127.0.0.1:{board_port}")
-        board = group.start("sim_board", python_module(
-            "amber_driver.sim_board", "--board-port", board_port, "--driver-port", driver_port,
-            "--initial-gait", gait_file, "--terrain", args.terrain, "--summary", out / "sim_summary.json",
-            "--realtime-priority", args.realtime_priority))
+        print(f"== demo: starting the simulated {robot['name']} (MuJoCo, {args.terrain} ground), "
+              f"udp 127.0.0.1:{board_port}")
+        board = group.start("sim", python_module(robot["sim"], *sim_arguments(args, board_port, driver_port,
+                                                                              gait_file, out)))
 
         print(f"== demo: walking {args.steps} steps")
         outcome = walk(node, monitor, group, [board, controller], steps=args.steps, max_time=args.max_walk_time)

@@ -204,3 +204,4 @@ def test_study_gait_planning_resumes_from_the_files_it_finds(tmp_path):
     assert [(r["w1"], r["w2"], r["status"]) for r in records] == [(w1, w2, "kept") for w1, w2 in STUDY_WEIGHTS]
     assert (tmp_path / "planning.json").is_file()
     assert main(["atalante-gaits", "--subjects", "1", "--out", str(tmp_path)]) == 0
+    assert main(["atalante-gaits", "--subjects", "1", "--out", str(tmp_path), "--weights", "1e-6"]) == 2

@@ -36,7 +36,20 @@ def _load_gaits(paths):
 
 
 def _command_line(argv) -> str:
-    return "hzd-evaluate " + " ".join(shlex.quote(a) for a in argv)
+    return "hzd-evaluate " + " ".join(a if a.endswith("/*.yaml") else shlex.quote(a) for a in _globbed(argv))
+
+
+def _globbed(argv) -> list[str]:
+    """``argv`` with a run of files that is every ``*.yaml`` of one folder written back as ``FOLDER/*.yaml``."""
+    files = [a for a in argv if a.endswith(".yaml")]
+    folders = {str(Path(f).parent) for f in files}
+    if len(files) < 2 or len(folders) != 1:
+        return list(argv)
+    folder = folders.pop()
+    if sorted(str(Path(folder) / p.name) for p in Path(folder).glob("*.yaml")) != sorted(files):
+        return list(argv)
+    first = argv.index(files[0])
+    return argv[:first] + [f"{folder}/*.yaml"] + [a for a in argv[first:] if a not in files]
 
 
 def cmd_run(args) -> int:
@@ -120,16 +133,27 @@ def cmd_atalante_study(args, argv) -> int:
 
 
 def cmd_atalante_gaits(args) -> int:
-    from hzd_core.evaluation.atalante_study import plan_study_gaits
+    from hzd_core.evaluation.atalante_study import STUDY_WEIGHTS, plan_study_gaits
 
+    weights = [_weight_pair(text) for text in args.weights] if args.weights else STUDY_WEIGHTS
     records = plan_study_gaits(args.out, count=args.subjects, seed=args.seed, time_limit=args.time_limit,
-                               workers=args.workers)
+                               workers=args.workers, weights=weights)
     for record in records:
         print(json.dumps(record, default=str))
     failed = [r for r in records if r["status"] == "failed"]
     print(f"{len(records) - len(failed)} of {len(records)} gaits in {args.out}" + (
         f"; failed: {', '.join(Path(r['file']).name for r in failed)}" if failed else ""))
     return 1 if failed else 0
+
+
+def _weight_pair(text: str) -> tuple[float, float]:
+    try:
+        w1, w2 = (float(part) for part in text.split(":"))
+    except ValueError:
+        raise ValueError(f"--weights takes W1:W2 pairs such as 1e-6:1e6, got {text!r}") from None
+    if w1 < 0 or w2 < 0 or w1 + w2 <= 0:
+        raise ValueError(f"weights must be >= 0 and not both zero, got {text!r}")
+    return w1, w2
 
 
 def _given(args, **names) -> dict:
@@ -214,6 +238,7 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--seed", type=int, default=0, help="wearer generator seed")
     plan.add_argument("--time-limit", type=float, default=900.0, help="solver seconds per gait")
     plan.add_argument("--workers", type=_positive_int, default=1, help="processes (one wearer each)")
+    plan.add_argument("--weights", nargs="+", help="W1:W2 pairs (default the paper's 1e-6:0 1e-6:1e6 0:1e6)")
 
     exo = commands.add_parser("atalante-study", help="Atalante: time to failure vs torque squared per weighting")
     exo.add_argument("gaits", nargs="+")

@@ -10,7 +10,8 @@ The gaits come from the exoskeleton's 3D gait optimisation: :func:`plan_study_ga
 paper's three weightings for ``count`` seeded random wearers (one job per wearer, in parallel,
 resumable: existing gait files are kept). Per wearer the saltation-only gait (0, 1e6) starts from
 that wearer's (1e-6, 1e6) gait -- the two optima differ by a 1e-12 torque weight, so IPOPT needs
-~20 iterations instead of ~400 from the torque gait.
+~20 iterations instead of ~400 from the torque gait. Other weightings (``weights``) can be added;
+e.g. the balanced (1, 1e-3) where both normalised cost terms count.
 """
 
 from __future__ import annotations
@@ -32,19 +33,20 @@ def study_gait_name(index: int, w1: float, w2: float) -> str:
     return f"atalante_subject{index}_w1_{w1:g}_w2_{w2:g}.yaml"
 
 
-def _plan_subject(index: int, subject: dict, out_dir: str, time_limit: float) -> list[dict]:
-    """The three weightings for one wearer, in order; the (0, w2) gait warm-starts from the (w1, w2) one."""
+def _plan_subject(index: int, subject: dict, out_dir: str, time_limit: float, weights) -> list[dict]:
+    """The weightings for one wearer, in order; a (0, w2) gait warm-starts from the last gait with w2 > 0."""
     from hzd_core.planning import PlanRequest, plan_gait
 
     records, robust = [], None
-    for w1, w2 in STUDY_WEIGHTS:
+    for w1, w2 in weights:
         path = Path(out_dir) / study_gait_name(index, w1, w2)
         record = {"subject": index, "w1": w1, "w2": w2, "file": str(path)}
         if path.is_file():
             gait = Gait.load(path)
-            record.update(status="kept", wall_time=0.0, iterations=0)
+            record.update(status="kept", wall_time=gait.metrics.get("wall_time"),   # of the solve that made it
+                          iterations=gait.metrics.get("iterations"))
         else:
-            guess = robust if w2 > 0 and robust is not None else None
+            guess = robust if w1 == 0 and robust is not None else None
             result = plan_gait(PlanRequest(robot="atalante", w1=w1, w2=w2, subject=subject, time_limit=time_limit,
                                            initial_guess=guess))
             record.update(status="planned" if result.success else "failed", message=result.message,
@@ -61,15 +63,17 @@ def _plan_subject(index: int, subject: dict, out_dir: str, time_limit: float) ->
     return records
 
 
-def plan_study_gaits(out_dir, *, count: int = 6, seed: int = 0, time_limit: float = 900.0,
-                     workers: int = 1) -> list[dict]:
-    """Gait files for ``count`` random wearers (``random_subjects(count, seed)``) x STUDY_WEIGHTS."""
+def plan_study_gaits(out_dir, *, count: int = 6, seed: int = 0, time_limit: float = 900.0, workers: int = 1,
+                     weights=STUDY_WEIGHTS) -> list[dict]:
+    """Gait files for ``count`` random wearers (``random_subjects(count, seed)``) x ``weights``."""
     from hzd_core.human import random_subjects
 
     Path(out_dir).mkdir(parents=True, exist_ok=True)
     subjects = [{"height": s.height, "mass": s.mass, "thigh_length": s.thigh_length, "shank_length": s.shank_length}
                 for s in random_subjects(count, seed)]
-    jobs = [(_plan_subject, dict(index=i, subject=subject, out_dir=str(out_dir), time_limit=time_limit))
+    weights = [(float(w1), float(w2)) for w1, w2 in weights]
+    jobs = [(_plan_subject, dict(index=i, subject=subject, out_dir=str(out_dir), time_limit=time_limit,
+                                 weights=weights))
             for i, subject in enumerate(subjects)]
     records = [record for subject_records in run_jobs(jobs, workers=workers) for record in subject_records]
     (Path(out_dir) / "planning.json").write_text(json.dumps(records, indent=1, default=str))

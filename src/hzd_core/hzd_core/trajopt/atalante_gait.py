@@ -62,6 +62,11 @@ from hzd_core.trajopt.layout import ConstraintList, VariableLayout
 DEGREE = 7
 DEFAULT_INTERVALS = 5                 # 11 nodes
 DEFAULT_GAINS = (100.0, 20.0)         # (kp, kd) of ddy + kd dy + kp y = 0
+# trace((S_e^T S_e)^p)^(1/p), the squared Schatten-2p norm (Schatten-16). p = 4 took 30 % fewer IPOPT
+# iterations (299 vs 403 for the empty exoskeleton's (1e-6, 1e6) gait, sigma_max 2.659 vs 2.625), but
+# its (1, 1e-3) gait (sigma_max 7.06) walked 10 steps through the driver at only 2 of 6 gain pairs
+# (kp 1000-6000), where p = 8's walks at all of them (src/atalante_driver/test/test_walk.py)
+SCHATTEN_P = 8
 TORQUE_REFERENCE = 50.0               # N m: torque unit of the normalised torque cost
 DEFAULT_STEP_LENGTH = 0.20            # m, slow exoskeleton walking (published crutch-less gaits)
 DEFAULT_STEP_DURATION = 0.8           # s
@@ -160,7 +165,7 @@ class AtalanteKinematics:
 class AtalanteGaitProblem:
     """The 3D gait NLP, built once per (model, intervals, p, gains); solve it for any weights/targets."""
 
-    def __init__(self, model: AtalanteModel, *, num_intervals: int = DEFAULT_INTERVALS, schatten_p: int = 8,
+    def __init__(self, model: AtalanteModel, *, num_intervals: int = DEFAULT_INTERVALS, schatten_p: int = SCHATTEN_P,
                  gains=DEFAULT_GAINS, with_saltation: bool = True):
         if schatten_p < 1:
             raise ValueError(f"schatten_p must be a positive integer, got {schatten_p}")
@@ -668,7 +673,8 @@ def atalante_gait_metrics(problem: AtalanteGaitProblem, solution: AtalanteGaitSo
         "status": solution.status,
         "converged": solution.converged,
         "iterations": solution.iterations,
-        "solver": "IPOPT (MUMPS, AMD ordering), exact Hessian; CasADi SX + numeric Schatten Hessian",
+        "solver": "IPOPT (MUMPS; METIS ordering with the saltation term), exact Hessian; CasADi SX + numeric "
+                  "surrogate Hessian",
         "num_nodes": K,
         "step_length": solution.step_length,
         "step_duration": solution.step_duration,
@@ -684,7 +690,7 @@ def atalante_gait_metrics(problem: AtalanteGaitProblem, solution: AtalanteGaitSo
 
 
 @lru_cache(maxsize=8)
-def atalante_gait_problem(subject=None, *, num_intervals: int = DEFAULT_INTERVALS, schatten_p: int = 8,
+def atalante_gait_problem(subject=None, *, num_intervals: int = DEFAULT_INTERVALS, schatten_p: int = SCHATTEN_P,
                           with_saltation: bool = True) -> AtalanteGaitProblem:
     """The gait NLP for the exoskeleton with ``subject`` (a HumanSubject; None: empty), built once per process.
 
