@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import shutil
 import socket
 import sys
@@ -31,17 +32,20 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import UInt32
 
 from hzd_bringup.processes import ProcessGroup, python_module
+from hzd_core.sim.atalante_mujoco import FALL_COM_HEIGHT
 from hzd_interfaces.srv import PlanGait
 from hzd_planner.client import call
 from hzd_planner.conversions import msg_to_gait
 
 # Per robot: the default weights, the controller's hardware and gains, and the simulator. Atalante's
 # (1, 1e-3) balances its two normalised cost terms (the paper's (1e-6, 1e6) saturates the actuators
-# and falls in this model: docs/evaluation.md); its joints need stiffer gains than AMBER's.
+# and falls in this model: docs/evaluation.md). Its gains: 3000 / 60 walk in the evaluation's direct
+# MuJoCo loop but fell in this real-time demo (UDP round trip p99 2.4 ms on two shared cores);
+# 1000 / 30 walked it.
 ROBOTS = {
     "amber3m": {"weights": (1.0, 1.0), "hardware": "amber_udp", "gains": (), "sim": "amber_driver.sim_board",
                 "name": "AMBER-3M"},
-    "atalante": {"weights": (1.0, 1e-3), "hardware": "atalante_udp", "gains": ("kp:=3000.0", "kd:=60.0"),
+    "atalante": {"weights": (1.0, 1e-3), "hardware": "atalante_udp", "gains": ("kp:=1000.0", "kd:=30.0"),
                  "sim": "atalante_driver.sim_exo", "name": "Atalante exoskeleton"},
 }
 
@@ -232,8 +236,13 @@ def main(argv=None) -> int:
         walked_time = sim["sim_time"]
         summary["distance"] = sim["q"][0] - start_x
         summary["mean_speed"] = summary["distance"] / walked_time if walked_time > 0 else 0.0
-    if not args.no_record:
+        # the exoskeleton's time phase keeps switching legs after a fall: the simulator's COM tells
+        if outcome == "walked" and args.robot == "atalante" and sim.get("com_height", math.inf) < FALL_COM_HEIGHT:
+            outcome = summary["outcome"] = f"fell: COM {sim['com_height']:.2f} m, below {FALL_COM_HEIGHT} m"
+    if not args.no_record and args.robot == "amber3m":
         summary["analysis"] = analyse(out)
+    elif not args.no_record:
+        print(f"== demo: bag in {out / 'bag'} (the hzd-analyze plots are for AMBER-3M only)")
     (out / "demo_summary.json").write_text(json.dumps(summary, indent=2, default=str))
     print_summary(summary, out)
     return 0 if outcome == "walked" else 1
