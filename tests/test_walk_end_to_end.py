@@ -40,3 +40,26 @@ def test_walks_ten_steps_through_real_processes(tmp_path):
     analysis = summary["analysis"]
     assert analysis.get("steps", 0) >= STEPS - 2, analysis.keys()
     assert (out / "analysis" / "phase_portrait.png").exists()
+
+
+def test_exoskeleton_demo_walks_ten_steps_forward_and_stays_up(tmp_path):
+    """The same stack on the exoskeleton: (1, 1e-3) gait over the service, atalante_udp driver, sim_exo."""
+    out = tmp_path / "demo_exo"
+    result = subprocess.run(
+        [sys.executable, "-m", "hzd_bringup.demo", "--robot", "atalante", "--steps", str(STEPS), "--out", str(out),
+         "--cache-dir", str(tmp_path / "cache"), "--max-walk-time", "40", "--time-limit", "300"],
+        cwd=REPO, env=ros_environment(), capture_output=True, text=True, timeout=900,
+    )
+    summary_file = out / "demo_summary.json"
+    assert summary_file.exists(), result.stdout + result.stderr
+    summary = json.loads(summary_file.read_text())
+    logs = "\n".join(f"--- {p.name}\n{p.read_text()[-3000:]}" for p in sorted((out / "logs").glob("*.log")))
+    assert result.returncode == 0 and summary["outcome"] == "walked", result.stdout + logs
+    assert summary["steps"] >= STEPS
+    sim = summary["sim"]
+    assert sim["com_height"] > 0.6, f"COM {sim['com_height']:.3f} m: the exoskeleton fell"
+    # about one 0.2 m step per footstrike, forward, not sideways
+    assert summary["distance"] > 0.5 * STEPS * 0.2, summary["distance"]
+    assert abs(sim["q"][1]) < 0.5
+    assert all(code in (0, -2, 130) for code in summary["exit_codes"].values()), summary["exit_codes"]
+    assert (out / "bag").is_dir()

@@ -41,11 +41,11 @@ from hzd_planner.conversions import msg_to_gait
 # (1, 1e-3) balances its two normalised cost terms (the paper's (1e-6, 1e6) saturates the actuators
 # and falls in this model: docs/evaluation.md). Its gains: 3000 / 60 walk in the evaluation's direct
 # MuJoCo loop but fell in this real-time demo (UDP round trip p99 2.4 ms on two shared cores);
-# 1000 / 30 walked it.
+# 1000 / 30 walked 1 run in 3, 2000 / 45 walked 3 of 3.
 ROBOTS = {
     "amber3m": {"weights": (1.0, 1.0), "hardware": "amber_udp", "gains": (), "sim": "amber_driver.sim_board",
                 "name": "AMBER-3M"},
-    "atalante": {"weights": (1.0, 1e-3), "hardware": "atalante_udp", "gains": ("kp:=1000.0", "kd:=30.0"),
+    "atalante": {"weights": (1.0, 1e-3), "hardware": "atalante_udp", "gains": ("kp:=2000.0", "kd:=45.0"),
                  "sim": "atalante_driver.sim_exo", "name": "Atalante exoskeleton"},
 }
 
@@ -87,6 +87,8 @@ def parse_args(argv):
     parser.add_argument("--robot", choices=sorted(ROBOTS), default="amber3m")
     parser.add_argument("--w1", type=float, help="torque weight (default 1)")
     parser.add_argument("--w2", type=float, help="saltation weight (default 1 for AMBER-3M, 1e-3 for Atalante)")
+    parser.add_argument("--kp", type=float, help="joint P gain override (default: 2000 for Atalante)")
+    parser.add_argument("--kd", type=float, help="joint D gain override (default: 45 for Atalante)")
     parser.add_argument("--subject", help="Atalante wearer HEIGHT,MASS (m, kg); default: the empty exoskeleton")
     parser.add_argument("--terrain", default="flat",
                         help="AMBER-3M sim terrain: flat | slope:DEG | step:H@X | rough:AMP:SEED (Atalante: flat)")
@@ -208,6 +210,8 @@ def main(argv=None) -> int:
         robot = ROBOTS[args.robot]
         print(f"== demo: starting the controller (1 kHz loop, {robot['hardware']} driver in-process)")
         gains = [item for gain in robot["gains"] for item in ("-p", gain)]
+        gains += [item for name in ("kp", "kd") if getattr(args, name) is not None
+                  for item in ("-p", f"{name}:={getattr(args, name)}")]
         controller = group.start("controller", python_module(
             "hzd_controller.node", "--ros-args", "-p", f"gait_file:={gait_file}",
             "-p", f"hardware:={robot['hardware']}", "-p", f"board_port:={board_port}",
