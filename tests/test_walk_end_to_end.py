@@ -16,12 +16,12 @@ from support import REPO, ros_environment
 STEPS = 10
 
 
-def test_walks_ten_steps_through_real_processes(tmp_path):
-    out = tmp_path / "demo"
+def run_demo(out, cache, *options, timeout: float) -> dict:
+    """Run the demo as a user would; it must report a walk of STEPS steps. Returns its summary."""
     result = subprocess.run(
         [sys.executable, "-m", "hzd_bringup.demo", "--steps", str(STEPS), "--out", str(out),
-         "--cache-dir", str(tmp_path / "cache"), "--max-walk-time", "40"],
-        cwd=REPO, env=ros_environment(), capture_output=True, text=True, timeout=600,
+         "--cache-dir", str(cache), "--max-walk-time", "40", *options],
+        cwd=REPO, env=ros_environment(), capture_output=True, text=True, timeout=timeout,
     )
     summary_file = out / "demo_summary.json"
     assert summary_file.exists(), result.stdout + result.stderr
@@ -29,6 +29,12 @@ def test_walks_ten_steps_through_real_processes(tmp_path):
     logs = "\n".join(f"--- {p.name}\n{p.read_text()[-3000:]}" for p in sorted((out / "logs").glob("*.log")))
     assert result.returncode == 0 and summary["outcome"] == "walked", result.stdout + logs
     assert summary["steps"] >= STEPS
+    return summary
+
+
+def test_walks_ten_steps_through_real_processes(tmp_path):
+    out = tmp_path / "demo"
+    summary = run_demo(out, tmp_path / "cache", timeout=600)
     # the robot is still up at the end (hip well above the ground) and moved forward
     sim = summary["sim"]
     x, z = sim["q"][0], sim["q"][1]
@@ -45,17 +51,7 @@ def test_walks_ten_steps_through_real_processes(tmp_path):
 def test_exoskeleton_demo_walks_ten_steps_forward_and_stays_up(tmp_path):
     """The same stack on the exoskeleton: (1, 1e-3) gait over the service, atalante_udp driver, sim_exo."""
     out = tmp_path / "demo_exo"
-    result = subprocess.run(
-        [sys.executable, "-m", "hzd_bringup.demo", "--robot", "atalante", "--steps", str(STEPS), "--out", str(out),
-         "--cache-dir", str(tmp_path / "cache"), "--max-walk-time", "40", "--time-limit", "300"],
-        cwd=REPO, env=ros_environment(), capture_output=True, text=True, timeout=900,
-    )
-    summary_file = out / "demo_summary.json"
-    assert summary_file.exists(), result.stdout + result.stderr
-    summary = json.loads(summary_file.read_text())
-    logs = "\n".join(f"--- {p.name}\n{p.read_text()[-3000:]}" for p in sorted((out / "logs").glob("*.log")))
-    assert result.returncode == 0 and summary["outcome"] == "walked", result.stdout + logs
-    assert summary["steps"] >= STEPS
+    summary = run_demo(out, tmp_path / "cache", "--robot", "atalante", "--time-limit", "300", timeout=900)
     sim = summary["sim"]
     assert sim["com_height"] > 0.6, f"COM {sim['com_height']:.3f} m: the exoskeleton fell"
     # about one 0.2 m step per footstrike, forward, not sideways

@@ -43,9 +43,9 @@ from hzd_planner.conversions import msg_to_gait
 # MuJoCo loop but fell in this real-time demo (UDP round trip p99 2.4 ms on two shared cores);
 # 1000 / 30 walked 1 run in 3, 2000 / 45 walked 3 of 3.
 ROBOTS = {
-    "amber3m": {"weights": (1.0, 1.0), "hardware": "amber_udp", "gains": (), "sim": "amber_driver.sim_board",
+    "amber3m": {"weights": (1.0, 1.0), "hardware": "amber_udp", "gains": (None, None), "sim": "amber_driver.sim_board",
                 "name": "AMBER-3M"},
-    "atalante": {"weights": (1.0, 1e-3), "hardware": "atalante_udp", "gains": ("kp:=2000.0", "kd:=45.0"),
+    "atalante": {"weights": (1.0, 1e-3), "hardware": "atalante_udp", "gains": (2000.0, 45.0),
                  "sim": "atalante_driver.sim_exo", "name": "Atalante exoskeleton"},
 }
 
@@ -209,9 +209,11 @@ def main(argv=None) -> int:
         # the recorder has subscribed to the controller's topics.
         robot = ROBOTS[args.robot]
         print(f"== demo: starting the controller (1 kHz loop, {robot['hardware']} driver in-process)")
-        gains = [item for gain in robot["gains"] for item in ("-p", gain)]
-        gains += [item for name in ("kp", "kd") if getattr(args, name) is not None
-                  for item in ("-p", f"{name}:={getattr(args, name)}")]
+        # --kp / --kd, else the robot's demo gains, else the controller node's own defaults
+        chosen = (args.kp if args.kp is not None else robot["gains"][0], args.kd if args.kd is not None else
+                  robot["gains"][1])
+        gains = [item for name, value in zip(("kp", "kd"), chosen, strict=True) if value is not None
+                 for item in ("-p", f"{name}:={float(value)}")]
         controller = group.start("controller", python_module(
             "hzd_controller.node", "--ros-args", "-p", f"gait_file:={gait_file}",
             "-p", f"hardware:={robot['hardware']}", "-p", f"board_port:={board_port}",

@@ -205,3 +205,16 @@ def test_study_gait_planning_resumes_from_the_files_it_finds(tmp_path):
     assert (tmp_path / "planning.json").is_file()
     assert main(["atalante-gaits", "--subjects", "1", "--out", str(tmp_path)]) == 0
     assert main(["atalante-gaits", "--subjects", "1", "--out", str(tmp_path), "--weights", "1e-6"]) == 2
+
+
+def test_recorded_command_writes_a_whole_folder_of_gaits_as_a_glob(tmp_path):
+    from hzd_planner.evaluate_cli import _command_line
+
+    files = [tmp_path / f"g{i}.yaml" for i in range(3)]
+    for path in files:
+        path.write_text("robot: atalante\n")
+    files = [str(path) for path in files]
+    expected = f"hzd-evaluate atalante-study {tmp_path}/*.yaml --out o"
+    assert _command_line(["atalante-study", *files, "--out", "o"]) == expected
+    # not every file of the folder: the files stay listed
+    assert _command_line(["atalante-study", *files[:2]]) == f"hzd-evaluate atalante-study {files[0]} {files[1]}"

@@ -16,6 +16,7 @@ e.g. the balanced (1, 1e-3) where both normalised cost terms count.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections import defaultdict
 from pathlib import Path
@@ -69,8 +70,7 @@ def plan_study_gaits(out_dir, *, count: int = 6, seed: int = 0, time_limit: floa
     from hzd_core.human import random_subjects
 
     Path(out_dir).mkdir(parents=True, exist_ok=True)
-    subjects = [{"height": s.height, "mass": s.mass, "thigh_length": s.thigh_length, "shank_length": s.shank_length}
-                for s in random_subjects(count, seed)]
+    subjects = [dataclasses.asdict(subject) for subject in random_subjects(count, seed)]
     weights = [(float(w1), float(w2)) for w1, w2 in weights]
     jobs = [(_plan_subject, dict(index=i, subject=subject, out_dir=str(out_dir), time_limit=time_limit,
                                  weights=weights))

@@ -44,7 +44,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from functools import lru_cache
 
 import casadi as ca
@@ -184,11 +184,9 @@ class AtalanteGaitProblem:
         ipopt = {"print_level": 0, "sb": "yes", "linear_solver": "mumps", "tol": 1e-8, "constr_viol_tol": 1e-9,
                  "max_iter": 3000 if with_saltation else 500, "mu_strategy": "adaptive",
                  "hessian_approximation": "exact",
-                 "mumps_pivot_order": 0}
-        if self.with_saltation:
-            # METIS orders the KKT matrix with its dense ~730 saltation block twice as well as AMD
-            # (0.22 s against 0.5 s an iteration)
-            ipopt["mumps_pivot_order"] = 5
+                 # METIS (5) orders the KKT matrix with its dense ~730 saltation block twice as well as
+                 # AMD (0: 0.22 s against 0.5 s an iteration); AMD stays for the torque-only NLP
+                 "mumps_pivot_order": 5 if with_saltation else 0}
         if not self.with_saltation:
             # the torque cost is O(0.1) and every row is in SI units: IPOPT's gradient scaling only
             # slowed it down (223 iterations against 62 from the stepping guess)
@@ -401,7 +399,7 @@ class AtalanteGaitProblem:
         basis = np.array([_basis(tau)[0] for tau in tau_fine])
         layout.set(flat, "alpha", np.linalg.lstsq(basis, q_fine[:, 6:], rcond=None)[0].T)
         flat = np.clip(flat, self.lbx, self.ubx)
-        self.fill_lifted(flat, self.saltation_scale(flat))
+        self.fill_lifted(flat)
         return flat
 
     def _guess_configuration(self, tau, step_length, lift):
@@ -428,7 +426,10 @@ class AtalanteGaitProblem:
         """kappa for a guess: its ||S_e||_2, so the lifted S_e / kappa starts O(1)."""
         if not self.with_saltation:
             return 1.0
-        s_top = self._lifted_values(flat, 1.0)[2]
+        layout = self.layout
+        q, dq, ddq = (layout.get(flat, name) for name in ("q", "dq", "ddq"))
+        _, sensitivity = self._impact_values(flat)
+        s_top = np.array(self.saltation_top_fn(q[:, -1], dq[:, -1], ddq[:, -1], dq[:, 0], ddq[:, 0], sensitivity))
         matrix = np.vstack([s_top, np.eye(1, s_top.shape[1], s_top.shape[1] - 1)])
         return max(largest_singular_value(matrix), 1.0)
 
@@ -439,23 +440,21 @@ class AtalanteGaitProblem:
         kkt = np.array(self.kin.impact_kkt(qN))
         return np.linalg.solve(kkt, np.concatenate([kkt[:n, :n] @ dqN, np.zeros(6)]))[n:]
 
-    def _lifted_values(self, flat, kappa):
-        """(impulse, impact Jacobian, S_top / kappa) consistent with the trajectory in ``flat``."""
+    def _impact_values(self, flat):
+        """(impulse, impact Jacobian M) consistent with the trajectory in ``flat``."""
         layout, kin = self.layout, self.kin
-        q, dq, ddq = (layout.get(flat, name) for name in ("q", "dq", "ddq"))
+        q, dq = layout.get(flat, "q"), layout.get(flat, "dq")
         qN, dqN = q[:, -1], dq[:, -1]
         impulse = self._impulse(flat)
         jacobian = np.array(kin.impact_residual(qN, dqN, kin.relabel @ dq[:, 0], impulse)[1])
-        sensitivity = -np.linalg.solve(np.array(kin.impact_kkt(qN)), jacobian)
-        s_top = np.array(self.saltation_top_fn(qN, dqN, ddq[:, -1], dq[:, 0], ddq[:, 0], sensitivity))
-        return impulse, sensitivity, s_top / kappa
+        return impulse, -np.linalg.solve(np.array(kin.impact_kkt(qN)), jacobian)
 
-    def fill_lifted(self, flat, kappa) -> None:
+    def fill_lifted(self, flat) -> None:
         """Set the lifted variables (impulse, impact Jacobian M) consistently with the trajectory."""
         if not self.with_saltation:
             self.layout.set(flat, "impulse", self._impulse(flat))
             return
-        impulse, sensitivity, _ = self._lifted_values(flat, kappa)
+        impulse, sensitivity = self._impact_values(flat)
         self.layout.set(flat, "impulse", impulse)
         self.layout.set(flat, "impact_jacobian", sensitivity)
 
@@ -474,8 +473,8 @@ class AtalanteGaitProblem:
         """A torque-only solution extended to this NLP: lifted blocks filled, their multipliers zero."""
         flat = np.zeros(self.layout.size)
         flat[:prefix.size] = prefix
+        self.fill_lifted(flat)
         kappa = self.saltation_scale(flat) if kappa is None else kappa
-        self.fill_lifted(flat, kappa)
         if multipliers is not None:
             lam_x, lam_g = multipliers
             multipliers = (np.concatenate([lam_x, np.zeros(self.layout.size - lam_x.size)]),
@@ -556,8 +555,8 @@ class AtalanteGaitProblem:
     def _run(self, w1, w2, guess, lbx, ubx, lbg, ubg, time_limit, progress, multipliers=None,
              kappa=None) -> AtalanteGaitSolution:
         guess = np.array(guess, dtype=float)
+        self.fill_lifted(guess)
         kappa = self.saltation_scale(guess) if kappa is None else kappa
-        self.fill_lifted(guess, kappa)
         parameters = np.array([w1, w2, kappa])
         self._reporter.lbg, self._reporter.ubg = lbg, ubg
         self._reporter.reset(progress, time_limit)
@@ -715,9 +714,7 @@ def solution_to_gait(problem: AtalanteGaitProblem, solution: AtalanteGaitSolutio
     model = problem.model
     targets = dict(targets or {})
     if model.subject is not None:
-        subject = model.subject
-        targets["subject"] = {"height": subject.height, "mass": subject.mass,
-                              "thigh_length": subject.thigh_length, "shank_length": subject.shank_length}
+        targets["subject"] = asdict(model.subject)
     return Gait(
         robot="atalante", model_file=str(MODEL_FILE), coordinates=list(model.coordinates),
         actuated=list(model.actuated), relabel=np.array(model.relabel),

@@ -116,5 +116,5 @@ def guess_from_gait(problem, gait) -> np.ndarray:
         layout.set(flat, "lambda", np.asarray(trajectory["contact_force"]).T)
     layout.set(flat, "T", gait.step_duration)
     layout.set(flat, "alpha", gait.alpha)
-    problem.fill_lifted(flat, problem.saltation_scale(flat))
+    problem.fill_lifted(flat)
     return flat
