@@ -184,7 +184,7 @@ def walk_gait(gait_file: Path, seconds: float, kp: float, kd: float) -> dict:
     import socket
 
     from amber_driver.sim_board import SimBoard, initial_state
-    from hzd_controller.node import make_hardware
+    from hzd_controller.hardware_factory import make_hardware
     from hzd_core.gait import Gait
     from hzd_core.sim.amber_mujoco import AmberMujocoSim
 

@@ -11,13 +11,10 @@ and converts the newest STATE packet into a ``RobotState`` in the model's coordi
   ``extra`` carries ``board_time`` (s, the board's clock) and ``board_status_bits`` (all bits,
   information such as DISABLED included).
 
-When no new packet arrives ``read()`` returns the previous state unchanged (same stamp), and
-once that state is older than ``state_timeout`` every such read counts one timeout: the
-controller sees the age and falls back to damping.
-
-``write(torque)`` clamps the joint torques to the limit, converts them to motor currents
-through the transmission and sends one COMMAND, but only while active. ``deactivate()``
-sends a disabling zero-current command so the board stops driving at once.
+Lifecycle, staleness, the state watchdog (no ENABLE without a fresh state), the refusal of
+non-finite commands and the counters are ``hzd_core.hardware.PacketHardware``'s, the same for
+every robot. What is AMBER's: an enabled command clamps the joint torques to the limit,
+converts them to motor currents through the transmission and sends one COMMAND.
 """
 
 from __future__ import annotations
@@ -30,89 +27,46 @@ import yaml
 
 from amber_driver import protocol
 from amber_driver.transmission import Transmission, default_model_file
-from amber_driver.transport import AmberCounters, UdpEndpoint
-from hzd_core.hardware import HardwareInterface, RobotState
+from amber_driver.transport import UdpEndpoint
+from hzd_core.hardware import PacketHardware, RobotState
 
 DEFAULT_BOARD_PORT = 25000
 DEFAULT_STATE_TIMEOUT = 0.005     # s: five missed 1 kHz packets
 
 
-class AmberUdpHardware(HardwareInterface):
+class AmberUdpHardware(PacketHardware):
     """The motor boards over UDP. Options are keyword-only; nothing opens before ``configure``."""
+
+    status_name = "board"
 
     def __init__(self, *, board_host: str = "127.0.0.1", board_port: int = DEFAULT_BOARD_PORT,
                  local_host: str = "127.0.0.1", local_port: int = 0, model_file: str | Path | None = None,
                  state_timeout: float = DEFAULT_STATE_TIMEOUT,
                  command_mode: protocol.CommandMode = protocol.CommandMode.CURRENT,
                  clock=time.monotonic):
-        if not state_timeout > 0:
-            raise ValueError(f"state_timeout must be positive, got {state_timeout}")
         with open(model_file or default_model_file()) as handle:
             parameters = yaml.safe_load(handle)
-        self.coordinate_names = list(parameters["coordinates"])
-        self.joint_names = list(parameters["actuated"])
+        super().__init__(
+            endpoint=UdpEndpoint(local_host=local_host, local_port=local_port, peer_host=board_host,
+                                 peer_port=board_port, receive=protocol.PacketType.STATE),
+            coordinate_names=parameters["coordinates"], joint_names=parameters["actuated"],
+            state_timeout=state_timeout, clock=clock,
+        )
         if len(self.joint_names) != protocol.NUM_JOINTS:
             raise ValueError(f"the protocol carries {protocol.NUM_JOINTS} joints, the model has {self.joint_names}")
         self.transmission = Transmission.from_parameters(parameters)
-        self.state_timeout = float(state_timeout)
         self.command_mode = protocol.CommandMode(command_mode)
-        self._clock = clock
-        self._endpoint = UdpEndpoint(local_host=local_host, local_port=local_port, peer_host=board_host,
-                                     peer_port=board_port, receive=protocol.PacketType.STATE)
-        self._active = False
-        self._last_state: RobotState | None = None
         self._command_sequence = 0
-        self._dropped_commands = 0        # writes while inactive
-        self._nonfinite_commands = 0      # writes with NaN/inf entries (sent as zero for those joints)
         self.last_command_torque = np.zeros(protocol.NUM_JOINTS)
         self.last_command_current = np.zeros(protocol.NUM_JOINTS)
-
-    # ------------------------------------------------------------ lifecycle
-    def configure(self) -> None:
-        self._endpoint.open()
-
-    def activate(self) -> None:
-        if not self._endpoint.is_open:
-            raise RuntimeError("configure() the hardware before activate()")
-        self._active = True
-
-    def deactivate(self) -> None:
-        if self._active and self._endpoint.is_open:
-            self._send(np.zeros(protocol.NUM_JOINTS), enable=False)
-        self._active = False
-
-    def close(self) -> None:
-        self.deactivate()
-        self._endpoint.close()
-
-    @property
-    def active(self) -> bool:
-        return self._active
-
-    @property
-    def local_address(self) -> tuple[str, int]:
-        """Where the board must send its STATE packets (known after configure)."""
-        return self._endpoint.local_address
+        self.last_command_enabled = False
 
     @property
     def board_address(self) -> tuple[str, int]:
         """The only address STATE packets are accepted from, and where commands go."""
         return self._endpoint.peer
 
-    def fileno(self) -> int:
-        """For select(): wait for the next STATE packet without busy polling."""
-        return self._endpoint.fileno()
-
     # ------------------------------------------------------------ read
-    def read(self) -> RobotState | None:
-        packet = self._endpoint.poll()
-        now = self._clock()
-        if packet is not None:
-            self._last_state = self.state_from_packet(packet, stamp=now)
-        elif self._last_state is not None and now - self._last_state.stamp > self.state_timeout:
-            self._endpoint.counters.timeouts += 1
-        return self._last_state
-
     def state_from_packet(self, packet: protocol.StatePacket, *, stamp: float) -> RobotState:
         t = self.transmission
         joints = t.counts_to_joint_angle(packet.encoder_counts)
@@ -126,44 +80,22 @@ class AmberUdpHardware(HardwareInterface):
         )
 
     # ------------------------------------------------------------ write
-    def write(self, torque: np.ndarray) -> None:
-        torque = np.asarray(torque, dtype=float).reshape(-1)
-        if torque.shape != (protocol.NUM_JOINTS,):
-            raise ValueError(f"torque must have {protocol.NUM_JOINTS} entries ({self.joint_names}), got {torque.shape}")
-        if not self._active:
-            self._dropped_commands += 1
-            return
-        if not np.all(np.isfinite(torque)):
-            self._nonfinite_commands += 1
-            torque = np.where(np.isfinite(torque), torque, 0.0)
+    def _command(self, torque: np.ndarray) -> None:
         self._send(torque, enable=True)
+
+    def _disable(self) -> None:
+        self._send(np.zeros(protocol.NUM_JOINTS), enable=False)
 
     def _send(self, torque: np.ndarray, *, enable: bool) -> None:
         torque = self.transmission.clamp_torque(torque)
         current = self.transmission.torque_to_current(torque)
         setpoints = current if self.command_mode is protocol.CommandMode.CURRENT else torque
         self._command_sequence = (self._command_sequence + 1) % protocol.SEQUENCE_MODULUS
-        state_sequence = self._last_state.sequence if self._last_state is not None else 0
         packet = protocol.CommandPacket(
             sequence=self._command_sequence, timestamp_us=int(self._clock() * 1e6), mode=self.command_mode,
-            enable=enable, state_sequence=state_sequence, setpoints=tuple(float(v) for v in setpoints),
+            enable=enable, state_sequence=self.last_state_sequence, setpoints=tuple(float(v) for v in setpoints),
         )
         if self._endpoint.send(protocol.encode_command(packet)):
             self.last_command_torque = torque
             self.last_command_current = current
-
-    # ------------------------------------------------------------ diagnostics
-    def counters(self) -> AmberCounters:
-        return self._endpoint.counters
-
-    def diagnostics(self) -> dict:
-        """Every counter and the driver's own drop reasons, as plain numbers."""
-        values = self.counters().as_dict()
-        values["dropped_commands_inactive"] = self._dropped_commands
-        values["nonfinite_commands"] = self._nonfinite_commands
-        values["active"] = self._active
-        if self._last_state is not None:
-            values["state_age"] = self._clock() - self._last_state.stamp
-            values["board_status"] = self._last_state.extra["board_status_bits"]
-            values["board_sequence"] = self._last_state.sequence
-        return values
+            self.last_command_enabled = enable

@@ -35,6 +35,20 @@ def rig(udp_socket):
     hardware.close()
 
 
+@pytest.fixture
+def live_rig(udp_socket):
+    """(hardware, board socket): configured, not active, one STATE already read; 1 s state limit so
+    that write tests do not depend on the machine's load."""
+    board = udp_socket()
+    board.settimeout(0.2)
+    hardware = AmberUdpHardware(board_port=board.getsockname()[1], state_timeout=1.0)
+    hardware.configure()
+    board.sendto(state_packet(1), hardware.local_address)
+    read_new(hardware)
+    yield hardware, board
+    hardware.close()
+
+
 def read_new(hardware, *, after_sequence=None, timeout=1.0):
     end = time.monotonic() + timeout
     while time.monotonic() < end:
@@ -144,8 +158,8 @@ def test_a_silent_board_leaves_the_old_state_and_counts_timeouts(rig):
 
 
 # ---------------------------------------------------------------- write
-def test_commands_flow_only_while_active(rig):
-    hardware, board = rig
+def test_commands_flow_only_while_active(live_rig):
+    hardware, board = live_rig
     hardware.write(np.array([1.0, 2.0, 3.0, 4.0]))
     assert_nothing_received(board)
     assert hardware.diagnostics()["dropped_commands_inactive"] == 1
@@ -164,21 +178,22 @@ def test_commands_flow_only_while_active(rig):
     assert_nothing_received(board)
 
 
-def test_write_clamps_and_zeroes_non_finite_torques(rig):
-    hardware, board = rig
+def test_write_clamps_torques_to_the_current_limit(live_rig):
+    hardware, board = live_rig
     hardware.activate()
-    hardware.write(np.array([100.0, -1000.0, 10.0, np.nan]))
+    hardware.write(np.array([100.0, -1000.0, 10.0, 0.0]))
     command = receive_command(board)
     limit = TRANSMISSION.current_limit
+    assert command.enable
     np.testing.assert_allclose(command.setpoints, [limit, -limit, 10.0 / 23.13, 0.0], rtol=1e-6)
-    assert hardware.diagnostics()["nonfinite_commands"] == 1
     with pytest.raises(ValueError, match="4 entries"):
         hardware.write(np.zeros(3))
 
 
 def test_command_echoes_the_state_it_answers_and_torque_mode(udp_socket):
     board = udp_socket()
-    hardware = AmberUdpHardware(board_port=board.getsockname()[1], command_mode=protocol.CommandMode.TORQUE)
+    hardware = AmberUdpHardware(board_port=board.getsockname()[1], command_mode=protocol.CommandMode.TORQUE,
+                                state_timeout=1.0)
     hardware.configure()
     try:
         hardware.activate()

@@ -10,6 +10,7 @@ import pytest
 from atalante_driver import protocol
 from atalante_driver.hardware import AtalanteHardware
 from atalante_driver.transmission import Transmission
+from hzd_core.hardware import NonFiniteCommand
 from hzd_core.models.atalante import build_model
 
 MODEL = build_model()
@@ -178,9 +179,10 @@ def test_bad_torque_vectors(rig):
         hardware.write(np.zeros(11))
     torque = np.full(12, 10.0)
     torque[[2, 7]] = [np.nan, np.inf]
-    hardware.write(torque)
-    sent = np.array(next_command(bridge).currents)
-    assert sent[2] == 0.0 and sent[7] == 0.0 and sent[0] > 0.0
+    with pytest.raises(NonFiniteCommand):          # a fault, not a silently zeroed joint
+        hardware.write(torque)
+    sent = next_command(bridge)
+    assert not sent.enable and sent.currents == (0.0,) * 12
     assert hardware.nonfinite_commands == 1
 
 

@@ -6,9 +6,10 @@ few hundred microseconds) and spins for the rest. A tick *overruns* when it fini
 deadline, i.e. after the time the next tick was due; the loop then skips the ticks whose time has
 already passed instead of running them back to back (no burst of stale commands).
 
-Each tick appends the controller's ``ControlInfo`` to ``samples``, a bounded ``collections.deque``:
-publishers drain it from other threads (``append``/``popleft`` are atomic in CPython), so publishing
-never blocks the loop; when nobody drains it the oldest samples are dropped.
+Each tick hands the controller's ``ControlInfo`` to ``sink``: by default it is appended to ``samples``,
+a bounded ``collections.deque`` that other threads drain (``append``/``popleft`` are atomic in
+CPython; when nobody drains it the oldest samples are dropped); the control process passes the
+shared-memory ring's ``write`` instead (``hzd_controller.sample_ring``).
 
 If a tick raises, the loop writes zero torque, reports the error to the controller (which latches
 its damping mode), counts it, and goes on.
@@ -64,6 +65,7 @@ class ControlLoop:
         sample_buffer: int = 4000,
         stats_window: int = 10000,
         realtime_priority: int | None = None,
+        sink=None,
         clock=time.monotonic,
     ):
         if not period > 0:
@@ -73,6 +75,7 @@ class ControlLoop:
         self.period = float(period)
         self.busy_wait = float(busy_wait)
         self.samples: deque = deque(maxlen=sample_buffer)
+        self._sink = self.samples.append if sink is None else sink
         self._clock = clock
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -175,7 +178,7 @@ class ControlLoop:
             state = self.hardware.read()
             torque, info = self.controller.update(state, self._clock())
             self.hardware.write(torque)
-            self.samples.append(info)
+            self._sink(info)
         except Exception as error:  # noqa: BLE001 -- a failed tick must not kill the loop; it damps instead
             self.errors += 1
             self.last_error = f"{type(error).__name__}: {error}"

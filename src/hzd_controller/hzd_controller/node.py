@@ -1,7 +1,9 @@
 """controller_node: the 1 kHz HZD controller as a ROS 2 node.
 
-The hardware interface runs in this process (ros2_control style: no DDS hop per tick); the
-:class:`ControlLoop` thread does read -> update -> write every ``period``; ROS only watches and steers:
+The hardware interface, the controller and the :class:`ControlLoop` (read -> update -> write every
+``period``) run in a *control process* of their own that never imports rclpy
+(``hzd_controller.loop_process``: no DDS hop per tick, as in ros2_control, and no GIL shared with
+rclpy, whose publish calls were measured to hold it for 300 ms); this node only watches and steers:
 
 Publications
   ``controller/state``    sensor_msgs/JointState, every tick: measured q, dq (all coordinates)
@@ -10,7 +12,7 @@ Publications
                           commanded (waiting, damping)
       QoS of both: best effort, keep last 100 (a logger must subscribe best effort; a slow
       subscriber loses samples instead of slowing anyone down). A publisher thread drains the
-      loop's sample deque every 2 ms, so publishing never runs on the loop thread.
+      control process's shared-memory sample ring every 2 ms.
   ``controller/step_count`` std_msgs/UInt32 at every footstrike; reliable, transient local, depth 1
   ``/diagnostics``        diagnostic_msgs/DiagnosticArray at ``diagnostics_rate`` (5 Hz): mode,
                           reason, steps, phase, overruns, period and compute statistics, the
@@ -29,7 +31,8 @@ local_port, period, kp, kd, kd_damping, feedforward, stale_timeout, blend_fracti
 filter_reference, initial_stance, contact_min_phase, phase_overshoot, diagnostics_rate,
 gil_switch_interval (s, Python's thread switch interval while running: how long the loop thread
 can wait for the GIL), realtime_priority (0: normal scheduling; 1-99: SCHED_FIFO for the loop
-thread, needs CAP_SYS_NICE).
+thread, needs CAP_SYS_NICE), control_cpu (-1: not pinned; else the CPU the control process is
+pinned to).
 """
 
 from __future__ import annotations
@@ -43,6 +46,8 @@ import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -50,61 +55,19 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String, UInt32
 from std_srvs.srv import Trigger
 
-from hzd_controller.loop import ControlLoop
-from hzd_controller.steady_hardware import SteadyHardware
-from hzd_core.control import (
-    DEFAULT_KD,
-    DEFAULT_KD_DAMPING,
-    DEFAULT_KP,
-    ControllerConfig,
-    GaitTracker,
-    HzdController,
-    Mode,
-)
+from hzd_controller.hardware_factory import make_hardware, robot_settings
+from hzd_controller.loop_process import ControlProcess, ControlProcessError, ControlProcessGone, LoopSpec
+from hzd_controller.parameters import BY_NAME, PARAMETERS, ParameterSpec
+from hzd_core.control import ControllerConfig, GaitTracker
+from hzd_core.control.config import controller_model
 from hzd_core.gait import Gait
 
-HARDWARE_KINDS = ("amber_udp", "atalante_udp", "steady")
+__all__ = ["ControllerNode", "main", "make_hardware"]
+
 SAMPLE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
 STEP_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-PUBLISH_INTERVAL = 0.002     # s between drains of the loop's sample deque
-LEVELS = {Mode.WALKING: DiagnosticStatus.OK, Mode.WAITING: DiagnosticStatus.WARN, Mode.DAMPING: DiagnosticStatus.ERROR}
-
-
-def make_hardware(kind: str, gait: Gait, *, board_host: str, board_port: int, local_port: int):
-    """The robot to drive. The one place that knows the drivers' constructors."""
-    if kind == "amber_udp":
-        from amber_driver.hardware import AmberUdpHardware  # lazily: only this kind needs the driver
-
-        return AmberUdpHardware(board_host=board_host, board_port=board_port, local_port=local_port,
-                                model_file=gait.model_file)
-    if kind == "atalante_udp":
-        from atalante_driver.hardware import AtalanteHardware
-
-        return AtalanteHardware(bridge_host=board_host, bridge_port=board_port, local_port=local_port,
-                                model=exoskeleton_model(gait))
-    if kind == "steady":
-        return SteadyHardware.from_gait(gait)
-    raise ValueError(f"unknown hardware {kind!r}; expected one of {HARDWARE_KINDS}")
-
-
-def exoskeleton_model(gait: Gait):
-    """The Atalante model (with the gait's wearer, if any) an exoskeleton gait was planned for."""
-    from hzd_core.models.atalante import build_model
-    from hzd_core.trajopt.atalante_planning import subject_from_request
-
-    return build_model(subject_from_request((gait.targets or {}).get("subject")))
-
-
-def robot_settings(gait: Gait) -> dict:
-    """Controller settings that depend on the robot rather than on the user's parameters.
-
-    AMBER's model file has one torque limit and its feet in the default order; the exoskeleton has
-    per-joint limits and sole contact frames.
-    """
-    if gait.robot != "atalante":
-        return {}
-    model = exoskeleton_model(gait)
-    return {"torque_limit": model.actuator_array("torque"), "foot_order": ("right_sole", "left_sole")}
+PUBLISH_INTERVAL = 0.002     # s between drains of the control process's sample ring
+LEVELS = {"walking": DiagnosticStatus.OK, "waiting": DiagnosticStatus.WARN, "damping": DiagnosticStatus.ERROR}
 
 
 class ControllerNode(Node):
@@ -115,24 +78,30 @@ class ControllerNode(Node):
             raise ValueError("parameter gait_file is required (a gait YAML file)")
         gait = Gait.load(p["gait_file"])
         tracker = GaitTracker.from_gait(gait)
+        # Safety ranges and torque limits: from this controller's robot model, never from the gait's file.
+        model, self.robot_model_file = controller_model(gait, p["robot_model"] or None)
         self.config = ControllerConfig.for_tracker(
-            tracker, kp=p["kp"], kd=p["kd"], kd_damping=p["kd_damping"], feedforward=p["feedforward"],
+            tracker, model=model, kp=p["kp"], kd=p["kd"], kd_damping=p["kd_damping"], feedforward=p["feedforward"],
             stale_timeout=p["stale_timeout"], blend_fraction=p["blend_fraction"],
             filter_reference=p["filter_reference"], initial_stance=p["initial_stance"],
             contact_min_phase=p["contact_min_phase"], phase_overshoot=p["phase_overshoot"],
             **robot_settings(gait),
         )
-        self.controller = HzdController(tracker, self.config)
         self.hardware_kind = p["hardware"]
-        self.hardware = make_hardware(p["hardware"], gait, board_host=p["board_host"], board_port=p["board_port"],
-                                      local_port=p["local_port"])
-        _check_names(self.hardware, gait)
-        self.loop = ControlLoop(self.hardware, self.controller, period=p["period"],
-                                realtime_priority=p["realtime_priority"] or None)
+        self.period = p["period"]
+        # The loop, the controller and the hardware interface run in a process of their own (see
+        # hzd_controller.loop_process): nothing this process does with the GIL can delay a tick.
+        self.control = ControlProcess(LoopSpec(
+            gait=gait, config=self.config, hardware=p["hardware"],
+            hardware_options={"board_host": p["board_host"], "board_port": p["board_port"],
+                              "local_port": p["local_port"], "model_file": str(self.robot_model_file)},
+            period=p["period"], realtime_priority=p["realtime_priority"],
+            gil_switch_interval=p["gil_switch_interval"], cpu=p["control_cpu"],
+        ))
         self.gait_file = p["gait_file"]
+        self.robot = gait.robot
         self.pending_gait_file = ""
         self.last_gait_error = ""
-        self._gil_switch_interval = p["gil_switch_interval"]
 
         self._state_publisher = self.create_publisher(JointState, "controller/state", SAMPLE_QOS)
         self._command_publisher = self.create_publisher(JointState, "controller/command", SAMPLE_QOS)
@@ -154,38 +123,57 @@ class ControllerNode(Node):
         self._monotonic_to_ros_ns = 0
 
     def _declare_parameters(self) -> dict:
-        defaults = {
-            "gait_file": "", "hardware": "amber_udp", "board_host": "127.0.0.1", "board_port": 25000,
-            "local_port": 25001, "period": 0.001, "kp": DEFAULT_KP, "kd": DEFAULT_KD,
-            "kd_damping": DEFAULT_KD_DAMPING, "feedforward": True, "stale_timeout": 0.005, "blend_fraction": 0.25,
-            "filter_reference": "actual", "initial_stance": "right", "contact_min_phase": 0.5,
-            "phase_overshoot": 0.05, "diagnostics_rate": 5.0,
-            "gil_switch_interval": 0.0002, "realtime_priority": 0,
-        }
-        return {name: self.declare_parameter(name, value).value for name, value in defaults.items()}
+        """Declare every parameter of the table with its descriptor; the checked values by name."""
+        values = {}
+        for spec in PARAMETERS:
+            try:
+                value = self.declare_parameter(spec.name, spec.default, _descriptor(spec)).value
+            except (InvalidParameterValueException, InvalidParameterTypeException) as error:
+                allowed = f"in [{spec.low}, {spec.high}]" if spec.is_number else f"a {type(spec.default).__name__}"
+                raise ValueError(f"{spec.name} must be {allowed} ({error})") from None
+            values[spec.name] = spec.check(value)          # ValueError: the node refuses to start, and says why
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        return values
+
+    def _on_set_parameters(self, parameters) -> SetParametersResult:
+        """Runtime changes: only the gains, validated, then applied to the running loop."""
+        gains = {}
+        for parameter in parameters:
+            spec = BY_NAME.get(parameter.name)
+            if spec is None:
+                return SetParametersResult(successful=False, reason=f"unknown parameter {parameter.name}")
+            if not spec.runtime:
+                return SetParametersResult(successful=False,
+                                           reason=f"{parameter.name} is read-only: restart the node to change it")
+            try:
+                gains[parameter.name] = spec.check(parameter.value)
+            except ValueError as error:
+                return SetParametersResult(successful=False, reason=str(error))
+        if gains:
+            try:
+                self.control.set_gains(**gains)
+            except (ControlProcessGone, ControlProcessError, TimeoutError) as error:
+                return SetParametersResult(successful=False, reason=f"not applied: {error}")
+            self.get_logger().info(f"gains changed: {gains}")
+        return SetParametersResult(successful=True)
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> None:
-        # A thread waking for its tick waits for the GIL at most this long (Python's default is 5 ms).
-        sys.setswitchinterval(self._gil_switch_interval)
         self._monotonic_to_ros_ns = self.get_clock().now().nanoseconds - time.monotonic_ns()
-        self.hardware.configure()
-        self.hardware.activate()
-        self.loop.start()
+        self.control.start()
         self._publisher_thread.start()
         self.get_logger().info(
-            f"controlling {self.hardware_kind} hardware at {1.0 / self.loop.period:.0f} Hz with gait {self.gait_file}"
+            f"controlling {self.hardware_kind} hardware at {1.0 / self.period:.0f} Hz with gait {self.gait_file} "
+            f"(control process {self.control.pid})"
         )
 
     def stop(self) -> None:
-        """Loop first (no more commands), then the hardware (zero torque), then the publisher thread."""
-        self.loop.stop()
+        """The control process first (loop stopped, hardware at zero), then the publisher thread."""
         try:
-            self.hardware.deactivate()
+            self.control.stop()
         finally:
-            self.hardware.close()
             self._stop_publishing.set()
-            if self._publisher_thread.is_alive():
+            if self._publisher_thread.is_alive() and self._publisher_thread is not threading.current_thread():
                 self._publisher_thread.join(2.0)
 
     # ------------------------------------------------------------------ full-rate topics
@@ -196,14 +184,12 @@ class ControllerNode(Node):
             self._drain()
 
     def _drain(self) -> None:
-        samples = self.loop.samples
-        while samples:
+        ring = self.control.ring
+        if ring is None:
+            return
+        for sample in ring.read_new():
             try:
-                info = samples.popleft()
-            except IndexError:
-                return
-            try:
-                self._publish_sample(info)
+                self._publish_sample(sample)
             except Exception as error:  # noqa: BLE001 -- a failed publish loses one sample, not the thread
                 if not self.context.ok():
                     return          # shutting down (SIGINT shuts the context down before we stop)
@@ -212,12 +198,11 @@ class ControllerNode(Node):
 
     def _publish_sample(self, info) -> None:
         stamp = self._ros_time(info.stamp)
-        state = info.state
-        if state is not None:
+        if info.q is not None:
             message = self._state_message
             message.header.stamp = stamp
-            message.position = _doubles(state.q)
-            message.velocity = _doubles(state.dq)
+            message.position = _doubles(info.q)
+            message.velocity = _doubles(info.dq)
             self._state_publisher.publish(message)
         message = self._command_message
         message.header.stamp = stamp
@@ -254,7 +239,12 @@ class ControllerNode(Node):
 
     def _request_gait(self, label: str, make_gait) -> None:
         try:
-            self.controller.request_gait(GaitTracker.from_gait(make_gait()))
+            gait = make_gait()
+            GaitTracker.from_gait(gait)            # refuse a bad gait here, before it reaches the control process
+            controller_model(gait, self.robot_model_file)     # planned on this controller's model, or refused
+            if gait.robot != self.robot:
+                raise ValueError(f"the gait is for {gait.robot!r}, this controller drives {self.robot!r}")
+            self.control.request_gait(gait)
         except Exception as error:  # noqa: BLE001 -- any bad gait is reported, the current gait goes on
             self.last_gait_error = f"{label}: {type(error).__name__}: {error}"
             self.get_logger().error(f"gait switch refused: {self.last_gait_error}")
@@ -263,40 +253,53 @@ class ControllerNode(Node):
         self.get_logger().info(f"gait {label} will take over at the next footstrike")
 
     def _on_reset(self, request, response):
-        data = self.controller.data
-        response.message = f"was {data.mode.value}" + (f" ({data.reason})" if data.reason else "")
-        self.controller.reset()
+        try:
+            before = self.control.reset()
+        except (ControlProcessGone, ControlProcessError, TimeoutError) as error:
+            response.success, response.message = False, f"reset refused: {error}"
+            return response
+        response.message = f"was {before['mode']}" + (f" ({before['reason']})" if before["reason"] else "")
         response.success = True
         self.get_logger().info(f"reset requested, {response.message}")
         return response
 
     # ------------------------------------------------------------------ diagnostics
     def _publish_diagnostics(self) -> None:
-        data, stats = self.controller.data, self.loop.stats()
-        if self.pending_gait_file and self.controller.pending_gait is None:
-            self.gait_file, self.pending_gait_file = self.pending_gait_file, ""
-        values = {
-            "mode": data.mode.value, "reason": data.reason, "stance_foot": self.controller.stance_foot,
-            "steps": data.steps, "phase": f"{data.tau:.4f}", "last_impact_phase": f"{data.last_impact_phase:.4f}",
-            "gait_file": self.gait_file, "pending_gait_file": self.pending_gait_file,
-            "gait_switches": data.gait_switches, "last_gait_error": self.last_gait_error,
-            "ticks": stats.ticks, "overruns": stats.overruns, "skipped_ticks": stats.skipped,
-            "tick_errors": stats.errors, "last_tick_error": stats.last_error, "scheduling": self.loop.priority_note,
-            "period_p50_ms": f"{stats.period_p50 * 1e3:.4f}", "period_p99_ms": f"{stats.period_p99 * 1e3:.4f}",
-            "period_max_ms": f"{stats.period_max * 1e3:.4f}", "compute_p50_us": f"{stats.compute_p50 * 1e6:.1f}",
-            "compute_p99_us": f"{stats.compute_p99 * 1e6:.1f}", "compute_max_us": f"{stats.compute_max * 1e6:.1f}",
-            "publish_errors": self.publish_errors, "last_publish_error": self.last_publish_error,
-            "samples_published": self._published, "samples_dropped": max(
-                0, stats.ticks - stats.errors - self._published - len(self.loop.samples)),
-        }
         try:
-            for name, value in _driver_counters(self.hardware).items():
-                values[f"driver.{name}"] = value
-        except Exception as error:  # noqa: BLE001 -- diagnostics must not take the node down
-            values["driver.error"] = f"{type(error).__name__}: {error}"
+            snapshot = self.control.snapshot()
+        except (ControlProcessGone, ControlProcessError, TimeoutError) as error:
+            self._publish_status(DiagnosticStatus.ERROR, f"control process: {error}",
+                                 {"control_process_exit_code": self.control.exitcode})
+            return
+        stats = snapshot["loop"]
+        if self.pending_gait_file and not snapshot["gait_pending"]:
+            self.gait_file, self.pending_gait_file = self.pending_gait_file, ""
+        ring = self.control.ring
+        values = {
+            "mode": snapshot["mode"], "reason": snapshot["reason"], "stance_foot": snapshot["stance_foot"],
+            "steps": snapshot["steps"], "phase": f"{snapshot['tau']:.4f}",
+            "last_impact_phase": f"{snapshot['last_impact_phase']:.4f}",
+            "gait_file": self.gait_file, "pending_gait_file": self.pending_gait_file,
+            "gait_switches": snapshot["gait_switches"], "last_gait_error": self.last_gait_error,
+            "ticks": stats["ticks"], "overruns": stats["overruns"], "skipped_ticks": stats["skipped"],
+            "tick_errors": stats["errors"], "last_tick_error": stats["last_error"],
+            "scheduling": snapshot["scheduling"], "control_process": self.control.pid,
+            "period_p50_ms": f"{stats['period_p50'] * 1e3:.4f}", "period_p99_ms": f"{stats['period_p99'] * 1e3:.4f}",
+            "period_max_ms": f"{stats['period_max'] * 1e3:.4f}",
+            "compute_p50_us": f"{stats['compute_p50'] * 1e6:.1f}",
+            "compute_p99_us": f"{stats['compute_p99'] * 1e6:.1f}",
+            "compute_max_us": f"{stats['compute_max'] * 1e6:.1f}",
+            "publish_errors": self.publish_errors, "last_publish_error": self.last_publish_error,
+            "samples_published": self._published, "samples_dropped": ring.lost if ring is not None else 0,
+        }
+        for name, value in snapshot["driver"].items():
+            values[f"driver.{name}"] = value
+        mode = snapshot["mode"]
+        self._publish_status(LEVELS[mode], mode + (f": {snapshot['reason']}" if snapshot["reason"] else ""), values)
+
+    def _publish_status(self, level, message: str, values: dict) -> None:
         status = DiagnosticStatus(
-            level=LEVELS[data.mode], name="hzd_controller: control loop", hardware_id=self.hardware_kind,
-            message=data.mode.value + (f": {data.reason}" if data.reason else ""),
+            level=level, name="hzd_controller: control loop", hardware_id=self.hardware_kind, message=message,
             values=[KeyValue(key=key, value=str(value)) for key, value in values.items()],
         )
         self._diagnostics_publisher.publish(DiagnosticArray(header=_header(self), status=[status]))
@@ -306,19 +309,17 @@ def _header(node: Node) -> Header:
     return Header(stamp=node.get_clock().now().to_msg())
 
 
-def _driver_counters(hardware) -> dict:
-    if hasattr(hardware, "diagnostics"):
-        return dict(hardware.diagnostics())
-    counters = hardware.counters()
-    return counters.as_dict() if hasattr(counters, "as_dict") else dict(vars(counters))
-
-
-def _check_names(hardware, gait: Gait) -> None:
-    if list(hardware.coordinate_names) != list(gait.coordinates) or list(hardware.joint_names) != list(gait.actuated):
-        raise ValueError(
-            f"hardware coordinates {hardware.coordinate_names} / joints {hardware.joint_names} do not match the "
-            f"gait's {gait.coordinates} / {gait.actuated}"
-        )
+def _descriptor(spec: ParameterSpec) -> ParameterDescriptor:
+    constraints = f"one of {list(spec.choices)}" if spec.choices else ""
+    descriptor = ParameterDescriptor(description=spec.description, read_only=not spec.runtime,
+                                     additional_constraints=constraints)
+    if spec.is_number:
+        descriptor.dynamic_typing = isinstance(spec.default, float)    # -p kp:=1000 (an integer) is a number too
+        if isinstance(spec.default, int):
+            descriptor.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high), step=0)]
+        else:
+            descriptor.floating_point_range = [FloatingPointRange(from_value=spec.low, to_value=spec.high, step=0.0)]
+    return descriptor
 
 
 def _doubles(values: np.ndarray) -> array:

@@ -14,7 +14,7 @@ import pytest
 pytest.importorskip("mujoco")
 
 from amber_driver.sim_board import SimBoard  # noqa: E402
-from hzd_controller.node import make_hardware  # noqa: E402
+from hzd_controller.hardware_factory import make_hardware  # noqa: E402
 from hzd_core.control import ControllerConfig, GaitTracker, HzdController, Mode  # noqa: E402
 from hzd_core.control.synthetic import make_synthetic_amber_gait, synthetic_state  # noqa: E402
 from hzd_core.sim.amber_mujoco import AmberMujocoSim  # noqa: E402

@@ -85,6 +85,8 @@ def test_node_publishes_reports_switches_and_stops_on_sigint(ros, tmp_path):
         assert len(command.effort) == 4 and all(abs(value) <= 60.0 for value in command.effort)
         stamps = [message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec for message in states[-100:]]
         assert stamps == sorted(stamps) and stamps[-1] > stamps[0]
+        # diagnostics come at 5 Hz: wait for one that was published after 300 ticks
+        assert spin_until(executor, lambda: int(latest_values(diagnostics)["ticks"]) > 300, 5.0)
         status = diagnostics[-1].status[0]
         values = latest_values(diagnostics)
         assert values["mode"] == "walking" and status.level == DiagnosticStatus.OK
@@ -123,7 +125,7 @@ def test_node_refuses_an_unknown_hardware(tmp_path):
     gait_file = make_synthetic_amber_gait().save(tmp_path / "gait.yaml")
     process = start_node(f"gait_file:={gait_file}", "hardware:=teleporter")
     output, _ = process.communicate(timeout=30)
-    assert process.returncode == 1 and "unknown hardware 'teleporter'" in output
+    assert process.returncode == 1 and "hardware must be one of" in output and "'teleporter'" in output, output
 
 
 def test_node_damps_and_says_so_when_the_board_goes_quiet(ros, tmp_path):
@@ -217,4 +219,96 @@ def test_node_takes_a_gait_message_from_the_planner(ros, tmp_path):
     finally:
         process.send_signal(signal.SIGINT)
         output, _ = process.communicate(timeout=15)
+    assert process.returncode == 0, output
+
+
+# ---------------------------------------------------------------- parameters and the robot model
+def stop(process):
+    process.send_signal(signal.SIGINT)
+    try:
+        output, _ = process.communicate(timeout=15)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        output, _ = process.communicate()
+    return output
+
+
+def test_integer_literals_are_numbers_and_bad_values_refuse_to_start(tmp_path):
+    gait_file = make_synthetic_amber_gait().save(tmp_path / "gait.yaml")
+    for bad, expected in (("kp:=-5", "kp must be in"), ("period:=0", "period must be in"),
+                          ("stale_timeout:=-1.0", "stale_timeout must be in"), ("kd:=nan", "kd must be in"),
+                          ("initial_stance:=sideways", "initial_stance must be one of")):
+        process = start_node(f"gait_file:={gait_file}", "hardware:=steady", bad)
+        output, _ = process.communicate(timeout=30)
+        assert process.returncode == 1 and expected in output and "Traceback" not in output, (bad, output)
+
+
+def test_gains_change_at_runtime_other_parameters_are_read_only(ros, tmp_path):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import DescribeParameters, SetParameters
+
+    node, executor = ros
+    gait_file = make_synthetic_amber_gait().save(tmp_path / "gait.yaml")
+    process = start_node(f"gait_file:={gait_file}", "hardware:=steady", "kp:=150", "kd:=12")   # integers
+    try:
+        setter = node.create_client(SetParameters, "/controller/set_parameters")
+        describer = node.create_client(DescribeParameters, "/controller/describe_parameters")
+        assert setter.wait_for_service(timeout_sec=30.0) and describer.wait_for_service(timeout_sec=5.0)
+
+        def set_values(**values):
+            request = SetParameters.Request(parameters=[
+                Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value))
+                for name, value in values.items()])
+            future = setter.call_async(request)
+            assert spin_until(executor, future.done, 5.0)
+            return future.result().results[0]
+
+        assert set_values(kp=300.0).successful
+        refused = set_values(kp=-5.0)
+        assert not refused.successful and "kp" in refused.reason and "range" in refused.reason
+        read_only = set_values(period=0.002)
+        assert not read_only.successful and "read-only" in read_only.reason
+        future = describer.call_async(DescribeParameters.Request(names=["kp", "hardware"]))
+        assert spin_until(executor, future.done, 5.0)
+        kp, hardware = future.result().descriptors
+        assert kp.description and kp.floating_point_range[0].to_value > 0 and not kp.read_only
+        assert hardware.read_only and "steady" in hardware.additional_constraints
+        assert process.poll() is None
+    finally:
+        output = stop(process)
+    assert process.returncode == 0, output
+
+
+def test_a_gait_planned_on_another_model_is_refused(tmp_path):
+    """A copy of the model without its safety section and a 1e6 N m limit, named by the gait: refused."""
+    import yaml
+
+    gait = make_synthetic_amber_gait()
+    model = yaml.safe_load(Path(gait.model_file).read_text())
+    model.pop("safety", None)
+    model["limits"]["torque"] = 1e6
+    unsafe_model = tmp_path / "amber3m_unsafe.yaml"
+    unsafe_model.write_text(yaml.safe_dump(model))
+    gait.model_file = str(unsafe_model)
+    gait_file = gait.save(tmp_path / "gait.yaml")
+    process = start_node(f"gait_file:={gait_file}", "hardware:=steady")
+    output, _ = process.communicate(timeout=30)
+    assert process.returncode == 1 and "planned on another robot model" in output, output
+
+
+def test_a_gait_file_copied_elsewhere_still_runs_with_the_controllers_model(ros, tmp_path):
+    node, executor = ros
+    gait = make_synthetic_amber_gait()
+    saved = gait.save(tmp_path / "here" / "gait.yaml")
+    moved = tmp_path / "elsewhere" / "deeper" / "gait.yaml"
+    moved.parent.mkdir(parents=True)
+    moved.write_text(saved.read_text())                 # its relative model path no longer resolves
+    diagnostics = []
+    node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, 10)
+    process = start_node(f"gait_file:={moved}", "hardware:=steady")
+    try:
+        assert spin_until(executor, lambda: diagnostics and latest_values(diagnostics)["mode"] == "walking", 30.0), \
+            process.poll()
+    finally:
+        output = stop(process)
     assert process.returncode == 0, output

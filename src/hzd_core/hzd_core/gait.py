@@ -3,8 +3,10 @@
 A gait file is self-describing YAML (format version ``FORMAT_VERSION``). Top-level keys:
 
 ``format``        file format version
-``robot``         ``{name, model}``: ``model`` is the robot model file, as a path relative to the
-                  gait file's folder when it is saved (absolute in memory)
+``robot``         ``{name, model, model_sha256}``: ``model`` is the robot model file, as a path
+                  relative to the gait file's folder when it is saved (absolute in memory);
+                  ``model_sha256`` the SHA-256 of that file's content when the gait was planned
+                  (a controller refuses a gait planned on a model other than its own)
 ``coordinates``   names of q, in order
 ``actuated``      names of the actuated coordinates (the outputs' order)
 ``relabel``       the n x n relabelling matrix R of the reset map
@@ -25,6 +27,7 @@ A gait file is self-describing YAML (format version ``FORMAT_VERSION``). Top-lev
 
 from __future__ import annotations
 
+import numbers
 import os
 import tempfile
 from dataclasses import dataclass, field
@@ -34,6 +37,16 @@ import numpy as np
 import yaml
 
 FORMAT_VERSION = 1
+MAX_FILE_BYTES = 4 * 1024 * 1024     # a gait file is 20-30 kB; refuse anything far larger before parsing
+MAX_SCALARS = 1_000_000              # numbers in one gait, all arrays together
+TOP_LEVEL_KEYS = frozenset({"format", "robot", "coordinates", "actuated", "relabel", "contact", "weights", "bezier",
+                            "phase", "step_duration", "post_impact", "trajectory", "metrics", "targets"})
+REQUIRED_KEYS = TOP_LEVEL_KEYS - {"metrics", "targets"}
+NODE_ARRAYS = {"q": "coordinates", "dq": "coordinates", "ddq": "coordinates", "u": "actuated"}
+
+
+class GaitFileError(ValueError):
+    """A gait file (or dict) that cannot be a gait; the message says what to fix."""
 
 
 @dataclass
@@ -55,6 +68,7 @@ class Gait:
     trajectory: dict
     metrics: dict = field(default_factory=dict)
     targets: dict = field(default_factory=dict)
+    model_sha256: str = ""      # content hash of the model the gait was planned on ("" = not recorded)
 
     def __post_init__(self):
         self.relabel = np.asarray(self.relabel, dtype=float)
@@ -65,10 +79,21 @@ class Gait:
         self.validate()
 
     def validate(self) -> None:
-        """Refuse a half-defined gait with a message that says what is wrong."""
+        """Refuse a half-defined gait with a message that says what is wrong.
+
+        Every gait the stack executes or serves passes here: finite arrays of the declared shapes,
+        a positive finite step duration, a phase that defines a phase, trajectory nodes in time order."""
+        for name in ("coordinates", "actuated", "outputs"):
+            names = getattr(self, name)
+            if not (isinstance(names, (list, tuple)) and names and all(isinstance(item, str) for item in names)
+                    and len(set(names)) == len(names)):
+                raise ValueError(f"invalid gait: {name} must be a non-empty list of distinct names, got {names!r}")
         n = len(self.coordinates)
         k = len(self.outputs)
         problems = []
+        if not isinstance(self.bezier_degree, numbers.Integral) or isinstance(self.bezier_degree, bool) or not \
+                0 < self.bezier_degree <= 20:
+            raise ValueError(f"invalid gait: bezier degree must be an integer in 1..20, got {self.bezier_degree!r}")
         if self.alpha.shape != (k, self.bezier_degree + 1):
             problems.append(f"bezier alpha is {self.alpha.shape}, expected ({k}, {self.bezier_degree + 1})")
         if self.relabel.shape != (n, n):
@@ -77,12 +102,17 @@ class Gait:
             problems.append("actuated names must be coordinates")
         if self.post_impact_q.shape != (n,) or self.post_impact_dq.shape != (n,):
             problems.append("post_impact q and dq must have one entry per coordinate")
-        if not self.step_duration > 0:
-            problems.append(f"step_duration must be positive, got {self.step_duration}")
-        if self.phase.get("type") not in ("state_linear", "time"):
-            problems.append(f"unknown phase type {self.phase.get('type')!r}")
-        if not np.all(np.isfinite(self.alpha)):
-            problems.append("bezier alpha has non-finite values")
+        if not (_is_number(self.step_duration) and 0 < self.step_duration < float("inf")):
+            problems.append(f"step_duration must be a positive finite number of seconds, got {self.step_duration!r}")
+        problems += _phase_problems(self.phase, n)
+        for name, values in (("bezier alpha", self.alpha), ("relabel", self.relabel),
+                             ("post_impact q", self.post_impact_q), ("post_impact dq", self.post_impact_dq)):
+            if not np.all(np.isfinite(values)):
+                problems.append(f"{name} has non-finite values")
+        problems += _trajectory_problems(self.trajectory, n, len(self.actuated))
+        for key, value in dict(self.weights).items():
+            if not (_is_number(value) and np.isfinite(value) and value >= 0):
+                problems.append(f"weight {key} must be a finite non-negative number, got {value!r}")
         if problems:
             raise ValueError("invalid gait: " + "; ".join(problems))
 
@@ -97,6 +127,17 @@ class Gait:
         theta = float(np.dot(self.phase["coefficients"], q))
         return (theta - theta_plus) / (theta_minus - theta_plus)
 
+    def planned_model_digest(self) -> str:
+        """The recorded content hash of the planning model, else the hash of the model file it names."""
+        if self.model_sha256:
+            return self.model_sha256
+        try:
+            from hzd_core.models import model_digest
+
+            return model_digest(self.model_file)
+        except OSError:
+            return ""
+
     # ---------------------------------------------------------------- file I/O
     def to_dict(self, relative_to: Path | None = None) -> dict:
         model = self.model_file
@@ -104,7 +145,7 @@ class Gait:
             model = os.path.relpath(Path(self.model_file).resolve(), Path(relative_to).resolve())
         return {
             "format": FORMAT_VERSION,
-            "robot": {"name": self.robot, "model": model},
+            "robot": {"name": self.robot, "model": model, "model_sha256": self.planned_model_digest()},
             "coordinates": list(self.coordinates),
             "actuated": list(self.actuated),
             "relabel": self.relabel.tolist(),
@@ -121,8 +162,19 @@ class Gait:
 
     @classmethod
     def from_dict(cls, data: dict, relative_to: Path | None = None) -> Gait:
+        if not isinstance(data, dict):
+            raise GaitFileError(f"a gait is a mapping of keys, got {type(data).__name__}")
         if data.get("format") != FORMAT_VERSION:
-            raise ValueError(f"gait format {data.get('format')!r} is not supported (expected {FORMAT_VERSION})")
+            raise GaitFileError(f"gait format {data.get('format')!r} is not supported (expected {FORMAT_VERSION})")
+        _check_keys(data)
+        try:
+            return cls._from_checked_dict(data, relative_to)
+        except (TypeError, KeyError, AttributeError, IndexError) as error:
+            # a value of the wrong kind somewhere (a string for a list, a list for a number, ...)
+            raise GaitFileError(f"invalid gait: {type(error).__name__}: {error}") from None
+
+    @classmethod
+    def _from_checked_dict(cls, data: dict, relative_to: Path | None) -> Gait:
         model = data["robot"]["model"]
         if relative_to is not None and not os.path.isabs(model):
             model = str((Path(relative_to) / model).resolve())
@@ -144,6 +196,7 @@ class Gait:
             trajectory=data["trajectory"],
             metrics=data.get("metrics", {}),
             targets=data.get("targets", {}),
+            model_sha256=str(data["robot"].get("model_sha256") or ""),
         )
 
     def save(self, path) -> Path:
@@ -159,10 +212,111 @@ class Gait:
 
     @classmethod
     def load(cls, path) -> Gait:
+        """Read a gait file: bounded in size, no YAML aliases, every key known, every value checked."""
         path = Path(path)
-        with open(path) as handle:
-            data = yaml.safe_load(handle)
-        return cls.from_dict(data, relative_to=path.parent)
+        with open(path, "rb") as handle:
+            text = handle.read(MAX_FILE_BYTES + 1)
+        if len(text) > MAX_FILE_BYTES:
+            raise GaitFileError(f"{path} is larger than {MAX_FILE_BYTES // 1024} KiB: not a gait file")
+        return cls.from_dict(parse_gait_yaml(text, str(path)), relative_to=path.parent)
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def parse_gait_yaml(text: bytes | str, source: str = "gait") -> dict:
+    """YAML -> plain data, refusing aliases (a few kB of aliases can expand to gigabytes) and huge inputs."""
+    if len(text) > MAX_FILE_BYTES:
+        raise GaitFileError(f"{source} is larger than {MAX_FILE_BYTES // 1024} KiB: not a gait file")
+    try:
+        data = yaml.load(text, Loader=_SafeLoader)          # noqa: S506 -- a safe loader, C where available
+    except yaml.YAMLError as error:
+        raise GaitFileError(f"{source} is not valid YAML: {error}") from None
+    _check_no_sharing(data, source)
+    return data
+
+
+_SafeLoader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+def _check_no_sharing(data, source: str) -> None:
+    """An alias makes one object appear twice in the loaded tree: refuse it, and count the scalars."""
+    seen: set[int] = set()
+    scalars = 0
+    stack = [data]
+    while stack:
+        item = stack.pop()
+        if isinstance(item, (dict, list)):
+            if id(item) in seen:
+                raise GaitFileError(f"{source} uses YAML aliases (anchors and *references), which gait files never do")
+            seen.add(id(item))
+            stack.extend(item.values() if isinstance(item, dict) else item)
+            if isinstance(item, dict):
+                stack.extend(item.keys())
+        else:
+            scalars += 1
+            if scalars > MAX_SCALARS:
+                raise GaitFileError(f"{source} holds more than {MAX_SCALARS} values: not a gait file")
+
+
+def _check_keys(data: dict) -> None:
+    unknown = sorted(str(key) for key in data if key not in TOP_LEVEL_KEYS)
+    missing = sorted(REQUIRED_KEYS - set(data))
+    if unknown or missing:
+        raise GaitFileError("invalid gait: " + "; ".join(
+            ([f"unknown keys {unknown}"] if unknown else []) + ([f"missing keys {missing}"] if missing else [])))
+    for key, parts in (("robot", ("name", "model")), ("bezier", ("degree", "outputs", "alpha")),
+                       ("post_impact", ("q", "dq"))):
+        if not isinstance(data[key], dict) or any(part not in data[key] for part in parts):
+            raise GaitFileError(f"invalid gait: {key} must be a mapping with keys {list(parts)}")
+    for key in ("contact", "weights", "phase", "trajectory"):
+        if not isinstance(data[key], dict):
+            raise GaitFileError(f"invalid gait: {key} must be a mapping")
+
+
+def _phase_problems(phase: dict, n: int) -> list[str]:
+    kind = phase.get("type")
+    if kind == "time":
+        return []
+    if kind != "state_linear":
+        return [f"unknown phase type {kind!r} (expected 'state_linear' or 'time')"]
+    try:
+        coefficients = np.asarray(phase["coefficients"], dtype=float)
+        theta_plus, theta_minus = (float(value) for value in phase["range"])
+    except (KeyError, TypeError, ValueError):
+        return ["a state_linear phase needs coefficients (one per coordinate) and a range [theta_plus, theta_minus]"]
+    problems = []
+    if coefficients.shape != (n,) or not np.all(np.isfinite(coefficients)) or not np.any(coefficients):
+        problems.append(f"phase coefficients must be {n} finite numbers, not all zero")
+    if not (np.isfinite(theta_plus) and np.isfinite(theta_minus) and theta_plus != theta_minus):
+        problems.append(f"phase range [{theta_plus}, {theta_minus}] must be two different finite numbers")
+    return problems
+
+
+def _trajectory_problems(trajectory: dict, n: int, m: int) -> list[str]:
+    """t strictly increasing; q, dq, ddq (N x n), u (N x m) and any other array (N rows) finite."""
+    if not trajectory:
+        return []
+    t = trajectory.get("t")
+    if t is None or t.ndim != 1 or t.size < 2:
+        return ["trajectory t must list the time of at least two nodes"]
+    problems = []
+    if not (np.all(np.isfinite(t)) and np.all(np.diff(t) > 0)):
+        problems.append("trajectory t must be finite and strictly increasing")
+    widths = {"coordinates": n, "actuated": m}
+    for key, values in trajectory.items():
+        if key == "t":
+            continue
+        if values.ndim != 2 or t.size not in values.shape:
+            problems.append(f"trajectory {key} has shape {values.shape}, expected one row per node ({t.size})")
+            continue
+        width = widths.get(NODE_ARRAYS.get(key, ""))
+        if width is not None and sorted(values.shape) != sorted((t.size, width)):
+            problems.append(f"trajectory {key} has shape {values.shape}, expected ({t.size}, {width})")
+        if not np.all(np.isfinite(values)):
+            problems.append(f"trajectory {key} has non-finite values")
+    return problems
 
 
 def _plain(value):

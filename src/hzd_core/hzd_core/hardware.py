@@ -71,3 +71,150 @@ class HardwareInterface(abc.ABC):
 
     def close(self) -> None:  # noqa: B027 (optional hook: most interfaces have nothing to release)
         """Release resources; safe to call twice."""
+
+
+class NonFiniteCommand(ValueError):
+    """A torque command with NaN or infinite entries: refused (the drives are disabled), never zeroed silently."""
+
+
+class PacketHardware(HardwareInterface):
+    """The safety semantics of a robot behind a packet protocol, written once for every driver.
+
+    A subclass supplies the endpoint (``hzd_core.udp.UdpEndpoint`` or anything with ``open``,
+    ``close``, ``is_open``, ``poll``, ``counters``, ``local_address``, ``fileno``), ``state_from_packet``
+    and the two ways of commanding its drives: ``_command(torque)`` (enabled, a finite torque) and
+    ``_disable()`` (zero current, drives disabled). The rules, the same for every robot:
+
+    * nothing is enabled before ``activate()`` (writes while inactive are dropped and counted);
+    * **no ENABLE without a valid state**: while no state has arrived, or the newest one is older than
+      ``state_timeout`` (the controller's stale-state limit), every write sends the disabling
+      zero-current command instead (counted in ``watchdog_commands``);
+    * a non-finite torque is a fault: the drives are disabled and :class:`NonFiniteCommand` is raised,
+      so the control loop reports it and the controller damps (counted in ``nonfinite_commands``);
+    * ``deactivate()`` sends the disabling command at once; ``close()`` deactivates first.
+
+    ``read()`` never blocks: it returns the newest state (unchanged, same stamp, when no packet came)
+    and counts one ``timeout`` per read past ``state_timeout``. Peer restarts and replayed packets are
+    the endpoint's business (``hzd_core.udp``: only a fresh, strictly increasing numbering resyncs).
+    """
+
+    status_name = "peer"       # how diagnostics name the peer ("board", "bridge")
+
+    def __init__(self, *, endpoint, coordinate_names, joint_names, state_timeout: float, clock):
+        if not (state_timeout > 0 and state_timeout < float("inf")):
+            raise ValueError(f"state_timeout must be positive and finite, got {state_timeout}")
+        self.coordinate_names = list(coordinate_names)
+        self.joint_names = list(joint_names)
+        self.state_timeout = float(state_timeout)
+        self._endpoint = endpoint
+        self._clock = clock
+        self._active = False
+        self._last_state: RobotState | None = None
+        self.dropped_commands_inactive = 0
+        self.nonfinite_commands = 0
+        self.watchdog_commands = 0
+
+    # ------------------------------------------------------------ what a driver supplies
+    @abc.abstractmethod
+    def state_from_packet(self, packet, *, stamp: float) -> RobotState:
+        """The robot state a STATE packet carries, stamped ``stamp`` (the controller's clock)."""
+
+    @abc.abstractmethod
+    def _command(self, torque: np.ndarray) -> None:
+        """Send one enabled command for this finite joint torque (actuated order, N m)."""
+
+    @abc.abstractmethod
+    def _disable(self) -> None:
+        """Send one disabling zero-current command."""
+
+    def _on_activate(self) -> None:  # noqa: B027 (optional hook)
+        """Reset per-activation state (e.g. a rate limiter)."""
+
+    # ------------------------------------------------------------ lifecycle
+    def configure(self) -> None:
+        self._endpoint.open()
+
+    def activate(self) -> None:
+        if not self._endpoint.is_open:
+            raise RuntimeError("configure() the hardware before activate()")
+        self._on_activate()
+        self._active = True
+
+    def deactivate(self) -> None:
+        if self._active and self._endpoint.is_open:
+            self._disable()
+        self._active = False
+
+    def close(self) -> None:
+        self.deactivate()
+        self._endpoint.close()
+
+    @property
+    def active(self) -> bool:
+        return self._active
+
+    @property
+    def local_address(self) -> tuple[str, int]:
+        """Where the peer must send its STATE packets (known after configure)."""
+        return self._endpoint.local_address
+
+    def fileno(self) -> int:
+        """For select(): wait for the next STATE packet without busy polling."""
+        return self._endpoint.fileno()
+
+    # ------------------------------------------------------------ read
+    def read(self) -> RobotState | None:
+        packet = self._endpoint.poll()
+        now = self._clock()
+        if packet is not None:
+            self._last_state = self.state_from_packet(packet, stamp=now)
+        elif self._last_state is not None and self.state_is_stale(now):
+            self._endpoint.counters.timeouts += 1
+        return self._last_state
+
+    def state_is_stale(self, now: float | None = None) -> bool:
+        """True while no state has arrived or the newest is older than ``state_timeout``."""
+        now = self._clock() if now is None else now
+        return self._last_state is None or now - self._last_state.stamp > self.state_timeout
+
+    # ------------------------------------------------------------ write
+    def write(self, torque: np.ndarray) -> None:
+        torque = np.asarray(torque, dtype=float).reshape(-1)
+        if torque.shape != (len(self.joint_names),):
+            raise ValueError(f"torque must have {len(self.joint_names)} entries ({self.joint_names}), "
+                             f"got {torque.shape}")
+        if not self._active:
+            self.dropped_commands_inactive += 1
+            return
+        if not np.all(np.isfinite(torque)):
+            self.nonfinite_commands += 1
+            self._disable()
+            raise NonFiniteCommand(f"non-finite torque command {torque.tolist()}: drives disabled")
+        if self.state_is_stale():
+            self.watchdog_commands += 1
+            self._disable()
+            self._on_activate()          # e.g. current ramps up again from zero once state returns
+            return
+        self._command(torque)
+
+    @property
+    def last_state_sequence(self) -> int:
+        return self._last_state.sequence if self._last_state is not None else 0
+
+    # ------------------------------------------------------------ diagnostics
+    def counters(self):
+        return self._endpoint.counters
+
+    def diagnostics(self) -> dict:
+        """Every counter and the driver's own drop reasons, as plain numbers."""
+        values = self.counters().as_dict()
+        values["dropped_commands_inactive"] = self.dropped_commands_inactive
+        values["nonfinite_commands"] = self.nonfinite_commands
+        values["watchdog_commands"] = self.watchdog_commands
+        values["active"] = self._active
+        if self._last_state is not None:
+            values["state_age"] = self._clock() - self._last_state.stamp
+            bits = self._last_state.extra.get(f"{self.status_name}_status_bits", self._last_state.status)
+            values[f"{self.status_name}_status"] = int(bits)
+            values[f"{self.status_name}_sequence"] = int(self._last_state.sequence)
+        return values

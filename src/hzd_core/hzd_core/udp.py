@@ -14,8 +14,10 @@ counted, by reason:
 * ``dropped_out_of_order``: a sequence number not newer than the last accepted one
   (duplicates and late packets), in modulo-2**32 order.
 
-A peer that restarts begins again from a low sequence number; after ``RESYNC_AFTER``
-consecutive "old" packets the endpoint accepts the new numbering (counted in ``resyncs``).
+A peer that restarts begins again from a low sequence number; the endpoint accepts the new
+numbering (counted in ``resyncs``) only after ``RESYNC_AFTER`` consecutive "old" packets that are
+themselves strictly increasing, i.e. a fresh numbering that runs. Duplicates and replays of one old
+packet (the same sequence again and again) restart that count and are never accepted.
 """
 
 
@@ -85,6 +87,7 @@ class UdpEndpoint:
         self._socket: socket.socket | None = None
         self._last_sequence: int | None = None
         self._old_in_a_row = 0
+        self._candidate_sequence: int | None = None     # newest of the "old" packets that might be a restart
 
     # ------------------------------------------------------------ lifecycle
     def open(self) -> UdpEndpoint:
@@ -187,12 +190,17 @@ class UdpEndpoint:
     def _in_order(self, sequence: int) -> bool:
         if self._last_sequence is None or sequence_newer(sequence, self._last_sequence):
             self._last_sequence = sequence
-            self._old_in_a_row = 0
+            self._old_in_a_row, self._candidate_sequence = 0, None
             return True
-        self._old_in_a_row += 1
+        # An old number: a restarted peer counts up from it; a replay or a duplicate does not.
+        if self._candidate_sequence is not None and sequence_newer(sequence, self._candidate_sequence):
+            self._old_in_a_row += 1
+        else:
+            self._old_in_a_row = 1
+        self._candidate_sequence = sequence
         if self._old_in_a_row >= RESYNC_AFTER:
             self.counters.resyncs += 1
             self._last_sequence = sequence
-            self._old_in_a_row = 0
+            self._old_in_a_row, self._candidate_sequence = 0, None
             return True
         return False

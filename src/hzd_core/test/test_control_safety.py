@@ -136,3 +136,21 @@ def test_stale_state_before_starting_only_waits(gait):
     assert info.mode is Mode.WAITING and "stale" in info.reason
     _, info = controller.update(fresh(gait, 1.0), 1.0)
     assert info.mode is Mode.WALKING
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_a_non_finite_torque_is_never_commanded_it_damps(gait, bad):
+    """A tracker whose feed-forward went bad mid-table (a gait that slipped past the checks, or a bug)."""
+    import dataclasses
+
+    tracker = GaitTracker.from_gait(gait)
+    feedforward = np.array(tracker.feedforward_torque)
+    feedforward[:, 1] = bad
+    feedforward.setflags(write=False)
+    poisoned = dataclasses.replace(tracker, feedforward_torque=feedforward)
+    controller = HzdController(poisoned, ControllerConfig.for_tracker(poisoned, kd_damping=10.0))
+    torque, info = controller.update(fresh(gait, 0.0), 0.0)
+    assert info.mode is Mode.DAMPING and "non-finite torque" in info.reason
+    assert np.all(np.isfinite(torque)) and np.all(np.abs(torque) <= controller.config.torque_limit)
+    torque, info = controller.update(fresh(gait, 0.001), 0.001)       # latched
+    assert info.mode is Mode.DAMPING and np.all(np.isfinite(torque))

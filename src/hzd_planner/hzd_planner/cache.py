@@ -2,6 +2,14 @@
 
 A repeated request answers at once, also after the planner restarts. Files are written
 atomically by ``Gait.save`` (temporary file + rename), so a crash never leaves a torn gait.
+
+An entry is trusted only when it is what this planner wrote: beside ``<key>.yaml`` lies
+``<key>.sha256``, the SHA-256 of the file's bytes; on read the file must match it, load as a valid
+gait (``Gait.load``: finite arrays of the declared shapes, no aliases, bounded size), be for the
+requested robot and weights, and have been planned on the robot model this planner has now (content
+hash). Anything else is a miss (logged, and the entry is moved aside as ``.rejected``): the planner
+solves again instead of serving an edited, truncated or stale gait. A failed write (disk full,
+read-only folder) is logged and answered, never fatal: the gait is served uncached.
 """
 
 from __future__ import annotations
@@ -57,11 +65,18 @@ class GaitCache:
         self.cache_dir.mkdir(parents=True, exist_ok=True)
         self._preloaded: dict[str, Gait] = {}
         self._lock = threading.Lock()
+        self.last_write_error = ""
 
     def path_for(self, key: str) -> Path:
         return self.cache_dir / f"{key}.yaml"
 
-    def get(self, key: str) -> Gait | None:
+    def digest_path_for(self, key: str) -> Path:
+        return self.cache_dir / f"{key}.sha256"
+
+    def get(self, key: str, expect: dict | None = None) -> Gait | None:
+        """The cached gait for ``key`` if it passes every check (see the module docstring), else None.
+
+        ``expect``: request fields the gait must agree with (``robot``, ``w1``, ``w2``)."""
         with self._lock:
             if key in self._preloaded:
                 return self._preloaded[key]
@@ -69,13 +84,51 @@ class GaitCache:
         if not path.exists():
             return None
         try:
-            return Gait.load(path)
-        except Exception as error:  # a damaged cache entry is a miss, not a crash
-            log.warning("ignoring unreadable cached gait %s: %s", path, error)
+            gait = self._checked(key, path, expect or {})
+        except Exception as error:  # noqa: BLE001 -- a damaged or foreign cache entry is a miss, not a crash
+            log.warning("rejecting cached gait %s: %s", path, error)
+            self._set_aside(key)
             return None
+        return gait
 
-    def put(self, key: str, gait: Gait) -> Path:
-        return gait.save(self.path_for(key))
+    def _checked(self, key: str, path: Path, expect: dict) -> Gait:
+        recorded = self.digest_path_for(key).read_text().strip() if self.digest_path_for(key).exists() else ""
+        actual = hashlib.sha256(path.read_bytes()).hexdigest()
+        if recorded != actual:
+            raise ValueError("its content does not match the hash this planner recorded (edited or truncated)")
+        gait = Gait.load(path)
+        if "robot" in expect and gait.robot != expect["robot"]:
+            raise ValueError(f"it is a gait for {gait.robot!r}, not {expect['robot']!r}")
+        for weight in ("w1", "w2"):
+            stored = float(gait.weights.get(weight, math.nan))
+            if weight in expect and not math.isclose(stored, float(expect[weight]), rel_tol=1e-9, abs_tol=1e-12):
+                raise ValueError(f"its {weight} = {stored} differs from the request's {expect[weight]}")
+        from hzd_core.models import model_digest, model_file_for
+
+        if gait.model_sha256 and gait.model_sha256 != model_digest(model_file_for(gait.robot)):
+            raise ValueError("it was planned on another version of the robot model")
+        return gait
+
+    def _set_aside(self, key: str) -> None:
+        for path in (self.path_for(key), self.digest_path_for(key)):
+            try:
+                os.replace(path, path.with_name(path.name + ".rejected"))
+            except OSError:
+                pass
+
+    def put(self, key: str, gait: Gait) -> Path | None:
+        """Store a solved gait; None (logged) when the disk refuses: the caller still has the gait."""
+        try:
+            path = gait.save(self.path_for(key))
+            digest = hashlib.sha256(path.read_bytes()).hexdigest()
+            temporary = self.digest_path_for(key).with_suffix(".sha256.tmp")
+            temporary.write_text(digest + "\n")
+            os.replace(temporary, self.digest_path_for(key))
+            return path
+        except OSError as error:
+            log.error("could not cache gait %s in %s: %s", key, self.cache_dir, error)
+            self.last_write_error = f"{type(error).__name__}: {error}"
+            return None
 
     def preload(self, key: str, gait: Gait) -> None:
         with self._lock:

@@ -144,7 +144,7 @@ class PlannerNode(Node):
             return response
 
         key = cache_key_of(fields)
-        cached = self._cache.get(key)
+        cached = self._cache.get(key, expect=fields)
         if cached is not None:
             return self._answer(response, cached, from_cache=True, note=f"from cache ({key})")
 
@@ -154,9 +154,15 @@ class PlannerNode(Node):
             response.message = f"solve failed ({answer['status']}): {answer['message']}"
             self.get_logger().warning(response.message)
             return response
-        gait = Gait.from_dict(answer["gait"])
-        self._cache.put(key, gait)
+        try:
+            gait = Gait.from_dict(answer["gait"])
+        except ValueError as error:                   # the solver's own output failed validation
+            response.success, response.message = False, f"solved gait refused: {error}"
+            self.get_logger().error(response.message)
+            return response
         note = f"solved in {time.monotonic() - started:.2f} s ({answer['status']})"
+        if self._cache.put(key, gait) is None:
+            note += f"; not cached ({self._cache.last_write_error})"
         return self._answer(response, gait, from_cache=False, note=note)
 
     @staticmethod

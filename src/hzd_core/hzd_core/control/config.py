@@ -148,6 +148,24 @@ class ControllerConfig:
         )
 
 
+def controller_model(gait, model_file=None) -> tuple[dict, Path]:
+    """The robot model a controller drives ``gait`` with: its *own* (``model_file``, else the packaged
+    model of the gait's robot), never the file the gait names. The safety ranges and torque limits come
+    from it. A gait whose recorded planning model (content hash) differs is refused: it was planned for
+    another robot, or with other limits."""
+    from hzd_core.models import model_digest, model_file_for
+
+    path = Path(model_file) if model_file else model_file_for(gait.robot)
+    model = load_model(path)
+    planned, own = gait.planned_model_digest(), model_digest(path)
+    if planned and planned != own:
+        raise ValueError(
+            f"the gait was planned on another robot model (sha256 {planned[:12]}...) than this controller's "
+            f"{path} (sha256 {own[:12]}...): plan it again for this model, or give the planning model as robot_model"
+        )
+    return model, path
+
+
 def load_model(path) -> dict:
     path = Path(path)
     if not path.is_file():

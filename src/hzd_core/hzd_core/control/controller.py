@@ -14,7 +14,7 @@ R, is orthogonal: power is preserved). Every vector in ``ControlInfo`` is in the
 
 Modes. WAITING until the first usable state (zero torque); WALKING; DAMPING (u = -kd_damping * dq,
 latched until ``reset()``) on a stale state, a non-finite value, a non-zero driver status, a
-coordinate outside the safety limits, or a fault reported by the loop.
+coordinate outside the safety limits, a non-finite torque (never sent), or a fault reported by the loop.
 """
 
 from __future__ import annotations
@@ -242,6 +242,9 @@ class HzdController:
         if config.feedforward:
             torque = torque + tracker.feedforward(tau)
         torque = np.minimum(np.maximum(torque, self._negative_limit), config.torque_limit)
+        if not math.isfinite(float(torque @ torque)):     # NaN survives the clamp: a bad gait or a bug
+            self._enter_damping(f"non-finite torque at phase {tau:.3f} (the gait's outputs or feed-forward)")
+            return self._damping(state, now)
 
         if data.mirrored:   # back to the robot's frame
             back = tracker.relabel_joints.T

@@ -1,1 +1,27 @@
-"""Robot descriptions (YAML parameter files) and the model builders generated from them."""
+"""Robot descriptions (YAML parameter files) and the model builders generated from them.
+
+``MODEL_FILES`` is the registry of the robots this stack knows, by the name gait files carry in
+``robot.name``; ``model_digest`` names a model by its content (SHA-256 of the file), so that a gait
+planned on one model is never executed with the limits of another.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+MODELS_DIR = Path(__file__).resolve().parent
+MODEL_FILES = {"amber3m": MODELS_DIR / "amber3m.yaml", "atalante": MODELS_DIR / "atalante.yaml"}
+
+
+def model_file_for(robot: str) -> Path:
+    """The packaged parameter file of ``robot``; a clear error for a robot this stack does not know."""
+    try:
+        return MODEL_FILES[robot]
+    except KeyError:
+        raise ValueError(f"unknown robot {robot!r}; known robots: {sorted(MODEL_FILES)}") from None
+
+
+def model_digest(path) -> str:
+    """SHA-256 of a model file's bytes (hex)."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()

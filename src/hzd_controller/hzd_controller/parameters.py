@@ -1,0 +1,91 @@
+"""controller_node's parameters: one table with a description, a range or choices, and whether it can change.
+
+The node declares each with a ``ParameterDescriptor`` built from this table (``ros2 param describe``
+shows it), accepts an integer literal where a number is meant (``-p kp:=1000``), and refuses a bad value
+with a message that names the parameter and the allowed range. Only the gains (``kp``, ``kd``,
+``kd_damping``) change at runtime (validated, then applied to the running loop); every other parameter
+is read-only: changing it means restarting the node.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from hzd_controller.hardware_factory import HARDWARE_KINDS
+from hzd_core.control import DEFAULT_KD, DEFAULT_KD_DAMPING, DEFAULT_KP
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    name: str
+    default: object
+    description: str
+    low: float | None = None             # numbers: closed range [low, high]
+    high: float | None = None
+    choices: tuple[str, ...] = ()        # strings: one of these (empty: any)
+    runtime: bool = False                # may change while running
+
+    @property
+    def is_number(self) -> bool:
+        return isinstance(self.default, (int, float)) and not isinstance(self.default, bool)
+
+    def check(self, value):
+        """The value converted to the parameter's kind, or ValueError saying what is allowed."""
+        if isinstance(self.default, bool):
+            if not isinstance(value, bool):
+                raise ValueError(f"{self.name} must be true or false, got {value!r}")
+            return value
+        if self.is_number:
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f"{self.name} must be a number, got {value!r}")
+            if isinstance(self.default, int) and not float(value).is_integer():
+                raise ValueError(f"{self.name} must be an integer, got {value!r}")
+            number = type(self.default)(value)
+            if not math.isfinite(number) or (self.low is not None and number < self.low) or \
+                    (self.high is not None and number > self.high):
+                raise ValueError(f"{self.name} must be in [{self.low}, {self.high}], got {value!r}")
+            return number
+        if not isinstance(value, str):
+            raise ValueError(f"{self.name} must be a string, got {value!r}")
+        if self.choices and value not in self.choices:
+            raise ValueError(f"{self.name} must be one of {list(self.choices)}, got {value!r}")
+        return value
+
+
+PARAMETERS = (
+    ParameterSpec("gait_file", "", "gait YAML file to walk (required); hzd-plan or request_gait writes one"),
+    ParameterSpec("robot_model", "", "robot model file this controller drives with (safety ranges, torque "
+                  "limits); empty: the packaged model of the gait's robot. Gaits planned on another model "
+                  "(content hash) are refused"),
+    ParameterSpec("hardware", "amber_udp", "hardware interface", choices=HARDWARE_KINDS),
+    ParameterSpec("board_host", "127.0.0.1", "address of the motor board (AMBER) or motor-driver bridge (Atalante)"),
+    ParameterSpec("board_port", 25000, "UDP port of the board or bridge", low=1, high=65535),
+    ParameterSpec("local_port", 25001, "UDP port the STATE packets come to (0: any free port)", low=0, high=65535),
+    ParameterSpec("period", 0.001, "control period, s", low=0.0002, high=0.02),
+    ParameterSpec("kp", DEFAULT_KP, "joint position gain, N m/rad", low=0.0, high=1e5, runtime=True),
+    ParameterSpec("kd", DEFAULT_KD, "joint velocity gain, N m s/rad", low=0.0, high=1e4, runtime=True),
+    ParameterSpec("kd_damping", DEFAULT_KD_DAMPING, "velocity gain of the safe damping mode, N m s/rad",
+                  low=0.0, high=1e4, runtime=True),
+    ParameterSpec("feedforward", True, "add the gait's feed-forward torque"),
+    ParameterSpec("stale_timeout", 0.005, "a state older than this (s) puts the controller into damping and the "
+                  "driver disables the drives", low=0.001, high=0.1),
+    ParameterSpec("blend_fraction", 0.25, "fraction of the step over which the post-impact output filter "
+                  "blends onto the gait", low=0.01, high=1.0),
+    ParameterSpec("filter_reference", "actual", "where the post-impact blend starts in position",
+                  choices=("actual", "command")),
+    ParameterSpec("initial_stance", "right", "stance foot at start", choices=("right", "left", "auto")),
+    ParameterSpec("contact_min_phase", 0.5, "a swing-foot touchdown after this phase is a footstrike",
+                  low=0.0, high=1.0),
+    ParameterSpec("phase_overshoot", 0.05, "footstrike assumed at tau >= 1 + this, contact or not",
+                  low=0.0, high=0.5),
+    ParameterSpec("diagnostics_rate", 5.0, "rate of /diagnostics, Hz", low=0.1, high=100.0),
+    ParameterSpec("gil_switch_interval", 0.0002, "Python's thread switch interval in the control process, s",
+                  low=1e-5, high=0.01),
+    ParameterSpec("realtime_priority", 0, "0: normal scheduling; 1-99: SCHED_FIFO for the loop thread "
+                  "(needs CAP_SYS_NICE)", low=0, high=99),
+    ParameterSpec("control_cpu", -1, "CPU to pin the control process to (-1: not pinned)", low=-1, high=1023),
+)
+
+BY_NAME = {spec.name: spec for spec in PARAMETERS}
+RUNTIME = frozenset(spec.name for spec in PARAMETERS if spec.runtime)
