@@ -1,15 +1,18 @@
-"""Benchmark of the whole stack running: the demo's processes walking the (1, 1) gait.
+"""Benchmark of the whole stack running, side by side with the machine's limit.
 
 Runs ``hzd_bringup.demo`` (planner, recorder, simulated board, controller as separate processes,
-SCHED_FIFO for the two 1 kHz loops where allowed) and reports, from its summary:
+SCHED_FIFO for the 1 kHz loops where allowed) and, for the same time, ``reference_loop.c``: a C loop of
+the same sleep-then-spin pattern with an empty tick, at the same SCHED_FIFO priority, which is what this
+machine can do under the stack's load. Reports, from the demo's summary and the C loop:
 
-* the controller's loop period p50 / p99 / max and overruns with the whole demo running;
-* the controller's compute per tick p50 / p99;
+* loop period p50 / p99 / max and overruns: the controller's and the C loop's;
+* the controller's compute per tick (read, update, write) p50 / p99;
 * the end-to-end latency from a STATE packet leaving the simulated board to the COMMAND computed
   from it arriving back at the board (measured by the board, same clock): p50 / p99 / max;
+* stale-state trips (the demo runs with the controller's default 5 ms limit unless told otherwise);
 * messages the recorder kept of those the controller published.
 
-    source ros2_ws/env.sh && python benchmarks/bench_stack.py [--steps 20]
+    source ros2_ws/env.sh && python benchmarks/bench_stack.py [--steps 60] [--stale-timeout 0.005]
 """
 
 from __future__ import annotations
@@ -23,28 +26,65 @@ from pathlib import Path
 
 from machine import describe_machine
 
+HERE = Path(__file__).resolve().parent
+
+
+def build_reference_loop(folder: Path) -> Path:
+    binary = folder / "reference_loop"
+    subprocess.run(["gcc", "-O2", "-o", str(binary), str(HERE / "reference_loop.c"), "-lm"], check=True)
+    return binary
+
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=20)
-    parser.add_argument("--stale-timeout", type=float, default=0.02)
+    parser.add_argument("--steps", type=int, default=60)
+    parser.add_argument("--stale-timeout", type=float, default=0.005)
+    parser.add_argument("--realtime-priority", type=int, default=50)
+    parser.add_argument("--no-reference", action="store_true", help="do not run the C loop beside the demo")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as folder:
         out = Path(folder) / "demo"
-        result = subprocess.run([sys.executable, "-m", "hzd_bringup.demo", "--steps", str(args.steps),
-                                 "--out", str(out), "--stale-timeout", str(args.stale_timeout)],
-                                capture_output=True, text=True)
+        reference = None
+        if not args.no_reference:
+            binary = build_reference_loop(Path(folder))
+            reference = subprocess.Popen([str(binary), "3600", str(args.realtime_priority)], stdout=subprocess.PIPE,
+                                         text=True)
+        try:
+            result = subprocess.run([sys.executable, "-m", "hzd_bringup.demo", "--steps", str(args.steps),
+                                     "--out", str(out), "--stale-timeout", str(args.stale_timeout),
+                                     "--max-walk-time", str(max(60.0, 1.5 * args.steps)),
+                                     "--realtime-priority", str(args.realtime_priority)],
+                                    capture_output=True, text=True)
+        finally:
+            c_loop = stop_reference(reference)
         if not (out / "demo_summary.json").exists():
             print(result.stdout[-3000:], result.stderr[-3000:])
             return 1
         summary = json.loads((out / "demo_summary.json").read_text())
+    report(summary, c_loop)
+    return 0 if summary["outcome"] == "walked" else 1
+
+
+def stop_reference(process) -> dict:
+    if process is None:
+        return {}
+    process.terminate()
+    output, _ = process.communicate(timeout=10)
+    return json.loads(output.strip().splitlines()[-1])
+
+
+def report(summary: dict, c_loop: dict) -> None:
     controller, sim, analysis = summary["controller"], summary.get("sim", {}), summary.get("analysis", {})
     print(f"machine: {describe_machine()}")
     print(f"outcome {summary['outcome']}, {summary['steps']} steps, "
-          f"{summary.get('mean_speed', float('nan')):.3f} m/s")
-    print(f"loop period p50/p99/max [ms]: {controller.get('period_p50_ms')} / {controller.get('period_p99_ms')} / "
-          f"{controller.get('period_max_ms')}; overruns {controller.get('overruns')} "
-          f"of {controller.get('ticks')} ticks")
+          f"{summary.get('mean_speed', float('nan')):.3f} m/s; final reason: {controller.get('reason') or '-'}")
+    print(f"controller loop period p50/p99/max [ms]: {controller.get('period_p50_ms')} / "
+          f"{controller.get('period_p99_ms')} / {controller.get('period_max_ms')}; overruns "
+          f"{controller.get('overruns')} of {controller.get('ticks')} ticks")
+    if c_loop:
+        print(f"reference C loop beside it [ms]:     {c_loop['period_p50_ms']:.4f} / {c_loop['period_p99_ms']:.4f} / "
+              f"{c_loop['period_max_ms']:.4f}; overruns {c_loop['overruns']} of {c_loop['ticks']} ticks "
+              f"({c_loop['scheduling']})")
     print(f"controller compute per tick p50/p99 [us]: {controller.get('compute_p50_us')} / "
           f"{controller.get('compute_p99_us')}")
     round_trip = sim.get("round_trip_us", {})
@@ -56,7 +96,6 @@ def main() -> int:
     if recorded and published:
         share = 100 * recorded / published
         print(f"recorder kept {recorded} of {published} /controller/state messages ({share:.1f} %)")
-    return 0 if summary["outcome"] == "walked" else 1
 
 
 if __name__ == "__main__":

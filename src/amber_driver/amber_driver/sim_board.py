@@ -26,7 +26,6 @@ first line printed is ``sim_board listening on HOST:PORT``.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
@@ -35,7 +34,7 @@ import numpy as np
 from amber_driver import protocol
 from amber_driver.transmission import Transmission
 from amber_driver.transport import UdpEndpoint
-from hzd_core.sim.served import TICK, ServedSimulator
+from hzd_core.sim.served import TICK, ServedSimulator, use_realtime_priority
 
 COMMAND_TIMEOUT_TICKS = 50       # board safety: no command for 50 ms -> zero current
 INT32 = (-(2**31), 2**31 - 1)
@@ -182,12 +181,7 @@ def main(argv=None) -> int:
     board = SimBoard(sim, board_host=arguments.board_host, board_port=arguments.board_port,
                      driver_host=arguments.driver_host, driver_port=arguments.driver_port,
                      hold_until_enabled=arguments.hold_until_enabled)
-    if arguments.realtime_priority:
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(arguments.realtime_priority))
-            print(f"sim_board: SCHED_FIFO priority {arguments.realtime_priority}", flush=True)
-        except (OSError, AttributeError) as error:  # no CAP_SYS_NICE, or not Linux: run at normal priority
-            print(f"sim_board: normal scheduling (SCHED_FIFO refused: {error})", flush=True)
+    use_realtime_priority("sim_board", arguments.realtime_priority)
     board.serve(name="sim_board", duration=arguments.duration, realtime=arguments.realtime,
                 stop_after_silence=arguments.stop_after_silence, lockstep_timeout=arguments.lockstep_timeout,
                 summary_path=arguments.summary)

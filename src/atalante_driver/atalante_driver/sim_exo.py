@@ -36,7 +36,7 @@ import numpy as np
 from atalante_driver import protocol
 from atalante_driver.transmission import Transmission
 from atalante_driver.transport import UdpEndpoint
-from hzd_core.sim.served import TICK, ServedSimulator
+from hzd_core.sim.served import TICK, ServedSimulator, use_realtime_priority
 
 INT32 = (-(2**31), 2**31 - 1)
 
@@ -172,6 +172,8 @@ def parse_arguments(argv=None) -> argparse.Namespace:
     parser.add_argument("--hold-until-command", action="store_true",
                         help="keep the exoskeleton on its stand (physics frozen) until the first enabled command")
     parser.add_argument("--summary", type=Path, help="also write the exit summary (JSON) here")
+    parser.add_argument("--realtime-priority", type=int, default=0,
+                        help="SCHED_FIFO priority 1-99 for the bridge loop (needs CAP_SYS_NICE); 0 = normal")
     arguments = parser.parse_args(argv)
     if arguments.duration is not None and arguments.duration <= 0:
         parser.error("--duration must be positive")
@@ -212,6 +214,7 @@ def main(argv=None) -> int:
     exo = SimExo(sim, bridge_host=arguments.bridge_host, bridge_port=arguments.bridge_port,
                  driver_host=arguments.driver_host, driver_port=arguments.driver_port,
                  hold_until_command=arguments.hold_until_command)
+    use_realtime_priority("sim_exo", arguments.realtime_priority)
     exo.serve(name="sim_exo", duration=arguments.duration, realtime=arguments.realtime,
               stop_after_silence=arguments.stop_after_silence, lockstep_timeout=arguments.lockstep_timeout,
               summary_path=arguments.summary)

@@ -44,9 +44,12 @@ from hzd_planner.conversions import msg_to_gait
 # 1000 / 30 walked 1 run in 3, 2000 / 45 walked 3 of 3.
 ROBOTS = {
     "amber3m": {"weights": (1.0, 1.0), "hardware": "amber_udp", "gains": (None, None), "sim": "amber_driver.sim_board",
-                "name": "AMBER-3M"},
+                "name": "AMBER-3M", "stale_timeout": 0.005},
+    # The exoskeleton's simulator (18 DOF + wearer in MuJoCo) takes most of a core: at SCHED_FIFO beside
+    # the controller it trips the kernel's RT throttling, and at normal priority it delivers a state
+    # 5-7 ms late now and then; the real bridge's own state watchdog is 50 ms (atalante.yaml drivers).
     "atalante": {"weights": (1.0, 1e-3), "hardware": "atalante_udp", "gains": (2000.0, 45.0),
-                 "sim": "atalante_driver.sim_exo", "name": "Atalante exoskeleton"},
+                 "sim": "atalante_driver.sim_exo", "name": "Atalante exoskeleton", "stale_timeout": 0.02},
 }
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -98,16 +101,19 @@ def parse_args(argv):
     parser.add_argument("--max-walk-time", type=float, default=60.0, help="s of walking before giving up")
     parser.add_argument("--realtime-priority", type=int, default=50,
                         help="SCHED_FIFO priority of the 1 kHz loops (board and controller) where allowed; 0 = off")
-    # The controller's own default is 5 ms (five ticks), right for a robot on its own computer. Here the
-    # simulator, the recorder and the controller share two cores, and a descheduled GIL holder can
-    # delay a tick by several ms, so the demo allows 20 ms before it damps.
-    parser.add_argument("--stale-timeout", type=float, default=0.02,
-                        help="s: state older than this puts the controller into damping (default 20 ms)")
+    # AMBER-3M: the controller's own default (5 ms, five ticks). The loop runs in a process of its own,
+    # so nothing in the ROS process (publishing, discovery) can hold it; measured: 130-step walks (60 s)
+    # with no stale trip. The exoskeleton: 20 ms (see ROBOTS).
+    parser.add_argument("--stale-timeout", type=float,
+                        help="s: state older than this puts the controller into damping (default 5 ms for "
+                             "AMBER-3M, 20 ms for the simulated exoskeleton)")
     parser.add_argument("--no-record", action="store_true", help="skip the MCAP recording and the analysis")
     args = parser.parse_args(argv)
     default_w1, default_w2 = ROBOTS[args.robot]["weights"]
     args.w1 = default_w1 if args.w1 is None else args.w1
     args.w2 = default_w2 if args.w2 is None else args.w2
+    if args.stale_timeout is None:
+        args.stale_timeout = ROBOTS[args.robot]["stale_timeout"]
     if args.robot == "atalante" and args.terrain != "flat":
         parser.error("the simulated exoskeleton walks on flat ground only (--terrain flat)")
     args.subject_values = ()
@@ -231,7 +237,9 @@ def main(argv=None) -> int:
         steps, diagnostics = monitor.snapshot()
     finally:
         print("== demo: stopping every process")
-        codes = group.stop_all()
+        # the controller before the simulator: it must not see the robot go silent (a "stale state"
+        # damping at the end of a good walk), and it leaves the drives disabled
+        codes = group.stop_all(first=("controller",))
         node.destroy_node()
         rclpy.try_shutdown()
 

@@ -88,8 +88,11 @@ class ProcessGroup:
             time.sleep(0.05)
         return False
 
-    def stop_all(self, grace: float = 10.0) -> dict[str, int]:
-        return {process.name: process.stop(grace) for process in reversed(self.processes)}
+    def stop_all(self, grace: float = 10.0, first: tuple[str, ...] = ()) -> dict[str, int]:
+        """Stop the processes named in ``first`` (in that order), then the others, last started first."""
+        ordered = [p for name in first for p in self.processes if p.name == name]
+        ordered += [p for p in reversed(self.processes) if p not in ordered]
+        return {process.name: process.stop(grace) for process in ordered}
 
     def __enter__(self) -> ProcessGroup:
         return self

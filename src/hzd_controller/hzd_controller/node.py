@@ -88,6 +88,8 @@ class ControllerNode(Node):
             **robot_settings(gait),
         )
         self.hardware_kind = p["hardware"]
+        # unique per robot: two controllers in one graph (namespaces /r1, /r2) never look like one
+        self.hardware_id = f"{p['hardware']}@{p['board_host']}:{p['board_port']}"
         self.period = p["period"]
         # The loop, the controller and the hardware interface run in a process of their own (see
         # hzd_controller.loop_process): nothing this process does with the GIL can delay a tick.
@@ -299,7 +301,8 @@ class ControllerNode(Node):
 
     def _publish_status(self, level, message: str, values: dict) -> None:
         status = DiagnosticStatus(
-            level=level, name="hzd_controller: control loop", hardware_id=self.hardware_kind, message=message,
+            level=level, name=f"{self.get_fully_qualified_name()}: control loop", hardware_id=self.hardware_id,
+            message=message,
             values=[KeyValue(key=key, value=str(value)) for key, value in values.items()],
         )
         self._diagnostics_publisher.publish(DiagnosticArray(header=_header(self), status=[status]))

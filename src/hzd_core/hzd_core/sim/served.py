@@ -187,3 +187,16 @@ class ServedSimulator:
                 "max": float(latencies_us.max()),
             }
         return summary
+
+
+def use_realtime_priority(name: str, priority: int) -> None:
+    """SCHED_FIFO at ``priority`` (1-99) for this process where the system allows it; 0 = normal. Says which."""
+    if not priority:
+        return
+    import os
+
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        print(f"{name}: SCHED_FIFO priority {priority}", flush=True)
+    except (OSError, AttributeError) as error:  # no CAP_SYS_NICE, or not Linux: run at normal priority
+        print(f"{name}: normal scheduling (SCHED_FIFO refused: {error})", flush=True)
