@@ -233,8 +233,13 @@ def main(argv=None) -> int:
                                                                               gait_file, out)))
 
         print(f"== demo: walking {args.steps} steps")
-        outcome = walk(node, monitor, group, [board, controller], steps=args.steps, max_time=args.max_walk_time)
+        # every child is watched: a walk without its recorder (an incomplete bag) is not a walk
+        watched = [board, controller] + ([] if args.no_record else [recorder])
+        outcome = walk(node, monitor, group, watched, steps=args.steps, max_time=args.max_walk_time)
         steps, diagnostics = monitor.snapshot()
+        if not planner.running:
+            print(f"   warning: the planner exited during the walk (code {planner.popen.returncode}, "
+                  f"see {planner.log_path})")
     finally:
         print("== demo: stopping every process")
         # the controller before the simulator: it must not see the robot go silent (a "stale state"
@@ -243,6 +248,7 @@ def main(argv=None) -> int:
         node.destroy_node()
         rclpy.try_shutdown()
 
+    outcome = check_exits(outcome, codes, recording=not args.no_record)
     summary = {"outcome": outcome, "steps": steps, "exit_codes": codes, "controller": diagnostics}
     sim_summary_path = out / "sim_summary.json"
     if sim_summary_path.exists():
@@ -260,6 +266,20 @@ def main(argv=None) -> int:
     (out / "demo_summary.json").write_text(json.dumps(summary, indent=2, default=str))
     print_summary(summary, out)
     return 0 if outcome == "walked" else 1
+
+
+STOPPED_CLEANLY = (0, -2, 130)      # exit codes of a process that stopped on our SIGINT
+
+
+def check_exits(outcome: str, codes: dict[str, int], *, recording: bool) -> str:
+    """A walk is only "walked" when the processes it needs stopped cleanly: the recorder's exit
+    finalises the bag, the controller's leaves the drives disabled."""
+    if outcome != "walked":
+        return outcome
+    needed = ["controller", "sim"] + (["recorder"] if recording else [])
+    failed = [f"{name} exited with code {codes[name]}" for name in needed
+              if name in codes and codes[name] not in STOPPED_CLEANLY]
+    return outcome if not failed else "walked, but " + "; ".join(failed) + " (the bag may be incomplete)"
 
 
 def analyse(out: Path) -> dict:

@@ -49,9 +49,19 @@ class ManagedProcess:
             try:
                 self.popen.wait(timeout=grace)
             except subprocess.TimeoutExpired:
-                os.killpg(self.popen.pid, signal.SIGKILL)
+                _kill_group(self.popen.pid)
                 self.popen.wait()
+        # Whatever the process left behind in its session (a pool worker, a multiprocessing manager or
+        # resource tracker of a process that was killed) goes with it: no orphans.
+        _kill_group(self.popen.pid)
         return self.popen.returncode
+
+
+def _kill_group(group: int) -> None:
+    try:
+        os.killpg(group, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass
 
 
 class ProcessGroup:

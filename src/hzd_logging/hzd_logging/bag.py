@@ -566,8 +566,22 @@ def _rewrite_finalised(path: Path, *, keep_original: bool) -> None:
             channel_ids[channel.id] = writer.register_channel(
                 channel.topic, channel.message_encoding, schema_ids.get(channel.schema_id, 0), channel.metadata)
     writer.finish()
+    # The new file is written and synced before the old one is touched: on a full disk this raises
+    # and the unfinished original stays where it was (renames need no space).
+    temporary = path.with_name(path.name + ".tmp")
+    write_durably(temporary, buffer.getvalue())
     if keep_original:
         os.replace(path, path.with_name(path.name + ".orig"))
-    temporary = path.with_name(path.name + ".tmp")
-    temporary.write_bytes(buffer.getvalue())
     os.replace(temporary, path)
+
+
+def write_durably(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` and fsync it; on any error remove the partial file and raise."""
+    try:
+        with open(path, "wb") as handle:
+            handle.write(data)
+            handle.flush()
+            os.fsync(handle.fileno())
+    except OSError:
+        path.unlink(missing_ok=True)
+        raise

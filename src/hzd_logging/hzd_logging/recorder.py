@@ -10,6 +10,11 @@ bytes, no deserialisation) with its publishers' QoS: best effort if any publishe
 (to get latched messages such as /gait). A later publisher that needs weaker QoS makes the recorder
 re-subscribe. SIGINT/SIGTERM finalise the bag; a SIGKILL loses at most the chunk being built
 (``--flush-interval`` seconds, default 0.5 s).
+
+A write error (disk full, the disk gone read-only) stops the recording cleanly: no traceback, no more
+writes, the bag is finalised if the disk lets it (else its complete chunks stay readable and
+``--reindex`` finalises it once there is space), and the recorder says how many messages it kept and
+exits with status 1.
 """
 
 from __future__ import annotations
@@ -97,6 +102,9 @@ class Recorder(Node):
         )
         self.subscribed: dict[str, _Subscribed] = {}
         self._unrecordable: set[str] = set()
+        self.write_error = ""            # the first OSError from the bag; after it nothing more is written
+        self.dropped_after_error = 0
+        self.on_write_error = lambda: None   # what to do when the disk fails (main: stop and finalise)
         self.discover()
         self._discovery_timer = self.create_timer(options.discovery_period, self.discover)
         self._flush_timer = self.create_timer(min(0.1, options.flush_interval / 2), self._flush_if_due)
@@ -111,6 +119,8 @@ class Recorder(Node):
         return not (self._exclude and self._exclude.search(topic))
 
     def discover(self) -> None:
+        if self.write_error:
+            return
         for topic, types in self.get_topic_names_and_types():
             if topic in self._unrecordable or not self._selected(topic):
                 continue
@@ -144,6 +154,10 @@ class Recorder(Node):
                     offered_qos_profiles=[bagfmt.qos_to_dict(p.qos_profile) for p in publishers],
                     type_description_hash=msgdefs.type_hash(type_name) or _endpoint_hash(publishers),
                 )
+        except OSError as error:                 # the disk refused the new topic's metadata
+            if not self.write_error:
+                self._failed(error)
+            return
         except (msgdefs.DefinitionNotFoundError, ValueError, RecursionError) as error:
             self._unrecordable.add(topic)
             self.get_logger().error(f"cannot record {topic} ({type_name}): {error}")
@@ -159,32 +173,54 @@ class Recorder(Node):
             f"recording {topic} [{type_name}] {reliability.name.lower()}/{durability.name.lower()}")
 
     def _callback_for(self, topic: str):
-        bag, lock = self.bag, self._lock
-
         if self.options.use_message_info:
             def on_message(data: bytes, info: dict) -> None:
                 received = info.get("received_timestamp") or time.time_ns()
-                with lock:
-                    bag.write(topic, data, received, publish_time=info.get("source_timestamp") or received,
-                              sequence=info.get("publication_sequence_number") or 0)
-                    self.subscribed[topic].received += 1
+                self.record(topic, data, received, publish_time=info.get("source_timestamp") or received,
+                            sequence=info.get("publication_sequence_number") or 0)
         else:
             def on_message(data: bytes) -> None:
-                with lock:
-                    bag.write(topic, data, time.time_ns())
-                    self.subscribed[topic].received += 1
+                self.record(topic, data, time.time_ns())
         return on_message
+
+    def record(self, topic: str, data: bytes, log_time: int, **details) -> None:
+        """Write one message; on the first write error stop writing and report (never raise)."""
+        with self._lock:
+            if self.write_error:
+                self.dropped_after_error += 1
+                return
+            try:
+                self.bag.write(topic, data, log_time, **details)
+            except OSError as error:
+                self._failed(error)
+                return
+            self.subscribed[topic].received += 1
+
+    def _failed(self, error: OSError) -> None:
+        self.write_error = f"{type(error).__name__}: {error}"
+        self.dropped_after_error += 1
+        self.get_logger().error(f"bag write failed ({self.write_error}): stopping the recording")
+        self.on_write_error()
 
     # -- flushing and closing
     def _flush_if_due(self) -> None:
         with self._lock:
-            if not self.bag.closed:
+            if self.bag.closed or self.write_error:
+                return
+            try:
                 self.bag.maybe_flush()
+            except OSError as error:
+                self._failed(error)
 
-    def close(self) -> None:
-        """Finalise the bag (summary, rosbag2 metadata record, metadata.yaml)."""
+    def close(self) -> str:
+        """Finalise the bag (summary, rosbag2 metadata record, metadata.yaml); '' or why it could not."""
         with self._lock:
-            self.bag.close()
+            try:
+                self.bag.close()
+            except OSError as error:
+                self.bag.closed = True
+                return f"{type(error).__name__}: {error}"
+            return ""
 
     def counts(self) -> dict[str, int]:
         return {topic: entry.received for topic, entry in self.subscribed.items()}
@@ -248,7 +284,11 @@ def main(argv=None) -> int:
     argv = list(sys.argv if argv is None else argv)
     args = build_parser().parse_args(remove_ros_args(argv)[1:])
     if args.reindex:
-        metadata = bagfmt.reindex(args.reindex)
+        try:
+            metadata = bagfmt.reindex(args.reindex)
+        except (OSError, ValueError) as error:
+            print(f"recorder --reindex: {error}", file=sys.stderr)
+            return 2
         print(f"reindexed {args.reindex}: {metadata['message_count']} messages in {metadata['relative_file_paths']}")
         return 0
     try:
@@ -269,6 +309,7 @@ def main(argv=None) -> int:
     recorder = None
     try:
         recorder = Recorder(options)
+        recorder.on_write_error = stop.set
         # Not rclpy.experimental.EventsExecutor: in Jazzy it rejects callbacks that take the message
         # info (the middleware's receive/source timestamps) and did not stop on SIGINT/SIGTERM.
         executor = SingleThreadedExecutor()
@@ -276,18 +317,28 @@ def main(argv=None) -> int:
         spin_until_stopped(executor, recorder, stop)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except FileExistsError as error:
+    except (FileExistsError, OSError) as error:       # the bag directory: exists, unwritable, no space
         print(f"recorder: {error}", file=sys.stderr)
         return 2
     finally:
         if recorder is not None:
-            recorder.close()
-            total = recorder.bag.message_count
-            print(f"recorder: {total} messages in {recorder.bag.directory} "
-                  f"{dict(sorted(recorder.counts().items()))}", flush=True)
+            not_finalised = recorder.close()
+            report_kept(recorder, not_finalised)
             recorder.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return 1 if recorder is not None and recorder.write_error else 0
+
+
+def report_kept(recorder: Recorder, not_finalised: str) -> None:
+    total = recorder.bag.message_count
+    print(f"recorder: {total} messages in {recorder.bag.directory} "
+          f"{dict(sorted(recorder.counts().items()))}", flush=True)
+    if recorder.write_error:
+        print(f"recorder: stopped on a write error ({recorder.write_error}); kept {total} messages, "
+              f"{recorder.dropped_after_error} not written", file=sys.stderr, flush=True)
+    if not_finalised:
+        print(f"recorder: the bag could not be finalised ({not_finalised}); its complete chunks are readable, "
+              f"run `recorder --reindex {recorder.bag.directory}` once there is space", file=sys.stderr, flush=True)
 
 
 if __name__ == "__main__":
