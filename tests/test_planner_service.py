@@ -119,3 +119,29 @@ def test_cache_survives_a_restart_and_preloaded_gaits_are_served(processes, tmp_
     assert again.success and again.from_cache, again.message
     preloaded = call(client_node, "plan_gait", amber_request(w1=0.25, w2=0.75), wait=30, timeout=30)
     assert preloaded.success and preloaded.from_cache, preloaded.message
+
+
+def test_a_flood_of_requests_is_answered_busy_never_dropped(processes, tmp_path, client_node):
+    """Twelve distinct solves at once against max_queued_solves 2: every request gets an answer (a gait,
+    or "busy" at once), and a cheap request sent in the middle of the flood is answered at once."""
+    import time
+
+    start_planner(processes, "planner_flood", f"cache_dir:={tmp_path / 'cache'}", "max_queued_solves:=2")
+    from hzd_planner.node import SERVICE_QOS
+
+    client = client_node.create_client(PlanGait, "plan_gait", qos_profile=SERVICE_QOS)   # room for 13 answers
+    assert client.wait_for_service(timeout_sec=30)
+    futures = [client.call_async(amber_request(w1=1.0, w2=0.1 + 0.05 * i, time_limit=120.0)) for i in range(12)]
+    sent = time.monotonic()
+    quick = client.call_async(amber_request(robot="cassie"))
+    rclpy.spin_until_future_complete(client_node, quick, timeout_sec=10)
+    assert quick.done() and not quick.result().success and "robot" in quick.result().message
+    assert time.monotonic() - sent < 10
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not all(future.done() for future in futures):
+        rclpy.spin_once(client_node, timeout_sec=0.1)
+    assert all(future.done() for future in futures), f"{sum(not f.done() for f in futures)} never answered"
+    answers = [future.result() for future in futures]
+    busy = [answer for answer in answers if "planner busy" in answer.message]
+    solved = [answer for answer in answers if answer.success]
+    assert len(busy) >= 8 and len(solved) + len(busy) == len(answers), [answer.message for answer in answers]

@@ -342,7 +342,7 @@ def main(args=None) -> int:
         pass
     except (ValueError, OSError) as error:       # bad parameters, gait file, sockets: say so, exit non-zero
         print(f"controller_node: {type(error).__name__}: {error}", file=sys.stderr)
-        return 1
+        return 2
     finally:
         if node is not None:
             node.stop()

@@ -117,7 +117,7 @@ def test_node_publishes_reports_switches_and_stops_on_sigint(ros, tmp_path):
 def test_node_refuses_a_missing_gait_file_clearly(tmp_path):
     process = start_node(f"gait_file:={tmp_path / 'nope.yaml'}", "hardware:=steady")
     output, _ = process.communicate(timeout=30)
-    assert process.returncode == 1
+    assert process.returncode == 2
     assert "nope.yaml" in output and "Traceback" not in output
 
 
@@ -125,7 +125,7 @@ def test_node_refuses_an_unknown_hardware(tmp_path):
     gait_file = make_synthetic_amber_gait().save(tmp_path / "gait.yaml")
     process = start_node(f"gait_file:={gait_file}", "hardware:=teleporter")
     output, _ = process.communicate(timeout=30)
-    assert process.returncode == 1 and "hardware must be one of" in output and "'teleporter'" in output, output
+    assert process.returncode == 2 and "hardware must be one of" in output and "'teleporter'" in output, output
 
 
 def test_node_damps_and_says_so_when_the_board_goes_quiet(ros, tmp_path):
@@ -240,7 +240,7 @@ def test_integer_literals_are_numbers_and_bad_values_refuse_to_start(tmp_path):
                           ("initial_stance:=sideways", "initial_stance must be one of")):
         process = start_node(f"gait_file:={gait_file}", "hardware:=steady", bad)
         output, _ = process.communicate(timeout=30)
-        assert process.returncode == 1 and expected in output and "Traceback" not in output, (bad, output)
+        assert process.returncode == 2 and expected in output and "Traceback" not in output, (bad, output)
 
 
 def test_gains_change_at_runtime_other_parameters_are_read_only(ros, tmp_path):
@@ -293,7 +293,7 @@ def test_a_gait_planned_on_another_model_is_refused(tmp_path):
     gait_file = gait.save(tmp_path / "gait.yaml")
     process = start_node(f"gait_file:={gait_file}", "hardware:=steady")
     output, _ = process.communicate(timeout=30)
-    assert process.returncode == 1 and "planned on another robot model" in output, output
+    assert process.returncode == 2 and "planned on another robot model" in output, output
 
 
 def test_a_gait_file_copied_elsewhere_still_runs_with_the_controllers_model(ros, tmp_path):

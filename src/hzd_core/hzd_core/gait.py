@@ -232,7 +232,10 @@ def parse_gait_yaml(text: bytes | str, source: str = "gait") -> dict:
     try:
         data = yaml.load(text, Loader=_SafeLoader)          # noqa: S506 -- a safe loader, C where available
     except yaml.YAMLError as error:
-        raise GaitFileError(f"{source} is not valid YAML: {error}") from None
+        mark = getattr(error, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        problem = getattr(error, "problem", None) or str(error).splitlines()[0]
+        raise GaitFileError(f"{source} is not valid YAML: {problem}{where}") from None
     _check_no_sharing(data, source)
     return data
 

@@ -10,6 +10,12 @@ Parameters:
   cache_dir (str)            where solved gaits are kept (default $HZD_CACHE_DIR/gaits or ~/.cache/hzd/gaits)
   preload_gaits (str[])      gait files served for the requests they answer, loaded at start
   max_parallel_solves (int)  worker processes (default 1: the solves share 2 cores)
+  max_queued_solves (int)    distinct solves running or waiting at once (default 4); a request beyond
+                             that is answered at once with "busy", never dropped
+
+The executor has ``max_queued_solves + 2`` threads: at most ``max_queued_solves`` of them wait for
+solves, so validation, cache hits and "busy" answers never queue behind solves. A request joins a
+running solve only when it asks for the same gait with the same time limit.
 """
 
 from __future__ import annotations
@@ -34,6 +40,9 @@ from hzd_planner.cache import GaitCache, default_cache_dir, request_key
 from hzd_planner.conversions import gait_to_msg
 from hzd_planner.worker import solve_request
 
+# Reliable like the default service QoS, but a deep queue: a burst of requests is taken and answered
+# ("busy" beyond max_queued_solves), not dropped by a keep-last-10 history.
+SERVICE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
@@ -95,6 +104,7 @@ class PlannerNode(Node):
         self.declare_parameter("cache_dir", str(default_cache_dir()))
         self.declare_parameter("preload_gaits", [""])
         self.declare_parameter("max_parallel_solves", 1)
+        self.declare_parameter("max_queued_solves", 4)
 
         self._cache = GaitCache(self.get_parameter("cache_dir").value)
         self._preload(self.get_parameter("preload_gaits").value)
@@ -105,12 +115,14 @@ class PlannerNode(Node):
             max_workers=max(1, int(self.get_parameter("max_parallel_solves").value)), mp_context=context
         )
         self._pool_lock = threading.Lock()
-        self._in_flight: dict[str, concurrent.futures.Future] = {}
+        self._in_flight: dict[tuple, concurrent.futures.Future] = {}
+        self.max_queued_solves = max(1, int(self.get_parameter("max_queued_solves").value))
 
         self._progress_pub = self.create_publisher(PlanProgress, "~/progress", 10)
         self._gait_pub = self.create_publisher(GaitMsg, "~/gait", LATCHED)
         self._service = self.create_service(
-            PlanGait, "plan_gait", self._handle_plan_gait, callback_group=ReentrantCallbackGroup()
+            PlanGait, "plan_gait", self._handle_plan_gait, callback_group=ReentrantCallbackGroup(),
+            qos_profile=SERVICE_QOS,
         )
         self._stop = threading.Event()
         self._progress_thread = threading.Thread(target=self._relay_progress, name="progress", daemon=True)
@@ -148,7 +160,14 @@ class PlannerNode(Node):
         if cached is not None:
             return self._answer(response, cached, from_cache=True, note=f"from cache ({key})")
 
-        answer = self._solve(key, fields)
+        future = self._join_or_submit(key, fields)
+        if future is None:
+            response.success = False
+            response.message = (f"planner busy: {len(self._in_flight)} solves running or queued (max_queued_solves "
+                                f"{self.max_queued_solves}); try again when one has finished")
+            self.get_logger().warning(response.message)
+            return response
+        answer = self._result_of(future)
         if not answer["success"]:
             response.success = False
             response.message = f"solve failed ({answer['status']}): {answer['message']}"
@@ -171,21 +190,29 @@ class PlannerNode(Node):
 
         PlanRequest(**fields).validate()
 
-    def _solve(self, key: str, fields: dict) -> dict:
-        """Run (or join) the solve for this key in a worker process and wait for it."""
+    def _join_or_submit(self, key: str, fields: dict) -> concurrent.futures.Future | None:
+        """The running solve with the same gait and settings, a new one, or None when the queue is full."""
+        flight = (key, fields.get("time_limit"))
         with self._pool_lock:
-            future = self._in_flight.get(key)
+            future = self._in_flight.get(flight)
             if future is None:
+                if len(self._in_flight) >= self.max_queued_solves:
+                    return None
                 future = self._submit(key, fields)
-                self._in_flight[key] = future
+                self._in_flight[flight] = future
+                future.add_done_callback(lambda _: self._finished(flight))
+            return future
+
+    def _finished(self, flight: tuple) -> None:
+        with self._pool_lock:
+            self._in_flight.pop(flight, None)
+
+    def _result_of(self, future: concurrent.futures.Future) -> dict:
         try:
             return future.result()
-        except Exception as error:  # the worker died (native crash, killed)
+        except Exception as error:  # noqa: BLE001 -- the worker died (native crash, killed)
             self._replace_broken_pool()
             return {"success": False, "status": "worker_died", "message": repr(error)}
-        finally:
-            with self._pool_lock:
-                self._in_flight.pop(key, None)
 
     def _submit(self, key: str, fields: dict) -> concurrent.futures.Future:
         self._publish_progress(key, fields["robot"], "queued", 0, float("nan"), float("nan"), 0.0)
@@ -248,7 +275,8 @@ def main(args=None) -> None:
     node = None
     try:
         node = PlannerNode()
-        executor = MultiThreadedExecutor(num_threads=4)
+        # threads: every solve that may wait, plus two that are always free for cheap requests
+        executor = MultiThreadedExecutor(num_threads=node.max_queued_solves + 2)
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
