@@ -44,3 +44,33 @@ def test_core_never_imports_rclpy():
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == "False"
+
+
+# import name -> the package.xml dependency that provides it (rosdep keys; the PyPI-only ones are
+# installed by ros2_ws/requirements.txt and named here as their ROS/rosdep counterparts)
+PROVIDED_BY = {"numpy": "python3-numpy", "yaml": "python3-yaml", "matplotlib": "python3-matplotlib",
+               "casadi": "casadi", "mujoco": "mujoco", "pinocchio": "pinocchio", "ray": "python3-ray",
+               "mcap": "python3-mcap", "mcap_ros2": "python3-mcap-ros2", "hypothesis": "python3-hypothesis"}
+
+
+def imported_packages(package) -> set[str]:
+    """Top-level names the package's own modules import (absolute imports, stdlib excluded)."""
+    import ast
+
+    names = set()
+    for path in (package / package.name).rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                names |= {alias.name.split(".")[0] for alias in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names.add(node.module.split(".")[0])
+    return {name for name in names if name not in sys.stdlib_module_names and name != package.name}
+
+
+@pytest.mark.parametrize("package", [p for p in PACKAGES if (p / p.name).is_dir()], ids=lambda path: path.name)
+def test_package_xml_declares_what_the_code_imports(package):
+    root = ElementTree.parse(package / "package.xml").getroot()
+    declared = {element.text for tag in ("depend", "exec_depend") for element in root.iter(tag)}
+    missing = sorted(PROVIDED_BY.get(name, name) for name in imported_packages(package)
+                     if PROVIDED_BY.get(name, name) not in declared)
+    assert not missing, f"{package.name}/package.xml does not declare {missing}"

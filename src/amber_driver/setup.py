@@ -22,7 +22,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'driver_node = amber_driver.node:main',
+            'amber_driver_node = amber_driver.node:main',
             'sim_board = amber_driver.sim_board:main',
         ],
     },

@@ -22,7 +22,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'driver_node = atalante_driver.node:main',
+            'atalante_driver_node = atalante_driver.node:main',
             'sim_exo = atalante_driver.sim_exo:main',
         ],
     },

@@ -14,6 +14,11 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>hzd_logging</exec_depend>
+  <exec_depend>hzd_planner</exec_depend>
+  <exec_depend>hzd_controller</exec_depend>
+  <exec_depend>amber_driver</exec_depend>
+  <exec_depend>atalante_driver</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

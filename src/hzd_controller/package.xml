@@ -20,6 +20,8 @@
   <!-- hardware:=amber_udp (the default) runs the AMBER driver in this process -->
   <exec_depend>amber_driver</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>atalante_driver</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -8,6 +8,13 @@
   <license>Apache-2.0</license>
 
   <exec_depend>python3-numpy</exec_depend>
+  <!-- casadi, mujoco, pinocchio (pip: pin), ray: from PyPI via ros2_ws/requirements.txt -->
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>casadi</exec_depend>
+  <exec_depend>mujoco</exec_depend>
+  <exec_depend>pinocchio</exec_depend>
+  <exec_depend>python3-ray</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -18,6 +18,8 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- mcap and mcap-ros2-support come from PyPI (ros2_ws/requirements.txt) -->
+  <exec_depend>python3-mcap</exec_depend>
+  <exec_depend>python3-mcap-ros2</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

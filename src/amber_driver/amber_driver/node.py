@@ -37,8 +37,8 @@ from std_srvs.srv import SetBool
 
 from amber_driver.hardware import DEFAULT_BOARD_PORT, DEFAULT_STATE_TIMEOUT, AmberUdpHardware
 
-STATE_TOPIC = "/amber/joint_states"
-COMMAND_TOPIC = "/amber/joint_commands"
+STATE_TOPIC = "amber/joint_states"        # relative: composes with a namespace (/r1/amber/...)
+COMMAND_TOPIC = "amber/joint_commands"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 
 

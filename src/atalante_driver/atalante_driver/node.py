@@ -55,7 +55,8 @@ class AtalanteDriverNode(LifecycleNode):
         self.hardware: AtalanteHardware | None = None
         self.rejected_commands = 0
         self._timers = []
-        self._joint_publisher = self.create_lifecycle_publisher(JointState, "/joint_states", 10)
+        # relative names: namespaces compose (/r1/joint_states)
+        self._joint_publisher = self.create_lifecycle_publisher(JointState, "joint_states", 10)
         self._base_publisher = self.create_lifecycle_publisher(Float64MultiArray, "~/floating_base", 10)
         self._contact_publisher = self.create_lifecycle_publisher(UInt8, "~/contact", 10)
         self._diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)

@@ -312,3 +312,28 @@ def test_a_gait_file_copied_elsewhere_still_runs_with_the_controllers_model(ros,
     finally:
         output = stop(process)
     assert process.returncode == 0, output
+
+
+@pytest.mark.parametrize("config", ["amber3m.yaml", "atalante.yaml"])
+def test_shipped_parameter_files_start_the_node(ros, tmp_path, config):
+    """The installed config files are valid parameter files for controller_node (steady hardware here)."""
+    installed = ROOT / "ros2_ws" / "install" / "hzd_controller" / "share" / "hzd_controller" / "config" / config
+    assert installed.exists(), "run make setup: config files are installed under share/hzd_controller/config"
+    node, executor = ros
+    if config == "atalante.yaml":
+        from hzd_core.models.atalante_gaits import standing_gait
+
+        gait_file = standing_gait().save(tmp_path / "gait.yaml")
+    else:
+        gait_file = make_synthetic_amber_gait().save(tmp_path / "gait.yaml")
+    diagnostics = []
+    node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, 10)
+    arguments = [sys.executable, "-m", "hzd_controller.node", "--ros-args", "--params-file", str(installed),
+                 "-p", f"gait_file:={gait_file}", "-p", "hardware:=steady"]
+    process = subprocess.Popen(arguments, env=child_environment(), stdout=subprocess.PIPE,
+                               stderr=subprocess.STDOUT, text=True)
+    try:
+        assert spin_until(executor, lambda: diagnostics and "mode" in latest_values(diagnostics), 30.0), process.poll()
+    finally:
+        output = stop(process)
+    assert process.returncode == 0, output
