@@ -73,10 +73,12 @@ class ControlProcess:
         self._lock = threading.Lock()
         self._ids = itertools.count(1)
         self.final_snapshot: dict | None = None
+        self._active = False
 
     # ------------------------------------------------------------------ lifecycle
     def start(self, timeout: float = START_TIMEOUT) -> None:
-        """Start the process and wait until its loop runs; a set-up failure raises ControlProcessError."""
+        """Start the process and wait until its hardware is configured (sockets open, nothing commanded,
+        no loop yet: see :meth:`activate`); a set-up failure raises ControlProcessError."""
         if self._process is not None:
             raise RuntimeError("the control process was already started")
         parent_end, child_end = self._context.Pipe()
@@ -136,6 +138,20 @@ class ControlProcess:
         """Switch to ``gait`` at the next footstrike; raises ControlProcessError if it is refused."""
         self._request("gait", gait)
 
+    def activate(self) -> None:
+        """Enable the hardware and start the loop (the controller starts again from WAITING)."""
+        self._request("activate")
+        self._active = True
+
+    def deactivate(self) -> None:
+        """Stop the loop and disable the drives; the process and its sockets stay (configured)."""
+        self._active = False
+        self._request("deactivate")
+
+    @property
+    def active(self) -> bool:
+        return self._active and self.alive
+
     def set_gains(self, **gains) -> None:
         """Change kp / kd / kd_damping (scalars or one per joint) of the running controller."""
         self._request("gains", gains)
@@ -183,7 +199,6 @@ def run_control_process(spec: LoopSpec, connection, ring_name: str) -> None:
         gc.collect()
         gc.freeze()
         sys.setswitchinterval(spec.gil_switch_interval)
-        loop.start()
         connection.send((0, "ok", None))
         _serve(connection, controller, loop, hardware)
     finally:
@@ -209,7 +224,6 @@ def _set_up(spec: LoopSpec, ring_name: str):
                        sink=ring.write)
     try:
         hardware.configure()
-        hardware.activate()
     except Exception:
         hardware.close()
         ring.close()
@@ -239,6 +253,16 @@ def _handle(verb: str, payload, controller: HzdController, loop: ControlLoop, ha
         return _snapshot(controller, loop, hardware)
     if verb == "gait":
         controller.request_gait(GaitTracker.from_gait(payload))
+        return None
+    if verb == "activate":
+        if not loop.running:
+            controller.reset()           # from WAITING: the first fresh state starts the walk again
+            hardware.activate()
+            loop.start()
+        return None
+    if verb == "deactivate":
+        loop.stop()
+        hardware.deactivate()
         return None
     if verb == "gains":
         controller.config = _with_gains(controller.config, payload)

@@ -49,6 +49,8 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
+from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
+from rclpy.lifecycle import Node as LifecycleNode
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -70,40 +72,27 @@ PUBLISH_INTERVAL = 0.002     # s between drains of the control process's sample 
 LEVELS = {"walking": DiagnosticStatus.OK, "waiting": DiagnosticStatus.WARN, "damping": DiagnosticStatus.ERROR}
 
 
-class ControllerNode(Node):
+class ControllerNode(LifecycleNode):
+    """A managed node: configure loads the gait and starts the control process with the hardware
+    configured (sockets open, nothing commanded); activate enables the hardware and starts the loop;
+    deactivate stops the loop and disables the drives; cleanup ends the control process. With
+    ``autostart`` (default) the node configures and activates itself at start."""
+
     def __init__(self, **node_options):
         super().__init__("controller", **node_options)
-        p = self._declare_parameters()
-        if not p["gait_file"]:
-            raise ValueError("parameter gait_file is required (a gait YAML file)")
-        gait = Gait.load(p["gait_file"])
-        tracker = GaitTracker.from_gait(gait)
-        # Safety ranges and torque limits: from this controller's robot model, never from the gait's file.
-        model, self.robot_model_file = controller_model(gait, p["robot_model"] or None)
-        self.config = ControllerConfig.for_tracker(
-            tracker, model=model, kp=p["kp"], kd=p["kd"], kd_damping=p["kd_damping"], feedforward=p["feedforward"],
-            stale_timeout=p["stale_timeout"], blend_fraction=p["blend_fraction"],
-            filter_reference=p["filter_reference"], initial_stance=p["initial_stance"],
-            contact_min_phase=p["contact_min_phase"], phase_overshoot=p["phase_overshoot"],
-            **robot_settings(gait),
-        )
+        self.parameters = self._declare_parameters()
+        p = self.parameters
         self.hardware_kind = p["hardware"]
         # unique per robot: two controllers in one graph (namespaces /r1, /r2) never look like one
         self.hardware_id = f"{p['hardware']}@{p['board_host']}:{p['board_port']}"
         self.period = p["period"]
-        # The loop, the controller and the hardware interface run in a process of their own (see
-        # hzd_controller.loop_process): nothing this process does with the GIL can delay a tick.
-        self.control = ControlProcess(LoopSpec(
-            gait=gait, config=self.config, hardware=p["hardware"],
-            hardware_options={"board_host": p["board_host"], "board_port": p["board_port"],
-                              "local_port": p["local_port"], "model_file": str(self.robot_model_file)},
-            period=p["period"], realtime_priority=p["realtime_priority"],
-            gil_switch_interval=p["gil_switch_interval"], cpu=p["control_cpu"],
-        ))
+        self.control: ControlProcess | None = None
         self.gait_file = p["gait_file"]
-        self.robot = gait.robot
+        self.robot = ""
+        self.robot_model_file = None
         self.pending_gait_file = ""
         self.last_gait_error = ""
+        self.last_transition_error = ""
 
         self._state_publisher = self.create_publisher(JointState, "controller/state", SAMPLE_QOS)
         self._command_publisher = self.create_publisher(JointState, "controller/command", SAMPLE_QOS)
@@ -114,15 +103,89 @@ class ControllerNode(Node):
         self.create_service(Trigger, "controller/reset", self._on_reset)
         self.create_timer(1.0 / p["diagnostics_rate"], self._publish_diagnostics)
 
-        self._state_message = JointState(name=list(gait.coordinates))
-        self._command_message = JointState(name=list(gait.actuated))
+        self._state_message = JointState()
+        self._command_message = JointState()
         self._published_steps = -1
         self._published = 0
         self.publish_errors = 0
         self.last_publish_error = ""
         self._stop_publishing = threading.Event()
         self._publisher_thread = threading.Thread(target=self._publish_samples, name="hzd-publisher", daemon=True)
-        self._monotonic_to_ros_ns = 0
+        self._publisher_thread.start()
+        self._monotonic_to_ros_ns = self.get_clock().now().nanoseconds - time.monotonic_ns()
+
+    # ------------------------------------------------------------------ lifecycle transitions
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        try:
+            self.control = self._control_process()
+            self.control.start()
+        except (ValueError, OSError) as error:      # a bad gait or model, a port in use: say so, stay unconfigured
+            self.last_transition_error = f"{type(error).__name__}: {error}"
+            self.get_logger().error(f"configure failed: {self.last_transition_error}")
+            self._end_control_process()
+            return TransitionCallbackReturn.FAILURE
+        self.get_logger().info(f"configured: {self.hardware_kind} hardware, gait {self.gait_file} "
+                               f"(control process {self.control.pid})")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        try:
+            self.control.activate()
+        except (ControlProcessGone, ControlProcessError, TimeoutError) as error:
+            self.last_transition_error = f"{type(error).__name__}: {error}"
+            self.get_logger().error(f"activate failed: {self.last_transition_error}")
+            return TransitionCallbackReturn.FAILURE
+        self.get_logger().info(
+            f"controlling {self.hardware_kind} hardware at {1.0 / self.period:.0f} Hz with gait {self.gait_file}")
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        try:
+            self.control.deactivate()
+        except (ControlProcessGone, ControlProcessError, TimeoutError) as error:
+            self.get_logger().error(f"deactivate: {error} (the board's own watchdog stops the drives)")
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._end_control_process()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._end_control_process()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _control_process(self) -> ControlProcess:
+        p = self.parameters
+        if not p["gait_file"]:
+            raise ValueError("parameter gait_file is required (a gait YAML file)")
+        gait = Gait.load(p["gait_file"])
+        tracker = GaitTracker.from_gait(gait)
+        # Safety ranges and torque limits: from this controller's robot model, never from the gait's file.
+        model, self.robot_model_file = controller_model(gait, p["robot_model"] or None)
+        config = ControllerConfig.for_tracker(
+            tracker, model=model, kp=p["kp"], kd=p["kd"], kd_damping=p["kd_damping"], feedforward=p["feedforward"],
+            stale_timeout=p["stale_timeout"], blend_fraction=p["blend_fraction"],
+            filter_reference=p["filter_reference"], initial_stance=p["initial_stance"],
+            contact_min_phase=p["contact_min_phase"], phase_overshoot=p["phase_overshoot"],
+            **robot_settings(gait),
+        )
+        self.robot = gait.robot
+        self._state_message = JointState(name=list(gait.coordinates))
+        self._command_message = JointState(name=list(gait.actuated))
+        # The loop, the controller and the hardware interface run in a process of their own (see
+        # hzd_controller.loop_process): nothing this process does with the GIL can delay a tick.
+        return ControlProcess(LoopSpec(
+            gait=gait, config=config, hardware=p["hardware"],
+            hardware_options={"board_host": p["board_host"], "board_port": p["board_port"],
+                              "local_port": p["local_port"], "model_file": str(self.robot_model_file)},
+            period=p["period"], realtime_priority=p["realtime_priority"],
+            gil_switch_interval=p["gil_switch_interval"], cpu=p["control_cpu"],
+        ))
+
+    def _end_control_process(self) -> None:
+        control, self.control = self.control, None
+        if control is not None:
+            control.stop()
 
     def _declare_parameters(self) -> dict:
         """Declare every parameter of the table with its descriptor; the checked values by name."""
@@ -153,26 +216,18 @@ class ControllerNode(Node):
                 return SetParametersResult(successful=False, reason=str(error))
         if gains:
             try:
-                self.control.set_gains(**gains)
+                if self.control is not None:          # else: taken at the next configure
+                    self.control.set_gains(**gains)
             except (ControlProcessGone, ControlProcessError, TimeoutError) as error:
                 return SetParametersResult(successful=False, reason=f"not applied: {error}")
+            self.parameters.update(gains)
             self.get_logger().info(f"gains changed: {gains}")
         return SetParametersResult(successful=True)
-
-    # ------------------------------------------------------------------ lifecycle
-    def start(self) -> None:
-        self._monotonic_to_ros_ns = self.get_clock().now().nanoseconds - time.monotonic_ns()
-        self.control.start()
-        self._publisher_thread.start()
-        self.get_logger().info(
-            f"controlling {self.hardware_kind} hardware at {1.0 / self.period:.0f} Hz with gait {self.gait_file} "
-            f"(control process {self.control.pid})"
-        )
 
     def stop(self) -> None:
         """The control process first (loop stopped, hardware at zero), then the publisher thread."""
         try:
-            self.control.stop()
+            self._end_control_process()
         finally:
             self._stop_publishing.set()
             if self._publisher_thread.is_alive() and self._publisher_thread is not threading.current_thread():
@@ -186,7 +241,8 @@ class ControllerNode(Node):
             self._drain()
 
     def _drain(self) -> None:
-        ring = self.control.ring
+        control = self.control
+        ring = control.ring if control is not None else None
         if ring is None:
             return
         for sample in ring.read_new():
@@ -246,6 +302,8 @@ class ControllerNode(Node):
             controller_model(gait, self.robot_model_file)     # planned on this controller's model, or refused
             if gait.robot != self.robot:
                 raise ValueError(f"the gait is for {gait.robot!r}, this controller drives {self.robot!r}")
+            if self.control is None:
+                raise ValueError("the controller is not configured")
             self.control.request_gait(gait)
         except Exception as error:  # noqa: BLE001 -- any bad gait is reported, the current gait goes on
             self.last_gait_error = f"{label}: {type(error).__name__}: {error}"
@@ -256,6 +314,8 @@ class ControllerNode(Node):
 
     def _on_reset(self, request, response):
         try:
+            if self.control is None:
+                raise ControlProcessGone("the controller is not configured")
             before = self.control.reset()
         except (ControlProcessGone, ControlProcessError, TimeoutError) as error:
             response.success, response.message = False, f"reset refused: {error}"
@@ -267,16 +327,25 @@ class ControllerNode(Node):
 
     # ------------------------------------------------------------------ diagnostics
     def _publish_diagnostics(self) -> None:
+        control = self.control
+        if control is None:
+            state = "unconfigured" + (f" (last error: {self.last_transition_error})" if self.last_transition_error
+                                      else "")
+            self._publish_status(DiagnosticStatus.WARN, state, {"mode": "unconfigured"})
+            return
+        if not control.active:
+            self._publish_status(DiagnosticStatus.WARN, "inactive: configured, drives disabled", {"mode": "inactive"})
+            return
         try:
-            snapshot = self.control.snapshot()
+            snapshot = control.snapshot()
         except (ControlProcessGone, ControlProcessError, TimeoutError) as error:
             self._publish_status(DiagnosticStatus.ERROR, f"control process: {error}",
-                                 {"control_process_exit_code": self.control.exitcode})
+                                 {"mode": "control process gone", "control_process_exit_code": control.exitcode})
             return
         stats = snapshot["loop"]
         if self.pending_gait_file and not snapshot["gait_pending"]:
             self.gait_file, self.pending_gait_file = self.pending_gait_file, ""
-        ring = self.control.ring
+        ring = control.ring
         values = {
             "mode": snapshot["mode"], "reason": snapshot["reason"], "stance_foot": snapshot["stance_foot"],
             "steps": snapshot["steps"], "phase": f"{snapshot['tau']:.4f}",
@@ -285,7 +354,7 @@ class ControllerNode(Node):
             "gait_switches": snapshot["gait_switches"], "last_gait_error": self.last_gait_error,
             "ticks": stats["ticks"], "overruns": stats["overruns"], "skipped_ticks": stats["skipped"],
             "tick_errors": stats["errors"], "last_tick_error": stats["last_error"],
-            "scheduling": snapshot["scheduling"], "control_process": self.control.pid,
+            "scheduling": snapshot["scheduling"], "control_process": control.pid,
             "period_p50_ms": f"{stats['period_p50'] * 1e3:.4f}", "period_p99_ms": f"{stats['period_p99'] * 1e3:.4f}",
             "period_max_ms": f"{stats['period_max'] * 1e3:.4f}",
             "compute_p50_us": f"{stats['compute_p50'] * 1e6:.1f}",
@@ -336,7 +405,11 @@ def main(args=None) -> int:
     node = None
     try:
         node = ControllerNode()
-        node.start()
+        if node.parameters["autostart"]:
+            if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+                raise ValueError(node.last_transition_error)
+            if node.trigger_activate() != TransitionCallbackReturn.SUCCESS:
+                raise ValueError(node.last_transition_error)
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -84,6 +84,8 @@ PARAMETERS = (
                   low=1e-5, high=0.01),
     ParameterSpec("realtime_priority", 0, "0: normal scheduling; 1-99: SCHED_FIFO for the loop thread "
                   "(needs CAP_SYS_NICE)", low=0, high=99),
+    ParameterSpec("autostart", True, "configure and activate at start (false: wait for the lifecycle "
+                  "transitions, e.g. from a lifecycle manager)"),
     ParameterSpec("control_cpu", -1, "CPU to pin the control process to (-1: not pinned)", low=-1, high=1023),
 )
 

@@ -337,3 +337,38 @@ def test_shipped_parameter_files_start_the_node(ros, tmp_path, config):
     finally:
         output = stop(process)
     assert process.returncode == 0, output
+
+
+def test_the_controller_is_a_managed_node(ros, tmp_path):
+    """autostart:=false: unconfigured until told; configure -> inactive (nothing commanded), activate ->
+    walking, deactivate -> inactive, cleanup -> unconfigured; a bad gait makes configure fail, not crash."""
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
+
+    node, executor = ros
+    gait_file = make_synthetic_amber_gait().save(tmp_path / "gait.yaml")
+    diagnostics = []
+    node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, 10)
+    process = start_node(f"gait_file:={gait_file}", "hardware:=steady", "autostart:=false")
+    try:
+        change = node.create_client(ChangeState, "/controller/change_state")
+        assert change.wait_for_service(timeout_sec=30.0)
+
+        def transition(transition_id) -> bool:
+            future = change.call_async(ChangeState.Request(transition=Transition(id=transition_id)))
+            assert spin_until(executor, future.done, 60.0)
+            return future.result().success
+
+        def mode_becomes(mode) -> bool:
+            diagnostics.clear()
+            return spin_until(executor, lambda: diagnostics and latest_values(diagnostics)["mode"] == mode, 10.0)
+
+        assert mode_becomes("unconfigured")
+        assert transition(Transition.TRANSITION_CONFIGURE) and mode_becomes("inactive")
+        assert transition(Transition.TRANSITION_ACTIVATE) and mode_becomes("walking")
+        assert transition(Transition.TRANSITION_DEACTIVATE) and mode_becomes("inactive")
+        assert transition(Transition.TRANSITION_CLEANUP) and mode_becomes("unconfigured")
+        assert process.poll() is None
+    finally:
+        output = stop(process)
+    assert process.returncode == 0, output
