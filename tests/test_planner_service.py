@@ -62,9 +62,11 @@ def test_gait_served_then_cached_through_a_client_process(planner, processes, tm
     """A second process (the request_gait CLI) asks for the (1, 1) gait and writes the gait file."""
     gait_file = tmp_path / "gait.yaml"
     client = processes.start(
-        "client", python_module("hzd_planner.client", "--w1", "1", "--w2", "1", "-o", str(gait_file))
+        "client", python_module("hzd_planner.client", "--w1", "1", "--w2", "1", "-o", str(gait_file),
+                                "--ros-args", "-r", "__node:=gait_client")       # ROS arguments are accepted
     )
     assert client.popen.wait(timeout=300) == 0, client.log() + planner.log()
+    assert "requesting a amber3m gait" in client.log()
     gait = Gait.load(gait_file)
     assert gait.robot == "amber3m"
     assert gait.alpha.shape == (4, 6)

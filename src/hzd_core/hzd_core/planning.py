@@ -38,7 +38,7 @@ class PlanRequest:
     step_length: float | None = None     # m
     step_duration: float | None = None   # s
     num_nodes: int | None = None         # collocation nodes 2N + 1 (odd), default 21
-    time_limit: float = 60.0             # s of solver wall time
+    time_limit: float = 600.0            # s of solver wall time (the paper's Atalante weights take 121-203 s cold)
     subject: dict | None = None          # exoskeleton wearer; not used by AMBER
     initial_guess: Gait | None = None    # warm start from a previous gait (same robot and nodes)
 

@@ -45,3 +45,10 @@ string solver_status
 uint32 iterations
 float64 wall_time                 # s
 diagnostic_msgs/KeyValue[] extra_metrics
+
+# What travels with the gait so that it means the same on another machine.
+string model_sha256               # SHA-256 of the robot model file it was planned on (a controller refuses
+                                  # a gait planned on a model other than its own); model_file is only a hint
+string targets_yaml               # what was asked for (speed, step length, the wearer, ...), as YAML
+uint32 contact_force_width        # columns of contact_force (0: none)
+float64[] contact_force           # N x contact_force_width stance-foot forces at the nodes

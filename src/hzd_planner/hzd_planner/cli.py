@@ -26,7 +26,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--step-length", type=float, help="step length target, m (default free)")
     parser.add_argument("--step-duration", type=float, help="step duration target, s (default free)")
     parser.add_argument("--num-nodes", type=int, help="collocation nodes, odd (default 21)")
-    parser.add_argument("--time-limit", type=float, default=60.0, help="solver wall-time limit, s (default 60)")
+    # long enough for the paper's Atalante weights cold (121-203 s measured): a default must not fail them
+    parser.add_argument("--time-limit", type=float, default=600.0, help="solver wall-time limit, s (default 600)")
     parser.add_argument("--initial-guess", help="warm start from this gait file")
     parser.add_argument("--subject", nargs="+", type=float, metavar="H M [THIGH SHANK]",
                         help="exoskeleton wearer (atalante only): height m, mass kg[, thigh and shank lengths m]; "

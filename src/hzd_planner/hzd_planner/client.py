@@ -14,6 +14,7 @@ import sys
 
 import rclpy
 from rclpy.node import Node
+from rclpy.utilities import remove_ros_args
 
 from hzd_interfaces.srv import PlanGait
 from hzd_planner.conversions import msg_to_gait
@@ -28,7 +29,7 @@ def parse_args(argv):
     parser.add_argument("--step-length", type=float, default=0.0, help="m; 0 = free")
     parser.add_argument("--step-duration", type=float, default=0.0, help="s; 0 = free")
     parser.add_argument("--num-nodes", type=int, default=0, help="collocation size; 0 = planner default")
-    parser.add_argument("--time-limit", type=float, default=60.0, help="s given to the solver (default 60)")
+    parser.add_argument("--time-limit", type=float, default=600.0, help="s given to the solver (default 600)")
     parser.add_argument("--subject", type=float, nargs=4, metavar=("HEIGHT", "MASS", "THIGH", "SHANK"),
                         default=(0.0, 0.0, 0.0, 0.0), help="Atalante human subject; omit for the empty exoskeleton")
     parser.add_argument("--service", default="plan_gait")
@@ -62,15 +63,22 @@ def call(node: Node, service: str, request: PlanGait.Request, *, wait: float, ti
 
 
 def main(argv=None) -> int:
-    args = parse_args(sys.argv[1:] if argv is None else argv)
-    rclpy.init()
+    argv = list(sys.argv if argv is None else ["request_gait", *argv])
+    # --ros-args (remappings, a namespace) go to rclpy; the rest are this tool's options
+    args = parse_args(remove_ros_args(argv)[1:])
+    rclpy.init(args=argv)
     node = Node("request_gait")
     try:
+        print(f"requesting a {args.robot} gait (w1={args.w1:g}, w2={args.w2:g}) from {args.service}; "
+              f"this can take up to the solver's time limit ({args.time_limit:g} s)", flush=True)
         response = call(node, args.service, build_request(args), wait=args.wait,
                         timeout=max(args.time_limit, 1.0) * 3 + 30)
     except TimeoutError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("request_gait: interrupted (the planner finishes or times out that solve on its own)", file=sys.stderr)
+        return 130
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

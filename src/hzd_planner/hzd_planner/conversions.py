@@ -5,6 +5,7 @@ from __future__ import annotations
 import array
 
 import numpy as np
+import yaml
 from diagnostic_msgs.msg import KeyValue
 
 from hzd_core.gait import Gait
@@ -56,6 +57,12 @@ def gait_to_msg(gait: Gait, *, stamp=None) -> GaitMsg:
     msg.extra_metrics = [
         KeyValue(key=str(key), value=str(value)) for key, value in metrics.items() if key not in _METRIC_FIELDS
     ]
+    msg.model_sha256 = gait.planned_model_digest()
+    msg.targets_yaml = yaml.safe_dump(_plain(gait.targets or {}), sort_keys=True) if gait.targets else ""
+    if "contact_force" in trajectory and np.size(trajectory["contact_force"]):
+        forces = np.atleast_2d(np.asarray(trajectory["contact_force"], dtype=float))
+        msg.contact_force_width = int(forces.shape[1]) if forces.shape[0] == msg.num_nodes else int(forces.shape[0])
+        msg.contact_force = _flat(forces if forces.shape[0] == msg.num_nodes else forces.T)
     return msg
 
 
@@ -70,7 +77,9 @@ def msg_to_gait(msg: GaitMsg) -> Gait:
         phase["range"] = [msg.phase_theta_plus, msg.phase_theta_minus]
     trajectory = {"t": np.asarray(msg.t)}
     for key, width in (("q", n), ("dq", n), ("ddq", n), ("u", m)):
-        trajectory[key] = np.asarray(getattr(msg, key)).reshape(nodes, width)
+        trajectory[key] = _table(getattr(msg, key), nodes, width, key)
+    if msg.contact_force_width:
+        trajectory["contact_force"] = _table(msg.contact_force, nodes, msg.contact_force_width, "contact_force")
     metrics = {
         "saltation_norm": msg.saltation_norm,
         "torque_cost": msg.torque_cost,
@@ -81,7 +90,7 @@ def msg_to_gait(msg: GaitMsg) -> Gait:
     metrics.update({item.key: _parse_number(item.value) for item in msg.extra_metrics})
     return Gait(
         robot=msg.robot,
-        model_file=msg.model_file,
+        model_file=_local_model_file(msg),
         coordinates=list(msg.coordinates),
         actuated=list(msg.actuated),
         relabel=np.asarray(msg.relabel).reshape(n, n),
@@ -96,7 +105,49 @@ def msg_to_gait(msg: GaitMsg) -> Gait:
         post_impact_dq=np.asarray(msg.post_impact_dq),
         trajectory=trajectory,
         metrics=metrics,
+        targets=_targets(msg.targets_yaml),
+        model_sha256=msg.model_sha256,
     )
+
+
+def _table(values, nodes: int, width: int, name: str) -> np.ndarray:
+    values = np.asarray(values, dtype=float)
+    if values.size != nodes * width:
+        raise ValueError(f"invalid gait message: {name} has {values.size} values, expected {nodes} x {width}")
+    return values.reshape(nodes, width)
+
+
+def _local_model_file(msg: GaitMsg) -> str:
+    """The message names the planning machine's path: use this machine's packaged model of the robot
+    when that path is not here (the content hash in model_sha256 says whether it is the same model)."""
+    import os
+
+    from hzd_core.models import MODEL_FILES
+
+    if msg.model_file and os.path.isfile(msg.model_file):
+        return msg.model_file
+    return str(MODEL_FILES.get(msg.robot, msg.model_file))
+
+
+def _targets(text: str) -> dict:
+    if not text:
+        return {}
+    targets = yaml.safe_load(text)
+    if not isinstance(targets, dict):
+        raise ValueError("invalid gait message: targets_yaml is not a mapping")
+    return targets
+
+
+def _plain(value):
+    if isinstance(value, dict):
+        return {str(key): _plain(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(item) for item in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
 
 
 def _parse_number(text: str):
