@@ -47,10 +47,10 @@ pure (bytes in, dataclass out) and are tested on exact bytes.
 from __future__ import annotations
 
 import enum
-import math
 import struct
-import zlib
 from dataclasses import dataclass
+
+from hzd_core.framing import CRC, HEADER, Framing, require_finite  # noqa: F401 (HEADER, CRC re-exported)
 
 # the packet errors and sequence order are shared by every driver's protocol (re-exported here)
 from hzd_core.udp import (  # noqa: F401
@@ -66,17 +66,18 @@ MAGIC = b"AMB3"
 VERSION = 1
 NUM_JOINTS = 4
 
-HEADER = struct.Struct("<4sBBIQ")
 STATE_BODY = struct.Struct("<4i4i2fi3fBH")
 COMMAND_BODY = struct.Struct("<BBI4f")
-CRC = struct.Struct("<I")
-STATE_SIZE = HEADER.size + STATE_BODY.size + CRC.size
-COMMAND_SIZE = HEADER.size + COMMAND_BODY.size + CRC.size
 
 
 class PacketType(enum.IntEnum):
     STATE = 1
     COMMAND = 2
+
+
+FRAMING = Framing(MAGIC, VERSION, PacketType)       # header, length and CRC: hzd_core.framing
+STATE_SIZE = FRAMING.size(STATE_BODY)
+COMMAND_SIZE = FRAMING.size(COMMAND_BODY)
 
 
 class CommandMode(enum.IntEnum):
@@ -143,58 +144,40 @@ def contact_bits(right: bool, left: bool) -> int:
 def encode_state(packet: StatePacket) -> bytes:
     """The 81 bytes of a STATE packet. A field out of its type's range raises ValueError."""
     try:
-        header = HEADER.pack(MAGIC, VERSION, PacketType.STATE, packet.sequence % SEQUENCE_MODULUS,
-                             packet.timestamp_us)
         body = STATE_BODY.pack(
             *packet.encoder_counts, *packet.encoder_velocity,
             packet.boom_x, packet.boom_z, packet.boom_pitch_counts,
             packet.boom_dx, packet.boom_dz, packet.boom_dpitch,
             packet.contact_bits, packet.status,
         )
-    except struct.error as error:
+        return FRAMING.frame(PacketType.STATE, packet.sequence, packet.timestamp_us, body)
+    except (struct.error, ValueError) as error:
         raise ValueError(f"cannot encode {packet}: {error}") from None
-    return _with_crc(header + body)
 
 
 def encode_command(packet: CommandPacket) -> bytes:
     """The 44 bytes of a COMMAND packet. A field out of its type's range raises ValueError."""
     flags = FLAG_ENABLE if packet.enable else 0
     try:
-        header = HEADER.pack(MAGIC, VERSION, PacketType.COMMAND, packet.sequence % SEQUENCE_MODULUS,
-                             packet.timestamp_us)
         body = COMMAND_BODY.pack(int(packet.mode), flags, packet.state_sequence % SEQUENCE_MODULUS,
                                  *packet.setpoints)
-    except struct.error as error:
+        return FRAMING.frame(PacketType.COMMAND, packet.sequence, packet.timestamp_us, body)
+    except (struct.error, ValueError) as error:
         raise ValueError(f"cannot encode {packet}: {error}") from None
-    return _with_crc(header + body)
-
-
-def _with_crc(payload: bytes) -> bytes:
-    return payload + CRC.pack(zlib.crc32(payload))
 
 
 # ---------------------------------------------------------------- decoding
 def packet_type(data: bytes) -> PacketType:
     """The type a datagram claims (header checks only; use decode_* to validate fully)."""
-    if len(data) < HEADER.size:
-        raise TruncatedPacket(f"{len(data)} bytes is shorter than the {HEADER.size}-byte header")
-    magic, version, kind, _, _ = HEADER.unpack_from(data)
-    if magic != MAGIC:
-        raise MalformedPacket(f"bad magic {magic!r}, expected {MAGIC!r}")
-    if version != VERSION:
-        raise MalformedPacket(f"protocol version {version} is not supported (expected {VERSION})")
-    try:
-        return PacketType(kind)
-    except ValueError:
-        raise MalformedPacket(f"unknown packet type {kind}") from None
+    return FRAMING.packet_type(data)
 
 
 def decode_state(data: bytes) -> StatePacket:
-    sequence, timestamp_us = _check_frame(data, PacketType.STATE, STATE_SIZE)
+    sequence, timestamp_us = FRAMING.check(data, PacketType.STATE, STATE_SIZE)
     fields = STATE_BODY.unpack_from(data, HEADER.size)
     counts, velocity = fields[0:4], fields[4:8]
     boom_x, boom_z, pitch_counts, boom_dx, boom_dz, boom_dpitch, contact, status = fields[8:]
-    _require_finite("state", boom_x, boom_z, boom_dx, boom_dz, boom_dpitch)
+    require_finite("state", (boom_x, boom_z, boom_dx, boom_dz, boom_dpitch))
     if contact & ~(CONTACT_RIGHT | CONTACT_LEFT):
         raise MalformedPacket(f"contact bits {contact:#04x} use undefined bits")
     return StatePacket(sequence, timestamp_us, tuple(counts), tuple(velocity), boom_x, boom_z, pitch_counts,
@@ -202,7 +185,7 @@ def decode_state(data: bytes) -> StatePacket:
 
 
 def decode_command(data: bytes) -> CommandPacket:
-    sequence, timestamp_us = _check_frame(data, PacketType.COMMAND, COMMAND_SIZE)
+    sequence, timestamp_us = FRAMING.check(data, PacketType.COMMAND, COMMAND_SIZE)
     mode, flags, state_sequence, *setpoints = COMMAND_BODY.unpack_from(data, HEADER.size)
     try:
         mode = CommandMode(mode)
@@ -210,29 +193,5 @@ def decode_command(data: bytes) -> CommandPacket:
         raise MalformedPacket(f"unknown command mode {mode}") from None
     if flags & ~FLAG_ENABLE:
         raise MalformedPacket(f"command flags {flags:#04x} use undefined bits")
-    _require_finite("command", *setpoints)
+    require_finite("command", setpoints)
     return CommandPacket(sequence, timestamp_us, mode, bool(flags & FLAG_ENABLE), state_sequence, tuple(setpoints))
-
-
-def _check_frame(data: bytes, expected: PacketType, size: int) -> tuple[int, int]:
-    """Validate header, length and CRC; return (sequence, timestamp_us)."""
-    kind = packet_type(data)
-    if kind != expected:
-        raise MalformedPacket(f"expected a {expected.name} packet, got {kind.name}")
-    if len(data) < size:
-        raise TruncatedPacket(f"{kind.name} packet of {len(data)} bytes, expected {size}")
-    if len(data) > size:
-        raise MalformedPacket(f"{kind.name} packet of {len(data)} bytes, expected {size}")
-    (crc,) = CRC.unpack_from(data, size - CRC.size)
-    computed = zlib.crc32(data[: size - CRC.size])
-    if crc != computed:
-        raise ChecksumError(f"crc32 {crc:#010x} does not match the computed {computed:#010x}")
-    _, _, _, sequence, timestamp_us = HEADER.unpack_from(data)
-    return sequence, timestamp_us
-
-
-def _require_finite(what: str, *values: float) -> None:
-    if not all(math.isfinite(value) for value in values):
-        raise MalformedPacket(f"{what} packet carries non-finite values {values}")
-
-

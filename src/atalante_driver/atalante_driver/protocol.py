@@ -47,10 +47,10 @@ Decoding never trusts the input: a wrong length, magic, version or type raises
 from __future__ import annotations
 
 import enum
-import math
 import struct
-import zlib
 from dataclasses import dataclass
+
+from hzd_core.framing import CRC, HEADER, Framing, require_finite  # noqa: F401 (HEADER, CRC re-exported)
 
 # the packet errors and sequence order are shared by every driver's protocol (re-exported here)
 from hzd_core.udp import (  # noqa: F401
@@ -66,17 +66,18 @@ MAGIC = b"ATL1"
 VERSION = 1
 NUM_JOINTS = 12
 
-HEADER = struct.Struct("<4sBBIQ")
 COMMAND_BODY = struct.Struct("<BBI12f")
 STATE_BODY = struct.Struct("<12i12f12f12B6d6dBH")
-CRC = struct.Struct("<I")
-COMMAND_SIZE = HEADER.size + COMMAND_BODY.size + CRC.size
-STATE_SIZE = HEADER.size + STATE_BODY.size + CRC.size
 
 
 class PacketType(enum.IntEnum):
     STATE = 1
     COMMAND = 2
+
+
+FRAMING = Framing(MAGIC, VERSION, PacketType)       # header, length and CRC: hzd_core.framing
+COMMAND_SIZE = FRAMING.size(COMMAND_BODY)
+STATE_SIZE = FRAMING.size(STATE_BODY)
 
 
 class Status(enum.IntFlag):
@@ -143,10 +144,9 @@ def contact_bits(right: bool, left: bool) -> int:
 # ---------------------------------------------------------------- encoding
 def encode_command(packet: CommandPacket) -> bytes:
     _require_count("currents", packet.currents)
-    header = HEADER.pack(MAGIC, VERSION, PacketType.COMMAND, packet.sequence % SEQUENCE_MODULUS, packet.timestamp_us)
     flags = FLAG_ENABLE if packet.enable else 0
     body = COMMAND_BODY.pack(flags, 0, packet.state_sequence % SEQUENCE_MODULUS, *packet.currents)
-    return _with_crc(header + body)
+    return FRAMING.frame(PacketType.COMMAND, packet.sequence, packet.timestamp_us, body)
 
 
 def encode_state(packet: StatePacket) -> bytes:
@@ -154,16 +154,11 @@ def encode_state(packet: StatePacket) -> bytes:
         _require_count(name, getattr(packet, name))
     if len(packet.base_pose) != 6 or len(packet.base_velocity) != 6:
         raise ValueError("base pose and velocity need 6 entries each")
-    header = HEADER.pack(MAGIC, VERSION, PacketType.STATE, packet.sequence % SEQUENCE_MODULUS, packet.timestamp_us)
     body = STATE_BODY.pack(
         *packet.encoder_counts, *packet.joint_velocity, *packet.measured_current, *packet.drive_status,
         *packet.base_pose, *packet.base_velocity, packet.contact_bits, packet.status,
     )
-    return _with_crc(header + body)
-
-
-def _with_crc(payload: bytes) -> bytes:
-    return payload + CRC.pack(zlib.crc32(payload))
+    return FRAMING.frame(PacketType.STATE, packet.sequence, packet.timestamp_us, body)
 
 
 def _require_count(name: str, values) -> None:
@@ -174,67 +169,29 @@ def _require_count(name: str, values) -> None:
 # ---------------------------------------------------------------- decoding
 def packet_type(data: bytes) -> PacketType:
     """The type a datagram claims (header checks only; use decode_* to validate fully)."""
-    if len(data) < HEADER.size:
-        raise TruncatedPacket(f"{len(data)} bytes is shorter than the {HEADER.size}-byte header")
-    magic, version, kind, _, _ = HEADER.unpack_from(data)
-    if magic != MAGIC:
-        raise MalformedPacket(f"bad magic {magic!r}, expected {MAGIC!r}")
-    if version != VERSION:
-        raise MalformedPacket(f"protocol version {version} is not supported (expected {VERSION})")
-    try:
-        return PacketType(kind)
-    except ValueError:
-        raise MalformedPacket(f"unknown packet type {kind}") from None
+    return FRAMING.packet_type(data)
 
 
 def decode_command(data: bytes) -> CommandPacket:
-    sequence, timestamp_us = _check_frame(data, PacketType.COMMAND, COMMAND_SIZE)
+    sequence, timestamp_us = FRAMING.check(data, PacketType.COMMAND, COMMAND_SIZE)
     flags, reserved, state_sequence, *currents = COMMAND_BODY.unpack_from(data, HEADER.size)
     if flags & ~FLAG_ENABLE:
         raise MalformedPacket(f"command flags {flags:#04x} use undefined bits")
     if reserved != 0:
         raise MalformedPacket(f"reserved command byte is {reserved}, must be 0")
-    _require_finite("command", currents)
+    require_finite("command", currents)
     return CommandPacket(sequence, timestamp_us, bool(flags & FLAG_ENABLE), state_sequence, tuple(currents))
 
 
 def decode_state(data: bytes) -> StatePacket:
-    sequence, timestamp_us = _check_frame(data, PacketType.STATE, STATE_SIZE)
+    sequence, timestamp_us = FRAMING.check(data, PacketType.STATE, STATE_SIZE)
     fields = STATE_BODY.unpack_from(data, HEADER.size)
     n = NUM_JOINTS
     counts, velocity, current, drives = fields[0:n], fields[n:2 * n], fields[2 * n:3 * n], fields[3 * n:4 * n]
     pose, base_velocity = fields[4 * n:4 * n + 6], fields[4 * n + 6:4 * n + 12]
     contact, status = fields[4 * n + 12:]
-    _require_finite("state", velocity + current + pose + base_velocity)
+    require_finite("state", velocity + current + pose + base_velocity)
     if contact & ~(CONTACT_RIGHT | CONTACT_LEFT):
         raise MalformedPacket(f"contact bits {contact:#04x} use undefined bits")
     return StatePacket(sequence, timestamp_us, tuple(counts), tuple(velocity), tuple(current), tuple(drives),
                        tuple(pose), tuple(base_velocity), contact, status)
-
-
-def _check_frame(data: bytes, expected: PacketType, size: int) -> tuple[int, int]:
-    """Validate header, length and CRC; return (sequence, timestamp_us)."""
-    kind = packet_type(data)
-    if kind != expected:
-        raise MalformedPacket(f"expected a {expected.name} packet, got {kind.name}")
-    if len(data) < size:
-        raise TruncatedPacket(f"{kind.name} packet of {len(data)} bytes, expected {size}")
-    if len(data) > size:
-        raise MalformedPacket(f"{kind.name} packet of {len(data)} bytes, expected {size}")
-    (crc,) = CRC.unpack_from(data, size - CRC.size)
-    computed = zlib.crc32(data[: size - CRC.size])
-    if crc != computed:
-        raise ChecksumError(f"crc32 {crc:#010x} does not match the computed {computed:#010x}")
-    _, _, _, sequence, timestamp_us = HEADER.unpack_from(data)
-    return sequence, timestamp_us
-
-
-def _require_finite(what: str, values) -> None:
-    # Fast path: a finite sum means every value is finite (NaN and inf propagate); an infinite sum
-    # of finite values (overflow) falls through to the exact check.
-    if math.isfinite(sum(values)):
-        return
-    if not all(math.isfinite(value) for value in values):
-        raise MalformedPacket(f"{what} packet carries non-finite values")
-
-

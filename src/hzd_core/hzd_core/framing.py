@@ -1,0 +1,82 @@
+"""The packet framing both robot protocols share: header, length, CRC-32, finite values.
+
+A packet is a header ``<4sBBIQ`` (magic, version, packet type, sequence, timestamp_us), a body whose
+layout is the protocol's business, and a CRC-32 (``zlib.crc32``, little-endian u32) of every byte
+before it. ``Framing`` builds and checks that frame for one protocol (its magic, version and packet
+types); decoding never trusts the input and raises the ``hzd_core.udp`` packet errors, which the
+endpoint counts and drops.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import struct
+import zlib
+
+from hzd_core.udp import SEQUENCE_MODULUS, ChecksumError, MalformedPacket, TruncatedPacket
+
+HEADER = struct.Struct("<4sBBIQ")
+CRC = struct.Struct("<I")
+
+
+class Framing:
+    """The frame of one protocol: ``Framing(b"AMB3", 1, PacketType)``."""
+
+    def __init__(self, magic: bytes, version: int, packet_types: type[enum.IntEnum]):
+        if len(magic) != 4:
+            raise ValueError(f"magic must be 4 bytes, got {magic!r}")
+        self.magic, self.version, self.packet_types = magic, int(version), packet_types
+
+    def size(self, body: struct.Struct) -> int:
+        """Bytes of a whole packet with this body."""
+        return HEADER.size + body.size + CRC.size
+
+    def frame(self, kind, sequence: int, timestamp_us: int, body: bytes) -> bytes:
+        """Header + body + CRC. A header field out of its type's range raises ValueError."""
+        try:
+            header = HEADER.pack(self.magic, self.version, int(kind), sequence % SEQUENCE_MODULUS, timestamp_us)
+        except struct.error as error:
+            raise ValueError(f"cannot encode the header: {error}") from None
+        payload = header + body
+        return payload + CRC.pack(zlib.crc32(payload))
+
+    def packet_type(self, data: bytes):
+        """The type a datagram claims (header checks only; ``check`` validates the whole frame)."""
+        if len(data) < HEADER.size:
+            raise TruncatedPacket(f"{len(data)} bytes is shorter than the {HEADER.size}-byte header")
+        magic, version, kind, _, _ = HEADER.unpack_from(data)
+        if magic != self.magic:
+            raise MalformedPacket(f"bad magic {magic!r}, expected {self.magic!r}")
+        if version != self.version:
+            raise MalformedPacket(f"protocol version {version} is not supported (expected {self.version})")
+        try:
+            return self.packet_types(kind)
+        except ValueError:
+            raise MalformedPacket(f"unknown packet type {kind}") from None
+
+    def check(self, data: bytes, expected, size: int) -> tuple[int, int]:
+        """Validate header, length and CRC of a packet of type ``expected``; (sequence, timestamp_us)."""
+        kind = self.packet_type(data)
+        if kind != expected:
+            raise MalformedPacket(f"expected a {expected.name} packet, got {kind.name}")
+        if len(data) < size:
+            raise TruncatedPacket(f"{kind.name} packet of {len(data)} bytes, expected {size}")
+        if len(data) > size:
+            raise MalformedPacket(f"{kind.name} packet of {len(data)} bytes, expected {size}")
+        (crc,) = CRC.unpack_from(data, size - CRC.size)
+        computed = zlib.crc32(data[: size - CRC.size])
+        if crc != computed:
+            raise ChecksumError(f"crc32 {crc:#010x} does not match the computed {computed:#010x}")
+        _, _, _, sequence, timestamp_us = HEADER.unpack_from(data)
+        return sequence, timestamp_us
+
+
+def require_finite(what: str, values) -> None:
+    """MalformedPacket if any value is NaN or infinite."""
+    # Fast path: a finite sum means every value is finite (NaN and inf propagate); an infinite sum
+    # of finite values (overflow) falls through to the exact check.
+    if math.isfinite(sum(values)):
+        return
+    if not all(math.isfinite(value) for value in values):
+        raise MalformedPacket(f"{what} packet carries non-finite values")
