@@ -127,7 +127,7 @@ def plan_gait(request: PlanRequest, progress=None) -> PlanResult:
     from hzd_core.trajopt.amber_gait import gait_problem
 
     start = time.perf_counter()
-    num_intervals = ((request.num_nodes or 21) - 1) // 2
+    num_intervals = ((request.num_nodes or default_num_nodes(request.robot)) - 1) // 2
     problem = gait_problem(num_intervals=num_intervals)
     build_time = time.perf_counter() - start
     guess = None
@@ -153,6 +153,18 @@ def plan_gait(request: PlanRequest, progress=None) -> PlanResult:
     message = (f"converged in {solution.iterations} iterations, {wall:.2f} s: ||S_e||_2 = "
                f"{metrics['saltation_norm']:.4g}, torque cost = {metrics['torque_cost']:.4g}")
     return PlanResult(True, solution.status, message, gait, solution.iterations, wall, metrics)
+
+
+AMBER_DEFAULT_NODES = 21
+
+
+def default_num_nodes(robot: str) -> int:
+    """Collocation nodes of a request that names none (one definition for solves, caches and preloads)."""
+    if robot == "atalante":
+        from hzd_core.trajopt.atalante_gait import DEFAULT_INTERVALS
+
+        return 2 * DEFAULT_INTERVALS + 1
+    return AMBER_DEFAULT_NODES
 
 
 def gait_metrics(problem, solution) -> dict:

@@ -89,13 +89,34 @@ def gait_request_fields(gait: Gait) -> dict:
         "speed": targets.get("speed"),
         "step_length": targets.get("step_length"),
         "step_duration": targets.get("step_duration"),
-        "num_nodes": targets.get("num_nodes"),
+        "num_nodes": targets.get("num_nodes") or gait.metrics.get("num_nodes") or len(gait.trajectory.get("t", [])),
         "subject": targets.get("subject"),
     }
 
 
 def cache_key_of(fields: dict) -> str:
-    return request_key({key: value for key, value in fields.items() if key != "time_limit"})
+    return request_key(normalised_request(fields))
+
+
+def normalised_request(fields: dict) -> dict:
+    """What determines the gait, in one form for service requests and preloaded gait files alike: no time
+    limit (a gait solved with more time is the same gait), the default node count filled in, and a
+    wearer's segment lengths filled in from the height as the planner does (Winter's proportions)."""
+    from hzd_core.human import HumanSubject
+    from hzd_core.planning import default_num_nodes
+
+    normal = {key: value for key, value in fields.items() if key != "time_limit"}
+    normal["num_nodes"] = int(normal.get("num_nodes") or default_num_nodes(normal.get("robot", "")))
+    subject = normal.get("subject")
+    if isinstance(subject, dict):
+        try:
+            human = HumanSubject(**{key: subject.get(key) for key in ("height", "mass", "thigh_length",
+                                                                        "shank_length")})
+        except (TypeError, ValueError):
+            return normal                       # invalid: validation refuses the request anyway
+        normal["subject"] = {"height": human.height, "mass": human.mass, "thigh_length": human.thigh_length,
+                             "shank_length": human.shank_length}
+    return normal
 
 
 class PlannerNode(Node):

@@ -1,0 +1,56 @@
+"""One cache key for service requests and preloaded gait files (issue 13, part 4)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from hzd_core.gait import Gait
+from hzd_interfaces.srv import PlanGait
+from hzd_planner.node import cache_key_of, gait_request_fields, request_fields
+
+DOCS = Path(__file__).resolve().parents[3] / "docs" / "results"
+
+
+def key_of(**fields) -> str:
+    request = PlanGait.Request(robot="amber3m", w1=1.0, w2=1.0, time_limit=60.0)
+    for name, value in fields.items():
+        setattr(request, name, value)
+    return cache_key_of(request_fields(request))
+
+
+def test_the_time_limit_and_the_default_node_count_do_not_change_the_key():
+    assert key_of() == key_of(time_limit=600.0) == key_of(num_nodes=21)
+    assert key_of(num_nodes=41) != key_of()
+    assert key_of(w2=0.3) != key_of()
+
+
+def test_a_preloaded_gait_answers_the_request_it_was_planned_for():
+    amber = Gait.load(DOCS / "gaits" / "amber3m_w1_1_w2_1.yaml")
+    assert cache_key_of(gait_request_fields(amber)) == key_of()
+
+
+def test_a_wearers_gait_answers_the_request_with_its_wearer():
+    exo = Gait.load(DOCS / "atalante" / "gaits" / "atalante_subject1_w1_1_w2_0.001.yaml")
+    subject = exo.targets["subject"]           # a random wearer: segment lengths of its own
+    request = PlanGait.Request(robot="atalante", w1=1.0, w2=0.001, time_limit=60.0,
+                               subject_height=subject["height"], subject_mass=subject["mass"],
+                               subject_thigh_length=subject["thigh_length"],
+                               subject_shank_length=subject["shank_length"])
+    assert cache_key_of(gait_request_fields(exo)) == cache_key_of(request_fields(request))
+    request.subject_mass = subject["mass"] + 5.0
+    assert cache_key_of(gait_request_fields(exo)) != cache_key_of(request_fields(request))
+
+
+def test_segment_lengths_left_to_the_planner_match_the_lengths_it_filled_in():
+    """A request with height and mass only, and the gait file the planner wrote for it (lengths filled in
+    from Winter's proportions): one key."""
+    from hzd_core.human import HumanSubject
+
+    wearer = HumanSubject(1.75, 70.0)
+    filled = {"robot": "atalante", "w1": 1.0, "w2": 0.001, "speed": None, "step_length": None,
+              "step_duration": None, "num_nodes": 11,
+              "subject": {"height": 1.75, "mass": 70.0, "thigh_length": wearer.thigh_length,
+                          "shank_length": wearer.shank_length}}
+    request = PlanGait.Request(robot="atalante", w1=1.0, w2=0.001, time_limit=60.0, subject_height=1.75,
+                               subject_mass=70.0)
+    assert cache_key_of(filled) == cache_key_of(request_fields(request))
