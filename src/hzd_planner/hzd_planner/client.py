@@ -1,21 +1,29 @@
-"""`request_gait`: call the planner's plan_gait service from the command line.
+"""`request_gait`: ask the planner for a gait from the command line (the plan_gait action).
 
-There is no `ros2 service call` on a PyPI install of ROS 2; this is the equivalent for gaits:
+There is no `ros2 action send_goal` on a PyPI install of ROS 2; this is the equivalent for gaits:
 
-    request_gait --robot amber3m --w1 1 --w2 1 -o gait.yaml
+    request_gait --robot amber3m --w1 1 --w2 1 -o gait.yaml [--ros-args -r __ns:=/r1]
 
-Prints the planner's answer and writes the gait file; the exit status is 0 only on success.
+Shows the solve's progress on one line (queue position, IPOPT iteration, objective), cancels the goal
+on Ctrl-C, prints the planner's answer and writes the gait file. Exit status: 0 solved, 1 failed,
+2 refused (no planner, queue full, bad usage), 3 cancelled, 4 timed out. ``--use-service`` makes one
+plain service call instead.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import time
 
 import rclpy
+from action_msgs.msg import GoalStatus
+from rclpy.action import ActionClient
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
+from hzd_interfaces.action import PlanGait as PlanGaitAction
 from hzd_interfaces.srv import PlanGait
 from hzd_planner.conversions import msg_to_gait
 
@@ -32,7 +40,8 @@ def parse_args(argv):
     parser.add_argument("--time-limit", type=float, default=600.0, help="s given to the solver (default 600)")
     parser.add_argument("--subject", type=float, nargs=4, metavar=("HEIGHT", "MASS", "THIGH", "SHANK"),
                         default=(0.0, 0.0, 0.0, 0.0), help="Atalante human subject; omit for the empty exoskeleton")
-    parser.add_argument("--service", default="plan_gait")
+    parser.add_argument("--service", default="plan_gait", help="action (or with --use-service, service) name")
+    parser.add_argument("--use-service", action="store_true", help="one service call instead of the action")
     parser.add_argument("--wait", type=float, default=30.0, help="s to wait for the service to appear")
     parser.add_argument("-o", "--output", help="write the gait file here")
     return parser.parse_args(argv)
@@ -62,32 +71,114 @@ def call(node: Node, service: str, request: PlanGait.Request, *, wait: float, ti
     return future.result()
 
 
+# exit codes: what happened, for scripts
+EXIT_OK, EXIT_FAILED, EXIT_REFUSED, EXIT_CANCELLED, EXIT_TIMED_OUT = 0, 1, 2, 3, 4
+
+
 def main(argv=None) -> int:
     argv = list(sys.argv if argv is None else ["request_gait", *argv])
     # --ros-args (remappings, a namespace) go to rclpy; the rest are this tool's options
     args = parse_args(remove_ros_args(argv)[1:])
-    rclpy.init(args=argv)
+    # our own Ctrl-C handling: the goal is cancelled before the context goes
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = Node("request_gait")
     try:
-        print(f"requesting a {args.robot} gait (w1={args.w1:g}, w2={args.w2:g}) from {args.service}; "
-              f"this can take up to the solver's time limit ({args.time_limit:g} s)", flush=True)
+        if args.use_service:
+            code, result = _by_service(node, args)
+        else:
+            code, result = _by_action(node, args)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    if result is not None:
+        verdict = ("ok" if result.success else "failed") + (" (cached)" if result.from_cache else "")
+        print(f"{verdict}: {result.message}")
+        if result.success and args.output:
+            print(f"wrote {msg_to_gait(result.gait).save(args.output)}")
+    return code
+
+
+def _by_service(node, args):
+    try:
         response = call(node, args.service, build_request(args), wait=args.wait,
                         timeout=max(args.time_limit, 1.0) * 3 + 30)
     except TimeoutError as error:
         print(f"error: {error}", file=sys.stderr)
-        return 2
+        return EXIT_TIMED_OUT, None
+    return (EXIT_OK if response.success else EXIT_FAILED), response
+
+
+def _by_action(node, args):
+    """Send the goal, show its progress on one line, cancel it on Ctrl-C."""
+    client = ActionClient(node, PlanGaitAction, args.service)
+    if not client.wait_for_server(timeout_sec=args.wait):
+        print(f"error: no {args.service} action server after {args.wait:.0f} s: is the planner node running "
+              "(same ROS_DOMAIN_ID)?", file=sys.stderr)
+        return EXIT_REFUSED, None
+    request = build_request(args)
+    fields = PlanGaitAction.Goal.get_fields_and_field_types()       # the same fields as the service request
+    goal = PlanGaitAction.Goal(**{name: getattr(request, name) for name in fields})
+    print(f"requesting a {args.robot} gait (w1={args.w1:g}, w2={args.w2:g}) from {args.service}; "
+          f"this can take up to the solver's time limit ({args.time_limit:g} s); Ctrl-C cancels", flush=True)
+    progress = _ProgressLine()
+    sent = client.send_goal_async(goal, feedback_callback=lambda message: progress.show(message.feedback))
+    handle = None
+    try:
+        if not _spin_until(node, sent.done, args.wait) or not sent.result().accepted:
+            print("error: the planner refused the goal (queue full): try again later", file=sys.stderr)
+            return EXIT_REFUSED, None
+        handle = sent.result()
+        outcome = handle.get_result_async()
+        if not _spin_until(node, outcome.done, max(args.time_limit, 1.0) * 3 + 30):
+            handle.cancel_goal_async()
+            print("error: no result in time; the goal was cancelled", file=sys.stderr)
+            return EXIT_TIMED_OUT, None
     except KeyboardInterrupt:
-        print("request_gait: interrupted (the planner finishes or times out that solve on its own)", file=sys.stderr)
-        return 130
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    verdict = ("ok" if response.success else "failed") + (" (cached)" if response.from_cache else "")
-    print(f"{verdict}: {response.message}")
-    if response.success and args.output:
-        path = msg_to_gait(response.gait).save(args.output)
-        print(f"wrote {path}")
-    return 0 if response.success else 1
+        progress.end()
+        if handle is not None:
+            cancelled = handle.cancel_goal_async()
+            _spin_until(node, cancelled.done, 10.0)
+        print("request_gait: cancelled (the planner stopped the solve)", file=sys.stderr)
+        return EXIT_CANCELLED, None
+    progress.end()
+    wrapped = outcome.result()
+    if wrapped.status == GoalStatus.STATUS_CANCELED:
+        return EXIT_CANCELLED, wrapped.result
+    return (EXIT_OK if wrapped.status == GoalStatus.STATUS_SUCCEEDED else EXIT_FAILED), wrapped.result
+
+
+def _spin_until(node, predicate, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and not predicate():
+        rclpy.spin_once(node, timeout_sec=0.1)
+    return predicate()
+
+
+class _ProgressLine:
+    """One line, rewritten in place on a terminal; a line a second otherwise (logs)."""
+
+    def __init__(self):
+        self._last = 0.0
+        self._shown = False
+
+    def show(self, feedback) -> None:
+        text = f"  {feedback.state:<9} {feedback.elapsed:7.1f} s"
+        if feedback.state == "queued":
+            text += f"  {feedback.queue_position} goal(s) ahead"
+        elif feedback.iteration:
+            text += (f"  iteration {feedback.iteration:4d}  objective {feedback.objective:.6g}  "
+                     f"violation {feedback.constraint_violation:.2e}")
+        if sys.stdout.isatty():
+            print("\r" + text.ljust(100), end="", flush=True)
+            self._shown = True
+        elif time.monotonic() - self._last >= 1.0:
+            print(text, flush=True)
+            self._last = time.monotonic()
+
+    def end(self) -> None:
+        if self._shown:
+            print()
+            self._shown = False
 
 
 if __name__ == "__main__":

@@ -13,9 +13,13 @@ Parameters:
   max_queued_solves (int)    distinct solves running or waiting at once (default 4); a request beyond
                              that is answered at once with "busy", never dropped
 
-The executor has ``max_queued_solves + 2`` threads: at most ``max_queued_solves`` of them wait for
-solves, so validation, cache hits and "busy" answers never queue behind solves. A request joins a
-running solve only when it asks for the same gait with the same time limit.
+The same solve is also the ``plan_gait`` action (``hzd_interfaces/action/PlanGait``: feedback with the
+queue position and IPOPT's progress, cancel that stops the solver process; ``hzd_planner.action_server``);
+the service stays for cache lookups and one-call clients.
+
+The executor has ``2 max_queued_solves + 2`` threads: at most ``max_queued_solves`` service solves and
+as many action goals wait, so validation, cache hits and "busy" answers never queue behind solves. A
+request joins a running solve only when it asks for the same gait with the same time limit.
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ from hzd_core.gait import Gait
 from hzd_interfaces.msg import Gait as GaitMsg
 from hzd_interfaces.msg import PlanProgress
 from hzd_interfaces.srv import PlanGait
+from hzd_planner.action_server import PlanGaitActionServer
 from hzd_planner.cache import GaitCache, default_cache_dir, request_key
 from hzd_planner.conversions import gait_to_msg
 from hzd_planner.worker import solve_request
@@ -145,6 +150,9 @@ class PlannerNode(Node):
             PlanGait, "plan_gait", self._handle_plan_gait, callback_group=ReentrantCallbackGroup(),
             qos_profile=SERVICE_QOS,
         )
+        # the same solve as a goal, with feedback and cancel (hzd_planner.action_server)
+        self._action = PlanGaitActionServer(self, parallel=int(self.get_parameter("max_parallel_solves").value),
+                                            queued=self.max_queued_solves)
         self._stop = threading.Event()
         self._progress_thread = threading.Thread(target=self._relay_progress, name="progress", daemon=True)
         self._progress_thread.start()
@@ -273,6 +281,7 @@ class PlannerNode(Node):
             except (EOFError, OSError):  # manager gone at shutdown
                 return
             self._publish_progress(request_id, "", state, iteration, objective, inf_pr, elapsed)
+            self._action.feedback(request_id, state, iteration, objective, inf_pr)
 
     def _publish_progress(self, request_id, robot, state, iteration, objective, inf_pr, elapsed) -> None:
         message = PlanProgress()
@@ -288,6 +297,7 @@ class PlannerNode(Node):
 
     def close(self) -> None:
         self._stop.set()
+        self._action.close()
         self._pool.shutdown(wait=False, cancel_futures=True)
 
 
@@ -296,8 +306,8 @@ def main(args=None) -> None:
     node = None
     try:
         node = PlannerNode()
-        # threads: every solve that may wait, plus two that are always free for cheap requests
-        executor = MultiThreadedExecutor(num_threads=node.max_queued_solves + 2)
+        # threads: every service solve and action goal that may wait, plus two always free for cheap requests
+        executor = MultiThreadedExecutor(num_threads=2 * node.max_queued_solves + 2)
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
