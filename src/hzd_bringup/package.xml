@@ -19,6 +19,7 @@
   <exec_depend>hzd_controller</exec_depend>
   <exec_depend>amber_driver</exec_depend>
   <exec_depend>atalante_driver</exec_depend>
+  <exec_depend>action_msgs</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

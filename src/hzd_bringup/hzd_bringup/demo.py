@@ -25,7 +25,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import rclpy
+from action_msgs.msg import GoalStatus
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.action import ActionClient
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -33,8 +35,7 @@ from std_msgs.msg import UInt32
 
 from hzd_bringup.processes import ProcessGroup, python_module
 from hzd_core.sim.atalante_mujoco import FALL_COM_HEIGHT
-from hzd_interfaces.srv import PlanGait
-from hzd_planner.client import call
+from hzd_interfaces.action import PlanGait as PlanGaitAction
 from hzd_planner.conversions import msg_to_gait
 
 # Per robot: the default weights, the controller's hardware and gains, and the simulator. Atalante's
@@ -129,11 +130,35 @@ def parse_args(argv):
     return args
 
 
-def request_gait(node: Node, args) -> PlanGait.Response:
-    request = PlanGait.Request(robot=args.robot, w1=args.w1, w2=args.w2, time_limit=args.time_limit)
+def request_gait(node: Node, args):
+    """The gait over the planner's plan_gait action, with its progress printed every few seconds.
+    Returns the action's result (success, message, from_cache, gait)."""
+    client = ActionClient(node, PlanGaitAction, "plan_gait")
+    if not client.wait_for_server(timeout_sec=60):
+        raise RuntimeError("no plan_gait action server after 60 s")
+    goal = PlanGaitAction.Goal(robot=args.robot, w1=args.w1, w2=args.w2, time_limit=args.time_limit)
     if args.subject_values:
-        request.subject_height, request.subject_mass = args.subject_values
-    return call(node, "plan_gait", request, wait=60, timeout=args.time_limit * 3 + 60)
+        goal.subject_height, goal.subject_mass = args.subject_values
+    shown = [0.0]
+
+    def on_feedback(message) -> None:
+        feedback = message.feedback
+        if feedback.elapsed - shown[0] >= 5.0 or feedback.state in ("succeeded", "failed"):
+            shown[0] = feedback.elapsed
+            detail = f"iteration {feedback.iteration}" if feedback.iteration else f"{feedback.queue_position} ahead"
+            print(f"   {feedback.state} {feedback.elapsed:.0f} s, {detail}", flush=True)
+
+    sent = client.send_goal_async(goal, feedback_callback=on_feedback)
+    rclpy.spin_until_future_complete(node, sent, timeout_sec=60)
+    if not sent.done() or not sent.result().accepted:
+        raise RuntimeError("the planner did not accept the gait goal")
+    outcome = sent.result().get_result_async()
+    rclpy.spin_until_future_complete(node, outcome, timeout_sec=args.time_limit * 3 + 60)
+    if not outcome.done():
+        raise RuntimeError(f"no gait from the planner within {args.time_limit * 3 + 60:.0f} s")
+    result = outcome.result().result
+    result.success = result.success and outcome.result().status == GoalStatus.STATUS_SUCCEEDED
+    return result
 
 
 def sim_arguments(args, board_port: int, driver_port: int, gait_file: Path, out: Path) -> list:
@@ -194,7 +219,7 @@ def main(argv=None) -> int:
         if not group.wait_for_log(planner, "serving /plan_gait", timeout=60):
             raise RuntimeError(f"the planner did not start:\n{planner.log()}")
 
-        print(f"== demo: requesting the (w1, w2) = ({args.w1:g}, {args.w2:g}) gait over /plan_gait")
+        print(f"== demo: requesting the (w1, w2) = ({args.w1:g}, {args.w2:g}) gait (plan_gait action)")
         response = request_gait(node, args)
         print(f"   {response.message}")
         if not response.success:
@@ -214,7 +239,7 @@ def main(argv=None) -> int:
         # holds the robot until the first enabled command, so nothing moves before both are up and
         # the recorder has subscribed to the controller's topics.
         robot = ROBOTS[args.robot]
-        print(f"== demo: starting the controller (1 kHz loop, {robot['hardware']} driver in-process)")
+        print(f"== demo: starting the controller (1 kHz loop and {robot['hardware']} driver in its control process)")
         # --kp / --kd, else the robot's demo gains, else the controller node's own defaults
         chosen = (args.kp if args.kp is not None else robot["gains"][0], args.kd if args.kd is not None else
                   robot["gains"][1])
