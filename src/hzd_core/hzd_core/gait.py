@@ -178,6 +178,12 @@ class Gait:
         model = data["robot"]["model"]
         if relative_to is not None and not os.path.isabs(model):
             model = str((Path(relative_to) / model).resolve())
+        if not os.path.isfile(model):
+            # A gait copied to another folder or machine: the model is this installation's model of the
+            # robot; model_sha256 (when recorded) tells whether it is the model the gait was planned on.
+            from hzd_core.models import MODEL_FILES
+
+            model = str(MODEL_FILES.get(data["robot"]["name"], model))
         return cls(
             robot=data["robot"]["name"],
             model_file=model,
