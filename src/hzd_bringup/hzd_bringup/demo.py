@@ -47,10 +47,11 @@ ROBOTS = {
     "amber3m": {"weights": (1.0, 1.0), "hardware": "amber_udp", "gains": (None, None), "sim": "amber_driver.sim_board",
                 "name": "AMBER-3M", "stale_timeout": 0.005},
     # The exoskeleton's simulator (18 DOF + wearer in MuJoCo) takes most of a core: at SCHED_FIFO beside
-    # the controller it trips the kernel's RT throttling, and at normal priority it delivers a state
-    # 5-7 ms late now and then; the real bridge's own state watchdog is 50 ms (atalante.yaml drivers).
+    # the controller it trips the kernel's RT throttling, and at normal priority it delivered a state
+    # 21.5 ms late in a clean CI run (and 40 ms with other jobs running): the demo uses the bridge's own
+    # state watchdog, 50 ms (atalante.yaml drivers.state_watchdog).
     "atalante": {"weights": (1.0, 1e-3), "hardware": "atalante_udp", "gains": (2000.0, 45.0),
-                 "sim": "atalante_driver.sim_exo", "name": "Atalante exoskeleton", "stale_timeout": 0.02},
+                 "sim": "atalante_driver.sim_exo", "name": "Atalante exoskeleton", "stale_timeout": 0.05},
 }
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -104,10 +105,10 @@ def parse_args(argv):
                         help="SCHED_FIFO priority of the 1 kHz loops (board and controller) where allowed; 0 = off")
     # AMBER-3M: the controller's own default (5 ms, five ticks). The loop runs in a process of its own,
     # so nothing in the ROS process (publishing, discovery) can hold it; measured: 130-step walks (60 s)
-    # with no stale trip. The exoskeleton: 20 ms (see ROBOTS).
+    # with no stale trip. The exoskeleton: 50 ms (see ROBOTS).
     parser.add_argument("--stale-timeout", type=float,
                         help="s: state older than this puts the controller into damping (default 5 ms for "
-                             "AMBER-3M, 20 ms for the simulated exoskeleton)")
+                             "AMBER-3M, 50 ms for the simulated exoskeleton)")
     parser.add_argument("--no-record", action="store_true", help="skip the MCAP recording and the analysis")
     args = parser.parse_args(argv)
     default_w1, default_w2 = ROBOTS[args.robot]["weights"]

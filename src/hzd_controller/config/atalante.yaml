@@ -12,6 +12,6 @@
     kd: 45.0
     kd_damping: 10.0
     feedforward: true
-    stale_timeout: 0.02        # s: the simulated bridge's state comes 5-7 ms late now and then on 2 cores
+    stale_timeout: 0.05        # s: the bridge's own state watchdog (atalante.yaml drivers.state_watchdog)
     realtime_priority: 50
     control_cpu: -1
