@@ -44,8 +44,10 @@ from hzd_planner.conversions import msg_to_gait
 # MuJoCo loop but fell in this real-time demo (UDP round trip p99 2.4 ms on two shared cores);
 # 1000 / 30 walked 1 run in 3, 2000 / 45 walked 3 of 3.
 ROBOTS = {
+    # AMBER-3M: 20 ms here, not the controller's 5 ms: 20 end-to-end runs on this 2-vCPU VM at 5 ms
+    # walked 17 times; 3 tripped on a state 5.0-6.0 ms old (the loop itself stays within 2-11 ms).
     "amber3m": {"weights": (1.0, 1.0), "hardware": "amber_udp", "gains": (None, None), "sim": "amber_driver.sim_board",
-                "name": "AMBER-3M", "stale_timeout": 0.005},
+                "name": "AMBER-3M", "stale_timeout": 0.02},
     # The exoskeleton's simulator (18 DOF + wearer in MuJoCo) takes most of a core: at SCHED_FIFO beside
     # the controller it trips the kernel's RT throttling, and at normal priority it delivered a state
     # 21.5 ms late in a clean CI run (and 40 ms with other jobs running): the demo uses the bridge's own
@@ -103,11 +105,10 @@ def parse_args(argv):
     parser.add_argument("--max-walk-time", type=float, default=60.0, help="s of walking before giving up")
     parser.add_argument("--realtime-priority", type=int, default=50,
                         help="SCHED_FIFO priority of the 1 kHz loops (board and controller) where allowed; 0 = off")
-    # AMBER-3M: the controller's own default (5 ms, five ticks). The loop runs in a process of its own,
-    # so nothing in the ROS process (publishing, discovery) can hold it; measured: 130-step walks (60 s)
-    # with no stale trip. The exoskeleton: 50 ms (see ROBOTS).
+    # Per robot (see ROBOTS): 20 ms for AMBER-3M, 50 ms for the exoskeleton; the controller's own default
+    # is 5 ms (python benchmarks/bench_stack.py runs the demo at 5 ms).
     parser.add_argument("--stale-timeout", type=float,
-                        help="s: state older than this puts the controller into damping (default 5 ms for "
+                        help="s: state older than this puts the controller into damping (default 20 ms for "
                              "AMBER-3M, 50 ms for the simulated exoskeleton)")
     parser.add_argument("--no-record", action="store_true", help="skip the MCAP recording and the analysis")
     args = parser.parse_args(argv)

@@ -37,6 +37,7 @@ pinned to).
 
 from __future__ import annotations
 
+import os
 import sys
 import threading
 import time
@@ -69,6 +70,9 @@ __all__ = ["ControllerNode", "main", "make_hardware"]
 SAMPLE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
 STEP_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 PUBLISH_INTERVAL = 0.002     # s between drains of the control process's sample ring
+# Telemetry yields the CPU to everything else (the loop is SCHED_FIFO in its own process; a simulator or
+# the robot's other software at normal priority should not wait for 2000 publishes a second).
+PUBLISHER_NICE = 5
 LEVELS = {"walking": DiagnosticStatus.OK, "waiting": DiagnosticStatus.WARN, "damping": DiagnosticStatus.ERROR}
 
 
@@ -235,6 +239,7 @@ class ControllerNode(LifecycleNode):
 
     # ------------------------------------------------------------------ full-rate topics
     def _publish_samples(self) -> None:
+        _lower_this_threads_priority(PUBLISHER_NICE)
         while not self._stop_publishing.wait(PUBLISH_INTERVAL) and self.context.ok():
             self._drain()
         if self.context.ok():
@@ -375,6 +380,14 @@ class ControllerNode(LifecycleNode):
             values=[KeyValue(key=key, value=str(value)) for key, value in values.items()],
         )
         self._diagnostics_publisher.publish(DiagnosticArray(header=_header(self), status=[status]))
+
+
+def _lower_this_threads_priority(nice: int) -> None:
+    """Linux: a thread is a schedulable task of its own, so its nice value can differ from the process's."""
+    try:
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), nice)
+    except (AttributeError, OSError):
+        pass
 
 
 def _header(node: Node) -> Header:
