@@ -59,7 +59,6 @@ class AmberUdpHardware(PacketHardware):
         self._command_sequence = 0
         self.last_command_torque = np.zeros(protocol.NUM_JOINTS)
         self.last_command_current = np.zeros(protocol.NUM_JOINTS)
-        self.last_command_enabled = False
 
     @property
     def board_address(self) -> tuple[str, int]:
@@ -98,4 +97,3 @@ class AmberUdpHardware(PacketHardware):
         if self._endpoint.send(protocol.encode_command(packet)):
             self.last_command_torque = torque
             self.last_command_current = current
-            self.last_command_enabled = enable

@@ -20,13 +20,17 @@ control process: the ROS process decides when to stop (a Ctrl-C reaches the whol
 
 from __future__ import annotations
 
+import dataclasses
 import gc
 import itertools
 import multiprocessing
+import os
 import signal
 import sys
 import threading
 from dataclasses import asdict, dataclass, field
+
+import numpy as np
 
 from hzd_controller.hardware_factory import check_names, make_hardware
 from hzd_controller.loop import ControlLoop
@@ -72,7 +76,6 @@ class ControlProcess:
         self._process = None
         self._lock = threading.Lock()
         self._ids = itertools.count(1)
-        self.final_snapshot: dict | None = None
         self._active = False
 
     # ------------------------------------------------------------------ lifecycle
@@ -116,7 +119,7 @@ class ControlProcess:
         """Stop the loop, deactivate the hardware, end the process; safe to call twice."""
         if self._process is not None and self._process.is_alive():
             try:
-                self.final_snapshot = self._request("stop", timeout=timeout)
+                self._request("stop", timeout=timeout)
             except (ControlProcessGone, TimeoutError, ControlProcessError):
                 pass
             self._process.join(timeout)
@@ -212,8 +215,6 @@ def run_control_process(spec: LoopSpec, connection, ring_name: str) -> None:
 
 def _set_up(spec: LoopSpec, ring_name: str):
     if spec.cpu >= 0:
-        import os
-
         os.sched_setaffinity(0, {spec.cpu})
     gait = spec.gait
     controller = HzdController(GaitTracker.from_gait(gait), spec.config)
@@ -276,10 +277,6 @@ def _handle(verb: str, payload, controller: HzdController, loop: ControlLoop, ha
 
 def _with_gains(config: ControllerConfig, gains: dict) -> ControllerConfig:
     """A new config with these gains (validated by the config itself); the tick reads ``config`` once."""
-    import dataclasses
-
-    import numpy as np
-
     joints = config.kp.shape[0]
     changes = {}
     for name, value in gains.items():

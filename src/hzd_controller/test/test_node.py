@@ -38,6 +38,17 @@ def start_node(*parameters):
                             text=True)
 
 
+def stop(process):
+    """SIGINT, as Ctrl-C would; the node's output."""
+    process.send_signal(signal.SIGINT)
+    try:
+        output, _ = process.communicate(timeout=15)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        output, _ = process.communicate()
+    return output
+
+
 @pytest.fixture
 def ros(monkeypatch):
     monkeypatch.setenv("ROS_DOMAIN_ID", DOMAIN_ID)
@@ -104,12 +115,7 @@ def test_node_publishes_reports_switches_and_stops_on_sigint(ros, tmp_path):
         assert spin_until(executor, future.done, 5.0)
         assert future.result().success and "walking" in future.result().message
     finally:
-        process.send_signal(signal.SIGINT)
-        try:
-            output, _ = process.communicate(timeout=15)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            output, _ = process.communicate()
+        output = stop(process)
     assert process.returncode == 0, output
     assert "Traceback" not in output, output
 
@@ -217,22 +223,11 @@ def test_node_takes_a_gait_message_from_the_planner(ros, tmp_path):
                           in latest_values(diagnostics)["pending_gait_file"], 5.0)
         assert latest_values(diagnostics)["last_gait_error"] == ""
     finally:
-        process.send_signal(signal.SIGINT)
-        output, _ = process.communicate(timeout=15)
+        output = stop(process)
     assert process.returncode == 0, output
 
 
 # ---------------------------------------------------------------- parameters and the robot model
-def stop(process):
-    process.send_signal(signal.SIGINT)
-    try:
-        output, _ = process.communicate(timeout=15)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        output, _ = process.communicate()
-    return output
-
-
 def test_integer_literals_are_numbers_and_bad_values_refuse_to_start(tmp_path):
     gait_file = make_synthetic_amber_gait().save(tmp_path / "gait.yaml")
     for bad, expected in (("kp:=-5", "kp must be in"), ("period:=0", "period must be in"),

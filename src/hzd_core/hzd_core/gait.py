@@ -152,12 +152,12 @@ class Gait:
             "contact": dict(self.contact),
             "weights": {key: float(value) for key, value in self.weights.items()},
             "bezier": {"degree": int(self.bezier_degree), "outputs": list(self.outputs), "alpha": self.alpha.tolist()},
-            "phase": _plain(self.phase),
+            "phase": plain(self.phase),
             "step_duration": float(self.step_duration),
             "post_impact": {"q": self.post_impact_q.tolist(), "dq": self.post_impact_dq.tolist()},
             "trajectory": {key: value.tolist() for key, value in self.trajectory.items()},
-            "metrics": _plain(self.metrics),
-            "targets": _plain(self.targets),
+            "metrics": plain(self.metrics),
+            "targets": plain(self.targets),
         }
 
     @classmethod
@@ -178,12 +178,9 @@ class Gait:
         model = data["robot"]["model"]
         if relative_to is not None and not os.path.isabs(model):
             model = str((Path(relative_to) / model).resolve())
-        if not os.path.isfile(model):
-            # A gait copied to another folder or machine: the model is this installation's model of the
-            # robot; model_sha256 (when recorded) tells whether it is the model the gait was planned on.
-            from hzd_core.models import MODEL_FILES
+        from hzd_core.models import local_model_file
 
-            model = str(MODEL_FILES.get(data["robot"]["name"], model))
+        model = local_model_file(data["robot"]["name"], model)
         return cls(
             robot=data["robot"]["name"],
             model_file=model,
@@ -328,12 +325,12 @@ def _trajectory_problems(trajectory: dict, n: int, m: int) -> list[str]:
     return problems
 
 
-def _plain(value):
-    """Convert numpy values nested in dicts/lists to plain Python for YAML."""
+def plain(value):
+    """Convert numpy values nested in dicts/lists to plain Python for YAML (keys as they are)."""
     if isinstance(value, dict):
-        return {key: _plain(item) for key, item in value.items()}
+        return {key: plain(item) for key, item in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_plain(item) for item in value]
+        return [plain(item) for item in value]
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, np.generic):

@@ -90,31 +90,24 @@ def test_reindex_on_a_real_full_disk_fails_cleanly_then_succeeds_with_space(tmp_
 def test_a_write_error_stops_the_recording_and_is_counted(tmp_path, make_context, monkeypatch):
     from hzd_logging.recorder import Recorder, RecorderOptions
 
-    make_context(DOMAIN_FULL_DISK)
-    import rclpy
+    context = make_context(DOMAIN_FULL_DISK)
+    recorder = Recorder(RecorderOptions(output=tmp_path / "bag", topics=("/probe",)), context=context)
+    recorder.bag.add_topic("/probe", "std_msgs/msg/String")
+    recorder.subscribed["/probe"] = type("Entry", (), {"received": 0})()
+    stops = []
+    recorder.on_write_error = lambda: stops.append(True)
+    recorder.record("/probe", b"\x00\x01\x00\x00\x02\x00\x00\x00a\x00", 1)
 
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=DOMAIN_FULL_DISK)
-    try:
-        recorder = Recorder(RecorderOptions(output=tmp_path / "bag", topics=("/probe",)), context=context)
-        recorder.bag.add_topic("/probe", "std_msgs/msg/String")
-        recorder.subscribed["/probe"] = type("Entry", (), {"received": 0})()
-        stops = []
-        recorder.on_write_error = lambda: stops.append(True)
-        recorder.record("/probe", b"\x00\x01\x00\x00\x02\x00\x00\x00a\x00", 1)
+    def disk_full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
 
-        def disk_full(*args, **kwargs):
-            raise OSError(errno.ENOSPC, "No space left on device")
-
-        monkeypatch.setattr(recorder.bag, "write", disk_full)
-        for i in range(5):
-            recorder.record("/probe", b"x", 2 + i)          # never raises
-        assert stops == [True] and "No space" in recorder.write_error
-        assert recorder.dropped_after_error == 5 and recorder.subscribed["/probe"].received == 1
-        assert recorder.close() == ""
-        recorder.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=context)
+    monkeypatch.setattr(recorder.bag, "write", disk_full)
+    for i in range(5):
+        recorder.record("/probe", b"x", 2 + i)          # never raises
+    assert stops == [True] and "No space" in recorder.write_error
+    assert recorder.dropped_after_error == 5 and recorder.subscribed["/probe"].received == 1
+    assert recorder.close() == ""
+    recorder.destroy_node()
 
 
 def test_a_recorder_on_a_disk_that_fills_up_stops_cleanly_and_keeps_its_messages(tmp_path, make_context):

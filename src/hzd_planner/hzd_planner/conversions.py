@@ -8,7 +8,8 @@ import numpy as np
 import yaml
 from diagnostic_msgs.msg import KeyValue
 
-from hzd_core.gait import Gait
+from hzd_core.gait import Gait, plain
+from hzd_core.models import local_model_file
 from hzd_interfaces.msg import Gait as GaitMsg
 
 # metrics that have their own message fields; every other metric goes to extra_metrics
@@ -58,7 +59,7 @@ def gait_to_msg(gait: Gait, *, stamp=None) -> GaitMsg:
         KeyValue(key=str(key), value=str(value)) for key, value in metrics.items() if key not in _METRIC_FIELDS
     ]
     msg.model_sha256 = gait.planned_model_digest()
-    msg.targets_yaml = yaml.safe_dump(_plain(gait.targets or {}), sort_keys=True) if gait.targets else ""
+    msg.targets_yaml = yaml.safe_dump(plain(gait.targets), sort_keys=True) if gait.targets else ""
     if "contact_force" in trajectory and np.size(trajectory["contact_force"]):
         forces = np.atleast_2d(np.asarray(trajectory["contact_force"], dtype=float))
         msg.contact_force_width = int(forces.shape[1]) if forces.shape[0] == msg.num_nodes else int(forces.shape[0])
@@ -90,7 +91,7 @@ def msg_to_gait(msg: GaitMsg) -> Gait:
     metrics.update({item.key: _parse_number(item.value) for item in msg.extra_metrics})
     return Gait(
         robot=msg.robot,
-        model_file=_local_model_file(msg),
+        model_file=local_model_file(msg.robot, msg.model_file),   # another machine's path: ours
         coordinates=list(msg.coordinates),
         actuated=list(msg.actuated),
         relabel=np.asarray(msg.relabel).reshape(n, n),
@@ -117,18 +118,6 @@ def _table(values, nodes: int, width: int, name: str) -> np.ndarray:
     return values.reshape(nodes, width)
 
 
-def _local_model_file(msg: GaitMsg) -> str:
-    """The message names the planning machine's path: use this machine's packaged model of the robot
-    when that path is not here (the content hash in model_sha256 says whether it is the same model)."""
-    import os
-
-    from hzd_core.models import MODEL_FILES
-
-    if msg.model_file and os.path.isfile(msg.model_file):
-        return msg.model_file
-    return str(MODEL_FILES.get(msg.robot, msg.model_file))
-
-
 def _targets(text: str) -> dict:
     if not text:
         return {}
@@ -136,18 +125,6 @@ def _targets(text: str) -> dict:
     if not isinstance(targets, dict):
         raise ValueError("invalid gait message: targets_yaml is not a mapping")
     return targets
-
-
-def _plain(value):
-    if isinstance(value, dict):
-        return {str(key): _plain(item) for key, item in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(item) for item in value]
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
 
 
 def _parse_number(text: str):

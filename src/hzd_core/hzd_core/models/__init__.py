@@ -22,6 +22,14 @@ def model_file_for(robot: str) -> Path:
         raise ValueError(f"unknown robot {robot!r}; known robots: {sorted(MODEL_FILES)}") from None
 
 
+def local_model_file(robot: str, named: str) -> str:
+    """The model file a gait names if it is here, else this installation's model of the robot (a gait
+    copied to another folder or machine); model_sha256 tells whether it is the model it was planned on."""
+    if named and Path(named).is_file():
+        return str(named)
+    return str(MODEL_FILES.get(robot, named))
+
+
 def model_digest(path) -> str:
     """SHA-256 of a model file's bytes (hex)."""
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
