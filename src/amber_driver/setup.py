@@ -25,5 +25,9 @@ setup(
             'amber_driver_node = amber_driver.node:main',
             'sim_board = amber_driver.sim_board:main',
         ],
+        # hardware by name for the controller and the driver nodes (hzd_core.hardware.create_hardware)
+        'hzd_hardware': [
+            'amber_udp = amber_driver.hardware:create',
+        ],
     },
 )

@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>hzd_core</exec_depend>
+  <exec_depend>hzd_ros</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>hzd_interfaces</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
@@ -15,6 +16,7 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -25,5 +25,9 @@ setup(
             'atalante_driver_node = atalante_driver.node:main',
             'sim_exo = atalante_driver.sim_exo:main',
         ],
+        # hardware by name for the controller and the driver nodes (hzd_core.hardware.create_hardware)
+        'hzd_hardware': [
+            'atalante_udp = atalante_driver.hardware:create',
+        ],
     },
 )

@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>hzd_core</exec_depend>
+  <exec_depend>hzd_ros</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>hzd_interfaces</exec_depend>
   <!-- hzd_planner.conversions: hzd_interfaces/Gait -> hzd_core Gait for controller/gait -->

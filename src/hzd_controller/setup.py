@@ -24,5 +24,9 @@ setup(
         'console_scripts': [
             'controller_node = hzd_controller.node:main',
         ],
+        # hardware by name for the controller and the driver nodes (hzd_core.hardware.create_hardware)
+        'hzd_hardware': [
+            'steady = hzd_controller.steady_hardware:create',
+        ],
     },
 )

@@ -27,8 +27,8 @@ import yaml
 
 from amber_driver import protocol
 from amber_driver.transmission import Transmission, default_model_file
-from amber_driver.transport import UdpEndpoint
-from hzd_core.hardware import PacketHardware, RobotState
+from hzd_core.hardware import HardwareSettings, PacketHardware, RobotState
+from hzd_core.udp import UdpEndpoint
 
 DEFAULT_BOARD_PORT = 25000
 DEFAULT_STATE_TIMEOUT = 0.005     # s: five missed 1 kHz packets
@@ -48,7 +48,7 @@ class AmberUdpHardware(PacketHardware):
             parameters = yaml.safe_load(handle)
         super().__init__(
             endpoint=UdpEndpoint(local_host=local_host, local_port=local_port, peer_host=board_host,
-                                 peer_port=board_port, receive=protocol.PacketType.STATE),
+                                 peer_port=board_port, decode=protocol.decode_state),
             coordinate_names=parameters["coordinates"], joint_names=parameters["actuated"],
             state_timeout=state_timeout, clock=clock,
         )
@@ -97,3 +97,12 @@ class AmberUdpHardware(PacketHardware):
         if self._endpoint.send(protocol.encode_command(packet)):
             self.last_command_torque = torque
             self.last_command_current = current
+
+
+def create(settings: HardwareSettings) -> AmberUdpHardware:
+    """The ``amber_udp`` hardware plugin (entry-point group ``hzd_hardware``)."""
+    gait_model = getattr(settings.gait, "model_file", None)
+    return AmberUdpHardware(
+        board_host=settings.peer_host, board_port=settings.peer_port or DEFAULT_BOARD_PORT,
+        local_host=settings.local_host, local_port=settings.local_port,
+        model_file=settings.model_file or gait_model, state_timeout=settings.state_timeout or DEFAULT_STATE_TIMEOUT)

@@ -50,34 +50,15 @@ import enum
 import struct
 from dataclasses import dataclass
 
-from hzd_core.framing import CRC, HEADER, Framing, require_finite  # noqa: F401 (HEADER, CRC re-exported)
+# the frame, packet errors, sequence order, packet types and shared bits are every protocol's
+from hzd_core import framing
+from hzd_core.framing import *  # noqa: F403 (re-exported)
 
-# the packet errors and sequence order are shared by every driver's protocol (re-exported here)
-from hzd_core.udp import (  # noqa: F401
-    SEQUENCE_MODULUS,
-    ChecksumError,
-    MalformedPacket,
-    ProtocolError,
-    TruncatedPacket,
-    sequence_newer,
-)
-
-MAGIC = b"AMB3"
-VERSION = 1
 NUM_JOINTS = 4
-
-STATE_BODY = struct.Struct("<4i4i2fi3fBH")
-COMMAND_BODY = struct.Struct("<BBI4f")
-
-
-class PacketType(enum.IntEnum):
-    STATE = 1
-    COMMAND = 2
-
-
-FRAMING = Framing(MAGIC, VERSION, PacketType)       # header, length and CRC: hzd_core.framing
-STATE_SIZE = FRAMING.size(STATE_BODY)
-COMMAND_SIZE = FRAMING.size(COMMAND_BODY)
+STATE_BODY, COMMAND_BODY = struct.Struct("<4i4i2fi3fBH"), struct.Struct("<BBI4f")
+FRAMING = framing.Framing(b"AMB3", 1, framing.PacketType)      # magic, version; header, length and CRC
+MAGIC, VERSION = FRAMING.magic, FRAMING.version
+STATE_SIZE, COMMAND_SIZE = FRAMING.size(STATE_BODY), FRAMING.size(COMMAND_BODY)
 
 
 class CommandMode(enum.IntEnum):
@@ -95,14 +76,6 @@ class Status(enum.IntFlag):
     COMMAND_TIMEOUT = 1 << 3    # enabled commands stopped arriving: watchdog holds zero current
     DISABLED = 1 << 8           # info: not driving (no command yet, or the last one cleared ENABLE)
     CURRENT_CLAMPED = 1 << 9    # info: the last command exceeded the current limit and was clamped
-
-
-FAULT_MASK = 0x00FF             # bits that mean "do not trust this robot": the driver reports these
-
-
-CONTACT_RIGHT = 1 << 0
-CONTACT_LEFT = 1 << 1
-FLAG_ENABLE = 1 << 0
 
 
 @dataclass(frozen=True)
@@ -123,7 +96,7 @@ class StatePacket:
     @property
     def contact(self) -> tuple[bool, bool]:
         """(right_foot, left_foot)."""
-        return bool(self.contact_bits & CONTACT_RIGHT), bool(self.contact_bits & CONTACT_LEFT)
+        return bool(self.contact_bits & framing.CONTACT_RIGHT), bool(self.contact_bits & framing.CONTACT_LEFT)
 
 
 @dataclass(frozen=True)
@@ -136,10 +109,6 @@ class CommandPacket:
     setpoints: tuple[float, float, float, float]
 
 
-def contact_bits(right: bool, left: bool) -> int:
-    return (CONTACT_RIGHT if right else 0) | (CONTACT_LEFT if left else 0)
-
-
 # ---------------------------------------------------------------- encoding
 def encode_state(packet: StatePacket) -> bytes:
     """The 81 bytes of a STATE packet. A field out of its type's range raises ValueError."""
@@ -150,48 +119,51 @@ def encode_state(packet: StatePacket) -> bytes:
             packet.boom_dx, packet.boom_dz, packet.boom_dpitch,
             packet.contact_bits, packet.status,
         )
-        return FRAMING.frame(PacketType.STATE, packet.sequence, packet.timestamp_us, body)
+        return FRAMING.frame(framing.PacketType.STATE, packet.sequence, packet.timestamp_us, body)
     except (struct.error, ValueError) as error:
         raise ValueError(f"cannot encode {packet}: {error}") from None
 
 
 def encode_command(packet: CommandPacket) -> bytes:
     """The 44 bytes of a COMMAND packet. A field out of its type's range raises ValueError."""
-    flags = FLAG_ENABLE if packet.enable else 0
+    flags = framing.FLAG_ENABLE if packet.enable else 0
     try:
-        body = COMMAND_BODY.pack(int(packet.mode), flags, packet.state_sequence % SEQUENCE_MODULUS,
+        body = COMMAND_BODY.pack(int(packet.mode), flags, packet.state_sequence % framing.SEQUENCE_MODULUS,
                                  *packet.setpoints)
-        return FRAMING.frame(PacketType.COMMAND, packet.sequence, packet.timestamp_us, body)
+        return FRAMING.frame(framing.PacketType.COMMAND, packet.sequence, packet.timestamp_us, body)
     except (struct.error, ValueError) as error:
         raise ValueError(f"cannot encode {packet}: {error}") from None
 
 
 # ---------------------------------------------------------------- decoding
-def packet_type(data: bytes) -> PacketType:
+def packet_type(data: bytes) -> framing.PacketType:
     """The type a datagram claims (header checks only; use decode_* to validate fully)."""
     return FRAMING.packet_type(data)
 
 
 def decode_state(data: bytes) -> StatePacket:
-    sequence, timestamp_us = FRAMING.check(data, PacketType.STATE, STATE_SIZE)
-    fields = STATE_BODY.unpack_from(data, HEADER.size)
+    sequence, timestamp_us = FRAMING.check(data, framing.PacketType.STATE, STATE_SIZE)
+    fields = STATE_BODY.unpack_from(data, framing.HEADER.size)
     counts, velocity = fields[0:4], fields[4:8]
     boom_x, boom_z, pitch_counts, boom_dx, boom_dz, boom_dpitch, contact, status = fields[8:]
-    require_finite("state", (boom_x, boom_z, boom_dx, boom_dz, boom_dpitch))
-    if contact & ~(CONTACT_RIGHT | CONTACT_LEFT):
-        raise MalformedPacket(f"contact bits {contact:#04x} use undefined bits")
+    framing.require_finite("state", (boom_x, boom_z, boom_dx, boom_dz, boom_dpitch))
+    framing.check_contact_bits(contact)
     return StatePacket(sequence, timestamp_us, tuple(counts), tuple(velocity), boom_x, boom_z, pitch_counts,
                        boom_dx, boom_dz, boom_dpitch, contact, status)
 
 
 def decode_command(data: bytes) -> CommandPacket:
-    sequence, timestamp_us = FRAMING.check(data, PacketType.COMMAND, COMMAND_SIZE)
-    mode, flags, state_sequence, *setpoints = COMMAND_BODY.unpack_from(data, HEADER.size)
+    sequence, timestamp_us = FRAMING.check(data, framing.PacketType.COMMAND, COMMAND_SIZE)
+    mode, flags, state_sequence, *setpoints = COMMAND_BODY.unpack_from(data, framing.HEADER.size)
     try:
         mode = CommandMode(mode)
     except ValueError:
-        raise MalformedPacket(f"unknown command mode {mode}") from None
-    if flags & ~FLAG_ENABLE:
-        raise MalformedPacket(f"command flags {flags:#04x} use undefined bits")
-    require_finite("command", setpoints)
-    return CommandPacket(sequence, timestamp_us, mode, bool(flags & FLAG_ENABLE), state_sequence, tuple(setpoints))
+        raise framing.MalformedPacket(f"unknown command mode {mode}") from None
+    if flags & ~framing.FLAG_ENABLE:
+        raise framing.MalformedPacket(f"command flags {flags:#04x} use undefined bits")
+    framing.require_finite("command", setpoints)
+    enable = bool(flags & framing.FLAG_ENABLE)
+    return CommandPacket(sequence, timestamp_us, mode, enable, state_sequence, tuple(setpoints))
+
+
+DECODERS = {framing.PacketType.STATE: decode_state, framing.PacketType.COMMAND: decode_command}

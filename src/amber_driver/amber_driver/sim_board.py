@@ -12,8 +12,8 @@ it on the boom, until the first enabled command arrives: physics starts with the
 while the controller process is still starting.
 
 ``--realtime`` (default) paces ticks with absolute deadlines on ``time.monotonic()``, waiting
-in ``select()`` so commands are timestamped when they arrive; a board that falls more than
-``MAX_LAG_TICKS`` behind skips ahead (counted as overruns) instead of racing to catch up.
+in ``select()`` so commands are timestamped when they arrive; overruns and skipped ticks are
+``hzd_core.timing``'s (up to ``MAX_LAG_TICKS`` behind it catches up, further behind it skips ahead).
 ``--no-realtime`` runs in lockstep as fast as the driver answers: after each STATE it waits up
 to ``--lockstep-timeout`` for the command computed from that state, then steps.
 
@@ -33,8 +33,14 @@ import numpy as np
 
 from amber_driver import protocol
 from amber_driver.transmission import Transmission
-from amber_driver.transport import UdpEndpoint
-from hzd_core.sim.served import TICK, ServedSimulator, use_realtime_priority
+from hzd_core.sim.served import (
+    TICK,
+    ServedSimulator,
+    check_served_arguments,
+    serve_from_arguments,
+    served_argument_parser,
+)
+from hzd_core.udp import UdpEndpoint
 
 COMMAND_TIMEOUT_TICKS = 50       # board safety: no command for 50 ms -> zero current
 INT32 = (-(2**31), 2**31 - 1)
@@ -52,7 +58,7 @@ class SimBoard(ServedSimulator):
         self.held_ticks = 0
         self.transmission = transmission or Transmission.from_parameters(sim.parameters)
         self.endpoint = UdpEndpoint(local_host=board_host, local_port=board_port, peer_host=driver_host,
-                                    peer_port=driver_port, receive=protocol.PacketType.COMMAND)
+                                    peer_port=driver_port, decode=protocol.decode_command)
         self.substeps = max(1, round(TICK / sim.timestep))
         self.applied_torque = np.zeros(protocol.NUM_JOINTS)
         self._clamped = False
@@ -126,33 +132,13 @@ class SimBoard(ServedSimulator):
 
 # ---------------------------------------------------------------- command line
 def parse_arguments(argv=None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog="sim_board", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--board-host", default="127.0.0.1", help="address the board binds (default 127.0.0.1)")
-    parser.add_argument("--board-port", type=int, default=25000, help="UDP port of the board; 0 = any free port")
-    parser.add_argument("--driver-host", default="127.0.0.1", help="where STATE packets go")
-    parser.add_argument("--driver-port", type=int, default=25001, help="UDP port of the driver")
+    parser = served_argument_parser("sim_board", __doc__.split("\n\n")[0], peer="board", port=25000)
     parser.add_argument("--terrain", default="flat", help="flat | slope:DEG[@X] | step:HEIGHT@X | rough:AMP:SEED[@X]")
-    parser.add_argument("--initial-gait", type=Path, help="gait file: start at its post-impact q, dq")
-    parser.add_argument("--duration", type=float, help="simulated seconds to run (default: until stopped)")
-    parser.add_argument("--realtime", action=argparse.BooleanOptionalAction, default=True,
-                        help="pace at 1 kHz wall clock (default) or run in lockstep with the driver")
-    parser.add_argument("--lockstep-timeout", type=float, default=0.05,
-                        help="--no-realtime: seconds to wait for the command answering each state")
-    parser.add_argument("--stop-after-silence", type=float,
-                        help="exit when no valid command arrived for this many seconds")
     parser.add_argument("--timestep", type=float, default=0.0005, help="MuJoCo timestep (s)")
     parser.add_argument("--friction", type=float, default=0.8, help="foot-ground friction coefficient")
-    parser.add_argument("--summary", type=Path, help="also write the exit summary (JSON) here")
-    parser.add_argument("--realtime-priority", type=int, default=0,
-                        help="SCHED_FIFO priority 1-99 for the board loop (needs CAP_SYS_NICE); 0 = normal")
     parser.add_argument("--hold-until-enabled", action=argparse.BooleanOptionalAction, default=True,
                         help="hold the robot in its initial pose until the first enabled command (default on)")
-    arguments = parser.parse_args(argv)
-    if arguments.duration is not None and arguments.duration <= 0:
-        parser.error("--duration must be positive")
-    if arguments.stop_after_silence is not None and arguments.stop_after_silence <= 0:
-        parser.error("--stop-after-silence must be positive")
-    return arguments
+    return check_served_arguments(parser, parser.parse_args(argv))
 
 
 def initial_state(sim, gait_file: Path | None):
@@ -181,10 +167,7 @@ def main(argv=None) -> int:
     board = SimBoard(sim, board_host=arguments.board_host, board_port=arguments.board_port,
                      driver_host=arguments.driver_host, driver_port=arguments.driver_port,
                      hold_until_enabled=arguments.hold_until_enabled)
-    use_realtime_priority("sim_board", arguments.realtime_priority)
-    board.serve(name="sim_board", duration=arguments.duration, realtime=arguments.realtime,
-                stop_after_silence=arguments.stop_after_silence, lockstep_timeout=arguments.lockstep_timeout,
-                summary_path=arguments.summary)
+    serve_from_arguments(board, "sim_board", arguments)
     return 0
 
 

@@ -5,7 +5,6 @@ helpers are fixtures here.)
 """
 
 import os
-import socket
 import sys
 from pathlib import Path
 
@@ -23,36 +22,7 @@ os.environ.setdefault("ROS_DOMAIN_ID", "21")
 
 
 @pytest.fixture
-def free_udp_port():
-    """Returns a port the OS just handed out on 127.0.0.1 (closed again: the caller binds it next)."""
-
-    def pick() -> int:
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-            probe.bind(("127.0.0.1", 0))
-            return probe.getsockname()[1]
-
-    return pick
-
-
-@pytest.fixture
 def source_environment():
     """Environment for child processes: the source folders on PYTHONPATH, ROS kept on this machine."""
     paths = [str(ROOT / "src" / "hzd_core"), str(ROOT / "src" / "amber_driver"), os.environ.get("PYTHONPATH", "")]
     return dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in paths if p))
-
-
-@pytest.fixture
-def udp_socket():
-    """A plain UDP socket on 127.0.0.1 for playing the peer (or an intruder) by hand."""
-    sockets = []
-
-    def make() -> socket.socket:
-        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        sock.bind(("127.0.0.1", 0))
-        sock.settimeout(1.0)
-        sockets.append(sock)
-        return sock
-
-    yield make
-    for sock in sockets:
-        sock.close()

@@ -26,9 +26,9 @@ import numpy as np
 
 from atalante_driver import protocol
 from atalante_driver.transmission import Transmission
-from atalante_driver.transport import UdpEndpoint
-from hzd_core.hardware import PacketHardware, RobotState
+from hzd_core.hardware import HardwareSettings, PacketHardware, RobotState
 from hzd_core.models.atalante import AtalanteModel, build_model
+from hzd_core.udp import UdpEndpoint
 
 DEFAULT_BRIDGE_PORT = 26000
 
@@ -45,7 +45,7 @@ class AtalanteHardware(PacketHardware):
         drivers = self.model.parameters["drivers"]
         super().__init__(
             endpoint=UdpEndpoint(local_host=local_host, local_port=local_port, peer_host=bridge_host,
-                                 peer_port=bridge_port, receive=protocol.PacketType.STATE),
+                                 peer_port=bridge_port, decode=protocol.decode_state),
             coordinate_names=self.model.coordinates, joint_names=self.model.actuated,
             state_timeout=float(drivers["state_watchdog"] if state_timeout is None else state_timeout), clock=clock,
         )
@@ -94,3 +94,23 @@ class AtalanteHardware(PacketHardware):
     def last_command_torque(self) -> np.ndarray:
         """The joint torque the last command asks of the drives (N m)."""
         return self.transmission.current_to_torque(self.last_command_current)
+
+
+def create(settings: HardwareSettings) -> AtalanteHardware:
+    """The ``atalante_udp`` hardware plugin (entry-point group ``hzd_hardware``): the exoskeleton with the
+    wearer the gait was planned for, else the ``subject`` of the settings (empty: no wearer)."""
+    return AtalanteHardware(
+        bridge_host=settings.peer_host, bridge_port=settings.peer_port or DEFAULT_BRIDGE_PORT,
+        local_host=settings.local_host, local_port=settings.local_port,
+        model=exoskeleton_model(settings.gait, settings.subject), state_timeout=settings.state_timeout)
+
+
+def exoskeleton_model(gait=None, subject: str = "") -> AtalanteModel:
+    """The Atalante model with the gait's wearer (if the gait has one), else with ``subject``."""
+    if gait is not None:
+        from hzd_core.trajopt.atalante_planning import subject_from_request
+
+        return build_model(subject_from_request((gait.targets or {}).get("subject")))
+    from atalante_driver.sim_exo import parse_subject
+
+    return build_model(parse_subject(subject or None, None))

@@ -50,34 +50,15 @@ import enum
 import struct
 from dataclasses import dataclass
 
-from hzd_core.framing import CRC, HEADER, Framing, require_finite  # noqa: F401 (HEADER, CRC re-exported)
+# the frame, packet errors, sequence order, packet types and shared bits are every protocol's
+from hzd_core import framing
+from hzd_core.framing import *  # noqa: F403 (re-exported)
 
-# the packet errors and sequence order are shared by every driver's protocol (re-exported here)
-from hzd_core.udp import (  # noqa: F401
-    SEQUENCE_MODULUS,
-    ChecksumError,
-    MalformedPacket,
-    ProtocolError,
-    TruncatedPacket,
-    sequence_newer,
-)
-
-MAGIC = b"ATL1"
-VERSION = 1
 NUM_JOINTS = 12
-
-COMMAND_BODY = struct.Struct("<BBI12f")
-STATE_BODY = struct.Struct("<12i12f12f12B6d6dBH")
-
-
-class PacketType(enum.IntEnum):
-    STATE = 1
-    COMMAND = 2
-
-
-FRAMING = Framing(MAGIC, VERSION, PacketType)       # header, length and CRC: hzd_core.framing
-COMMAND_SIZE = FRAMING.size(COMMAND_BODY)
-STATE_SIZE = FRAMING.size(STATE_BODY)
+STATE_BODY, COMMAND_BODY = struct.Struct("<12i12f12f12B6d6dBH"), struct.Struct("<BBI12f")
+FRAMING = framing.Framing(b"ATL1", 1, framing.PacketType)      # magic, version; header, length and CRC
+MAGIC, VERSION = FRAMING.magic, FRAMING.version
+STATE_SIZE, COMMAND_SIZE = FRAMING.size(STATE_BODY), FRAMING.size(COMMAND_BODY)
 
 
 class Status(enum.IntFlag):
@@ -92,9 +73,6 @@ class Status(enum.IntFlag):
     CURRENT_CLAMPED = 1 << 9    # info: the last command exceeded a drive's current limit and was clamped
 
 
-FAULT_MASK = 0x00FF             # bits that mean "do not trust this robot": the driver reports these
-
-
 class DriveStatus(enum.IntFlag):
     """Per-drive status bits."""
 
@@ -102,11 +80,6 @@ class DriveStatus(enum.IntFlag):
     ENABLED = 1 << 0            # the drive is producing the commanded current
     CURRENT_CLAMPED = 1 << 1
     FAULT = 1 << 2
-
-
-CONTACT_RIGHT = 1 << 0
-CONTACT_LEFT = 1 << 1
-FLAG_ENABLE = 1 << 0
 
 
 @dataclass(frozen=True)
@@ -134,19 +107,15 @@ class StatePacket:
     @property
     def contact(self) -> tuple[bool, bool]:
         """(right foot, left foot)."""
-        return bool(self.contact_bits & CONTACT_RIGHT), bool(self.contact_bits & CONTACT_LEFT)
-
-
-def contact_bits(right: bool, left: bool) -> int:
-    return (CONTACT_RIGHT if right else 0) | (CONTACT_LEFT if left else 0)
+        return bool(self.contact_bits & framing.CONTACT_RIGHT), bool(self.contact_bits & framing.CONTACT_LEFT)
 
 
 # ---------------------------------------------------------------- encoding
 def encode_command(packet: CommandPacket) -> bytes:
     _require_count("currents", packet.currents)
-    flags = FLAG_ENABLE if packet.enable else 0
-    body = COMMAND_BODY.pack(flags, 0, packet.state_sequence % SEQUENCE_MODULUS, *packet.currents)
-    return FRAMING.frame(PacketType.COMMAND, packet.sequence, packet.timestamp_us, body)
+    flags = framing.FLAG_ENABLE if packet.enable else 0
+    body = COMMAND_BODY.pack(flags, 0, packet.state_sequence % framing.SEQUENCE_MODULUS, *packet.currents)
+    return FRAMING.frame(framing.PacketType.COMMAND, packet.sequence, packet.timestamp_us, body)
 
 
 def encode_state(packet: StatePacket) -> bytes:
@@ -158,7 +127,7 @@ def encode_state(packet: StatePacket) -> bytes:
         *packet.encoder_counts, *packet.joint_velocity, *packet.measured_current, *packet.drive_status,
         *packet.base_pose, *packet.base_velocity, packet.contact_bits, packet.status,
     )
-    return FRAMING.frame(PacketType.STATE, packet.sequence, packet.timestamp_us, body)
+    return FRAMING.frame(framing.PacketType.STATE, packet.sequence, packet.timestamp_us, body)
 
 
 def _require_count(name: str, values) -> None:
@@ -167,31 +136,33 @@ def _require_count(name: str, values) -> None:
 
 
 # ---------------------------------------------------------------- decoding
-def packet_type(data: bytes) -> PacketType:
+def packet_type(data: bytes) -> framing.PacketType:
     """The type a datagram claims (header checks only; use decode_* to validate fully)."""
     return FRAMING.packet_type(data)
 
 
 def decode_command(data: bytes) -> CommandPacket:
-    sequence, timestamp_us = FRAMING.check(data, PacketType.COMMAND, COMMAND_SIZE)
-    flags, reserved, state_sequence, *currents = COMMAND_BODY.unpack_from(data, HEADER.size)
-    if flags & ~FLAG_ENABLE:
-        raise MalformedPacket(f"command flags {flags:#04x} use undefined bits")
+    sequence, timestamp_us = FRAMING.check(data, framing.PacketType.COMMAND, COMMAND_SIZE)
+    flags, reserved, state_sequence, *currents = COMMAND_BODY.unpack_from(data, framing.HEADER.size)
+    if flags & ~framing.FLAG_ENABLE:
+        raise framing.MalformedPacket(f"command flags {flags:#04x} use undefined bits")
     if reserved != 0:
-        raise MalformedPacket(f"reserved command byte is {reserved}, must be 0")
-    require_finite("command", currents)
-    return CommandPacket(sequence, timestamp_us, bool(flags & FLAG_ENABLE), state_sequence, tuple(currents))
+        raise framing.MalformedPacket(f"reserved command byte is {reserved}, must be 0")
+    framing.require_finite("command", currents)
+    return CommandPacket(sequence, timestamp_us, bool(flags & framing.FLAG_ENABLE), state_sequence, tuple(currents))
 
 
 def decode_state(data: bytes) -> StatePacket:
-    sequence, timestamp_us = FRAMING.check(data, PacketType.STATE, STATE_SIZE)
-    fields = STATE_BODY.unpack_from(data, HEADER.size)
+    sequence, timestamp_us = FRAMING.check(data, framing.PacketType.STATE, STATE_SIZE)
+    fields = STATE_BODY.unpack_from(data, framing.HEADER.size)
     n = NUM_JOINTS
     counts, velocity, current, drives = fields[0:n], fields[n:2 * n], fields[2 * n:3 * n], fields[3 * n:4 * n]
     pose, base_velocity = fields[4 * n:4 * n + 6], fields[4 * n + 6:4 * n + 12]
     contact, status = fields[4 * n + 12:]
-    require_finite("state", velocity + current + pose + base_velocity)
-    if contact & ~(CONTACT_RIGHT | CONTACT_LEFT):
-        raise MalformedPacket(f"contact bits {contact:#04x} use undefined bits")
+    framing.require_finite("state", velocity + current + pose + base_velocity)
+    framing.check_contact_bits(contact)
     return StatePacket(sequence, timestamp_us, tuple(counts), tuple(velocity), tuple(current), tuple(drives),
                        tuple(pose), tuple(base_velocity), contact, status)
+
+
+DECODERS = {framing.PacketType.STATE: decode_state, framing.PacketType.COMMAND: decode_command}

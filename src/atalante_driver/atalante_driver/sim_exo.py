@@ -15,8 +15,9 @@ is still sent) until the first enabled command arrives, so a controller that sta
 standing.
 
 ``--realtime`` (default) paces ticks with absolute deadlines on ``time.monotonic()``, waiting in
-``select()`` so commands are taken as they arrive; more than ``MAX_LAG_TICKS`` behind, it skips
-ahead (counted as overruns). ``--no-realtime`` runs in lockstep: after each STATE it waits up to
+``select()`` so commands are taken as they arrive; overruns and skipped ticks are
+``hzd_core.timing``'s (up to ``MAX_LAG_TICKS`` behind it catches up, further behind it skips ahead).
+``--no-realtime`` runs in lockstep: after each STATE it waits up to
 ``--lockstep-timeout`` for the command computed from that state, then steps.
 
 Malformed, foreign, out-of-order and bad-checksum datagrams are dropped and counted. On exit it
@@ -35,8 +36,14 @@ import numpy as np
 
 from atalante_driver import protocol
 from atalante_driver.transmission import Transmission
-from atalante_driver.transport import UdpEndpoint
-from hzd_core.sim.served import TICK, ServedSimulator, use_realtime_priority
+from hzd_core.sim.served import (
+    TICK,
+    ServedSimulator,
+    check_served_arguments,
+    serve_from_arguments,
+    served_argument_parser,
+)
+from hzd_core.udp import UdpEndpoint
 
 INT32 = (-(2**31), 2**31 - 1)
 
@@ -51,7 +58,7 @@ class SimExo(ServedSimulator):
         self.transmission = Transmission.from_model(sim.model)
         self.watchdog_ticks = int(round(float(sim.model.parameters["drivers"]["command_watchdog"]) / TICK))
         self.endpoint = UdpEndpoint(local_host=bridge_host, local_port=bridge_port, peer_host=driver_host,
-                                    peer_port=driver_port, receive=protocol.PacketType.COMMAND)
+                                    peer_port=driver_port, decode=protocol.decode_command)
         self.substeps = max(1, round(TICK / sim.timestep))
         self.hold_until_command = hold_until_command
         self.held_ticks = 0
@@ -154,32 +161,12 @@ def parse_subject(text: str | None, random_seed: int | None):
 
 
 def parse_arguments(argv=None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog="sim_exo", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--bridge-host", default="127.0.0.1", help="address the bridge binds (default 127.0.0.1)")
-    parser.add_argument("--bridge-port", type=int, default=26000, help="UDP port of the bridge; 0 = any free port")
-    parser.add_argument("--driver-host", default="127.0.0.1", help="where STATE packets go")
-    parser.add_argument("--driver-port", type=int, default=26001, help="UDP port of the driver")
+    parser = served_argument_parser("sim_exo", __doc__.split("\n\n")[0], peer="bridge", port=26000)
     parser.add_argument("--subject", help="human inside: HEIGHT,MASS[,THIGH,SHANK] (m, kg); default: empty")
     parser.add_argument("--random-subject", type=int, metavar="SEED", help="a seeded random subject instead")
-    parser.add_argument("--initial-gait", type=Path, help="gait file: start at its post-impact q, dq")
-    parser.add_argument("--duration", type=float, help="simulated seconds to run (default: until stopped)")
-    parser.add_argument("--realtime", action=argparse.BooleanOptionalAction, default=True,
-                        help="pace at 1 kHz wall clock (default) or run in lockstep with the driver")
-    parser.add_argument("--lockstep-timeout", type=float, default=0.05,
-                        help="--no-realtime: seconds to wait for the command answering each state")
-    parser.add_argument("--stop-after-silence", type=float,
-                        help="exit when no valid command arrived for this many seconds")
     parser.add_argument("--hold-until-command", action="store_true",
                         help="keep the exoskeleton on its stand (physics frozen) until the first enabled command")
-    parser.add_argument("--summary", type=Path, help="also write the exit summary (JSON) here")
-    parser.add_argument("--realtime-priority", type=int, default=0,
-                        help="SCHED_FIFO priority 1-99 for the bridge loop (needs CAP_SYS_NICE); 0 = normal")
-    arguments = parser.parse_args(argv)
-    if arguments.duration is not None and arguments.duration <= 0:
-        parser.error("--duration must be positive")
-    if arguments.stop_after_silence is not None and arguments.stop_after_silence <= 0:
-        parser.error("--stop-after-silence must be positive")
-    return arguments
+    return check_served_arguments(parser, parser.parse_args(argv))
 
 
 def initial_state(model, gait_file: Path | None):
@@ -214,10 +201,7 @@ def main(argv=None) -> int:
     exo = SimExo(sim, bridge_host=arguments.bridge_host, bridge_port=arguments.bridge_port,
                  driver_host=arguments.driver_host, driver_port=arguments.driver_port,
                  hold_until_command=arguments.hold_until_command)
-    use_realtime_priority("sim_exo", arguments.realtime_priority)
-    exo.serve(name="sim_exo", duration=arguments.duration, realtime=arguments.realtime,
-              stop_after_silence=arguments.stop_after_silence, lockstep_timeout=arguments.lockstep_timeout,
-              summary_path=arguments.summary)
+    serve_from_arguments(exo, "sim_exo", arguments)
     return 0
 
 

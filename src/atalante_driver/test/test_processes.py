@@ -20,7 +20,9 @@ from hzd_core.sim.atalante_mujoco import AtalanteMujocoSim
 
 ROOT = Path(__file__).resolve().parents[3]
 SOURCE_PATH = os.pathsep.join(str(ROOT / "src" / package) for package in ("hzd_core", "atalante_driver"))
-ENVIRONMENT = dict(os.environ, PYTHONPATH=SOURCE_PATH, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID="51")
+# the source folders first, then the workspace's path (the node needs hzd_ros and the hardware plugins)
+ENVIRONMENT = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, (SOURCE_PATH, os.environ.get("PYTHONPATH")))),
+                   ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID="51")
 
 
 def free_udp_port() -> int:

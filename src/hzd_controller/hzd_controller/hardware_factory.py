@@ -1,43 +1,32 @@
-"""Which hardware interface drives which robot: the one place that knows the drivers' constructors.
+"""The hardware a controller drives, by name, and the controller settings that depend on the robot.
 
-Used by the control process (``loop_process``), tests and benchmarks; ROS-free.
+Hardware is found through the ``hzd_hardware`` entry-point group (``hzd_core.hardware.create_hardware``):
+each driver package registers its own, so a new robot needs no change here. Used by the control process
+(``loop_process``), tests and benchmarks; ROS-free.
 """
 
 from __future__ import annotations
 
-from hzd_controller.steady_hardware import SteadyHardware
 from hzd_core.gait import Gait
-
-HARDWARE_KINDS = ("amber_udp", "atalante_udp", "steady")
+from hzd_core.hardware import HardwareSettings, create_hardware
 
 
 def make_hardware(kind: str, gait: Gait, *, board_host: str, board_port: int, local_port: int,
                   state_timeout: float | None = None, model_file: str | None = None):
-    """The robot to drive. ``state_timeout``: the driver's stale-state limit (give the controller's own,
-    so that driver and controller agree on when a state is too old to drive from); ``model_file``: the
-    controller's robot model (AMBER's transmission and limits), default the gait's."""
-    if kind == "amber_udp":
-        from amber_driver.hardware import DEFAULT_STATE_TIMEOUT, AmberUdpHardware  # lazily: only this kind
-
-        return AmberUdpHardware(board_host=board_host, board_port=board_port, local_port=local_port,
-                                model_file=model_file or gait.model_file,
-                                state_timeout=state_timeout or DEFAULT_STATE_TIMEOUT)
-    if kind == "atalante_udp":
-        from atalante_driver.hardware import AtalanteHardware
-
-        return AtalanteHardware(bridge_host=board_host, bridge_port=board_port, local_port=local_port,
-                                model=exoskeleton_model(gait), state_timeout=state_timeout)
-    if kind == "steady":
-        return SteadyHardware.from_gait(gait)
-    raise ValueError(f"unknown hardware {kind!r}; expected one of {HARDWARE_KINDS}")
+    """The robot to drive: the hardware registered as ``kind`` (entry-point group ``hzd_hardware``).
+    ``state_timeout``: the driver's stale-state limit (give the controller's own, so that driver and
+    controller agree on when a state is too old to drive from); ``model_file``: the controller's robot
+    model (AMBER's transmission and limits), default the gait's."""
+    return create_hardware(kind, HardwareSettings(
+        peer_host=board_host, peer_port=board_port, local_port=local_port, state_timeout=state_timeout,
+        model_file=model_file, gait=gait))
 
 
 def exoskeleton_model(gait: Gait):
     """The Atalante model (with the gait's wearer, if any) an exoskeleton gait was planned for."""
-    from hzd_core.models.atalante import build_model
-    from hzd_core.trajopt.atalante_planning import subject_from_request
+    from atalante_driver.hardware import exoskeleton_model as model_for
 
-    return build_model(subject_from_request((gait.targets or {}).get("subject")))
+    return model_for(gait)
 
 
 def robot_settings(gait: Gait) -> dict:

@@ -2,9 +2,10 @@
 
 Tick k is due at ``start + k * period`` (absolute deadlines: a late tick does not push the later ones
 back). The thread sleeps until ``busy_wait`` seconds before the deadline (a sleep can overshoot by a
-few hundred microseconds) and spins for the rest. A tick *overruns* when it finishes after its own
-deadline, i.e. after the time the next tick was due; the loop then skips the ticks whose time has
-already passed instead of running them back to back (no burst of stale commands).
+few hundred microseconds) and spins for the rest. Overruns and skipped ticks are
+``hzd_core.timing.PeriodicDeadlines``'s, the one definition every loop of the stack uses: a tick
+*overruns* when it finishes after the time the next tick was due; this loop then skips the ticks whose
+time has already passed instead of running them back to back (no burst of stale commands).
 
 Each tick hands the controller's ``ControlInfo`` to ``sink``: by default it is appended to ``samples``,
 a bounded ``collections.deque`` that other threads drain (``append``/``popleft`` are atomic in
@@ -29,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hzd_core.hardware import HardwareInterface
+from hzd_core.timing import PeriodicDeadlines
 
 
 @dataclass(frozen=True)
@@ -83,8 +85,7 @@ class ControlLoop:
         self._periods = np.zeros(stats_window)
         self._computes = np.zeros(stats_window)
         self.ticks = 0
-        self.overruns = 0
-        self.skipped = 0
+        self._deadlines: PeriodicDeadlines | None = None
         self.errors = 0
         self.last_error = ""
         self.realtime_priority = realtime_priority
@@ -112,6 +113,14 @@ class ControlLoop:
                 raise RuntimeError("the control loop did not stop within its timeout")
 
     # ------------------------------------------------------------------ statistics
+    @property
+    def overruns(self) -> int:
+        return self._deadlines.overruns if self._deadlines is not None else 0
+
+    @property
+    def skipped(self) -> int:
+        return self._deadlines.skipped if self._deadlines is not None else 0
+
     def stats(self) -> LoopStats:
         periods = self._window(self._periods, self.ticks - 1)   # the first tick has no period
         computes = self._window(self._computes, self.ticks)
@@ -146,8 +155,13 @@ class ControlLoop:
 
     def _run(self) -> None:
         self._set_priority()
-        clock, period = self._clock, self.period
-        due = clock()
+        clock = self._clock
+        if self._deadlines is None:
+            self._deadlines = PeriodicDeadlines(self.period, clock())          # skips, never bursts
+        else:
+            self._deadlines.restart(clock())                                   # started again: counters go on
+        deadlines = self._deadlines
+        due = deadlines.due
         previous_start = None
         while not self._stop.is_set():
             self._wait_until(due)
@@ -158,12 +172,7 @@ class ControlLoop:
             finished = clock()
             self._record(started, finished, previous_start)
             previous_start = started
-            due += period
-            if finished > due:                       # finished after its deadline (when the next was due)
-                self.overruns += 1
-                missed = int((finished - due) // period) + 1
-                self.skipped += missed
-                due += missed * period               # the next deadline still ahead: no burst
+            due = deadlines.tick_finished(finished)
 
     def _wait_until(self, due: float) -> None:
         clock = self._clock

@@ -47,8 +47,8 @@ import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from hzd_ros.parameters import check_changes, declare_parameters
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from rclpy.lifecycle import Node as LifecycleNode
@@ -60,7 +60,7 @@ from std_srvs.srv import Trigger
 
 from hzd_controller.hardware_factory import make_hardware, robot_settings
 from hzd_controller.loop_process import ControlProcess, ControlProcessError, ControlProcessGone, LoopSpec
-from hzd_controller.parameters import BY_NAME, PARAMETERS, ParameterSpec
+from hzd_controller.parameters import BY_NAME, PARAMETERS
 from hzd_core.control import ControllerConfig, GaitTracker
 from hzd_core.control.config import controller_model
 from hzd_core.gait import Gait
@@ -193,31 +193,15 @@ class ControllerNode(LifecycleNode):
 
     def _declare_parameters(self) -> dict:
         """Declare every parameter of the table with its descriptor; the checked values by name."""
-        values = {}
-        for spec in PARAMETERS:
-            try:
-                value = self.declare_parameter(spec.name, spec.default, _descriptor(spec)).value
-            except (InvalidParameterValueException, InvalidParameterTypeException) as error:
-                allowed = f"in [{spec.low}, {spec.high}]" if spec.is_number else f"a {type(spec.default).__name__}"
-                raise ValueError(f"{spec.name} must be {allowed} ({error})") from None
-            values[spec.name] = spec.check(value)          # ValueError: the node refuses to start, and says why
+        values = declare_parameters(self, PARAMETERS)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         return values
 
     def _on_set_parameters(self, parameters) -> SetParametersResult:
         """Runtime changes: only the gains, validated, then applied to the running loop."""
-        gains = {}
-        for parameter in parameters:
-            spec = BY_NAME.get(parameter.name)
-            if spec is None:
-                return SetParametersResult(successful=False, reason=f"unknown parameter {parameter.name}")
-            if not spec.runtime:
-                return SetParametersResult(successful=False,
-                                           reason=f"{parameter.name} is read-only: restart the node to change it")
-            try:
-                gains[parameter.name] = spec.check(parameter.value)
-            except ValueError as error:
-                return SetParametersResult(successful=False, reason=str(error))
+        gains, refused = check_changes(parameters, BY_NAME)
+        if refused:
+            return SetParametersResult(successful=False, reason=refused)
         if gains:
             try:
                 if self.control is not None:          # else: taken at the next configure
@@ -392,19 +376,6 @@ def _lower_this_threads_priority(nice: int) -> None:
 
 def _header(node: Node) -> Header:
     return Header(stamp=node.get_clock().now().to_msg())
-
-
-def _descriptor(spec: ParameterSpec) -> ParameterDescriptor:
-    constraints = f"one of {list(spec.choices)}" if spec.choices else ""
-    descriptor = ParameterDescriptor(description=spec.description, read_only=not spec.runtime,
-                                     additional_constraints=constraints)
-    if spec.is_number:
-        descriptor.dynamic_typing = isinstance(spec.default, float)    # -p kp:=1000 (an integer) is a number too
-        if isinstance(spec.default, int):
-            descriptor.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high), step=0)]
-        else:
-            descriptor.floating_point_range = [FloatingPointRange(from_value=spec.low, to_value=spec.high, step=0.0)]
-    return descriptor
 
 
 def _doubles(values: np.ndarray) -> array:

@@ -1,64 +1,25 @@
 """controller_node's parameters: one table with a description, a range or choices, and whether it can change.
 
-The node declares each with a ``ParameterDescriptor`` built from this table (``ros2 param describe``
-shows it), accepts an integer literal where a number is meant (``-p kp:=1000``), and refuses a bad value
-with a message that names the parameter and the allowed range. Only the gains (``kp``, ``kd``,
+The node declares each through ``hzd_ros.parameters`` (a ``ParameterDescriptor`` per row: ``ros2 param
+describe`` shows it; an integer literal is accepted where a number is meant, ``-p kp:=1000``; a bad value is
+refused with a message that names the parameter and the allowed range). Only the gains (``kp``, ``kd``,
 ``kd_damping``) change at runtime (validated, then applied to the running loop); every other parameter
 is read-only: changing it means restarting the node.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
+from hzd_ros.parameters import ParameterSpec
 
-from hzd_controller.hardware_factory import HARDWARE_KINDS
 from hzd_core.control import DEFAULT_KD, DEFAULT_KD_DAMPING, DEFAULT_KP
-
-
-@dataclass(frozen=True)
-class ParameterSpec:
-    name: str
-    default: object
-    description: str
-    low: float | None = None             # numbers: closed range [low, high]
-    high: float | None = None
-    choices: tuple[str, ...] = ()        # strings: one of these (empty: any)
-    runtime: bool = False                # may change while running
-
-    @property
-    def is_number(self) -> bool:
-        return isinstance(self.default, (int, float)) and not isinstance(self.default, bool)
-
-    def check(self, value):
-        """The value converted to the parameter's kind, or ValueError saying what is allowed."""
-        if isinstance(self.default, bool):
-            if not isinstance(value, bool):
-                raise ValueError(f"{self.name} must be true or false, got {value!r}")
-            return value
-        if self.is_number:
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f"{self.name} must be a number, got {value!r}")
-            if isinstance(self.default, int) and not float(value).is_integer():
-                raise ValueError(f"{self.name} must be an integer, got {value!r}")
-            number = type(self.default)(value)
-            if not math.isfinite(number) or (self.low is not None and number < self.low) or \
-                    (self.high is not None and number > self.high):
-                raise ValueError(f"{self.name} must be in [{self.low}, {self.high}], got {value!r}")
-            return number
-        if not isinstance(value, str):
-            raise ValueError(f"{self.name} must be a string, got {value!r}")
-        if self.choices and value not in self.choices:
-            raise ValueError(f"{self.name} must be one of {list(self.choices)}, got {value!r}")
-        return value
-
+from hzd_core.hardware import hardware_names
 
 PARAMETERS = (
     ParameterSpec("gait_file", "", "gait YAML file to walk (required); hzd-plan or request_gait writes one"),
     ParameterSpec("robot_model", "", "robot model file this controller drives with (safety ranges, torque "
                   "limits); empty: the packaged model of the gait's robot. Gaits planned on another model "
                   "(content hash) are refused"),
-    ParameterSpec("hardware", "amber_udp", "hardware interface", choices=HARDWARE_KINDS),
+    ParameterSpec("hardware", "amber_udp", "hardware interface", choices=hardware_names()),
     ParameterSpec("board_host", "127.0.0.1", "address of the motor board (AMBER) or motor-driver bridge (Atalante)"),
     ParameterSpec("board_port", 25000, "UDP port of the board or bridge", low=1, high=65535),
     ParameterSpec("local_port", 25001, "UDP port the STATE packets come to (0: any free port)", low=0, high=65535),

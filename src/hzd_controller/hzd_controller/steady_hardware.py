@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from hzd_core.gait import Gait
-from hzd_core.hardware import DriverCounters, HardwareInterface, RobotState
+from hzd_core.hardware import DriverCounters, HardwareInterface, HardwareSettings, RobotState
 
 
 class SteadyHardware(HardwareInterface):
@@ -74,3 +74,10 @@ def _readonly(values) -> np.ndarray:
     array = np.array(values, dtype=float)
     array.setflags(write=False)
     return array
+
+
+def create(settings: HardwareSettings) -> SteadyHardware:
+    """The ``steady`` hardware plugin: standing in the gait's posture (a gait is required)."""
+    if settings.gait is None:
+        raise ValueError("the steady hardware stands in a gait's posture: it needs the gait")
+    return SteadyHardware.from_gait(settings.gait)

@@ -14,10 +14,47 @@ import math
 import struct
 import zlib
 
-from hzd_core.udp import SEQUENCE_MODULUS, ChecksumError, MalformedPacket, TruncatedPacket
+from hzd_core.udp import (
+    SEQUENCE_MODULUS,
+    ChecksumError,
+    MalformedPacket,
+    ProtocolError,
+    TruncatedPacket,
+    sequence_newer,
+)
+
+# What every protocol module re-exports (``from hzd_core.framing import *``): the frame, the packet
+# errors the endpoint counts, sequence order, and the bits both protocols define the same way.
+__all__ = [
+    "CONTACT_LEFT", "CONTACT_RIGHT", "CRC", "FAULT_MASK", "FLAG_ENABLE", "HEADER", "SEQUENCE_MODULUS",
+    "ChecksumError", "Framing", "MalformedPacket", "PacketType", "ProtocolError", "TruncatedPacket",
+    "check_contact_bits", "contact_bits", "require_finite", "sequence_newer",
+]
 
 HEADER = struct.Struct("<4sBBIQ")
 CRC = struct.Struct("<I")
+
+
+class PacketType(enum.IntEnum):
+    STATE = 1          # robot -> controller
+    COMMAND = 2        # controller -> robot
+
+
+FAULT_MASK = 0x00FF    # low byte of a STATE's status: faults ("do not trust this robot"); high byte: information
+FLAG_ENABLE = 1 << 0   # COMMAND flags bit 0: drive the motors; clear = zero current, drives disabled
+CONTACT_RIGHT = 1 << 0
+CONTACT_LEFT = 1 << 1
+
+
+def contact_bits(right: bool, left: bool) -> int:
+    return (CONTACT_RIGHT if right else 0) | (CONTACT_LEFT if left else 0)
+
+
+def check_contact_bits(bits: int) -> int:
+    """MalformedPacket if a STATE's contact byte uses bits no foot has."""
+    if bits & ~(CONTACT_RIGHT | CONTACT_LEFT):
+        raise MalformedPacket(f"contact bits {bits:#04x} use undefined bits")
+    return bits
 
 
 class Framing:

@@ -218,3 +218,44 @@ class PacketHardware(HardwareInterface):
             values[f"{self.status_name}_status"] = int(bits)
             values[f"{self.status_name}_sequence"] = int(self._last_state.sequence)
         return values
+
+
+# ---------------------------------------------------------------- hardware by name (plugins)
+HARDWARE_GROUP = "hzd_hardware"
+"""The entry-point group a package registers its hardware in (ros2_control's plugin idea):
+``setup.py``: ``entry_points={"hzd_hardware": ["amber_udp = amber_driver.hardware:create"]}``.
+The entry point is a function ``create(settings: HardwareSettings) -> HardwareInterface``."""
+
+
+@dataclass(frozen=True)
+class HardwareSettings:
+    """What a controller or a driver node tells any hardware it creates; each plugin reads what it needs."""
+
+    peer_host: str = "127.0.0.1"        # the board / bridge
+    peer_port: int | None = None        # None: the plugin's default port
+    local_host: str = "127.0.0.1"
+    local_port: int = 0                 # where the peer's STATE packets come to (0: any free port)
+    state_timeout: float | None = None  # the stale-state limit; None: the plugin's default
+    model_file: str | None = None       # the robot model to drive with (None: the packaged one)
+    gait: object = None                 # hzd_core.gait.Gait the controller walks (wearer, posture), if any
+    subject: str = ""                   # a wearer "HEIGHT,MASS[,THIGH,SHANK]" when there is no gait
+
+
+def hardware_names() -> tuple[str, ...]:
+    """Every hardware an installed package registers, sorted."""
+    return tuple(sorted({entry.name for entry in _hardware_entry_points()}))
+
+
+def create_hardware(name: str, settings: HardwareSettings | None = None) -> HardwareInterface:
+    """The hardware registered as ``name``, created from ``settings``; ValueError names the choices."""
+    for entry in _hardware_entry_points():
+        if entry.name == name:
+            return entry.load()(settings or HardwareSettings())
+    raise ValueError(f"unknown hardware {name!r}; installed: {list(hardware_names())} "
+                     f"(packages register hardware in the {HARDWARE_GROUP!r} entry-point group)")
+
+
+def _hardware_entry_points():
+    from importlib.metadata import entry_points
+
+    return entry_points(group=HARDWARE_GROUP)

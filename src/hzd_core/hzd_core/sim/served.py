@@ -5,8 +5,9 @@ A subclass owns the physics and the protocol; this base owns the timing and the 
 * ``tick(wait_for_answer)``: take the newest command, send a STATE, optionally wait for the command
   that answers it (lockstep), then ``step_physics()`` for one millisecond;
 * ``run(...)``: tick in real time with absolute deadlines (waiting in ``select()`` so that commands
-  are timestamped as they arrive; a loop that falls more than ``MAX_LAG_TICKS`` behind skips ahead,
-  counted as overruns, instead of racing to catch up), or in lockstep with the driver;
+  are timestamped as they arrive; overruns are ``hzd_core.timing``'s: a loop up to ``MAX_LAG_TICKS``
+  behind catches up, one further behind skips ahead, counted, instead of racing), or in lockstep
+  with the driver;
 * the round trip of each STATE to the COMMAND that names it (``state_sequence``), for benchmarks.
 
 Subclasses set ``self.endpoint`` (a ``hzd_core.udp.UdpEndpoint`` receiving commands) and implement
@@ -15,14 +16,17 @@ Subclasses set ``self.endpoint`` (a ``hzd_core.udp.UdpEndpoint`` receiving comma
 
 from __future__ import annotations
 
+import argparse
 import json
 import select
 import signal
 import time
 from collections import OrderedDict
+from pathlib import Path
 
 import numpy as np
 
+from hzd_core.timing import PeriodicDeadlines
 from hzd_core.udp import SEQUENCE_MODULUS
 
 TICK = 0.001                     # s: the hardware's 1 kHz cycle
@@ -37,7 +41,8 @@ class ServedSimulator:
 
     def __init__(self):
         self.ticks = 0
-        self.overruns = 0
+        # catches up on a few late ticks (simulated time stays on the wall clock), skips beyond that
+        self._deadlines = PeriodicDeadlines(TICK, time.monotonic(), catch_up_ticks=MAX_LAG_TICKS)
         self.commands_applied = 0
         self.latencies: list[float] = []
         self._state_sequence = 0
@@ -104,19 +109,22 @@ class ServedSimulator:
         """Tick until ``duration`` (simulated seconds), driver silence, or ``should_stop()``."""
         max_ticks = None if duration is None else int(round(duration / TICK))
         start = time.monotonic()
-        deadline = start
+        self._deadlines.restart(start)
         while max_ticks is None or self.ticks < max_ticks:
             if should_stop() or self._silent_for(stop_after_silence, start):
                 break
             self.tick(wait_for_answer=None if realtime else lockstep_timeout)
             if realtime:
-                deadline += TICK
-                lag = time.monotonic() - deadline
-                if lag > MAX_LAG_TICKS * TICK:
-                    skipped = int(lag / TICK)
-                    self.overruns += skipped
-                    deadline += skipped * TICK
-                self._wait_until(deadline)
+                self._wait_until(self._deadlines.tick_finished(time.monotonic()))
+
+    @property
+    def overruns(self) -> int:
+        """Ticks that finished after the next one was due (``hzd_core.timing``)."""
+        return self._deadlines.overruns
+
+    @property
+    def skipped(self) -> int:
+        return self._deadlines.skipped
 
     def _silent_for(self, seconds: float | None, start: float) -> bool:
         if seconds is None:
@@ -174,6 +182,7 @@ class ServedSimulator:
         summary = {
             "ticks": self.ticks,
             "overruns": self.overruns,
+            "skipped": self.skipped,
             "commands_applied": self.commands_applied,
             "last_state_sequence": self._state_sequence,
             "last_command_sequence": None if self._command is None else self._command.sequence,
@@ -187,6 +196,44 @@ class ServedSimulator:
                 "max": float(latencies_us.max()),
             }
         return summary
+
+
+def served_argument_parser(prog: str, description: str, *, peer: str, port: int) -> argparse.ArgumentParser:
+    """The options every simulator's command line has; ``peer`` names what it plays ("board", "bridge")."""
+    parser = argparse.ArgumentParser(prog=prog, description=description)
+    parser.add_argument(f"--{peer}-host", default="127.0.0.1", help=f"address the {peer} binds (default 127.0.0.1)")
+    parser.add_argument(f"--{peer}-port", type=int, default=port, help=f"UDP port of the {peer}; 0 = any free port")
+    parser.add_argument("--driver-host", default="127.0.0.1", help="where STATE packets go")
+    parser.add_argument("--driver-port", type=int, default=port + 1, help="UDP port of the driver")
+    parser.add_argument("--initial-gait", type=Path, help="gait file: start at its post-impact q, dq")
+    parser.add_argument("--duration", type=float, help="simulated seconds to run (default: until stopped)")
+    parser.add_argument("--realtime", action=argparse.BooleanOptionalAction, default=True,
+                        help="pace at 1 kHz wall clock (default) or run in lockstep with the driver")
+    parser.add_argument("--lockstep-timeout", type=float, default=0.05,
+                        help="--no-realtime: seconds to wait for the command answering each state")
+    parser.add_argument("--stop-after-silence", type=float,
+                        help="exit when no valid command arrived for this many seconds")
+    parser.add_argument("--summary", type=Path, help="also write the exit summary (JSON) here")
+    parser.add_argument("--realtime-priority", type=int, default=0,
+                        help=f"SCHED_FIFO priority 1-99 for the {peer} loop (needs CAP_SYS_NICE); 0 = normal")
+    return parser
+
+
+def check_served_arguments(parser: argparse.ArgumentParser, arguments: argparse.Namespace) -> argparse.Namespace:
+    """Refuse what no simulator can run (the parser exits with status 2 and says why)."""
+    if arguments.duration is not None and arguments.duration <= 0:
+        parser.error("--duration must be positive")
+    if arguments.stop_after_silence is not None and arguments.stop_after_silence <= 0:
+        parser.error("--stop-after-silence must be positive")
+    return arguments
+
+
+def serve_from_arguments(simulator: ServedSimulator, name: str, arguments: argparse.Namespace) -> dict:
+    """Run a simulator as its command line asked: priority, then ``serve``."""
+    use_realtime_priority(name, arguments.realtime_priority)
+    return simulator.serve(name=name, duration=arguments.duration, realtime=arguments.realtime,
+                           stop_after_silence=arguments.stop_after_silence,
+                           lockstep_timeout=arguments.lockstep_timeout, summary_path=arguments.summary)
 
 
 def use_realtime_priority(name: str, priority: int) -> None:

@@ -1,0 +1,110 @@
+"""Each robot's protocol as a test plays it by hand: the one place the contract tests know a robot.
+
+A ``Rig`` says how to build a valid STATE datagram, how to read a COMMAND back, how to make the
+robot's hardware interface on a given peer port, and which gait the controller walks on it. The
+hardware-contract tests are parametrised over ``RIGS``: a new robot adds one rig here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@dataclass(frozen=True)
+class Rig:
+    name: str                 # the hardware plugin
+    joints: int
+    state_size: int
+    gait_file: Path
+    protocol: object
+
+    def state(self, sequence: int) -> bytes:
+        """A valid STATE datagram in a standing pose, numbered ``sequence``."""
+        raise NotImplementedError
+
+    def command(self, sequence: int) -> bytes:
+        """A valid COMMAND datagram (the wrong direction for a driver)."""
+        raise NotImplementedError
+
+    def read_command(self, data: bytes) -> tuple[bool, np.ndarray]:
+        """(ENABLE set, setpoints) of a COMMAND datagram."""
+        raise NotImplementedError
+
+    def hardware(self, peer_port: int, clock, state_timeout: float = 0.005):
+        from hzd_core.hardware import HardwareSettings, create_hardware
+
+        hardware = create_hardware(self.name, HardwareSettings(peer_port=peer_port, state_timeout=state_timeout))
+        hardware._clock = clock                      # the test's clock: staleness without sleeping
+        return hardware
+
+
+class AmberRig(Rig):
+    def __init__(self):
+        from amber_driver import protocol
+
+        super().__init__("amber_udp", 4, protocol.STATE_SIZE,
+                         REPO / "docs" / "results" / "gaits" / "amber3m_w1_1_w2_1.yaml", protocol)
+
+    def state(self, sequence: int) -> bytes:
+        from amber_driver.transmission import Transmission
+
+        p = self.protocol
+        counts = Transmission.from_file().joint_angle_to_counts((0.1, 0.4, -0.2, 0.3))
+        return p.encode_state(p.StatePacket(
+            sequence=sequence, timestamp_us=sequence * 1000, encoder_counts=tuple(int(c) for c in counts),
+            encoder_velocity=(0, 0, 0, 0), boom_x=0.0, boom_z=0.85, boom_pitch_counts=0, boom_dx=0.0,
+            boom_dz=0.0, boom_dpitch=0.0, contact_bits=p.contact_bits(True, False), status=0))
+
+    def command(self, sequence: int) -> bytes:
+        p = self.protocol
+        return p.encode_command(p.CommandPacket(sequence, 0, p.CommandMode.CURRENT, True, 0, (0.0,) * 4))
+
+    def read_command(self, data: bytes):
+        packet = self.protocol.decode_command(data)
+        return packet.enable, np.array(packet.setpoints)
+
+
+class AtalanteRig(Rig):
+    def __init__(self):
+        from atalante_driver import protocol
+
+        super().__init__("atalante_udp", 12, protocol.STATE_SIZE,
+                         REPO / "docs" / "results" / "atalante" / "gaits" / "atalante_subject0_w1_1_w2_0.001.yaml",
+                         protocol)
+
+    def state(self, sequence: int) -> bytes:
+        p = self.protocol
+        return p.encode_state(p.StatePacket(
+            sequence=sequence, timestamp_us=sequence * 1000, encoder_counts=(0,) * 12, joint_velocity=(0.0,) * 12,
+            measured_current=(0.0,) * 12, drive_status=(1,) * 12, base_pose=(0.0, 0.0, 0.9, 0.0, 0.0, 0.0),
+            base_velocity=(0.0,) * 6, contact_bits=p.contact_bits(True, True), status=0))
+
+    def command(self, sequence: int) -> bytes:
+        p = self.protocol
+        return p.encode_command(p.CommandPacket(sequence, 0, True, 0, (0.0,) * 12))
+
+    def read_command(self, data: bytes):
+        packet = self.protocol.decode_command(data)
+        return packet.enable, np.array(packet.currents)
+
+
+def rigs() -> list[Rig]:
+    return [AmberRig(), AtalanteRig()]
+
+
+RIG_NAMES = ["amber", "atalante"]
+
+
+class Clock:
+    """A clock the test moves by hand."""
+
+    def __init__(self):
+        self.now = 5000.0
+
+    def __call__(self):
+        return self.now

@@ -1,0 +1,153 @@
+"""Both drivers' bring-up nodes, one code path (hzd_ros.driver_node), over real DDS against the real
+simulated hardware (MuJoCo behind the UDP protocol, in a thread): lifecycle, topics, commands by name,
+bad commands dropped and counted, deactivate disables, namespaces compose."""
+
+from __future__ import annotations
+
+import math
+import socket
+import threading
+import time
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from lifecycle_msgs.msg import Transition  # noqa: E402
+from lifecycle_msgs.srv import ChangeState  # noqa: E402
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64MultiArray, UInt8  # noqa: E402
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def wait_until(condition, timeout=15.0, what="condition"):
+    give_up = time.monotonic() + timeout
+    while time.monotonic() < give_up:
+        if condition():
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def amber_robot(driver_port):
+    from amber_driver.node import AmberDriverNode
+    from amber_driver.sim_board import SimBoard
+    from hzd_core.sim.amber_mujoco import AmberMujocoSim
+
+    sim = AmberMujocoSim()
+    board = SimBoard(sim, driver_port=driver_port, hold_until_enabled=True).open()
+    sim.reset(sim.standing_configuration(), [0.0] * sim.model.nv)
+    return AmberDriverNode, board, "board", ["x", "z", "pitch"]
+
+
+def atalante_robot(driver_port):
+    from atalante_driver.node import AtalanteDriverNode
+    from atalante_driver.sim_exo import SimExo
+    from hzd_core.models.atalante import build_model
+    from hzd_core.sim.atalante_mujoco import AtalanteMujocoSim
+
+    exo = SimExo(AtalanteMujocoSim(build_model()), driver_port=driver_port, hold_until_command=True).open()
+    return AtalanteDriverNode, exo, "bridge", ["x", "y", "z", "roll", "pitch", "yaw"]
+
+
+@pytest.fixture(params=["amber", "atalante"])
+def running(request):
+    """(driver node, client node, simulator, peer name, base coordinates, namespace), spinning in threads."""
+    driver_port = free_udp_port()
+    node_class, simulator, peer, base = (amber_robot if request.param == "amber" else atalante_robot)(driver_port)
+    stop = threading.Event()
+    sim_thread = threading.Thread(target=simulator.run, kwargs={"realtime": True, "should_stop": stop.is_set})
+    sim_thread.start()
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    namespace = f"/{request.param}_robot"
+    node = node_class(context=context, namespace=namespace, parameter_overrides=[
+        Parameter(f"{peer}_port", value=simulator.endpoint.local_address[1]),
+        Parameter("local_port", value=driver_port), Parameter("publish_rate", value=200.0),
+        Parameter("diagnostics_period", value=0.2)])
+    client = rclpy.create_node("driver_test_client", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    executor.add_node(client)
+
+    def spin():
+        try:
+            executor.spin()
+        except ExternalShutdownException:
+            pass
+
+    spin_thread = threading.Thread(target=spin, daemon=True)
+    spin_thread.start()
+    yield node, client, simulator, peer, base, namespace
+    rclpy.shutdown(context=context)
+    spin_thread.join(timeout=5)
+    node._release()
+    node.destroy_node()
+    client.destroy_node()
+    stop.set()
+    sim_thread.join(timeout=5)
+    simulator.close()
+
+
+def change_state(client, node_name: str, transition_id: int) -> bool:
+    service = client.create_client(ChangeState, f"{node_name}/change_state")
+    assert service.wait_for_service(timeout_sec=10.0)
+    future = service.call_async(ChangeState.Request(transition=Transition(id=transition_id)))
+    wait_until(future.done, what=f"transition {transition_id}")
+    return future.result().success
+
+
+def test_lifecycle_topics_commands_and_bad_input(running):
+    node, client, simulator, peer, base, namespace = running
+    name = node.get_fully_qualified_name()
+    assert name == f"{namespace}/{node.node_name}"
+    joint_states, diagnostics, bases, contacts = [], [], [], []
+    client.create_subscription(JointState, f"{namespace}/joint_states", joint_states.append, 10)
+    client.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, 10)
+    client.create_subscription(Float64MultiArray, f"{name}/floating_base", bases.append, 10)
+    client.create_subscription(UInt8, f"{name}/contact", contacts.append, 10)
+    commands = client.create_publisher(JointState, f"{name}/joint_commands", 10)
+
+    assert change_state(client, name, Transition.TRANSITION_CONFIGURE)
+    wait_until(lambda: diagnostics, what="diagnostics while inactive")
+    status = diagnostics[-1].status[0]
+    assert status.name == f"{name}: {peer}"                     # composes with the namespace
+    assert status.hardware_id.startswith(node.hardware_name + "@127.0.0.1:")
+    values = {pair.key: pair.value for pair in status.values}
+    assert values["active"] == "False"
+    assert {"received", "dropped_checksum", "dropped_foreign", "loop_overruns", "rejected_commands"} <= set(values)
+    assert not joint_states                                      # lifecycle publishers stay quiet while inactive
+
+    assert change_state(client, name, Transition.TRANSITION_ACTIVATE)
+    wait_until(lambda: joint_states and bases and contacts, what="joint states, floating base and contact")
+    joints = list(node.hardware.joint_names)
+    assert list(joint_states[-1].name) == joints
+    assert len(joint_states[-1].position) == len(joints) and all(map(math.isfinite, joint_states[-1].position))
+    assert bases[-1].layout.dim[0].label.split()[: len(base)] == base
+    assert len(bases[-1].data) == 2 * len(base)
+
+    wait_until(lambda: commands.get_subscription_count() > 0, what="the command subscription")
+    good = JointState(name=list(reversed(joints)), effort=[5.0] * len(joints))
+
+    def enabled_command_arrived():
+        commands.publish(good)
+        return simulator._command is not None and simulator._command.enable
+    wait_until(enabled_command_arrived, what="an enabled command at the simulated hardware")
+    wait_until(lambda: joint_states[-1].effort[0] > 0, what="the commanded torque in joint_states")
+
+    commands.publish(JointState(name=joints[:-1], effort=[1.0] * (len(joints) - 1)))        # a joint missing
+    commands.publish(JointState(name=joints, effort=[math.nan] * len(joints)))
+    commands.publish(JointState(name=joints[:1] * len(joints), effort=[1.0] * len(joints)))  # one joint repeated
+    wait_until(lambda: node.rejected_commands == 3, what="the bad commands to be dropped and counted")
+
+    assert change_state(client, name, Transition.TRANSITION_DEACTIVATE)
+    wait_until(lambda: not simulator._command.enable, timeout=2.0, what="the disabling command")
+    assert change_state(client, name, Transition.TRANSITION_CLEANUP)
+    assert node.hardware is None and node.loop is None

@@ -1,0 +1,343 @@
+"""The hardware contract, the same for every robot and for the controller that drives it (issues 11, 12).
+
+Each case runs against AMBER's motor boards and Atalante's motor-driver bridge through their real
+drivers (created by name, as the controller and the driver nodes create them), with the peer played by
+hand over real UDP sockets on 127.0.0.1 (``robot_rigs``). The driver's clock is the test's, so
+staleness is tested without sleeping:
+
+* the endpoint: drains to the newest packet; drops foreign, malformed, truncated, oversize, wrong-type,
+  bad-checksum, duplicate and late datagrams, each counted by reason; random bytes never raise;
+* no ENABLE before a state has arrived, and none from a stale state: zero current, drives disabled;
+* a non-finite torque is a fault (raised, drives disabled), never a silently zeroed joint;
+* deactivate sends the disabling command at once, and nothing is enabled until activated again;
+* a replayed old STATE, however often, is never accepted as a peer restart; a fresh, strictly
+  increasing numbering is;
+* the controller (its real control process over the same hardware) obeys the same rules end to end:
+  ENABLE only from fresh states, disabled when the peer goes quiet, deactivate disables, foreign and
+  malformed datagrams are counted and change nothing, a restarted peer is followed.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import socket
+import threading
+import time
+
+import numpy as np
+import pytest
+from robot_rigs import RIG_NAMES, Clock, rigs
+
+from hzd_core.hardware import NonFiniteCommand
+from hzd_core.udp import RESYNC_AFTER
+
+RIGS = dict(zip(RIG_NAMES, rigs(), strict=True))
+
+
+def udp_socket(timeout: float = 1.0) -> socket.socket:
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(timeout)
+    return sock
+
+
+@pytest.fixture(params=RIG_NAMES)
+def rig(request):
+    """(rig, hardware configured and active, the peer's socket, an intruder's socket, clock)."""
+    rig = RIGS[request.param]
+    peer, intruder, clock = udp_socket(), udp_socket(), Clock()
+    hardware = rig.hardware(peer.getsockname()[1], clock)
+    hardware.configure()
+    hardware.activate()
+    yield rig, hardware, peer, intruder, clock
+    hardware.close()
+    peer.close()
+    intruder.close()
+
+
+def seen(counters) -> int:
+    c = counters
+    return c.received + c.dropped_malformed + c.dropped_checksum + c.dropped_out_of_order + c.dropped_foreign
+
+
+def deliver(hardware, sender, *datagrams):
+    """Send datagrams to the driver and read until each was accepted or dropped (and counted); the
+    state the driver holds afterwards."""
+    before = seen(hardware.counters())
+    for datagram in datagrams:
+        sender.sendto(datagram, hardware.local_address)
+    deadline = time.monotonic() + 2.0
+    while time.monotonic() < deadline:
+        state = hardware.read()
+        if seen(hardware.counters()) >= before + len(datagrams):
+            return state
+        time.sleep(0.001)
+    raise AssertionError(f"only {seen(hardware.counters()) - before} of {len(datagrams)} datagrams arrived")
+
+
+def command_sent(rig, peer):
+    data, _ = peer.recvfrom(4096)
+    return rig.read_command(data)
+
+
+# ---------------------------------------------------------------- the endpoint
+def test_nothing_arrived_means_no_state(rig):
+    _, hardware, _, _, _ = rig
+    assert hardware.read() is None
+    assert hardware.counters().received == 0
+
+
+def test_the_newest_of_several_states_is_taken(rig):
+    rig, hardware, peer, _, _ = rig
+    assert deliver(hardware, peer, rig.state(1), rig.state(2), rig.state(3)).sequence == 3
+    assert hardware.counters().received == 3
+
+
+def test_bad_datagrams_are_dropped_and_counted_by_reason(rig):
+    rig, hardware, peer, intruder, _ = rig
+    bad_crc = bytearray(rig.state(11))
+    bad_crc[rig.state_size // 2] ^= 0x01
+    deliver(hardware, peer,
+            rig.state(10),
+            rig.state(10)[: rig.state_size // 2],      # truncated
+            b"",                                        # empty datagram
+            b"hello, robot: not a packet",              # garbage
+            os.urandom(rig.state_size),                 # random bytes of the right length
+            bytes(bad_crc),                             # checksum
+            rig.command(1),                             # wrong direction
+            rig.state(1) + bytes(3000),                 # oversize
+            rig.state(10),                              # duplicate
+            rig.state(9),                               # late
+            rig.state(12))
+    state = deliver(hardware, intruder, rig.state(13))  # valid bytes from a foreign address
+    c = hardware.counters()
+    assert state.sequence == 12
+    assert c.received == 2
+    assert c.dropped_truncated == 2
+    assert c.dropped_malformed == 6                     # truncated x2, garbage, random, wrong type, oversize
+    assert c.dropped_checksum == 1
+    assert c.dropped_out_of_order == 2
+    assert c.dropped_foreign == 1
+
+
+def test_random_bytes_never_raise_and_are_never_accepted(rig):
+    rig, hardware, peer, _, _ = rig
+    generator = random.Random(rig.name)
+    datagrams = [bytes(generator.getrandbits(8) for _ in range(generator.randrange(0, 2 * rig.state_size)))
+                 for _ in range(150)]
+    # valid headers with random bodies reach the deeper checks too
+    datagrams += [rig.state(1)[:18] + bytes(generator.getrandbits(8) for _ in range(rig.state_size - 18))
+                  for _ in range(50)]
+    deliver(hardware, peer, *datagrams)
+    c = hardware.counters()
+    assert c.received == 0
+    assert c.dropped_malformed + c.dropped_checksum == len(datagrams)
+
+
+def test_the_sequence_wraps_around(rig):
+    rig, hardware, peer, _, _ = rig
+    state = deliver(hardware, peer, rig.state(2**32 - 2), rig.state(2**32 - 1), rig.state(0), rig.state(1))
+    assert state.sequence == 1 and hardware.counters().received == 4
+
+
+# ---------------------------------------------------------------- safety
+def test_no_enable_before_the_first_state(rig):
+    rig, hardware, peer, _, _ = rig
+    hardware.write(np.full(rig.joints, 5.0))
+    enabled, setpoints = command_sent(rig, peer)
+    assert not enabled and not np.any(setpoints)
+    assert hardware.diagnostics()["watchdog_commands"] == 1
+
+
+def test_stale_state_disables_the_drives_until_a_fresh_one_comes(rig):
+    rig, hardware, peer, _, clock = rig
+    deliver(hardware, peer, rig.state(1))
+    hardware.write(np.full(rig.joints, 5.0))
+    enabled, setpoints = command_sent(rig, peer)
+    assert enabled and np.all(setpoints > 0)
+    clock.now += 0.006                                   # the peer went silent for longer than the limit
+    assert hardware.read() is not None
+    for _ in range(3):
+        hardware.write(np.full(rig.joints, 5.0))
+        enabled, setpoints = command_sent(rig, peer)
+        assert not enabled and not np.any(setpoints)
+    assert hardware.diagnostics()["watchdog_commands"] == 3
+    deliver(hardware, peer, rig.state(2))                # the peer is back: commands flow again
+    hardware.write(np.full(rig.joints, 5.0))
+    enabled, _ = command_sent(rig, peer)
+    assert enabled
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_a_non_finite_torque_is_a_fault_not_a_zero(rig, bad):
+    rig, hardware, peer, _, _ = rig
+    deliver(hardware, peer, rig.state(1))
+    torque = np.full(rig.joints, 5.0)
+    torque[rig.joints // 2] = bad
+    with pytest.raises(NonFiniteCommand):
+        hardware.write(torque)
+    enabled, setpoints = command_sent(rig, peer)
+    assert not enabled and not np.any(setpoints)
+    assert hardware.diagnostics()["nonfinite_commands"] == 1
+
+
+def test_deactivate_disables_at_once_and_nothing_is_enabled_until_activated(rig):
+    rig, hardware, peer, _, _ = rig
+    deliver(hardware, peer, rig.state(1))
+    hardware.write(np.full(rig.joints, 5.0))
+    assert command_sent(rig, peer)[0]
+    hardware.deactivate()
+    enabled, setpoints = command_sent(rig, peer)         # sent by deactivate itself
+    assert not enabled and not np.any(setpoints)
+    hardware.write(np.full(rig.joints, 5.0))             # dropped while inactive: nothing is sent
+    peer.settimeout(0.2)
+    with pytest.raises(TimeoutError):
+        peer.recvfrom(4096)
+    assert hardware.diagnostics()["dropped_commands_inactive"] == 1
+    hardware.activate()
+    deliver(hardware, peer, rig.state(2))
+    hardware.write(np.full(rig.joints, 5.0))
+    peer.settimeout(1.0)
+    assert command_sent(rig, peer)[0]
+
+
+def test_a_replayed_old_state_is_never_taken_for_a_restart(rig):
+    rig, hardware, peer, _, _ = rig
+    deliver(hardware, peer, rig.state(1000))
+    for _ in range(3 * RESYNC_AFTER):                    # one old packet, replayed again and again
+        assert deliver(hardware, peer, rig.state(10)).sequence == 1000
+    counters = hardware.counters()
+    assert counters.resyncs == 0 and counters.dropped_out_of_order == 3 * RESYNC_AFTER
+
+
+def test_a_restarted_peer_counting_up_afresh_is_accepted(rig):
+    rig, hardware, peer, _, _ = rig
+    deliver(hardware, peer, rig.state(1000))
+    for sequence in range(1, RESYNC_AFTER):
+        assert deliver(hardware, peer, rig.state(sequence)).sequence == 1000
+    assert deliver(hardware, peer, rig.state(RESYNC_AFTER)).sequence == RESYNC_AFTER
+    assert hardware.counters().resyncs == 1
+
+
+# ---------------------------------------------------------------- the controller over the same hardware
+class PlayedPeer:
+    """The board / bridge played by a thread: STATE at ~1 kHz while ``sending``, every command kept."""
+
+    def __init__(self, rig, driver_port: int):
+        self.rig, self.driver_port = rig, driver_port
+        self.socket = udp_socket(timeout=0.01)
+        self.sending = threading.Event()
+        self.sequence = 0
+        self.commands: list[tuple[float, bool, np.ndarray]] = []
+        self._stop = threading.Event()
+        self._threads = [threading.Thread(target=self._send, daemon=True),
+                         threading.Thread(target=self._receive, daemon=True)]
+
+    def __enter__(self):
+        for thread in self._threads:
+            thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        for thread in self._threads:
+            thread.join(2.0)
+        self.socket.close()
+
+    def restart_numbering(self) -> None:
+        self.sequence = 0                # as a rebooted board does
+
+    def _send(self):
+        while not self._stop.is_set():
+            if self.sending.is_set():
+                self.sequence += 1
+                self.socket.sendto(self.rig.state(self.sequence), ("127.0.0.1", self.driver_port))
+            time.sleep(0.001)
+
+    def _receive(self):
+        while not self._stop.is_set():
+            try:
+                data, _ = self.socket.recvfrom(4096)
+            except TimeoutError:
+                continue
+            enabled, setpoints = self.rig.read_command(data)
+            self.commands.append((time.monotonic(), enabled, setpoints))
+
+    def commands_since(self, moment: float):
+        return [(enabled, setpoints) for at, enabled, setpoints in list(self.commands) if at >= moment]
+
+
+def wait_for(condition, timeout: float, what: str):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def control_process(rig, peer_port: int, driver_port: int):
+    from hzd_controller.hardware_factory import robot_settings
+    from hzd_controller.loop_process import ControlProcess, LoopSpec
+    from hzd_core.control import ControllerConfig, GaitTracker
+    from hzd_core.control.config import controller_model
+    from hzd_core.gait import Gait
+
+    gait = Gait.load(rig.gait_file)
+    tracker = GaitTracker.from_gait(gait)
+    model, model_file = controller_model(gait, None)
+    config = ControllerConfig.for_tracker(tracker, model=model, stale_timeout=0.02, **robot_settings(gait))
+    return ControlProcess(LoopSpec(gait=gait, config=config, hardware=rig.name, hardware_options={
+        "board_host": "127.0.0.1", "board_port": peer_port, "local_port": driver_port,
+        "model_file": str(model_file)}))
+
+
+@pytest.mark.parametrize("name", RIG_NAMES)
+def test_the_controller_keeps_the_contract_end_to_end(name):
+    rig = RIGS[name]
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        driver_port = probe.getsockname()[1]
+    with PlayedPeer(rig, driver_port) as peer:
+        control = control_process(rig, peer.socket.getsockname()[1], driver_port)
+        control.start()
+        try:
+            control.activate()
+            started = time.monotonic()
+            wait_for(lambda: len(peer.commands_since(started)) > 50, 10, "commands before any state")
+            assert not any(enabled for enabled, _ in peer.commands_since(started)), "ENABLE without a state"
+
+            peer.sending.set()
+            wait_for(lambda: sum(e for e, _ in peer.commands_since(started)) > 100, 10, "enabled commands")
+
+            with udp_socket() as intruder:                           # foreign and malformed datagrams
+                for _ in range(20):
+                    intruder.sendto(rig.state(peer.sequence + 1000), ("127.0.0.1", driver_port))
+                    peer.socket.sendto(b"not a packet", ("127.0.0.1", driver_port))
+            time.sleep(0.2)
+            driver = control.snapshot()["driver"]
+            assert driver["dropped_foreign"] >= 20 and driver["dropped_malformed"] >= 20
+            assert driver["nonfinite_commands"] == 0
+
+            peer.sending.clear()                                     # the peer goes quiet
+            time.sleep(0.1)                                          # 5x the 20 ms stale limit
+            quiet = time.monotonic()
+            wait_for(lambda: len(peer.commands_since(quiet)) > 20, 5, "commands while the peer is quiet")
+            assert not any(enabled for enabled, _ in peer.commands_since(quiet)), "ENABLE from a stale state"
+            assert all(not np.any(setpoints) for _, setpoints in peer.commands_since(quiet))
+
+            peer.restart_numbering()                                 # the peer reboots and counts afresh
+            peer.sending.set()
+            restarted = time.monotonic()
+            wait_for(lambda: any(e for e, _ in peer.commands_since(restarted)), 10, "enabled commands after restart")
+            assert control.snapshot()["driver"]["resyncs"] == 1
+
+            control.deactivate()
+            returned = time.monotonic()
+            time.sleep(0.2)
+            assert not any(enabled for enabled, _ in peer.commands_since(returned)), "ENABLE after deactivate"
+            assert not peer.commands[-1][1], "deactivate did not disable the drives"
+        finally:
+            control.stop()
+        assert peer.commands and not peer.commands[-1][1]             # the last word disabled the drives
