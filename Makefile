@@ -2,7 +2,7 @@
 SHELL := /bin/bash
 ROOT := $(abspath .)
 STAMP := ros2_ws/install/.setup-stamp
-SOURCES := $(shell find src -name package.xml -o -name setup.py -o -name CMakeLists.txt -o -name '*.msg' -o -name '*.srv' 2>/dev/null)
+SOURCES := $(shell find src ros2_ws/fallback -name package.xml -o -name setup.py -o -name CMakeLists.txt -o -name '*.msg' -o -name '*.srv' 2>/dev/null)
 
 .PHONY: setup demo demo-exo test lint bench clean
 

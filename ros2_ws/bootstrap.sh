@@ -30,10 +30,26 @@ fi
 step "applying the fixes the ROS 2 wheels need (rosidl export include paths)"
 "$VENV/bin/python" "$WS/fix_wheels.py" "$VENV"
 
-step "building the workspace with colcon (src/ -> ros2_ws/install)"
+# Standard message packages the PyPI wheels lack (tf2_msgs): built from ros2_ws/fallback only where the
+# installed ROS (the venv's wheels, or a full install on the caller's AMENT_PREFIX_PATH) has none, so a
+# full ROS install keeps its own.
+installed_prefixes="$VENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
+base_paths=("$ROOT/src")
+for fallback in "$WS"/fallback/*/; do
+  package=$(basename "$fallback")
+  if AMENT_PREFIX_PATH="$installed_prefixes" "$VENV/bin/python" -c \
+       "from ament_index_python.packages import get_package_prefix; get_package_prefix('$package')" 2>/dev/null; then
+    step "$package is installed: ros2_ws/fallback/$package not built"
+  else
+    step "the installed ROS 2 has no $package: building ros2_ws/fallback/$package"
+    base_paths+=("${fallback%/}")
+  fi
+done
 export VIRTUAL_ENV="$VENV" PATH="$VENV/bin:$PATH" AMENT_PREFIX_PATH="$VENV"
+
+step "building the workspace with colcon (src/ -> ros2_ws/install)"
 cd "$WS"
-colcon build --base-paths "$ROOT/src" --symlink-install --event-handlers console_cohesion- summary+ \
+colcon build --base-paths "${base_paths[@]}" --symlink-install --event-handlers console_cohesion- summary+ \
   --cmake-args -DBUILD_TESTING=OFF -Wno-dev
 
 echo

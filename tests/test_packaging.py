@@ -50,7 +50,8 @@ def test_core_never_imports_rclpy():
 # installed by ros2_ws/requirements.txt and named here as their ROS/rosdep counterparts)
 PROVIDED_BY = {"numpy": "python3-numpy", "yaml": "python3-yaml", "matplotlib": "python3-matplotlib",
                "casadi": "casadi", "mujoco": "mujoco", "pinocchio": "pinocchio", "ray": "python3-ray",
-               "mcap": "python3-mcap", "mcap_ros2": "python3-mcap-ros2", "hypothesis": "python3-hypothesis"}
+               "mcap": "python3-mcap", "mcap_ros2": "python3-mcap-ros2", "hypothesis": "python3-hypothesis",
+               "foxglove": "python3-foxglove-sdk"}
 
 
 def imported_packages(package) -> set[str]:

@@ -11,6 +11,7 @@ import json
 import subprocess
 import sys
 
+from bag_checks import check_robot_view
 from support import REPO, ros_environment
 
 STEPS = 10
@@ -46,6 +47,8 @@ def test_walks_ten_steps_through_real_processes(tmp_path):
     analysis = summary["analysis"]
     assert analysis.get("steps", 0) >= STEPS - 2, analysis.keys()
     assert (out / "analysis" / "phase_portrait.png").exists()
+    # the bag opens as a 3D replay: URDF with visuals, tf of every link at >= 100 Hz agreeing with FK, odometry
+    check_robot_view(out / "bag", base_link="torso")
 
 
 def test_exoskeleton_demo_walks_ten_steps_forward_and_stays_up(tmp_path):
@@ -58,4 +61,4 @@ def test_exoskeleton_demo_walks_ten_steps_forward_and_stays_up(tmp_path):
     assert summary["distance"] > 0.5 * STEPS * 0.2, summary["distance"]
     assert abs(sim["q"][1]) < 0.5
     assert all(code in (0, -2, 130) for code in summary["exit_codes"].values()), summary["exit_codes"]
-    assert (out / "bag").is_dir()
+    check_robot_view(out / "bag", base_link="pelvis")

@@ -13,6 +13,8 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*')),
+        # robot descriptions with visual geometry, written from the models' parameter files
+        ('share/' + package_name + '/urdf', glob('hzd_core/models/*.urdf')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

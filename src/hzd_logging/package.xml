@@ -9,6 +9,10 @@
 
   <exec_depend>hzd_core</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <!-- foxglove-sdk from PyPI (ros2_ws/requirements.txt): the Foxglove WebSocket server -->
+  <exec_depend>python3-foxglove-sdk</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>hzd_interfaces</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>

@@ -25,6 +25,7 @@ setup(
             'recorder = hzd_logging.recorder:main',
             'replay = hzd_logging.replay:main',
             'hzd-analyze = hzd_logging.analysis:main',
+            'foxglove_bridge = hzd_logging.foxglove_bridge:main',
         ],
     },
 )

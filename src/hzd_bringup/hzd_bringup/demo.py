@@ -268,6 +268,7 @@ def main(argv=None) -> int:
             print(f"   warning: the planner exited during the walk (code {planner.popen.returncode}, "
                   f"see {planner.log_path})")
     finally:
+        walk_ended = time.time()    # the analysis reports the controller's diagnostics before the shutdown
         print("== demo: stopping every process")
         # the controller before the simulator: it must not see the robot go silent (a "stale state"
         # damping at the end of a good walk), and it leaves the drives disabled
@@ -286,10 +287,8 @@ def main(argv=None) -> int:
         # the exoskeleton's time phase keeps switching legs after a fall: the simulator's COM tells
         if outcome == "walked" and args.robot == "atalante" and sim.get("com_height", math.inf) < FALL_COM_HEIGHT:
             outcome = summary["outcome"] = f"fell: COM {sim['com_height']:.2f} m, below {FALL_COM_HEIGHT} m"
-    if not args.no_record and args.robot == "amber3m":
-        summary["analysis"] = analyse(out)
-    elif not args.no_record:
-        print(f"== demo: bag in {out / 'bag'} (the hzd-analyze plots are for AMBER-3M only)")
+    if not args.no_record:
+        summary["analysis"] = analyse(out, walk_end=walk_ended, notes=run_notes(summary))
     (out / "demo_summary.json").write_text(json.dumps(summary, indent=2, default=str))
     print_summary(summary, out)
     return 0 if outcome == "walked" else 1
@@ -309,12 +308,22 @@ def check_exits(outcome: str, codes: dict[str, int], *, recording: bool) -> str:
     return outcome if not failed else "walked, but " + "; ".join(failed) + " (the bag may be incomplete)"
 
 
-def analyse(out: Path) -> dict:
+def run_notes(summary: dict) -> list[str]:
+    """The demo's own results, for the top of the analysis report."""
+    notes = [f"outcome={summary['outcome']}", f"steps counted by the demo={summary['steps']}"]
+    if "mean_speed" in summary:
+        notes.append(f"distance={summary['distance']:.2f} m in {summary['sim']['sim_time']:.2f} s simulated, "
+                     f"mean speed {summary['mean_speed']:.3f} m/s")
+    return notes
+
+
+def analyse(out: Path, *, walk_end: float, notes: list[str]) -> dict:
     from hzd_logging.analysis import main as analysis_main
 
     print("== demo: analysing the bag")
+    note_args = [item for note in notes for item in ("--note", note)]
     try:
-        analysis_main([str(out / "bag"), "-o", str(out / "analysis")])
+        analysis_main([str(out / "bag"), "-o", str(out / "analysis"), "--walk-end", f"{walk_end:.6f}", *note_args])
     except SystemExit:
         pass
     summary_file = out / "analysis" / "summary.json"
@@ -329,6 +338,9 @@ def print_summary(summary: dict, out: Path) -> None:
     print()
     print(f"outcome: {summary['outcome']}")
     print(f"steps: {summary['steps']}")
+    if controller:       # its last diagnostics before the shutdown, not the shutdown's
+        reason = f" ({controller['reason']})" if controller.get("reason") else ""
+        print(f"controller at the end of the walk: mode {controller.get('mode', '?')}{reason}")
     if "mean_speed" in summary:
         print(f"distance {summary['distance']:.2f} m in {sim['sim_time']:.2f} s simulated: "
               f"mean speed {summary['mean_speed']:.3f} m/s")
@@ -340,7 +352,11 @@ def print_summary(summary: dict, out: Path) -> None:
               if key.startswith("driver.") and (key.startswith("driver.dropped") or key.endswith("timeouts"))}
     print(f"dropped packets at the board: {dropped}; at the driver: {driver}")
     print(f"gait: {out / 'gait.yaml'}")
-    print(f"log: {out / 'bag'}   plots: {out / 'analysis'}   process logs: {out / 'logs'}")
+    report = out / "analysis" / "report.html"
+    plots = f"   plots: {out / 'analysis'}" if (out / "analysis").is_dir() else ""
+    print(f"log: {out / 'bag'}{plots}   process logs: {out / 'logs'}")
+    if report.is_file():
+        print(f"report: {report}")
 
 
 if __name__ == "__main__":

@@ -48,3 +48,12 @@ def check_names(hardware, gait: Gait) -> None:
             f"hardware coordinates {hardware.coordinate_names} / joints {hardware.joint_names} do not match the "
             f"gait's {gait.coordinates} / {gait.actuated}"
         )
+
+
+def robot_description(gait: Gait, model_file: str | None = None) -> tuple[str, str]:
+    """(URDF with visual geometry, floating-base link) of the robot a gait walks, with its wearer if any."""
+    if gait.robot == "atalante":
+        return exoskeleton_model(gait).urdf, "pelvis"
+    from hzd_core.models.amber import amber_urdf, load_parameters
+
+    return amber_urdf(load_parameters(model_file or gait.model_file)), "torso"

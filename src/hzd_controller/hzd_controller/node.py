@@ -14,6 +14,9 @@ Publications
       subscriber loses samples instead of slowing anyone down). A publisher thread drains the
       control process's shared-memory sample ring every 2 ms.
   ``controller/step_count`` std_msgs/UInt32 at every footstrike; reliable, transient local, depth 1
+  ``robot_description``   std_msgs/String: the robot's URDF with visual geometry (transient local)
+  ``/tf``, ``/tf_static``  tf2_msgs/TFMessage: every link by forward kinematics of the measured state,
+                          at 100 Hz (``hzd_ros.robot_view``); ``odom`` nav_msgs/Odometry of the base
   ``/diagnostics``        diagnostic_msgs/DiagnosticArray at ``diagnostics_rate`` (5 Hz): mode,
                           reason, steps, phase, overruns, period and compute statistics, the
                           driver's counters; level OK walking, WARN waiting, ERROR damping
@@ -48,6 +51,7 @@ import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from hzd_ros.parameters import check_changes, declare_parameters
+from hzd_ros.robot_view import RobotView
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
@@ -58,7 +62,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String, UInt32
 from std_srvs.srv import Trigger
 
-from hzd_controller.hardware_factory import make_hardware, robot_settings
+from hzd_controller.hardware_factory import make_hardware, robot_description, robot_settings
 from hzd_controller.loop_process import ControlProcess, ControlProcessError, ControlProcessGone, LoopSpec
 from hzd_controller.parameters import BY_NAME, PARAMETERS
 from hzd_core.control import ControllerConfig, GaitTracker
@@ -70,6 +74,7 @@ __all__ = ["ControllerNode", "main", "make_hardware"]
 SAMPLE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
 STEP_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 PUBLISH_INTERVAL = 0.002     # s between drains of the control process's sample ring
+VIEW_INTERVAL = 0.008        # s between tf / odometry messages (125 Hz: at least 100 Hz whatever the jitter)
 # Telemetry yields the CPU to everything else (the loop is SCHED_FIFO in its own process; a simulator or
 # the robot's other software at normal priority should not wait for 2000 publishes a second).
 PUBLISHER_NICE = 5
@@ -111,6 +116,8 @@ class ControllerNode(LifecycleNode):
         self._command_message = JointState()
         self._published_steps = -1
         self._published = 0
+        self._view: RobotView | None = None          # robot_description, tf, odometry (after configure)
+        self._view_stamp = -1.0
         self.publish_errors = 0
         self.last_publish_error = ""
         self._stop_publishing = threading.Event()
@@ -174,6 +181,9 @@ class ControllerNode(LifecycleNode):
             **robot_settings(gait),
         )
         self.robot = gait.robot
+        if self._view is None:                       # the robot cannot change: gait_file is read-only
+            urdf, base_link = robot_description(gait, str(self.robot_model_file))
+            self._view = RobotView(self, urdf, gait.coordinates, base_link=base_link)
         self._state_message = JointState(name=list(gait.coordinates))
         self._command_message = JointState(name=list(gait.actuated))
         # The loop, the controller and the hardware interface run in a process of their own (see
@@ -251,6 +261,9 @@ class ControllerNode(LifecycleNode):
             message.position = _doubles(info.q)
             message.velocity = _doubles(info.dq)
             self._state_publisher.publish(message)
+            if info.stamp - self._view_stamp >= VIEW_INTERVAL and self._view is not None:
+                self._view_stamp = info.stamp
+                self._view.publish(stamp, info.q, info.dq)
         message = self._command_message
         message.header.stamp = stamp
         message.position = _doubles(info.position)

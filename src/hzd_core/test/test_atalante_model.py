@@ -5,7 +5,7 @@ import pinocchio as pin
 import pytest
 
 from hzd_core.human import HumanSubject, random_subjects
-from hzd_core.models.atalante import build_model, load_parameters, relabel_matrix
+from hzd_core.models.atalante import URDF_FILE, build_model, load_parameters, relabel_matrix
 
 JOINTS = ["hip_sagittal", "hip_frontal", "hip_transverse", "knee", "ankle_sagittal", "ankle_frontal"]
 
@@ -196,3 +196,19 @@ def test_model_is_immutable(empty):
         empty.subject = HumanSubject(height=1.7, mass=70.0)
     with pytest.raises(TypeError):
         empty.parameters["gravity"] = 1.0
+
+
+def test_the_committed_urdf_is_the_empty_exoskeletons_and_has_visuals(empty):
+    assert URDF_FILE.read_text() == empty.urdf, "regenerate atalante.urdf from build_model().urdf"
+    model = pin.buildModelFromXML(empty.urdf)
+    visuals = pin.buildGeomFromUrdfString(model, empty.urdf, pin.GeometryType.VISUAL)
+    drawn = {model.frames[item.parentFrame].name for item in visuals.geometryObjects}
+    assert {"pelvis", "right_thigh", "left_shank", "right_foot"} <= drawn
+
+
+def test_a_wearer_is_drawn_inside_the_exoskeleton():
+    urdf = build_model(HumanSubject(1.80, 80.0)).urdf
+    visuals = pin.buildGeomFromUrdfString(pin.buildModelFromXML(urdf), urdf, pin.GeometryType.VISUAL)
+    assert visuals.ngeoms > pin.buildGeomFromUrdfString(
+        pin.buildModelFromXML(build_model().urdf), build_model().urdf, pin.GeometryType.VISUAL).ngeoms
+    assert urdf.count('material name="wearer"') >= 5          # trunk, two thighs, two shanks

@@ -23,10 +23,12 @@ from collections.abc import Iterable
 
 import numpy as np
 import rclpy
+from builtin_interfaces.msg import Time
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.utilities import remove_ros_args
+from rosgraph_msgs.msg import Clock
 
 from hzd_logging import bag as bagfmt
 from hzd_logging import msgdefs
@@ -35,6 +37,7 @@ from hzd_logging import msgdefs
 @dataclasses.dataclass
 class PlaybackStats:
     published: int = 0
+    clock_messages: int = 0
     loops: int = 0
     # s, actual publish time - deadline, of the latest messages (bounded: a looping replay runs for hours)
     lateness: collections.deque = dataclasses.field(default_factory=lambda: collections.deque(maxlen=200_000))
@@ -42,7 +45,7 @@ class PlaybackStats:
 
     def summary(self) -> dict:
         late = np.array(self.lateness) * 1e3 if self.lateness else np.zeros(1)
-        return {"published": self.published, "loops": self.loops,
+        return {"published": self.published, "loops": self.loops, "clock_messages": self.clock_messages,
                 "lateness_p50_ms": float(np.percentile(late, 50)), "lateness_p99_ms": float(np.percentile(late, 99)),
                 "lateness_max_ms": float(late.max()), "skipped_topics": dict(self.skipped_topics)}
 
@@ -78,9 +81,11 @@ class Player(Node):
     """Publishes a bag's messages; :meth:`play` runs in the calling thread (no executor needed)."""
 
     def __init__(self, bag_path, *, rate: float = 1.0, loop: bool = False, topics: Iterable[str] | None = None,
-                 busy_wait: float = 0.0005, node_name: str = "hzd_replay", **node_kwargs):
+                 busy_wait: float = 0.0005, clock_rate: float = 0.0, node_name: str = "hzd_replay", **node_kwargs):
         if rate <= 0:
             raise ValueError(f"rate must be positive, got {rate}")
+        if clock_rate < 0:
+            raise ValueError(f"clock_rate must be >= 0 (0: no /clock), got {clock_rate}")
         super().__init__(node_name, **node_kwargs)
         self.bag_path = bag_path
         self.rate = float(rate)
@@ -92,6 +97,11 @@ class Player(Node):
         if missing:
             self.get_logger().warning(f"topics not in the bag: {sorted(missing)}")
         self.stats = PlaybackStats()
+        # /clock (rosgraph_msgs/Clock) carries the bag's recorded time, as `ros2 bag play --clock` does, so
+        # nodes with use_sim_time and tools (Foxglove, PlotJuggler) follow the replay's time
+        self._clock_period_ns = int(1e9 / clock_rate) if clock_rate else 0
+        self._clock_publisher = self.create_publisher(Clock, "/clock", 10) if clock_rate else None
+        self._last_clock_ns: int | None = None
         self.publishers_by_topic = {}
         for name in sorted(wanted & set(recorded)):
             info = recorded[name]
@@ -167,6 +177,7 @@ class Player(Node):
     def _publish(self, message: bagfmt.BagMessage) -> bool:
         """Publish the recorded bytes; False if rclpy shut down under us (Ctrl-C while publishing)."""
         try:
+            self._tick_clock(message.log_time)
             self.publishers_by_topic[message.topic].publish(message.data)
         except Exception:
             if rclpy.ok(context=self.context):
@@ -174,6 +185,17 @@ class Player(Node):
             return False
         self.stats.published += 1
         return True
+
+    def _tick_clock(self, log_time: int) -> None:
+        """The recorded time on /clock, at most every clock period of bag time (and when the bag loops)."""
+        if self._clock_publisher is None:
+            return
+        if self._last_clock_ns is not None and 0 <= log_time - self._last_clock_ns < self._clock_period_ns:
+            return
+        self._last_clock_ns = log_time
+        self._clock_publisher.publish(Clock(clock=Time(sec=log_time // 1_000_000_000,
+                                                       nanosec=log_time % 1_000_000_000)))
+        self.stats.clock_messages += 1
 
     def _sleep_until(self, deadline: float) -> bool:
         """Sleep, then busy-wait the last ``busy_wait`` seconds; False if rclpy shut down meanwhile."""
@@ -203,6 +225,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-r", "--rate", type=float, default=1.0, help="playback rate factor (default 1.0)")
     parser.add_argument("-l", "--loop", action="store_true", help="repeat the bag until interrupted")
     parser.add_argument("--topics", nargs="+", help="replay only these topics")
+    parser.add_argument("--clock", nargs="?", type=float, const=100.0, default=0.0, metavar="HZ",
+                        help="publish the recorded time on /clock (rosgraph_msgs/Clock) at HZ of bag time "
+                             "(default 100 when given), for use_sim_time nodes and Foxglove")
     parser.add_argument("--delay", type=float, default=0.5,
                         help="s to wait after creating publishers, for subscribers to match (default 0.5)")
     parser.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="TIMEOUT",
@@ -220,7 +245,8 @@ def main(argv=None) -> int:
     rclpy.init(args=argv)
     player = None
     try:
-        player = Player(args.bag, rate=args.rate, loop=args.loop, topics=args.topics, busy_wait=args.busy_wait)
+        player = Player(args.bag, rate=args.rate, loop=args.loop, topics=args.topics, busy_wait=args.busy_wait,
+                        clock_rate=args.clock)
         if args.realtime_priority:
             refused = use_realtime_priority(args.realtime_priority)
             if refused:

@@ -1,10 +1,14 @@
-"""A synthetic AMBER-3M walking run with known ground truth, to exercise recording and analysis.
+"""A synthetic walking run with known ground truth, to exercise recording and analysis.
 
 Not a simulation: joint trajectories are smooth functions chosen so that the stance leg's
 linearised hip position ramps from ``p_plus`` to ``p_minus`` over each step (legs alternate, in
 the physical labelling), the swing foot clears the ground, configuration is continuous through
 impact, and tracking errors and torques are known functions. The analysis must recover impact
 times, step durations, tracking errors and torque costs from the recorded messages.
+
+Two robots: AMBER-3M (planar, 7 coordinates) and an exoskeleton-like 3D robot with Atalante's 18
+coordinate names, whose sagittal joints walk the same way (flat stance foot, small frontal and
+transverse motions on top).
 """
 
 from __future__ import annotations
@@ -16,21 +20,32 @@ import numpy as np
 
 COORDINATES = ("x", "z", "pitch", "q_hipR", "q_kneeR", "q_hipL", "q_kneeL")
 ACTUATED = ("q_hipR", "q_kneeR", "q_hipL", "q_kneeL")
+EXO_JOINT_TYPES = ("hip_sagittal", "hip_frontal", "hip_transverse", "knee", "ankle_sagittal", "ankle_frontal")
+EXO_ACTUATED = tuple(f"{leg}_{joint}" for leg in ("right", "left") for joint in EXO_JOINT_TYPES)
+EXO_COORDINATES = ("x", "y", "z", "roll", "pitch", "yaw") + EXO_ACTUATED
+EXO_THIGH, EXO_SHANK = 0.415, 0.415        # atalante.yaml's empty-exoskeleton segment lengths
+ROBOTS = ("amber3m", "atalante")
 
 
 @dataclasses.dataclass(frozen=True)
 class SyntheticRun:
     t: np.ndarray                 # (N,) s, sample times from start
-    q: np.ndarray                 # (N, 7) in COORDINATES order
-    dq: np.ndarray                # (N, 7)
-    q_desired: np.ndarray         # (N, 4) in ACTUATED order
-    dq_desired: np.ndarray        # (N, 4)
-    torque: np.ndarray            # (N, 4) N m
+    q: np.ndarray                 # (N, n) in ``coordinates`` order
+    dq: np.ndarray                # (N, n)
+    q_desired: np.ndarray         # (N, m) in ``actuated`` order
+    dq_desired: np.ndarray        # (N, m)
+    torque: np.ndarray            # (N, m) N m
     stance_right: np.ndarray      # (N,) bool
     impact_times: np.ndarray      # s, the start of every step after the first
     step_durations: np.ndarray    # s, of each step between two impacts
-    error_amplitude: np.ndarray   # (4,) amplitude of the sinusoidal tracking error per joint
+    error_amplitude: np.ndarray   # (m,) amplitude of the sinusoidal tracking error per joint
     period: float                 # s, sample period
+    robot: str = "amber3m"
+    coordinates: tuple = COORDINATES
+    actuated: tuple = ACTUATED
+    thigh: float = 0.4064
+    shin: float = 0.4667
+    first_step_duration: float = 0.0   # s, the first step (from t = 0 to the first impact)
 
 
 def make_run(
@@ -39,12 +54,19 @@ def make_run(
     period: float = 0.001,
     step_duration: float = 0.6,
     step_jitter: float = 0.03,
-    thigh: float = 0.4064,
-    shin: float = 0.4667,
+    thigh: float | None = None,
+    shin: float | None = None,
     p_plus: float = -0.19,
     p_minus: float = 0.19,
     seed: int = 0,
+    robot: str = "amber3m",
 ) -> SyntheticRun:
+    """``robot`` "amber3m" (AMBER-3M's coordinates and leg lengths) or "atalante" (the exoskeleton's)."""
+    if robot not in ROBOTS:
+        raise ValueError(f"unknown synthetic robot {robot!r}; choose one of {ROBOTS}")
+    exo = robot == "atalante"
+    thigh = (EXO_THIGH if exo else 0.4064) if thigh is None else thigh
+    shin = (EXO_SHANK if exo else 0.4667) if shin is None else shin
     rng = np.random.default_rng(seed)
     n = int(round(duration / period))
     t = np.arange(n) * period
@@ -72,30 +94,53 @@ def make_run(
     hip_swing = hip_at_end + (hip_at_start - hip_at_end) * blend - 0.08 * retraction
     knee_swing = 0.15 + 0.8 * np.sqrt(np.sin(np.pi * swing_phase))
 
-    q = np.zeros((n, 7))
-    q[:, 0] = 0.5 * t                                    # hip moves forward
-    q[:, 1] = 0.85 + 0.005 * np.cos(2 * np.pi * tau)
-    q[:, 2] = pitch
-    q[:, 3] = np.where(stance_right, hip_stance, hip_swing)
-    q[:, 4] = np.where(stance_right, knee_stance, knee_swing)
-    q[:, 5] = np.where(stance_right, hip_swing, hip_stance)
-    q[:, 6] = np.where(stance_right, knee_swing, knee_stance)
+    sagittal = {
+        "x": 0.5 * t,                                    # hip moves forward
+        "z": 0.85 + 0.005 * np.cos(2 * np.pi * tau),
+        "pitch": pitch,
+        "hipR": np.where(stance_right, hip_stance, hip_swing),
+        "kneeR": np.where(stance_right, knee_stance, knee_swing),
+        "hipL": np.where(stance_right, hip_swing, hip_stance),
+        "kneeL": np.where(stance_right, knee_swing, knee_stance),
+    }
+    coordinates, actuated = (EXO_COORDINATES, EXO_ACTUATED) if exo else (COORDINATES, ACTUATED)
+    q = _exo_configuration(sagittal, tau, stance_right) if exo else np.column_stack([
+        sagittal[key] for key in ("x", "z", "pitch", "hipR", "kneeR", "hipL", "kneeL")])
     dq = _per_step_gradient(q, period, step_index)
 
-    joints = [COORDINATES.index(name) for name in ACTUATED]
-    error_amplitude = np.array([0.010, 0.020, 0.015, 0.005])
-    error = error_amplitude * np.sin(2 * np.pi * 3.0 * t[:, None] + np.arange(4))
+    joints = [coordinates.index(name) for name in actuated]
+    m = len(actuated)
+    error_amplitude = np.resize([0.010, 0.020, 0.015, 0.005], m) * (1.0 + 0.1 * (np.arange(m) // 4))
+    error = error_amplitude * np.sin(2 * np.pi * 3.0 * t[:, None] + np.arange(m))
     q_desired = q[:, joints] - error
     dq_desired = _per_step_gradient(q_desired, period, step_index)
-    torque = np.column_stack([
-        20.0 * np.sin(2 * np.pi * tau), 35.0 * np.cos(np.pi * tau), -15.0 * np.sin(np.pi * tau), 5.0 + 0 * tau,
-    ])
+    torque_shapes = [20.0 * np.sin(2 * np.pi * tau), 35.0 * np.cos(np.pi * tau), -15.0 * np.sin(np.pi * tau),
+                     5.0 + 0 * tau]
+    torque = np.column_stack([torque_shapes[j % 4] * (1.0 + 0.1 * (j // 4)) for j in range(m)])
     impact_times = starts[1:][starts[1:] < t[-1]]
     return SyntheticRun(
         t=t, q=q, dq=dq, q_desired=q_desired, dq_desired=dq_desired, torque=torque, stance_right=stance_right,
         impact_times=impact_times, step_durations=np.diff(impact_times),
-        error_amplitude=error_amplitude, period=period,
+        error_amplitude=error_amplitude, period=period, robot=robot, coordinates=coordinates, actuated=actuated,
+        thigh=thigh, shin=shin, first_step_duration=float(step_lengths[0]),
     )
+
+
+def _exo_configuration(sagittal: dict, tau: np.ndarray, stance_right: np.ndarray) -> np.ndarray:
+    """The exoskeleton's 18 coordinates: the planar walk in the sagittal joints, both feet level
+    (ankle = -(pitch + hip + knee)), small lateral sway and frontal/transverse joint motions."""
+    sway = np.where(stance_right, -1.0, 1.0) * np.sin(np.pi * tau)     # towards the stance foot
+    joints = {}
+    for leg, key in (("right", "R"), ("left", "L")):
+        hip, knee = sagittal["hip" + key], sagittal["knee" + key]
+        joints[f"{leg}_hip_sagittal"], joints[f"{leg}_knee"] = hip, knee
+        joints[f"{leg}_ankle_sagittal"] = -(sagittal["pitch"] + hip + knee)
+        joints[f"{leg}_hip_frontal"] = 0.03 * sway
+        joints[f"{leg}_hip_transverse"] = 0.01 * np.sin(2 * np.pi * tau)
+        joints[f"{leg}_ankle_frontal"] = -0.03 * sway
+    base = {"x": sagittal["x"], "y": 0.02 * sway, "z": sagittal["z"], "roll": 0.01 * sway, "pitch": sagittal["pitch"],
+            "yaw": 0.005 * np.sin(2 * np.pi * tau)}
+    return np.column_stack([(base | joints)[name] for name in EXO_COORDINATES])
 
 
 def _per_step_gradient(values: np.ndarray, period: float, step_index: np.ndarray) -> np.ndarray:
@@ -122,7 +167,7 @@ def state_message(run: SyntheticRun, index: int, stamp_ns: int):
     """sensor_msgs/JointState of /controller/state (position + velocity of all coordinates)."""
     from sensor_msgs.msg import JointState
 
-    message = JointState(name=list(COORDINATES), position=array("d", run.q[index]),
+    message = JointState(name=list(run.coordinates), position=array("d", run.q[index]),
                          velocity=array("d", run.dq[index]))
     return _stamp(message, stamp_ns)
 
@@ -131,15 +176,15 @@ def command_message(run: SyntheticRun, index: int, stamp_ns: int):
     """sensor_msgs/JointState of /controller/command (desired position, velocity; effort = torque)."""
     from sensor_msgs.msg import JointState
 
-    message = JointState(name=list(ACTUATED), position=array("d", run.q_desired[index]),
+    message = JointState(name=list(run.actuated), position=array("d", run.q_desired[index]),
                          velocity=array("d", run.dq_desired[index]), effort=array("d", run.torque[index]))
     return _stamp(message, stamp_ns)
 
 
-def diagnostics_message(stamp_ns: int, values: dict):
+def diagnostics_message(stamp_ns: int, values: dict, message: str = "walking"):
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-    status = DiagnosticStatus(name="controller", message="walking", hardware_id="synthetic",
+    status = DiagnosticStatus(name="controller", message=message, hardware_id="synthetic",
                               values=[KeyValue(key=str(k), value=str(v)) for k, v in values.items()])
     return _stamp(DiagnosticArray(status=[status]), stamp_ns)
 
@@ -169,6 +214,57 @@ def gait_message(*, step_duration: float = 0.6, thigh: float = 0.4064, shin: flo
         iterations=42, wall_time=1.5,
     )
     return message
+
+
+def relabel_matrix(run: SyntheticRun) -> np.ndarray:
+    """R of the reset map: swap the legs (and, for the exoskeleton, negate the lateral coordinates
+    and the frontal/transverse joints, as atalante.yaml's mirror symmetry does)."""
+    names = list(run.coordinates)
+    matrix = np.zeros((len(names), len(names)))
+    for row, name in enumerate(names):
+        negate = run.robot == "atalante" and (name in ("y", "roll", "yaw") or name.endswith(("frontal", "transverse")))
+        matrix[row, names.index(_mirrored(name))] = -1.0 if negate else 1.0
+    return matrix
+
+
+def _mirrored(name: str) -> str:
+    """The other leg's coordinate (right_knee <-> left_knee, q_hipR <-> q_hipL); base coordinates stay."""
+    if name.startswith("right_"):
+        return "left_" + name.removeprefix("right_")
+    if name.startswith("left_"):
+        return "right_" + name.removeprefix("left_")
+    if name.startswith("q_") and name[-1] in "RL":
+        return name[:-1] + ("L" if name[-1] == "R" else "R")
+    return name
+
+
+def planned_gait_message(run: SyntheticRun, *, nodes: int = 21):
+    """An hzd_interfaces/Gait whose planned step is the run's first step (stance right, as recorded),
+    sampled at ``nodes`` nodes: AMBER with its state-linear phase, the exoskeleton with a time phase."""
+    from hzd_interfaces.msg import Gait
+
+    first = run.t < run.first_step_duration
+    rows = np.linspace(0, np.flatnonzero(first)[-1], nodes).round().astype(int)
+    ddq = np.gradient(run.dq[first], run.period, axis=0)[rows]
+    n, m = len(run.coordinates), len(run.actuated)
+    exo = run.robot == "atalante"
+    phase = np.zeros(n)
+    if not exo:
+        phase[run.coordinates.index("pitch")] = phase[run.coordinates.index("q_hipR")] = run.thigh + run.shin
+        phase[run.coordinates.index("q_kneeR")] = run.shin
+    theta = run.q[first] @ phase
+    return Gait(
+        robot=run.robot, model_file=f"{run.robot}.yaml", coordinates=list(run.coordinates),
+        actuated=list(run.actuated), relabel=array("d", relabel_matrix(run).ravel()),
+        stance_foot="right_sole" if exo else "right_foot", swing_foot="left_sole" if exo else "left_foot",
+        contact_type="flat_foot" if exo else "point", w1=1.0, w2=1.0, bezier_degree=3, outputs=list(run.actuated),
+        alpha=array("d", np.zeros(m * 4)), phase_type=Gait.PHASE_TIME if exo else Gait.PHASE_STATE_LINEAR,
+        phase_coefficients=array("d", [] if exo else phase), phase_theta_plus=0.0 if exo else float(theta[0]),
+        phase_theta_minus=0.0 if exo else float(theta[-1]), step_duration=run.first_step_duration,
+        post_impact_q=array("d", run.q[0]), post_impact_dq=array("d", run.dq[0]), num_nodes=nodes,
+        t=array("d", run.t[rows]), q=array("d", run.q[rows].ravel()), dq=array("d", run.dq[rows].ravel()),
+        ddq=array("d", ddq.ravel()), u=array("d", run.torque[rows].ravel()), solver_status="synthetic",
+    )
 
 
 class SyntheticPublisher:

@@ -152,3 +152,26 @@ def test_loop_repeats_the_bag_until_shutdown(tmp_path, make_context):
     assert not thread.is_alive()
     assert player.stats.loops >= 3
     assert player.stats.published >= 3 * 51
+
+
+def test_clock_carries_the_recorded_time(tmp_path, make_context):
+    """--clock: /clock follows the bag's log times (rosgraph_msgs/Clock) at the asked rate of bag time."""
+    from rosgraph_msgs.msg import Clock
+
+    directory = tmp_path / "bag"
+    log_times = write_1khz_bag(directory, 400)            # 0.4 s of bag time
+    node, fast, executor, thread = listen(make_context)
+    clock = Listener(node, "/clock", Clock, QoSProfile(depth=100))
+    player = Player(directory, rate=2.0, topics=["/fast"], clock_rate=50.0, context=node.context)
+    try:
+        stats = player.play(delay=0.5)
+        time.sleep(0.3)
+    finally:
+        executor.shutdown()
+        thread.join()
+        player.destroy_node()
+    times = [m.clock.sec * 1_000_000_000 + m.clock.nanosec for _, m in clock.received]
+    assert stats.clock_messages == len(times) and 15 <= len(times) <= 22     # 50 Hz of 0.4 s bag time, +1
+    assert times == sorted(times) and times[0] == log_times[0]
+    assert log_times[0] <= times[-1] <= log_times[-1]
+    assert min(np.diff(times)) >= 20_000_000                                  # never faster than 50 Hz

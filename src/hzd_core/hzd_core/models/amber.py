@@ -23,6 +23,7 @@ import numpy as np
 import yaml
 
 from hzd_core.dynamics import PlanarBody, lagrangian_dynamics, point_jacobians
+from hzd_core.models import urdf_visuals
 
 MODEL_FILE = Path(__file__).resolve().parent / "amber3m.yaml"
 URDF_FILE = Path(__file__).resolve().parent / "amber3m.urdf"
@@ -181,24 +182,28 @@ def amber_urdf(params: dict | None = None) -> str:
         "     Reflected rotor inertia ng^2 * Ir is NOT representable in URDF: it is added as",
         "     pinocchio model.armature (and in the CasADi model) on the four actuated joints. -->",
         f'<robot name="{p["name"]}">',
+        *urdf_visuals.materials(),
         '  <link name="world"/>',
         '  <link name="carrier_x"/>',
         '  <link name="carrier_z"/>',
         _joint("x", "prismatic", "world", "carrier_x", axis="1 0 0", limit=(-100.0, 100.0, 1000.0, 100.0)),
         _joint("z", "prismatic", "carrier_x", "carrier_z", axis="0 0 1", limit=(-100.0, 100.0, 1000.0, 100.0)),
-        _link("torso", p["torso"]["mass"], p["torso"]["com_above_hip"], p["torso"]["inertia_yy"]),
+        _link("torso", p["torso"]["mass"], p["torso"]["com_above_hip"], p["torso"]["inertia_yy"],
+              visuals=_torso_visuals(p)),
         _joint("pitch", "revolute", "carrier_z", "torso", axis="0 1 0", limit=(-3.14, 3.14, 1000.0, 100.0)),
     ]
     for side, hip_name, knee_name in (("right", "q_hipR", "q_kneeR"), ("left", "q_hipL", "q_kneeL")):
         thigh, shin = p["thigh"], p["shin"]
         lines += [
-            _link(f"thigh_{side}", thigh["mass"], -thigh["com_below_hip"], thigh["inertia_yy"]),
+            _link(f"thigh_{side}", thigh["mass"], -thigh["com_below_hip"], thigh["inertia_yy"],
+                  visuals=urdf_visuals.cylinder_between((0, 0, 0), (0, 0, -thigh["length"]), LEG_RADIUS)),
             _joint(hip_name, "revolute", "torso", f"thigh_{side}", axis="0 1 0",
                    limit=(*limits["position"][hip_name], torque, velocity)),
-            _link(f"shin_{side}", shin["mass"], -shin["com_below_knee"], shin["inertia_yy"]),
+            _link(f"shin_{side}", shin["mass"], -shin["com_below_knee"], shin["inertia_yy"],
+                  visuals=urdf_visuals.cylinder_between((0, 0, 0), (0, 0, -shin["length"]), LEG_RADIUS)),
             _joint(knee_name, "revolute", f"thigh_{side}", f"shin_{side}", axis="0 1 0",
                    limit=(*limits["position"][knee_name], torque, velocity), origin_z=-thigh["length"]),
-            f'  <link name="{side}_foot"/>',
+            f'  <link name="{side}_foot">{urdf_visuals.sphere((0, 0, 0), FOOT_RADIUS)}</link>',
             f'  <joint name="{side}_foot_fixed" type="fixed"><parent link="shin_{side}"/>'
             f'<child link="{side}_foot"/><origin xyz="0 0 {-shin["length"]!r}" rpy="0 0 0"/></joint>',
         ]
@@ -206,10 +211,25 @@ def amber_urdf(params: dict | None = None) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _link(name, mass, com_z, inertia_yy):
+def _link(name, mass, com_z, inertia_yy, *, visuals: str = ""):
     return (f'  <link name="{name}"><inertial><origin xyz="0 0 {com_z!r}" rpy="0 0 0"/><mass value="{mass!r}"/>'
             f'<inertia ixx="{inertia_yy!r}" ixy="0" ixz="0" iyy="{inertia_yy!r}" iyz="0" izz="{inertia_yy!r}"/>'
-            "</inertial></link>")
+            f"</inertial>{visuals}</link>")
+
+
+# Visual sizes (RViz / Foxglove only; the dynamics never read them). ASSUMPTION: tube radii, torso depth
+# and width, and the boom's visible length; lengths and the torso's height come from amber3m.yaml.
+LEG_RADIUS = 0.025
+FOOT_RADIUS = 0.02
+TORSO_DEPTH, TORSO_WIDTH = 0.10, 0.22
+BOOM_RADIUS, BOOM_LENGTH = 0.015, 1.2
+
+
+def _torso_visuals(p: dict) -> str:
+    """The torso as a box from the hip up to twice its COM height, and the boom leaving it sideways (-y)."""
+    height = 2.0 * p["torso"]["com_above_hip"]
+    return (urdf_visuals.box((0, 0, height / 2), (TORSO_DEPTH, TORSO_WIDTH, height))
+            + urdf_visuals.cylinder_between((0, 0, 0), (0, -BOOM_LENGTH, 0), BOOM_RADIUS, "boom"))
 
 
 def _joint(name, kind, parent, child, *, axis, limit, origin_z=0.0):

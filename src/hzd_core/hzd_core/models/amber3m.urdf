@@ -5,23 +5,27 @@
      Reflected rotor inertia ng^2 * Ir is NOT representable in URDF: it is added as
      pinocchio model.armature (and in the CasADi model) on the four actuated joints. -->
 <robot name="amber3m">
+  <material name="frame"><color rgba="0.25 0.35 0.55 1"/></material>
+  <material name="joint"><color rgba="0.85 0.55 0.15 1"/></material>
+  <material name="boom"><color rgba="0.6 0.6 0.6 1"/></material>
+  <material name="wearer"><color rgba="0.93 0.76 0.62 1"/></material>
   <link name="world"/>
   <link name="carrier_x"/>
   <link name="carrier_z"/>
   <joint name="x" type="prismatic"><parent link="world"/><child link="carrier_x"/><origin xyz="0 0 0.0" rpy="0 0 0"/><axis xyz="1 0 0"/><limit lower="-100.0" upper="100.0" effort="1000.0" velocity="100.0"/></joint>
   <joint name="z" type="prismatic"><parent link="carrier_x"/><child link="carrier_z"/><origin xyz="0 0 0.0" rpy="0 0 0"/><axis xyz="0 0 1"/><limit lower="-100.0" upper="100.0" effort="1000.0" velocity="100.0"/></joint>
-  <link name="torso"><inertial><origin xyz="0 0 0.21483" rpy="0 0 0"/><mass value="13.0"/><inertia ixx="0.194" ixy="0" ixz="0" iyy="0.194" iyz="0" izz="0.194"/></inertial></link>
+  <link name="torso"><inertial><origin xyz="0 0 0.21483" rpy="0 0 0"/><mass value="13.0"/><inertia ixx="0.194" ixy="0" ixz="0" iyy="0.194" iyz="0" izz="0.194"/></inertial><visual><origin xyz="0.0 0.0 0.21483" rpy="0.0 0.0 0.0"/><geometry><box size="0.1 0.22 0.42966"/></geometry><material name="frame"/></visual><visual><origin xyz="0.0 -0.6 0.0" rpy="1.5707963267948966 0.0 0.0"/><geometry><cylinder radius="0.015" length="1.2"/></geometry><material name="boom"/></visual></link>
   <joint name="pitch" type="revolute"><parent link="carrier_z"/><child link="torso"/><origin xyz="0 0 0.0" rpy="0 0 0"/><axis xyz="0 1 0"/><limit lower="-3.14" upper="3.14" effort="1000.0" velocity="100.0"/></joint>
-  <link name="thigh_right"><inertial><origin xyz="0 0 -0.1494" rpy="0 0 0"/><mass value="3.4261"/><inertia ixx="0.0389" ixy="0" ixz="0" iyy="0.0389" iyz="0" izz="0.0389"/></inertial></link>
+  <link name="thigh_right"><inertial><origin xyz="0 0 -0.1494" rpy="0 0 0"/><mass value="3.4261"/><inertia ixx="0.0389" ixy="0" ixz="0" iyy="0.0389" iyz="0" izz="0.0389"/></inertial><visual><origin xyz="0.0 0.0 -0.2032" rpy="-0.0 3.141592653589793 0.0"/><geometry><cylinder radius="0.025" length="0.4064"/></geometry><material name="frame"/></visual></link>
   <joint name="q_hipR" type="revolute"><parent link="torso"/><child link="thigh_right"/><origin xyz="0 0 0.0" rpy="0 0 0"/><axis xyz="0 1 0"/><limit lower="-1.6" upper="1.6" effort="60.0" velocity="5.0"/></joint>
-  <link name="shin_right"><inertial><origin xyz="0 0 -0.171885" rpy="0 0 0"/><mass value="0.85216"/><inertia ixx="0.019286025" ixy="0" ixz="0" iyy="0.019286025" iyz="0" izz="0.019286025"/></inertial></link>
+  <link name="shin_right"><inertial><origin xyz="0 0 -0.171885" rpy="0 0 0"/><mass value="0.85216"/><inertia ixx="0.019286025" ixy="0" ixz="0" iyy="0.019286025" iyz="0" izz="0.019286025"/></inertial><visual><origin xyz="0.0 0.0 -0.23335" rpy="-0.0 3.141592653589793 0.0"/><geometry><cylinder radius="0.025" length="0.4667"/></geometry><material name="frame"/></visual></link>
   <joint name="q_kneeR" type="revolute"><parent link="thigh_right"/><child link="shin_right"/><origin xyz="0 0 -0.4064" rpy="0 0 0"/><axis xyz="0 1 0"/><limit lower="0.1" upper="1.5" effort="60.0" velocity="5.0"/></joint>
-  <link name="right_foot"/>
+  <link name="right_foot"><visual><origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.02"/></geometry><material name="joint"/></visual></link>
   <joint name="right_foot_fixed" type="fixed"><parent link="shin_right"/><child link="right_foot"/><origin xyz="0 0 -0.4667" rpy="0 0 0"/></joint>
-  <link name="thigh_left"><inertial><origin xyz="0 0 -0.1494" rpy="0 0 0"/><mass value="3.4261"/><inertia ixx="0.0389" ixy="0" ixz="0" iyy="0.0389" iyz="0" izz="0.0389"/></inertial></link>
+  <link name="thigh_left"><inertial><origin xyz="0 0 -0.1494" rpy="0 0 0"/><mass value="3.4261"/><inertia ixx="0.0389" ixy="0" ixz="0" iyy="0.0389" iyz="0" izz="0.0389"/></inertial><visual><origin xyz="0.0 0.0 -0.2032" rpy="-0.0 3.141592653589793 0.0"/><geometry><cylinder radius="0.025" length="0.4064"/></geometry><material name="frame"/></visual></link>
   <joint name="q_hipL" type="revolute"><parent link="torso"/><child link="thigh_left"/><origin xyz="0 0 0.0" rpy="0 0 0"/><axis xyz="0 1 0"/><limit lower="-1.6" upper="1.6" effort="60.0" velocity="5.0"/></joint>
-  <link name="shin_left"><inertial><origin xyz="0 0 -0.171885" rpy="0 0 0"/><mass value="0.85216"/><inertia ixx="0.019286025" ixy="0" ixz="0" iyy="0.019286025" iyz="0" izz="0.019286025"/></inertial></link>
+  <link name="shin_left"><inertial><origin xyz="0 0 -0.171885" rpy="0 0 0"/><mass value="0.85216"/><inertia ixx="0.019286025" ixy="0" ixz="0" iyy="0.019286025" iyz="0" izz="0.019286025"/></inertial><visual><origin xyz="0.0 0.0 -0.23335" rpy="-0.0 3.141592653589793 0.0"/><geometry><cylinder radius="0.025" length="0.4667"/></geometry><material name="frame"/></visual></link>
   <joint name="q_kneeL" type="revolute"><parent link="thigh_left"/><child link="shin_left"/><origin xyz="0 0 -0.4064" rpy="0 0 0"/><axis xyz="0 1 0"/><limit lower="0.1" upper="1.5" effort="60.0" velocity="5.0"/></joint>
-  <link name="left_foot"/>
+  <link name="left_foot"><visual><origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/><geometry><sphere radius="0.02"/></geometry><material name="joint"/></visual></link>
   <joint name="left_foot_fixed" type="fixed"><parent link="shin_left"/><child link="left_foot"/><origin xyz="0 0 -0.4667" rpy="0 0 0"/></joint>
 </robot>

@@ -22,8 +22,10 @@ import numpy as np
 import yaml
 
 from hzd_core import human
+from hzd_core.models import urdf_visuals
 
 MODEL_FILE = Path(__file__).with_name("atalante.yaml")
+URDF_FILE = Path(__file__).with_name("atalante.urdf")      # the empty exoskeleton: build_model().urdf
 BASE_COORDINATES = ("x", "y", "z", "roll", "pitch", "yaw")
 LATERAL_BASE_COORDINATES = ("y", "roll", "yaw")
 MIRRORED_JOINT_TYPES = ("hip_frontal", "hip_transverse", "ankle_frontal")
@@ -392,9 +394,10 @@ def _read_only(array: np.ndarray) -> np.ndarray:
 
 # ====================================================================== URDF
 def _urdf(model: AtalanteModel) -> str:
-    lines = ['<?xml version="1.0"?>', '<robot name="atalante">']
+    lines = ['<?xml version="1.0"?>', '<robot name="atalante">', *urdf_visuals.materials()]
+    visuals = _urdf_visuals(model)
     for body in model.bodies:
-        lines.append(f'  <link name="{body.name}">{_urdf_inertial(body)}</link>')
+        lines.append(f'  <link name="{body.name}">{_urdf_inertial(body)}{visuals.get(body.name, "")}</link>')
         if body.parent is None:
             continue
         joint_name = body.joint if body.joint else f"{body.name}_fixed"
@@ -407,6 +410,41 @@ def _urdf(model: AtalanteModel) -> str:
         lines.append("  </joint>")
     lines.append("</robot>")
     return "\n".join(lines) + "\n"
+
+
+# Visual sizes (RViz / Foxglove only). ASSUMPTION: tube radii, pelvis depth and height; the lengths, hip
+# width and sole come from atalante.yaml (adjusted to the wearer), the wearer's trunk from Winter's tables.
+TUBE_RADIUS = 0.035
+WEARER_RADIUS = {"thigh": 0.07, "shank": 0.05}
+PELVIS_DEPTH, PELVIS_HEIGHT = 0.12, 0.15
+
+
+def _urdf_visuals(model: AtalanteModel) -> dict[str, str]:
+    """Per link: a tube from its origin to each child joint (thighs, shanks, the pelvis to the hips), the
+    pelvis as a box, each sole as a plate, and the wearer's trunk, thighs and shanks inside."""
+    visuals: dict[str, str] = {}
+
+    def add(link: str, xml: str) -> None:
+        visuals[link] = visuals.get(link, "") + xml
+
+    geometry = model.parameters["geometry"]
+    add("pelvis", urdf_visuals.box((0, 0, 0), (PELVIS_DEPTH, 2 * geometry["hip_half_width"], PELVIS_HEIGHT)))
+    for body in model.bodies:
+        if body.parent in (None, "world") or body.joint_type == "fixed" or body.parent == "pelvis":
+            continue
+        add(body.parent, urdf_visuals.cylinder_between((0, 0, 0), body.joint_origin, TUBE_RADIUS))
+    sole = _sole(model.parameters)
+    for leg in model.parameters["legs"]:
+        add(f"{leg}_foot", urdf_visuals.box(sole["centre"], (sole["length"], sole["width"], sole["thickness"]),
+                                            "joint"))
+    for segment in human.segments(model.subject).values():
+        if segment.name == "hat":         # head, arms and trunk above the hip
+            add("pelvis", urdf_visuals.cylinder_between((0, 0, 0), (0, 0, segment.length), 0.12, "wearer"))
+        elif segment.name in WEARER_RADIUS:
+            for leg in model.parameters["legs"]:
+                add(f"{leg}_{segment.name}", urdf_visuals.cylinder_between(
+                    (0, 0, 0), (0, 0, -segment.length), WEARER_RADIUS[segment.name], "wearer"))
+    return visuals
 
 
 def _urdf_inertial(body: Body) -> str:

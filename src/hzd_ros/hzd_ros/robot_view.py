@@ -1,0 +1,164 @@
+"""What RViz and Foxglove need to draw a walking robot: robot_description, tf, tf_static and odometry.
+
+``RobotView`` takes the robot's URDF (with visual geometry) and the order of the measured coordinates;
+``publish(stamp, q, dq)`` computes forward kinematics with Pinocchio from the URDF itself and publishes
+
+* ``robot_description`` (``std_msgs/String``, reliable, transient local: a late subscriber and every bag
+  get it) once, at construction;
+* ``/tf_static``: every fixed joint (feet, sole frames), once, transient local;
+* ``/tf`` (``tf2_msgs/TFMessage``): parent link -> child link for every movable joint of the URDF;
+* ``odom`` (``nav_msgs/Odometry``): the floating base link in the URDF's root frame, twist in the
+  base link's frame (the nav_msgs convention).
+
+Joint names of the URDF are the ``JointState`` names of the stack, so a tool that runs its own
+robot_state_publisher on ``controller/state`` draws the same robot.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ElementTree
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Quaternion, Transform, TransformStamped, Vector3
+from nav_msgs.msg import Odometry
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
+from tf2_msgs.msg import TFMessage
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+@dataclass(frozen=True)
+class UrdfJoint:
+    name: str
+    kind: str
+    parent: str
+    child: str
+
+
+def urdf_joints(urdf: str) -> list[UrdfJoint]:
+    root = ElementTree.fromstring(urdf)
+    return [UrdfJoint(joint.get("name"), joint.get("type"), joint.find("parent").get("link"),
+                      joint.find("child").get("link")) for joint in root.iter("joint")]
+
+
+def urdf_root(urdf: str) -> str:
+    """The link that is nobody's child."""
+    root = ElementTree.fromstring(urdf)
+    children = {joint.find("child").get("link") for joint in root.iter("joint")}
+    roots = [link.get("name") for link in root.iter("link") if link.get("name") not in children]
+    if len(roots) != 1:
+        raise ValueError(f"a URDF needs exactly one root link, found {roots}")
+    return roots[0]
+
+
+class RobotView:
+    def __init__(self, node, urdf: str, coordinate_names, *, base_link: str, odom_topic: str = "odom"):
+        self.urdf = urdf
+        self.model = pin.buildModelFromXML(urdf)
+        self.data = self.model.createData()
+        self.root = urdf_root(urdf)
+        self.base_link = base_link
+        self._q_index = self._pinocchio_indices(coordinate_names)
+        joints = urdf_joints(urdf)
+        self.moving = [joint for joint in joints if joint.kind != "fixed"]
+        self.fixed = [joint for joint in joints if joint.kind == "fixed"]
+        self._frame = {name: self.model.getFrameId(name) for name in self._links(joints)}
+        if base_link not in self._frame:
+            raise ValueError(f"base link {base_link!r} is not a link of the URDF")
+        node.create_publisher(String, "robot_description", LATCHED).publish(String(data=urdf))
+        self._static = node.create_publisher(TFMessage, "/tf_static", LATCHED)
+        self._tf = node.create_publisher(TFMessage, "/tf", 10)
+        self._odometry = node.create_publisher(Odometry, odom_topic, 10)
+        self._tf_message: TFMessage | None = None
+        self._publish_static()
+
+    def _pinocchio_indices(self, coordinate_names) -> np.ndarray:
+        """Pinocchio's q index of each measured coordinate (one joint per coordinate, same name)."""
+        names = list(coordinate_names)
+        if self.model.nq != len(names):
+            raise ValueError(f"the URDF has {self.model.nq} coordinates, the state {len(names)}: {names}")
+        missing = [name for name in names if not self.model.existJointName(name)]
+        if missing:
+            raise ValueError(f"the URDF has no joints named {missing}")
+        return np.array([self.model.joints[self.model.getJointId(name)].idx_q for name in names])
+
+    @staticmethod
+    def _links(joints) -> list[str]:
+        return sorted({joint.parent for joint in joints} | {joint.child for joint in joints})
+
+    def _configuration(self, values) -> np.ndarray:
+        out = np.zeros(self.model.nq)
+        out[self._q_index] = values
+        return out
+
+    # ------------------------------------------------------------ publishing
+    def _publish_static(self) -> None:
+        pin.framesForwardKinematics(self.model, self.data, pin.neutral(self.model))
+        stamp = Time()
+        self._static.publish(TFMessage(transforms=[self._transform(stamp, joint) for joint in self.fixed]))
+
+    def publish(self, stamp: Time, q, dq) -> None:
+        """tf of every movable joint and the base's odometry for the measured ``q``, ``dq``."""
+        q_pin, v_pin = self._configuration(q), self._configuration(dq)
+        pin.forwardKinematics(self.model, self.data, q_pin, v_pin)
+        pin.updateFramePlacements(self.model, self.data)
+        if self._tf_message is None:          # built once, then only its numbers change (it runs at 125 Hz)
+            self._tf_message = TFMessage(transforms=[self._transform(stamp, joint) for joint in self.moving])
+        else:
+            for joint, message in zip(self.moving, self._tf_message.transforms, strict=True):
+                message.header.stamp = stamp
+                _set_transform(message.transform, self._relative(joint))
+        self._tf.publish(self._tf_message)
+        self._odometry.publish(self._odometry_message(stamp))
+
+    def link_placements(self, q) -> dict[str, pin.SE3]:
+        """Every link's placement in the root frame for ``q`` (for checks against recorded tf)."""
+        pin.framesForwardKinematics(self.model, self.data, self._configuration(q))
+        return {name: self.data.oMf[frame].copy() for name, frame in self._frame.items()}
+
+    def _relative(self, joint: UrdfJoint) -> pin.SE3:
+        return self.data.oMf[self._frame[joint.parent]].actInv(self.data.oMf[self._frame[joint.child]])
+
+    def _transform(self, stamp: Time, joint: UrdfJoint) -> TransformStamped:
+        message = TransformStamped(transform=_transform(self._relative(joint)))
+        message.header.stamp = stamp
+        message.header.frame_id = joint.parent
+        message.child_frame_id = joint.child
+        return message
+
+    def _odometry_message(self, stamp: Time) -> Odometry:
+        frame = self._frame[self.base_link]
+        placement = self.data.oMf[frame]
+        velocity = pin.getFrameVelocity(self.model, self.data, frame, pin.ReferenceFrame.LOCAL)
+        message = Odometry()
+        message.header.stamp = stamp
+        message.header.frame_id = self.root
+        message.child_frame_id = self.base_link
+        pose = _transform(placement)
+        message.pose.pose.position.x, message.pose.pose.position.y, message.pose.pose.position.z = (
+            pose.translation.x, pose.translation.y, pose.translation.z)
+        message.pose.pose.orientation = pose.rotation
+        message.twist.twist.linear = _vector(velocity.linear)
+        message.twist.twist.angular = _vector(velocity.angular)
+        return message
+
+
+def _vector(values) -> Vector3:
+    x, y, z = (float(value) for value in values)
+    return Vector3(x=x, y=y, z=z)
+
+
+def _transform(placement: pin.SE3) -> Transform:
+    x, y, z, w = (float(value) for value in pin.Quaternion(placement.rotation).coeffs())   # Eigen order: x y z w
+    return Transform(translation=_vector(placement.translation), rotation=Quaternion(x=x, y=y, z=z, w=w))
+
+
+def _set_transform(transform: Transform, placement: pin.SE3) -> None:
+    """Write ``placement`` into an existing message (no new message objects)."""
+    translation, rotation = transform.translation, transform.rotation
+    translation.x, translation.y, translation.z = (float(value) for value in placement.translation)
+    rotation.x, rotation.y, rotation.z, rotation.w = (float(v) for v in pin.Quaternion(placement.rotation).coeffs())

@@ -1,0 +1,83 @@
+"""Live view: a WebSocket client receives the controller's tf and joint states from foxglove_bridge.
+
+The controller (real controller_node, ``steady`` hardware: the robot stands in the gait's posture)
+publishes robot_description, tf and controller/state; foxglove_bridge serves them on 127.0.0.1 with
+the Foxglove WebSocket protocol (foxglove-sdk); this test is the Foxglove app: it reads the channel
+advertisements, subscribes, and decodes the CDR payloads it receives.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import struct
+import time
+
+import pytest
+from support import REPO, python_module
+
+websockets_client = pytest.importorskip("websockets.sync.client")
+from rclpy.serialization import deserialize_message  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from tf2_msgs.msg import TFMessage  # noqa: E402
+
+GAIT = REPO / "docs" / "results" / "gaits" / "amber3m_w1_1_w2_1.yaml"
+WANTED = {"/tf": TFMessage, "/controller/state": JointState}
+
+
+def free_tcp_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def connect(port: int, timeout: float):
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            return websockets_client.connect(f"ws://127.0.0.1:{port}", open_timeout=2,
+                                             subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"])
+        except OSError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.2)
+
+
+def test_a_websocket_client_receives_live_tf_and_joint_states(processes):
+    port = free_tcp_port()
+    controller = processes.start("controller", python_module(
+        "hzd_controller.node", "--ros-args", "-p", f"gait_file:={GAIT}", "-p", "hardware:=steady"))
+    bridge = processes.start("bridge", python_module("hzd_logging.foxglove_bridge", "--port", str(port)))
+    assert processes.wait_for_log(bridge, "listening on ws://", 60), bridge.log()
+    channels, payloads = {}, {topic: [] for topic in WANTED}
+    with connect(port, 30) as client:
+        subscribed = set()
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline and not all(len(v) >= 20 for v in payloads.values()):
+            try:
+                frame = client.recv(timeout=1.0)
+            except TimeoutError:
+                continue
+            if isinstance(frame, str):
+                message = json.loads(frame)
+                for channel in message.get("channels", []) if message.get("op") == "advertise" else []:
+                    channels[channel["id"]] = channel
+                wanted = [channel_id for channel_id, channel in channels.items()
+                          if channel["topic"] in WANTED and channel_id not in subscribed]
+                if wanted:                                         # one subscribe op for what is new
+                    subscribed |= set(wanted)
+                    client.send(json.dumps({"op": "subscribe", "subscriptions": [
+                        {"id": channel_id, "channelId": channel_id} for channel_id in wanted]}))
+            elif frame[0] == 0x01:                                 # message data: op, subscription, time, payload
+                subscription, _ = struct.unpack_from("<IQ", frame, 1)
+                payloads[channels[subscription]["topic"]].append(bytes(frame[13:]))
+    received = {topic: [deserialize_message(data, WANTED[topic]) for data in data_list[-50:]]
+                for topic, data_list in payloads.items()}
+    assert controller.running, controller.log()
+    assert all(len(messages) >= 20 for messages in received.values()), {t: len(m) for t, m in received.items()}
+    by_topic = {channel["topic"]: channel for channel in channels.values()}
+    assert by_topic["/tf"]["encoding"] == "cdr" and by_topic["/tf"]["schemaEncoding"] == "ros2msg"
+    assert "/robot_description" in by_topic
+    frames = {t.child_frame_id for message in received["/tf"] for t in message.transforms}
+    assert {"torso", "thigh_right", "shin_left"} <= frames
+    assert list(received["/controller/state"][-1].name)[:3] == ["x", "z", "pitch"]
