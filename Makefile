@@ -13,7 +13,7 @@ $(STAMP): ros2_ws/requirements.txt ros2_ws/bootstrap.sh ros2_ws/fix_wheels.py $(
 setup: $(STAMP)
 
 demo: $(STAMP)
-	bash ros2_ws/demo.sh
+	bash ros2_ws/demo.sh $(if $(FOXGLOVE),--foxglove $(FOXGLOVE))
 
 # the same stack on the simulated Atalante exoskeleton (empty; add SUBJECT=1.75,70 for a wearer)
 demo-exo: $(STAMP)

@@ -1,9 +1,9 @@
-"""Live view: a WebSocket client receives the controller's tf and joint states from foxglove_bridge.
+"""Live view: a WebSocket client receives tf and joint states from foxglove_bridge while the demo walks.
 
-The controller (real controller_node, ``steady`` hardware: the robot stands in the gait's posture)
-publishes robot_description, tf and controller/state; foxglove_bridge serves them on 127.0.0.1 with
-the Foxglove WebSocket protocol (foxglove-sdk); this test is the Foxglove app: it reads the channel
-advertisements, subscribes, and decodes the CDR payloads it receives.
+The demo (``--foxglove PORT``: planner, recorder, controller, simulated board, and the bridge) walks
+AMBER; its controller publishes robot_description, tf and controller/state; foxglove_bridge serves them
+on 127.0.0.1 with the Foxglove WebSocket protocol (foxglove-sdk). This test is the Foxglove app: it reads
+the channel advertisements, subscribes, and decodes the CDR payloads it receives.
 """
 
 from __future__ import annotations
@@ -14,14 +14,13 @@ import struct
 import time
 
 import pytest
-from support import REPO, python_module
+from support import python_module
 
 websockets_client = pytest.importorskip("websockets.sync.client")
 from rclpy.serialization import deserialize_message  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from tf2_msgs.msg import TFMessage  # noqa: E402
 
-GAIT = REPO / "docs" / "results" / "gaits" / "amber3m_w1_1_w2_1.yaml"
 WANTED = {"/tf": TFMessage, "/controller/state": JointState}
 
 
@@ -43,14 +42,14 @@ def connect(port: int, timeout: float):
             time.sleep(0.2)
 
 
-def test_a_websocket_client_receives_live_tf_and_joint_states(processes):
+def test_a_websocket_client_receives_live_tf_and_joint_states_from_the_demo(processes, tmp_path):
     port = free_tcp_port()
-    controller = processes.start("controller", python_module(
-        "hzd_controller.node", "--ros-args", "-p", f"gait_file:={GAIT}", "-p", "hardware:=steady"))
-    bridge = processes.start("bridge", python_module("hzd_logging.foxglove_bridge", "--port", str(port)))
-    assert processes.wait_for_log(bridge, "listening on ws://", 60), bridge.log()
+    demo = processes.start("demo", python_module(
+        "hzd_bringup.demo", "--steps", "8", "--out", str(tmp_path / "demo"), "--cache-dir", str(tmp_path / "cache"),
+        "--max-walk-time", "40", "--foxglove", str(port)))
+    assert processes.wait_for_log(demo, "starting the controller", 180), demo.log()
     channels, payloads = {}, {topic: [] for topic in WANTED}
-    with connect(port, 30) as client:
+    with connect(port, 60) as client:
         subscribed = set()
         deadline = time.monotonic() + 90
         while time.monotonic() < deadline and not all(len(v) >= 20 for v in payloads.values()):
@@ -73,7 +72,7 @@ def test_a_websocket_client_receives_live_tf_and_joint_states(processes):
                 payloads[channels[subscription]["topic"]].append(bytes(frame[13:]))
     received = {topic: [deserialize_message(data, WANTED[topic]) for data in data_list[-50:]]
                 for topic, data_list in payloads.items()}
-    assert controller.running, controller.log()
+    assert demo.popen.wait(timeout=180) == 0, demo.log()[-3000:]
     assert all(len(messages) >= 20 for messages in received.values()), {t: len(m) for t, m in received.items()}
     by_topic = {channel["topic"]: channel for channel in channels.values()}
     assert by_topic["/tf"]["encoding"] == "cdr" and by_topic["/tf"]["schemaEncoding"] == "ros2msg"

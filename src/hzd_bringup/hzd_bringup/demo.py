@@ -111,6 +111,8 @@ def parse_args(argv):
                         help="s: state older than this puts the controller into damping (default 20 ms for "
                              "AMBER-3M, 50 ms for the simulated exoskeleton)")
     parser.add_argument("--no-record", action="store_true", help="skip the MCAP recording and the analysis")
+    parser.add_argument("--foxglove", type=int, nargs="?", const=8765, metavar="PORT",
+                        help="also serve the run live to Foxglove on ws://127.0.0.1:PORT (default 8765)")
     args = parser.parse_args(argv)
     default_w1, default_w2 = ROBOTS[args.robot]["weights"]
     args.w1 = default_w1 if args.w1 is None else args.w1
@@ -236,6 +238,11 @@ def main(argv=None) -> int:
             time.sleep(1.0)  # let it discover the planner's latched gait before the walk starts
             if not recorder.running:
                 raise RuntimeError(f"the recorder did not start:\n{recorder.log()}")
+
+        if args.foxglove is not None:
+            print(f"== demo: serving the run to Foxglove at ws://127.0.0.1:{args.foxglove} "
+                  "(layout: docs/foxglove_layout.json)")
+            group.start("foxglove_bridge", python_module("hzd_logging.foxglove_bridge", "--port", str(args.foxglove)))
 
         # The controller first: it waits (zero torque) until the board's state arrives, and the board
         # holds the robot until the first enabled command, so nothing moves before both are up and
