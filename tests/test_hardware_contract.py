@@ -228,7 +228,7 @@ class PlayedPeer:
         self.rig, self.driver_port = rig, driver_port
         self.socket = udp_socket(timeout=0.01)
         self.sending = threading.Event()
-        self.sequence = 0
+        self.sequence = 100_000          # well above RESYNC_AFTER: counting up afresh from 0 must resync
         self.commands: list[tuple[float, bool, np.ndarray]] = []
         self._stop = threading.Event()
         self._threads = [threading.Thread(target=self._send, daemon=True),
@@ -315,10 +315,11 @@ def test_the_controller_keeps_the_contract_end_to_end(name):
                 for _ in range(20):
                     intruder.sendto(rig.state(peer.sequence + 1000), ("127.0.0.1", driver_port))
                     peer.socket.sendto(b"not a packet", ("127.0.0.1", driver_port))
-            time.sleep(0.2)
-            driver = control.snapshot()["driver"]
-            assert driver["dropped_foreign"] >= 20 and driver["dropped_malformed"] >= 20
-            assert driver["nonfinite_commands"] == 0
+            def counted() -> bool:
+                driver = control.snapshot()["driver"]
+                return driver["dropped_foreign"] >= 20 and driver["dropped_malformed"] >= 20
+            wait_for(counted, 5, "the foreign and malformed datagrams to be counted")
+            assert control.snapshot()["driver"]["nonfinite_commands"] == 0
 
             peer.sending.clear()                                     # the peer goes quiet
             time.sleep(0.1)                                          # 5x the 20 ms stale limit
@@ -331,7 +332,8 @@ def test_the_controller_keeps_the_contract_end_to_end(name):
             peer.sending.set()
             restarted = time.monotonic()
             wait_for(lambda: any(e for e, _ in peer.commands_since(restarted)), 10, "enabled commands after restart")
-            assert control.snapshot()["driver"]["resyncs"] == 1
+            driver = control.snapshot()["driver"]
+            assert driver["resyncs"] == 1, driver
 
             control.deactivate()
             returned = time.monotonic()

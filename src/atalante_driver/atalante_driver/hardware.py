@@ -107,10 +107,8 @@ def create(settings: HardwareSettings) -> AtalanteHardware:
 
 def exoskeleton_model(gait=None, subject: str = "") -> AtalanteModel:
     """The Atalante model with the gait's wearer (if the gait has one), else with ``subject``."""
+    from hzd_core.human import HumanSubject
+
     if gait is not None:
-        from hzd_core.trajopt.atalante_planning import subject_from_request
-
-        return build_model(subject_from_request((gait.targets or {}).get("subject")))
-    from atalante_driver.sim_exo import parse_subject
-
-    return build_model(parse_subject(subject or None, None))
+        return build_model(HumanSubject.from_mapping((gait.targets or {}).get("subject")))
+    return build_model(HumanSubject.from_text(subject))

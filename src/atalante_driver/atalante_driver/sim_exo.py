@@ -149,15 +149,7 @@ def parse_subject(text: str | None, random_seed: int | None):
         raise ValueError("give --subject or --random-subject, not both")
     if random_seed is not None:
         return random_subjects(1, seed=random_seed)[0]
-    if text is None:
-        return None
-    try:
-        values = [float(part) for part in text.split(",")]
-    except ValueError:
-        raise ValueError(f"--subject must be HEIGHT,MASS[,THIGH,SHANK] in m and kg, got {text!r}") from None
-    if len(values) not in (2, 4):
-        raise ValueError(f"--subject must be HEIGHT,MASS[,THIGH,SHANK], got {len(values)} numbers")
-    return HumanSubject(*values)
+    return HumanSubject.from_text(text)
 
 
 def parse_arguments(argv=None) -> argparse.Namespace:

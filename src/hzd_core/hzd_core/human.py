@@ -88,6 +88,43 @@ class HumanSubject:
             low, high = expected * (1 - LENGTH_TOLERANCE), expected * (1 + LENGTH_TOLERANCE)
             _check_range(name, value, (low, high), f"m (within {LENGTH_TOLERANCE:.0%} of {fraction} x height)")
 
+    # ---------------------------------------------------------------- the one way to read a wearer
+    FIELDS = ("height", "mass", "thigh_length", "shank_length")
+
+    @classmethod
+    def from_mapping(cls, values: dict | None) -> HumanSubject | None:
+        """A wearer from ``{"height", "mass"[, "thigh_length", "shank_length"]}`` (a request, a gait file);
+        None for None. ValueError names what is wrong."""
+        if values is None:
+            return None
+        if not isinstance(values, dict):
+            raise ValueError(f"subject must be a mapping with {', '.join(cls.FIELDS)}, got {values!r}")
+        unknown = sorted(set(values) - set(cls.FIELDS))
+        missing = [key for key in ("height", "mass") if values.get(key) is None]
+        if unknown or missing:
+            raise ValueError(f"subject: unknown keys {unknown}, missing {missing} (keys: {', '.join(cls.FIELDS)})")
+        given = {key: values[key] for key in cls.FIELDS if values.get(key) is not None}
+        for key, value in given.items():
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ValueError(f"subject {key} must be a finite number, got {value!r}")
+        return cls(**{key: float(value) for key, value in given.items()})
+
+    @classmethod
+    def from_text(cls, text: str | None) -> HumanSubject | None:
+        """A wearer from "HEIGHT,MASS[,THIGH,SHANK]" (m, kg: command lines, parameters); None for None or ""."""
+        if not text:
+            return None
+        try:
+            values = [float(part) for part in text.split(",")]
+        except ValueError:
+            raise ValueError(f"a subject is HEIGHT,MASS[,THIGH,SHANK] in m and kg, got {text!r}") from None
+        if len(values) not in (2, 4):
+            raise ValueError(f"a subject is HEIGHT,MASS[,THIGH,SHANK], got {len(values)} numbers in {text!r}")
+        return cls.from_mapping(dict(zip(cls.FIELDS, values, strict=False)))      # two or four numbers
+
+    def as_mapping(self) -> dict:
+        return {key: float(getattr(self, key)) for key in self.FIELDS}
+
     @property
     def ankle_height(self) -> float:
         return ANKLE_HEIGHT * self.height

@@ -101,3 +101,19 @@ def test_random_subjects_count_is_validated():
     assert random_subjects(0, seed=1) == []
     with pytest.raises(ValueError, match="count"):
         random_subjects(-1, seed=1)
+
+
+def test_one_parser_reads_a_wearer_from_text_and_from_a_mapping():
+    assert HumanSubject.from_text(None) is None and HumanSubject.from_text("") is None
+    assert HumanSubject.from_text("1.8,80") == HumanSubject(1.8, 80.0)
+    assert HumanSubject.from_text("1.7,65,0.42,0.43").shank_length == 0.43
+    subject = HumanSubject(1.75, 70.0)
+    assert HumanSubject.from_mapping(subject.as_mapping()) == subject
+    assert HumanSubject.from_mapping(None) is None
+    for bad in ("1.8", "1.8,80,0.4", "tall,80", "1.8,nan"):
+        with pytest.raises(ValueError):
+            HumanSubject.from_text(bad)
+    for bad in ({"height": 1.8}, {"height": 1.8, "mass": 80, "age": 30}, {"height": True, "mass": 80},
+                {"height": 1.8, "mass": float("inf")}, [1.8, 80]):
+        with pytest.raises(ValueError):
+            HumanSubject.from_mapping(bad)

@@ -10,7 +10,6 @@ periodicity (and, when the surrogate is in the NLP, saltation-consistency) check
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
@@ -21,24 +20,14 @@ SUBJECT_KEYS = ("height", "mass", "thigh_length", "shank_length")
 
 
 def subject_from_request(subject: dict | None):
-    """The HumanSubject of a request's ``subject`` dict (ValueError naming what is wrong)."""
+    """The HumanSubject of a request's ``subject`` dict (ValueError naming what is wrong), checked against
+    the exoskeleton's adjustment range."""
     from hzd_core.human import HumanSubject
     from hzd_core.models.atalante import build_model
 
-    if subject is None:
-        return None
-    if not isinstance(subject, dict):
-        raise ValueError(f"subject must be a dict with {', '.join(SUBJECT_KEYS)}, got {subject!r}")
-    unknown = sorted(set(subject) - set(SUBJECT_KEYS))
-    missing = [key for key in ("height", "mass") if subject.get(key) is None]
-    if unknown or missing:
-        raise ValueError(f"subject: unknown keys {unknown}, missing {missing} (keys: {', '.join(SUBJECT_KEYS)})")
-    values = {key: subject.get(key) for key in SUBJECT_KEYS if subject.get(key) is not None}
-    for key, value in values.items():
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise ValueError(f"subject {key} must be a finite number, got {value!r}")
-    human = HumanSubject(**{key: float(value) for key, value in values.items()})
-    build_model(human)          # the exoskeleton's adjustment range refuses out-of-range segment lengths
+    human = HumanSubject.from_mapping(subject)
+    if human is not None:
+        build_model(human)      # the exoskeleton's adjustment range refuses out-of-range segment lengths
     return human
 
 
