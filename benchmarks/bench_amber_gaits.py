@@ -9,10 +9,12 @@ moves the optimum by little.
 
     PYTHONPATH=src/hzd_core .venv/bin/python benchmarks/bench_amber_gaits.py [--repeat 3] [--no-surrogate-check]
 
-Timings: "build" is the one-off construction of the NLP (CasADi SX graphs, exact Hessian,
-IPOPT set-up) per process; "solve" is plan_gait's solver wall time (both continuation stages),
-"cpu" the process CPU time of the whole plan_gait call (less sensitive to other load on a shared
-machine). Medians over --repeat runs.
+Timings: "build" is the one-off set-up of the NLP per process (loaded from the on-disk NLP cache
+when it holds it, else built; IPOPT set-up); "solve" is plan_gait's solver wall time (both
+continuation stages: the first stage a problem keeps is dropped before each solve, so every run is a
+whole solve), "cpu" the process CPU time of the whole plan_gait call (less sensitive to other load on
+a shared machine). Medians over --repeat runs. bench_solver_speed.py times what a user waits for
+(whole processes, the planner node).
 """
 
 from __future__ import annotations
@@ -54,7 +56,8 @@ def main() -> int:
     problem = gait_problem()
     build = time.perf_counter() - start
     print(f"casadi {casadi.__version__}; NLP: {problem.layout.size} variables, {problem.lbg.size} constraints, "
-          f"{problem.num_nodes} nodes; build (imports + graphs + Hessian + IPOPT set-up) {build:.2f} s\n")
+          f"{problem.num_nodes} nodes; build (imports + NLP, cache {problem.cache_status}, + IPOPT set-up) "
+          f"{build:.2f} s\n")
     header = (f"{'w1':>4} {'w2':>4} {'status':>16} {'solve [s]':>10} {'cpu [s]':>9} {'iters':>6} {'||S_e||_2':>10} "
               f"{'surrogate':>10} {'torque':>8} {'step [m]':>9} {'T [s]':>7} {'v [m/s]':>8}")
     print(header)
@@ -63,6 +66,7 @@ def main() -> int:
     for w1, w2 in WEIGHTS:
         times, cpu_times, result = [], [], None
         for _ in range(max(args.repeat, 1)):
+            problem.forget_kept_stages()          # a whole continuation each time
             cpu_start = time.process_time()
             result = plan_gait(PlanRequest(w1=w1, w2=w2))
             cpu_times.append(time.process_time() - cpu_start)

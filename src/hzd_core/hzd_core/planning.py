@@ -158,6 +158,23 @@ def plan_gait(request: PlanRequest, progress=None) -> PlanResult:
 AMBER_DEFAULT_NODES = 21
 
 
+def warm_up(robot: str = "amber3m") -> str:
+    """Ready this process for plan requests of ``robot``: load (or build) its default NLP and solve what every
+    default request starts with, so that the first request pays only for what depends on it.
+
+    AMBER: the NLP of the default node count and the first stage of the continuation (the torque-only
+    gait from the reference guess, which does not depend on the weights). Atalante: nothing (its NLP
+    depends on the wearer). Returns what was done, in words.
+    """
+    if robot != "amber3m":
+        return "nothing to warm up"
+    from hzd_core.trajopt.amber_gait import gait_problem
+
+    problem = gait_problem(num_intervals=(default_num_nodes(robot) - 1) // 2)
+    status = problem.warm_up()
+    return f"AMBER NLP cache {problem.cache_status}, torque-only stage {status}"
+
+
 def default_num_nodes(robot: str) -> int:
     """Collocation nodes of a request that names none (one definition for solves, caches and preloads)."""
     if robot == "atalante":
@@ -199,7 +216,8 @@ def gait_metrics(problem, solution) -> dict:
         "solver_status": solution.status,       # the same, under the name the ROS message uses
         "converged": solution.converged,
         "iterations": solution.iterations,
-        "solver": "IPOPT (MUMPS, AMD ordering), exact Hessian; CasADi SX",
+        "solver": "IPOPT (MUMPS, AMD ordering), exact Hessian; CasADi SX pieces mapped in MX",
+        "nlp_cache": getattr(problem, "cache_status", "off"),      # hit: the NLP was loaded, not built
         "num_nodes": K,
         "step_length": step_length,
         "step_duration": solution.step_duration,

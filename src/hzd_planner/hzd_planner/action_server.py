@@ -5,6 +5,13 @@ Each accepted goal is validated and looked up in the cache at once; a miss waits
 process of its own (spawn context, nothing of rclpy in it), so that a cancel can stop it: the process
 is killed and the CPU is free within a second. Progress of the solve (IPOPT iteration, objective,
 constraint violation) comes back as feedback. Goals beyond ``max_queued_solves`` are rejected at once.
+
+The solver processes are started ahead of their goals, one spare per slot (:class:`SpareSolver`):
+a spare imports the planner and warms up (:func:`hzd_planner.worker.prewarm`) while it waits, so a
+goal does not pay for a process start, imports and the NLP (about 1 s). A goal takes a spare; its
+replacement is started when the goal's solve has ended (so that it does not compete with the solve
+for the two cores), but not after a cancel: a cancel leaves the CPU idle, and the next goal then starts
+a process of its own.
 """
 
 from __future__ import annotations
@@ -19,15 +26,37 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 
 from hzd_core.gait import Gait
 from hzd_interfaces.action import PlanGait as PlanGaitAction
-from hzd_planner.worker import solve_request
+from hzd_planner.worker import serve_one
 
 POLL = 0.1          # s between looks at a running goal's process, result and cancel request
 
 
-def solve_into(fields: dict, request_id: str, progress_queue, connection) -> None:
-    """Solver process body: one solve, its answer sent back through ``connection``."""
-    connection.send(solve_request(fields, request_id, progress_queue))
-    connection.close()
+class SpareSolver:
+    """A solver process started before its goal: it warms up, then waits for one job (worker.serve_one)."""
+
+    def __init__(self, context, progress_queue):
+        job_receiver, self._jobs = context.Pipe(duplex=False)
+        self.answers, answer_sender = context.Pipe(duplex=False)
+        self.process = context.Process(target=serve_one, name="hzd-solver", daemon=True,
+                                       args=(job_receiver, answer_sender, progress_queue))
+        self.process.start()
+        job_receiver.close()        # the child's ends: closed here so that EOF is seen when the other side dies
+        answer_sender.close()
+
+    def give(self, fields: dict, request_id: str) -> bool:
+        """Hand it its job; False if the process is gone (it died while it waited)."""
+        try:
+            self._jobs.send((fields, request_id))
+            return True
+        except (BrokenPipeError, OSError):
+            return False
+
+    def stop(self) -> None:
+        if self.process.is_alive():
+            self.process.kill()
+        self.process.join(1.0)
+        for connection in (self._jobs, self.answers):
+            connection.close()
 
 
 class PlanGaitActionServer:
@@ -44,6 +73,11 @@ class PlanGaitActionServer:
         self._processes: dict[str, multiprocessing.Process] = {}
         self._ids = itertools.count(1)
         self._context = multiprocessing.get_context("spawn")
+        self._spares: list[SpareSolver] = []
+        self._spare_count = max(1, parallel)
+        self._closed = False
+        for _ in range(self._spare_count):
+            self._spares.append(SpareSolver(self._context, node._progress_queue))
         self.server = ActionServer(node, PlanGaitAction, "plan_gait", execute_callback=self._execute,
                                    goal_callback=self._on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT,
                                    callback_group=ReentrantCallbackGroup())
@@ -111,37 +145,63 @@ class PlanGaitActionServer:
             self._waiting.remove(request_id)
         return True
 
+    def _take_spare(self) -> SpareSolver:
+        """A spare (warm, or still warming up), or a new process when there is none."""
+        with self._lock:
+            spare = self._spares.pop(0) if self._spares else None
+        if spare is None:
+            spare = SpareSolver(self._context, self.node._progress_queue)
+        return spare
+
+    def _add_spare(self) -> None:
+        with self._lock:
+            if self._closed or len(self._spares) >= self._spare_count:
+                return
+        spare = SpareSolver(self._context, self.node._progress_queue)
+        with self._lock:
+            if not self._closed and len(self._spares) < self._spare_count:
+                self._spares.append(spare)
+                return
+        spare.stop()
+
     def _run(self, goal_handle, request_id: str, fields: dict):
         """The solve in a process of its own; its answer, or None when the goal was cancelled."""
-        receiving, sending = self._context.Pipe(duplex=False)
-        process = self._context.Process(target=solve_into, name=f"hzd-solve-{request_id}", daemon=True,
-                                        args=(fields, request_id, self.node._progress_queue, sending))
         self.feedback(request_id, "starting", 0, float("nan"), float("nan"))
-        process.start()
-        sending.close()
+        solver = self._take_spare()
+        if not solver.give(fields, request_id):        # it died while it waited: start one for this goal
+            solver.stop()
+            solver = SpareSolver(self._context, self.node._progress_queue)
+            solver.give(fields, request_id)
+        process, receiving = solver.process, solver.answers
         with self._lock:
             self._processes[request_id] = process
+        cancelled = False
         try:
             while True:
                 if goal_handle.is_cancel_requested:
+                    cancelled = True
                     process.kill()
                     process.join(1.0)
                     return None
                 if receiving.poll(POLL):
                     try:
                         return receiving.recv()
-                    except EOFError:
-                        pass
+                    except EOFError:       # the process is gone without an answer: it can never come
+                        process.join(1.0)
+                        return self._died(process)
                 if not process.is_alive() and not receiving.poll(0):
-                    return {"success": False, "status": "worker_died",
-                            "message": f"the solver process exited with code {process.exitcode}"}
+                    return self._died(process)
         finally:
             with self._lock:
                 self._processes.pop(request_id, None)
-            if process.is_alive():
-                process.kill()
-            process.join(1.0)
-            receiving.close()
+            solver.stop()
+            if not cancelled:      # the next goal's process warms up while this answer goes out
+                threading.Thread(target=self._add_spare, name="spare-solver", daemon=True).start()
+
+    @staticmethod
+    def _died(process) -> dict:
+        return {"success": False, "status": "worker_died",
+                "message": f"the solver process exited with code {process.exitcode}"}
 
     def _end(self, finish, result, message: str):
         result.success, result.message = False, message
@@ -168,9 +228,13 @@ class PlanGaitActionServer:
         return True
 
     def close(self) -> None:
-        """Stop every running solver process (the node is going away)."""
+        """Stop every running and spare solver process (the node is going away)."""
         with self._lock:
+            self._closed = True
             processes = list(self._processes.values())
+            spares, self._spares = self._spares, []
         for process in processes:
             process.kill()
+        for spare in spares:
+            spare.stop()
         self.server.destroy()

@@ -4,7 +4,9 @@ Thin over hzd_core.planning. Every request is validated and answered (a bad requ
 success=False and a message that says what to fix); solves run in worker processes so the
 node keeps answering (cache hits, bad requests, other solves) while IPOPT works; solved gaits
 are cached on disk by request content; progress is published on ``~/progress``; the last gait
-served is latched on ``~/gait``.
+served is latched on ``~/gait``. The worker processes start with the node and warm up before the
+first request (hzd_planner.worker.prewarm: the AMBER NLP from its disk cache, the first stage of the
+continuation), so a request pays only for the part of the solve that depends on it.
 
 Parameters:
   cache_dir (str)            where solved gaits are kept (default $HZD_CACHE_DIR/gaits or ~/.cache/hzd/gaits)
@@ -43,7 +45,7 @@ from hzd_interfaces.srv import PlanGait
 from hzd_planner.action_server import PlanGaitActionServer
 from hzd_planner.cache import GaitCache, default_cache_dir, request_key
 from hzd_planner.conversions import gait_to_msg
-from hzd_planner.worker import solve_request
+from hzd_planner.worker import prewarm, ready, solve_request
 
 # Reliable like the default service QoS, but a deep queue: a burst of requests is taken and answered
 # ("busy" beyond max_queued_solves), not dropped by a keep-last-10 history.
@@ -137,9 +139,7 @@ class PlannerNode(Node):
 
         context = multiprocessing.get_context("spawn")  # never fork a process that runs DDS threads
         self._progress_queue = context.Manager().Queue()
-        self._pool = concurrent.futures.ProcessPoolExecutor(
-            max_workers=max(1, int(self.get_parameter("max_parallel_solves").value)), mp_context=context
-        )
+        self._pool = self._new_pool()
         self._pool_lock = threading.Lock()
         self._in_flight: dict[tuple, concurrent.futures.Future] = {}
         self.max_queued_solves = max(1, int(self.get_parameter("max_queued_solves").value))
@@ -247,13 +247,20 @@ class PlannerNode(Node):
         self._publish_progress(key, fields["robot"], "queued", 0, float("nan"), float("nan"), 0.0)
         return self._pool.submit(solve_request, fields, key, self._progress_queue)
 
+    def _new_pool(self) -> concurrent.futures.ProcessPoolExecutor:
+        """Solver workers that warm up when they start (worker.prewarm: the default AMBER NLP and the first
+        stage of its continuation); one is started now, with a no-op job, so the first request finds it warm."""
+        pool = concurrent.futures.ProcessPoolExecutor(
+            max_workers=max(1, int(self.get_parameter("max_parallel_solves").value)),
+            mp_context=multiprocessing.get_context("spawn"), initializer=prewarm,
+        )
+        pool.submit(ready)
+        return pool
+
     def _replace_broken_pool(self) -> None:
         with self._pool_lock:
             self._pool.shutdown(wait=False, cancel_futures=True)
-            context = multiprocessing.get_context("spawn")
-            self._pool = concurrent.futures.ProcessPoolExecutor(
-                max_workers=max(1, int(self.get_parameter("max_parallel_solves").value)), mp_context=context
-            )
+            self._pool = self._new_pool()
 
     def _answer(self, response, gait: Gait, *, from_cache: bool, note: str) -> PlanGait.Response:
         message = gait_to_msg(gait, stamp=self.get_clock().now().to_msg())
@@ -298,7 +305,23 @@ class PlannerNode(Node):
     def close(self) -> None:
         self._stop.set()
         self._action.close()
-        self._pool.shutdown(wait=False, cancel_futures=True)
+        self._stop_pool()
+
+    def _stop_pool(self) -> None:
+        """Stop the pool's workers now (a solve in flight included) and let its manager thread finish.
+
+        ``shutdown(wait=False)`` alone leaves the manager thread closing its wake-up pipe while the
+        interpreter exits: a race in Python 3.11's concurrent.futures that prints "Exception ignored ...
+        Bad file descriptor" at about every other exit once a worker is alive (one is, from the start).
+        """
+        pool = self._pool
+        workers = list((getattr(pool, "_processes", None) or {}).values())
+        manager = getattr(pool, "_executor_manager_thread", None)
+        pool.shutdown(wait=False, cancel_futures=True)
+        for worker in workers:
+            worker.kill()
+        if manager is not None:
+            manager.join(timeout=5.0)
 
 
 def main(args=None) -> None:

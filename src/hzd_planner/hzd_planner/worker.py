@@ -3,12 +3,68 @@
 IPOPT holds the GIL for the whole solve, and a crash in native code must not take the node
 down: each solve runs in a process of a spawn-context pool. Progress flows back through a
 multiprocessing queue. Nothing here imports rclpy.
+
+A solver process is started ahead of its request and warmed (:func:`prewarm`: imports, the default
+AMBER NLP, the first stage of its continuation), so that a request pays only for its own solve.
 """
 
 from __future__ import annotations
 
+import os
+import signal
+import sys
 import time
 import traceback
+
+WARM_UP_NICE = 10
+
+
+def prewarm() -> None:
+    """Ready this process for requests (see :func:`hzd_core.planning.warm_up`); never raises.
+
+    The initializer of the pool's workers and the first thing a spare solver process does. A failure
+    here only costs the first request its speed (it builds what it needs itself), so it is reported on
+    stderr and otherwise ignored: an initializer that raised would break the whole pool.
+    """
+    # Ctrl-C on the node's terminal reaches every process of its group: the node stops its solver processes
+    # itself (and they end when it is gone), so they ignore it instead of printing a KeyboardInterrupt each.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    started = time.monotonic()
+    # A spare warms up right after a solve ends, i.e. while a demo or a lab starts to walk with the gait
+    # just planned: it must not take CPU from the simulator or the robot's software, so it warms up at
+    # a low priority and goes back to the normal one for its own solve (where the system allows it).
+    priority = os.getpriority(os.PRIO_PROCESS, 0)
+    os.setpriority(os.PRIO_PROCESS, 0, min(priority + WARM_UP_NICE, 19))
+    try:
+        from hzd_core.planning import warm_up
+
+        status = warm_up("amber3m")
+        print(f"hzd planner worker {os.getpid()}: warmed up in {time.monotonic() - started:.2f} s ({status})",
+              file=sys.stderr, flush=True)
+    except Exception:  # noqa: BLE001 -- see above
+        print(f"hzd planner worker: warm-up failed (requests will build what they need):\n{traceback.format_exc()}",
+              file=sys.stderr, flush=True)
+    finally:
+        try:
+            os.setpriority(os.PRIO_PROCESS, 0, priority)
+        except OSError:      # no CAP_SYS_NICE: solves run at the lower priority (same speed on an idle machine)
+            pass
+
+
+def ready() -> bool:
+    """A no-op job: submitted at start so that the pool starts (and warms) a worker before the first request."""
+    return True
+
+
+def serve_one(jobs, answers, progress_queue) -> None:
+    """Body of a spare solver process: warm up, wait for one ``(fields, request_id)`` job, send its answer."""
+    prewarm()
+    try:
+        fields, request_id = jobs.recv()
+    except (EOFError, OSError):          # the node went away (or never needed this process)
+        return
+    answers.send(solve_request(fields, request_id, progress_queue))
+    answers.close()
 
 
 def solve_request(fields: dict, request_id: str, progress_queue) -> dict:

@@ -39,9 +39,20 @@ node and their second derivatives at every node, so between nodes they drift by 
 too would over-determine the Hermite-Simpson transcription. Every NLP constraint (dynamics, defects,
 guard, periodicity through the reset, bounds) holds to the IPOPT tolerance (1e-9).
 
+Building. The constraints are written per piece, as small SX Functions: one node (dynamics, stance,
+outputs, friction, swing height), one interval (the Hermite-Simpson defects) and the boundary (phase,
+guard, periodicity, impact Jacobian, saltation). Their Jacobians and Lagrangian Hessians are derived
+on the pieces and mapped over the nodes and intervals (:mod:`hzd_core.trajopt.assembly`): the same
+derivatives as differentiating the whole NLP, built in ~0.25 s instead of 2 s (with common
+subexpression elimination of the node's derivatives, which makes every evaluation faster), as MX graphs
+small enough to be kept in the on-disk NLP cache (:mod:`hzd_core.trajopt.nlp_cache`; a cold process
+loads them in ~0.15 s). The weights are NLP parameters, so one built problem serves every (w1, w2).
+
 Solving. IPOPT with the exact Hessian and MUMPS (AMD ordering). Without an initial guess the solve is
 a continuation: the torque-only gait from a guess shaped like the lab's published gait, then the
-requested weights warm-started from it (primal and dual), see :meth:`AmberGaitProblem.solve`.
+requested weights warm-started from it (primal and dual), see :meth:`AmberGaitProblem.solve`. The
+first stage does not depend on the weights; a problem keeps it, so a warm planner process solves
+only the second.
 """
 
 from __future__ import annotations
@@ -51,13 +62,15 @@ import threading
 import time
 from dataclasses import dataclass, field
 from functools import lru_cache
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
 from hzd_core.hybrid import output_derivatives
 from hzd_core.models.amber import AmberModel, amber_model
-from hzd_core.trajopt.layout import ConstraintList, VariableLayout
+from hzd_core.trajopt.assembly import NOT_A_CONSTRAINT, ConstraintRows, PieceAssembly
+from hzd_core.trajopt.layout import VariableLayout
 from hzd_core.trajopt.schatten import schatten_squared
 
 TORQUE_REFERENCE = 4.0       # N m, the torque unit of the normalised torque cost
@@ -67,6 +80,16 @@ MIN_IMPACT_SPEED = 0.05      # m/s, swing foot must cross the guard at least thi
 MIN_PHASE_SPAN = 0.05        # m, theta- - theta+ (phase must advance)
 WIDE = 1e3
 IPOPT_TOLERANCE = 1e-8       # overall NLP error; constraints are held to 1e-9 (constr_viol_tol)
+
+# The NLP's CasADi Functions are cached on disk by the content of the model file and of the code that
+# builds them (these modules), so an edit of either is a new entry; bump the version for anything else.
+FORMULATION_VERSION = 1
+_HERE = Path(__file__).resolve().parent
+_FORMULATION_SOURCES = (Path(__file__).resolve(), _HERE / "assembly.py", _HERE / "layout.py", _HERE / "schatten.py",
+                        _HERE.parent / "hybrid.py", _HERE.parent / "bezier.py", _HERE.parent / "dynamics.py",
+                        _HERE.parent / "models" / "amber.py")
+MAX_KEPT_STAGES = 8          # torque-only continuation stages kept per problem (one per distinct targets)
+FUNCTION_NAMES = ("nlp", "jac_g", "grad_f", "hess_lag", "torque_cost", "surrogate", "constraints", "lifted_values")
 
 
 @dataclass
@@ -140,10 +163,16 @@ class _IterationReporter(ca.Callback):
 
 
 class AmberGaitProblem:
-    """The gait NLP, built once per (model, intervals, p, gains); solve it for any weights/targets."""
+    """The gait NLP, built once per (model, intervals, p, gains); solve it for any weights/targets.
+
+    The weights are parameters of the NLP (``p = (w1, w2, kappa)``), so one built problem serves every
+    weighting. The CasADi Functions of the NLP come from the on-disk cache of
+    :mod:`hzd_core.trajopt.nlp_cache` when it holds them for this model file and formulation (``cache``),
+    else they are built (about 0.25 s) and stored there (as long again).
+    """
 
     def __init__(self, model: AmberModel, *, num_intervals: int = DEFAULT_INTERVALS, schatten_p: int = 8,
-                 gains=DEFAULT_GAINS):
+                 gains=DEFAULT_GAINS, cache: bool = True):
         if schatten_p < 1:
             raise ValueError(f"schatten_p must be a positive integer, got {schatten_p}")
         self.model = model
@@ -151,155 +180,261 @@ class AmberGaitProblem:
         self.num_nodes = 2 * self.num_intervals + 1
         self.schatten_p = int(schatten_p)
         self.kp, self.kd = (float(g) for g in gains)
-        self._build()
+        self.layout = self._variable_layout()
+        self._box_bounds()
+        self.cache_status = "off"            # "hit", "miss" (built and stored), "off" (built, not stored)
+        functions, rows = self._functions(cache)
+        self.constraints = rows
+        self.lbg, self.ubg = rows.bounds()
+        self.nlp_function = functions["nlp"]
+        self.hessian_function = functions["hess_lag"]
+        self.torque_cost_fn = functions["torque_cost"]
+        self.surrogate_fn = functions["surrogate"]
+        self.constraint_fn = functions["constraints"]
+        self._lifted = functions["lifted_values"]
         self._lock = threading.Lock()
+        self._torque_stages: dict = {}       # converged (1, 0) continuation stages, by targets (see _solve)
         self._reporter = _IterationReporter(self.layout.size, self.lbg.size, 3, self.lbg, self.ubg)
-        x, p = self.nlp["x"], self.nlp["p"]
-        derivatives = {   # built once, shared by both solvers
-            "hess_lag": self.hessian_function,
-            "jac_g": ca.Function("nlp_jac_g", [x, p], [self.nlp["g"], ca.jacobian(self.nlp["g"], x)],
-                                 ["x", "p"], ["g", "jac_g_x"]),
-            "grad_f": ca.Function("nlp_grad_f", [x, p], [self.nlp["f"], ca.gradient(self.nlp["f"], x)],
-                                  ["x", "p"], ["f", "grad_f_x"]),
-        }
         ipopt = {"print_level": 0, "sb": "yes", "linear_solver": "mumps", "tol": IPOPT_TOLERANCE,
                  "constr_viol_tol": 1e-9, "max_iter": 1000, "mu_strategy": "adaptive", "hessian_approximation": "exact",
                  "mumps_pivot_order": 0}   # AMD ordering: about 2x faster than MUMPS' default here
-        common = {"iteration_callback": self._reporter, "print_time": False, **derivatives}
-        self.solver = ca.nlpsol("amber_gait", "ipopt", self.nlp, {**common, "ipopt": ipopt})
+        # The derivatives are built once and shared by both solvers. No lam_p: nothing reads the
+        # parameters' multipliers, and computing them makes nlpsol build the Lagrangian's gradient in p
+        # (0.2 s a solver).
+        common = {"iteration_callback": self._reporter, "print_time": False, "calc_lam_p": False,
+                  "no_nlp_grad": True, "hess_lag": functions["hess_lag"], "jac_g": functions["jac_g"],
+                  "grad_f": functions["grad_f"]}
+        self.solver = ca.nlpsol("amber_gait", "ipopt", self.nlp_function, {**common, "ipopt": ipopt})
         # Continuation stages start from a converged neighbour: reuse its multipliers, small barrier.
-        self.warm_solver = ca.nlpsol("amber_gait_warm", "ipopt", self.nlp, {**common, "ipopt": {
+        self.warm_solver = ca.nlpsol("amber_gait_warm", "ipopt", self.nlp_function, {**common, "ipopt": {
             **ipopt, "warm_start_init_point": "yes", "mu_init": 1e-3, "warm_start_bound_push": 1e-6,
             "warm_start_mult_bound_push": 1e-6}})
 
     # ------------------------------------------------------------------ build
-    def _build(self):
-        model, n, m, K = self.model, self.model.n, self.model.m, self.num_nodes
-        bounds = model.bounds
+    def _variable_layout(self) -> VariableLayout:
+        n, m, K = self.model.n, self.model.m, self.num_nodes
         layout = VariableLayout()
-        Q, dQ, ddQ = layout.add("q", n, K), layout.add("dq", n, K), layout.add("ddq", n, K)
-        U, Lam = layout.add("u", m, K), layout.add("lambda", 2, K)
-        T = layout.add("T", 1)
-        alpha = layout.add("alpha", m, 6)
-        theta = layout.add("theta", 2)          # (theta+, theta-)
-        impulse = layout.add("impulse", 2)
+        for name, rows in (("q", n), ("dq", n), ("ddq", n), ("u", m), ("lambda", 2)):
+            layout.add(name, rows, K)
+        layout.add("T", 1)
+        layout.add("alpha", m, 6)
+        layout.add("theta", 2)          # (theta+, theta-)
+        layout.add("impulse", 2)
         # The impact does not depend on the hip position (x, z), so those columns of M are zero; with
         # the x-shift in the reset, the x column of S_e is zero too. Both are left out of the lifting.
-        kept = impact_columns(n)
-        sensitivity_kept = layout.add("impact_jacobian", n + 2, len(kept))
-        sensitivity = ca.SX(n + 2, 2 * n)
-        sensitivity[:, kept] = sensitivity_kept
-        s_top = layout.add("S_scaled", 2 * n, 2 * n)       # S_e / kappa without its zero x column
-        parameters = ca.SX.sym("p", 3)          # (w1, w2, kappa)
-        w1, w2, kappa = parameters[0], parameters[1], parameters[2]
-        self.layout = layout
+        layout.add("impact_jacobian", n + 2, len(impact_columns(n)))
+        layout.add("S_scaled", 2 * n, 2 * n)       # S_e / kappa without its zero x column
+        return layout
 
-        g = ConstraintList()
-        mu = bounds["friction_coefficient"]
-        h = T / self.num_intervals
+    def _functions(self, cache: bool) -> tuple[dict, ConstraintRows]:
+        """The NLP's Functions and constraint rows: from the disk cache, or built (and then stored)."""
+        if not cache:
+            return self._build()
+        from hzd_core.trajopt import nlp_cache
+
+        key = nlp_cache.cache_key(
+            "amber_gait", model_file=self.model.model_file, sources=_FORMULATION_SOURCES,
+            options={"num_intervals": self.num_intervals, "schatten_p": self.schatten_p, "gains": [self.kp, self.kd],
+                     "version": FORMULATION_VERSION})
+
+        def build():
+            functions, rows = self._build()
+            return functions, rows.to_dict()
+
+        functions, metadata, self.cache_status = nlp_cache.load_or_build(key, build, names=FUNCTION_NAMES)
+        return functions, ConstraintRows.from_dict(metadata)
+
+    def _build(self) -> tuple[dict, ConstraintRows]:
+        """Build the NLP from its pieces (:mod:`hzd_core.trajopt.assembly`): nodes, intervals, boundary."""
+        model, layout = self.model, self.layout
+        n, m, K, N = model.n, model.m, self.num_nodes, self.num_intervals
+        x, parameters = ca.MX.sym("x", layout.size), ca.MX.sym("p", 3)     # p = (w1, w2, kappa)
+        w1, w2, kappa = parameters[0], parameters[1], parameters[2]
+        index = {name: layout.indices(name) for name in layout.names()}
+        rows = ConstraintRows()
+        assembly = PieceAssembly(x, parameters)
+        bounds = model.bounds
+
+        # Every node: dynamics, pinned stance foot, output dynamics, friction cone, swing-foot height.
+        node_rows = []
+        margin = bounds.get("swing_margin", 0.0)
         for k in range(K):
-            q, dq, ddq, u, lam = Q[:, k], dQ[:, k], ddQ[:, k], U[:, k], Lam[:, k]
-            g.add("dynamics", model.mass_matrix(q) @ ddq + model.bias(q, dq) - ca.DM(model.B) @ u
-                  - model.stance_jacobian(q).T @ lam)
-            g.add("stance_acceleration", model.stance_jacobian(q) @ ddq + model.stance_drift(q, dq))
-            (y, dy, ddy), _ = output_derivatives(model, alpha, theta[0], theta[1], q, dq, ddq)
-            g.add("output_dynamics", ddy + self.kd * dy + self.kp * y)
-            g.add("friction", ca.vertcat(lam[0] - mu * lam[1], -lam[0] - mu * lam[1]), -ca.inf, 0.0)
+            block = [rows.add("dynamics", n), rows.add("stance_acceleration", 2), rows.add("output_dynamics", m),
+                     rows.add("friction", 2, -ca.inf, 0.0)]
             if 0 < k < K - 1:
                 # every interior node clears the ground by a margin (else the saltation term drives the
                 # optimum onto a scuffing swing foot), the middle one by the mid-step clearance
-                margin = bounds.get("swing_margin", 0.0)
                 clearance = max(bounds.get("swing_clearance", 0.0), margin) if k == K // 2 else margin
-                g.add("swing_height", model.swing_foot(q)[1], clearance, ca.inf)
-        for i in range(self.num_intervals):
-            a, mid, b = 2 * i, 2 * i + 1, 2 * i + 2
-            for pos, vel, acc, name in ((Q, dQ, ddQ, "q"), (dQ, ddQ, None, "dq")):
-                del acc
-                g.add(f"collocation_{name}", pos[:, b] - pos[:, a] - h / 6 * (vel[:, a] + 4 * vel[:, mid] + vel[:, b]))
-            for pos, vel, name in ((Q, dQ, "q"), (dQ, ddQ, "dq")):
-                g.add(f"interpolation_{name}",
-                      pos[:, mid] - (pos[:, a] + pos[:, b]) / 2 - h / 8 * (vel[:, a] - vel[:, b]))
-        q0, dq0, qN, dqN = Q[:, 0], dQ[:, 0], Q[:, K - 1], dQ[:, K - 1]
+                block.append(rows.add("swing_height", 1, clearance, ca.inf))
+            else:
+                block.append([NOT_A_CONSTRAINT])
+            node_rows.append(np.concatenate(block))
+        node_columns = [np.concatenate([index[name][:, k] for name in ("q", "dq", "ddq", "u", "lambda")]
+                                       + [index["alpha"].ravel(order="F"), index["theta"]]) for k in range(K)]
+        assembly.add("node", self._node_constraints(), columns=node_columns, rows=node_rows)
+
+        # Every interval: Hermite-Simpson collocation and midpoint interpolation of q and dq.
+        interval_rows, interval_columns = [], []
+        for i in range(N):
+            interval_rows.append(np.concatenate([rows.add(group, n) for group in (
+                "collocation_q", "collocation_dq", "interpolation_q", "interpolation_dq")]))
+            interval_columns.append(np.concatenate([index[name][:, [2 * i, 2 * i + 1, 2 * i + 2]].ravel(order="F")
+                                                    for name in ("q", "dq", "ddq")] + [index["T"]]))
+        assembly.add("interval", self._interval_constraints(), columns=interval_columns, rows=interval_rows)
+
+        # The step's ends: phase, guard, periodicity through the reset, impact Jacobian, saltation matrix.
+        boundary, boundary_groups = self._boundary_constraints()
+        boundary_rows = np.concatenate([rows.add(group, size, lower, upper)
+                                        for group, size, lower, upper in boundary_groups])
+        ends = [index[name][:, k] for k in (0, K - 1) for name in ("q", "dq", "ddq")]
+        boundary_columns = np.concatenate(ends + [index["T"], index["alpha"].ravel(order="F"), index["theta"],
+                                                  index["impulse"], index["impact_jacobian"].ravel(order="F"),
+                                                  index["S_scaled"].ravel(order="F")])
+        assembly.add("boundary", boundary, columns=[boundary_columns], rows=[boundary_rows])
+
+        # Cost. composite Simpson on the knots and midpoints: [1, 4, 2, 4, ..., 2, 4, 1] / (6 N) = (1/T) int dt
+        simpson = np.full(K, 2.0)
+        simpson[1::2] = 4.0
+        simpson[0] = simpson[-1] = 1.0
+        simpson /= 6.0 * N
+        U = ca.reshape(x[index["u"].ravel(order="F").tolist()], m, K)
+        torque_cost = ca.mtimes(ca.sum1(U**2), ca.DM(simpson)) / (m * TORQUE_REFERENCE**2)
+        shape = index["S_scaled"].shape
+        s_top = ca.reshape(x[index["S_scaled"].ravel(order="F").tolist()], *shape)
+        bottom = ca.horzcat(ca.MX.zeros(1, shape[1] - 1), 1 / kappa)
+        phi, _, _ = schatten_squared(s_top, bottom, self.schatten_p, hessian=False)
+        surrogate_squared = kappa**2 * phi
+        objective = w1 * torque_cost + w2 * surrogate_squared
+
+        # Exact Hessian of the Lagrangian: the pieces' blocks, the torque cost's constant diagonal, and the
+        # surrogate's closed form (hzd_core.trajopt.schatten; AD of it would be ~10x larger).
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", rows.size)
+        u_index = index["u"].ravel(order="F")
+        torque_curvature = np.repeat(2.0 * simpson / (m * TORQUE_REFERENCE**2), m)     # d2 cost / du2, column-major U
+        order = np.argsort(u_index)
+        torque_hessian = ca.MX(ca.Sparsity.triplet(layout.size, layout.size, u_index[order].tolist(),
+                                                   u_index[order].tolist()),
+                               lam_f * w1 * ca.DM(torque_curvature[order]))
+        hessian = assembly.hessian(lam_g) + torque_hessian + self._surrogate_hessian(x, parameters, lam_f, index)
+
+        g = assembly.constraints(rows.size)
+        g_with_jacobian, jacobian = assembly.constraints_and_jacobian(rows.size)
+        functions = {
+            "nlp": ca.Function("amber_gait_nlp", [x, parameters], [objective, g], ["x", "p"], ["f", "g"]),
+            "jac_g": ca.Function("nlp_jac_g", [x, parameters], [g_with_jacobian, jacobian], ["x", "p"],
+                                 ["g", "jac_g_x"]),
+            "grad_f": ca.Function("nlp_grad_f", [x, parameters], [objective, ca.gradient(objective, x)], ["x", "p"],
+                                  ["f", "grad_f_x"]),
+            "hess_lag": ca.Function("nlp_hess_l", [x, parameters, lam_f, lam_g], [hessian],
+                                    ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
+            "torque_cost": ca.Function("torque_cost", [x], [torque_cost]),
+            "surrogate": ca.Function("surrogate", [x, parameters], [ca.sqrt(surrogate_squared)]),
+            "constraints": ca.Function("constraints", [x, parameters], [g]),
+            "lifted_values": _lifted_values_function(model, self.schatten_p),
+        }
+        return functions, rows
+
+    def _node_constraints(self) -> ca.Function:
+        """One node: w = (q, dq, ddq, u, lambda, vec(alpha), theta) -> the node's constraints (p unused)."""
+        model, n, m = self.model, self.model.n, self.model.m
+        mu = model.bounds["friction_coefficient"]
+        w, parameters = ca.SX.sym("w", 3 * n + m + 2 + 6 * m + 2), ca.SX.sym("p", 3)
+        q, dq, ddq, u, lam, alpha, theta = _split(w, [n, n, n, m, 2, 6 * m, 2])
+        alpha = ca.reshape(alpha, m, 6)
+        (y, dy, ddy), _ = output_derivatives(model, alpha, theta[0], theta[1], q, dq, ddq)
+        constraints = ca.vertcat(
+            model.mass_matrix(q) @ ddq + model.bias(q, dq) - ca.DM(model.B) @ u - model.stance_jacobian(q).T @ lam,
+            model.stance_jacobian(q) @ ddq + model.stance_drift(q, dq),
+            ddy + self.kd * dy + self.kp * y,
+            lam[0] - mu * lam[1], -lam[0] - mu * lam[1],
+            model.swing_foot(q)[1])
+        return ca.Function("node_constraints", [w, parameters], [constraints])
+
+    def _interval_constraints(self) -> ca.Function:
+        """One interval: w = (q, dq, ddq at its start, midpoint and end; T) -> Hermite-Simpson defects."""
+        n = self.model.n
+        w, parameters = ca.SX.sym("w", 9 * n + 1), ca.SX.sym("p", 3)
+        qa, qm, qb, va, vm, vb, aa, am, ab, T = _split(w, [n] * 9 + [1])
+        h = T / self.num_intervals
+        defects = []
+        for (pa, pb, ua, um, ub) in ((qa, qb, va, vm, vb), (va, vb, aa, am, ab)):
+            defects.append(pb - pa - h / 6 * (ua + 4 * um + ub))
+        for (pa, pm, pb, ua, ub) in ((qa, qm, qb, va, vb), (va, vm, vb, aa, ab)):
+            defects.append(pm - (pa + pb) / 2 - h / 8 * (ua - ub))
+        return ca.Function("interval_constraints", [w, parameters], [ca.vertcat(*defects)])
+
+    def _boundary_constraints(self) -> tuple[ca.Function, list]:
+        """The step's ends -> (Function, [(group, size, lower, upper)] in output order)."""
+        model, n, m = self.model, self.model.n, self.model.m
+        kept = impact_columns(n)
+        mu = model.bounds["friction_coefficient"]
+        w, parameters = ca.SX.sym("w", 6 * n + 1 + 6 * m + 2 + 2 + (n + 2) * len(kept) + 4 * n * n), ca.SX.sym("p", 3)
+        q0, dq0, ddq0, qN, dqN, ddqN, T, alpha, theta, impulse, sensitivity_kept, s_top = _split(
+            w, [n] * 6 + [1, 6 * m, 2, 2, (n + 2) * len(kept), 4 * n * n])
+        alpha = ca.reshape(alpha, m, 6)
+        sensitivity_kept = ca.reshape(sensitivity_kept, n + 2, len(kept))
+        s_top = ca.reshape(s_top, 2 * n, 2 * n)
+        kappa = parameters[2]
+        sensitivity = ca.SX(n + 2, 2 * n)
+        sensitivity[:, kept] = sensitivity_kept
+        groups = []
+
+        def add(group, expression, lower=0.0, upper=None):
+            expression = ca.vec(expression)
+            groups.append((group, expression, lower, upper))
+
         c = ca.DM(model.phase_coefficients)
         (y0, dy0, _), _ = output_derivatives(model, alpha, theta[0], theta[1], q0, dq0)
-        g.add("zero_dynamics_start", ca.vertcat(y0, dy0))
-        g.add("phase_range", ca.vertcat(theta[0] - ca.dot(c, q0), theta[1] - ca.dot(c, qN)))
-        g.add("phase_advances", theta[1] - theta[0], MIN_PHASE_SPAN, ca.inf)
+        add("zero_dynamics_start", ca.vertcat(y0, dy0))
+        add("phase_range", ca.vertcat(theta[0] - ca.dot(c, q0), theta[1] - ca.dot(c, qN)))
+        add("phase_advances", theta[1] - theta[0], MIN_PHASE_SPAN, ca.inf)
         relabel = ca.DM(model.relabel)
         shift = ca.SX.zeros(n)
         shift[0] = model.swing_foot(qN)[0]
-        g.add("periodicity_q", q0 - (relabel @ qN - shift))
+        add("periodicity_q", q0 - (relabel @ qN - shift))
         dq_plus = relabel @ dq0                   # post-impact velocity before relabelling
         swing_jacobian = model.swing_jacobian(qN)
         impact_residual = ca.vertcat(model.mass_matrix(qN) @ (dq_plus - dqN) - swing_jacobian.T @ impulse,
                                      swing_jacobian @ dq_plus)
-        g.add("periodicity_dq", impact_residual)
-        g.add("guard", model.swing_foot(qN)[1])
-        g.add("guard_crossing", (swing_jacobian @ dqN)[1], -ca.inf, -MIN_IMPACT_SPEED)
-        g.add("lift_off", (model.swing_jacobian(q0) @ dq0)[1], 0.0, ca.inf)
-        g.add("impulse_cone", ca.vertcat(impulse[0] - mu * impulse[1], -impulse[0] - mu * impulse[1]), -ca.inf, 0.0)
+        add("periodicity_dq", impact_residual)
+        add("guard", model.swing_foot(qN)[1])
+        add("guard_crossing", (swing_jacobian @ dqN)[1], -ca.inf, -MIN_IMPACT_SPEED)
+        add("lift_off", (model.swing_jacobian(q0) @ dq0)[1], 0.0, ca.inf)
+        add("impulse_cone", ca.vertcat(impulse[0] - mu * impulse[1], -impulse[0] - mu * impulse[1]), -ca.inf, 0.0)
         step_length = model.swing_foot(qN)[0] - model.stance_foot(qN)[0]
-        g.add("step_length", step_length, 0.0, ca.inf)
-        g.add("mean_speed", step_length / T, *bounds["hip_forward_velocity"])
+        add("step_length", step_length, 0.0, ca.inf)
+        add("mean_speed", step_length / T, *model.bounds["hip_forward_velocity"])
         # Exact impact Jacobian: K(q-) M = -dG/d(q-, dq-), G(q-, dq-; dq+, dF) = impact_residual.
         state_minus = ca.vertcat(qN, dqN)
         kkt = ca.vertcat(ca.horzcat(model.mass_matrix(qN), -swing_jacobian.T),
                          ca.horzcat(swing_jacobian, ca.SX.zeros(2, 2)))
         residual_jacobian = ca.jacobian(impact_residual, state_minus)
         assert residual_jacobian[:, [0, 1]].nnz() == 0, "the impact must not depend on the hip position"
-        g.add("impact_jacobian", kkt @ sensitivity_kept + residual_jacobian[:, kept])
+        add("impact_jacobian", kkt @ sensitivity_kept + residual_jacobian[:, kept])
         # Reset-map Jacobian J_Delta from M, then the extended saltation matrix.
         position_block = ca.jacobian(relabel @ qN - shift, qN)
         J_delta = ca.vertcat(ca.horzcat(position_block, ca.SX.zeros(n, n)), relabel @ sensitivity[:n, :])
         J_h = ca.vertcat(ca.gradient(model.swing_foot(qN)[1], qN), ca.SX.zeros(n))
-        F_minus = ca.vertcat(dqN, ddQ[:, K - 1])
-        F_plus = ca.vertcat(dq0, ddQ[:, 0])
+        F_minus = ca.vertcat(dqN, ddqN)
+        F_plus = ca.vertcat(dq0, ddq0)
         normal_rate = ca.dot(J_h, F_minus)
         jump = J_delta @ F_minus - F_plus
         S = J_delta - jump @ J_h.T / normal_rate
-        g.add("saltation", s_top - ca.horzcat(S, jump / normal_rate)[:, 1:] / kappa)
-        bottom = ca.horzcat(ca.SX.zeros(1, 2 * n - 1), 1 / kappa)
-        phi, _, _ = schatten_squared(s_top, bottom, self.schatten_p, hessian=False)
-        surrogate_squared = kappa**2 * phi
+        add("saltation", s_top - ca.horzcat(S, jump / normal_rate)[:, 1:] / kappa)
+        function = ca.Function("boundary_constraints", [w, parameters], [ca.vertcat(*[e for _, e, _, _ in groups])])
+        return function, [(group, e.shape[0], lower, upper) for group, e, lower, upper in groups]
 
-        # composite Simpson on the knots and midpoints: [1, 4, 2, 4, ..., 2, 4, 1] / (6 N) = (1/T) int dt
-        weights = np.full(K, 2.0)
-        weights[1::2] = 4.0
-        weights[0] = weights[-1] = 1.0
-        weights = ca.DM(weights / (6.0 * self.num_intervals))
-        torque_cost = ca.dot(weights, ca.sum1(U**2).T) / (m * TORQUE_REFERENCE**2)
-        objective = w1 * torque_cost + w2 * surrogate_squared
-
-        # Exact Hessian of the Lagrangian: CasADi AD (SX) for everything but the surrogate, whose
-        # Hessian is the closed form of hzd_core.trajopt.schatten in MX (AD of it would be ~10x larger).
-        z = layout.vector()
-        lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", g.vector().shape[0])
-        hessian_rest, _ = ca.hessian(lam_f * w1 * torque_cost + ca.dot(lam_g, g.vector()), z)
-        rest = ca.Function("hess_rest", [z, parameters, lam_f, lam_g], [ca.triu(hessian_rest)])
-        self.hessian_function = self._hessian_with_surrogate(rest, layout, s_top.shape)
-
-        self.constraints = g
-        self.lbg, self.ubg = g.bounds()
-        self.nlp = {"x": layout.vector(), "p": parameters, "f": objective, "g": g.vector()}
-        self.torque_cost_fn = ca.Function("torque_cost", [layout.vector()], [torque_cost])
-        self.surrogate_fn = ca.Function("surrogate", [layout.vector(), parameters], [ca.sqrt(surrogate_squared)])
-        self.constraint_fn = ca.Function("constraints", [layout.vector(), parameters], [g.vector()])
-        self._box_bounds()
-
-    def _hessian_with_surrogate(self, rest: ca.Function, layout, shape) -> ca.Function:
-        z, parameters = ca.MX.sym("x", layout.size), ca.MX.sym("p", 3)
-        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", rest.size1_in(3))
+    def _surrogate_hessian(self, x, parameters, lam_f, index) -> ca.MX:
+        """Upper triangle of lam_f w2 kappa^2 d2 phi / dS2 placed at the S_scaled block (closed form, MX)."""
         w2, kappa = parameters[1], parameters[2]
-        block = layout.slice("S_scaled")
-        s_top = ca.reshape(z[block], *shape)
+        block = index["S_scaled"].ravel(order="F")
+        shape = index["S_scaled"].shape
+        s_top = ca.reshape(x[block.tolist()], *shape)
         bottom = ca.horzcat(ca.MX.zeros(1, shape[1] - 1), 1 / kappa)
         _, _, phi_hessian = schatten_squared(s_top, bottom, self.schatten_p)
-        size = block.stop - block.start
-        columns = list(range(block.start, block.stop))
-        selector = ca.DM(ca.Sparsity.triplet(size, layout.size, list(range(size)), columns), 1.0)
-        surrogate = ca.triu(ca.mtimes([selector.T, lam_f * w2 * kappa**2 * phi_hessian, selector]))
-        return ca.Function("nlp_hess_l", [z, parameters, lam_f, lam_g], [rest(z, parameters, lam_f, lam_g) + surrogate],
-                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+        size = block.size
+        selector = ca.DM(ca.Sparsity.triplet(size, self.layout.size, list(range(size)), block.tolist()), 1.0)
+        return ca.triu(ca.mtimes([selector.T, lam_f * w2 * kappa**2 * phi_hessian, selector]))
 
     def _box_bounds(self):
         model, layout, K = self.model, self.layout, self.num_nodes
@@ -404,10 +539,9 @@ class AmberGaitProblem:
         return max(float(np.linalg.svd(matrix, compute_uv=False)[0]), 1.0)
 
     def _lifted_values(self, flat, kappa):
-        lifted = _lifted_values_function(self.model, self.schatten_p)
         layout, K = self.layout, self.num_nodes
         q, dq, ddq = (layout.get(flat, name) for name in ("q", "dq", "ddq"))
-        return lifted(q[:, K - 1], dq[:, K - 1], ddq[:, K - 1], dq[:, 0], ddq[:, 0], kappa)
+        return self._lifted(q[:, K - 1], dq[:, K - 1], ddq[:, K - 1], dq[:, 0], ddq[:, 0], kappa)
 
     def fill_lifted(self, flat, kappa) -> None:
         """Set the lifted variables (impulse, M, S_e/kappa, powers) consistently with the trajectory."""
@@ -438,7 +572,9 @@ class AmberGaitProblem:
         the reference guess, then the requested weights from that gait. The saltation cost is strongly
         non-convex; starting it from the torque-optimal gait finds the better basin reliably (a direct
         start from the reference guess sometimes ends in a local minimum that is worse in both terms).
-        Iterations and wall time of both stages are summed.
+        Iterations of both stages are summed. The first stage does not depend on the weights: a problem
+        keeps it per targets (:meth:`_torque_stage`), and a later request reuses it (its stage record says
+        ``reused``; its wall time is then not this request's).
         """
         with self._lock:     # one IPOPT instance per problem: solves of one problem are serialised
             return self._solve(w1, w2, guess, step_duration, step_length, speed, time_limit, progress)
@@ -449,26 +585,66 @@ class AmberGaitProblem:
             return self._run(w1, w2, guess, *bounds, time_limit, progress)
         if step_length is None and speed is not None and step_duration is not None:
             step_length = speed * step_duration
-        guess = self.reference_guess(step_duration=step_duration, step_length=step_length)
+        targets = (step_duration, step_length, speed)
         if w2 == 0:
-            return self._run(w1, w2, guess, *bounds, time_limit, progress)
-        first = self._run(1.0, 0.0, guess, *bounds, time_limit, progress)
-        multipliers = None
-        if first.converged:
-            guess, multipliers = first.variables, first.multipliers
+            return self._run(w1, w2, self.reference_guess(step_duration=step_duration, step_length=step_length),
+                             *bounds, time_limit, progress)
+        first, reused = self._torque_stage(targets, bounds, time_limit, progress)
+        guess, multipliers = first.variables, first.multipliers
+        if not first.converged:
+            guess, multipliers = self.reference_guess(step_duration=step_duration, step_length=step_length), None
+        spent = 0.0 if reused else first.wall_time       # this request's time in the first stage
         offset = first.iterations + 1
         shifted = None if progress is None else (
-            lambda i, f, inf, elapsed: progress(i + offset, f, inf, elapsed + first.wall_time))
-        second = self._run(w1, w2, guess, *bounds, max(time_limit - first.wall_time, 1e-3), shifted, multipliers,
+            lambda i, f, inf, elapsed: progress(i + offset, f, inf, elapsed + spent))
+        second = self._run(w1, w2, guess, *bounds, max(time_limit - spent, 1e-3), shifted, multipliers,
                            kappa=first.kappa if first.converged else None)
         second.iterations += first.iterations
-        second.wall_time += first.wall_time
+        second.wall_time += spent
         second.stages = [{"weights": [1.0, 0.0], "status": first.status, "iterations": first.iterations,
-                          "wall_time": first.wall_time},
+                          "wall_time": first.wall_time, "reused": reused},
                          {"weights": [float(w1), float(w2)], "status": second.status,
                           "iterations": second.iterations - first.iterations,
-                          "wall_time": second.wall_time - first.wall_time}]
+                          "wall_time": second.wall_time - spent}]
         return second
+
+    def _torque_stage(self, targets, bounds, time_limit, progress) -> tuple[GaitSolution, bool]:
+        """The continuation's first stage, the torque-only gait (1, 0) from the reference guess for ``targets``.
+
+        It does not depend on the requested weights, so a converged one is kept for the life of the
+        problem and every later request with the same targets starts from it: the same optimum as
+        solving it again, in half the time. Returns ``(stage, reused)``.
+        """
+        kept = self._torque_stages.get(targets)
+        if kept is not None:
+            return kept, True
+        step_duration, step_length, _ = targets
+        guess = self.reference_guess(step_duration=step_duration, step_length=step_length)
+        first = self._run(1.0, 0.0, guess, *bounds, time_limit, progress)
+        if first.converged:
+            if len(self._torque_stages) >= MAX_KEPT_STAGES:
+                self._torque_stages.pop(next(iter(self._torque_stages)))      # the oldest
+            self._torque_stages[targets] = first
+        return first, False
+
+    def forget_kept_stages(self) -> None:
+        """Drop the kept first stages: the next solve runs the whole continuation (benchmarks time that)."""
+        with self._lock:
+            self._torque_stages.clear()
+
+    def warm_up(self, time_limit: float = 60.0) -> str:
+        """Solve the first continuation stage of a request without targets now (a planner process does
+        this at start, so that its first request runs only what depends on the request's weights).
+        Returns the stage's solver status."""
+        with self._lock:
+            bounds = self.bounds_for()
+            stage, _ = self._torque_stage((None, None, None), bounds, time_limit, None)
+            if stage.converged:
+                # The first solve of an IPOPT instance in a process is 0.1-0.3 s slower (allocations, page
+                # faults). Make the continuation solver's first solve here: the stage again from itself with its
+                # own multipliers (a few iterations; nothing of it is kept).
+                self._run(1.0, 0.0, stage.variables, *bounds, time_limit, None, stage.multipliers, kappa=stage.kappa)
+            return stage.status
 
     def _run(self, w1, w2, guess, lbx, ubx, lbg, ubg, time_limit, progress, multipliers=None,
              kappa=None) -> GaitSolution:
@@ -550,6 +726,13 @@ def _lifted_values_function(model: AmberModel, schatten_p: int) -> ca.Function:
                        [impulse, sensitivity[:, impact_columns(n)], s_top])
 
 
+def _split(vector, sizes) -> list:
+    """Consecutive pieces of ``vector`` of the given sizes."""
+    ends = np.cumsum(sizes)
+    assert ends[-1] == vector.shape[0], (ends[-1], vector.shape)
+    return [vector[end - size:end] for size, end in zip(sizes, ends, strict=True)]
+
+
 def impact_columns(n: int) -> list[int]:
     """State columns (q, dq) on which the impact depends: all but the hip position x, z."""
     return [i for i in range(2 * n) if i not in (0, 1)]
@@ -557,7 +740,7 @@ def impact_columns(n: int) -> list[int]:
 
 def gait_problem(model: AmberModel | None = None, *, num_intervals: int = DEFAULT_INTERVALS,
                  schatten_p: int = 8) -> AmberGaitProblem:
-    """The gait NLP for ``model`` (default AMBER-3M), built once per process and size."""
+    """The gait NLP for ``model`` (default AMBER-3M), once per process and size (from the NLP cache if it holds it)."""
     return _cached_problem(model or amber_model(), int(num_intervals), int(schatten_p))
 
 

@@ -34,6 +34,12 @@ class VariableLayout:
     def slice(self, name: str) -> slice:
         return self._blocks[name][0]
 
+    def indices(self, name: str) -> np.ndarray:
+        """Positions of block ``name`` in the flat vector, shaped like the block (column-major like CasADi)."""
+        block, (rows, cols) = self._blocks[name]
+        positions = np.arange(block.start, block.stop)
+        return positions.reshape((rows, cols), order="F") if cols > 1 else positions
+
     def get(self, flat, name: str) -> np.ndarray:
         """Block ``name`` of a numeric flat vector, shaped (column-major like CasADi)."""
         block, (rows, cols) = self._blocks[name]
