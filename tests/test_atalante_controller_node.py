@@ -56,7 +56,8 @@ def test_controller_node_drives_the_exoskeleton_through_the_driver(processes, tm
     try:
         def three_steps():
             executor.spin_once(timeout_sec=0.05)
-            return steps[0] >= 3 or not controller.running or not exo.running
+            # and at least one diagnostics message: three steps can take less than DDS discovery does
+            return (steps[0] >= 3 and "walking" in modes) or not controller.running or not exo.running
 
         wait_for(three_steps, timeout=60)
     finally:
