@@ -8,6 +8,9 @@
     hzd-evaluate sweep --out docs/results [--ratios 0 0.1 1 inf] [--workers 2]
     hzd-evaluate atalante-gaits --subjects 6 --workers 2 --out docs/results/atalante/gaits   # plan them
     hzd-evaluate atalante-study GAIT.yaml ... --out docs/results/atalante   # 20 s cap, COM < 0.4 m
+    hzd-evaluate gap GAIT.yaml ... --out docs/results/gap [--seeds 12] [--steps 30] [--axes delay lag ...]
+    hzd-evaluate gap GAIT.yaml --mismatch inertial=0.2,delay=0.002 --seed 3   # one run, no study
+    hzd-evaluate gap EXO_GAIT.yaml --mismatch delay=0.003 --kp 3000 --kd 60 --max-time 20   # Atalante too
 
 Exit status: 0 on success, 2 for bad arguments or unreadable gait files (with a message saying which).
 """
@@ -146,6 +149,34 @@ def cmd_atalante_gaits(args) -> int:
     return 1 if failed else 0
 
 
+def cmd_gap(args, argv) -> int:
+    from hzd_core.evaluation.gap import AXES, GapConfig, Mismatch, evaluate_gap, return_map_slope, run_gap_study
+
+    gaits = _load_gaits(args.gaits)
+    if args.mismatch is not None:
+        mismatch = Mismatch.parse(args.mismatch)
+        options = {key: value for key, value in (("kp", args.kp), ("kd", args.kd)) if value is not None}
+        summaries = []
+        for path, gait in gaits:
+            steps = args.steps if args.max_time is None else int(args.max_time / gait.step_duration) + 10
+            result = evaluate_gap(gait, mismatch, seed=args.seed, steps=steps, terrain=args.terrain, name=str(path),
+                                  controller_options=options or None, max_time=args.max_time)
+            summary = {**result.summary(), "mismatch": mismatch.spec, "seed": args.seed, **options,
+                       "slope": return_map_slope(result)}
+            summaries.append(summary)
+            print(json.dumps(summary, default=str))
+        _maybe_write_json(args.json, summaries)
+        return 0
+    axes = tuple(args.axes) if args.axes else tuple(AXES)
+    unknown = [a for a in axes if a not in AXES]
+    if unknown:
+        raise ValueError(f"unknown mismatch axes {unknown}; expected some of {list(AXES)}")
+    config = GapConfig(gaits=tuple(args.gaits), axes=axes, seeds=args.seeds, steps=args.steps, terrain=args.terrain,
+                       workers=args.workers, poincare=not args.no_poincare, command=_command_line(argv))
+    run_gap_study(args.out, config)
+    return 0
+
+
 def _weight_pair(text: str) -> tuple[float, float]:
     try:
         w1, w2 = (float(part) for part in text.split(":"))
@@ -245,6 +276,25 @@ def build_parser() -> argparse.ArgumentParser:
     exo.add_argument("--out", default="docs/results/atalante")
     exo.add_argument("--max-time", type=float, default=20.0)
     exo.add_argument("--workers", type=_positive_int, default=1)
+
+    gap = commands.add_parser("gap", help="the reality gap: survival when the simulated robot differs from the model")
+    gap.add_argument("gaits", nargs="+")
+    gap.add_argument("--out", default="docs/results/gap")
+    gap.add_argument("--seeds", type=_positive_int, default=12, help="seeds per random-axis level (default 12)")
+    gap.add_argument("--steps", type=_positive_int, default=30, help="step cap (default 30)")
+    gap.add_argument("--axes", nargs="+", default=None,
+                     help="inertial torque_scale friction delay lag quantisation velocity_noise combined (default all)")
+    gap.add_argument("--terrain", default="flat")
+    gap.add_argument("--workers", type=_positive_int, default=1)
+    gap.add_argument("--no-poincare", action="store_true", help="skip the ideal loop's Poincare analysis")
+    gap.add_argument("--mismatch", default=None,
+                     help="one run per gait instead of the study: NAME=VALUE,... (delay and lag in s)")
+    gap.add_argument("--seed", type=int, default=0, help="seed of the --mismatch run")
+    gap.add_argument("--kp", type=float, default=None, help="with --mismatch: joint P gain (default: the node's)")
+    gap.add_argument("--kd", type=float, default=None, help="with --mismatch: joint D gain")
+    gap.add_argument("--max-time", type=float, default=None,
+                     help="with --mismatch: time cap [s] instead of a step cap (Atalante: 20)")
+    gap.add_argument("--json", default=None, help="with --mismatch: write the summaries here")
     return parser
 
 
@@ -264,6 +314,8 @@ def main(argv=None) -> int:
             return cmd_atalante_study(args, argv)
         if args.command == "atalante-gaits":
             return cmd_atalante_gaits(args)
+        if args.command == "gap":
+            return cmd_gap(args, argv)
         return cmd_sweep(args, argv)
     except ValueError as error:
         print(f"hzd-evaluate: {error}", file=sys.stderr)

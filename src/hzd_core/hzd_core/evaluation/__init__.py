@@ -10,7 +10,8 @@
 * :mod:`.first_passage`: mean steps to failure on rough terrain of increasing amplitude;
 * :mod:`.study`: the three AMBER gaits on every terrain, the results table and figures;
 * :mod:`.sweep`: the w2/w1 trade-off sweep and its Pareto front;
-* :mod:`.library`: gait libraries over a grid, in parallel (processes or Ray), resumable.
+* :mod:`.library`: gait libraries over a grid, in parallel (processes or Ray), resumable;
+* :mod:`.gap`: the reality gap -- runs on a robot that differs from the model (``hzd-evaluate gap``).
 """
 
 from hzd_core.evaluation.closed_loop import ENGINES, evaluate_gait

@@ -50,7 +50,7 @@ def evaluate_gait(gait: Gait, *, terrain="flat", steps: int = 20, engine: str = 
                   perturbation: Perturbation | str | None = None, seed: int | None = None,
                   safety: bool = True, max_time: float | None = None, record_every: int = 2,
                   name: str | None = None, controller: str = "hzd",
-                  controller_options: dict | None = None) -> EvaluationResult:
+                  controller_options: dict | None = None, engine_wrapper=None) -> EvaluationResult:
     """Walk ``gait`` for ``steps`` steps on ``terrain`` in ``engine``; see the module docstring.
 
     ``terrain``: a :class:`Terrain` or spec (``flat``, ``slope:1``, ``step:0.02@1``, ``rough:0.01:3``);
@@ -58,6 +58,8 @@ def evaluate_gait(gait: Gait, *, terrain="flat", steps: int = 20, engine: str = 
     (``push:0.3@5``). ``record_every``: keep every k-th tick's zero-dynamics sample.
     ``controller``: ``"hzd"`` (the node's HzdController) or ``"ideal"`` (the planner's IO-linearising
     closed loop, :mod:`.ideal`; hybrid engine only).
+    ``engine_wrapper``: optional ``callable(engine) -> engine`` applied to the engine before the run
+    (the reality-gap study, :mod:`.gap`, wraps it to change the simulated robot); None: the engine as is.
     """
     if engine not in ENGINES:
         raise ValueError(f"unknown engine {engine!r}; expected one of {ENGINES}")
@@ -69,6 +71,8 @@ def evaluate_gait(gait: Gait, *, terrain="flat", steps: int = 20, engine: str = 
     tracker = GaitTracker.from_gait(gait)
     control = make_controller(controller, gait, tracker, engine=engine, safety=safety, options=controller_options)
     sim = make_engine(engine, gait, terrain)
+    if engine_wrapper is not None:
+        sim = engine_wrapper(sim)
     max_time = max_time if max_time is not None else steps * gait.step_duration * 3.0 + 2.0
     run = _Run(gait, tracker, control, sim, perturbation, record_every)
     started = time.perf_counter()
