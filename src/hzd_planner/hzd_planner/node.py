@@ -117,12 +117,10 @@ def normalised_request(fields: dict) -> dict:
     subject = normal.get("subject")
     if isinstance(subject, dict):
         try:
-            human = HumanSubject(**{key: subject.get(key) for key in ("height", "mass", "thigh_length",
-                                                                        "shank_length")})
-        except (TypeError, ValueError):
+            human = HumanSubject.from_mapping(subject)
+        except ValueError:
             return normal                       # invalid: validation refuses the request anyway
-        normal["subject"] = {"height": human.height, "mass": human.mass, "thigh_length": human.thigh_length,
-                             "shank_length": human.shank_length}
+        normal["subject"] = human.as_mapping()
     return normal
 
 

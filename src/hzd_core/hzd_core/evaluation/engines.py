@@ -326,7 +326,7 @@ class AtalanteEngine:
         if isinstance(subject, dict):
             from hzd_core.human import HumanSubject
 
-            subject = HumanSubject(**subject)
+            subject = HumanSubject.from_mapping(subject)
         self.sim = AtalanteMujocoSim(build_model(subject) if subject else None)
         self.profile = TerrainProfile(terrain)
         self.substeps = max(1, int(round(CONTROL_PERIOD / self.sim.timestep)))
