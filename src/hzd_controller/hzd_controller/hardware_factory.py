@@ -22,13 +22,6 @@ def make_hardware(kind: str, gait: Gait, *, board_host: str, board_port: int, lo
         model_file=model_file, gait=gait))
 
 
-def exoskeleton_model(gait: Gait):
-    """The Atalante model (with the gait's wearer, if any) an exoskeleton gait was planned for."""
-    from atalante_driver.hardware import exoskeleton_model as model_for
-
-    return model_for(gait)
-
-
 def robot_settings(gait: Gait) -> dict:
     """Controller settings that depend on the robot rather than on the user's parameters.
 
@@ -37,6 +30,8 @@ def robot_settings(gait: Gait) -> dict:
     """
     if gait.robot != "atalante":
         return {}
+    from atalante_driver.hardware import exoskeleton_model  # lazily: only for the exoskeleton
+
     model = exoskeleton_model(gait)
     return {"torque_limit": model.actuator_array("torque"), "foot_order": ("right_sole", "left_sole")}
 
@@ -53,6 +48,8 @@ def check_names(hardware, gait: Gait) -> None:
 def robot_description(gait: Gait, model_file: str | None = None) -> tuple[str, str]:
     """(URDF with visual geometry, floating-base link) of the robot a gait walks, with its wearer if any."""
     if gait.robot == "atalante":
+        from atalante_driver.hardware import exoskeleton_model
+
         return exoskeleton_model(gait).urdf, "pelvis"
     from hzd_core.models.amber import amber_urdf, load_parameters
 

@@ -198,8 +198,13 @@ class DriverNode(LifecycleNode):
             self.get_logger().error(f"configure failed: {self.last_transition_error}")
             self._release()
             return TransitionCallbackReturn.FAILURE
+        coordinates = list(self.hardware.coordinate_names)
         self._joint_index = {name: i for i, name in enumerate(self.hardware.joint_names)}
-        self._base_names = [name for name in self.hardware.coordinate_names if name not in self._joint_index]
+        self._base_names = [name for name in coordinates if name not in self._joint_index]
+        # where the published values sit in q / dq, found once
+        self._joint_columns = [coordinates.index(name) for name in self.hardware.joint_names]
+        self._base_columns = [coordinates.index(name) for name in self._base_names]
+        self._base_label = " ".join(self._base_names + [f"d{name}" for name in self._base_names])
         self.loop = DriverLoop(self.hardware, period=1.0 / p["rate_hz"], command_timeout=p["command_timeout"])
         self.loop.start()
         self._timers = [self.create_timer(1.0 / p["publish_rate"], self._publish_state),
@@ -283,15 +288,14 @@ class DriverNode(LifecycleNode):
         if state is None:
             return
         stamp = self.get_clock().now().to_msg()
-        joints = [hardware.coordinate_names.index(name) for name in hardware.joint_names]
-        base = [hardware.coordinate_names.index(name) for name in self._base_names]
+        joints, base = self._joint_columns, self._base_columns
         message = JointState(name=list(hardware.joint_names), position=[float(state.q[i]) for i in joints],
                              velocity=[float(state.dq[i]) for i in joints],
                              effort=[float(v) for v in getattr(hardware, "last_command_torque", np.zeros(len(joints)))])
         message.header.stamp = stamp
         self._joint_publisher.publish(message)
-        label = " ".join(self._base_names + [f"d{name}" for name in self._base_names])
-        layout = MultiArrayLayout(dim=[MultiArrayDimension(label=label, size=2 * len(base), stride=2 * len(base))])
+        size = 2 * len(base)
+        layout = MultiArrayLayout(dim=[MultiArrayDimension(label=self._base_label, size=size, stride=size)])
         self._base_publisher.publish(Float64MultiArray(
             layout=layout, data=[float(state.q[i]) for i in base] + [float(state.dq[i]) for i in base]))
         self._contact_publisher.publish(UInt8(data=int(bool(state.contact[0])) | (int(bool(state.contact[1])) << 1)))

@@ -115,11 +115,6 @@ class RobotView:
         self._tf.publish(self._tf_message)
         self._odometry.publish(self._odometry_message(stamp))
 
-    def link_placements(self, q) -> dict[str, pin.SE3]:
-        """Every link's placement in the root frame for ``q`` (for checks against recorded tf)."""
-        pin.framesForwardKinematics(self.model, self.data, self._configuration(q))
-        return {name: self.data.oMf[frame].copy() for name, frame in self._frame.items()}
-
     def _relative(self, joint: UrdfJoint) -> pin.SE3:
         return self.data.oMf[self._frame[joint.parent]].actInv(self.data.oMf[self._frame[joint.child]])
 
