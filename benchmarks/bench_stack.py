@@ -40,6 +40,8 @@ def main() -> int:
     parser.add_argument("--steps", type=int, default=60)
     parser.add_argument("--stale-timeout", type=float, default=0.005)
     parser.add_argument("--realtime-priority", type=int, default=50)
+    parser.add_argument("--busy-wait", type=float, default=5e-5,
+                        help="s the C loop spins before each deadline (the controller's busy_wait default)")
     parser.add_argument("--no-reference", action="store_true", help="do not run the C loop beside the demo")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as folder:
@@ -47,8 +49,8 @@ def main() -> int:
         reference = None
         if not args.no_reference:
             binary = build_reference_loop(Path(folder))
-            reference = subprocess.Popen([str(binary), "3600", str(args.realtime_priority)], stdout=subprocess.PIPE,
-                                         text=True)
+            command = [str(binary), "3600", str(args.realtime_priority), str(args.busy_wait)]
+            reference = subprocess.Popen(command, stdout=subprocess.PIPE, text=True)
         try:
             result = subprocess.run([sys.executable, "-m", "hzd_bringup.demo", "--steps", str(args.steps),
                                      "--out", str(out), "--stale-timeout", str(args.stale_timeout),
@@ -85,8 +87,14 @@ def report(summary: dict, c_loop: dict) -> None:
         print(f"reference C loop beside it [ms]:     {c_loop['period_p50_ms']:.4f} / {c_loop['period_p99_ms']:.4f} / "
               f"{c_loop['period_max_ms']:.4f}; overruns {c_loop['overruns']} of {c_loop['ticks']} ticks "
               f"({c_loop['scheduling']})")
+    print(f"controller ticks that waited for a late state: {controller.get('state_waits')} "
+          f"({controller.get('state_waits_answered')} answered in time)")
     print(f"controller compute per tick p50/p99 [us]: {controller.get('compute_p50_us')} / "
           f"{controller.get('compute_p99_us')}")
+    if "longest_state_silence_ms" in sim:
+        print(f"board: longest gap between two STATE packets {sim['longest_state_silence_ms']:.2f} ms, "
+              f"{sim['state_silences_over_5ms']} gaps over 5 ms; board overruns {sim.get('overruns')} "
+              f"of {sim.get('ticks')} ticks")
     round_trip = sim.get("round_trip_us", {})
     if round_trip:
         print(f"board STATE -> COMMAND round trip p50/p99/max [ms]: {round_trip['p50'] / 1e3:.3f} / "

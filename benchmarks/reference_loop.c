@@ -5,7 +5,7 @@
  * deadline (then skips the ticks already past, as the Python loop does). Runs for DURATION seconds or
  * until SIGINT/SIGTERM, then prints one JSON line of period statistics.
  *
- *   gcc -O2 -o reference_loop reference_loop.c && ./reference_loop DURATION [SCHED_FIFO_PRIORITY]
+ *   gcc -O2 -o reference_loop reference_loop.c && ./reference_loop DURATION [SCHED_FIFO_PRIORITY [BUSY_WAIT_S]]
  */
 #define _GNU_SOURCE
 #include <math.h>
@@ -31,10 +31,11 @@ static int by_value(const void *a, const void *b) {
 
 int main(int argc, char **argv) {
     if (argc < 2) {
-        fprintf(stderr, "usage: %s DURATION_S [SCHED_FIFO_PRIORITY]\n", argv[0]);
+        fprintf(stderr, "usage: %s DURATION_S [SCHED_FIFO_PRIORITY [BUSY_WAIT_S]]\n", argv[0]);
         return 2;
     }
-    const double duration = atof(argv[1]), period = 1e-3, busy_wait = 3e-4;
+    const double duration = atof(argv[1]), period = 1e-3;
+    const double busy_wait = argc > 3 ? atof(argv[3]) : 5e-5;   /* the controller's busy_wait parameter */
     int priority = argc > 2 ? atoi(argv[2]) : 0;
     const char *scheduling = "normal";
     if (priority > 0) {

@@ -8,6 +8,8 @@ staleness is tested without sleeping:
 * the endpoint: drains to the newest packet; drops foreign, malformed, truncated, oversize, wrong-type,
   bad-checksum, duplicate and late datagrams, each counted by reason; random bytes never raise;
 * no ENABLE before a state has arrived, and none from a stale state: zero current, drives disabled;
+* a control tick that finds a state older than two periods waits (bounded) for the board's next
+  packet; a silent board still trips the stale limit;
 * a non-finite torque is a fault (raised, drives disabled), never a silently zeroed joint;
 * deactivate sends the disabling command at once, and nothing is enabled until activated again;
 * a replayed old STATE, however often, is never accepted as a peer restart; a fresh, strictly
@@ -29,6 +31,7 @@ import numpy as np
 import pytest
 from robot_rigs import RIG_NAMES, Clock, rigs
 
+from hzd_controller.loop import ControlLoop
 from hzd_core.hardware import NonFiniteCommand
 from hzd_core.udp import RESYNC_AFTER
 
@@ -167,6 +170,41 @@ def test_stale_state_disables_the_drives_until_a_fresh_one_comes(rig):
     hardware.write(np.full(rig.joints, 5.0))
     enabled, _ = command_sent(rig, peer)
     assert enabled
+
+
+def test_a_tick_that_finds_an_old_state_waits_for_the_boards_next_packet(rig):
+    rig, hardware, peer, _, clock = rig
+    deliver(hardware, peer, rig.state(1))
+    loop = ControlLoop(hardware, controller=None, state_wait=5.0, clock=clock)
+    clock.now += 0.003                                   # three periods old: late, not yet stale
+    late_packet = threading.Timer(0.05, peer.sendto, (rig.state(2), hardware.local_address))
+    late_packet.start()
+    state = loop.read_state()
+    late_packet.join()
+    assert state.sequence == 2 and state.stamp == clock.now
+    assert (loop.state_waits, loop.state_waits_answered) == (1, 1)
+
+
+def test_a_silent_board_still_trips_the_stale_limit_after_the_state_wait(rig):
+    rig, hardware, peer, _, clock = rig
+    deliver(hardware, peer, rig.state(1))
+    loop = ControlLoop(hardware, controller=None, state_wait=0.02, clock=clock)
+    clock.now += 0.006
+    started = time.monotonic()
+    state = loop.read_state()
+    assert time.monotonic() - started >= 0.019           # it did wait, and no longer than it may
+    assert state.sequence == 1 and (loop.state_waits, loop.state_waits_answered) == (1, 0)
+    hardware.write(np.full(rig.joints, 5.0))
+    enabled, setpoints = command_sent(rig, peer)
+    assert not enabled and not np.any(setpoints)
+
+
+def test_a_fresh_state_is_used_without_waiting(rig):
+    rig, hardware, peer, _, clock = rig
+    deliver(hardware, peer, rig.state(1))
+    loop = ControlLoop(hardware, controller=None, state_wait=5.0, clock=clock)
+    clock.now += 0.0015                                  # within two periods: the normal case
+    assert loop.read_state().sequence == 1 and loop.state_waits == 0
 
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])

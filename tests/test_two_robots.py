@@ -21,6 +21,8 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import UInt32
 from support import REPO, python_module, wait_for
 
+from hzd_core.sim.served import board_priority
+
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 GAIT = REPO / "docs" / "results" / "gaits" / "amber3m_w1_1_w2_1.yaml"
 WALK_STEPS = int(os.environ.get("HZD_TWO_ROBOTS_STEPS", "10"))   # 130 steps: about 60 s of walking each
@@ -50,12 +52,12 @@ def start_robot(processes, name: str, cpu: int, tmp_path: Path):
     summary = tmp_path / f"{name}_sim.json"
     board = processes.start(f"{name}_sim", python_module(
         "amber_driver.sim_board", "--board-port", board_port, "--driver-port", driver_port, "--initial-gait", GAIT,
-        "--summary", summary, "--realtime-priority", PRIORITY))
+        "--summary", summary, "--realtime-priority", board_priority(int(PRIORITY)), "--cpu", cpu))
     return controller, board, summary
 
 
 def test_two_namespaced_robots_walk_side_by_side(processes, tmp_path):
-    # one core per control loop: two spinning SCHED_FIFO loops never wait for each other
+    # one core per robot, its board beside its control process (as the demo places them)
     cpus = sorted(os.sched_getaffinity(0))
     robots = {name: start_robot(processes, name, cpus[i % len(cpus)], tmp_path) for i, name in enumerate(ROBOTS)}
     rclpy.init()

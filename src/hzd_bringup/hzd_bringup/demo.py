@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import shutil
 import socket
 import sys
@@ -35,6 +36,7 @@ from std_msgs.msg import UInt32
 
 from hzd_bringup.processes import ProcessGroup, python_module
 from hzd_core.sim.atalante_mujoco import FALL_COM_HEIGHT
+from hzd_core.sim.served import board_priority
 from hzd_interfaces.action import PlanGait as PlanGaitAction
 from hzd_planner.conversions import msg_to_gait
 
@@ -104,7 +106,11 @@ def parse_args(argv):
     parser.add_argument("--time-limit", type=float, default=120.0, help="s for the gait solve")
     parser.add_argument("--max-walk-time", type=float, default=60.0, help="s of walking before giving up")
     parser.add_argument("--realtime-priority", type=int, default=50,
-                        help="SCHED_FIFO priority of the 1 kHz loops (board and controller) where allowed; 0 = off")
+                        help="SCHED_FIFO priority of the controller's 1 kHz loop where allowed (the simulated AMBER "
+                             "board runs one below it); 0 = off")
+    parser.add_argument("--realtime-cpu", type=int, default=default_realtime_cpu(),
+                        help="the CPU the board and the control process share (everything else keeps the "
+                             "others); -1: not pinned. Default: the last CPU on a machine with two or more")
     # Per robot (see ROBOTS): 20 ms for AMBER-3M, 50 ms for the exoskeleton; the controller's own default
     # is 5 ms (python benchmarks/bench_stack.py runs the demo at 5 ms).
     parser.add_argument("--stale-timeout", type=float,
@@ -132,6 +138,17 @@ def parse_args(argv):
         if len(args.subject_values) != 2:
             parser.error(f"--subject takes HEIGHT,MASS in m and kg, e.g. 1.75,70; got {args.subject!r}")
     return args
+
+
+def default_realtime_cpu() -> int:
+    """The last CPU this process may use, where there are two or more; else -1 (not pinned).
+
+    The simulated board and the control process share it: when the virtual machine pauses that CPU
+    both stop together, so the controller never sees its board fall silent while it runs (the
+    stale-state trips of a board paused alone), and neither competes with the recorder or the planner.
+    """
+    cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    return cpus[-1] if len(cpus) >= 2 else -1
 
 
 def request_gait(node: Node, args):
@@ -170,10 +187,10 @@ def sim_arguments(args, board_port: int, driver_port: int, gait_file: Path, out:
     if args.robot == "atalante":
         subject = ["--subject", args.subject] if args.subject else []
         return ["--bridge-port", board_port, "--driver-port", driver_port, "--initial-gait", gait_file,
-                "--hold-until-command", "--summary", out / "sim_summary.json", *subject]
+                "--hold-until-command", "--summary", out / "sim_summary.json", "--cpu", args.realtime_cpu, *subject]
     return ["--board-port", board_port, "--driver-port", driver_port, "--initial-gait", gait_file,
             "--terrain", args.terrain, "--summary", out / "sim_summary.json", "--realtime-priority",
-            args.realtime_priority]
+            board_priority(args.realtime_priority), "--cpu", args.realtime_cpu]
 
 
 def walk(node: Node, monitor: WalkMonitor, group: ProcessGroup, watched, *, steps: int, max_time: float) -> str:
@@ -258,7 +275,8 @@ def main(argv=None) -> int:
             "hzd_controller.node", "--ros-args", "-p", f"gait_file:={gait_file}",
             "-p", f"hardware:={robot['hardware']}", "-p", f"board_port:={board_port}",
             "-p", f"local_port:={driver_port}", *gains,
-            "-p", f"realtime_priority:={args.realtime_priority}", "-p", f"stale_timeout:={args.stale_timeout}"))
+            "-p", f"realtime_priority:={args.realtime_priority}", "-p", f"stale_timeout:={args.stale_timeout}",
+            "-p", f"control_cpu:={args.realtime_cpu}"))
         if not args.no_record and not group.wait_for_log(recorder, "recording /controller/state", timeout=30):
             raise RuntimeError(f"the recorder did not see the controller's topics:\n{recorder.log()}")
         print(f"== demo: starting the simulated {robot['name']} (MuJoCo, {args.terrain} ground), "

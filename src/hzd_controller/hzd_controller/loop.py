@@ -1,8 +1,11 @@
 """The 1 kHz control loop: its own thread, absolute deadlines, read -> update -> write.
 
 Tick k is due at ``start + k * period`` (absolute deadlines: a late tick does not push the later ones
-back). The thread sleeps until ``busy_wait`` seconds before the deadline (a sleep can overshoot by a
-few hundred microseconds) and spins for the rest. Overruns and skipped ticks are
+back). The thread sleeps until ``busy_wait`` seconds before the deadline and spins for the rest: at
+SCHED_FIFO a sleep wakes 20-60 us late on this VM (measured with benchmarks/reference_loop.c), so 50 us
+of spinning keeps the period within 2 % while leaving the CPU to the rest of the stack; at normal
+priority a sleep can overshoot by a few hundred microseconds, and a longer ``busy_wait`` helps.
+Overruns and skipped ticks are
 ``hzd_core.timing.PeriodicDeadlines``'s, the one definition every loop of the stack uses: a tick
 *overruns* when it finishes after the time the next tick was due; this loop then skips the ticks whose
 time has already passed instead of running them back to back (no burst of stale commands).
@@ -11,6 +14,13 @@ Each tick hands the controller's ``ControlInfo`` to ``sink``: by default it is a
 a bounded ``collections.deque`` that other threads drain (``append``/``popleft`` are atomic in
 CPython; when nobody drains it the oldest samples are dropped); the control process passes the
 shared-memory ring's ``write`` instead (``hzd_controller.sample_ring``).
+
+``state_wait``: when the state a tick reads is older than two periods (the board went quiet), the
+tick first waits up to that long for the board's next packet (``select`` on ``hardware.fileno()``).
+The simulated board and the control process share a CPU in the demo: when the virtual machine
+pauses that CPU both stop, and whichever runs first afterwards must not be the controller finding a
+state as old as the pause while the board's next packet is a few microseconds away. A board that
+is really silent still trips the stale-state limit, ``state_wait`` later at most.
 
 If a tick raises, the loop writes zero torque, reports the error to the controller (which latches
 its damping mode), counts it, and goes on.
@@ -22,6 +32,7 @@ priority; if the system refuses, the loop runs at normal priority and says why i
 from __future__ import annotations
 
 import os
+import select
 import threading
 import time
 from collections import deque
@@ -49,6 +60,8 @@ class LoopStats:
     compute_p99: float
     compute_max: float
     running: bool
+    state_waits: int = 0             # ticks that found a state older than two periods and waited for the next
+    state_waits_answered: int = 0    # ... of which the board answered within state_wait
 
 
 class ControlLoop:
@@ -63,7 +76,8 @@ class ControlLoop:
         controller,
         period: float = 0.001,
         *,
-        busy_wait: float = 0.0003,
+        busy_wait: float = 5e-5,
+        state_wait: float = 0.0,
         sample_buffer: int = 4000,
         stats_window: int = 10000,
         realtime_priority: int | None = None,
@@ -72,10 +86,17 @@ class ControlLoop:
     ):
         if not period > 0:
             raise ValueError(f"period must be positive, got {period}")
+        if not 0 <= state_wait < float("inf"):
+            raise ValueError(f"state_wait must be >= 0 and finite, got {state_wait}")
         self.hardware = hardware
         self.controller = controller
         self.period = float(period)
         self.busy_wait = float(busy_wait)
+        self.state_wait = float(state_wait)
+        self.state_waits = 0          # ticks that waited for a late state
+        self.state_waits_answered = 0  # ... and got it within state_wait
+        fileno = getattr(hardware, "fileno", None)
+        self._state_fileno = fileno if state_wait > 0 and callable(fileno) else None
         self.samples: deque = deque(maxlen=sample_buffer)
         self._sink = self.samples.append if sink is None else sink
         self._clock = clock
@@ -137,6 +158,8 @@ class ControlLoop:
             compute_p99=_percentile(computes, 99),
             compute_max=float(computes.max()) if computes.size else float("nan"),
             running=self.running,
+            state_waits=self.state_waits,
+            state_waits_answered=self.state_waits_answered,
         )
 
     @staticmethod
@@ -184,7 +207,7 @@ class ControlLoop:
 
     def _tick(self) -> None:
         try:
-            state = self.hardware.read()
+            state = self.read_state()
             torque, info = self.controller.update(state, self._clock())
             self.hardware.write(torque)
             self._sink(info)
@@ -196,6 +219,19 @@ class ControlLoop:
                 self.hardware.write(self._zero_torque)
             except Exception as write_error:  # noqa: BLE001
                 self.last_error += f"; zero-torque write raised {type(write_error).__name__}: {write_error}"
+
+    def read_state(self):
+        """The tick's read: the hardware's newest state, after waiting up to ``state_wait`` for the
+        board's next packet when the newest is more than two periods old (see the module docstring)."""
+        state = self.hardware.read()
+        if self._state_fileno is None or (state is not None and self._clock() - state.stamp <= 2 * self.period):
+            return state
+        self.state_waits += 1
+        readable, _, _ = select.select([self._state_fileno()], [], [], self.state_wait)
+        if not readable:
+            return state
+        self.state_waits_answered += 1
+        return self.hardware.read()
 
     def _record(self, started: float, finished: float, previous_start: float | None) -> None:
         i = self.ticks % self._computes.size

@@ -59,6 +59,8 @@ class LoopSpec:
     hardware: str
     hardware_options: dict = field(default_factory=dict)   # board_host, board_port, local_port
     period: float = 0.001
+    busy_wait: float = 5e-5                                # s spun before each deadline (see ControlLoop)
+    state_wait: float = 5e-4                               # s a tick waits for a late state (see ControlLoop)
     realtime_priority: int = 0
     gil_switch_interval: float = 0.0002
     cpu: int = -1                                          # pin the control process to this CPU; -1: not pinned
@@ -221,7 +223,8 @@ def _set_up(spec: LoopSpec, ring_name: str):
     hardware = make_hardware(spec.hardware, gait, state_timeout=spec.config.stale_timeout, **spec.hardware_options)
     check_names(hardware, gait)
     ring = SampleRing.attach(ring_name, len(gait.coordinates), len(gait.actuated), spec.ring_capacity)
-    loop = ControlLoop(hardware, controller, period=spec.period, realtime_priority=spec.realtime_priority or None,
+    loop = ControlLoop(hardware, controller, period=spec.period, busy_wait=spec.busy_wait, state_wait=spec.state_wait,
+                       realtime_priority=spec.realtime_priority or None,
                        sink=ring.write)
     try:
         hardware.configure()

@@ -17,7 +17,9 @@ Subclasses set ``self.endpoint`` (a ``hzd_core.udp.UdpEndpoint`` receiving comma
 from __future__ import annotations
 
 import argparse
+import gc
 import json
+import os
 import select
 import signal
 import time
@@ -50,6 +52,9 @@ class ServedSimulator:
         self._command = None
         self._command_tick = -(10**9)
         self._last_command_wall: float | None = None
+        self._last_state_wall: float | None = None
+        self.longest_silence = 0.0        # s: the longest gap between two STATE packets (what a stale limit sees)
+        self.silences_over_5ms = 0
 
     # ------------------------------------------------------------ for subclasses
     def state_datagram(self, sequence: int) -> bytes:
@@ -82,11 +87,20 @@ class ServedSimulator:
     def send_state(self) -> int:
         self._state_sequence = (self._state_sequence + 1) % SEQUENCE_MODULUS
         datagram = self.state_datagram(self._state_sequence)
-        self._sent_at[self._state_sequence] = time.monotonic()
+        now = time.monotonic()
+        self._note_send_gap(now)
+        self._sent_at[self._state_sequence] = now
         if len(self._sent_at) > LATENCY_MEMORY:
             self._sent_at.popitem(last=False)
         self.endpoint.send(datagram)
         return self._state_sequence
+
+    def _note_send_gap(self, now: float) -> None:
+        if self._last_state_wall is not None:
+            gap = now - self._last_state_wall
+            self.longest_silence = max(self.longest_silence, gap)
+            self.silences_over_5ms += gap > 0.005
+        self._last_state_wall = now
 
     def receive_commands(self):
         """Take the newest valid command waiting in the socket (if any)."""
@@ -159,6 +173,10 @@ class ServedSimulator:
         signal.signal(signal.SIGTERM, lambda *_: stop_requested.append(True))
         try:
             self.open()
+            # The physics allocates every tick; a full collection of everything built at start-up would
+            # stall the board for milliseconds (a stale state at the controller): never scan it again.
+            gc.collect()
+            gc.freeze()
             host, port = self.endpoint.local_address
             print(f"{name} listening on {host}:{port}", flush=True)
             self.run(duration=duration, realtime=realtime, stop_after_silence=stop_after_silence,
@@ -188,6 +206,8 @@ class ServedSimulator:
             "last_command_sequence": None if self._command is None else self._command.sequence,
             "counters": self.endpoint.counters.as_dict(),
             "round_trip_samples": int(latencies_us.size),
+            "longest_state_silence_ms": 1e3 * self.longest_silence,
+            "state_silences_over_5ms": int(self.silences_over_5ms),
         }
         if latencies_us.size:
             summary["round_trip_us"] = {
@@ -216,6 +236,8 @@ def served_argument_parser(prog: str, description: str, *, peer: str, port: int)
     parser.add_argument("--summary", type=Path, help="also write the exit summary (JSON) here")
     parser.add_argument("--realtime-priority", type=int, default=0,
                         help=f"SCHED_FIFO priority 1-99 for the {peer} loop (needs CAP_SYS_NICE); 0 = normal")
+    parser.add_argument("--cpu", type=int, default=-1,
+                        help=f"pin the {peer} to this CPU (-1: not pinned); the demo puts it beside the controller")
     return parser
 
 
@@ -225,23 +247,33 @@ def check_served_arguments(parser: argparse.ArgumentParser, arguments: argparse.
         parser.error("--duration must be positive")
     if arguments.stop_after_silence is not None and arguments.stop_after_silence <= 0:
         parser.error("--stop-after-silence must be positive")
+    if arguments.cpu != -1 and arguments.cpu not in os.sched_getaffinity(0):
+        parser.error(f"--cpu {arguments.cpu} is not one of this machine's CPUs {sorted(os.sched_getaffinity(0))}")
     return arguments
 
 
 def serve_from_arguments(simulator: ServedSimulator, name: str, arguments: argparse.Namespace) -> dict:
-    """Run a simulator as its command line asked: priority, then ``serve``."""
+    """Run a simulator as its command line asked: CPU, priority, then ``serve``."""
+    if arguments.cpu >= 0:
+        os.sched_setaffinity(0, {arguments.cpu})
+        print(f"{name}: pinned to CPU {arguments.cpu}", flush=True)
     use_realtime_priority(name, arguments.realtime_priority)
     return simulator.serve(name=name, duration=arguments.duration, realtime=arguments.realtime,
                            stop_after_silence=arguments.stop_after_silence,
                            lockstep_timeout=arguments.lockstep_timeout, summary_path=arguments.summary)
 
 
+def board_priority(controller_priority: int) -> int:
+    """A simulated board's SCHED_FIFO priority beside a controller at ``controller_priority``: one below,
+    so that on a shared CPU a STATE packet wakes the controller at once instead of after the board has
+    caught up on its late ticks; 0 (normal scheduling) stays 0."""
+    return max(1, controller_priority - 1) if controller_priority > 0 else 0
+
+
 def use_realtime_priority(name: str, priority: int) -> None:
     """SCHED_FIFO at ``priority`` (1-99) for this process where the system allows it; 0 = normal. Says which."""
     if not priority:
         return
-    import os
-
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
         print(f"{name}: SCHED_FIFO priority {priority}", flush=True)
