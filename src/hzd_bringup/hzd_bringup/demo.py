@@ -46,10 +46,10 @@ from hzd_planner.conversions import msg_to_gait
 # MuJoCo loop but fell in this real-time demo (UDP round trip p99 2.4 ms on two shared cores);
 # 1000 / 30 walked 1 run in 3, 2000 / 45 walked 3 of 3.
 ROBOTS = {
-    # AMBER-3M: 20 ms here, not the controller's 5 ms: 20 end-to-end runs on this 2-vCPU VM at 5 ms
-    # walked 17 times; 3 tripped on a state 5.0-6.0 ms old (the loop itself stays within 2-11 ms).
+    # AMBER-3M: the controller's own stale-state limit (5 ms); its board shares the control process's
+    # CPU (--realtime-cpu), so a pause of that virtual CPU stops both instead of silencing the board alone.
     "amber3m": {"weights": (1.0, 1.0), "hardware": "amber_udp", "gains": (None, None), "sim": "amber_driver.sim_board",
-                "name": "AMBER-3M", "stale_timeout": 0.02},
+                "name": "AMBER-3M", "stale_timeout": None},
     # The exoskeleton's simulator (18 DOF + wearer in MuJoCo) takes most of a core: at SCHED_FIFO beside
     # the controller it trips the kernel's RT throttling, and at normal priority it delivered a state
     # 21.5 ms late in a clean CI run (and 40 ms with other jobs running): the demo uses the bridge's own
@@ -111,11 +111,10 @@ def parse_args(argv):
     parser.add_argument("--realtime-cpu", type=int, default=default_realtime_cpu(),
                         help="the CPU the board and the control process share (everything else keeps the "
                              "others); -1: not pinned. Default: the last CPU on a machine with two or more")
-    # Per robot (see ROBOTS): 20 ms for AMBER-3M, 50 ms for the exoskeleton; the controller's own default
-    # is 5 ms (python benchmarks/bench_stack.py runs the demo at 5 ms).
+    # Per robot (see ROBOTS): the controller's default (5 ms) for AMBER-3M, 50 ms for the exoskeleton.
     parser.add_argument("--stale-timeout", type=float,
-                        help="s: state older than this puts the controller into damping (default 20 ms for "
-                             "AMBER-3M, 50 ms for the simulated exoskeleton)")
+                        help="s: state older than this puts the controller into damping (default: the "
+                             "controller's 5 ms for AMBER-3M, 50 ms for the simulated exoskeleton)")
     parser.add_argument("--no-record", action="store_true", help="skip the MCAP recording and the analysis")
     parser.add_argument("--foxglove", type=int, nargs="?", const=8765, metavar="PORT",
                         help="also serve the run live to Foxglove on ws://127.0.0.1:PORT (default 8765)")
@@ -275,8 +274,8 @@ def main(argv=None) -> int:
             "hzd_controller.node", "--ros-args", "-p", f"gait_file:={gait_file}",
             "-p", f"hardware:={robot['hardware']}", "-p", f"board_port:={board_port}",
             "-p", f"local_port:={driver_port}", *gains,
-            "-p", f"realtime_priority:={args.realtime_priority}", "-p", f"stale_timeout:={args.stale_timeout}",
-            "-p", f"control_cpu:={args.realtime_cpu}"))
+            "-p", f"realtime_priority:={args.realtime_priority}", "-p", f"control_cpu:={args.realtime_cpu}",
+            *(["-p", f"stale_timeout:={args.stale_timeout}"] if args.stale_timeout is not None else [])))
         if not args.no_record and not group.wait_for_log(recorder, "recording /controller/state", timeout=30):
             raise RuntimeError(f"the recorder did not see the controller's topics:\n{recorder.log()}")
         print(f"== demo: starting the simulated {robot['name']} (MuJoCo, {args.terrain} ground), "
