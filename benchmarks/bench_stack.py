@@ -87,6 +87,8 @@ def report(summary: dict, c_loop: dict) -> None:
         print(f"reference C loop beside it [ms]:     {c_loop['period_p50_ms']:.4f} / {c_loop['period_p99_ms']:.4f} / "
               f"{c_loop['period_max_ms']:.4f}; overruns {c_loop['overruns']} of {c_loop['ticks']} ticks "
               f"({c_loop['scheduling']})")
+    print(f"controller phase: {controller.get('phase_shifts')} shifts, a packet arrives "
+          f"{controller.get('median_lead_us')} us before the tick that reads it (median, last window)")
     print(f"controller ticks that waited for a late state: {controller.get('state_waits')} "
           f"({controller.get('state_waits_answered')} answered in time)")
     print(f"controller compute per tick p50/p99 [us]: {controller.get('compute_p50_us')} / "

@@ -49,13 +49,15 @@ ROBOTS = {
     # AMBER-3M: the controller's own stale-state limit (5 ms); its board shares the control process's
     # CPU (--realtime-cpu), so a pause of that virtual CPU stops both instead of silencing the board alone.
     "amber3m": {"weights": (1.0, 1.0), "hardware": "amber_udp", "gains": (None, None), "sim": "amber_driver.sim_board",
-                "name": "AMBER-3M", "stale_timeout": None},
+                "name": "AMBER-3M", "stale_timeout": None, "board_beside_controller": True},
     # The exoskeleton's simulator (18 DOF + wearer in MuJoCo) takes most of a core: at SCHED_FIFO beside
     # the controller it trips the kernel's RT throttling, and at normal priority it delivered a state
     # 21.5 ms late in a clean CI run (and 40 ms with other jobs running): the demo uses the bridge's own
-    # state watchdog, 50 ms (atalante.yaml drivers.state_watchdog).
+    # state watchdog, 50 ms (atalante.yaml drivers.state_watchdog). It keeps a CPU of its own: pinned
+    # beside the controller it starved (a 50.5 ms old state at load 8).
     "atalante": {"weights": (1.0, 1e-3), "hardware": "atalante_udp", "gains": (2000.0, 45.0),
-                 "sim": "atalante_driver.sim_exo", "name": "Atalante exoskeleton", "stale_timeout": 0.05},
+                 "sim": "atalante_driver.sim_exo", "name": "Atalante exoskeleton", "stale_timeout": 0.05,
+                 "board_beside_controller": False},
 }
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -109,8 +111,8 @@ def parse_args(argv):
                         help="SCHED_FIFO priority of the controller's 1 kHz loop where allowed (the simulated AMBER "
                              "board runs one below it); 0 = off")
     parser.add_argument("--realtime-cpu", type=int, default=default_realtime_cpu(),
-                        help="the CPU the board and the control process share (everything else keeps the "
-                             "others); -1: not pinned. Default: the last CPU on a machine with two or more")
+                        help="the control process's CPU, shared with the simulated AMBER board (everything "
+                             "else keeps the others); -1: not pinned. Default: the last CPU where there are two")
     # Per robot (see ROBOTS): the controller's default (5 ms) for AMBER-3M, 50 ms for the exoskeleton.
     parser.add_argument("--stale-timeout", type=float,
                         help="s: state older than this puts the controller into damping (default: the "
@@ -142,9 +144,10 @@ def parse_args(argv):
 def default_realtime_cpu() -> int:
     """The last CPU this process may use, where there are two or more; else -1 (not pinned).
 
-    The simulated board and the control process share it: when the virtual machine pauses that CPU
-    both stop together, so the controller never sees its board fall silent while it runs (the
-    stale-state trips of a board paused alone), and neither competes with the recorder or the planner.
+    The control process runs there, and a simulated board light enough to share it (AMBER's): when
+    the virtual machine pauses that CPU both stop together, so the controller never sees its board
+    fall silent while it runs (the stale-state trips of a board paused alone), and neither competes
+    with the recorder or the planner.
     """
     cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
     return cpus[-1] if len(cpus) >= 2 else -1
@@ -186,10 +189,15 @@ def sim_arguments(args, board_port: int, driver_port: int, gait_file: Path, out:
     if args.robot == "atalante":
         subject = ["--subject", args.subject] if args.subject else []
         return ["--bridge-port", board_port, "--driver-port", driver_port, "--initial-gait", gait_file,
-                "--hold-until-command", "--summary", out / "sim_summary.json", "--cpu", args.realtime_cpu, *subject]
+                "--hold-until-command", "--summary", out / "sim_summary.json", "--cpu", board_cpu(args), *subject]
     return ["--board-port", board_port, "--driver-port", driver_port, "--initial-gait", gait_file,
             "--terrain", args.terrain, "--summary", out / "sim_summary.json", "--realtime-priority",
-            board_priority(args.realtime_priority), "--cpu", args.realtime_cpu]
+            board_priority(args.realtime_priority), "--cpu", board_cpu(args)]
+
+
+def board_cpu(args) -> int:
+    """The simulator's CPU: the controller's where the robot's board is light enough to share it."""
+    return args.realtime_cpu if ROBOTS[args.robot]["board_beside_controller"] else -1
 
 
 def walk(node: Node, monitor: WalkMonitor, group: ProcessGroup, watched, *, steps: int, max_time: float) -> str:

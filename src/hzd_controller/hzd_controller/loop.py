@@ -22,6 +22,11 @@ pauses that CPU both stop, and whichever runs first afterwards must not be the c
 state as old as the pause while the board's next packet is a few microseconds away. A board that
 is really silent still trips the stale-state limit, ``state_wait`` later at most.
 
+``phase_lead``: the loop watches, while it sleeps, when the board's packets arrive, and moves its
+deadlines once (``hzd_core.timing.PhaseAligner``) so that each tick starts that long after the
+packet it reads arrived: the STATE -> COMMAND round trip is then ``phase_lead`` plus the tick instead
+of up to a whole period more, whatever the two clocks' phase was at start. 0: never align.
+
 If a tick raises, the loop writes zero torque, reports the error to the controller (which latches
 its damping mode), counts it, and goes on.
 
@@ -41,7 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hzd_core.hardware import HardwareInterface
-from hzd_core.timing import PeriodicDeadlines
+from hzd_core.timing import PeriodicDeadlines, PhaseAligner
 
 
 @dataclass(frozen=True)
@@ -60,6 +65,8 @@ class LoopStats:
     compute_p99: float
     compute_max: float
     running: bool
+    phase_shifts: int = 0            # times the deadlines moved to follow the board's packets (phase_lead)
+    median_lead: float = float("nan")  # s between a packet's arrival and the tick that read it (last window)
     state_waits: int = 0             # ticks that found a state older than two periods and waited for the next
     state_waits_answered: int = 0    # ... of which the board answered within state_wait
 
@@ -78,6 +85,7 @@ class ControlLoop:
         *,
         busy_wait: float = 5e-5,
         state_wait: float = 0.0,
+        phase_lead: float = 0.0,
         sample_buffer: int = 4000,
         stats_window: int = 10000,
         realtime_priority: int | None = None,
@@ -96,7 +104,11 @@ class ControlLoop:
         self.state_waits = 0          # ticks that waited for a late state
         self.state_waits_answered = 0  # ... and got it within state_wait
         fileno = getattr(hardware, "fileno", None)
-        self._state_fileno = fileno if state_wait > 0 and callable(fileno) else None
+        fileno = fileno if callable(fileno) else None
+        self._state_fileno = fileno if state_wait > 0 else None
+        self._arrivals_fileno = fileno if phase_lead > 0 else None
+        self._aligner = None if self._arrivals_fileno is None else PhaseAligner(
+            self.period, target=phase_lead, tolerance=min(phase_lead, self.period - phase_lead) / 2)
         self.samples: deque = deque(maxlen=sample_buffer)
         self._sink = self.samples.append if sink is None else sink
         self._clock = clock
@@ -158,6 +170,8 @@ class ControlLoop:
             compute_p99=_percentile(computes, 99),
             compute_max=float(computes.max()) if computes.size else float("nan"),
             running=self.running,
+            phase_shifts=self._aligner.shifts if self._aligner is not None else 0,
+            median_lead=self._aligner.median_lead if self._aligner is not None else float("nan"),
             state_waits=self.state_waits,
             state_waits_answered=self.state_waits_answered,
         )
@@ -196,14 +210,29 @@ class ControlLoop:
             self._record(started, finished, previous_start)
             previous_start = started
             due = deadlines.tick_finished(finished)
+            if self._aligner is not None:
+                shift = self._aligner.shift()
+                if shift:
+                    due = deadlines.shift(shift)
 
     def _wait_until(self, due: float) -> None:
         clock = self._clock
         remaining = due - clock() - self.busy_wait
+        if self._arrivals_fileno is not None:
+            remaining = self._watch_arrival(due, remaining)
         if remaining > 0:
             self._stop.wait(remaining)               # wakes at once on stop()
         while clock() < due:
             pass
+
+    def _watch_arrival(self, due: float, remaining: float) -> float:
+        """Sleep until the board's packet arrives (or the sleep ends) and tell the aligner how long
+        before ``due`` it came; returns the sleep left. A packet already waiting arrived during the
+        last tick: its lead is at most what is left now."""
+        readable, _, _ = select.select([self._arrivals_fileno()], [], [], max(remaining, 0.0))
+        now = self._clock()
+        self._aligner.observe(due - now if readable else None)
+        return due - now - self.busy_wait
 
     def _tick(self) -> None:
         try:

@@ -61,6 +61,7 @@ class LoopSpec:
     period: float = 0.001
     busy_wait: float = 5e-5                                # s spun before each deadline (see ControlLoop)
     state_wait: float = 5e-4                               # s a tick waits for a late state (see ControlLoop)
+    phase_lead: float = 1.5e-4                             # s from a packet's arrival to the tick (see ControlLoop)
     realtime_priority: int = 0
     gil_switch_interval: float = 0.0002
     cpu: int = -1                                          # pin the control process to this CPU; -1: not pinned
@@ -223,9 +224,9 @@ def _set_up(spec: LoopSpec, ring_name: str):
     hardware = make_hardware(spec.hardware, gait, state_timeout=spec.config.stale_timeout, **spec.hardware_options)
     check_names(hardware, gait)
     ring = SampleRing.attach(ring_name, len(gait.coordinates), len(gait.actuated), spec.ring_capacity)
-    loop = ControlLoop(hardware, controller, period=spec.period, busy_wait=spec.busy_wait, state_wait=spec.state_wait,
-                       realtime_priority=spec.realtime_priority or None,
-                       sink=ring.write)
+    loop = ControlLoop(hardware, controller, period=spec.period, busy_wait=spec.busy_wait,
+                       state_wait=spec.state_wait, phase_lead=spec.phase_lead,
+                       realtime_priority=spec.realtime_priority or None, sink=ring.write)
     try:
         hardware.configure()
     except Exception:

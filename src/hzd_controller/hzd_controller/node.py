@@ -31,7 +31,8 @@ Parameters: gait_file (required), hardware ("amber_udp" | "atalante_udp" | "stea
 exoskeleton, board_host/board_port name the motor-driver bridge, and its gaits want stiffer gains,
 e.g. kp 1000, kd 30), board_host, board_port,
 local_port, period, busy_wait (s spun before each deadline), state_wait (s a tick waits for a late
-state), kp, kd, kd_damping, feedforward, stale_timeout, blend_fraction,
+state), phase_lead (s from a packet's arrival to its tick), kp, kd, kd_damping, feedforward,
+stale_timeout, blend_fraction,
 filter_reference, initial_stance, contact_min_phase, phase_overshoot, diagnostics_rate,
 gil_switch_interval (s, Python's thread switch interval while running: how long the loop thread
 can wait for the GIL), realtime_priority (0: normal scheduling; 1-99: SCHED_FIFO for the loop
@@ -194,6 +195,7 @@ class ControllerNode(LifecycleNode):
             hardware_options={"board_host": p["board_host"], "board_port": p["board_port"],
                               "local_port": p["local_port"], "model_file": str(self.robot_model_file)},
             period=p["period"], busy_wait=p["busy_wait"], state_wait=p["state_wait"],
+            phase_lead=p["phase_lead"],
             realtime_priority=p["realtime_priority"],
             gil_switch_interval=p["gil_switch_interval"], cpu=p["control_cpu"],
         ))
@@ -357,6 +359,7 @@ class ControllerNode(LifecycleNode):
             "gait_file": self.gait_file, "pending_gait_file": self.pending_gait_file,
             "gait_switches": snapshot["gait_switches"], "last_gait_error": self.last_gait_error,
             "ticks": stats["ticks"], "overruns": stats["overruns"], "skipped_ticks": stats["skipped"],
+            "phase_shifts": stats["phase_shifts"], "median_lead_us": f"{stats['median_lead'] * 1e6:.0f}",
             "state_waits": stats["state_waits"], "state_waits_answered": stats["state_waits_answered"],
             "tick_errors": stats["errors"], "last_tick_error": stats["last_error"],
             "scheduling": snapshot["scheduling"], "control_process": control.pid,

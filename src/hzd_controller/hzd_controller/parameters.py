@@ -29,6 +29,8 @@ PARAMETERS = (
                   "and the rest of the stack lose)", low=0.0, high=0.001),
     ParameterSpec("state_wait", 5e-4, "s a tick waits for the board's next packet when its newest state is "
                   "more than two periods old (0: never wait)", low=0.0, high=0.002),
+    ParameterSpec("phase_lead", 1.5e-4, "s from the arrival of the board's packet to the tick that reads it: "
+                  "the loop moves its deadlines to keep it (0: free-running, any phase)", low=0.0, high=0.0005),
     ParameterSpec("kp", DEFAULT_KP, "joint position gain, N m/rad", low=0.0, high=1e5, runtime=True),
     ParameterSpec("kd", DEFAULT_KD, "joint velocity gain, N m s/rad", low=0.0, high=1e4, runtime=True),
     ParameterSpec("kd_damping", DEFAULT_KD_DAMPING, "velocity gain of the safe damping mode, N m s/rad",

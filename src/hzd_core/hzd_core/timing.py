@@ -42,3 +42,48 @@ class PeriodicDeadlines:
                 self.skipped += missed
                 self.due += missed * self.period      # the next deadline lies ahead again: no burst
         return self.due
+
+    def shift(self, seconds: float) -> float:
+        """Move every later deadline by ``seconds`` (negative: earlier); returns the next one."""
+        self.due += float(seconds)
+        return self.due
+
+
+class PhaseAligner:
+    """Keeps a loop's ticks just after its peer's packets arrive.
+
+    A controller and its board each tick at 1 kHz on clocks of their own; at a random relative phase
+    the board's STATE waits up to a whole period before a tick reads it, and the STATE -> COMMAND
+    round trip is that wait plus the tick. Each tick reports ``lead``: how long before its deadline the
+    peer's newest packet arrived (None: not by the deadline). Every ``window`` ticks, when the median
+    lead is more than ``tolerance`` away from ``target``, ``shift()`` says how far to move the deadlines
+    (once; the shortest way round the period), else 0. Drifting clocks are followed window by window.
+    """
+
+    def __init__(self, period: float, *, target: float, tolerance: float, window: int = 200):
+        if not 0 < target < period or not 0 < tolerance < period:
+            raise ValueError(f"target and tolerance must lie in (0, period = {period}), got {target}, {tolerance}")
+        self.period, self.target, self.tolerance, self.window = float(period), float(target), float(tolerance), window
+        self._leads: list[float] = []
+        self._seen = 0
+        self.shifts = 0
+        self.median_lead = float("nan")
+
+    def observe(self, lead: float | None) -> None:
+        self._seen += 1
+        if lead is not None:
+            self._leads.append(lead)
+
+    def shift(self) -> float:
+        """Seconds to add to the loop's deadlines now (0 while the phase is right or not yet measured)."""
+        if self._seen < self.window:
+            return 0.0
+        leads, self._leads, self._seen = self._leads, [], 0
+        if len(leads) < self.window // 2:
+            return 0.0          # the peer is mostly late or silent: nothing to align to
+        self.median_lead = sorted(leads)[len(leads) // 2]
+        error = self.median_lead - self.target          # > 0: the packet waits too long, tick earlier
+        if abs(error) <= self.tolerance:
+            return 0.0
+        self.shifts += 1
+        return -((error + self.period / 2) % self.period - self.period / 2)
