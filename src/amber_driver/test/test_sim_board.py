@@ -168,6 +168,8 @@ def test_board_starts_at_the_gaits_post_impact_state_and_stops_after_silence(tmp
                           board_port=free_udp_port(), driver_port=driver.getsockname()[1], summary=summary_file)
     summary = finish(process, summary_file)              # no --duration: silence ends it
     assert summary["commands_applied"] == 0 and summary["ticks"] > 0
+    # one STATE a tick: the longest silence a stale-state limit would see is about a period
+    assert 0.5 <= summary["longest_state_silence_ms"] < 200 and summary["state_silences_over_5ms"] >= 0
     first = protocol.decode_state(driver.recvfrom(2048)[0])
     assert first.status == protocol.Status.DISABLED      # waiting for a driver is not a fault
     hardware = AmberUdpHardware(board_port=9)
@@ -177,7 +179,7 @@ def test_board_starts_at_the_gaits_post_impact_state_and_stops_after_silence(tmp
 
 
 @pytest.mark.parametrize("options", [["--terrain", "hills"], ["--duration", "-1"],
-                                     ["--initial-gait", "/nonexistent/gait.yaml"]])
+                                     ["--initial-gait", "/nonexistent/gait.yaml"], ["--cpu", "100000"]])
 def test_bad_options_exit_with_a_message(options, source_environment):
     result = subprocess.run([sys.executable, "-m", "amber_driver.sim_board", "--board-port", "0", *options],
                             env=source_environment, capture_output=True, text=True, timeout=60)
