@@ -36,10 +36,11 @@ def run_demo(out, cache, *options, timeout: float) -> dict:
 def test_walks_ten_steps_through_real_processes(tmp_path):
     out = tmp_path / "demo"
     summary = run_demo(out, tmp_path / "cache", timeout=600)
-    # the robot is still up at the end (hip well above the ground) and moved forward
+    # the robot was still up when the controller last drove it (hip near the gait's 0.85 m; after the
+    # controller stops, the unpowered robot sags before the simulator stops) and had moved forward
     sim = summary["sim"]
-    x, z = sim["q"][0], sim["q"][1]
-    assert z > 0.6, f"hip height {z:.3f} m: the robot fell"
+    x, z = sim["driven_q"][0], sim["driven_q"][1]
+    assert z > 0.75, f"hip height {z:.3f} m at the last driven tick: the robot fell"
     assert x > 0.5, f"walked only {x:.3f} m"
     # every process stopped on SIGINT, none had to be killed
     assert all(code in (0, -2, 130) for code in summary["exit_codes"].values()), summary["exit_codes"]

@@ -62,6 +62,7 @@ class SimBoard(ServedSimulator):
         self.substeps = max(1, round(TICK / sim.timestep))
         self.applied_torque = np.zeros(protocol.NUM_JOINTS)
         self._clamped = False
+        self.driven_q = None      # the robot's pose at the last tick a fresh enabled command drove it
 
     # ------------------------------------------------------------ one tick
     def step_physics(self) -> None:
@@ -79,6 +80,8 @@ class SimBoard(ServedSimulator):
 
     def state_packet(self, sequence: int) -> protocol.StatePacket:
         q, dq, contact = self.sim.state()
+        if self.applied_torque.any():
+            self.driven_q = q     # where the walk ended, before a stopped controller lets the robot sag
         t = self.transmission
         counts = np.clip(t.joint_angle_to_counts(q[3:]), *INT32)
         rates = np.clip(np.rint(dq[3:] * t.joint_counts_per_radian), *INT32)
@@ -127,6 +130,7 @@ class SimBoard(ServedSimulator):
             "applied_torque": self.applied_torque.tolist(),
             "status": int(self.status()),
             "q": self.sim.state()[0].tolist(),
+            "driven_q": None if self.driven_q is None else self.driven_q.tolist(),
         }
 
 

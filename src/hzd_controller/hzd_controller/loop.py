@@ -15,7 +15,8 @@ a bounded ``collections.deque`` that other threads drain (``append``/``popleft``
 CPython; when nobody drains it the oldest samples are dropped); the control process passes the
 shared-memory ring's ``write`` instead (``hzd_controller.sample_ring``).
 
-``state_wait``: when the state a tick reads is older than two periods (the board went quiet), the
+``state_wait``: when the state a tick reads is older than two periods (the board went quiet after
+its first packet), the
 tick first waits up to that long for the board's next packet (``select`` on ``hardware.fileno()``).
 The simulated board and the control process share a CPU in the demo: when the virtual machine
 pauses that CPU both stop, and whichever runs first afterwards must not be the controller finding a
@@ -253,7 +254,8 @@ class ControlLoop:
         """The tick's read: the hardware's newest state, after waiting up to ``state_wait`` for the
         board's next packet when the newest is more than two periods old (see the module docstring)."""
         state = self.hardware.read()
-        if self._state_fileno is None or (state is not None and self._clock() - state.stamp <= 2 * self.period):
+        # before the first state there is nothing to be late (the hardware commands nothing anyway)
+        if self._state_fileno is None or state is None or self._clock() - state.stamp <= 2 * self.period:
             return state
         self.state_waits += 1
         readable, _, _ = select.select([self._state_fileno()], [], [], self.state_wait)
