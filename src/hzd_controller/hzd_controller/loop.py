@@ -16,8 +16,8 @@ CPython; when nobody drains it the oldest samples are dropped); the control proc
 shared-memory ring's ``write`` instead (``hzd_controller.sample_ring``).
 
 ``state_wait``: when the state a tick reads is older than two periods (the board went quiet after
-its first packet), the
-tick first waits up to that long for the board's next packet (``select`` on ``hardware.fileno()``).
+its first packet), the tick first waits up to that long for the board's next packet (``select`` on
+``hardware.fileno()``).
 The simulated board and the control process share a CPU in the demo: when the virtual machine
 pauses that CPU both stop, and whichever runs first afterwards must not be the controller finding a
 state as old as the pause while the board's next packet is a few microseconds away. A board that
@@ -97,6 +97,8 @@ class ControlLoop:
             raise ValueError(f"period must be positive, got {period}")
         if not 0 <= state_wait < float("inf"):
             raise ValueError(f"state_wait must be >= 0 and finite, got {state_wait}")
+        if not 0 <= phase_lead < period:
+            raise ValueError(f"phase_lead must be >= 0 and shorter than the period {period}, got {phase_lead}")
         self.hardware = hardware
         self.controller = controller
         self.period = float(period)

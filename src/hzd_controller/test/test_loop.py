@@ -144,3 +144,10 @@ def test_realtime_priority_is_applied_or_its_refusal_reported(gait):
     assert loop.priority_note == "SCHED_FIFO priority 1" or loop.priority_note.startswith(
         "normal scheduling (SCHED_FIFO refused")
     assert loop.stats().ticks >= 1
+
+
+@pytest.mark.parametrize("options", [{"state_wait": -1e-4}, {"state_wait": float("inf")},
+                                     {"phase_lead": 0.001}, {"phase_lead": -1e-5}])
+def test_bad_wait_and_lead_settings_are_refused_with_their_name(gait, options):
+    with pytest.raises(ValueError, match=next(iter(options))):
+        ControlLoop(SteadyHardware.from_gait(gait), make_controller(gait), period=0.001, **options)
