@@ -42,6 +42,8 @@ def main() -> int:
     parser.add_argument("--realtime-priority", type=int, default=50)
     parser.add_argument("--busy-wait", type=float, default=5e-5,
                         help="s the C loop spins before each deadline (the controller's busy_wait default)")
+    parser.add_argument("--controller-param", action="append", default=[], metavar="NAME:=VALUE",
+                        help="passed to the demo's controller (e.g. busy_wait:=0.0001; repeatable)")
     parser.add_argument("--no-reference", action="store_true", help="do not run the C loop beside the demo")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as folder:
@@ -55,7 +57,9 @@ def main() -> int:
             result = subprocess.run([sys.executable, "-m", "hzd_bringup.demo", "--steps", str(args.steps),
                                      "--out", str(out), "--stale-timeout", str(args.stale_timeout),
                                      "--max-walk-time", str(max(60.0, 1.5 * args.steps)),
-                                     "--realtime-priority", str(args.realtime_priority)],
+                                     "--realtime-priority", str(args.realtime_priority),
+                                     *[item for setting in args.controller_param
+                                       for item in ("--controller-param", setting)]],
                                     capture_output=True, text=True)
         finally:
             c_loop = stop_reference(reference)

@@ -117,6 +117,9 @@ def parse_args(argv):
     parser.add_argument("--stale-timeout", type=float,
                         help="s: state older than this puts the controller into damping (default: the "
                              "controller's 5 ms for AMBER-3M, 50 ms for the simulated exoskeleton)")
+    parser.add_argument("--controller-param", action="append", default=[], metavar="NAME:=VALUE",
+                        help="any other controller_node parameter, e.g. --controller-param busy_wait:=0.0001 "
+                             "(repeatable; the node checks names and ranges)")
     parser.add_argument("--no-record", action="store_true", help="skip the MCAP recording and the analysis")
     parser.add_argument("--foxglove", type=int, nargs="?", const=8765, metavar="PORT",
                         help="also serve the run live to Foxglove on ws://127.0.0.1:PORT (default 8765)")
@@ -126,6 +129,9 @@ def parse_args(argv):
     args.w2 = default_w2 if args.w2 is None else args.w2
     if args.stale_timeout is None:
         args.stale_timeout = ROBOTS[args.robot]["stale_timeout"]
+    for setting in args.controller_param:
+        if ":=" not in setting or not setting.split(":=", 1)[0]:
+            parser.error(f"--controller-param takes NAME:=VALUE, got {setting!r}")
     if args.robot == "atalante" and args.terrain != "flat":
         parser.error("the simulated exoskeleton walks on flat ground only (--terrain flat)")
     args.subject_values = ()
@@ -283,7 +289,8 @@ def main(argv=None) -> int:
             "-p", f"hardware:={robot['hardware']}", "-p", f"board_port:={board_port}",
             "-p", f"local_port:={driver_port}", *gains,
             "-p", f"realtime_priority:={args.realtime_priority}", "-p", f"control_cpu:={args.realtime_cpu}",
-            *(["-p", f"stale_timeout:={args.stale_timeout}"] if args.stale_timeout is not None else [])))
+            *(["-p", f"stale_timeout:={args.stale_timeout}"] if args.stale_timeout is not None else []),
+            *[item for setting in args.controller_param for item in ("-p", setting)]))
         if not args.no_record and not group.wait_for_log(recorder, "recording /controller/state", timeout=30):
             raise RuntimeError(f"the recorder did not see the controller's topics:\n{recorder.log()}")
         print(f"== demo: starting the simulated {robot['name']} (MuJoCo, {args.terrain} ground), "
