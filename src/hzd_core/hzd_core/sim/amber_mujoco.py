@@ -210,7 +210,9 @@ class AmberMujocoSim:
     def foot_contacts(self) -> np.ndarray:
         """[right, left]: the foot has at least one active contact (only feet and ground collide)."""
         geoms = self.data.contact.geom          # (ncon, 2) array view: no per-contact Python objects
-        return np.isin(self._foot_geoms, geoms)
+        # a broadcast compare, not np.isin: this runs every 1 kHz tick of the simulated board, and
+        # isin's set machinery cost 40-70 us of its ~110 us STATE packet on a handful of contacts
+        return (geoms.reshape(-1, 1) == self._foot_geoms).any(axis=0)
 
     def foot_positions(self) -> np.ndarray:
         """World (x, z) of the model's foot points, [right, left] (2 x 2)."""
