@@ -20,15 +20,11 @@ Usage: PYTHONPATH=src/hzd_core:src/hzd_controller:src/atalante_driver .venv/bin/
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
-import select
-import socket
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
@@ -41,24 +37,19 @@ for package in ("hzd_core", "hzd_controller", "atalante_driver"):
 from machine import describe_machine  # noqa: E402 (benchmarks/machine.py, next to this script)
 
 from atalante_driver.hardware import AtalanteHardware  # noqa: E402
-from atalante_driver.sim_exo import SimExo, parse_subject  # noqa: E402
+from atalante_driver.lockstep import lockstep_exoskeleton, run_lockstep  # noqa: E402
+from atalante_driver.sim_exo import parse_subject  # noqa: E402
 from hzd_controller.loop import ControlLoop  # noqa: E402
 from hzd_core.control.config import ControllerConfig  # noqa: E402
 from hzd_core.control.controller import HzdController  # noqa: E402
 from hzd_core.control.tracker import GaitTracker  # noqa: E402
 from hzd_core.models.atalante import build_model  # noqa: E402
 from hzd_core.models.atalante_gaits import standing_gait  # noqa: E402
-from hzd_core.sim.atalante_mujoco import AtalanteMujocoSim  # noqa: E402
+from hzd_core.udp import free_udp_port  # noqa: E402
 
 KP, KD = 3000.0, 60.0
 
 
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
 
 
 def make_controller(model, gait, *, stale_timeout: float) -> HzdController:
@@ -148,32 +139,10 @@ def bench_realtime(model, gait, subject_text: str | None, seconds: float, priori
 def bench_lockstep(model, gait, seconds: float) -> dict:
     """Controller answers every state at once; the sim waits for it: the cost of one tick end to end."""
     controller = make_controller(model, gait, stale_timeout=1.0)
-    sim = AtalanteMujocoSim(model)
-    sim.reset(gait.post_impact_q)
-    driver_port = free_udp_port()
-    exo = SimExo(sim, driver_port=driver_port).open()
-    hardware = AtalanteHardware(bridge_port=exo.endpoint.local_address[1], local_port=driver_port, model=model)
-    hardware.configure()
-    hardware.activate()
-    thread = threading.Thread(target=exo.run, kwargs={"duration": seconds, "realtime": False,
-                                                      "lockstep_timeout": 0.2})
-    started = time.monotonic()
-    thread.start()
-    last = None
-    while thread.is_alive():
-        readable, _, _ = select.select([hardware.fileno()], [], [], 0.05)
-        state = hardware.read() if readable else None
-        if state is None or state.sequence == last:
-            continue
-        last = state.sequence
-        now = state.extra["bridge_time"]
-        # the controller's clock is the simulated one; the hardware keeps its own (wall-clock) stamp
-        torque, _ = controller.update(dataclasses.replace(state, stamp=now), now)
-        hardware.write(torque)
-    thread.join()
-    elapsed = time.monotonic() - started
-    hardware.close()
-    exo.close()
+    with lockstep_exoskeleton(model, gait.post_impact_q) as (sim, exo, hardware):
+        started = time.monotonic()
+        run_lockstep(controller, exo, hardware, duration=seconds)
+        elapsed = time.monotonic() - started
     latencies = np.asarray(exo.latencies) * 1e6
     return {"simulated_seconds": seconds, "wall_seconds": elapsed, "ticks": exo.ticks,
             "wall_per_tick_us": 1e6 * elapsed / max(exo.ticks, 1),

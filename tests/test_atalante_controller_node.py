@@ -7,7 +7,6 @@ node's atalante_udp hardware: per-joint torque limits, sole contacts, current co
 from __future__ import annotations
 
 import json
-import socket
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
@@ -19,14 +18,9 @@ from support import python_module, wait_for
 
 from hzd_core.models.atalante_gaits import standing_gait
 from hzd_core.sim.atalante_mujoco import FALL_COM_HEIGHT
+from hzd_core.udp import free_udp_port
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
 
 
 def test_controller_node_drives_the_exoskeleton_through_the_driver(processes, tmp_path):

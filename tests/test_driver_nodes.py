@@ -5,7 +5,6 @@ bad commands dropped and counted, deactivate disables, namespaces compose."""
 from __future__ import annotations
 
 import math
-import socket
 import threading
 import time
 
@@ -20,11 +19,7 @@ from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray, UInt8  # noqa: E402
 
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
+from hzd_core.udp import free_udp_port  # noqa: E402
 
 
 def wait_until(condition, timeout=15.0, what="condition"):

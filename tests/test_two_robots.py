@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 from pathlib import Path
 
 import rclpy
@@ -22,6 +21,7 @@ from std_msgs.msg import UInt32
 from support import REPO, python_module, wait_for
 
 from hzd_core.sim.served import board_priority
+from hzd_core.udp import free_udp_port
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 GAIT = REPO / "docs" / "results" / "gaits" / "amber3m_w1_1_w2_1.yaml"
@@ -35,12 +35,6 @@ STALE_TIMEOUT = os.environ.get("HZD_TWO_ROBOTS_STALE", "0.1")
 # activated", stalls of 20-50 ms); at normal scheduling the loops share the cores fairly instead.
 PRIORITY = os.environ.get("HZD_TWO_ROBOTS_PRIORITY", "0")
 ROBOTS = ("r1", "r2")
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
 
 
 def start_robot(processes, name: str, cpu: int, tmp_path: Path):

@@ -6,31 +6,19 @@ outputs. The posture is invariant under the relabelling R, so it must hold throu
 a wrong R (or a sign error in the driver's torque -> current -> torque chain) shows as a jump or a fall.
 """
 
-import dataclasses
-import select
-import socket
-import threading
 
 import numpy as np
 import pytest
 
-from atalante_driver.hardware import AtalanteHardware
-from atalante_driver.sim_exo import SimExo
+from atalante_driver.lockstep import lockstep_exoskeleton, run_lockstep
 from hzd_core.control.config import ControllerConfig
 from hzd_core.control.controller import HzdController, Mode
 from hzd_core.control.tracker import GaitTracker
 from hzd_core.human import random_subjects
 from hzd_core.models.atalante import build_model
 from hzd_core.models.atalante_gaits import standing_gait
-from hzd_core.sim.atalante_mujoco import AtalanteMujocoSim
 
 KP, KD = 3000.0, 60.0          # joint PD for a 75-150 kg exoskeleton (armature 0.3-0.6 kg m^2)
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
 
 
 def make_controller(model, gait) -> HzdController:
@@ -44,32 +32,9 @@ def make_controller(model, gait) -> HzdController:
 def run_closed_loop(model, gait, *, duration: float):
     """Lockstep: the controller answers every state; its clock is the bridge's (simulated) time."""
     controller = make_controller(model, gait)
-    sim = AtalanteMujocoSim(model)
-    sim.reset(gait.post_impact_q)
-    driver_port = free_udp_port()
-    exo = SimExo(sim, driver_port=driver_port).open()
-    hardware = AtalanteHardware(bridge_port=exo.endpoint.local_address[1], local_port=driver_port, model=model)
-    hardware.configure()
-    hardware.activate()
-    thread = threading.Thread(target=exo.run, kwargs={"duration": duration, "realtime": False,
-                                                      "lockstep_timeout": 0.2})
-    thread.start()
-    infos, last_sequence = [], None
-    try:
-        while thread.is_alive():
-            readable, _, _ = select.select([hardware.fileno()], [], [], 0.05)
-            state = hardware.read() if readable else None
-            if state is None or state.sequence == last_sequence:
-                continue
-            last_sequence = state.sequence
-            now = state.extra["bridge_time"]
-            torque, info = controller.update(dataclasses.replace(state, stamp=now), now)
-            hardware.write(torque)
-            infos.append(info)
-    finally:
-        thread.join()
-        hardware.close()
-        exo.close()
+    infos = []
+    with lockstep_exoskeleton(model, gait.post_impact_q) as (_, exo, hardware):
+        run_lockstep(controller, exo, hardware, duration=duration, on_tick=lambda _, info: infos.append(info))
     return controller, exo, hardware, infos
 
 

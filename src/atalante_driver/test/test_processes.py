@@ -3,7 +3,6 @@
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -17,18 +16,13 @@ from atalante_driver.hardware import AtalanteHardware
 from atalante_driver.sim_exo import SimExo
 from hzd_core.models.atalante import build_model
 from hzd_core.sim.atalante_mujoco import AtalanteMujocoSim
+from hzd_core.udp import free_udp_port
 
 ROOT = Path(__file__).resolve().parents[3]
 SOURCE_PATH = os.pathsep.join(str(ROOT / "src" / package) for package in ("hzd_core", "atalante_driver"))
 # the source folders first, then the workspace's path (the node needs hzd_ros and the hardware plugins)
 ENVIRONMENT = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, (SOURCE_PATH, os.environ.get("PYTHONPATH")))),
                    ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID="51")
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
 
 
 def test_sim_exo_process_serves_states_and_reports_a_summary(tmp_path):

@@ -1,7 +1,6 @@
 """The simulated exoskeleton behind the bridge protocol, and the driver talking to it over loopback."""
 
 import select
-import socket
 import threading
 import time
 
@@ -14,6 +13,7 @@ from atalante_driver.sim_exo import SimExo, main, parse_subject
 from hzd_core.human import random_subjects
 from hzd_core.models.atalante import build_model
 from hzd_core.sim.atalante_mujoco import AtalanteMujocoSim
+from hzd_core.udp import free_udp_port
 
 MODEL = build_model()
 
@@ -134,13 +134,6 @@ def test_bad_commands_are_dropped_and_counted(bench):
             counters.dropped_out_of_order, counters.received) == (1, 2, 1, 1, 1)
     exo.tick()
     np.testing.assert_allclose(exo.applied_current, 1.0)
-
-
-def free_udp_port() -> int:
-    """A port the OS just handed out on 127.0.0.1 (closed again: the caller binds it next)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
 
 
 def stand_through_the_driver(hardware, exo_thread, *, kp=3000.0, kd=60.0):

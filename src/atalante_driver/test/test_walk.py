@@ -18,31 +18,21 @@ after 5, 2000/50 after 10, the standing test's 3000/60 after 4, 10000/200 after 
 balance regulator the lateral motion is open loop; the test is the honest 10-step requirement.
 """
 
-import dataclasses
-import select
-import socket
 import threading
 
 import numpy as np
 import pytest
 
-from atalante_driver.hardware import AtalanteHardware
-from atalante_driver.sim_exo import SimExo
+from atalante_driver.lockstep import lockstep_exoskeleton, run_lockstep
 from hzd_core.control.config import ControllerConfig
 from hzd_core.control.controller import HzdController, Mode
 from hzd_core.control.tracker import GaitTracker
 from hzd_core.models.atalante import build_model
-from hzd_core.sim.atalante_mujoco import FALL_COM_HEIGHT, AtalanteMujocoSim
+from hzd_core.sim.atalante_mujoco import FALL_COM_HEIGHT
 from hzd_core.trajopt.atalante_gait import atalante_gait_metrics, atalante_gait_problem, solution_to_gait
 
 KP, KD = 1000.0, 30.0
 REQUIRED_STEPS = 10
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
 
 
 @pytest.fixture(scope="module")
@@ -61,37 +51,19 @@ def walk_through_driver(model, gait, *, duration: float, kp: float = KP, kd: flo
         tracker, kp=kp, kd=kd, kd_damping=20.0, torque_limit=model.actuator_array("torque"),
         foot_order=("right_sole", "left_sole"), stale_timeout=0.01, filter_reference="command")
     controller = HzdController(tracker, config)
-    sim = AtalanteMujocoSim(model)
-    sim.reset(gait.post_impact_q, gait.post_impact_dq)
-    driver_port = free_udp_port()
-    exo = SimExo(sim, driver_port=driver_port).open()
-    hardware = AtalanteHardware(bridge_port=exo.endpoint.local_address[1], local_port=driver_port, model=model)
-    hardware.configure()
-    hardware.activate()
     fallen = threading.Event()
-    thread = threading.Thread(target=exo.run, kwargs={"duration": duration, "realtime": False,
-                                                      "lockstep_timeout": 1.0, "should_stop": fallen.is_set})
-    thread.start()
-    lowest_com, modes, last_sequence = np.inf, set(), None
-    try:
-        while thread.is_alive():
-            readable, _, _ = select.select([hardware.fileno()], [], [], 0.05)
-            state = hardware.read() if readable else None
-            if state is None or state.sequence == last_sequence:
-                continue
-            last_sequence = state.sequence
-            now = state.extra["bridge_time"]
-            torque, info = controller.update(dataclasses.replace(state, stamp=now), now)
-            hardware.write(torque)
+    lowest_com, modes = [np.inf], set()
+    with lockstep_exoskeleton(model, gait.post_impact_q, gait.post_impact_dq) as (sim, exo, hardware):
+
+        def watch(_, info):
             modes.add(info.mode)
-            lowest_com = min(lowest_com, float(sim.center_of_mass()[2]))
+            lowest_com[0] = min(lowest_com[0], float(sim.center_of_mass()[2]))
             if sim.has_fallen():
                 fallen.set()
-    finally:
-        thread.join()
-        hardware.close()
-        exo.close()
-    return controller, exo, hardware, lowest_com, modes
+
+        run_lockstep(controller, exo, hardware, duration=duration, lockstep_timeout=1.0, on_tick=watch,
+                     should_stop=fallen.is_set)
+    return controller, exo, hardware, lowest_com[0], modes
 
 
 def test_empty_exoskeleton_walks_ten_steps_through_the_driver(torque_gait):

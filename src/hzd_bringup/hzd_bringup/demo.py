@@ -18,7 +18,6 @@ import json
 import math
 import os
 import shutil
-import socket
 import sys
 import threading
 import time
@@ -37,6 +36,7 @@ from std_msgs.msg import UInt32
 from hzd_bringup.processes import ProcessGroup, python_module
 from hzd_core.sim.atalante_mujoco import FALL_COM_HEIGHT
 from hzd_core.sim.served import board_priority
+from hzd_core.udp import free_udp_port
 from hzd_interfaces.action import PlanGait as PlanGaitAction
 from hzd_planner.conversions import msg_to_gait
 
@@ -84,12 +84,6 @@ class WalkMonitor:
     def snapshot(self) -> tuple[int, dict]:
         with self.lock:
             return self.steps, dict(self.diagnostics)
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
 
 
 def parse_args(argv):

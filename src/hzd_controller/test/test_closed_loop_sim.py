@@ -18,14 +18,7 @@ from hzd_controller.hardware_factory import make_hardware  # noqa: E402
 from hzd_core.control import ControllerConfig, GaitTracker, HzdController, Mode  # noqa: E402
 from hzd_core.control.synthetic import make_synthetic_amber_gait, synthetic_state  # noqa: E402
 from hzd_core.sim.amber_mujoco import AmberMujocoSim  # noqa: E402
-
-
-def free_port():
-    import socket
-
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
+from hzd_core.udp import free_udp_port
 
 
 def test_controller_drives_the_simulated_board_through_the_protocol():
@@ -34,7 +27,7 @@ def test_controller_drives_the_simulated_board_through_the_protocol():
     q, _ = synthetic_state(gait, 0.3)
     sim.reset(sim.place_on_ground(q))
 
-    driver_port = free_port()
+    driver_port = free_udp_port()
     board = SimBoard(sim, board_port=0, driver_port=driver_port).open()
     hardware = make_hardware("amber_udp", gait, board_host="127.0.0.1", board_port=board.endpoint.local_address[1],
                              local_port=driver_port)

@@ -67,6 +67,14 @@ class ChecksumError(ProtocolError):
     pass
 
 
+def free_udp_port(host: str = "127.0.0.1") -> int:
+    """A UDP port the kernel just handed out on ``host``, closed again for the caller to bind (another
+    process could take it first: a race tests and the demo accept, as every port-0 picker does)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind((host, 0))
+        return probe.getsockname()[1]
+
+
 def sequence_newer(candidate: int, reference: int) -> bool:
     """True when ``candidate`` comes after ``reference`` in modulo-2**32 sequence order."""
     difference = (candidate - reference) % SEQUENCE_MODULUS
