@@ -5,16 +5,21 @@ from __future__ import annotations
 import os
 
 import pytest
-from hzd_bringup.demo import board_cpu, parse_args
+from hzd_bringup.demo import parse_args, sim_arguments
 
 
-def test_the_controller_and_the_amber_board_share_the_last_cpu_the_exoskeleton_sim_keeps_its_own():
+@pytest.mark.parametrize("robot", ["amber3m", "atalante"])
+def test_each_simulator_shares_the_controllers_cpu_one_priority_below(robot, tmp_path):
     cpus = sorted(os.sched_getaffinity(0))
-    amber = parse_args([])
-    assert amber.realtime_cpu == (cpus[-1] if len(cpus) >= 2 else -1)
-    assert board_cpu(amber) == amber.realtime_cpu
-    assert board_cpu(parse_args(["--robot", "atalante"])) == -1
-    assert amber.stale_timeout is None                   # AMBER walks at the controller's own 5 ms default
+    args = parse_args(["--robot", robot, "--realtime-priority", "50"])
+    assert args.realtime_cpu == (cpus[-1] if len(cpus) >= 2 else -1)
+    command = [str(item) for item in sim_arguments(args, 25000, 25001, tmp_path / "gait.yaml", tmp_path)]
+    assert command[command.index("--cpu") + 1] == str(args.realtime_cpu)
+    assert command[command.index("--realtime-priority") + 1] == "49"
+
+
+def test_amber_walks_at_the_controllers_own_stale_limit_the_exoskeleton_at_its_bridge_watchdog():
+    assert parse_args([]).stale_timeout is None            # not passed: the controller's 5 ms default
     assert parse_args(["--robot", "atalante"]).stale_timeout == 0.05
 
 

@@ -95,5 +95,5 @@ def test_two_namespaced_robots_walk_side_by_side(processes, tmp_path):
         assert statuses[name][1]["mode"] == "walking", statuses[name]
     for name, (_, _, summary_file) in robots.items():
         sim = json.loads(summary_file.read_text())
-        driven = sim["driven_q"]                    # the pose at the last tick its controller drove it
+        driven = sim["driven_pose"]["q"]            # the pose at the last tick its controller drove it
         assert driven[1] > 0.75 and driven[0] > 1.0, (name, driven)

@@ -39,7 +39,7 @@ def test_walks_ten_steps_through_real_processes(tmp_path):
     # the robot was still up when the controller last drove it (hip near the gait's 0.85 m; after the
     # controller stops, the unpowered robot sags before the simulator stops) and had moved forward
     sim = summary["sim"]
-    x, z = sim["driven_q"][0], sim["driven_q"][1]
+    x, z = sim["driven_pose"]["q"][0], sim["driven_pose"]["q"][1]
     assert z > 0.75, f"hip height {z:.3f} m at the last driven tick: the robot fell"
     assert x > 0.5, f"walked only {x:.3f} m"
     # every process stopped on SIGINT, none had to be killed
@@ -57,7 +57,8 @@ def test_exoskeleton_demo_walks_ten_steps_forward_and_stays_up(tmp_path):
     out = tmp_path / "demo_exo"
     summary = run_demo(out, tmp_path / "cache", "--robot", "atalante", "--time-limit", "300", timeout=900)
     sim = summary["sim"]
-    assert sim["com_height"] > 0.6, f"COM {sim['com_height']:.3f} m: the exoskeleton fell"
+    com = sim["driven_pose"]["com_height"]          # when the controller last drove it (see the AMBER test)
+    assert com > 0.6, f"COM {com:.3f} m at the last driven tick: the exoskeleton fell"
     # about one 0.2 m step per footstrike, forward, not sideways
     assert summary["distance"] > 0.5 * STEPS * 0.2, summary["distance"]
     assert abs(sim["q"][1]) < 0.5

@@ -62,7 +62,6 @@ class SimBoard(ServedSimulator):
         self.substeps = max(1, round(TICK / sim.timestep))
         self.applied_torque = np.zeros(protocol.NUM_JOINTS)
         self._clamped = False
-        self.driven_q = None      # the robot's pose at the last tick a fresh enabled command drove it
 
     # ------------------------------------------------------------ one tick
     def step_physics(self) -> None:
@@ -80,8 +79,6 @@ class SimBoard(ServedSimulator):
 
     def state_packet(self, sequence: int) -> protocol.StatePacket:
         q, dq, contact = self.sim.state()
-        if self.applied_torque.any():
-            self.driven_q = q     # where the walk ended, before a stopped controller lets the robot sag
         t = self.transmission
         counts = np.clip(t.joint_angle_to_counts(q[3:]), *INT32)
         rates = np.clip(np.rint(dq[3:] * t.joint_counts_per_radian), *INT32)
@@ -104,10 +101,16 @@ class SimBoard(ServedSimulator):
             status |= protocol.Status.CURRENT_CLAMPED
         return status
 
+    def driving(self) -> bool:
+        command = self._command
+        return command is not None and command.enable and self.ticks - self._command_tick <= COMMAND_TIMEOUT_TICKS
+
+    def pose(self) -> dict:
+        return {"q": self.sim.state()[0].tolist()}
+
     def _torque_to_apply(self) -> np.ndarray:
         command = self._command
-        stale = self.ticks - self._command_tick > COMMAND_TIMEOUT_TICKS
-        if command is None or stale or not command.enable:
+        if not self.driving():
             self._clamped = False
             self.applied_torque = np.zeros(protocol.NUM_JOINTS)
             return self.applied_torque
@@ -124,13 +127,11 @@ class SimBoard(ServedSimulator):
 
     def summary(self) -> dict:
         return {
-            **self.timing_summary(),
+            **super().summary(),
             "held_ticks": self.held_ticks,
             "sim_time": self.sim.time,
             "applied_torque": self.applied_torque.tolist(),
             "status": int(self.status()),
-            "q": self.sim.state()[0].tolist(),
-            "driven_q": None if self.driven_q is None else self.driven_q.tolist(),
         }
 
 

@@ -152,6 +152,8 @@ def test_board_drops_and_counts_bad_commands(tmp_path, udp_socket, start_board, 
     # The board stopped driving 50 ms after the last command (its own timeout): zero torque at the end.
     assert summary["applied_torque"] == [0.0, 0.0, 0.0, 0.0]
     assert summary["status"] == protocol.Status.COMMAND_TIMEOUT      # the watchdog tripped: a fault
+    # it drove while the valid commands were fresh: the pose when the watchdog stopped it is kept
+    assert len(summary["driven_pose"]["q"]) == 7 and summary["driven_pose"]["q"] != summary["q"]
     first_state = protocol.decode_state(driver.recvfrom(2048)[0])
     assert first_state.sequence == 1
 
@@ -168,6 +170,7 @@ def test_board_starts_at_the_gaits_post_impact_state_and_stops_after_silence(tmp
                           board_port=free_udp_port(), driver_port=driver.getsockname()[1], summary=summary_file)
     summary = finish(process, summary_file)              # no --duration: silence ends it
     assert summary["commands_applied"] == 0 and summary["ticks"] > 0
+    assert summary["driven_pose"] is None                # never driven
     # one STATE a tick: the longest silence a stale-state limit would see is about a period
     assert 0.5 <= summary["longest_state_silence_ms"] < 200 and summary["state_silences_over_5ms"] >= 0
     first = protocol.decode_state(driver.recvfrom(2048)[0])

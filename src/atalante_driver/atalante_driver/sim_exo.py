@@ -80,6 +80,12 @@ class SimExo(ServedSimulator):
             self.sim.step(torque, steps=self.substeps)
         self.ticks += 1
 
+    def driving(self) -> bool:
+        return self.drives_enabled
+
+    def pose(self) -> dict:
+        return {"q": self.sim.q.tolist(), "com_height": float(self.sim.center_of_mass()[2])}
+
     @property
     def command_stale(self) -> bool:
         return self.ticks - self._command_tick > self.watchdog_ticks
@@ -130,13 +136,11 @@ class SimExo(ServedSimulator):
 
     def summary(self) -> dict:
         return {
-            **self.timing_summary(),
+            **super().summary(),
             "sim_time": self.sim.time,
             "watchdog_trips": self.watchdog_trips,
             "held_ticks": self.held_ticks,
             "applied_current": self.applied_current.tolist(),
-            "q": self.sim.q.tolist(),
-            "com_height": float(self.sim.center_of_mass()[2]),
         }
 
 

@@ -46,18 +46,15 @@ from hzd_planner.conversions import msg_to_gait
 # MuJoCo loop but fell in this real-time demo (UDP round trip p99 2.4 ms on two shared cores);
 # 1000 / 30 walked 1 run in 3, 2000 / 45 walked 3 of 3.
 ROBOTS = {
-    # AMBER-3M: the controller's own stale-state limit (5 ms); its board shares the control process's
-    # CPU (--realtime-cpu), so a pause of that virtual CPU stops both instead of silencing the board alone.
+    # Both simulators share the control process's CPU (--realtime-cpu) one SCHED_FIFO priority below the
+    # controller, so a pause of that virtual CPU stops both instead of silencing the board alone.
+    # AMBER-3M: the controller's own stale-state limit (5 ms).
     "amber3m": {"weights": (1.0, 1.0), "hardware": "amber_udp", "gains": (None, None), "sim": "amber_driver.sim_board",
-                "name": "AMBER-3M", "stale_timeout": None, "board_beside_controller": True},
-    # The exoskeleton's simulator (18 DOF + wearer in MuJoCo) takes most of a core: at SCHED_FIFO beside
-    # the controller it trips the kernel's RT throttling, and at normal priority it delivered a state
-    # 21.5 ms late in a clean CI run (and 40 ms with other jobs running): the demo uses the bridge's own
-    # state watchdog, 50 ms (atalante.yaml drivers.state_watchdog). It keeps a CPU of its own: pinned
-    # beside the controller it starved (a 50.5 ms old state at load 8).
+                "name": "AMBER-3M", "stale_timeout": None},
+    # The exoskeleton: the bridge's own state watchdog, 50 ms (atalante.yaml drivers.state_watchdog). Its
+    # simulator costs ~85 us a tick now; at normal priority it was starved at load 8-12 (50 ms old states).
     "atalante": {"weights": (1.0, 1e-3), "hardware": "atalante_udp", "gains": (2000.0, 45.0),
-                 "sim": "atalante_driver.sim_exo", "name": "Atalante exoskeleton", "stale_timeout": 0.05,
-                 "board_beside_controller": False},
+                 "sim": "atalante_driver.sim_exo", "name": "Atalante exoskeleton", "stale_timeout": 0.05},
 }
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -185,19 +182,13 @@ def request_gait(node: Node, args):
 
 
 def sim_arguments(args, board_port: int, driver_port: int, gait_file: Path, out: Path) -> list:
-    """The simulator's command line: the same UDP ports and start state for both robots."""
+    """The simulator's command line: the same UDP ports, start state, CPU and priority for both robots."""
+    shared = ["--driver-port", driver_port, "--initial-gait", gait_file, "--summary", out / "sim_summary.json",
+              "--cpu", args.realtime_cpu, "--realtime-priority", board_priority(args.realtime_priority)]
     if args.robot == "atalante":
         subject = ["--subject", args.subject] if args.subject else []
-        return ["--bridge-port", board_port, "--driver-port", driver_port, "--initial-gait", gait_file,
-                "--hold-until-command", "--summary", out / "sim_summary.json", "--cpu", board_cpu(args), *subject]
-    return ["--board-port", board_port, "--driver-port", driver_port, "--initial-gait", gait_file,
-            "--terrain", args.terrain, "--summary", out / "sim_summary.json", "--realtime-priority",
-            board_priority(args.realtime_priority), "--cpu", board_cpu(args)]
-
-
-def board_cpu(args) -> int:
-    """The simulator's CPU: the controller's where the robot's board is light enough to share it."""
-    return args.realtime_cpu if ROBOTS[args.robot]["board_beside_controller"] else -1
+        return ["--bridge-port", board_port, *shared, "--hold-until-command", *subject]
+    return ["--board-port", board_port, *shared, "--terrain", args.terrain]
 
 
 def walk(node: Node, monitor: WalkMonitor, group: ProcessGroup, watched, *, steps: int, max_time: float) -> str:
@@ -318,8 +309,10 @@ def main(argv=None) -> int:
         summary["distance"] = sim["q"][0] - start_x
         summary["mean_speed"] = summary["distance"] / walked_time if walked_time > 0 else 0.0
         # the exoskeleton's time phase keeps switching legs after a fall: the simulator's COM tells
-        if outcome == "walked" and args.robot == "atalante" and sim.get("com_height", math.inf) < FALL_COM_HEIGHT:
-            outcome = summary["outcome"] = f"fell: COM {sim['com_height']:.2f} m, below {FALL_COM_HEIGHT} m"
+        # (its pose when the controller last drove it: after the stop the unpowered robot sags, not falls)
+        driven = sim.get("driven_pose") or sim
+        if outcome == "walked" and args.robot == "atalante" and driven.get("com_height", math.inf) < FALL_COM_HEIGHT:
+            outcome = summary["outcome"] = f"fell: COM {driven['com_height']:.2f} m, below {FALL_COM_HEIGHT} m"
     if not args.no_record:
         summary["analysis"] = analyse(out, walk_end=walk_ended, notes=run_notes(summary))
     (out / "demo_summary.json").write_text(json.dumps(summary, indent=2, default=str))

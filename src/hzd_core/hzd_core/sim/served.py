@@ -11,7 +11,10 @@ A subclass owns the physics and the protocol; this base owns the timing and the 
 * the round trip of each STATE to the COMMAND that names it (``state_sequence``), for benchmarks.
 
 Subclasses set ``self.endpoint`` (a ``hzd_core.udp.UdpEndpoint`` receiving commands) and implement
-``state_datagram(sequence) -> bytes`` and ``step_physics()``.
+``state_datagram(sequence) -> bytes``, ``step_physics()``, ``driving()`` (a fresh enabled command
+drives the robot now) and ``pose()`` (a JSON-able summary of where the robot is). The summary's
+``driven_pose`` is the pose when the drives last stopped driving (or now, while they drive): where a
+walk ended, before a stopped controller lets the unpowered robot sag for however long the stop takes.
 """
 
 from __future__ import annotations
@@ -53,6 +56,8 @@ class ServedSimulator:
         self._command_tick = -(10**9)
         self._last_command_wall: float | None = None
         self._last_state_wall: float | None = None
+        self._was_driving = False
+        self.driven_pose: dict | None = None
         self.longest_silence = 0.0        # s: the longest gap between two STATE packets (what a stale limit sees)
         self.silences_over_5ms = 0
 
@@ -62,6 +67,14 @@ class ServedSimulator:
 
     def step_physics(self) -> None:
         """Advance the physics by one tick with the current command (and count the tick)."""
+        raise NotImplementedError
+
+    def driving(self) -> bool:
+        """True while a fresh enabled command drives the robot."""
+        raise NotImplementedError
+
+    def pose(self) -> dict:
+        """Where the robot is, JSON-able (e.g. ``{"q": [...]}``)."""
         raise NotImplementedError
 
     # ------------------------------------------------------------ one tick
@@ -83,6 +96,13 @@ class ServedSimulator:
         if wait_for_answer is not None:
             self._wait_for_command_on(sequence, time.monotonic() + wait_for_answer)
         self.step_physics()
+        self._note_driving()
+
+    def _note_driving(self) -> None:
+        driving = self.driving()
+        if self._was_driving and not driving:
+            self.driven_pose = self.pose()          # only on the transition: nothing computed per tick
+        self._was_driving = driving
 
     def send_state(self) -> int:
         self._state_sequence = (self._state_sequence + 1) % SEQUENCE_MODULUS
@@ -192,7 +212,8 @@ class ServedSimulator:
         return summary
 
     def summary(self) -> dict:
-        return self.timing_summary()
+        return {**self.timing_summary(), **self.pose(),
+                "driven_pose": self.pose() if self._was_driving else self.driven_pose}
 
     def timing_summary(self) -> dict:
         """Ticks, overruns, commands, sequences and the STATE -> COMMAND round trip (us percentiles)."""
