@@ -190,7 +190,9 @@ class ServedSimulator:
         """What a simulator's command line does: open, say where it listens, run until the duration,
         driver silence, SIGINT or SIGTERM, close, then print (and optionally write) ``summary()``."""
         stop_requested = []
-        signal.signal(signal.SIGTERM, lambda *_: stop_requested.append(True))
+        # both end the loop at the next tick: no KeyboardInterrupt raised in the middle of a physics step
+        for stop_signal in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(stop_signal, lambda *_: stop_requested.append(True))
         try:
             self.open()
             # The physics allocates every tick; a full collection of everything built at start-up would
