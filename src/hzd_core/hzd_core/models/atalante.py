@@ -24,7 +24,7 @@ import yaml
 from hzd_core import human
 from hzd_core.models import urdf_visuals
 
-MODEL_FILE = Path(__file__).with_name("atalante.yaml")
+MODEL_FILE = Path(__file__).resolve().with_name("atalante.yaml")     # resolved: gait files name it so
 URDF_FILE = Path(__file__).with_name("atalante.urdf")      # the empty exoskeleton: build_model().urdf
 BASE_COORDINATES = ("x", "y", "z", "roll", "pitch", "yaw")
 LATERAL_BASE_COORDINATES = ("y", "roll", "yaw")
