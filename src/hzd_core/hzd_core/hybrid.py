@@ -11,30 +11,26 @@
   ``e_x^T``, i.e. a horizontal perturbation of the pre-impact state is removed by the reset
   (translation invariance) instead of passed through with gain one.
 
-The CasADi Functions here are built once per model (:func:`hybrid_functions`); ``J_Delta`` is
-the exact Jacobian of the reset map by automatic differentiation.
+The impact, guard and reset map are built once per model (:func:`impact_event`, from the
+robot-agnostic pieces of :mod:`hzd_core.impact`); ``J_Delta`` is the exact Jacobian of the reset map
+by automatic differentiation.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from functools import lru_cache
 
 import casadi as ca
 import numpy as np
 
+from hzd_core.impact import Guard, ImpactEvent, PlasticImpact, ResetMap
 from hzd_core.models.amber import AmberModel
 
 
-def impact_equations(model: AmberModel, q, dq_minus):
-    """Post-impact velocity (before relabelling) and impulse as expressions of (q, dq-)."""
-    n = model.n
-    mass_matrix = model.mass_matrix(q)
-    jacobian = model.swing_jacobian(q)
-    kkt = ca.vertcat(ca.horzcat(mass_matrix, -jacobian.T), ca.horzcat(jacobian, ca.SX.zeros(2, 2)))
-    rhs = ca.vertcat(mass_matrix @ dq_minus, ca.SX.zeros(2))
-    solution = ca.solve(kkt, rhs)
-    return solution[:n], solution[n:]
+@lru_cache(maxsize=4)
+def swing_foot_impact(model: AmberModel) -> PlasticImpact:
+    """The plastic impact of the swing foot (point contact, 2 impulse components), before relabelling."""
+    return PlasticImpact(model.mass_matrix, model.swing_jacobian, name="impact")
 
 
 def reset_configuration(model: AmberModel, q):
@@ -44,36 +40,21 @@ def reset_configuration(model: AmberModel, q):
     return ca.DM(model.relabel) @ q - shift
 
 
-@dataclass(frozen=True)
-class HybridFunctions:
-    reset: ca.Function            # x- -> x+
-    reset_jacobian: ca.Function   # x- -> J_Delta (2n x 2n), by AD
-    impact: ca.Function           # (q, dq-) -> (dq+ before relabelling, impulse)
-    guard: ca.Function            # x -> h
-    guard_gradient: ca.Function   # x -> J_h (2n)
-
-
 @lru_cache(maxsize=4)
-def hybrid_functions(model: AmberModel) -> HybridFunctions:
+def impact_event(model: AmberModel) -> ImpactEvent:
+    """The guard (swing-foot height), the reset map (impact, relabelling, x-shift) and the impact of AMBER."""
     n = model.n
     x = ca.SX.sym("x", 2 * n)
     q, dq = x[:n], x[n:]
-    dq_plus, impulse = impact_equations(model, q, dq)
+    impact = swing_foot_impact(model)
+    dq_plus, _ = impact.post_impact(q, dq)
     x_plus = ca.vertcat(reset_configuration(model, q), ca.DM(model.relabel) @ dq_plus)
-    height = model.swing_foot(q)[1]
-    q_sym, dq_sym = ca.SX.sym("q", n), ca.SX.sym("dq", n)
-    return HybridFunctions(
-        reset=ca.Function("reset", [x], [x_plus], ["x_minus"], ["x_plus"]),
-        reset_jacobian=ca.Function("reset_jacobian", [x], [ca.jacobian(x_plus, x)], ["x_minus"], ["J_delta"]),
-        impact=ca.Function("impact", [q_sym, dq_sym], list(impact_equations(model, q_sym, dq_sym)),
-                           ["q", "dq_minus"], ["dq_plus", "impulse"]),
-        guard=ca.Function("guard", [x], [height], ["x"], ["h"]),
-        guard_gradient=ca.Function("guard_gradient", [x], [ca.gradient(height, x)], ["x"], ["J_h"]),
-    )
+    return ImpactEvent(guard=Guard.from_expression(x, model.swing_foot(q)[1]),
+                       reset=ResetMap.from_expression(x, x_plus), impact=impact)
 
 
 def reset_map(model: AmberModel, x_minus) -> np.ndarray:
-    return np.array(hybrid_functions(model).reset(x_minus)).ravel()
+    return impact_event(model).reset.apply(x_minus)
 
 
 # ---------------------------------------------------------------------- outputs

@@ -8,7 +8,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from hzd_core.gait import Gait
-from hzd_core.hybrid import ClosedLoopField, hybrid_functions, output_derivatives, reset_map
+from hzd_core.hybrid import ClosedLoopField, output_derivatives, reset_map
 from hzd_core.models.amber import amber_model
 from hzd_core.planning import PlanRequest, plan_gait
 from hzd_core.saltation import amber_saltation
@@ -151,7 +151,7 @@ def test_extended_saltation_is_first_order_accurate_on_amber(gaits, model):
     # the NLP's node accelerations are this closed loop's vector field
     np.testing.assert_allclose(field(x_minus)[7:], gait.trajectory["ddq"][-1], atol=1e-5)
     terms = amber_saltation(model, x_minus, closed_loop=field)
-    x_plus = np.array(hybrid_functions(model).reset(x_minus)).ravel()
+    x_plus = reset_map(model, x_minus)
     rng = np.random.default_rng(7)
     epsilons = [1e-3, 1e-4, 1e-5]   # two decades; at 1e-2 the second-order term is already large
     for _ in range(3):

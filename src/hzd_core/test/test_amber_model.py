@@ -4,7 +4,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from hzd_core.hybrid import hybrid_functions, reset_map
+from hzd_core.hybrid import impact_event, reset_map, swing_foot_impact
 from hzd_core.models.amber import URDF_FILE, amber_model, amber_urdf, pinocchio_model
 
 TOLERANCE = 1e-8
@@ -78,14 +78,14 @@ def test_foot_positions_jacobians_and_drift_match_pinocchio(models, frame, side)
 
 def test_post_impact_velocity_matches_pinocchio_impulse_dynamics(models):
     model, pin_model, data, index = models
-    functions = hybrid_functions(model)
+    impact = swing_foot_impact(model).function
     for q, dq in random_states():
         qp, vp = to_pinocchio(q, index), to_pinocchio(dq, index)
         _, jacobian, _ = pinocchio_foot(pin_model, data, qp, vp, index, "left_foot")
         jacobian_pin = np.zeros((2, 7))
         jacobian_pin[:, index] = jacobian
         expected = pin.impulseDynamics(pin_model, data, qp, vp, jacobian_pin, 0.0)[index]
-        dq_plus, impulse = functions.impact(q, dq)
+        dq_plus, impulse = impact(q, dq)
         np.testing.assert_allclose(np.array(dq_plus).ravel(), expected, atol=TOLERANCE, rtol=0)
         np.testing.assert_allclose(np.array(impulse).ravel(), data.impulse_c, atol=TOLERANCE, rtol=0)
         # The reset relabels and moves the new stance foot to the origin; its velocity is zero.
@@ -98,10 +98,9 @@ def test_post_impact_velocity_matches_pinocchio_impulse_dynamics(models):
 
 def test_reset_jacobian_is_the_derivative_of_the_reset(models):
     model = models[0]
-    functions = hybrid_functions(model)
     q, dq = next(random_states())
     x = np.concatenate([q, dq])
-    J = np.array(functions.reset_jacobian(x))
+    J = np.array(impact_event(model).reset.jacobian(x))
     step = 1e-6
     for column in range(14):
         e = np.zeros(14)

@@ -113,7 +113,7 @@ def test_reported_saltation_norm_is_the_largest_singular_value(empty_result):
     problem = nlp.atalante_gait_problem(with_saltation=False)
     gait = empty_result.gait
     solution = _as_solution(gait)
-    S_e = nlp.saltation_terms(problem, solution)[2]
+    S_e = nlp.saltation_terms(problem, solution).S_e
     assert S_e.shape == (37, 37)
     sigma = np.linalg.svd(S_e, compute_uv=False)[0]
     assert gait.metrics["saltation_norm"] == pytest.approx(sigma, rel=1e-9)
@@ -130,20 +130,20 @@ def test_extended_saltation_is_first_order_accurate_in_3d(empty_result):
     problem = nlp.atalante_gait_problem(with_saltation=False)
     gait = empty_result.gait
     solution = _as_solution(gait)
-    reset = nlp.ResetMap(problem.kin)
-    S_e = nlp.saltation_terms(problem, solution)[2]
+    event = nlp.impact_event(problem)
+    S_e = nlp.saltation_terms(problem, solution).S_e
     n = 18
     x_minus = np.concatenate([solution.q[:, -1], solution.dq[:, -1]])
     F_minus = np.concatenate([solution.dq[:, -1], solution.ddq[:, -1]])
     F_plus = np.concatenate([solution.dq[:, 0], solution.ddq[:, 0]])
-    x_plus = np.array(reset.reset(x_minus)[0]).ravel()
+    x_plus = event.reset.apply(x_minus)
     height = problem.kin.sole_position["left_sole"]
 
     def hit_time(x, level):
         t = 0.0
         for _ in range(30):    # Newton on h(x + F- t) = level
             value = float(height((x + F_minus * t)[:n])[2]) - level
-            slope = float(np.array(reset.guard_gradient((x + F_minus * t)[:n])).ravel() @ F_minus[:n])
+            slope = float(np.array(event.guard.gradient(x + F_minus * t)).ravel() @ F_minus)
             t -= value / slope
         return t
 
@@ -155,7 +155,7 @@ def test_extended_saltation_is_first_order_accurate_in_3d(empty_result):
         for eps in (1e-3, 1e-4, 1e-5):
             dx, dh = eps * direction[:2 * n], eps * direction[2 * n]
             t = hit_time(x_minus + dx, dh)
-            post = np.array(reset.reset(x_minus + dx + F_minus * t)[0]).ravel() - F_plus * t
+            post = event.reset.apply(x_minus + dx + F_minus * t) - F_plus * t
             predicted = S_e @ np.concatenate([dx, [dh]])
             errors.append(np.linalg.norm(post - x_plus - predicted[:2 * n]))
         ratios = np.array(errors[:-1]) / np.array(errors[1:])

@@ -26,6 +26,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
+from hzd_core.impact import contact_kkt
 from hzd_core.models.amber import AmberModel, amber_model
 from hzd_core.sim.terrain import Terrain, parse_terrain
 
@@ -128,7 +129,7 @@ def _stance_functions(model: AmberModel):
     def accelerations(state):
         q, dq = state[:n], state[n:]
         jacobian = model.stance_jacobian(q)
-        kkt = ca.vertcat(ca.horzcat(model.mass_matrix(q), -jacobian.T), ca.horzcat(jacobian, ca.SX.zeros(2, 2)))
+        kkt = contact_kkt(model.mass_matrix(q), jacobian)      # the pinned foot's KKT matrix, as at impact
         rhs = ca.vertcat(ca.DM(model.B) @ u - model.bias(q, dq), -model.stance_drift(q, dq))
         solution = ca.solve(kkt, rhs)
         return ca.vertcat(dq, solution[:n]), solution[n:]
@@ -149,13 +150,17 @@ class HybridEngine:
     name = "hybrid"
 
     def __init__(self, gait, terrain: Terrain, *, model: AmberModel | None = None, friction: float = FRICTION):
-        from hzd_core.hybrid import hybrid_functions
+        from hzd_core.hybrid import swing_foot_impact
+        from hzd_core.impact import PlasticImpact
 
         self.model = model or amber_model()
         self.profile = TerrainProfile(terrain)
         self.friction = friction
         self._tick, self._swing_foot = _stance_functions(self.model)
-        self._impact = hybrid_functions(self.model).impact
+        self._impact = swing_foot_impact(self.model).function
+        # a push is the plastic impact of the (already planted) stance foot: the same projection
+        self._stance_projection = PlasticImpact(self.model.mass_matrix, self.model.stance_jacobian,
+                                                name="stance_projection").function
         self.n = self.model.n
         self.relabel = np.asarray(self.model.relabel)
         self._relabel_state = np.kron(np.eye(2), self.relabel)
@@ -295,11 +300,9 @@ class HybridEngine:
         self._clearance = None
 
     def project_velocity(self, q_frame: np.ndarray, dq_frame: np.ndarray) -> np.ndarray:
-        """The velocity nearest (kinetic-energy metric) to ``dq`` with the stance foot at rest (stance frame)."""
-        mass = np.array(self.model.mass_matrix(q_frame))
-        jacobian = np.array(self.model.stance_jacobian(q_frame))
-        inverse_mass_jt = np.linalg.solve(mass, jacobian.T)
-        return dq_frame - inverse_mass_jt @ np.linalg.solve(jacobian @ inverse_mass_jt, jacobian @ dq_frame)
+        """The velocity nearest (kinetic-energy metric) to ``dq`` with the stance foot at rest (stance frame):
+        the plastic impact of the stance foot."""
+        return np.array(self._stance_projection(q_frame, dq_frame)[0]).ravel()
 
     def failure(self) -> str | None:
         return self._failure or amber_fallen(self.x[:self.n], self.profile)

@@ -90,7 +90,7 @@ class ReturnMap:
     """``P(z)``: one step of the ideal closed loop from section coordinates z (see the module docstring)."""
 
     def __init__(self, gait: Gait):
-        from hzd_core.hybrid import hybrid_functions
+        from hzd_core.hybrid import impact_event
         from hzd_core.models.amber import amber_model
 
         if gait.robot != "amber3m" or gait.phase.get("type") != "state_linear":
@@ -101,7 +101,7 @@ class ReturnMap:
         self.theta = np.asarray(gait.phase["range"], dtype=float)
         self._rk4 = _closed_loop_rk4(self.alpha.shape[1] - 1, float(gains.get("kp", 100.0)),
                                      float(gains.get("kd", 20.0)))
-        self._reset = hybrid_functions(self.model).reset
+        self._reset = impact_event(self.model).reset.map
         self.max_time = 3.0 * gait.step_duration
         self.start = self.full_state(self.reduce(np.concatenate([gait.post_impact_q, gait.post_impact_dq])))
 

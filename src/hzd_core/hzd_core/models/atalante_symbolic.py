@@ -12,7 +12,8 @@ MuJoCo are generated from, and checked against Pinocchio by ``test_atalante_symb
   6 x 18 Jacobian of a sole frame, rows (linear velocity in the world, angular velocity in the
   world) = Pinocchio's LOCAL_WORLD_ALIGNED convention;
 * ``impact(sole)``: the plastic impact of a flat sole (paper eq. 5 with the 6D sole constraint),
-  ``[M, -J^T; J, 0] [dq+; Lambda] = [M dq-; 0]``, before any relabelling.
+  ``[M, -J^T; J, 0] [dq+; Lambda] = [M dq-; 0]``, before any relabelling
+  (:class:`hzd_core.impact.PlasticImpact`, the one impact every robot uses).
 
 Every tree frame is parallel to its parent's when its joint is at zero, and joint axes are unit
 x, y or z of the joint frame (``atalante.yaml``), so a joint's rotation is an elementary one.
@@ -26,6 +27,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from hzd_core.impact import PlasticImpact
 from hzd_core.models.atalante import AtalanteModel
 
 GRAVITY_DIRECTION = np.array([0.0, 0.0, -1.0])
@@ -109,13 +111,8 @@ class AtalanteSymbolic:
     def impact(self, name: str) -> ca.Function:
         """(q, dq-) -> (dq+, impulse Lambda (6)) for sole ``name`` landing flat and sticking."""
         if name not in self._impact:
-            q, dq_minus = ca.SX.sym("q", self.nq), ca.SX.sym("dq_minus", self.nq)
-            mass, jacobian = self.mass_matrix(q), self._frame_jacobian[name](q)
-            kkt = ca.vertcat(ca.horzcat(mass, -jacobian.T), ca.horzcat(jacobian, ca.SX.zeros(6, 6)))
-            solution = ca.solve(kkt, ca.vertcat(mass @ dq_minus, ca.SX.zeros(6)))
-            self._impact[name] = ca.Function(f"impact_{name}", [q, dq_minus],
-                                             [solution[:self.nq], solution[self.nq:]],
-                                             ["q", "dq_minus"], ["dq_plus", "impulse"])
+            self._impact[name] = PlasticImpact(self.mass_matrix, self._frame_jacobian[name],
+                                               name=f"impact_{name}").function
         return self._impact[name]
 
     def frame_index(self, name: str) -> int:

@@ -67,7 +67,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from hzd_core.hybrid import output_derivatives
+from hzd_core.hybrid import output_derivatives, reset_configuration, swing_foot_impact
+from hzd_core.impact import lifted_saltation_top
 from hzd_core.models.amber import AmberModel, amber_model
 from hzd_core.trajopt.assembly import NOT_A_CONSTRAINT, ConstraintRows, PieceAssembly
 from hzd_core.trajopt.layout import VariableLayout
@@ -86,7 +87,8 @@ IPOPT_TOLERANCE = 1e-8       # overall NLP error; constraints are held to 1e-9 (
 FORMULATION_VERSION = 1
 _HERE = Path(__file__).resolve().parent
 _FORMULATION_SOURCES = (Path(__file__).resolve(), _HERE / "assembly.py", _HERE / "layout.py", _HERE / "schatten.py",
-                        _HERE.parent / "hybrid.py", _HERE.parent / "bezier.py", _HERE.parent / "dynamics.py",
+                        _HERE.parent / "hybrid.py", _HERE.parent / "impact.py", _HERE.parent / "saltation.py",
+                        _HERE.parent / "bezier.py", _HERE.parent / "dynamics.py",
                         _HERE.parent / "models" / "amber.py")
 MAX_KEPT_STAGES = 8          # torque-only continuation stages kept per problem (one per distinct targets)
 FUNCTION_NAMES = ("nlp", "jac_g", "grad_f", "hess_lag", "torque_cost", "surrogate", "constraints", "lifted_values")
@@ -389,38 +391,25 @@ class AmberGaitProblem:
         add("phase_range", ca.vertcat(theta[0] - ca.dot(c, q0), theta[1] - ca.dot(c, qN)))
         add("phase_advances", theta[1] - theta[0], MIN_PHASE_SPAN, ca.inf)
         relabel = ca.DM(model.relabel)
-        shift = ca.SX.zeros(n)
-        shift[0] = model.swing_foot(qN)[0]
-        add("periodicity_q", q0 - (relabel @ qN - shift))
+        add("periodicity_q", q0 - reset_configuration(model, qN))
         dq_plus = relabel @ dq0                   # post-impact velocity before relabelling
-        swing_jacobian = model.swing_jacobian(qN)
-        impact_residual = ca.vertcat(model.mass_matrix(qN) @ (dq_plus - dqN) - swing_jacobian.T @ impulse,
-                                     swing_jacobian @ dq_plus)
+        impact = swing_foot_impact(model)
+        impact_residual, residual_jacobian = impact.residual(qN, dqN, dq_plus, impulse)
         add("periodicity_dq", impact_residual)
         add("guard", model.swing_foot(qN)[1])
-        add("guard_crossing", (swing_jacobian @ dqN)[1], -ca.inf, -MIN_IMPACT_SPEED)
+        add("guard_crossing", (model.swing_jacobian(qN) @ dqN)[1], -ca.inf, -MIN_IMPACT_SPEED)
         add("lift_off", (model.swing_jacobian(q0) @ dq0)[1], 0.0, ca.inf)
         add("impulse_cone", ca.vertcat(impulse[0] - mu * impulse[1], -impulse[0] - mu * impulse[1]), -ca.inf, 0.0)
         step_length = model.swing_foot(qN)[0] - model.stance_foot(qN)[0]
         add("step_length", step_length, 0.0, ca.inf)
         add("mean_speed", step_length / T, *model.bounds["hip_forward_velocity"])
         # Exact impact Jacobian: K(q-) M = -dG/d(q-, dq-), G(q-, dq-; dq+, dF) = impact_residual.
-        state_minus = ca.vertcat(qN, dqN)
-        kkt = ca.vertcat(ca.horzcat(model.mass_matrix(qN), -swing_jacobian.T),
-                         ca.horzcat(swing_jacobian, ca.SX.zeros(2, 2)))
-        residual_jacobian = ca.jacobian(impact_residual, state_minus)
         assert residual_jacobian[:, [0, 1]].nnz() == 0, "the impact must not depend on the hip position"
-        add("impact_jacobian", kkt @ sensitivity_kept + residual_jacobian[:, kept])
-        # Reset-map Jacobian J_Delta from M, then the extended saltation matrix.
-        position_block = ca.jacobian(relabel @ qN - shift, qN)
-        J_delta = ca.vertcat(ca.horzcat(position_block, ca.SX.zeros(n, n)), relabel @ sensitivity[:n, :])
-        J_h = ca.vertcat(ca.gradient(model.swing_foot(qN)[1], qN), ca.SX.zeros(n))
-        F_minus = ca.vertcat(dqN, ddqN)
-        F_plus = ca.vertcat(dq0, ddq0)
-        normal_rate = ca.dot(J_h, F_minus)
-        jump = J_delta @ F_minus - F_plus
-        S = J_delta - jump @ J_h.T / normal_rate
-        add("saltation", s_top - ca.horzcat(S, jump / normal_rate)[:, 1:] / kappa)
+        add("impact_jacobian", impact.kkt(qN) @ sensitivity_kept + residual_jacobian[:, kept])
+        # Reset-map Jacobian J_Delta from M, then the extended saltation matrix (the guard-crossing row above
+        # keeps J_h^T F- = dp_sw^z/dt away from zero: no grazing impact).
+        s_exact = _saltation_top(model, qN, dqN, ddqN, dq0, ddq0, sensitivity)
+        add("saltation", s_top - s_exact[:, 1:] / kappa)
         function = ca.Function("boundary_constraints", [w, parameters], [ca.vertcat(*[e for _, e, _, _ in groups])])
         return function, [(group, e.shape[0], lower, upper) for group, e, lower, upper in groups]
 
@@ -699,31 +688,22 @@ def _lifted_values_function(model: AmberModel, schatten_p: int) -> ca.Function:
     n = model.n
     qN, dqN, ddqN = ca.SX.sym("qN", n), ca.SX.sym("dqN", n), ca.SX.sym("ddqN", n)
     dq0, ddq0, kappa = ca.SX.sym("dq0", n), ca.SX.sym("ddq0", n), ca.SX.sym("kappa")
-    relabel = ca.DM(model.relabel)
-    swing_jacobian = model.swing_jacobian(qN)
-    kkt = ca.vertcat(ca.horzcat(model.mass_matrix(qN), -swing_jacobian.T),
-                     ca.horzcat(swing_jacobian, ca.SX.zeros(2, 2)))
-    dq_plus = relabel @ dq0
+    impact = swing_foot_impact(model)
     # the impulse of the plastic impact at (q-, dq-): exact at a feasible point, a consistent guess elsewhere
-    impulse = ca.solve(kkt, ca.vertcat(model.mass_matrix(qN) @ dqN, ca.SX.zeros(2)))[n:]
-    dq_var, impulse_var = ca.SX.sym("dqp", n), ca.SX.sym("dF", 2)
-    residual = ca.vertcat(model.mass_matrix(qN) @ (dq_var - dqN) - swing_jacobian.T @ impulse_var,
-                          swing_jacobian @ dq_var)
-    rhs = ca.substitute(ca.jacobian(residual, ca.vertcat(qN, dqN)), ca.vertcat(dq_var, impulse_var),
-                        ca.vertcat(dq_plus, impulse))
-    sensitivity = -ca.solve(kkt, rhs)
-    shift = ca.SX.zeros(n)
-    shift[0] = model.swing_foot(qN)[0]
-    J_delta = ca.vertcat(ca.horzcat(ca.jacobian(relabel @ qN - shift, qN), ca.SX.zeros(n, n)),
-                         relabel @ sensitivity[:n, :])
-    J_h = ca.vertcat(ca.gradient(model.swing_foot(qN)[1], qN), ca.SX.zeros(n))
-    F_minus, F_plus = ca.vertcat(dqN, ddqN), ca.vertcat(dq0, ddq0)
-    jump = J_delta @ F_minus - F_plus
-    rate = ca.dot(J_h, F_minus)
-    rate = ca.if_else(ca.fabs(rate) < 1e-3, ca.sign(rate + 1e-12) * 1e-3, rate)   # guard a poor initial guess
-    s_top = ca.horzcat(J_delta - jump @ J_h.T / rate, jump / rate)[:, 1:] / kappa
+    impulse = impact.post_impact(qN, dqN)[1]
+    sensitivity = -ca.solve(impact.kkt(qN), impact.residual(qN, dqN, ca.DM(model.relabel) @ dq0, impulse)[1])
+    # a guess may graze the guard: floor the rate there (the NLP's guard-crossing row forbids it at the optimum)
+    s_top = _saltation_top(model, qN, dqN, ddqN, dq0, ddq0, sensitivity, rate_floor=1e-3)[:, 1:] / kappa
     return ca.Function("lifted_values", [qN, dqN, ddqN, dq0, ddq0, kappa],
                        [impulse, sensitivity[:, impact_columns(n)], s_top])
+
+
+def _saltation_top(model: AmberModel, qN, dqN, ddqN, dq0, ddq0, impact_jacobian, *, rate_floor=None):
+    """[S, S_g] of the extended saltation matrix from the impact Jacobian ``d(dq+, dF)/d(q-, dq-)``."""
+    return lifted_saltation_top(position_reset=lambda q: reset_configuration(model, q),
+                                guard_height=lambda q: model.swing_foot(q)[1], relabel=model.relabel, q_minus=qN,
+                                F_minus=ca.vertcat(dqN, ddqN), F_plus=ca.vertcat(dq0, ddq0),
+                                impact_jacobian=impact_jacobian, rate_floor=rate_floor)
 
 
 def _split(vector, sizes) -> list:

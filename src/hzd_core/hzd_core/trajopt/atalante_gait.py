@@ -51,10 +51,11 @@ import casadi as ca
 import numpy as np
 
 from hzd_core.bezier import bezier_derivatives
+from hzd_core.impact import Guard, ImpactEvent, PlasticImpact, ResetMap, lifted_saltation_top
 from hzd_core.models.atalante import AtalanteModel, build_model
 from hzd_core.models.atalante_gaits import standing_posture
 from hzd_core.models.atalante_symbolic import AtalanteSymbolic
-from hzd_core.saltation import extended_saltation, largest_singular_value, schatten_norm
+from hzd_core.saltation import SaltationTerms, largest_singular_value, schatten_norm
 from hzd_core.trajopt.amber_gait import _IterationReporter
 from hzd_core.trajopt.atalante_surrogate import SaltationSurrogateHessian, schatten_value
 from hzd_core.trajopt.layout import ConstraintList, VariableLayout
@@ -141,14 +142,8 @@ class AtalanteKinematics:
         shift[0] = self.stance_reference[0] - swing[0]
         shift[1] = self.stance_reference[1] + swing[1]
         self.position_reset = ca.Function("position_reset", [q], [ca.DM(self.relabel) @ q + shift])
-        # impact residual G(q-, dq-; dq_plus, Lambda) = 0 (before relabelling) and its state Jacobian
-        dq_plus, impulse = ca.SX.sym("dq_plus", n), ca.SX.sym("impulse", 6)
-        mass, J = self.sym.mass_matrix(q), self.jacobian[SWING](q)
-        residual = ca.vertcat(mass @ (dq_plus - dq) - J.T @ impulse, J @ dq_plus)
-        self.impact_residual = ca.Function("impact_residual", [q, dq, dq_plus, impulse],
-                                           [residual, ca.jacobian(residual, ca.vertcat(q, dq))])
-        kkt = ca.vertcat(ca.horzcat(mass, -J.T), ca.horzcat(J, ca.SX.zeros(6, 6)))
-        self.impact_kkt = ca.Function("impact_kkt", [q], [kkt])
+        # the flat-foot impact of the swing sole (before relabelling): residual, KKT matrix, explicit solution
+        self.impact = PlasticImpact(self.sym.mass_matrix, self.jacobian[SWING], name="flat_foot_impact")
 
     def _stance_reference(self) -> np.ndarray:
         """Where the stance sole centre sits: the standing posture's right sole (x shifted to 0)."""
@@ -236,7 +231,7 @@ class AtalanteGaitProblem:
         relabel = ca.DM(kin.relabel)
         g.add("periodicity_q", q0 - kin.position_reset(qN))
         dq_plus = relabel @ dq0
-        residual, residual_jacobian = kin.impact_residual(qN, dqN, dq_plus, impulse)
+        residual, residual_jacobian = kin.impact.residual(qN, dqN, dq_plus, impulse)
         g.add("periodicity_dq", residual)
         self._wrench_constraints(g, "impulse", impulse, minimum_normal=0.0)
         g.add("lift_off", (kin.jacobian[SWING](q0) @ dq0)[2], 0.0, ca.inf)
@@ -246,7 +241,7 @@ class AtalanteGaitProblem:
         surrogate_squared = ca.SX(0)
         if self.with_saltation:
             # exact impact Jacobian M: K(q-) M = -dG/d(q-, dq-)
-            g.add("impact_jacobian", kin.impact_kkt(qN) @ sensitivity + residual_jacobian)
+            g.add("impact_jacobian", kin.impact.kkt(qN) @ sensitivity + residual_jacobian)
             S_top = self._saltation(qN, dqN, ddQ[:, K - 1], dq0, ddQ[:, 0], sensitivity)
             # S_e / kappa is O(1) (kappa: ||S_e|| of the guess); kappa^2 phi(S_e / kappa) = phi(S_e)
             bottom = ca.horzcat(ca.SX.zeros(1, 2 * n), 1 / kappa)
@@ -310,16 +305,13 @@ class AtalanteGaitProblem:
         g.add(f"{group}_cone", ca.vertcat(*rows), -ca.inf, 0.0)
 
     def _saltation(self, qN, dqN, ddqN, dq0, ddq0, sensitivity):
-        """[S, S_g] (36 x 37) from the lifted impact Jacobian: S_e = [[S, S_g], [0, 1]]."""
-        kin, n = self.kin, self.kin.n
-        relabel = ca.DM(kin.relabel)
-        position_block = ca.jacobian(kin.position_reset(qN), qN)
-        J_delta = ca.vertcat(ca.horzcat(position_block, ca.SX.zeros(n, n)), relabel @ sensitivity[:n, :])
-        J_h = ca.vertcat(ca.gradient(kin.sole_position[SWING](qN)[2], qN), ca.SX.zeros(n))
-        F_minus, F_plus = ca.vertcat(dqN, ddqN), ca.vertcat(dq0, ddq0)
-        rate = ca.dot(J_h, F_minus)
-        jump = J_delta @ F_minus - F_plus
-        return ca.horzcat(J_delta - jump @ J_h.T / rate, jump / rate)
+        """[S, S_g] (36 x 37) from the lifted impact Jacobian: S_e = [[S, S_g], [0, 1]]. The guard-crossing
+        row keeps J_h^T F- (the sole's landing speed) away from zero: no grazing impact."""
+        kin = self.kin
+        return lifted_saltation_top(position_reset=kin.position_reset,
+                                    guard_height=lambda q: kin.sole_position[SWING](q)[2], relabel=kin.relabel,
+                                    q_minus=qN, F_minus=ca.vertcat(dqN, ddqN), F_plus=ca.vertcat(dq0, ddq0),
+                                    impact_jacobian=sensitivity)
 
     def _derivative_functions(self, z, parameters, constraints, torque_term, objective, w2):
         """grad_f, jac_g by AD; hess_lag = AD of everything but the surrogate + its numeric exact Hessian."""
@@ -436,18 +428,16 @@ class AtalanteGaitProblem:
     def _impulse(self, flat) -> np.ndarray:
         """The plastic impulse at the last node (exact when the trajectory is feasible)."""
         q, dq = self.layout.get(flat, "q"), self.layout.get(flat, "dq")
-        qN, dqN, n = q[:, -1], dq[:, -1], self.kin.n
-        kkt = np.array(self.kin.impact_kkt(qN))
-        return np.linalg.solve(kkt, np.concatenate([kkt[:n, :n] @ dqN, np.zeros(6)]))[n:]
+        return self.kin.impact.impulse(q[:, -1], dq[:, -1])
 
     def _impact_values(self, flat):
         """(impulse, impact Jacobian M) consistent with the trajectory in ``flat``."""
-        layout, kin = self.layout, self.kin
+        layout, impact = self.layout, self.kin.impact
         q, dq = layout.get(flat, "q"), layout.get(flat, "dq")
         qN, dqN = q[:, -1], dq[:, -1]
         impulse = self._impulse(flat)
-        jacobian = np.array(kin.impact_residual(qN, dqN, kin.relabel @ dq[:, 0], impulse)[1])
-        return impulse, -np.linalg.solve(np.array(kin.impact_kkt(qN)), jacobian)
+        jacobian = np.array(impact.residual(qN, dqN, self.kin.relabel @ dq[:, 0], impulse)[1])
+        return impulse, -np.linalg.solve(np.array(impact.kkt(qN)), jacobian)
 
     def fill_lifted(self, flat) -> None:
         """Set the lifted variables (impulse, impact Jacobian M) consistently with the trajectory."""
@@ -608,50 +598,40 @@ def _planar_leg_ik(dx: float, dz: float, thigh: float, shank: float) -> tuple[fl
 
 
 # ====================================================================== independent checks
-class ResetMap:
-    """Delta(x) = (R q + shift(q), R dq+) with dq+ from the flat-foot impact (a linear solve), and J_Delta by AD."""
-
-    def __init__(self, kin: AtalanteKinematics):
-        n = kin.n
-        x = ca.MX.sym("x", 2 * n)
-        q, dq = x[:n], x[n:]
-        mass, J = kin.sym.mass_matrix(q), kin.jacobian[SWING](q)
-        kkt = ca.vertcat(ca.horzcat(mass, -J.T), ca.horzcat(J, ca.MX(6, 6)))
-        solution = ca.solve(kkt, ca.vertcat(mass @ dq, ca.MX(6, 1)))
-        x_plus = ca.vertcat(kin.position_reset(q), ca.DM(kin.relabel) @ solution[:n])
-        self.reset = ca.Function("reset", [x], [x_plus, solution[n:]])
-        self.jacobian = ca.Function("reset_jacobian", [x], [ca.jacobian(x_plus, x)])
-        q_sym = ca.SX.sym("q", n)
-        self.guard_gradient = ca.Function("guard_gradient", [q_sym],
-                                          [ca.gradient(kin.sole_position[SWING](q_sym)[2], q_sym)])
+def impact_event(problem: AtalanteGaitProblem) -> ImpactEvent:
+    """The guard (swing sole height), the reset map (flat-foot impact, mirror, translation) and the impact,
+    with ``J_Delta`` by AD of the reset map: independent of the NLP's lifted impact Jacobian."""
+    return _impact_event(problem.kin)
 
 
 @lru_cache(maxsize=8)
-def _reset_map(problem: AtalanteGaitProblem) -> ResetMap:
-    return ResetMap(problem.kin)
+def _impact_event(kin: AtalanteKinematics) -> ImpactEvent:
+    n = kin.n
+    x = ca.MX.sym("x", 2 * n)          # MX: the 24 x 24 impact solve stays one node (SX would expand it)
+    q, dq = x[:n], x[n:]
+    dq_plus, _ = kin.impact.post_impact(q, dq)
+    x_plus = ca.vertcat(kin.position_reset(q), ca.DM(kin.relabel) @ dq_plus)
+    return ImpactEvent(guard=Guard.from_expression(x, kin.sole_position[SWING](q)[2]),
+                       reset=ResetMap.from_expression(x, x_plus), impact=kin.impact)
 
 
-def saltation_terms(problem: AtalanteGaitProblem, solution: AtalanteGaitSolution):
-    """(S, S_g, S_e) at the solution's impact, J_Delta by AD of the reset map (not the NLP's lifted block)."""
-    K, n = problem.num_nodes, problem.kin.n
-    reset = _reset_map(problem)
+def saltation_terms(problem: AtalanteGaitProblem, solution: AtalanteGaitSolution) -> SaltationTerms:
+    """The saltation terms at the solution's impact, J_Delta by AD of the reset map (not the NLP's lifted block)."""
+    K = problem.num_nodes
     x_minus = np.concatenate([solution.q[:, K - 1], solution.dq[:, K - 1]])
-    J_delta = np.array(reset.jacobian(x_minus))
-    J_h = np.concatenate([np.array(reset.guard_gradient(x_minus[:n])).ravel(), np.zeros(n)])
     F_minus = np.concatenate([solution.dq[:, K - 1], solution.ddq[:, K - 1]])
     F_plus = np.concatenate([solution.dq[:, 0], solution.ddq[:, 0]])
-    return extended_saltation(J_delta, J_h, F_minus, F_plus)
+    return impact_event(problem).saltation(x_minus, F_minus, F_plus)
 
 
 def atalante_gait_metrics(problem: AtalanteGaitProblem, solution: AtalanteGaitSolution) -> dict:
     """Metrics computed independently of the NLP's lifted variables where possible."""
     K = problem.num_nodes
-    reset = _reset_map(problem)
     x_minus = np.concatenate([solution.q[:, K - 1], solution.dq[:, K - 1]])
     x_first = np.concatenate([solution.q[:, 0], solution.dq[:, 0]])
-    periodicity = float(np.abs(np.array(reset.reset(x_minus)[0]).ravel() - x_first).max())
+    periodicity = float(np.abs(impact_event(problem).reset.apply(x_minus) - x_first).max())
     try:
-        S_e = saltation_terms(problem, solution)[2]
+        S_e = saltation_terms(problem, solution).S_e
         sigma = largest_singular_value(S_e)
         # None: a torque-only gait has no lifted surrogate to check
         consistency = (None if math.isnan(solution.saltation_surrogate)
