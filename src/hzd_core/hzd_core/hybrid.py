@@ -25,6 +25,7 @@ import numpy as np
 
 from hzd_core.impact import Guard, ImpactEvent, PlasticImpact, ResetMap
 from hzd_core.models.amber import AmberModel
+from hzd_core.saltation import SaltationTerms
 
 
 @lru_cache(maxsize=4)
@@ -55,6 +56,23 @@ def impact_event(model: AmberModel) -> ImpactEvent:
 
 def reset_map(model: AmberModel, x_minus) -> np.ndarray:
     return impact_event(model).reset.apply(x_minus)
+
+
+def amber_saltation(model, x_minus, *, closed_loop=None, F_minus=None, F_plus=None) -> SaltationTerms:
+    """Saltation terms of the AMBER hybrid model at the pre-impact state ``x_minus``.
+
+    ``F_minus``/``F_plus`` default to ``closed_loop(x_minus)`` and ``closed_loop(Delta(x_minus))``
+    (``closed_loop`` is a vector field ``x -> dx``, e.g. :class:`hzd_core.hybrid.ClosedLoopField`);
+    on an optimised orbit pass the trajectory's own derivatives at its last and first node.
+    """
+    event = impact_event(model)
+    x_minus = np.asarray(x_minus, dtype=float)
+    if F_minus is None or F_plus is None:
+        if closed_loop is None:
+            raise ValueError("give either closed_loop or both F_minus and F_plus")
+        F_minus = closed_loop(x_minus) if F_minus is None else F_minus
+        F_plus = closed_loop(event.reset.apply(x_minus)) if F_plus is None else F_plus
+    return event.saltation(x_minus, F_minus, F_plus)
 
 
 # ---------------------------------------------------------------------- outputs

@@ -108,22 +108,3 @@ class SaltationTerms:
     def norm(self) -> float:
         """||S_e||_2, the largest singular value."""
         return largest_singular_value(self.S_e)
-
-
-def amber_saltation(model, x_minus, *, closed_loop=None, F_minus=None, F_plus=None) -> SaltationTerms:
-    """Saltation terms of the AMBER hybrid model at the pre-impact state ``x_minus``.
-
-    ``F_minus``/``F_plus`` default to ``closed_loop(x_minus)`` and ``closed_loop(Delta(x_minus))``
-    (``closed_loop`` is a vector field ``x -> dx``, e.g. :class:`hzd_core.hybrid.ClosedLoopField`);
-    on an optimised orbit pass the trajectory's own derivatives at its last and first node.
-    """
-    from hzd_core.hybrid import impact_event
-
-    event = impact_event(model)
-    x_minus = np.asarray(x_minus, dtype=float)
-    if F_minus is None or F_plus is None:
-        if closed_loop is None:
-            raise ValueError("give either closed_loop or both F_minus and F_plus")
-        F_minus = closed_loop(x_minus) if F_minus is None else F_minus
-        F_plus = closed_loop(event.reset.apply(x_minus)) if F_plus is None else F_plus
-    return event.saltation(x_minus, F_minus, F_plus)

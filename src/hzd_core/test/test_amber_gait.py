@@ -8,10 +8,9 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from hzd_core.gait import Gait
-from hzd_core.hybrid import ClosedLoopField, output_derivatives, reset_map
+from hzd_core.hybrid import ClosedLoopField, amber_saltation, output_derivatives, reset_map
 from hzd_core.models.amber import amber_model
 from hzd_core.planning import PlanRequest, plan_gait
-from hzd_core.saltation import amber_saltation
 
 TOL = 1e-6
 

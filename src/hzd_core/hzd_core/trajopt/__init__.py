@@ -1,5 +1,7 @@
-"""HZD gait optimisation (direct collocation on the zero-dynamics surface)."""
+"""HZD gait optimisation (direct collocation on the zero-dynamics surface).
 
-from hzd_core.trajopt.amber_gait import AmberGaitProblem, GaitSolution, gait_problem
-
-__all__ = ["AmberGaitProblem", "GaitSolution", "gait_problem"]
+``amber_gait`` and ``atalante_gait`` are the robots' NLPs, ``solve`` what they share around IPOPT (the
+solution type, the progress reporter, one run, targets and residuals), ``amber_planning`` and
+``atalante_planning`` the robots' planners behind :func:`hzd_core.planning.plan_gait`. Nothing is
+imported here, so that importing one robot's module never loads the other's.
+"""

@@ -31,7 +31,7 @@ implicit-function equations ``K(q_N) M = -dG/dx`` (no inverse, no finite differe
 minimises the squared Schatten-2p norm ``trace((S_e^T S_e)^p)^(1/p) >= sigma_max^2`` (p = 8), whose
 exact Hessian is supplied in closed form (:mod:`hzd_core.trajopt.schatten`); everything else is
 differentiated by CasADi. The true largest singular value of the result is reported
-(:func:`hzd_core.planning.gait_metrics`); the benchmark shows p = 16 moves the optimum by < 1 %.
+(:func:`hzd_core.trajopt.amber_planning.gait_metrics`); the benchmark shows p = 16 moves the optimum by < 1 %.
 
 Accuracy. As in FROST, ``y = dy = 0`` and the stance-foot position/velocity are imposed at the first
 node and their second derivatives at every node, so between nodes they drift by the collocation error
@@ -59,8 +59,6 @@ from __future__ import annotations
 
 import math
 import threading
-import time
-from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
@@ -73,6 +71,7 @@ from hzd_core.models.amber import AmberModel, amber_model
 from hzd_core.trajopt.assembly import NOT_A_CONSTRAINT, ConstraintRows, PieceAssembly
 from hzd_core.trajopt.layout import VariableLayout
 from hzd_core.trajopt.schatten import schatten_squared
+from hzd_core.trajopt.solve import GaitNlp, GaitSolution, IterationReporter, gait_solution, run_ipopt
 
 TORQUE_REFERENCE = 4.0       # N m, the torque unit of the normalised torque cost
 DEFAULT_INTERVALS = 10
@@ -94,77 +93,7 @@ MAX_KEPT_STAGES = 8          # torque-only continuation stages kept per problem 
 FUNCTION_NAMES = ("nlp", "jac_g", "grad_f", "hess_lag", "torque_cost", "surrogate", "constraints", "lifted_values")
 
 
-@dataclass
-class GaitSolution:
-    """What one solve produced (numbers only; :mod:`hzd_core.planning` turns it into a Gait)."""
-
-    converged: bool
-    status: str
-    iterations: int
-    wall_time: float
-    objective: float
-    variables: np.ndarray
-    time: np.ndarray
-    q: np.ndarray
-    dq: np.ndarray
-    ddq: np.ndarray
-    u: np.ndarray
-    contact_force: np.ndarray
-    impulse: np.ndarray
-    alpha: np.ndarray
-    theta_range: tuple
-    step_duration: float
-    torque_cost: float
-    saltation_surrogate: float
-    residuals: dict = field(default_factory=dict)
-    stages: list = field(default_factory=list)
-    multipliers: tuple | None = None
-    kappa: float = 1.0
-
-
-class _IterationReporter(ca.Callback):
-    """IPOPT iteration callback: progress(iteration, objective, inf_pr, elapsed); stops on time-out."""
-
-    def __init__(self, nx, ng, np_, lbg, ubg):
-        ca.Callback.__init__(self)
-        self.sizes = {"x": nx, "f": 1, "g": ng, "lam_x": nx, "lam_g": ng, "lam_p": np_}
-        self.lbg, self.ubg = lbg, ubg
-        self.reset(None, math.inf)
-        self.construct("gait_iteration_callback", {})
-
-    def reset(self, progress, time_limit):
-        self.progress, self.time_limit = progress, time_limit
-        self.iteration, self.start, self.timed_out = -1, time.perf_counter(), False
-
-    def get_n_in(self):
-        return ca.nlpsol_n_out()
-
-    def get_n_out(self):
-        return 1
-
-    def get_name_in(self, i):
-        return ca.nlpsol_out(i)
-
-    def get_name_out(self, i):
-        return "ret"
-
-    def get_sparsity_in(self, i):
-        return ca.Sparsity.dense(self.sizes[ca.nlpsol_out(i)], 1)
-
-    def eval(self, arg):
-        self.iteration += 1
-        elapsed = time.perf_counter() - self.start
-        if self.progress is not None:
-            g = np.array(arg[2]).ravel()
-            violation = np.maximum(np.maximum(self.lbg - g, g - self.ubg), 0.0)
-            self.progress(self.iteration, float(arg[1]), float(violation.max(initial=0.0)), elapsed)
-        if elapsed > self.time_limit:
-            self.timed_out = True
-            return [1]
-        return [0]
-
-
-class AmberGaitProblem:
+class AmberGaitProblem(GaitNlp):
     """The gait NLP, built once per (model, intervals, p, gains); solve it for any weights/targets.
 
     The weights are parameters of the NLP (``p = (w1, w2, kappa)``), so one built problem serves every
@@ -196,7 +125,7 @@ class AmberGaitProblem:
         self._lifted = functions["lifted_values"]
         self._lock = threading.Lock()
         self._torque_stages: dict = {}       # converged (1, 0) continuation stages, by targets (see _solve)
-        self._reporter = _IterationReporter(self.layout.size, self.lbg.size, 3, self.lbg, self.ubg)
+        self._reporter = IterationReporter(self.layout.size, self.lbg.size, 3, self.lbg, self.ubg)
         ipopt = {"print_level": 0, "sb": "yes", "linear_solver": "mumps", "tol": IPOPT_TOLERANCE,
                  "constr_viol_tol": 1e-9, "max_iter": 1000, "mu_strategy": "adaptive", "hessian_approximation": "exact",
                  "mumps_pivot_order": 0}   # AMD ordering: about 2x faster than MUMPS' default here
@@ -541,18 +470,6 @@ class AmberGaitProblem:
         layout.set(flat, "S_scaled", np.array(values[2]))
 
     # ------------------------------------------------------------------ solve
-    def bounds_for(self, *, step_duration=None, step_length=None, speed=None):
-        """Variable/constraint bounds with the optional targets applied (None = free within the lab's bounds)."""
-        lbx, ubx, lbg, ubg = self.lbx.copy(), self.ubx.copy(), self.lbg.copy(), self.ubg.copy()
-        if step_duration is not None:
-            self.layout.set(lbx, "T", step_duration)
-            self.layout.set(ubx, "T", step_duration)
-        for group, target in (("step_length", step_length), ("mean_speed", speed)):
-            if target is not None:
-                index = self.constraints.indices(group)
-                lbg[index], ubg[index] = target, target
-        return lbx, ubx, lbg, ubg
-
     def solve(self, *, w1: float, w2: float, guess=None, step_duration=None, step_length=None, speed=None,
               time_limit: float = 60.0, progress=None) -> GaitSolution:
         """Solve for the weights (w1, w2) and the optional targets.
@@ -640,46 +557,14 @@ class AmberGaitProblem:
         guess = np.array(guess, dtype=float)
         kappa = self.saltation_scale(guess) if kappa is None else kappa
         self.fill_lifted(guess, kappa)
-        parameters = np.array([w1, w2, kappa])
-        self._reporter.lbg, self._reporter.ubg = lbg, ubg
-        self._reporter.reset(progress, time_limit)
-        start = time.perf_counter()
-        solver = self.solver if multipliers is None else self.warm_solver
-        warm = {} if multipliers is None else {"lam_x0": multipliers[0], "lam_g0": multipliers[1]}
-        result = solver(x0=guess, p=parameters, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **warm)
-        wall = time.perf_counter() - start
-        stats = solver.stats()
-        status = "Maximum_WallTime_Exceeded" if self._reporter.timed_out else stats["return_status"]
-        solution = self._solution(np.array(result["x"]).ravel(), parameters, float(result["f"]),
-                              converged=bool(stats["success"]) and not self._reporter.timed_out,
-                              status=status, iterations=int(stats["iter_count"]), wall=wall,
-                              bounds=(lbx, ubx, lbg, ubg))
-        solution.multipliers = (np.array(result["lam_x"]).ravel(), np.array(result["lam_g"]).ravel())
-        solution.kappa = float(kappa)
-        return solution
-
-    def _solution(self, z, parameters, objective, *, converged, status, iterations, wall, bounds) -> GaitSolution:
-        layout = self.layout
-        T = float(layout.get(z, "T")[0])
-        theta = layout.get(z, "theta")
-        return GaitSolution(
-            converged=converged, status=status, iterations=iterations, wall_time=wall, objective=objective,
-            variables=z, time=np.linspace(0.0, T, self.num_nodes), q=layout.get(z, "q"), dq=layout.get(z, "dq"),
-            ddq=layout.get(z, "ddq"), u=layout.get(z, "u"), contact_force=layout.get(z, "lambda"),
-            impulse=layout.get(z, "impulse"), alpha=layout.get(z, "alpha"), theta_range=(float(theta[0]),
-                                                                                       float(theta[1])),
-            step_duration=T, torque_cost=float(self.torque_cost_fn(z)),
-            saltation_surrogate=float(self.surrogate_fn(z, parameters)),
-            residuals=self.residuals(z, parameters, bounds))
-
-    def residuals(self, z, parameters, bounds) -> dict:
-        """Worst violation per constraint group and of the variable bounds."""
-        lbx, ubx, lbg, ubg = bounds
-        g = np.array(self.constraint_fn(z, parameters)).ravel()
-        violation = np.maximum(np.maximum(lbg - g, g - ubg), 0.0)
-        report = {group: float(violation[self.constraints.indices(group)].max()) for group in self.constraints.groups}
-        report["variable_bounds"] = float(np.maximum(np.maximum(lbx - z, z - ubx), 0.0).max())
-        return report
+        parameters, bounds = np.array([w1, w2, kappa]), (lbx, ubx, lbg, ubg)
+        run = run_ipopt((self.solver, self.warm_solver), self._reporter, guess=guess, parameters=parameters,
+                        bounds=bounds, time_limit=time_limit, progress=progress, multipliers=multipliers)
+        theta = self.layout.get(run.variables, "theta")
+        return gait_solution(self.layout, run, self.num_nodes, theta_range=(float(theta[0]), float(theta[1])),
+                             torque_cost=float(self.torque_cost_fn(run.variables)),
+                             saltation_surrogate=float(self.surrogate_fn(run.variables, parameters)),
+                             residuals=self.residuals(run.variables, parameters, bounds), kappa=float(kappa))
 
 
 @lru_cache(maxsize=4)

@@ -44,7 +44,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 from functools import lru_cache
 
 import casadi as ca
@@ -55,10 +55,11 @@ from hzd_core.impact import Guard, ImpactEvent, PlasticImpact, ResetMap, lifted_
 from hzd_core.models.atalante import AtalanteModel, build_model
 from hzd_core.models.atalante_gaits import standing_posture
 from hzd_core.models.atalante_symbolic import AtalanteSymbolic
+from hzd_core.plan_result import common_metrics
 from hzd_core.saltation import SaltationTerms, largest_singular_value, schatten_norm
-from hzd_core.trajopt.amber_gait import _IterationReporter
 from hzd_core.trajopt.atalante_surrogate import SaltationSurrogateHessian, schatten_value
 from hzd_core.trajopt.layout import ConstraintList, VariableLayout
+from hzd_core.trajopt.solve import GaitNlp, GaitSolution, IterationReporter, gait_solution, run_ipopt
 
 DEGREE = 7
 DEFAULT_INTERVALS = 5                 # 11 nodes
@@ -85,32 +86,7 @@ STANCE, SWING = "right_sole", "left_sole"
 WIDE = 1e3
 
 
-@dataclass
-class AtalanteGaitSolution:
-    """What one solve produced (numbers only; :mod:`hzd_core.planning` turns it into a Gait)."""
-
-    converged: bool
-    status: str
-    iterations: int
-    wall_time: float
-    objective: float
-    variables: np.ndarray
-    time: np.ndarray
-    q: np.ndarray
-    dq: np.ndarray
-    ddq: np.ndarray
-    u: np.ndarray
-    contact_force: np.ndarray
-    impulse: np.ndarray
-    alpha: np.ndarray
-    step_duration: float
-    step_length: float
-    torque_cost: float
-    saltation_surrogate: float
-    residuals: dict = field(default_factory=dict)
-    stages: list = field(default_factory=list)
-    multipliers: tuple | None = None
-    kappa: float = 1.0
+AtalanteGaitSolution = GaitSolution      # the one solution type of every gait NLP
 
 
 def _basis(tau: float, degree: int = DEGREE) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -157,7 +133,7 @@ class AtalanteKinematics:
         return ca.vertcat(rotation[2, 1], rotation[2, 0], rotation[1, 0])
 
 
-class AtalanteGaitProblem:
+class AtalanteGaitProblem(GaitNlp):
     """The 3D gait NLP, built once per (model, intervals, p, gains); solve it for any weights/targets."""
 
     def __init__(self, model: AtalanteModel, *, num_intervals: int = DEFAULT_INTERVALS, schatten_p: int = SCHATTEN_P,
@@ -175,7 +151,7 @@ class AtalanteGaitProblem:
         self.kp, self.kd = (float(g) for g in gains)
         self._build()
         self._lock = threading.Lock()
-        self._reporter = _IterationReporter(self.layout.size, self.lbg.size, 3, self.lbg, self.ubg)
+        self._reporter = IterationReporter(self.layout.size, self.lbg.size, 3, self.lbg, self.ubg)
         ipopt = {"print_level": 0, "sb": "yes", "linear_solver": "mumps", "tol": 1e-8, "constr_viol_tol": 1e-9,
                  "max_iter": 3000 if with_saltation else 500, "mu_strategy": "adaptive",
                  "hessian_approximation": "exact",
@@ -472,17 +448,6 @@ class AtalanteGaitProblem:
         return flat, multipliers, kappa
 
     # ------------------------------------------------------------------ solve
-    def bounds_for(self, *, step_duration=None, step_length=None, speed=None):
-        lbx, ubx, lbg, ubg = self.lbx.copy(), self.ubx.copy(), self.lbg.copy(), self.ubg.copy()
-        if step_duration is not None:
-            self.layout.set(lbx, "T", step_duration)
-            self.layout.set(ubx, "T", step_duration)
-        for group, target in (("step_length", step_length), ("mean_speed", speed)):
-            if target is not None:
-                index = self.constraints.indices(group)
-                lbg[index], ubg[index] = target, target
-        return lbx, ubx, lbg, ubg
-
     @staticmethod
     def default_targets(*, step_duration=None, step_length=None, speed=None):
         """Fill in the slow-walking defaults: at most two of the three are kept (they determine the third)."""
@@ -547,45 +512,14 @@ class AtalanteGaitProblem:
         guess = np.array(guess, dtype=float)
         self.fill_lifted(guess)
         kappa = self.saltation_scale(guess) if kappa is None else kappa
-        parameters = np.array([w1, w2, kappa])
-        self._reporter.lbg, self._reporter.ubg = lbg, ubg
-        self._reporter.reset(progress, time_limit)
-        start = time.perf_counter()
-        solver = self.solver if multipliers is None else self.warm_solver
-        warm = {} if multipliers is None else {"lam_x0": multipliers[0], "lam_g0": multipliers[1]}
-        result = solver(x0=guess, p=parameters, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **warm)
-        wall = time.perf_counter() - start
-        stats = solver.stats()
-        status = "Maximum_WallTime_Exceeded" if self._reporter.timed_out else stats["return_status"]
-        z = np.array(result["x"]).ravel()
-        solution = self._solution(z, parameters, float(result["f"]),
-                                  converged=bool(stats["success"]) and not self._reporter.timed_out, status=status,
-                                  iterations=int(stats["iter_count"]), wall=wall, bounds=(lbx, ubx, lbg, ubg))
-        solution.multipliers = (np.array(result["lam_x"]).ravel(), np.array(result["lam_g"]).ravel())
-        solution.kappa = float(kappa)
-        return solution
-
-    def _solution(self, z, parameters, objective, *, converged, status, iterations, wall, bounds):
-        layout = self.layout
-        T = float(layout.get(z, "T")[0])
-        return AtalanteGaitSolution(
-            converged=converged, status=status, iterations=iterations, wall_time=wall, objective=objective,
-            variables=z, time=np.linspace(0.0, T, self.num_nodes), q=layout.get(z, "q"), dq=layout.get(z, "dq"),
-            ddq=layout.get(z, "ddq"), u=layout.get(z, "u"), contact_force=layout.get(z, "lambda"),
-            impulse=layout.get(z, "impulse"), alpha=layout.get(z, "alpha"), step_duration=T,
-            step_length=float(self.step_length_fn(z)), torque_cost=float(self.torque_cost_fn(z)),
-            saltation_surrogate=float(self.surrogate_fn(z, parameters)) if self.with_saltation else math.nan,
-            residuals=self.residuals(z, parameters,
-                                                                                               bounds))
-
-    def residuals(self, z, parameters, bounds) -> dict:
-        """Worst violation per constraint group and of the variable bounds."""
-        lbx, ubx, lbg, ubg = bounds
-        g = np.array(self.constraint_fn(z, parameters)).ravel()
-        violation = np.maximum(np.maximum(lbg - g, g - ubg), 0.0)
-        report = {group: float(violation[self.constraints.indices(group)].max()) for group in self.constraints.groups}
-        report["variable_bounds"] = float(np.maximum(np.maximum(lbx - z, z - ubx), 0.0).max())
-        return report
+        parameters, bounds = np.array([w1, w2, kappa]), (lbx, ubx, lbg, ubg)
+        run = run_ipopt((self.solver, self.warm_solver), self._reporter, guess=guess, parameters=parameters,
+                        bounds=bounds, time_limit=time_limit, progress=progress, multipliers=multipliers)
+        z = run.variables
+        surrogate = float(self.surrogate_fn(z, parameters)) if self.with_saltation else math.nan
+        return gait_solution(self.layout, run, self.num_nodes, step_length=float(self.step_length_fn(z)),
+                             torque_cost=float(self.torque_cost_fn(z)), saltation_surrogate=surrogate,
+                             residuals=self.residuals(z, parameters, bounds), kappa=float(kappa))
 
 
 def _planar_leg_ik(dx: float, dz: float, thigh: float, shank: float) -> tuple[float, float]:
@@ -639,33 +573,15 @@ def atalante_gait_metrics(problem: AtalanteGaitProblem, solution: AtalanteGaitSo
     except (ValueError, np.linalg.LinAlgError):
         sigma = consistency = float("nan")
     stance = np.array([np.array(problem.kin.sole_position[STANCE](solution.q[:, k])).ravel() for k in range(K)])
-    return {
-        "saltation_norm": sigma,
-        "saltation_surrogate": solution.saltation_surrogate,
-        "surrogate": f"Schatten-{2 * problem.schatten_p} norm (trace((S_e^T S_e)^{problem.schatten_p}))^"
-                     f"(1/{2 * problem.schatten_p})",
-        "saltation_consistency": consistency,
-        "torque_cost": solution.torque_cost,
-        "torque_cost_definition": "int ||u||^2 dt / (T * m * u_ref^2), u_ref = "
-                                  f"{TORQUE_REFERENCE} N m (time- and joint-mean squared torque)",
-        "objective": solution.objective,
-        "status": solution.status,
-        "converged": solution.converged,
-        "iterations": solution.iterations,
-        "solver": "IPOPT (MUMPS; METIS ordering with the saltation term), exact Hessian; CasADi SX + numeric "
-                  "surrogate Hessian",
-        "num_nodes": K,
-        "step_length": solution.step_length,
-        "step_duration": solution.step_duration,
-        "mean_speed": solution.step_length / solution.step_duration,
-        "max_torque": float(np.abs(solution.u).max()),
-        "min_normal_force": float(solution.contact_force[2].min()),
-        "stance_sole_drift": float(np.abs(stance - stance[0]).max()),
-        "periodicity_error": periodicity,
-        "max_constraint_violation": float(max(solution.residuals.values())),
-        "output_gains": {"kp": problem.kp, "kd": problem.kd},
-        "stages": solution.stages,
-    }
+    metrics = common_metrics(problem, solution, saltation_norm=sigma, consistency=consistency,
+                             periodicity=periodicity, torque_reference=TORQUE_REFERENCE)
+    metrics.update(
+        solver="IPOPT (MUMPS; METIS ordering with the saltation term), exact Hessian; CasADi SX + numeric "
+               "surrogate Hessian",
+        step_length=solution.step_length, mean_speed=solution.step_length / solution.step_duration,
+        min_normal_force=float(solution.contact_force[2].min()),
+        stance_sole_drift=float(np.abs(stance - stance[0]).max()))
+    return metrics
 
 
 @lru_cache(maxsize=8)

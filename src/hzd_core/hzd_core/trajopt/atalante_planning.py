@@ -14,8 +14,10 @@ import time
 
 import numpy as np
 
+from hzd_core.plan_result import PlanResult, checked_result, guess_from_nodes, request_targets
 from hzd_core.trajopt import atalante_gait as nlp
 
+DEFAULT_NUM_NODES = 2 * nlp.DEFAULT_INTERVALS + 1
 SUBJECT_KEYS = ("height", "mass", "thigh_length", "shank_length")
 
 
@@ -53,13 +55,11 @@ def request_problems(request) -> list[str]:
     return problems
 
 
-def plan_atalante(request, progress=None):
+def plan_atalante(request, progress=None) -> PlanResult:
     """Solve the 3D NLP for a validated request; a PlanResult (gait only when every check passes)."""
-    from hzd_core.planning import CHECK_TOLERANCE, PlanResult
-
     start = time.perf_counter()
     subject = subject_from_request(request.subject)
-    num_intervals = ((request.num_nodes or nlp.DEFAULT_INTERVALS * 2 + 1) - 1) // 2
+    num_intervals = ((request.num_nodes or DEFAULT_NUM_NODES) - 1) // 2
     problem = nlp.atalante_gait_problem(subject, num_intervals=num_intervals, with_saltation=request.w2 > 0)
     build_time = time.perf_counter() - start
     guess = None if request.initial_guess is None else guess_from_gait(problem, request.initial_guess)
@@ -70,40 +70,25 @@ def plan_atalante(request, progress=None):
     metrics = nlp.atalante_gait_metrics(problem, solution)
     metrics.update(wall_time=wall, build_time=build_time, solve_time=solution.wall_time,
                    solver_status=solution.status)
-    failures = [f"{name} violated by {value:.2e}" for name, value in solution.residuals.items()
-                if not value <= CHECK_TOLERANCE]
     checks = ["periodicity_error"] + (["saltation_consistency"] if metrics["saltation_consistency"] is not None
                                       else [])
-    failures += [f"independent {name} check off by {metrics[name]:.2e}" for name in checks
-                 if not metrics[name] <= CHECK_TOLERANCE]
-    if not solution.converged:
-        message = f"IPOPT did not converge: {solution.status} after {solution.iterations} iterations"
-        return PlanResult(False, solution.status, message, None, solution.iterations, wall, metrics)
-    if failures:
-        message = "IPOPT converged but the gait fails its checks: " + "; ".join(failures)
-        return PlanResult(False, "checks_failed", message, None, solution.iterations, wall, metrics)
-    targets = {key: getattr(request, key) for key in ("speed", "step_length", "step_duration")
-               if getattr(request, key) is not None}
-    gait = nlp.solution_to_gait(problem, solution, weights={"w1": request.w1, "w2": request.w2},
-                                metrics=metrics, targets=targets)
-    message = (f"converged in {solution.iterations} iterations, {wall:.2f} s: ||S_e||_2 = "
-               f"{metrics['saltation_norm']:.4g}, torque cost = {metrics['torque_cost']:.4g}")
-    return PlanResult(True, solution.status, message, gait, solution.iterations, wall, metrics)
+    targets = request_targets(request)
+    return checked_result(solution, metrics, checks, lambda: nlp.solution_to_gait(
+        problem, solution, weights={"w1": request.w1, "w2": request.w2}, metrics=metrics, targets=targets), wall)
+
+
+plan = plan_atalante        # the registry's name (hzd_core.planning.PLANNERS)
+
+
+def warm_up() -> str:
+    """Nothing: the exoskeleton's NLP depends on the wearer, which only a request names."""
+    return "nothing to warm up"
 
 
 def guess_from_gait(problem, gait) -> np.ndarray:
     """Decision vector initialised from a previous Atalante gait with the same number of nodes."""
-    K = problem.num_nodes
-    trajectory = gait.trajectory
-    if gait.robot != "atalante" or np.shape(trajectory["q"])[0] != K:
-        raise ValueError(f"initial_guess must be an Atalante gait with {K} nodes")
-    layout = problem.layout
-    flat = np.zeros(layout.size)
-    for name in ("q", "dq", "ddq", "u"):
-        layout.set(flat, name, np.asarray(trajectory[name]).T)
-    if "contact_force" in trajectory:
-        layout.set(flat, "lambda", np.asarray(trajectory["contact_force"]).T)
-    layout.set(flat, "T", gait.step_duration)
-    layout.set(flat, "alpha", gait.alpha)
+    if gait.robot != "atalante":
+        raise ValueError(f"initial_guess must be an Atalante gait with {problem.num_nodes} nodes")
+    flat = guess_from_nodes(problem, gait)
     problem.fill_lifted(flat)
     return flat

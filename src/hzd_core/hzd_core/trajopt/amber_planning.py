@@ -1,0 +1,136 @@
+"""The AMBER-3M planner behind :func:`hzd_core.planning.plan_gait`: request checks, the solve, the checks,
+the metrics and the gait file (the registry entry ``amber3m`` of :mod:`hzd_core.planning`)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from hzd_core.gait import Gait
+from hzd_core.plan_result import (
+    PlanResult,
+    checked_result,
+    common_metrics,
+    guess_from_nodes,
+    is_number,
+    request_targets,
+)
+
+DEFAULT_NUM_NODES = 21
+MAX_STEP_LENGTH = 0.8          # m: the leg's reach
+
+
+def request_problems(request) -> list[str]:
+    """What is wrong with an AMBER request: targets within the lab's bounds, no wearer."""
+    from hzd_core.models.amber import amber_model
+
+    bounds = amber_model().bounds
+    v_low, v_high = bounds["hip_forward_velocity"]
+    t_low, t_high = bounds["step_time"]
+    problems = []
+    checks = (("speed", request.speed, v_low, v_high, "m/s (the lab's hip forward velocity bounds)"),
+              ("step_duration", request.step_duration, t_low, t_high, "s (the lab's step time bounds)"),
+              ("step_length", request.step_length, v_low * t_low, min(v_high * t_high, MAX_STEP_LENGTH),
+               "m (speed bounds x step time bounds, and the leg's reach)"))
+    for name, value, low, high, unit in checks:
+        if value is not None and (not is_number(value) or not low <= value <= high):
+            problems.append(f"{name} = {value!r} is outside [{low:g}, {high:g}] {unit}")
+    problems += _consistency_problems(request, v_low, v_high)
+    if request.subject is not None:
+        problems.append("subject is for the exoskeleton; AMBER-3M takes no subject")
+    return problems
+
+
+def _consistency_problems(request, v_low, v_high) -> list[str]:
+    """Speed, step length and duration agree, and what two of them imply is within the bounds."""
+    speed, length, duration = request.speed, request.step_length, request.step_duration
+    if all(is_number(v) for v in (speed, length, duration)):
+        if abs(speed * duration - length) > 1e-6:
+            return ["speed, step_length and step_duration disagree (speed x duration != length); "
+                    "give at most two of them"]
+    elif is_number(length) and is_number(duration):
+        if not v_low <= length / duration <= v_high:
+            return [f"step_length / step_duration = {length / duration:.3g} m/s is outside [{v_low:g}, {v_high:g}]"]
+    elif is_number(speed) and is_number(duration) and speed * duration > MAX_STEP_LENGTH:
+        return [f"speed x step_duration exceeds the {MAX_STEP_LENGTH} m step the leg can reach"]
+    return []
+
+
+def plan(request, progress=None) -> PlanResult:
+    """Solve the AMBER gait NLP for a validated request; a PlanResult (a gait only when every check passes)."""
+    from hzd_core.trajopt.amber_gait import gait_problem
+
+    start = time.perf_counter()
+    problem = gait_problem(num_intervals=((request.num_nodes or DEFAULT_NUM_NODES) - 1) // 2)
+    build_time = time.perf_counter() - start
+    guess = None if request.initial_guess is None else guess_from_gait(problem, request.initial_guess)
+    solution = problem.solve(w1=request.w1, w2=request.w2, guess=guess, step_duration=request.step_duration,
+                             step_length=request.step_length, speed=request.speed,
+                             time_limit=request.time_limit, progress=progress)
+    wall = time.perf_counter() - start
+    metrics = gait_metrics(problem, solution)
+    metrics.update(wall_time=wall, build_time=build_time, solve_time=solution.wall_time)
+    return checked_result(solution, metrics, ("periodicity_error", "saltation_consistency"),
+                          lambda: solution_to_gait(problem, solution, request, metrics), wall)
+
+
+def warm_up() -> str:
+    """Load (or build) the default NLP and solve the first continuation stage, the torque-only gait from the
+    reference guess, which every default request starts with (it does not depend on the weights)."""
+    from hzd_core.trajopt.amber_gait import gait_problem
+
+    problem = gait_problem(num_intervals=(DEFAULT_NUM_NODES - 1) // 2)
+    status = problem.warm_up()
+    return f"AMBER NLP cache {problem.cache_status}, torque-only stage {status}"
+
+
+def gait_metrics(problem, solution) -> dict:
+    """Metrics computed independently of the NLP's own lifted variables where possible."""
+    from hzd_core.hybrid import impact_event
+    from hzd_core.saltation import schatten_norm
+    from hzd_core.trajopt.amber_gait import TORQUE_REFERENCE
+
+    model, K = problem.model, problem.num_nodes
+    event = impact_event(model)
+    x_minus = np.concatenate([solution.q[:, K - 1], solution.dq[:, K - 1]])
+    x_first = np.concatenate([solution.q[:, 0], solution.dq[:, 0]])
+    try:
+        terms = event.saltation(x_minus, np.concatenate([solution.dq[:, K - 1], solution.ddq[:, K - 1]]),
+                                np.concatenate([solution.dq[:, 0], solution.ddq[:, 0]]))
+        sigma = terms.norm
+        consistency = abs(solution.saltation_surrogate - schatten_norm(terms.S_e, problem.schatten_p))
+    except (ValueError, np.linalg.LinAlgError):    # e.g. a grazing impact in an unconverged iterate
+        sigma = consistency = float("nan")
+    metrics = common_metrics(problem, solution, saltation_norm=sigma, consistency=consistency,
+                             periodicity=float(np.abs(event.reset.apply(x_minus) - x_first).max()),
+                             torque_reference=TORQUE_REFERENCE)
+    step_length = float(model.swing_foot(solution.q[:, K - 1])[0] - model.stance_foot(solution.q[:, K - 1])[0])
+    metrics.update(
+        solver_status=solution.status,       # the same as status, under the name the ROS message uses
+        solver="IPOPT (MUMPS, AMD ordering), exact Hessian; CasADi SX pieces mapped in MX",
+        nlp_cache=getattr(problem, "cache_status", "off"),      # hit: the NLP was loaded, not built
+        step_length=step_length, mean_speed=step_length / solution.step_duration)
+    return metrics
+
+
+def solution_to_gait(problem, solution, request, metrics) -> Gait:
+    model = problem.model
+    targets = request_targets(request)
+    return Gait(
+        robot=model.name, model_file=model.model_file, coordinates=model.coordinates, actuated=model.actuated,
+        relabel=model.relabel, contact=model.contact, weights={"w1": float(request.w1), "w2": float(request.w2)},
+        bezier_degree=solution.alpha.shape[1] - 1, outputs=model.actuated, alpha=solution.alpha,
+        phase={"type": "state_linear", "variable": "linearised hip position relative to the stance foot",
+               "coefficients": model.phase_coefficients.tolist(), "range": list(solution.theta_range)},
+        step_duration=solution.step_duration, post_impact_q=solution.q[:, 0], post_impact_dq=solution.dq[:, 0],
+        trajectory={"t": solution.time, "q": solution.q.T, "dq": solution.dq.T, "ddq": solution.ddq.T,
+                    "u": solution.u.T, "contact_force": solution.contact_force.T},
+        metrics=metrics, targets=targets)
+
+
+def guess_from_gait(problem, gait: Gait) -> np.ndarray:
+    """Decision vector of ``problem`` initialised from a previous gait's nodes."""
+    flat = guess_from_nodes(problem, gait)
+    problem.layout.set(flat, "theta", gait.phase["range"])
+    return flat
