@@ -19,20 +19,12 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-DEFAULT_MODEL_FILE = Path(__file__).resolve().parents[2] / "hzd_core" / "hzd_core" / "models" / "amber3m.yaml"
-
 
 def default_model_file() -> Path:
-    """amber3m.yaml from the installed hzd_core, else from the source tree next to this package."""
-    try:
-        import hzd_core
+    """amber3m.yaml as hzd_core's model registry knows it (the one place that names each robot's file)."""
+    from hzd_core.models import model_file_for
 
-        candidate = Path(hzd_core.__file__).resolve().parent / "models" / "amber3m.yaml"
-        if candidate.exists():
-            return candidate
-    except ImportError:
-        pass
-    return DEFAULT_MODEL_FILE
+    return model_file_for("amber3m")
 
 
 @dataclass(frozen=True)

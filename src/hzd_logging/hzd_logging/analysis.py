@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import importlib.util
 import re
 import sys
 from pathlib import Path
@@ -316,14 +315,12 @@ def _diagnostic_values(message) -> dict:
 
 # ------------------------------------------------------------------------------ robot layout
 def models_dir() -> Path | None:
-    """hzd_core's robot model folder (found without importing hzd_core), if hzd_core is here."""
-    spec = importlib.util.find_spec("hzd_core")
-    if spec is not None and spec.submodule_search_locations:
-        candidate = Path(list(spec.submodule_search_locations)[0]) / "models"
-        if candidate.is_dir():
-            return candidate
-    candidate = Path(__file__).resolve().parents[2] / "hzd_core" / "hzd_core" / "models"
-    return candidate if candidate.is_dir() else None
+    """hzd_core's robot model folder (hzd_core.models, the registry of the robots' files), if hzd_core is here."""
+    try:
+        from hzd_core.models import MODELS_DIR
+    except ImportError:
+        return None
+    return MODELS_DIR if MODELS_DIR.is_dir() else None
 
 
 def find_model_file(gait: PlannedGait | None, state_names: list[str], options: AnalysisOptions) -> Path | None:

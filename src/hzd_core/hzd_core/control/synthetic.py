@@ -10,15 +10,14 @@ exist it lets the controller be exercised with the real file format and conventi
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import yaml
 
 from hzd_core.bezier import bezier, bezier_derivatives
 from hzd_core.gait import Gait
+from hzd_core.models import MODEL_FILES
 
-AMBER_MODEL = Path(__file__).resolve().parent.parent / "models" / "amber3m.yaml"
+AMBER_MODEL = MODEL_FILES["amber3m"]
 
 PITCH = 0.05          # constant torso lean, rad
 STANCE_KNEE = 0.2     # rad

@@ -23,9 +23,9 @@ import numpy as np
 import yaml
 
 from hzd_core.dynamics import PlanarBody, lagrangian_dynamics, point_jacobians
-from hzd_core.models import urdf_visuals
+from hzd_core.models import MODEL_FILES, urdf_visuals
 
-MODEL_FILE = Path(__file__).resolve().parent / "amber3m.yaml"
+MODEL_FILE = MODEL_FILES["amber3m"]
 URDF_FILE = Path(__file__).resolve().parent / "amber3m.urdf"
 
 

@@ -22,9 +22,9 @@ import numpy as np
 import yaml
 
 from hzd_core import human
-from hzd_core.models import urdf_visuals
+from hzd_core.models import MODEL_FILES, urdf_visuals
 
-MODEL_FILE = Path(__file__).resolve().with_name("atalante.yaml")     # resolved: gait files name it so
+MODEL_FILE = MODEL_FILES["atalante"]
 URDF_FILE = Path(__file__).with_name("atalante.urdf")      # the empty exoskeleton: build_model().urdf
 BASE_COORDINATES = ("x", "y", "z", "roll", "pitch", "yaw")
 LATERAL_BASE_COORDINATES = ("y", "roll", "yaw")

@@ -27,9 +27,10 @@ import mujoco
 import numpy as np
 import yaml
 
+from hzd_core.models import MODEL_FILES
 from hzd_core.sim.terrain import Terrain, parse_terrain
 
-DEFAULT_MODEL_FILE = Path(__file__).resolve().parent.parent / "models" / "amber3m.yaml"
+DEFAULT_MODEL_FILE = MODEL_FILES["amber3m"]
 FOOT_RADIUS = 0.01          # m: the "point" foot's sphere
 KNEE_RADIUS = 0.03          # m: knee collision sphere (only a fallen robot touches the ground there)
 DEFAULT_FRICTION = 0.8      # ground-foot Coulomb friction (the planner assumes 0.6)
