@@ -44,20 +44,22 @@ from __future__ import annotations
 import math
 import threading
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 from functools import lru_cache
 
 import casadi as ca
 import numpy as np
 
 from hzd_core.bezier import bezier_derivatives
+from hzd_core.impact import Guard, ImpactEvent, PlasticImpact, ResetMap, lifted_saltation_top
 from hzd_core.models.atalante import AtalanteModel, build_model
 from hzd_core.models.atalante_gaits import standing_posture
 from hzd_core.models.atalante_symbolic import AtalanteSymbolic
-from hzd_core.saltation import extended_saltation, largest_singular_value, schatten_norm
-from hzd_core.trajopt.amber_gait import _IterationReporter
+from hzd_core.plan_result import common_metrics
+from hzd_core.saltation import SaltationTerms, largest_singular_value, schatten_norm
 from hzd_core.trajopt.atalante_surrogate import SaltationSurrogateHessian, schatten_value
 from hzd_core.trajopt.layout import ConstraintList, VariableLayout
+from hzd_core.trajopt.solve import GaitNlp, GaitSolution, IterationReporter, gait_solution, run_ipopt
 
 DEGREE = 7
 DEFAULT_INTERVALS = 5                 # 11 nodes
@@ -84,32 +86,7 @@ STANCE, SWING = "right_sole", "left_sole"
 WIDE = 1e3
 
 
-@dataclass
-class AtalanteGaitSolution:
-    """What one solve produced (numbers only; :mod:`hzd_core.planning` turns it into a Gait)."""
-
-    converged: bool
-    status: str
-    iterations: int
-    wall_time: float
-    objective: float
-    variables: np.ndarray
-    time: np.ndarray
-    q: np.ndarray
-    dq: np.ndarray
-    ddq: np.ndarray
-    u: np.ndarray
-    contact_force: np.ndarray
-    impulse: np.ndarray
-    alpha: np.ndarray
-    step_duration: float
-    step_length: float
-    torque_cost: float
-    saltation_surrogate: float
-    residuals: dict = field(default_factory=dict)
-    stages: list = field(default_factory=list)
-    multipliers: tuple | None = None
-    kappa: float = 1.0
+AtalanteGaitSolution = GaitSolution      # the one solution type of every gait NLP
 
 
 def _basis(tau: float, degree: int = DEGREE) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -141,14 +118,8 @@ class AtalanteKinematics:
         shift[0] = self.stance_reference[0] - swing[0]
         shift[1] = self.stance_reference[1] + swing[1]
         self.position_reset = ca.Function("position_reset", [q], [ca.DM(self.relabel) @ q + shift])
-        # impact residual G(q-, dq-; dq_plus, Lambda) = 0 (before relabelling) and its state Jacobian
-        dq_plus, impulse = ca.SX.sym("dq_plus", n), ca.SX.sym("impulse", 6)
-        mass, J = self.sym.mass_matrix(q), self.jacobian[SWING](q)
-        residual = ca.vertcat(mass @ (dq_plus - dq) - J.T @ impulse, J @ dq_plus)
-        self.impact_residual = ca.Function("impact_residual", [q, dq, dq_plus, impulse],
-                                           [residual, ca.jacobian(residual, ca.vertcat(q, dq))])
-        kkt = ca.vertcat(ca.horzcat(mass, -J.T), ca.horzcat(J, ca.SX.zeros(6, 6)))
-        self.impact_kkt = ca.Function("impact_kkt", [q], [kkt])
+        # the flat-foot impact of the swing sole (before relabelling): residual, KKT matrix, explicit solution
+        self.impact = PlasticImpact(self.sym.mass_matrix, self.jacobian[SWING], name="flat_foot_impact")
 
     def _stance_reference(self) -> np.ndarray:
         """Where the stance sole centre sits: the standing posture's right sole (x shifted to 0)."""
@@ -162,7 +133,7 @@ class AtalanteKinematics:
         return ca.vertcat(rotation[2, 1], rotation[2, 0], rotation[1, 0])
 
 
-class AtalanteGaitProblem:
+class AtalanteGaitProblem(GaitNlp):
     """The 3D gait NLP, built once per (model, intervals, p, gains); solve it for any weights/targets."""
 
     def __init__(self, model: AtalanteModel, *, num_intervals: int = DEFAULT_INTERVALS, schatten_p: int = SCHATTEN_P,
@@ -180,7 +151,7 @@ class AtalanteGaitProblem:
         self.kp, self.kd = (float(g) for g in gains)
         self._build()
         self._lock = threading.Lock()
-        self._reporter = _IterationReporter(self.layout.size, self.lbg.size, 3, self.lbg, self.ubg)
+        self._reporter = IterationReporter(self.layout.size, self.lbg.size, 3, self.lbg, self.ubg)
         ipopt = {"print_level": 0, "sb": "yes", "linear_solver": "mumps", "tol": 1e-8, "constr_viol_tol": 1e-9,
                  "max_iter": 3000 if with_saltation else 500, "mu_strategy": "adaptive",
                  "hessian_approximation": "exact",
@@ -236,7 +207,7 @@ class AtalanteGaitProblem:
         relabel = ca.DM(kin.relabel)
         g.add("periodicity_q", q0 - kin.position_reset(qN))
         dq_plus = relabel @ dq0
-        residual, residual_jacobian = kin.impact_residual(qN, dqN, dq_plus, impulse)
+        residual, residual_jacobian = kin.impact.residual(qN, dqN, dq_plus, impulse)
         g.add("periodicity_dq", residual)
         self._wrench_constraints(g, "impulse", impulse, minimum_normal=0.0)
         g.add("lift_off", (kin.jacobian[SWING](q0) @ dq0)[2], 0.0, ca.inf)
@@ -246,7 +217,7 @@ class AtalanteGaitProblem:
         surrogate_squared = ca.SX(0)
         if self.with_saltation:
             # exact impact Jacobian M: K(q-) M = -dG/d(q-, dq-)
-            g.add("impact_jacobian", kin.impact_kkt(qN) @ sensitivity + residual_jacobian)
+            g.add("impact_jacobian", kin.impact.kkt(qN) @ sensitivity + residual_jacobian)
             S_top = self._saltation(qN, dqN, ddQ[:, K - 1], dq0, ddQ[:, 0], sensitivity)
             # S_e / kappa is O(1) (kappa: ||S_e|| of the guess); kappa^2 phi(S_e / kappa) = phi(S_e)
             bottom = ca.horzcat(ca.SX.zeros(1, 2 * n), 1 / kappa)
@@ -310,16 +281,13 @@ class AtalanteGaitProblem:
         g.add(f"{group}_cone", ca.vertcat(*rows), -ca.inf, 0.0)
 
     def _saltation(self, qN, dqN, ddqN, dq0, ddq0, sensitivity):
-        """[S, S_g] (36 x 37) from the lifted impact Jacobian: S_e = [[S, S_g], [0, 1]]."""
-        kin, n = self.kin, self.kin.n
-        relabel = ca.DM(kin.relabel)
-        position_block = ca.jacobian(kin.position_reset(qN), qN)
-        J_delta = ca.vertcat(ca.horzcat(position_block, ca.SX.zeros(n, n)), relabel @ sensitivity[:n, :])
-        J_h = ca.vertcat(ca.gradient(kin.sole_position[SWING](qN)[2], qN), ca.SX.zeros(n))
-        F_minus, F_plus = ca.vertcat(dqN, ddqN), ca.vertcat(dq0, ddq0)
-        rate = ca.dot(J_h, F_minus)
-        jump = J_delta @ F_minus - F_plus
-        return ca.horzcat(J_delta - jump @ J_h.T / rate, jump / rate)
+        """[S, S_g] (36 x 37) from the lifted impact Jacobian: S_e = [[S, S_g], [0, 1]]. The guard-crossing
+        row keeps J_h^T F- (the sole's landing speed) away from zero: no grazing impact."""
+        kin = self.kin
+        return lifted_saltation_top(position_reset=kin.position_reset,
+                                    guard_height=lambda q: kin.sole_position[SWING](q)[2], relabel=kin.relabel,
+                                    q_minus=qN, F_minus=ca.vertcat(dqN, ddqN), F_plus=ca.vertcat(dq0, ddq0),
+                                    impact_jacobian=sensitivity)
 
     def _derivative_functions(self, z, parameters, constraints, torque_term, objective, w2):
         """grad_f, jac_g by AD; hess_lag = AD of everything but the surrogate + its numeric exact Hessian."""
@@ -436,18 +404,16 @@ class AtalanteGaitProblem:
     def _impulse(self, flat) -> np.ndarray:
         """The plastic impulse at the last node (exact when the trajectory is feasible)."""
         q, dq = self.layout.get(flat, "q"), self.layout.get(flat, "dq")
-        qN, dqN, n = q[:, -1], dq[:, -1], self.kin.n
-        kkt = np.array(self.kin.impact_kkt(qN))
-        return np.linalg.solve(kkt, np.concatenate([kkt[:n, :n] @ dqN, np.zeros(6)]))[n:]
+        return self.kin.impact.impulse(q[:, -1], dq[:, -1])
 
     def _impact_values(self, flat):
         """(impulse, impact Jacobian M) consistent with the trajectory in ``flat``."""
-        layout, kin = self.layout, self.kin
+        layout, impact = self.layout, self.kin.impact
         q, dq = layout.get(flat, "q"), layout.get(flat, "dq")
         qN, dqN = q[:, -1], dq[:, -1]
         impulse = self._impulse(flat)
-        jacobian = np.array(kin.impact_residual(qN, dqN, kin.relabel @ dq[:, 0], impulse)[1])
-        return impulse, -np.linalg.solve(np.array(kin.impact_kkt(qN)), jacobian)
+        jacobian = np.array(impact.residual(qN, dqN, self.kin.relabel @ dq[:, 0], impulse)[1])
+        return impulse, -np.linalg.solve(np.array(impact.kkt(qN)), jacobian)
 
     def fill_lifted(self, flat) -> None:
         """Set the lifted variables (impulse, impact Jacobian M) consistently with the trajectory."""
@@ -482,17 +448,6 @@ class AtalanteGaitProblem:
         return flat, multipliers, kappa
 
     # ------------------------------------------------------------------ solve
-    def bounds_for(self, *, step_duration=None, step_length=None, speed=None):
-        lbx, ubx, lbg, ubg = self.lbx.copy(), self.ubx.copy(), self.lbg.copy(), self.ubg.copy()
-        if step_duration is not None:
-            self.layout.set(lbx, "T", step_duration)
-            self.layout.set(ubx, "T", step_duration)
-        for group, target in (("step_length", step_length), ("mean_speed", speed)):
-            if target is not None:
-                index = self.constraints.indices(group)
-                lbg[index], ubg[index] = target, target
-        return lbx, ubx, lbg, ubg
-
     @staticmethod
     def default_targets(*, step_duration=None, step_length=None, speed=None):
         """Fill in the slow-walking defaults: at most two of the three are kept (they determine the third)."""
@@ -557,45 +512,14 @@ class AtalanteGaitProblem:
         guess = np.array(guess, dtype=float)
         self.fill_lifted(guess)
         kappa = self.saltation_scale(guess) if kappa is None else kappa
-        parameters = np.array([w1, w2, kappa])
-        self._reporter.lbg, self._reporter.ubg = lbg, ubg
-        self._reporter.reset(progress, time_limit)
-        start = time.perf_counter()
-        solver = self.solver if multipliers is None else self.warm_solver
-        warm = {} if multipliers is None else {"lam_x0": multipliers[0], "lam_g0": multipliers[1]}
-        result = solver(x0=guess, p=parameters, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **warm)
-        wall = time.perf_counter() - start
-        stats = solver.stats()
-        status = "Maximum_WallTime_Exceeded" if self._reporter.timed_out else stats["return_status"]
-        z = np.array(result["x"]).ravel()
-        solution = self._solution(z, parameters, float(result["f"]),
-                                  converged=bool(stats["success"]) and not self._reporter.timed_out, status=status,
-                                  iterations=int(stats["iter_count"]), wall=wall, bounds=(lbx, ubx, lbg, ubg))
-        solution.multipliers = (np.array(result["lam_x"]).ravel(), np.array(result["lam_g"]).ravel())
-        solution.kappa = float(kappa)
-        return solution
-
-    def _solution(self, z, parameters, objective, *, converged, status, iterations, wall, bounds):
-        layout = self.layout
-        T = float(layout.get(z, "T")[0])
-        return AtalanteGaitSolution(
-            converged=converged, status=status, iterations=iterations, wall_time=wall, objective=objective,
-            variables=z, time=np.linspace(0.0, T, self.num_nodes), q=layout.get(z, "q"), dq=layout.get(z, "dq"),
-            ddq=layout.get(z, "ddq"), u=layout.get(z, "u"), contact_force=layout.get(z, "lambda"),
-            impulse=layout.get(z, "impulse"), alpha=layout.get(z, "alpha"), step_duration=T,
-            step_length=float(self.step_length_fn(z)), torque_cost=float(self.torque_cost_fn(z)),
-            saltation_surrogate=float(self.surrogate_fn(z, parameters)) if self.with_saltation else math.nan,
-            residuals=self.residuals(z, parameters,
-                                                                                               bounds))
-
-    def residuals(self, z, parameters, bounds) -> dict:
-        """Worst violation per constraint group and of the variable bounds."""
-        lbx, ubx, lbg, ubg = bounds
-        g = np.array(self.constraint_fn(z, parameters)).ravel()
-        violation = np.maximum(np.maximum(lbg - g, g - ubg), 0.0)
-        report = {group: float(violation[self.constraints.indices(group)].max()) for group in self.constraints.groups}
-        report["variable_bounds"] = float(np.maximum(np.maximum(lbx - z, z - ubx), 0.0).max())
-        return report
+        parameters, bounds = np.array([w1, w2, kappa]), (lbx, ubx, lbg, ubg)
+        run = run_ipopt((self.solver, self.warm_solver), self._reporter, guess=guess, parameters=parameters,
+                        bounds=bounds, time_limit=time_limit, progress=progress, multipliers=multipliers)
+        z = run.variables
+        surrogate = float(self.surrogate_fn(z, parameters)) if self.with_saltation else math.nan
+        return gait_solution(self.layout, run, self.num_nodes, step_length=float(self.step_length_fn(z)),
+                             torque_cost=float(self.torque_cost_fn(z)), saltation_surrogate=surrogate,
+                             residuals=self.residuals(z, parameters, bounds), kappa=float(kappa))
 
 
 def _planar_leg_ik(dx: float, dz: float, thigh: float, shank: float) -> tuple[float, float]:
@@ -608,50 +532,40 @@ def _planar_leg_ik(dx: float, dz: float, thigh: float, shank: float) -> tuple[fl
 
 
 # ====================================================================== independent checks
-class ResetMap:
-    """Delta(x) = (R q + shift(q), R dq+) with dq+ from the flat-foot impact (a linear solve), and J_Delta by AD."""
-
-    def __init__(self, kin: AtalanteKinematics):
-        n = kin.n
-        x = ca.MX.sym("x", 2 * n)
-        q, dq = x[:n], x[n:]
-        mass, J = kin.sym.mass_matrix(q), kin.jacobian[SWING](q)
-        kkt = ca.vertcat(ca.horzcat(mass, -J.T), ca.horzcat(J, ca.MX(6, 6)))
-        solution = ca.solve(kkt, ca.vertcat(mass @ dq, ca.MX(6, 1)))
-        x_plus = ca.vertcat(kin.position_reset(q), ca.DM(kin.relabel) @ solution[:n])
-        self.reset = ca.Function("reset", [x], [x_plus, solution[n:]])
-        self.jacobian = ca.Function("reset_jacobian", [x], [ca.jacobian(x_plus, x)])
-        q_sym = ca.SX.sym("q", n)
-        self.guard_gradient = ca.Function("guard_gradient", [q_sym],
-                                          [ca.gradient(kin.sole_position[SWING](q_sym)[2], q_sym)])
+def impact_event(problem: AtalanteGaitProblem) -> ImpactEvent:
+    """The guard (swing sole height), the reset map (flat-foot impact, mirror, translation) and the impact,
+    with ``J_Delta`` by AD of the reset map: independent of the NLP's lifted impact Jacobian."""
+    return _impact_event(problem.kin)
 
 
 @lru_cache(maxsize=8)
-def _reset_map(problem: AtalanteGaitProblem) -> ResetMap:
-    return ResetMap(problem.kin)
+def _impact_event(kin: AtalanteKinematics) -> ImpactEvent:
+    n = kin.n
+    x = ca.MX.sym("x", 2 * n)          # MX: the 24 x 24 impact solve stays one node (SX would expand it)
+    q, dq = x[:n], x[n:]
+    dq_plus, _ = kin.impact.post_impact(q, dq)
+    x_plus = ca.vertcat(kin.position_reset(q), ca.DM(kin.relabel) @ dq_plus)
+    return ImpactEvent(guard=Guard.from_expression(x, kin.sole_position[SWING](q)[2]),
+                       reset=ResetMap.from_expression(x, x_plus), impact=kin.impact)
 
 
-def saltation_terms(problem: AtalanteGaitProblem, solution: AtalanteGaitSolution):
-    """(S, S_g, S_e) at the solution's impact, J_Delta by AD of the reset map (not the NLP's lifted block)."""
-    K, n = problem.num_nodes, problem.kin.n
-    reset = _reset_map(problem)
+def saltation_terms(problem: AtalanteGaitProblem, solution: AtalanteGaitSolution) -> SaltationTerms:
+    """The saltation terms at the solution's impact, J_Delta by AD of the reset map (not the NLP's lifted block)."""
+    K = problem.num_nodes
     x_minus = np.concatenate([solution.q[:, K - 1], solution.dq[:, K - 1]])
-    J_delta = np.array(reset.jacobian(x_minus))
-    J_h = np.concatenate([np.array(reset.guard_gradient(x_minus[:n])).ravel(), np.zeros(n)])
     F_minus = np.concatenate([solution.dq[:, K - 1], solution.ddq[:, K - 1]])
     F_plus = np.concatenate([solution.dq[:, 0], solution.ddq[:, 0]])
-    return extended_saltation(J_delta, J_h, F_minus, F_plus)
+    return impact_event(problem).saltation(x_minus, F_minus, F_plus)
 
 
 def atalante_gait_metrics(problem: AtalanteGaitProblem, solution: AtalanteGaitSolution) -> dict:
     """Metrics computed independently of the NLP's lifted variables where possible."""
     K = problem.num_nodes
-    reset = _reset_map(problem)
     x_minus = np.concatenate([solution.q[:, K - 1], solution.dq[:, K - 1]])
     x_first = np.concatenate([solution.q[:, 0], solution.dq[:, 0]])
-    periodicity = float(np.abs(np.array(reset.reset(x_minus)[0]).ravel() - x_first).max())
+    periodicity = float(np.abs(impact_event(problem).reset.apply(x_minus) - x_first).max())
     try:
-        S_e = saltation_terms(problem, solution)[2]
+        S_e = saltation_terms(problem, solution).S_e
         sigma = largest_singular_value(S_e)
         # None: a torque-only gait has no lifted surrogate to check
         consistency = (None if math.isnan(solution.saltation_surrogate)
@@ -659,33 +573,15 @@ def atalante_gait_metrics(problem: AtalanteGaitProblem, solution: AtalanteGaitSo
     except (ValueError, np.linalg.LinAlgError):
         sigma = consistency = float("nan")
     stance = np.array([np.array(problem.kin.sole_position[STANCE](solution.q[:, k])).ravel() for k in range(K)])
-    return {
-        "saltation_norm": sigma,
-        "saltation_surrogate": solution.saltation_surrogate,
-        "surrogate": f"Schatten-{2 * problem.schatten_p} norm (trace((S_e^T S_e)^{problem.schatten_p}))^"
-                     f"(1/{2 * problem.schatten_p})",
-        "saltation_consistency": consistency,
-        "torque_cost": solution.torque_cost,
-        "torque_cost_definition": "int ||u||^2 dt / (T * m * u_ref^2), u_ref = "
-                                  f"{TORQUE_REFERENCE} N m (time- and joint-mean squared torque)",
-        "objective": solution.objective,
-        "status": solution.status,
-        "converged": solution.converged,
-        "iterations": solution.iterations,
-        "solver": "IPOPT (MUMPS; METIS ordering with the saltation term), exact Hessian; CasADi SX + numeric "
-                  "surrogate Hessian",
-        "num_nodes": K,
-        "step_length": solution.step_length,
-        "step_duration": solution.step_duration,
-        "mean_speed": solution.step_length / solution.step_duration,
-        "max_torque": float(np.abs(solution.u).max()),
-        "min_normal_force": float(solution.contact_force[2].min()),
-        "stance_sole_drift": float(np.abs(stance - stance[0]).max()),
-        "periodicity_error": periodicity,
-        "max_constraint_violation": float(max(solution.residuals.values())),
-        "output_gains": {"kp": problem.kp, "kd": problem.kd},
-        "stages": solution.stages,
-    }
+    metrics = common_metrics(problem, solution, saltation_norm=sigma, consistency=consistency,
+                             periodicity=periodicity, torque_reference=TORQUE_REFERENCE)
+    metrics.update(
+        solver="IPOPT (MUMPS; METIS ordering with the saltation term), exact Hessian; CasADi SX + numeric "
+               "surrogate Hessian",
+        step_length=solution.step_length, mean_speed=solution.step_length / solution.step_duration,
+        min_normal_force=float(solution.contact_force[2].min()),
+        stance_sole_drift=float(np.abs(stance - stance[0]).max()))
+    return metrics
 
 
 @lru_cache(maxsize=8)
