@@ -144,10 +144,24 @@ class _Run:
         sim, controller = self.sim, self.controller
         stall = STALL_STEPS * self.gait.step_duration
         self._schedule_push(0.0)             # a push during step 0
+        # An engine behind a driver protocol (gap.GapEngine with its network link) hands the RobotState the
+        # driver read: stamped when its packet arrived, None before the first. Otherwise: a fresh state a tick.
+        read_state = getattr(sim, "read_state", None)
+        started = False
         while sim.time < max_time:
-            q, dq, contact = sim.state()
             now = sim.time
-            torque, info = controller.update(RobotState(stamp=now, q=q, dq=dq, contact=contact), now)
+            if read_state is None:
+                q, dq, contact = sim.state()
+                state = RobotState(stamp=now, q=q, dq=dq, contact=contact)
+            else:
+                state = read_state()
+                q, dq = (None, None) if state is None else (state.q, state.dq)
+            torque, info = controller.update(state, now)
+            if info.mode is Mode.WAITING and not started:
+                sim.advance(torque)          # no state has reached the controller yet (a lost first packet)
+                self.ticks += 1
+                continue
+            started = True
             if info.mode is not Mode.WALKING:
                 return self._fail(f"controller {info.mode.value}: {info.reason}", now)
             if info.impact:

@@ -59,6 +59,7 @@ COM_SIDEWAYS = 0.1                                  # sideways COM offset per un
 AXIS_IDS = {"inertial": 1, "torque_scale": 2, "friction": 3, "delay": 4, "lag": 5, "quantisation": 6,
             "velocity_noise": 7}
 NOISE_STREAM = 99
+RANDOM_FIELDS = ("inertial", "torque_scale", "friction", "velocity_noise", "loss", "jitter")
 
 
 @dataclass(frozen=True)
@@ -72,6 +73,8 @@ class Mismatch:
     lag: float = 0.0             # s, first-order actuator time constant
     quantisation: float = 0.0    # multiple of the hardware encoder resolution (0: exact positions)
     velocity_noise: float = 0.0  # rad/s, standard deviation on the pitch and joint rates
+    loss: float = 0.0            # probability that a STATE or COMMAND datagram is lost (driver protocol)
+    jitter: float = 0.0          # s, largest network delay of a datagram (uniform in whole ticks, 0..jitter)
 
     def __post_init__(self):
         for f in fields(self):
@@ -80,6 +83,8 @@ class Mismatch:
                 raise ValueError(f"mismatch {f.name} must be finite and >= 0, got {value}")
         if self.inertial >= 1.0 or self.torque_scale >= 1.0:
             raise ValueError("inertial and torque_scale are relative half-widths and must be < 1")
+        if self.loss >= 1.0:
+            raise ValueError("loss is a probability and must be < 1")
 
     @property
     def is_zero(self) -> bool:
@@ -88,7 +93,12 @@ class Mismatch:
     @property
     def random(self) -> bool:
         """Whether the realisation depends on the seed."""
-        return any(getattr(self, name) > 0.0 for name in ("inertial", "torque_scale", "friction", "velocity_noise"))
+        return any(getattr(self, name) > 0.0 for name in RANDOM_FIELDS)
+
+    @property
+    def network(self) -> bool:
+        """Whether the run goes through the driver protocol (loss or jitter > 0)."""
+        return self.loss > 0.0 or self.jitter > 0.0
 
     @property
     def spec(self) -> str:
@@ -126,7 +136,7 @@ class GapEngine:
     ``zero_dynamics``, ...).
     """
 
-    def __init__(self, inner, mismatch: Mismatch, seed: int):
+    def __init__(self, inner, mismatch: Mismatch, seed: int, *, protocol: bool | None = None):
         import mujoco
 
         if getattr(inner, "name", None) != "mujoco" or not hasattr(inner, "sim"):
@@ -146,6 +156,17 @@ class GapEngine:
         self._angles, self._quanta = self._angle_coordinates()
         self._rates = _rate_index(inner, self.mjmodel.nv)
         self.realised.update(delay_steps=n_delay)
+        # The driver protocol between robot and controller (network.py): with loss or jitter, or when asked.
+        self.link = None
+        self.read_state = None              # the evaluation loop reads RobotStates from here when set
+        if mismatch.network if protocol is None else protocol:
+            from hzd_core.evaluation.network import ProtocolLink
+
+            robot = "amber3m" if hasattr(inner.sim, "place_on_ground") else "atalante"
+            sensing = self._angles.size or self._noise is not None
+            self.link = ProtocolLink(self, robot=robot, loss=mismatch.loss, jitter=mismatch.jitter, seed=seed,
+                                     sensor=self._sense if sensing else None)
+            self.read_state = self.link.read
 
     def __getattr__(self, name):            # only called for attributes not found on the wrapper
         return getattr(self.__dict__["inner"], name)
@@ -197,15 +218,27 @@ class GapEngine:
     # ------------------------------------------------------------ the engine interface
     def state(self):
         q, dq, contact = self.inner.state()
+        q, dq = self._sense(q, dq)
+        return q, dq, contact
+
+    def _sense(self, q, dq):
+        """The sensor model: quantised angles, noisy rates (copies when changed)."""
         if self._angles.size:
             q = q.copy()
             q[self._angles] = np.round(q[self._angles] / self._quanta) * self._quanta
         if self._noise is not None:
             dq = dq.copy()
             dq[self._rates] += self._noise.normal(0.0, self.mismatch.velocity_noise, size=len(self._rates))
-        return q, dq, contact
+        return q, dq
 
     def advance(self, torque: np.ndarray) -> None:
+        if self.link is not None:
+            self.link.write(torque)         # driver -> network -> board, which steps the robot (actuate)
+        else:
+            self.actuate(torque)
+
+    def actuate(self, torque: np.ndarray) -> None:
+        """One tick of the robot with ``torque`` held at the actuators' input (delay line, lag)."""
         if self._delay_line is None and self._lag_factor is None:
             self.inner.advance(torque)
             return
@@ -243,14 +276,40 @@ def _physics_step(engine, torque) -> None:
 
 def evaluate_gap(gait, mismatch: Mismatch | str | None = None, *, seed: int = 0, steps: int = 30,
                  terrain="flat", name: str | None = None, safety: bool = False,
-                 controller_options: dict | None = None, max_time: float | None = None):
-    """One closed-loop MuJoCo run of ``gait`` on a robot ``mismatch`` away from the model (see the module)."""
+                 controller_options: dict | None = None, max_time: float | None = None,
+                 protocol: bool | None = None):
+    """One closed-loop MuJoCo run of ``gait`` on a robot ``mismatch`` away from the model (see the module).
+
+    ``protocol``: route state and commands through the driver protocol (:mod:`.network`); None: when the
+    mismatch has loss or jitter. ``True`` with no mismatch is the demo's path with a perfect network."""
     if isinstance(mismatch, str):
         mismatch = Mismatch.parse(mismatch)
     mismatch = mismatch or Mismatch()
-    wrapper = None if mismatch.is_zero else (lambda engine: GapEngine(engine, mismatch, seed))
-    return evaluate_gait(gait, terrain=terrain, steps=steps, engine="mujoco", safety=safety, name=name,
-                         controller_options=controller_options, max_time=max_time, engine_wrapper=wrapper)
+    engines = []
+
+    def wrapper(engine):
+        engines.append(GapEngine(engine, mismatch, seed, protocol=protocol))
+        return engines[-1]
+
+    result = evaluate_gait(gait, terrain=terrain, steps=steps, engine="mujoco", safety=safety, name=name,
+                           controller_options=controller_options, max_time=max_time,
+                           engine_wrapper=None if mismatch.is_zero and not protocol else wrapper)
+    link = engines[0].link if engines else None
+    result.network = None if link is None else link.diagnostics()     # what the driver stack counted
+    return result
+
+
+def network_summary(diagnostics: dict | None) -> dict | None:
+    """The few counters of a protocol run worth keeping per run (study cache)."""
+    if not diagnostics:
+        return None
+    driver, board = diagnostics["driver"], diagnostics["board"]
+    states, commands = diagnostics["state_channel"], diagnostics["command_channel"]
+    return {"states_sent": states["sent"], "states_lost": states["lost"], "states_delayed": states["delayed"],
+            "commands_sent": commands["sent"], "commands_lost": commands["lost"],
+            "driver_out_of_order": driver.get("dropped_out_of_order", 0),
+            "board_out_of_order": board.get("dropped_out_of_order", 0),
+            "driver_timeouts": driver.get("timeouts", 0), "watchdog_commands": driver.get("watchdog_commands", 0)}
 
 
 # ---------------------------------------------------------------------- first-order measure
@@ -292,7 +351,13 @@ AXES = {
     "quantisation": ((1.0, 10.0, 30.0, 100.0, 200.0, 300.0), False),
     "velocity_noise": ((0.1, 0.3, 0.5, 0.7), True),
     "combined": ((1.0, 2.0, 3.0, 4.0), True),
+    # the network (network.py): the driver protocol with nothing lost (1 = on), then loss and jitter on it
+    "protocol": ((1.0,), False),
+    "loss": ((0.05, 0.1, 0.15, 0.2), True),
+    "jitter": ((0.002, 0.004), True),       # 4 ms: the most that never makes the newest state 5 ms old
 }
+NETWORK_AXES = ("loss", "jitter")
+MECHANICAL_AXES = ("inertial", "torque_scale", "friction", "velocity_noise", "combined")   # pooled "random" runs
 COMBINED = {   # severity -> every axis at once (1-2: a plausible lab robot; 3-4: past most single-axis limits)
     1.0: Mismatch(inertial=0.1, torque_scale=0.1, friction=1.0, delay=0.002, lag=0.005, quantisation=10,
                   velocity_noise=0.1),
@@ -309,8 +374,9 @@ PLAUSIBLE = {"inertial": (0.1, 0.3), "torque_scale": (0.1, 0.3), "friction": (2.
              "combined": (1.0, 2.0)}
 UNITS = {"inertial": "+- fraction", "torque_scale": "+- fraction", "friction": "max Coulomb [N m]",
          "delay": "[ms]", "lag": "time constant [ms]", "quantisation": "x hardware resolution",
-         "velocity_noise": "sigma [rad/s]", "combined": "severity (table below)"}
-DISPLAY_SCALE = {"delay": 1e3, "lag": 1e3}
+         "velocity_noise": "sigma [rad/s]", "combined": "severity (table below)",
+         "protocol": "0 direct, 1 driver protocol", "loss": "datagrams lost [%]", "jitter": "max delay [ms]"}
+DISPLAY_SCALE = {"delay": 1e3, "lag": 1e3, "loss": 100.0, "jitter": 1e3}
 
 
 def axis_mismatch(axis: str, level: float) -> Mismatch:
@@ -318,6 +384,8 @@ def axis_mismatch(axis: str, level: float) -> Mismatch:
         return Mismatch()
     if axis == "combined":
         return COMBINED[float(level)] if level else Mismatch()
+    if axis == "protocol":
+        return Mismatch()                   # the change is the path, not the robot: see axis_protocol
     if axis not in AXES:
         raise ValueError(f"unknown mismatch axis {axis!r}; expected one of {sorted(AXES)}")
     return replace(Mismatch(), **{axis: float(level)})
@@ -335,6 +403,12 @@ class GapConfig:
     command: str = ""
 
 
+def axis_protocol(axis: str, level: float) -> bool | None:
+    """Whether a study run goes through the driver protocol: the ``protocol`` axis at level 1 does with a
+    perfect network; None (loss or jitter decide) otherwise."""
+    return True if axis == "protocol" and level else None
+
+
 def run_key(gait_file: str, axis: str, level: float, seed: int, config: GapConfig) -> str:
     return f"{Path(gait_file).name}|{axis}|{level:g}|{seed}|{config.steps}|{config.terrain}"
 
@@ -343,13 +417,15 @@ def _gap_job(gait_file, axis, level, seed, steps, terrain) -> dict:
     from hzd_core.gait import Gait
 
     gait = Gait.load(gait_file)
-    result = evaluate_gap(gait, axis_mismatch(axis, level), seed=seed, steps=steps, terrain=terrain)
+    result = evaluate_gap(gait, axis_mismatch(axis, level), seed=seed, steps=steps, terrain=terrain,
+                          protocol=axis_protocol(axis, level))
     slope = return_map_slope(result)
     return {"gait": Path(gait_file).name, "axis": axis, "level": level, "seed": seed, "walked": result.walked,
             "steps": result.steps, "failure": result.failure,
             "time_to_failure": None if result.time_to_failure is None else round(result.time_to_failure, 4),
             "torque_squared_per_step": result.summary()["torque_squared_per_step"],
-            "slope": None if slope is None else round(slope, 5), "wall_time": round(result.wall_time, 3)}
+            "slope": None if slope is None else round(slope, 5), "wall_time": round(result.wall_time, 3),
+            **({"network": network_summary(result.network)} if result.network else {})}
 
 
 def _poincare_job(gait_file) -> dict:
@@ -504,12 +580,14 @@ def summarise(cache: dict, config: GapConfig, gaits: dict, measures: dict) -> di
                 cell = [r for r in mine if r["axis"] == axis and r["level"] == level]
                 if cell:
                     cells[f"{axis}/{level:g}"] = _cell(cell, config.steps)
-        random_runs = [r for r in mine if r["axis"] in ("inertial", "torque_scale", "friction", "velocity_noise",
-                                                        "combined")]
+        random_runs = [r for r in mine if r["axis"] in MECHANICAL_AXES]
+        network_runs = [r for r in mine if r["axis"] in NETWORK_AXES]
+        protocol_run = next((r for r in mine if r["axis"] == "protocol"), None)
         combined = [r for r in mine if r["axis"] == "combined"]
         plausible = [r for r in random_runs if r["level"] in PLAUSIBLE.get(r["axis"], ())]
         beyond = [r for r in random_runs if r["level"] not in PLAUSIBLE.get(r["axis"], ())]
-        slopes = [r["slope"] for r in mine if r["slope"] is not None and r["axis"] != "nominal"]
+        slopes = [r["slope"] for r in mine if r["slope"] is not None
+                  and r["axis"] not in ("nominal", "protocol", *NETWORK_AXES)]
         entry = measures.get(name, {})
         out["gaits"].append({
             "file": name, "label": _label(gait), "w1": gait.weights.get("w1"), "w2": gait.weights.get("w2"),
@@ -517,6 +595,8 @@ def summarise(cache: dict, config: GapConfig, gaits: dict, measures: dict) -> di
             "step_duration": gait.step_duration,
             "nominal": nominal, "cells": cells,
             "overall_random": _cell(random_runs, config.steps) if random_runs else None,
+            "network_all": _cell(network_runs, config.steps) if network_runs else None,
+            "protocol_lossless": protocol_run,
             "combined_all": _cell(combined, config.steps) if combined else None,
             "plausible": _cell(plausible, config.steps) if plausible else None,
             "beyond": _cell(beyond, config.steps) if beyond else None,
@@ -547,6 +627,7 @@ def _cell(runs: list[dict], cap: int) -> dict:
 def _reason(text: str) -> str:
     """A failure's kind without its numbers (for grouping)."""
     kinds = (("fell: hip", "fell (hip low)"), ("fell: torso", "fell (torso pitch)"),
+             ("controller damping: stale state", "stale state (controller damps)"),
              ("no footstrike", "stopped walking"), ("time cap", "time cap"))
     for prefix, kind in kinds:
         if text.startswith(prefix):
@@ -577,14 +658,16 @@ def _spearman(x, y) -> float | None:
 
 
 PREDICTORS = ("saltation_norm", "poincare_rho_ideal", "push_convergence_factor", "median_slope_under_mismatch")
-OUTCOMES = ("survival_combined", "survival_all_random", "max_delay_walked_ms", "max_lag_walked_ms")
+OUTCOMES = ("survival_combined", "survival_all_random", "max_delay_walked_ms", "max_lag_walked_ms",
+            "survival_network")
 
 
 def outcomes(g: dict) -> dict:
     """Per gait: survival over every combined-mismatch run, over every random-axis run, and the thresholds."""
     return {"survival_combined": (g.get("combined_all") or {}).get("survival"),
             "survival_all_random": (g.get("overall_random") or {}).get("survival"),
-            "max_delay_walked_ms": g.get("max_delay_walked_ms"), "max_lag_walked_ms": g.get("max_lag_walked_ms")}
+            "max_delay_walked_ms": g.get("max_delay_walked_ms"), "max_lag_walked_ms": g.get("max_lag_walked_ms"),
+            "survival_network": (g.get("network_all") or {}).get("survival")}
 
 
 def prediction(gaits: list[dict]) -> dict:
@@ -597,7 +680,7 @@ def prediction(gaits: list[dict]) -> dict:
     cell_slopes, cell_survival = [], []
     for g in gaits:
         for key, cell in g["cells"].items():
-            if AXES.get(key.split("/")[0], ((), False))[1] and cell["median_slope"] is not None:
+            if key.split("/")[0] in MECHANICAL_AXES and cell["median_slope"] is not None:
                 cell_slopes.append(cell["median_slope"])
                 cell_survival.append(cell["survival"])
     result["cell_median_slope_vs_cell_survival"] = {"spearman": _spearman(cell_slopes, cell_survival),
