@@ -11,6 +11,9 @@
     hzd-evaluate gap GAIT.yaml ... --out docs/results/gap [--seeds 12] [--steps 30] [--axes delay lag ...]
     hzd-evaluate gap GAIT.yaml --mismatch inertial=0.2,delay=0.002 --seed 3   # one run, no study
     hzd-evaluate gap EXO_GAIT.yaml --mismatch delay=0.003 --kp 3000 --kd 60 --max-time 20   # Atalante too
+    hzd-evaluate gap GAIT.yaml --mismatch loss=0.1,jitter=0.002 [--protocol]   # through the driver protocol
+    hzd-evaluate sensitivity GAIT.yaml ... --tradeoff docs/results/tradeoff.json --gap docs/results/gap/gap.json \
+        [--network docs/results/gap/network/gap.json] --out docs/results/gap   # GSN vs rho vs ||S_e||_2
 
 Exit status: 0 on success, 2 for bad arguments or unreadable gait files (with a message saying which).
 """
@@ -150,7 +153,15 @@ def cmd_atalante_gaits(args) -> int:
 
 
 def cmd_gap(args, argv) -> int:
-    from hzd_core.evaluation.gap import AXES, GapConfig, Mismatch, evaluate_gap, return_map_slope, run_gap_study
+    from hzd_core.evaluation.gap import (
+        AXES,
+        GapConfig,
+        Mismatch,
+        evaluate_gap,
+        network_summary,
+        return_map_slope,
+        run_gap_study,
+    )
 
     gaits = _load_gaits(args.gaits)
     if args.mismatch is not None:
@@ -160,9 +171,11 @@ def cmd_gap(args, argv) -> int:
         for path, gait in gaits:
             steps = args.steps if args.max_time is None else int(args.max_time / gait.step_duration) + 10
             result = evaluate_gap(gait, mismatch, seed=args.seed, steps=steps, terrain=args.terrain, name=str(path),
-                                  controller_options=options or None, max_time=args.max_time)
+                                  controller_options=options or None, max_time=args.max_time,
+                                  protocol=True if args.protocol else None)
             summary = {**result.summary(), "mismatch": mismatch.spec, "seed": args.seed, **options,
-                       "slope": return_map_slope(result)}
+                       "slope": return_map_slope(result), "protocol": result.network is not None,
+                       **({"network": network_summary(result.network)} if result.network else {})}
             summaries.append(summary)
             print(json.dumps(summary, default=str))
         _maybe_write_json(args.json, summaries)
@@ -174,6 +187,18 @@ def cmd_gap(args, argv) -> int:
     config = GapConfig(gaits=tuple(args.gaits), axes=axes, seeds=args.seeds, steps=args.steps, terrain=args.terrain,
                        workers=args.workers, poincare=not args.no_poincare, command=_command_line(argv))
     run_gap_study(args.out, config)
+    return 0
+
+
+def cmd_sensitivity(args, argv) -> int:
+    from hzd_core.evaluation.sensitivity import run_sensitivity_comparison
+
+    _load_gaits(args.gaits)
+    for source in (args.tradeoff, args.gap, args.network):
+        if source is not None and not Path(source).is_file():
+            raise ValueError(f"{source}: no such file")
+    run_sensitivity_comparison(args.gaits, args.out, tradeoff=args.tradeoff, gap=args.gap, network=args.network,
+                               command=_command_line(argv))
     return 0
 
 
@@ -295,6 +320,15 @@ def build_parser() -> argparse.ArgumentParser:
     gap.add_argument("--max-time", type=float, default=None,
                      help="with --mismatch: time cap [s] instead of a step cap (Atalante: 20)")
     gap.add_argument("--json", default=None, help="with --mismatch: write the summaries here")
+    gap.add_argument("--protocol", action="store_true",
+                     help="with --mismatch: through the driver protocol even with no loss or jitter")
+
+    sens = commands.add_parser("sensitivity", help="gait sensitivity norm vs rho vs ||S_e||_2 against survival")
+    sens.add_argument("gaits", nargs="+")
+    sens.add_argument("--out", default="docs/results/gap")
+    sens.add_argument("--tradeoff", default=None, help="tradeoff.json of the sweep (rough-terrain survival)")
+    sens.add_argument("--gap", default=None, help="gap.json of the reality-gap study")
+    sens.add_argument("--network", default=None, help="gap.json of the network axes")
     return parser
 
 
@@ -316,6 +350,8 @@ def main(argv=None) -> int:
             return cmd_atalante_gaits(args)
         if args.command == "gap":
             return cmd_gap(args, argv)
+        if args.command == "sensitivity":
+            return cmd_sensitivity(args, argv)
         return cmd_sweep(args, argv)
     except ValueError as error:
         print(f"hzd-evaluate: {error}", file=sys.stderr)

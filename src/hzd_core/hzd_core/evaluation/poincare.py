@@ -130,26 +130,36 @@ class ReturnMap:
         return float(self.model.swing_foot(x[:self.model.n])[1])
 
     def __call__(self, z: np.ndarray) -> np.ndarray:
+        return self.step(z)[0]
+
+    def step(self, z: np.ndarray, floor: float = 0.0) -> tuple[np.ndarray, float, float]:
+        """One step from section coordinates z onto ground ``floor`` m above the stance foot's (the
+        disturbance of the gait sensitivity norm; 0: flat): (z after the impact, step duration [s], step
+        length [m], the swing foot's forward position at the impact). The section coordinates are relative
+        to the new stance foot, so the next step starts on the new level as on flat ground."""
         x, time, armed = self.full_state(np.asarray(z, dtype=float)), 0.0, False
-        height = self._height(x)
+        height = self._height(x) - floor
         while time < self.max_time:
             candidate, new_height = self._step(x, STEP)
+            new_height -= floor
             if not np.all(np.isfinite(candidate)):
                 raise StepFailed("the closed loop diverged")
             if armed and new_height <= 0.0 < height:
-                x_minus = self._step(x, self._locate(x, height, new_height))[0]
-                return self.reduce(np.array(self._reset(x_minus)).ravel())
+                last = self._locate(x, height, new_height, floor)
+                x_minus = self._step(x, last)[0]
+                length = float(self.model.swing_foot(x_minus[:self.model.n])[0])
+                return self.reduce(np.array(self._reset(x_minus)).ravel()), time + last, length
             armed = armed or new_height > GUARD_ARMING_HEIGHT
             x, height, time = candidate, new_height, time + STEP
             if x[1] < 0.3:
                 raise StepFailed("fell (hip below 0.3 m)")
         raise StepFailed(f"no impact within {self.max_time:.2f} s")
 
-    def _locate(self, x, h_low, h_high) -> float:
+    def _locate(self, x, h_low, h_high, floor: float = 0.0) -> float:
         low, high, side, s = 0.0, STEP, 0, STEP
         for _ in range(60):
             s = (low * h_high - high * h_low) / (h_high - h_low)
-            h = self._step(x, s)[1]
+            h = self._step(x, s)[1] - floor
             if abs(h) < EVENT_TOLERANCE:
                 return s
             if h > 0:
@@ -200,3 +210,83 @@ def poincare_analysis(gait: Gait, *, epsilon: float = DEFAULT_EPSILON, newton_st
     return PoincareResult(spectral_radius=float(np.abs(eigenvalues).max()), eigenvalues=eigenvalues,
                           jacobian=jacobian, fixed_point=z, fixed_point_residual=float(np.abs(residual).max()),
                           planned_residual=planned_residual, epsilon=epsilon)
+
+
+# ---------------------------------------------------------------------- the gait sensitivity norm
+INDICATORS = ("step_duration", "step_length")
+
+
+@dataclass
+class GaitSensitivity:
+    """Hobbelen and Wisse's gait sensitivity norm of the ideal closed loop (see :func:`gait_sensitivity_norm`)."""
+
+    norm: float                      # ||dg/de||_2 over all steps, both indicators
+    components: dict                 # per indicator: its share of the norm (same units)
+    first_step: dict                 # per indicator: D, the disturbed step's own response
+    spectral_radius: float           # of A, at the fixed point used
+    steps_summed: int
+    fixed_point_residual: float
+    epsilon: float
+    floor_epsilon: float
+    responses: np.ndarray            # (steps_summed, 2): dg_k per unit disturbance, k = 0, 1, ...
+
+    def summary(self) -> dict:
+        return {"gait_sensitivity_norm": _finite(self.norm),
+                "components": {k: _finite(v) for k, v in self.components.items()},
+                "first_step": {k: _finite(v) for k, v in self.first_step.items()},
+                "spectral_radius": _finite(self.spectral_radius), "steps_summed": self.steps_summed,
+                "fixed_point_residual": _finite(self.fixed_point_residual), "epsilon": self.epsilon,
+                "floor_epsilon": self.floor_epsilon, "disturbance": "floor height of one footstrike [m]",
+                "indicators": "step duration [s], step length [m]"}
+
+
+def gait_sensitivity_norm(gait: Gait, *, poincare: PoincareResult | None = None, epsilon: float = DEFAULT_EPSILON,
+                          floor_epsilon: float = 1e-5, tolerance: float = 1e-12,
+                          max_steps: int = 5000) -> GaitSensitivity:
+    """The gait sensitivity norm (Hobbelen and Wisse, IEEE T-RO 2007) of the ideal closed loop.
+
+    The disturbance ``e`` is the one Hobbelen and Wisse use for 2-D walkers: the floor height at one
+    footstrike (a step up or down of ``e`` metres, flat again afterwards); the gait indicators ``g`` are the
+    step duration and the step length. Linearised at the fixed point ``z*`` of the step-to-step map::
+
+        dz_{k+1} = A dz_k + B e_k,    dg_k = C dz_k + D e_k
+
+    (A: the Poincare Jacobian, B, C, D: central differences of :meth:`ReturnMap.step`), and the norm is the
+    2-norm of the indicators' response to a unit disturbance at step 0 over all later steps:
+    ``GSN^2 = |D|^2 + sum_{k >= 1} |C A^(k-1) B|^2`` (summed until the terms fall below ``tolerance``).
+    Units: s/m and m/m added in quadrature, as in the paper. ``poincare``: an earlier
+    :func:`poincare_analysis` of the same gait (its refined fixed point is reused).
+    """
+    step_map = ReturnMap(gait)
+    poincare = poincare or poincare_analysis(gait, epsilon=epsilon)
+    z = poincare.fixed_point
+
+    def indicators(z_in, floor=0.0):
+        z_next, duration, length = step_map.step(z_in, floor)
+        return z_next, np.array([duration, length])
+
+    a_columns, c_columns = [], []
+    for i in range(z.size):
+        delta = np.zeros_like(z)
+        delta[i] = epsilon
+        (zp, gp), (zm, gm) = indicators(z + delta), indicators(z - delta)
+        a_columns.append((zp - zm) / (2 * epsilon))
+        c_columns.append((gp - gm) / (2 * epsilon))
+    a, c = np.column_stack(a_columns), np.column_stack(c_columns)
+    (zp, gp), (zm, gm) = indicators(z, floor_epsilon), indicators(z, -floor_epsilon)
+    b, d = (zp - zm) / (2 * floor_epsilon), (gp - gm) / (2 * floor_epsilon)
+    responses = [d]
+    state = b
+    while len(responses) < max_steps:
+        responses.append(c @ state)
+        if float(responses[-1] @ responses[-1]) < tolerance and len(responses) > 10:
+            break
+        state = a @ state
+    responses = np.array(responses)
+    squares, steps = (responses ** 2).sum(axis=0), len(responses)
+    return GaitSensitivity(norm=float(math.sqrt(squares.sum())),
+                           components={name: float(math.sqrt(v)) for name, v in zip(INDICATORS, squares, strict=True)},
+                           first_step={name: float(v) for name, v in zip(INDICATORS, d, strict=True)},
+                           spectral_radius=float(np.abs(np.linalg.eigvals(a)).max()), steps_summed=steps,
+                           fixed_point_residual=poincare.fixed_point_residual, epsilon=epsilon,
+                           floor_epsilon=floor_epsilon, responses=responses)
