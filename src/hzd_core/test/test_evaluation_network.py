@@ -224,3 +224,22 @@ def test_atalante_runs_through_its_own_protocol():
     run = evaluate_gap(exo, Mismatch(), steps=1, protocol=True)
     assert run.steps == 1 and run.network["state_channel"]["lost"] == 0
     assert run.network["driver"]["watchdog_commands"] == 0 and run.network["driver"]["received"] > 100
+
+
+def test_the_latch_alone_survival_matches_the_channel():
+    from hzd_core.evaluation.network import latch_survival
+
+    assert latch_survival(0.0, 10000) == 1.0 and latch_survival(0.3, 4) == pytest.approx(1.0)
+    assert latch_survival(0.5, 5) == pytest.approx(1 - 0.5 ** 5)
+    trials, ticks, survived = 400, 2000, 0
+    for seed in range(trials):
+        channel = LockstepChannel(loss=0.2, seed=seed)
+        run = 0
+        for tick in range(ticks):
+            channel.send(b"s", BOARD, tick)
+            run = 0 if channel.receive(tick) is not None else run + 1
+            if run == 5:
+                break
+        survived += run < 5
+    expected = latch_survival(0.2, ticks)
+    assert abs(survived / trials - expected) < 3 * np.sqrt(expected * (1 - expected) / trials) + 0.01

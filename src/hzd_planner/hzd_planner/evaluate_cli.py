@@ -166,7 +166,8 @@ def cmd_gap(args, argv) -> int:
     gaits = _load_gaits(args.gaits)
     if args.mismatch is not None:
         mismatch = Mismatch.parse(args.mismatch)
-        options = {key: value for key, value in (("kp", args.kp), ("kd", args.kd)) if value is not None}
+        options = {key: value for key, value in (("kp", args.kp), ("kd", args.kd),
+                                                 ("stale_timeout", args.stale_timeout)) if value is not None}
         summaries = []
         for path, gait in gaits:
             steps = args.steps if args.max_time is None else int(args.max_time / gait.step_duration) + 10
@@ -320,6 +321,8 @@ def build_parser() -> argparse.ArgumentParser:
     gap.add_argument("--max-time", type=float, default=None,
                      help="with --mismatch: time cap [s] instead of a step cap (Atalante: 20)")
     gap.add_argument("--json", default=None, help="with --mismatch: write the summaries here")
+    gap.add_argument("--stale-timeout", type=float, default=None,
+                     help="with --mismatch: the controller's stale-state limit [s] (the Atalante demo: 0.05)")
     gap.add_argument("--protocol", action="store_true",
                      help="with --mismatch: through the driver protocol even with no loss or jitter")
 

@@ -621,7 +621,15 @@ def _cell(runs: list[dict], cap: int) -> dict:
             "wilson_high": round(high, 3), "mean_steps": round(float(steps.mean()), 2),
             "steps_standard_error": round(float(steps.std(ddof=1) / math.sqrt(len(steps))), 2) if len(steps) > 1
             else None, "median_slope": round(float(np.median(slopes)), 4) if slopes else None,
-            "failures": sorted({_reason(r["failure"]) for r in runs if r["failure"]})}
+            "failures": sorted({_reason(r["failure"]) for r in runs if r["failure"]}),
+            "failure_counts": _counts(_reason(r["failure"]) for r in runs if r["failure"])}
+
+
+def _counts(kinds) -> dict:
+    counts = {}
+    for kind in kinds:
+        counts[kind] = counts.get(kind, 0) + 1
+    return dict(sorted(counts.items()))
 
 
 def _reason(text: str) -> str:
@@ -790,6 +798,35 @@ def _f(value, digits=3):
     return str(value)
 
 
+def _latch_lines(report: dict) -> list[str]:
+    """Loss: measured survival against what the controller's stale-state latch alone allows (network.py)."""
+    if "loss" not in report["axes"]:
+        return []
+    from hzd_core.evaluation.network import TICK, latch_survival
+
+    levels = report["axes"]["loss"]["levels"]
+    steps = report["config"]["steps"]
+    lines = ["**loss against the stale-state latch alone**: survival if the only failure were 5 STATE datagrams "
+             f"lost in a row (5 ms stale limit) over {steps} nominal step durations, exact; failures by kind "
+             "(stale: the controller latched damping; fell: the robot fell first).", "",
+             "| gait | " + " | ".join(f"{100 * v:g} %: measured / latch alone (stale, fell)" for v in levels) + " |",
+             "|---|" + "---|" * len(levels)]
+    for g in report["gaits"]:
+        ticks = int(round(steps * g["step_duration"] / TICK))
+        cells = []
+        for level in levels:
+            cell = g["cells"].get(f"loss/{level:g}")
+            if cell is None:
+                cells.append("-")
+                continue
+            kinds = cell.get("failure_counts", {})
+            cells.append(f"{cell['survival']:.2f} / {latch_survival(level, ticks):.2f} "
+                         f"({kinds.get('stale state (controller damps)', 0)}, "
+                         f"{sum(v for k, v in kinds.items() if k.startswith('fell'))})")
+        lines.append(f"| {g['label']} | " + " | ".join(cells) + " |")
+    return lines + [""]
+
+
 def markdown(report: dict) -> str:
     config = report["config"]
     gaits = report["gaits"]
@@ -824,6 +861,7 @@ def markdown(report: dict) -> str:
             nominal_text = "-" if nominal is None else ("walked" if nominal["walked"] else f"fell {nominal['steps']}")
             lines.append(f"| {g['label']} | {nominal_text} | " + " | ".join(cells) + " |")
         lines.append("")
+    lines += _latch_lines(report)
     lines += ["Combined severities (every axis at once):", "", "| severity | " + " | ".join(
         f.name for f in fields(Mismatch)) + " |", "|---|" + "---|" * len(fields(Mismatch))]
     for severity, values in report["combined"].items():

@@ -228,3 +228,18 @@ class ProtocolLink:
                            and not (isinstance(v, float) and not math.isfinite(v))},
                 "board": board, "state_channel": self.to_driver.counters.__dict__.copy(),
                 "command_channel": self.to_board.counters.__dict__.copy()}
+
+
+def latch_survival(loss: float, ticks: int, run: int = 5) -> float:
+    """Probability that ``ticks`` STATE datagrams, each lost independently with probability ``loss``, never
+    lose ``run`` in a row: the survival the controller's stale-state latch alone allows (5 lost at 1 kHz trip
+    the 5 ms limit, see the module), whatever the gait does. Exact (a Markov chain on the current run length).
+    """
+    if run < 1 or ticks < 0:
+        raise ValueError("run must be >= 1 and ticks >= 0")
+    alive = np.zeros(run)
+    alive[0] = 1.0
+    for _ in range(int(ticks)):
+        lost = alive * loss
+        alive = np.concatenate(([alive.sum() * (1.0 - loss)], lost[:-1]))
+    return float(alive.sum())
