@@ -243,3 +243,12 @@ def test_the_latch_alone_survival_matches_the_channel():
         survived += run < 5
     expected = latch_survival(0.2, ticks)
     assert abs(survived / trials - expected) < 3 * np.sqrt(expected * (1 - expected) / trials) + 0.01
+
+
+def test_the_driver_takes_the_controllers_stale_limit(gait):
+    default = GapEngine(MujocoEngine(gait, Terrain.flat()), Mismatch(), 0, protocol=True)
+    assert default.link.hardware.state_timeout == 0.005            # AMBER's driver default (five packets)
+    relaxed = GapEngine(MujocoEngine(gait, Terrain.flat()), Mismatch(), 0, protocol=True, state_timeout=0.02)
+    assert relaxed.link.hardware.state_timeout == 0.02
+    run = evaluate_gap(gait, "loss=0.5", seed=0, steps=2, controller_options={"stale_timeout": 0.05})
+    assert run.failure == "" or not run.failure.startswith("controller damping: stale state")

@@ -136,7 +136,8 @@ class GapEngine:
     ``zero_dynamics``, ...).
     """
 
-    def __init__(self, inner, mismatch: Mismatch, seed: int, *, protocol: bool | None = None):
+    def __init__(self, inner, mismatch: Mismatch, seed: int, *, protocol: bool | None = None,
+                 state_timeout: float | None = None):
         import mujoco
 
         if getattr(inner, "name", None) != "mujoco" or not hasattr(inner, "sim"):
@@ -165,7 +166,7 @@ class GapEngine:
             robot = "amber3m" if hasattr(inner.sim, "place_on_ground") else "atalante"
             sensing = self._angles.size or self._noise is not None
             self.link = ProtocolLink(self, robot=robot, loss=mismatch.loss, jitter=mismatch.jitter, seed=seed,
-                                     sensor=self._sense if sensing else None)
+                                     sensor=self._sense if sensing else None, state_timeout=state_timeout)
             self.read_state = self.link.read
 
     def __getattr__(self, name):            # only called for attributes not found on the wrapper
@@ -281,14 +282,17 @@ def evaluate_gap(gait, mismatch: Mismatch | str | None = None, *, seed: int = 0,
     """One closed-loop MuJoCo run of ``gait`` on a robot ``mismatch`` away from the model (see the module).
 
     ``protocol``: route state and commands through the driver protocol (:mod:`.network`); None: when the
-    mismatch has loss or jitter. ``True`` with no mismatch is the demo's path with a perfect network."""
+    mismatch has loss or jitter. ``True`` with no mismatch is the demo's path with a perfect network. The
+    driver's stale-state limit is the controller's ``stale_timeout`` when ``controller_options`` sets one
+    (as the nodes pass theirs to the hardware), else the driver's default."""
     if isinstance(mismatch, str):
         mismatch = Mismatch.parse(mismatch)
     mismatch = mismatch or Mismatch()
     engines = []
 
     def wrapper(engine):
-        engines.append(GapEngine(engine, mismatch, seed, protocol=protocol))
+        engines.append(GapEngine(engine, mismatch, seed, protocol=protocol,
+                                 state_timeout=(controller_options or {}).get("stale_timeout")))
         return engines[-1]
 
     result = evaluate_gait(gait, terrain=terrain, steps=steps, engine="mujoco", safety=safety, name=name,

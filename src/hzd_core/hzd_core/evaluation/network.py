@@ -159,7 +159,7 @@ class ProtocolLink:
     """The driver stack of ``engine``'s robot between the robot and the controller (see the module)."""
 
     def __init__(self, engine, *, robot: str, loss: float = 0.0, jitter: float = 0.0, seed: int = 0,
-                 sensor=None):
+                 sensor=None, state_timeout: float | None = None):
         self.engine = engine
         self.tick = 0
         max_delay = int(round(jitter / TICK))
@@ -180,7 +180,8 @@ class ProtocolLink:
 
             board_address = ("127.0.0.1", DEFAULT_BOARD_PORT)
             self.hardware = AmberUdpHardware(board_host=board_address[0], board_port=board_address[1],
-                                             local_host=DRIVER_ADDRESS[0], local_port=DRIVER_ADDRESS[1], clock=clock)
+                                             local_host=DRIVER_ADDRESS[0], local_port=DRIVER_ADDRESS[1], clock=clock,
+                                             **({"state_timeout": state_timeout} if state_timeout else {}))
             self.board = SimBoard(board_sim, board_host=board_address[0], board_port=board_address[1],
                                   driver_host=DRIVER_ADDRESS[0], driver_port=DRIVER_ADDRESS[1],
                                   hold_until_enabled=False)
@@ -191,7 +192,7 @@ class ProtocolLink:
             board_address = ("127.0.0.1", DEFAULT_BRIDGE_PORT)
             self.hardware = AtalanteHardware(bridge_host=board_address[0], bridge_port=board_address[1],
                                              local_host=DRIVER_ADDRESS[0], local_port=DRIVER_ADDRESS[1],
-                                             model=engine.inner.sim.model, clock=clock)
+                                             model=engine.inner.sim.model, clock=clock, state_timeout=state_timeout)
             self.board = SimExo(board_sim, bridge_host=board_address[0], bridge_port=board_address[1],
                                 driver_host=DRIVER_ADDRESS[0], driver_port=DRIVER_ADDRESS[1])
         else:
