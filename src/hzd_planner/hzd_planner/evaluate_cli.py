@@ -309,7 +309,8 @@ def build_parser() -> argparse.ArgumentParser:
     gap.add_argument("--seeds", type=_positive_int, default=12, help="seeds per random-axis level (default 12)")
     gap.add_argument("--steps", type=_positive_int, default=30, help="step cap (default 30)")
     gap.add_argument("--axes", nargs="+", default=None,
-                     help="inertial torque_scale friction delay lag quantisation velocity_noise combined (default all)")
+                     help="inertial torque_scale friction delay lag quantisation velocity_noise combined "
+                          "protocol loss jitter (default all)")
     gap.add_argument("--terrain", default="flat")
     gap.add_argument("--workers", type=_positive_int, default=1)
     gap.add_argument("--no-poincare", action="store_true", help="skip the ideal loop's Poincare analysis")

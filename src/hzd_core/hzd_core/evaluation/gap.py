@@ -18,7 +18,11 @@ node's ``HzdController`` at 1 kHz, torque held for the tick, flat ground) with t
   encoder resolution (joints: 8192 counts/rev through the 91.43 gear, 8.4 urad; torso pitch: 8192
   counts through 3:1, 0.26 mrad -- amber3m.yaml ``transmission``);
 * **velocity_noise** ``sigma`` [rad/s]: white Gaussian noise on the pitch and joint rates the
-  controller sees, a fresh draw every tick.
+  controller sees, a fresh draw every tick;
+* **loss** ``p`` and **jitter** [s]: state and commands go through the robot's driver protocol
+  (:mod:`.network`: the real codecs, ``UdpEndpoint``, ``PacketHardware`` and simulated board, in
+  lockstep), each datagram lost with probability ``p`` or delayed 0..jitter in whole ticks; the study's
+  ``protocol`` axis runs that path with a perfect network.
 
 The random draws come from ``numpy`` generators seeded by ``(seed, axis)``, so one seed is one robot
 whatever the other axes, and the same seed at a larger level is the same robot, further off (common
@@ -28,8 +32,7 @@ mismatch the wrapper is not used at all and the run is exactly the nominal evalu
 Falls are detected on the true state (the fall criteria of :mod:`.engines`); the zero-dynamics samples
 of the result come from the state the controller saw.
 
-Not built: packet loss and jitter on the real UDP codecs (the loop runs in lockstep, no network), the
-Ray path (``--workers`` uses local processes), mismatch in the exact hybrid engine.
+Not built: the Ray path (``--workers`` uses local processes), mismatch in the exact hybrid engine.
 
 :func:`run_gap_study` is the study of ``hzd-evaluate gap``: per gait, a survival curve (runs that
 walked the step cap, Wilson 95 % intervals) against each axis and the combination, a first-order
@@ -751,6 +754,14 @@ def write_figures(out_dir: Path, report: dict) -> None:
                                    elinewidth=0.8, alpha=0.9, label=g["label"])
                 else:
                     panel.plot(xs, ys, "o-", color=color, lw=1.4, ms=3.5, label=g["label"])
+            if axis_name == "loss" and quantity == "survival":      # what the stale-state latch alone allows
+                from hzd_core.evaluation.network import TICK, latch_survival
+
+                losses = np.linspace(0.0, max(report["axes"]["loss"]["levels"]), 41)
+                for i, (color, g) in enumerate(zip(COLORS, report["gaits"], strict=False)):
+                    ticks = int(round(report["config"]["steps"] * g["step_duration"] / TICK))
+                    panel.plot(losses * scale, [latch_survival(p, ticks) for p in losses], ":", color=color, lw=1.0,
+                               label="latch alone" if i == 0 else None)
             seeds = report["config"]["seeds"] if report["axes"][axis_name]["random"] else 1
             panel.set_title(f"{axis_name} ({seeds} seed{'s' if seeds > 1 else ''}/level)", fontsize=9)
             panel.set_xlabel(UNITS[axis_name] if axis_name not in DISPLAY_SCALE else UNITS[axis_name], fontsize=8)
@@ -774,19 +785,22 @@ def write_figures(out_dir: Path, report: dict) -> None:
     labels = {"saltation_norm": r"planned $\|S_e\|_2$", "poincare_rho_ideal": r"Poincare $\rho$ (ideal loop, nominal)",
               "push_convergence_factor": "push convergence factor (MuJoCo)",
               "median_slope_under_mismatch": "fitted step-to-step slope under mismatch"}
+    # the mechanical axes' pooled survival; a study of the network axes alone: theirs
+    mechanical = any(g.get("overall_random") for g in report["gaits"])
+    outcome = "survival_all_random" if mechanical else "survival_network"
     for panel, measure in zip(panels, PREDICTORS, strict=True):
         for color, g in zip(COLORS, report["gaits"], strict=False):
-            y = outcomes(g)["survival_all_random"]
+            y = outcomes(g)[outcome]
             if g.get(measure) is None or y is None:
                 continue
             panel.scatter(g[measure], y, color=color, s=30)
             panel.annotate(g["label"], (g[measure], y), fontsize=7)
         if measure == "saltation_norm":
             panel.set_xscale("log")
-        rho = report["prediction"][measure]["survival_all_random"]
+        rho = report["prediction"][measure][outcome]
         panel.set_title(f"Spearman {rho if rho is not None else '-'}", fontsize=9)
         panel.set_xlabel(labels[measure], fontsize=8)
-        panel.set_ylabel("survival, all random-axis runs", fontsize=8)
+        panel.set_ylabel("survival, all random-axis runs" if mechanical else "survival, loss + jitter runs", fontsize=8)
         panel.grid(alpha=0.3)
     figure.suptitle("Which first-order measure predicts survival across the gap?", fontsize=10)
     figure.tight_layout()
@@ -870,13 +884,27 @@ def markdown(report: dict) -> str:
         f.name for f in fields(Mismatch)) + " |", "|---|" + "---|" * len(fields(Mismatch))]
     for severity, values in report["combined"].items():
         lines.append(f"| {severity} | " + " | ".join(f"{v:g}" for v in values.values()) + " |")
-    lines += ["", "## Pooled per gait: plausible mismatch and beyond", "",
-              "Random-axis runs pooled per gait; plausible levels: " + ", ".join(
-                  f"{axis} {'/'.join(f'{v:g}' for v in levels)}" for axis, levels in PLAUSIBLE.items())
-              + "; beyond: the other levels.", "",
-              "| gait | plausible: walked / runs | survival [Wilson 95 %] | mean steps | beyond: walked / runs "
-              "| survival [Wilson 95 %] | mean steps |", "|---|---|---|---|---|---|---|"]
-    for g in gaits:
+    if any(g.get("network_all") for g in gaits):
+        lines += ["", "## Network (loss and jitter) pooled per gait", "",
+                  "| gait | through the protocol, nothing lost | loss + jitter: walked / runs | survival [Wilson 95 %] "
+                  "| mean steps | failures |", "|---|---|---|---|---|---|"]
+        for g in gaits:
+            cell, lossless = g.get("network_all") or {}, g.get("protocol_lossless")
+            lossless_text = "-" if lossless is None else (
+                "walked" if lossless["walked"] else f"fell {lossless['steps']}")
+            lines.append(f"| {g['label']} | {lossless_text} | {cell.get('walked', '-')}/{cell.get('n', '-')} | "
+                         f"{_f(cell.get('survival'), 3)} [{_f(cell.get('wilson_low'), 3)}, "
+                         f"{_f(cell.get('wilson_high'), 3)}] | {_f(cell.get('mean_steps'), 4)} | "
+                         f"{cell.get('failure_counts') or 'none'} |")
+    pooled = [g for g in gaits if g.get("overall_random")]      # none in a study of the network axes alone
+    if pooled:
+        lines += ["", "## Pooled per gait: plausible mismatch and beyond", "",
+                  "Random-axis runs pooled per gait; plausible levels: " + ", ".join(
+                      f"{axis} {'/'.join(f'{v:g}' for v in levels)}" for axis, levels in PLAUSIBLE.items())
+                  + "; beyond: the other levels.", "",
+                  "| gait | plausible: walked / runs | survival [Wilson 95 %] | mean steps | beyond: walked / runs "
+                  "| survival [Wilson 95 %] | mean steps |", "|---|---|---|---|---|---|---|"]
+    for g in pooled:
         row = [g["label"]]
         for part in ("plausible", "beyond"):
             cell = g.get(part) or {}

@@ -234,7 +234,7 @@ def write_figure(path: Path, measures: dict, outcomes: dict, comparison: dict) -
     figure.suptitle("Which first-order quantity predicts survival? (Wilson 95 % intervals; a predictor of "
                     "robustness should correlate negatively)", fontsize=9.5)
     figure.tight_layout()
-    figure.savefig(path, dpi=72)
+    figure.savefig(path, dpi=60)
     plt.close(figure)
 
 
