@@ -145,7 +145,7 @@ class _Run:
         stall = STALL_STEPS * self.gait.step_duration
         self._schedule_push(0.0)             # a push during step 0
         # An engine behind a driver protocol (gap.GapEngine with its network link) hands the RobotState the
-        # driver read: stamped when its packet arrived, None before the first. Otherwise: a fresh state a tick.
+        # driver read: stamped when it was first read, None before the first. Otherwise: a fresh state a tick.
         read_state = getattr(sim, "read_state", None)
         started = False
         while sim.time < max_time:

@@ -9,7 +9,7 @@ controller, as in the demo, but on the simulated clock:
   COMMANDs with ``decode_command``, holds the newest one (the board's sample-and-hold), converts
   current to torque and applies zero current after its command watchdog;
 * the **driver side** is the driver's ``PacketHardware`` (``AmberUdpHardware``,
-  ``AtalanteHardware``): ``read()`` returns the newest valid STATE stamped when it arrived (an old one
+  ``AtalanteHardware``): ``read()`` returns the newest valid STATE stamped when first read (an old one
   again, same stamp, when nothing new came), ``write()`` clamps, converts to current, encodes a
   COMMAND -- or sends the disabling command when the newest state is older than its
   ``state_timeout`` (the watchdog); the controller itself damps (latched) on a state older than its
@@ -117,6 +117,7 @@ class LoopbackSocket:
         self.closed = False
 
     def sendto(self, data, peer) -> int:
+        """Into the outgoing channel, whatever ``peer`` (an endpoint talks to its one peer)."""
         self._outgoing.send(bytes(data), self.address, self._tick())
         return len(data)
 
