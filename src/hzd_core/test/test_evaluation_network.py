@@ -252,3 +252,18 @@ def test_the_driver_takes_the_controllers_stale_limit(gait):
     assert relaxed.link.hardware.state_timeout == 0.02
     run = evaluate_gap(gait, "loss=0.5", seed=0, steps=2, controller_options={"stale_timeout": 0.05})
     assert run.failure == "" or not run.failure.startswith("controller damping: stale state")
+
+
+def test_the_study_runs_the_network_axes_and_reports_them(tmp_path):
+    if not TORQUE_GAIT.is_file():
+        pytest.skip("gait file missing")
+    from hzd_core.evaluation.gap import GapConfig, run_gap_study
+
+    config = GapConfig(gaits=(str(TORQUE_GAIT),), axes=("protocol", "loss"), seeds=1, steps=1, poincare=False)
+    report = run_gap_study(tmp_path, config, log=lambda _: None)
+    gait = report["gaits"][0]
+    assert gait["protocol_lossless"]["walked"] and gait["protocol_lossless"]["network"]["states_lost"] == 0
+    assert gait["network_all"]["n"] == len(AXES["loss"][0]) and gait["overall_random"] is None
+    text = (tmp_path / "gap.md").read_text()
+    assert "loss against the stale-state latch alone" in text and "Network (loss and jitter) pooled" in text
+    assert "Pooled per gait: plausible" not in text            # no mechanical axes in this study
