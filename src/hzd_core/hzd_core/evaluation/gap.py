@@ -53,6 +53,7 @@ from pathlib import Path
 import numpy as np
 
 from hzd_core.evaluation.closed_loop import evaluate_gait
+from hzd_core.evaluation.results import table_cell as _f  # the tables' number format, short
 
 JOINT_QUANTUM = 2.0 * math.pi / (8192 * 91.4286)   # rad: motor-side encoder through the gear
 PITCH_QUANTUM = 2.0 * math.pi / (8192 * 3.0)       # rad: torso encoder through the 3:1 reduction
@@ -806,14 +807,6 @@ def write_figures(out_dir: Path, report: dict) -> None:
     figure.tight_layout()
     figure.savefig(out_dir / "gap_predictors.png", dpi=72)
     plt.close(figure)
-
-
-def _f(value, digits=3):
-    if value is None:
-        return "-"
-    if isinstance(value, float):
-        return f"{value:.{digits}g}" if math.isfinite(value) else "-"
-    return str(value)
 
 
 def _latch_lines(report: dict) -> list[str]:

@@ -111,6 +111,15 @@ class EvaluationResult:
         }
 
 
+def table_cell(value, digits: int = 3) -> str:
+    """A number for a Markdown table: ``digits`` significant digits, "-" for None, NaN and inf."""
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        return f"{value:.{digits}g}" if math.isfinite(value) else "-"
+    return str(value)
+
+
 def _round(value, digits: int = 6):
     if value is None or not math.isfinite(value):
         return None

@@ -25,13 +25,13 @@ from __future__ import annotations
 
 import itertools
 import json
-import math
 import time
 from pathlib import Path
 
 import numpy as np
 
 from hzd_core.evaluation.gap import wilson_interval
+from hzd_core.evaluation.results import table_cell as _f  # the tables' number format, short
 
 MEASURES = ("saltation_norm", "spectral_radius", "gait_sensitivity_norm")
 LABELS = {"saltation_norm": r"planned $\|S_e\|_2$", "spectral_radius": r"Poincare $\rho$ (ideal loop)",
@@ -236,14 +236,6 @@ def write_figure(path: Path, measures: dict, outcomes: dict, comparison: dict) -
     figure.tight_layout()
     figure.savefig(path, dpi=60)
     plt.close(figure)
-
-
-def _f(value, digits=3):
-    if value is None:
-        return "-"
-    if isinstance(value, float):
-        return f"{value:.{digits}g}" if math.isfinite(value) else "-"
-    return str(value)
 
 
 def markdown(report: dict, measures: dict, outcomes: dict) -> str:
