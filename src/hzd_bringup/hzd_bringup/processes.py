@@ -2,10 +2,15 @@
 
 Every child gets localhost-only DDS discovery and the caller's ROS domain. Stopping sends
 SIGINT (what Ctrl-C does, so nodes finalise logs and sockets), then SIGKILL after a grace period.
+On Linux every child is also told to get SIGTERM when the process that started it dies
+(``PR_SET_PDEATHSIG``): a demo killed with SIGKILL cannot stop its children in order, and they run in
+sessions of their own, so without it a planner or a recorder outlived it and answered the next
+test's requests on the same ROS domain.
 """
 
 from __future__ import annotations
 
+import ctypes
 import os
 import signal
 import subprocess
@@ -23,6 +28,17 @@ def ros_environment(**extra) -> dict:
     env["PYTHONUNBUFFERED"] = "1"
     env.update({key: str(value) for key, value in extra.items()})
     return env
+
+
+PR_SET_PDEATHSIG = 1
+
+
+def _terminate_with_parent() -> None:
+    """In the child, before exec: SIGTERM when the parent dies (Linux; elsewhere nothing)."""
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    except (OSError, AttributeError):
+        pass
 
 
 def python_module(module: str, *args: str) -> list[str]:
@@ -82,6 +98,7 @@ class ProcessGroup:
                 stderr=subprocess.STDOUT,
                 env=ros_environment(**self.environment, **environment),
                 start_new_session=True,  # a Ctrl-C on the terminal reaches us, we stop the children in order
+                preexec_fn=_terminate_with_parent if sys.platform == "linux" else None,
             )
         process = ManagedProcess(name, popen, log_path)
         self.processes.append(process)
