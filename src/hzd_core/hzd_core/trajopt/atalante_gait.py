@@ -173,6 +173,7 @@ class AtalanteGaitProblem:
         self.model = model
         self.with_saltation = bool(with_saltation)
         self._torque_problem = None
+        self._torque_factory = None       # builds (or fetches) the torque-only NLP when first needed
         self.kin = AtalanteKinematics(model)
         self.num_intervals = int(num_intervals)
         self.num_nodes = 2 * self.num_intervals + 1
@@ -191,9 +192,14 @@ class AtalanteGaitProblem:
             # the torque cost is O(0.1) and every row is in SI units: IPOPT's gradient scaling only
             # slowed it down (223 iterations against 62 from the stepping guess)
             ipopt["nlp_scaling_method"] = "none"
-        common = {"iteration_callback": self._reporter, "print_time": False, **self._derivatives}
-        self.solver = ca.nlpsol("atalante_gait", "ipopt", self.nlp, {**common, "ipopt": ipopt})
-        self.warm_solver = ca.nlpsol("atalante_gait_warm", "ipopt", self.nlp, {**common, "ipopt": {
+        # No lam_p and no nlp_grad (nothing reads the parameters' multipliers; the derivatives are given),
+        # and the NLP as a Function: nlpsol's set-up 1.7 s -> 0.3 s a solver (issue 16)
+        common = {"iteration_callback": self._reporter, "print_time": False, "calc_lam_p": False,
+                  "no_nlp_grad": True, **self._derivatives}
+        nlp_function = ca.Function("nlp", [self.nlp["x"], self.nlp["p"]], [self.nlp["f"], self.nlp["g"]],
+                                   ["x", "p"], ["f", "g"])
+        self.solver = ca.nlpsol("atalante_gait", "ipopt", nlp_function, {**common, "ipopt": ipopt})
+        self.warm_solver = ca.nlpsol("atalante_gait_warm", "ipopt", nlp_function, {**common, "ipopt": {
             **ipopt, "warm_start_init_point": "yes", "mu_init": 1e-3, "warm_start_bound_push": 1e-6,
             "warm_start_mult_bound_push": 1e-6}})
         self.build_time = time.perf_counter() - start
@@ -463,6 +469,8 @@ class AtalanteGaitProblem:
         """The same NLP without the saltation blocks (a prefix of this one): the (w1, 0) stage, fast."""
         if not self.with_saltation:
             return self
+        if self._torque_problem is None and self._torque_factory is not None:
+            self._torque_problem = self._torque_factory()
         if self._torque_problem is None:
             self._torque_problem = AtalanteGaitProblem(self.model, num_intervals=self.num_intervals,
                                                        schatten_p=self.schatten_p, gains=(self.kp, self.kd),
@@ -504,7 +512,7 @@ class AtalanteGaitProblem:
         return step_duration or DEFAULT_STEP_DURATION, step_length or DEFAULT_STEP_LENGTH, None
 
     def solve(self, *, w1: float, w2: float, guess=None, step_duration=None, step_length=None, speed=None,
-              time_limit: float = 120.0, progress=None) -> AtalanteGaitSolution:
+              time_limit: float = 120.0, progress=None, multipliers=None) -> AtalanteGaitSolution:
         """Solve for (w1, w2) and the targets (defaults: 0.2 m steps of 0.8 s).
 
         Without a ``guess``: the torque-only gait (1, 0) from :meth:`stepping_guess`, then the
@@ -512,6 +520,7 @@ class AtalanteGaitProblem:
         divided by the larger-priority one (w2 if positive, else w1) before IPOPT sees them -- the
         optimum depends on their ratio only, and the paper's (1e-6, 1e6) would otherwise hand
         IPOPT an objective of 1e9 or of 1e-7; ``objective`` is reported in the caller's weights.
+        ``multipliers`` ``(lam_x, lam_g)`` with a ``guess``: a primal-dual warm start (a gait library's entry).
         """
         scale = w2 if w2 > 0 else w1
         if not scale > 0:
@@ -520,14 +529,14 @@ class AtalanteGaitProblem:
             step_duration=step_duration, step_length=step_length, speed=speed)
         with self._lock:
             solution = self._solve(w1 / scale, w2 / scale, guess, step_duration, step_length, speed, time_limit,
-                                   progress)
+                                   progress, multipliers)
         solution.objective *= scale
         return solution
 
-    def _solve(self, w1, w2, guess, step_duration, step_length, speed, time_limit, progress):
+    def _solve(self, w1, w2, guess, step_duration, step_length, speed, time_limit, progress, multipliers=None):
         bounds = self.bounds_for(step_duration=step_duration, step_length=step_length, speed=speed)
         if guess is not None:
-            return self._run(w1, w2, guess, *bounds, time_limit, progress)
+            return self._run(w1, w2, guess, *bounds, time_limit, progress, multipliers)
         length = step_length if step_length is not None else speed * step_duration
         duration = step_duration if step_duration is not None else step_length / speed
         torque = self.torque_problem
@@ -694,14 +703,15 @@ def atalante_gait_problem(subject=None, *, num_intervals: int = DEFAULT_INTERVAL
     """The gait NLP for the exoskeleton with ``subject`` (a HumanSubject; None: empty), built once per process.
 
     ``with_saltation=False``: the torque-only NLP (seconds to build; enough for w2 = 0). The full NLP
-    shares the cached torque-only one for its first continuation stage.
+    shares the cached torque-only one for its first continuation stage (built when first needed).
     """
     model = build_model(subject)
     if not with_saltation:
         return AtalanteGaitProblem(model, num_intervals=num_intervals, schatten_p=schatten_p, with_saltation=False)
     problem = AtalanteGaitProblem(model, num_intervals=num_intervals, schatten_p=schatten_p)
-    problem._torque_problem = atalante_gait_problem(subject, num_intervals=num_intervals, schatten_p=schatten_p,
-                                                    with_saltation=False)
+    # built on first use (the cold continuation's first stage), not for a warm start from a gait library
+    problem._torque_factory = lambda: atalante_gait_problem(subject, num_intervals=num_intervals,
+                                                            schatten_p=schatten_p, with_saltation=False)
     return problem
 
 

@@ -10,6 +10,7 @@ periodicity (and, when the surrogate is in the NLP, saltation-consistency) check
 
 from __future__ import annotations
 
+import logging
 import time
 
 import numpy as np
@@ -17,6 +18,8 @@ import numpy as np
 from hzd_core.trajopt import atalante_gait as nlp
 
 SUBJECT_KEYS = ("height", "mass", "thigh_length", "shank_length")
+
+log = logging.getLogger(__name__)
 
 
 def subject_from_request(subject: dict | None):
@@ -53,23 +56,66 @@ def request_problems(request) -> list[str]:
     return problems
 
 
+def solution_failures(problem, solution, metrics=None) -> list[str]:
+    """Why a solve is not a gait (empty when it is): not converged, a constraint or an independent check off."""
+    from hzd_core.planning import CHECK_TOLERANCE
+
+    metrics = nlp.atalante_gait_metrics(problem, solution) if metrics is None else metrics
+    failures = [] if solution.converged else [f"IPOPT did not converge: {solution.status}"]
+    failures += [f"{name} violated by {value:.2e}" for name, value in solution.residuals.items()
+                 if not value <= CHECK_TOLERANCE]
+    checks = ["periodicity_error"] + (["saltation_consistency"] if metrics["saltation_consistency"] is not None
+                                      else [])
+    failures += [f"independent {name} check off by {metrics[name]:.2e}" for name in checks
+                 if not metrics[name] <= CHECK_TOLERANCE]
+    return failures
+
+
 def plan_atalante(request, progress=None):
-    """Solve the 3D NLP for a validated request; a PlanResult (gait only when every check passes)."""
+    """Solve the 3D NLP for a validated request; a PlanResult (gait only when every check passes).
+
+    Without an ``initial_guess`` the solve starts from the nearest entry of the shipped gait library
+    (:mod:`hzd_core.trajopt.atalante_library`); when none fits, the file is missing or damaged (logged), or
+    that solve does not give a gait that passes the checks, it is solved cold (torque-only gait first).
+    """
     from hzd_core.planning import CHECK_TOLERANCE, PlanResult
+    from hzd_core.trajopt import atalante_library
 
     start = time.perf_counter()
     subject = subject_from_request(request.subject)
     num_intervals = ((request.num_nodes or nlp.DEFAULT_INTERVALS * 2 + 1) - 1) // 2
     problem = nlp.atalante_gait_problem(subject, num_intervals=num_intervals, with_saltation=request.w2 > 0)
     build_time = time.perf_counter() - start
-    guess = None if request.initial_guess is None else guess_from_gait(problem, request.initial_guess)
-    solution = problem.solve(w1=request.w1, w2=request.w2, guess=guess, step_duration=request.step_duration,
-                             step_length=request.step_length, speed=request.speed, time_limit=request.time_limit,
-                             progress=progress)
+    targets_given = dict(step_duration=request.step_duration, step_length=request.step_length, speed=request.speed)
+    solve = dict(w1=request.w1, w2=request.w2, **targets_given, progress=progress)
+    warm, source = None, "initial_guess"
+    if request.initial_guess is not None:
+        guess = guess_from_gait(problem, request.initial_guess)
+        solution = problem.solve(guess=guess, time_limit=request.time_limit, **solve)
+    else:
+        duration, length, speed = problem.default_targets(**targets_given)
+        warm, source = atalante_library.warm_start(
+            problem, subject, request.w1, request.w2,
+            {"step_duration": duration, "step_length": length, "speed": speed})
+        solution = None
+        if warm is not None:
+            solution = problem.solve(guess=warm.guess, multipliers=warm.multipliers, time_limit=request.time_limit,
+                                     **solve)
+            failures = solution_failures(problem, solution)
+            if failures:
+                log.warning("Atalante gait from the %s did not pass (%s); solving it cold", source,
+                            "; ".join(failures))
+                source = f"torque-only gait (cold; the {source} failed: {failures[0]})"
+                warm_wall = solution.wall_time
+                solution = problem.solve(time_limit=max(request.time_limit - warm_wall, 1e-3), **solve)
+                solution.wall_time += warm_wall
+        else:
+            source = f"torque-only gait (cold; {source})"
+            solution = problem.solve(time_limit=request.time_limit, **solve)
     wall = time.perf_counter() - start
     metrics = nlp.atalante_gait_metrics(problem, solution)
     metrics.update(wall_time=wall, build_time=build_time, solve_time=solution.wall_time,
-                   solver_status=solution.status)
+                   solver_status=solution.status, initial_point=source)
     failures = [f"{name} violated by {value:.2e}" for name, value in solution.residuals.items()
                 if not value <= CHECK_TOLERANCE]
     checks = ["periodicity_error"] + (["saltation_consistency"] if metrics["saltation_consistency"] is not None
