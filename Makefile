@@ -4,7 +4,7 @@ ROOT := $(abspath .)
 STAMP := ros2_ws/install/.setup-stamp
 SOURCES := $(shell find src ros2_ws/fallback -name package.xml -o -name setup.py -o -name CMakeLists.txt -o -name '*.msg' -o -name '*.srv' 2>/dev/null)
 
-.PHONY: setup demo demo-exo test lint bench clean
+.PHONY: setup demo demo-exo test lint bench atalante-library clean
 
 $(STAMP): ros2_ws/requirements.txt ros2_ws/bootstrap.sh ros2_ws/fix_wheels.py $(SOURCES)
 	bash ros2_ws/bootstrap.sh
@@ -27,6 +27,10 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	bash ros2_ws/run_benchmarks.sh
+
+# rebuild the shipped Atalante gait library (after a change of the NLP; tens of minutes on 2 cores)
+atalante-library: $(STAMP)
+	source ros2_ws/env.sh && python -m hzd_core.trajopt.atalante_library build
 
 clean:
 	rm -rf ros2_ws/build ros2_ws/install ros2_ws/log

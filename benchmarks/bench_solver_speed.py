@@ -12,9 +12,15 @@ In one run, on this machine (printed first, with its load):
   (weights not asked before) through the warm node, by the plan_gait action (what ``request_gait``
   uses) and by the service, round trip from the client's call to its answer; and one ``request_gait``
   process for a new gait (its own rclpy start and DDS discovery, 1-2 s here, included);
-* with ``--atalante``: ``hzd-plan --robot atalante`` for (1, 1e-3) and (1e-6, 1e6), cold (minutes).
+* with ``--atalante``: ``hzd-plan --robot atalante`` for (1, 1e-3), (1e-6, 1e6) and (0, 1e6), each a fresh
+  process, for the empty exoskeleton and wearers that are not in the shipped gait library (1.58 m 55 kg,
+  1.83 m 95 kg; ``--atalante-subjects``), with the default settings (the solve starts from the library's
+  nearest gait); with ``--atalante-cold`` also the same processes with the library off
+  (``HZD_ATALANTE_LIBRARY=off``: the cold continuation from the torque-only gait, minutes each) and the
+  relative objective difference and largest node-state difference of each pair (the same optimum?).
 
-    source ros2_ws/env.sh && python benchmarks/bench_solver_speed.py [--repeat 3] [--atalante] [--json PATH]
+    source ros2_ws/env.sh && python benchmarks/bench_solver_speed.py [--repeat 3] [--atalante [--atalante-cold]]
+        [--no-amber] [--no-planner] [--json PATH]
 
     # the same figures for another checkout (e.g. the code before a change), side by side:
     PYTHONPATH=OTHER/src/hzd_core:OTHER/src/hzd_planner:$PYTHONPATH python benchmarks/bench_solver_speed.py --modules
@@ -43,7 +49,8 @@ from machine import describe_machine  # noqa: E402 (benchmarks/machine.py, next 
 NEW_GAITS_ACTION = [(0.0, 1.0), (1.0, 0.3), (0.5, 1.0), (1.0, 2.0)]    # none asked before in the run
 NEW_GAITS_SERVICE = [(2.0, 1.0), (1.0, 0.5)]
 REQUEST_GAIT_WEIGHTS = (1.0, 0.7)
-ATALANTE_WEIGHTS = [(1.0, 1e-3), (1e-6, 1e6)]
+ATALANTE_WEIGHTS = [(1.0, 1e-3), (1e-6, 1e6), (0.0, 1e6)]
+ATALANTE_SUBJECTS = ["empty", "1.58,55", "1.83,95"]     # the two wearers are not library entries
 
 
 USE_MODULES = False     # --modules: ``python -m`` instead of the console scripts (another checkout via PYTHONPATH)
@@ -55,28 +62,32 @@ def executable(name: str, module: str) -> list[str]:
     return [found] if found else [sys.executable, "-m", module]
 
 
-def environment(nlp_cache: Path, domain: int) -> dict:
+def environment(nlp_cache: Path, domain: int, **extra) -> dict:
     env = dict(os.environ, HZD_NLP_CACHE_DIR=str(nlp_cache), ROS_DOMAIN_ID=str(domain),
-               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1", **extra)
     return env
 
 
 # ---------------------------------------------------------------------- hzd-plan processes
-def run_hzd_plan(arguments: list[str], nlp_cache: Path, domain: int, folder: Path, timeout: float) -> dict:
+def run_hzd_plan(arguments: list[str], nlp_cache: Path, domain: int, folder: Path, timeout: float,
+                 **extra_environment) -> dict:
     """One fresh ``hzd-plan`` process: wall time, exit status, and what it reports."""
     output = folder / f"gait_{time.monotonic_ns()}.yaml"
     command = executable("hzd-plan", "hzd_planner.cli") + [*arguments, "-q", "-o", str(output)]
     start = time.perf_counter()
-    completed = subprocess.run(command, env=environment(nlp_cache, domain), capture_output=True, text=True,
-                               timeout=timeout)
+    completed = subprocess.run(command, env=environment(nlp_cache, domain, **extra_environment), capture_output=True,
+                               text=True, timeout=timeout)
     wall = time.perf_counter() - start
-    result = {"wall": wall, "exit": completed.returncode}
+    result = {"wall": wall, "exit": completed.returncode, "load_after": os.getloadavg()[0]}
     if completed.returncode == 0:
         from hzd_core.gait import Gait
 
-        metrics = Gait.load(output).metrics
+        gait = Gait.load(output)
+        metrics = gait.metrics
         result.update({key: metrics.get(key) for key in ("objective", "iterations", "build_time", "solve_time",
-                                                          "nlp_cache", "saltation_norm", "torque_cost")})
+                                                          "nlp_cache", "saltation_norm", "torque_cost",
+                                                          "initial_point")})
+        result["gait_file"] = str(output)
     else:
         result["error"] = (completed.stderr or completed.stdout).strip().splitlines()[-1:]
     return result
@@ -252,11 +263,50 @@ def _solved_in(text: str):
     return float(match.group(1)) if match else None
 
 
+def atalante_hzd_plan(subjects, weights, cold: bool, nlp_cache: Path, domain: int, folder: Path) -> list[dict]:
+    """Fresh ``hzd-plan --robot atalante`` processes: the default path, and with ``cold`` the library off."""
+    runs = []
+    for subject in subjects:
+        wearer = [] if subject == "empty" else ["--subject", *subject.split(",")]
+        for w1, w2 in weights:
+            arguments = ["--robot", "atalante", "--w1", repr(w1), "--w2", repr(w2), *wearer]
+            run = {"w1": w1, "w2": w2, "subject": subject, "library": "default",
+                   **run_hzd_plan(arguments, nlp_cache, domain, folder, timeout=1800)}
+            runs.append(run)
+            print(f"  atalante {subject} ({w1:g}, {w2:g}): {run['wall']:.1f} s, {run.get('iterations')} it, "
+                  f"from {run.get('initial_point')}", flush=True)
+            if cold:
+                reference = {"w1": w1, "w2": w2, "subject": subject, "library": "off",
+                             **run_hzd_plan(arguments, nlp_cache, domain, folder, timeout=3600,
+                                            HZD_ATALANTE_LIBRARY="off")}
+                runs.append(reference)
+                print(f"  atalante {subject} ({w1:g}, {w2:g}), library off: {reference['wall']:.1f} s, "
+                      f"{reference.get('iterations')} it", flush=True)
+                if run["exit"] == 0 and reference["exit"] == 0:
+                    run.update(_difference(run, reference))
+    return runs
+
+
+def _difference(run: dict, reference: dict) -> dict:
+    """Relative objective difference and the largest node-state (q, dq) difference of two gait files."""
+    import numpy as np
+
+    from hzd_core.gait import Gait
+
+    a, b = Gait.load(run["gait_file"]).trajectory, Gait.load(reference["gait_file"]).trajectory
+    states = max(float(np.abs(np.asarray(a[key]) - np.asarray(b[key])).max()) for key in ("q", "dq"))
+    relative = abs(run["objective"] - reference["objective"]) / max(abs(reference["objective"]), 1e-300)
+    return {"cold_objective_relative": relative, "cold_state_difference": states,
+            "cold_iterations": reference.get("iterations"), "cold_wall": reference["wall"]}
+
+
 # ---------------------------------------------------------------------- report
 def report(results: dict) -> None:
     rows = []
-    plan = results["hzd_plan_amber"]
+    plan = results.get("hzd_plan_amber", {})
     for label, key in (("empty NLP cache", "empty_nlp_cache"), ("warm NLP cache", "warm_nlp_cache")):
+        if key not in plan:
+            continue
         walls = [run["wall"] for run in plan[key]]
         first = plan[key][-1]
         rows.append((f"hzd-plan amber3m (1, 1), {label}", _seconds(statistics.median(walls)),
@@ -286,9 +336,15 @@ def report(results: dict) -> None:
         rows.append((f"request_gait process, new gait ({entry['w1']:g}, {entry['w2']:g})", _seconds(entry["wall"]),
                      f"exit {entry['exit']}; planner solved it in {entry['planner_note']} s", ""))
     for run in results.get("hzd_plan_atalante", []):
-        rows.append((f"hzd-plan atalante ({run['w1']:g}, {run['w2']:g})", _seconds(run["wall"]),
-                     f"exit {run['exit']}, {run.get('iterations')} it, objective {run.get('objective')}",
-                     "< 15 s" if run["w2"] < 1 else "< 30 s"))
+        same = ""
+        if run.get("cold_objective_relative") is not None:
+            same = (f"; vs cold: objective {run['cold_objective_relative']:.1e} relative, states "
+                    f"{run['cold_state_difference']:.1e}")
+        rows.append((f"hzd-plan atalante ({run['w1']:g}, {run['w2']:g}) {run['subject']}"
+                     f"{', library off' if run.get('library') == 'off' else ''}", _seconds(run["wall"]),
+                     f"exit {run['exit']}, {run.get('iterations')} it, build {run.get('build_time') or 0:.1f} s, "
+                     f"objective {run.get('objective')}, from {run.get('initial_point')}{same}, "
+                     f"load {run['load_after']:.1f}", "< 15 s" if run["w2"] < 1 else "< 30 s"))
     width = max(len(row[0]) for row in rows)
     print(f"\n{'figure':<{width}}  {'wall':>8}  {'target':>7}  notes")
     print("-" * (width + 40))
@@ -312,6 +368,13 @@ def main() -> int:
     parser.add_argument("--repeat", type=int, default=3, help="fresh hzd-plan processes per figure (median)")
     parser.add_argument("--atalante", action="store_true", help="also the Atalante hzd-plan figures (minutes)")
     parser.add_argument("--no-planner", action="store_true", help="skip the planner node figures")
+    parser.add_argument("--no-amber", action="store_true", help="skip the AMBER hzd-plan figures (and the planner's)")
+    parser.add_argument("--atalante-cold", action="store_true",
+                        help="with --atalante: also each Atalante process with the gait library off (minutes each)")
+    parser.add_argument("--atalante-subjects", nargs="+", default=ATALANTE_SUBJECTS,
+                        help="'empty' or HEIGHT,MASS (default %(default)s)")
+    parser.add_argument("--atalante-weights", nargs="+", default=[f"{w1:g},{w2:g}" for w1, w2 in ATALANTE_WEIGHTS],
+                        help="W1,W2 pairs (default %(default)s)")
     parser.add_argument("--domain", type=int, default=None,
                         help="ROS domain for the planner and this client (default: one from the process id)")
     parser.add_argument("--json", type=Path, default=Path(tempfile.gettempdir()) / "bench_solver_speed.json",
@@ -333,8 +396,9 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix="bench_solver_speed_") as name:
         folder = Path(name)
         warm_cache = folder / "nlp_warm"
-        results["hzd_plan_amber"] = amber_hzd_plan(max(1, args.repeat), warm_cache, domain, folder)
-        if not args.no_planner:
+        if not args.no_amber:
+            results["hzd_plan_amber"] = amber_hzd_plan(max(1, args.repeat), warm_cache, domain, folder)
+        if not args.no_planner and not args.no_amber:
             from hzd_bringup.processes import ProcessGroup
 
             client = PlannerClient()
@@ -344,12 +408,9 @@ def main() -> int:
             finally:
                 client.close()
         if args.atalante:
-            runs = []
-            for w1, w2 in ATALANTE_WEIGHTS:
-                run = run_hzd_plan(["--robot", "atalante", "--w1", repr(w1), "--w2", repr(w2)], warm_cache, domain,
-                                   folder, timeout=1800)
-                runs.append({"w1": w1, "w2": w2, **run})
-            results["hzd_plan_atalante"] = runs
+            weights = [tuple(float(v) for v in pair.split(",")) for pair in args.atalante_weights]
+            results["hzd_plan_atalante"] = atalante_hzd_plan(args.atalante_subjects, weights, args.atalante_cold,
+                                                             warm_cache, domain, folder)
     results["machine_after"] = describe_machine()
     report(results)
     print(f"\nmachine after: {results['machine_after']}")
