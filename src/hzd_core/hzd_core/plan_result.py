@@ -33,10 +33,7 @@ def checked_result(solution, metrics: dict, independent_checks, make_gait, wall:
 
     ``independent_checks``: the names of the metrics that must be within ``CHECK_TOLERANCE``.
     """
-    failures = [f"{name} violated by {value:.2e}" for name, value in solution.residuals.items()
-                if not value <= CHECK_TOLERANCE]
-    failures += [f"independent {name} check off by {metrics[name]:.2e}" for name in independent_checks
-                 if not metrics[name] <= CHECK_TOLERANCE]
+    failures = check_failures(solution, metrics, independent_checks)
     if not solution.converged:
         message = f"IPOPT did not converge: {solution.status} after {solution.iterations} iterations"
         return PlanResult(False, solution.status, message, None, solution.iterations, wall, metrics)
@@ -46,6 +43,15 @@ def checked_result(solution, metrics: dict, independent_checks, make_gait, wall:
     message = (f"converged in {solution.iterations} iterations, {wall:.2f} s: ||S_e||_2 = "
                f"{metrics['saltation_norm']:.4g}, torque cost = {metrics['torque_cost']:.4g}")
     return PlanResult(True, solution.status, message, make_gait(), solution.iterations, wall, metrics)
+
+
+def check_failures(solution, metrics: dict, independent_checks) -> list[str]:
+    """The constraint groups, bounds and independent checks a solve fails (empty when it passes them)."""
+    failures = [f"{name} violated by {value:.2e}" for name, value in solution.residuals.items()
+                if not value <= CHECK_TOLERANCE]
+    failures += [f"independent {name} check off by {metrics[name]:.2e}" for name in independent_checks
+                 if not metrics[name] <= CHECK_TOLERANCE]
+    return failures
 
 
 def request_targets(request) -> dict:

@@ -10,15 +10,18 @@ periodicity (and, when the surrogate is in the NLP, saltation-consistency) check
 
 from __future__ import annotations
 
+import logging
 import time
 
 import numpy as np
 
-from hzd_core.plan_result import PlanResult, checked_result, guess_from_nodes, request_targets
+from hzd_core.plan_result import PlanResult, check_failures, checked_result, guess_from_nodes, request_targets
 from hzd_core.trajopt import atalante_gait as nlp
 
 DEFAULT_NUM_NODES = 2 * nlp.DEFAULT_INTERVALS + 1
 SUBJECT_KEYS = ("height", "mass", "thigh_length", "shank_length")
+
+log = logging.getLogger(__name__)
 
 
 def subject_from_request(subject: dict | None):
@@ -55,26 +58,67 @@ def request_problems(request) -> list[str]:
     return problems
 
 
+def independent_checks(metrics: dict) -> list[str]:
+    """The metrics a gait must pass besides its constraints: periodicity, and saltation consistency
+    when the surrogate is in the NLP."""
+    return ["periodicity_error"] + (["saltation_consistency"] if metrics["saltation_consistency"] is not None
+                                    else [])
+
+
+def solution_failures(problem, solution) -> list[str]:
+    """Why a solve is not a gait (empty when it is): not converged, a constraint or an independent check off."""
+    metrics = nlp.atalante_gait_metrics(problem, solution)
+    failures = [] if solution.converged else [f"IPOPT did not converge: {solution.status}"]
+    return failures + check_failures(solution, metrics, independent_checks(metrics))
+
+
 def plan_atalante(request, progress=None) -> PlanResult:
-    """Solve the 3D NLP for a validated request; a PlanResult (gait only when every check passes)."""
+    """Solve the 3D NLP for a validated request; a PlanResult (gait only when every check passes).
+
+    Without an ``initial_guess`` the solve starts from the nearest entry of the shipped gait library
+    (:mod:`hzd_core.trajopt.atalante_library`); when none fits, the file is missing or damaged (logged), or
+    that solve does not give a gait that passes the checks, it is solved cold (torque-only gait first).
+    """
     start = time.perf_counter()
     subject = subject_from_request(request.subject)
     num_intervals = ((request.num_nodes or DEFAULT_NUM_NODES) - 1) // 2
     problem = nlp.atalante_gait_problem(subject, num_intervals=num_intervals, with_saltation=request.w2 > 0)
     build_time = time.perf_counter() - start
-    guess = None if request.initial_guess is None else guess_from_gait(problem, request.initial_guess)
-    solution = problem.solve(w1=request.w1, w2=request.w2, guess=guess, step_duration=request.step_duration,
-                             step_length=request.step_length, speed=request.speed, time_limit=request.time_limit,
-                             progress=progress)
+    targets_given = dict(step_duration=request.step_duration, step_length=request.step_length, speed=request.speed)
+    solve = dict(w1=request.w1, w2=request.w2, **targets_given, progress=progress)
+    if request.initial_guess is not None:
+        guess = guess_from_gait(problem, request.initial_guess)
+        solution, source = problem.solve(guess=guess, time_limit=request.time_limit, **solve), "initial_guess"
+    else:
+        solution, source = solve_from_library(problem, subject, request.time_limit, solve)
     wall = time.perf_counter() - start
     metrics = nlp.atalante_gait_metrics(problem, solution)
     metrics.update(wall_time=wall, build_time=build_time, solve_time=solution.wall_time,
-                   solver_status=solution.status)
-    checks = ["periodicity_error"] + (["saltation_consistency"] if metrics["saltation_consistency"] is not None
-                                      else [])
+                   solver_status=solution.status, initial_point=source)
     targets = request_targets(request)
-    return checked_result(solution, metrics, checks, lambda: nlp.solution_to_gait(
+    return checked_result(solution, metrics, independent_checks(metrics), lambda: nlp.solution_to_gait(
         problem, solution, weights={"w1": request.w1, "w2": request.w2}, metrics=metrics, targets=targets), wall)
+
+
+def solve_from_library(problem, subject, time_limit: float, solve: dict):
+    """(solution, where it started): from the library's nearest entry, else (none fits, or that solve
+    fails a check) cold from the torque-only gait."""
+    from hzd_core.trajopt import atalante_library
+
+    targets = dict(zip(("step_duration", "step_length", "speed"), problem.default_targets(
+        step_duration=solve["step_duration"], step_length=solve["step_length"], speed=solve["speed"]), strict=True))
+    warm, source = atalante_library.warm_start(problem, subject, solve["w1"], solve["w2"], targets)
+    if warm is None:
+        return problem.solve(time_limit=time_limit, **solve), f"torque-only gait (cold; {source})"
+    solution = problem.solve(guess=warm.guess, multipliers=warm.multipliers, time_limit=time_limit, **solve)
+    failures = solution_failures(problem, solution)
+    if not failures:
+        return solution, source
+    log.warning("Atalante gait from the %s did not pass (%s); solving it cold", source, "; ".join(failures))
+    warm_wall = solution.wall_time
+    solution = problem.solve(time_limit=max(time_limit - warm_wall, 1e-3), **solve)
+    solution.wall_time += warm_wall
+    return solution, f"torque-only gait (cold; the {source} failed: {failures[0]})"
 
 
 plan = plan_atalante        # the registry's name (hzd_core.planning.PLANNERS)
