@@ -48,7 +48,8 @@ def test_core_never_imports_rclpy():
 
 # import name -> the package.xml dependency that provides it (rosdep keys; the PyPI-only ones are
 # installed by ros2_ws/requirements.txt and named here as their ROS/rosdep counterparts)
-PROVIDED_BY = {"numpy": "python3-numpy", "yaml": "python3-yaml", "matplotlib": "python3-matplotlib",
+PROVIDED_BY = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yaml",
+               "matplotlib": "python3-matplotlib",
                "casadi": "casadi", "mujoco": "mujoco", "pinocchio": "pinocchio", "ray": "python3-ray",
                "mcap": "python3-mcap", "mcap_ros2": "python3-mcap-ros2", "hypothesis": "python3-hypothesis",
                "foxglove": "python3-foxglove-sdk"}

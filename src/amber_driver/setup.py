@@ -29,5 +29,9 @@ setup(
         'hzd_hardware': [
             'amber_udp = amber_driver.hardware:create',
         ],
+        # the driver and the simulated board for hzd_core.evaluation.network's lockstep channel
+        'hzd_protocol_pairs': [
+            'amber3m = amber_driver.lockstep:protocol_pair',
+        ],
     },
 )

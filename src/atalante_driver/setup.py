@@ -29,5 +29,9 @@ setup(
         'hzd_hardware': [
             'atalante_udp = atalante_driver.hardware:create',
         ],
+        # the driver and the simulated bridge for hzd_core.evaluation.network's lockstep channel
+        'hzd_protocol_pairs': [
+            'atalante = atalante_driver.lockstep:protocol_pair',
+        ],
     },
 )

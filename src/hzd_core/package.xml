@@ -11,6 +11,7 @@
   <!-- casadi, mujoco, pinocchio (pip: pin), ray: from PyPI via ros2_ws/requirements.txt -->
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>casadi</exec_depend>
   <exec_depend>mujoco</exec_depend>
   <exec_depend>pinocchio</exec_depend>

@@ -2,7 +2,9 @@
 
 The bridge (``SimExo``) sends a STATE, waits for the COMMAND that answers it, then steps its physics;
 the controller answers each new state as it comes, on the bridge's simulated clock. Faster than real
-time and free of timing effects: what tests and benchmarks of the closed loop use.
+time and free of timing effects: what tests and benchmarks of the closed loop use. ``protocol_pair`` is
+the driver and bridge for the lockstep network channel of ``hzd_core.evaluation.network``
+(registered in the ``hzd_protocol_pairs`` entry-point group).
 
     with lockstep_exoskeleton(model, gait.post_impact_q) as (sim, exo, hardware):
         run_lockstep(controller, exo, hardware, duration=2.0, on_tick=lambda state, info: ...)
@@ -15,7 +17,7 @@ import select
 import threading
 from contextlib import contextmanager
 
-from atalante_driver.hardware import AtalanteHardware
+from atalante_driver.hardware import DEFAULT_BRIDGE_PORT, AtalanteHardware
 from atalante_driver.sim_exo import SimExo
 from hzd_core.sim.atalante_mujoco import AtalanteMujocoSim
 from hzd_core.udp import free_udp_port
@@ -62,3 +64,14 @@ def run_lockstep(controller, exo: SimExo, hardware, *, duration: float, lockstep
                 on_tick(state, info)
     finally:
         bridge.join()
+
+
+def protocol_pair(board_sim, *, engine, clock, state_timeout, driver_address):
+    """(driver hardware, simulated bridge, the bridge's address) around ``board_sim``."""
+    bridge_address = ("127.0.0.1", DEFAULT_BRIDGE_PORT)
+    hardware = AtalanteHardware(bridge_host=bridge_address[0], bridge_port=bridge_address[1],
+                                local_host=driver_address[0], local_port=driver_address[1],
+                                model=engine.sim.model, clock=clock, state_timeout=state_timeout)
+    bridge = SimExo(board_sim, bridge_host=bridge_address[0], bridge_port=bridge_address[1],
+                    driver_host=driver_address[0], driver_port=driver_address[1])
+    return hardware, bridge, bridge_address

@@ -54,6 +54,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from hzd_ros.parameters import check_changes, declare_parameters
 from hzd_ros.robot_view import RobotView
+from hzd_ros.spinning import spin_until_shutdown
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
@@ -413,9 +414,9 @@ def main(args=None) -> int:
                 raise ValueError(node.last_transition_error)
             if node.trigger_activate() != TransitionCallbackReturn.SUCCESS:
                 raise ValueError(node.last_transition_error)
-        rclpy.spin(node)
+        spin_until_shutdown(node)
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        pass                                     # stopped before the spin began
     except (ValueError, OSError) as error:       # bad parameters, gait file, sockets: say so, exit non-zero
         print(f"controller_node: {type(error).__name__}: {error}", file=sys.stderr)
         return 2

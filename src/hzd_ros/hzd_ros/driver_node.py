@@ -48,6 +48,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayou
 from hzd_core.hardware import HardwareSettings, create_hardware, hardware_names
 from hzd_core.timing import PeriodicDeadlines
 from hzd_ros.parameters import ParameterSpec, check_changes, declare_parameters
+from hzd_ros.spinning import spin_until_shutdown
 
 REQUEST_TIMEOUT = 2.0       # s a lifecycle transition waits for the loop thread to apply it
 
@@ -340,7 +341,7 @@ def run_driver(node_class, args=None) -> int:
         node = node_class()
         if node.parameters["autostart"] and node.trigger_configure() == TransitionCallbackReturn.SUCCESS:
             node.trigger_activate()
-        rclpy.spin(node)
+        spin_until_shutdown(node)
     except ValueError as error:
         print(f"{node_class.node_name}: {error}", flush=True)
         return 2

@@ -156,6 +156,24 @@ class _BoardSim:
         self._engine.actuate(np.asarray(torque, dtype=float))
 
 
+PROTOCOL_PAIR_GROUP = "hzd_protocol_pairs"
+"""The entry-point group in which a driver package registers its robot's (driver, simulated board) pair:
+``amber3m = amber_driver.lockstep:protocol_pair``. The function takes the board's simulator and
+``engine``, ``clock``, ``state_timeout``, ``driver_address`` and returns (hardware, board, board address);
+the core never imports a driver package."""
+
+
+def protocol_pair(robot: str):
+    """The registered (driver, board) factory of ``robot``; ValueError names the robots that have one."""
+    from importlib.metadata import entry_points
+
+    pairs = {entry.name: entry for entry in entry_points(group=PROTOCOL_PAIR_GROUP)}
+    if robot not in pairs:
+        raise ValueError(f"no driver protocol for robot {robot!r}; registered: {sorted(pairs)} "
+                         f"(driver packages register one in the {PROTOCOL_PAIR_GROUP!r} entry-point group)")
+    return pairs[robot].load()
+
+
 class ProtocolLink:
     """The driver stack of ``engine``'s robot between the robot and the controller (see the module)."""
 
@@ -175,29 +193,9 @@ class ProtocolLink:
         # without this the float rounding of the simulated time would decide the tie at the 5 ms limit.
         # (Not below 0: the COMMAND header's timestamp is unsigned; only the state read at t = 0 is affected.)
         clock = lambda: max(engine.inner.time - READ_LEAD, 0.0)        # noqa: E731
-        if robot == "amber3m":
-            from amber_driver.hardware import DEFAULT_BOARD_PORT, AmberUdpHardware
-            from amber_driver.sim_board import SimBoard
-
-            board_address = ("127.0.0.1", DEFAULT_BOARD_PORT)
-            self.hardware = AmberUdpHardware(board_host=board_address[0], board_port=board_address[1],
-                                             local_host=DRIVER_ADDRESS[0], local_port=DRIVER_ADDRESS[1], clock=clock,
-                                             **({"state_timeout": state_timeout} if state_timeout else {}))
-            self.board = SimBoard(board_sim, board_host=board_address[0], board_port=board_address[1],
-                                  driver_host=DRIVER_ADDRESS[0], driver_port=DRIVER_ADDRESS[1],
-                                  hold_until_enabled=False)
-        elif robot == "atalante":
-            from atalante_driver.hardware import DEFAULT_BRIDGE_PORT, AtalanteHardware
-            from atalante_driver.sim_exo import SimExo
-
-            board_address = ("127.0.0.1", DEFAULT_BRIDGE_PORT)
-            self.hardware = AtalanteHardware(bridge_host=board_address[0], bridge_port=board_address[1],
-                                             local_host=DRIVER_ADDRESS[0], local_port=DRIVER_ADDRESS[1],
-                                             model=engine.inner.sim.model, clock=clock, state_timeout=state_timeout)
-            self.board = SimExo(board_sim, bridge_host=board_address[0], bridge_port=board_address[1],
-                                driver_host=DRIVER_ADDRESS[0], driver_port=DRIVER_ADDRESS[1])
-        else:
-            raise ValueError(f"no driver protocol for robot {robot!r}")
+        pair = protocol_pair(robot)
+        self.hardware, self.board, board_address = pair(
+            board_sim, engine=engine.inner, clock=clock, state_timeout=state_timeout, driver_address=DRIVER_ADDRESS)
         ticks = lambda: self.tick                # noqa: E731
         self.hardware._endpoint._socket = LoopbackSocket(DRIVER_ADDRESS, self.to_board, self.to_driver, ticks)
         self.board.endpoint._socket = LoopbackSocket(board_address, self.to_driver, self.to_board, ticks)
