@@ -11,7 +11,8 @@ import hashlib
 from pathlib import Path
 
 MODELS_DIR = Path(__file__).resolve().parent
-MODEL_FILES = {"amber3m": MODELS_DIR / "amber3m.yaml", "atalante": MODELS_DIR / "atalante.yaml"}
+MODEL_FILES = {"amber3m": MODELS_DIR / "amber3m.yaml", "atalante": MODELS_DIR / "atalante.yaml",
+               "rabbit": MODELS_DIR / "rabbit.yaml"}
 
 
 def model_file_for(robot: str) -> Path:
