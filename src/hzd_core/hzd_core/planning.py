@@ -12,7 +12,7 @@
 A failed or unconverged solve is ``success=False`` with ``gait=None``: a half-solved gait is never returned.
 
 Each robot's planner is a module in the registry :data:`PLANNERS` (``DEFAULT_NUM_NODES``,
-``request_problems(request)``, ``plan(request, progress)``, ``warm_up()``); this module knows no robot.
+``request_problems(request)``, ``plan(request, progress)``, ``warm_up(robot)``); this module knows no robot.
 """
 
 from __future__ import annotations
@@ -27,7 +27,8 @@ from hzd_core.plan_result import CHECK_TOLERANCE, PlanResult, is_number
 
 # The planner of each robot, by the name its gait files carry. Imported on first use, so that a process
 # planning for one robot never loads another's NLP; a new robot is one line here.
-PLANNERS = {"amber3m": "hzd_core.trajopt.amber_planning", "atalante": "hzd_core.trajopt.atalante_planning"}
+PLANNERS = {"amber3m": "hzd_core.trajopt.amber_planning", "atalante": "hzd_core.trajopt.atalante_planning",
+            "rabbit": "hzd_core.trajopt.amber_planning"}
 SUPPORTED_ROBOTS = tuple(PLANNERS)
 DEFAULT_ROBOT = "amber3m"
 MAX_NODES = 61
@@ -94,7 +95,7 @@ def plan_gait(request: PlanRequest, progress=None) -> PlanResult:
 def warm_up(robot: str = DEFAULT_ROBOT) -> str:
     """Ready this process for plan requests of ``robot`` (e.g. load its default NLP and solve what every default
     request starts with), so that the first request pays only for what depends on it. Returns what was done."""
-    return robot_planner(robot).warm_up()
+    return robot_planner(robot).warm_up(robot)
 
 
 def default_num_nodes(robot: str) -> int:

@@ -1,5 +1,7 @@
-"""The AMBER-3M planner behind :func:`hzd_core.planning.plan_gait`: request checks, the solve, the checks,
-the metrics and the gait file (the registry entry ``amber3m`` of :mod:`hzd_core.planning`)."""
+"""The planar point-foot biped planner behind :func:`hzd_core.planning.plan_gait`: request checks, the solve, the
+checks, the metrics and the gait file (the registry entries ``amber3m`` and ``rabbit`` of
+:mod:`hzd_core.planning`). Every robot-dependent number comes from the robot's parameter file, found by the
+request's robot name (:data:`hzd_core.models.MODEL_FILES`)."""
 
 from __future__ import annotations
 
@@ -22,10 +24,10 @@ MAX_STEP_LENGTH = 0.8          # m: the leg's reach
 
 
 def request_problems(request) -> list[str]:
-    """What is wrong with an AMBER request: targets within the lab's bounds, no wearer."""
-    from hzd_core.models.amber import amber_model
+    """What is wrong with a planar-biped request: targets within the model file's bounds, no wearer."""
+    from hzd_core.models.amber import planar_model
 
-    bounds = amber_model().bounds
+    bounds = planar_model(request.robot).bounds
     v_low, v_high = bounds["hip_forward_velocity"]
     t_low, t_high = bounds["step_time"]
     problems = []
@@ -38,7 +40,7 @@ def request_problems(request) -> list[str]:
             problems.append(f"{name} = {value!r} is outside [{low:g}, {high:g}] {unit}")
     problems += _consistency_problems(request, v_low, v_high)
     if request.subject is not None:
-        problems.append("subject is for the exoskeleton; AMBER-3M takes no subject")
+        problems.append(f"subject is for the exoskeleton; {request.robot} takes no subject")
     return problems
 
 
@@ -58,11 +60,13 @@ def _consistency_problems(request, v_low, v_high) -> list[str]:
 
 
 def plan(request, progress=None) -> PlanResult:
-    """Solve the AMBER gait NLP for a validated request; a PlanResult (a gait only when every check passes)."""
+    """Solve the planar gait NLP for a validated request; a PlanResult (a gait only when every check passes)."""
+    from hzd_core.models.amber import planar_model
     from hzd_core.trajopt.amber_gait import gait_problem
 
     start = time.perf_counter()
-    problem = gait_problem(num_intervals=((request.num_nodes or DEFAULT_NUM_NODES) - 1) // 2)
+    problem = gait_problem(planar_model(request.robot),
+                           num_intervals=((request.num_nodes or DEFAULT_NUM_NODES) - 1) // 2)
     build_time = time.perf_counter() - start
     guess = None if request.initial_guess is None else guess_from_gait(problem, request.initial_guess)
     solution = problem.solve(w1=request.w1, w2=request.w2, guess=guess, step_duration=request.step_duration,
@@ -75,14 +79,16 @@ def plan(request, progress=None) -> PlanResult:
                           lambda: solution_to_gait(problem, solution, request, metrics), wall)
 
 
-def warm_up() -> str:
+def warm_up(robot: str = "amber3m") -> str:
     """Load (or build) the default NLP and solve the first continuation stage, the torque-only gait from the
     reference guess, which every default request starts with (it does not depend on the weights)."""
+    from hzd_core.models.amber import planar_model
     from hzd_core.trajopt.amber_gait import gait_problem
 
-    problem = gait_problem(num_intervals=(DEFAULT_NUM_NODES - 1) // 2)
+    problem = gait_problem(planar_model(robot), num_intervals=(DEFAULT_NUM_NODES - 1) // 2)
     status = problem.warm_up()
-    return f"AMBER NLP cache {problem.cache_status}, torque-only stage {status}"
+    label = "AMBER" if robot == "amber3m" else robot
+    return f"{label} NLP cache {problem.cache_status}, torque-only stage {status}"
 
 
 def gait_metrics(problem, solution) -> dict:

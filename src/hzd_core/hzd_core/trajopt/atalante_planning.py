@@ -80,7 +80,7 @@ def plan_atalante(request, progress=None) -> PlanResult:
 plan = plan_atalante        # the registry's name (hzd_core.planning.PLANNERS)
 
 
-def warm_up() -> str:
+def warm_up(robot: str = "atalante") -> str:
     """Nothing: the exoskeleton's NLP depends on the wearer, which only a request names."""
     return "nothing to warm up"
 
