@@ -1,4 +1,4 @@
-"""Closed-loop simulation engines for AMBER-3M: MuJoCo, and the exact hybrid model.
+"""Closed-loop simulation engines for the planar bipeds (AMBER-3M, RABBIT): MuJoCo, and the exact hybrid model.
 
 An engine advances the robot by one control tick (1 ms, torque held: zero-order hold) and answers
 ``state()`` in the model's coordinates, the robot's frame, contacts ``[right_foot, left_foot]`` --
@@ -27,7 +27,8 @@ import casadi as ca
 import numpy as np
 
 from hzd_core.impact import contact_kkt
-from hzd_core.models.amber import AmberModel, amber_model
+from hzd_core.models import is_planar_biped, model_file_for
+from hzd_core.models.amber import AmberModel, planar_model
 from hzd_core.sim.terrain import Terrain, parse_terrain
 
 CONTROL_PERIOD = 0.001      # s: the controller's tick
@@ -84,14 +85,15 @@ def amber_fallen(q: np.ndarray, profile: TerrainProfile) -> str | None:
 
 # ---------------------------------------------------------------------- MuJoCo
 class MujocoEngine:
-    """AMBER-3M in MuJoCo, stepped in lockstep with the controller (as fast as possible)."""
+    """A planar biped in MuJoCo (built from the gait's robot's parameter file), stepped in lockstep with the
+    controller (as fast as possible)."""
 
     name = "mujoco"
 
     def __init__(self, gait, terrain: Terrain):
         from hzd_core.sim.amber_mujoco import AmberMujocoSim
 
-        self.sim = AmberMujocoSim(terrain=terrain)
+        self.sim = AmberMujocoSim(terrain=terrain, model_file=model_file_for(gait.robot))
         self.profile = TerrainProfile(self.sim.terrain)
         self.substeps = max(1, int(round(CONTROL_PERIOD / self.sim.timestep)))
         self.sim.reset(self.sim.place_on_ground(gait.post_impact_q), gait.post_impact_dq)
@@ -145,7 +147,7 @@ def _stance_functions(model: AmberModel):
 
 
 class HybridEngine:
-    """The exact hybrid model of AMBER-3M (see the module docstring)."""
+    """The exact hybrid model of a planar biped (see the module docstring)."""
 
     name = "hybrid"
 
@@ -153,7 +155,7 @@ class HybridEngine:
         from hzd_core.hybrid import swing_foot_impact
         from hzd_core.impact import PlasticImpact
 
-        self.model = model or amber_model()
+        self.model = model or planar_model(gait.robot)
         self.profile = TerrainProfile(terrain)
         self.friction = friction
         self._tick, self._swing_foot = _stance_functions(self.model)
@@ -368,8 +370,8 @@ def make_engine(engine: str, gait, terrain):
         if engine != "mujoco":
             raise ValueError("Atalante gaits are evaluated in MuJoCo only (no exact hybrid model of the exoskeleton)")
         return AtalanteEngine(gait, terrain)
-    if gait.robot != "amber3m":
-        raise ValueError(f"no simulation of robot {gait.robot!r}; supported: amber3m, atalante")
+    if not is_planar_biped(gait.robot):
+        raise ValueError(f"no simulation of robot {gait.robot!r}; supported: atalante and the planar bipeds")
     if engine == "mujoco":
         return MujocoEngine(gait, terrain)
     if engine == "hybrid":

@@ -34,3 +34,14 @@ def local_model_file(robot: str, named: str) -> str:
 def model_digest(path) -> str:
     """SHA-256 of a model file's bytes (hex)."""
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def is_planar_biped(robot: str) -> bool:
+    """Whether ``robot`` is a registered planar point-foot five-link biped (its parameter file has the planar
+    coordinates and a thigh and a shin): the robots :mod:`hzd_core.models.amber` builds."""
+    if robot not in MODEL_FILES:
+        return False
+    import yaml
+
+    params = yaml.safe_load(MODEL_FILES[robot].read_text())
+    return (params.get("coordinates", [])[:3] == ["x", "z", "pitch"] and "thigh" in params and "shin" in params)
