@@ -28,6 +28,8 @@ REFERENCE_REQUESTS = {
     "amber_1_0.3": {"robot": "amber3m", "w1": 1.0, "w2": 0.3},
     "atalante_1_0": {"robot": "atalante", "w1": 1.0, "w2": 0.0},
     "atalante_1_1e-3_7_nodes": {"robot": "atalante", "w1": 1.0, "w2": 1e-3, "num_nodes": 7},
+    "rabbit_1_0": {"robot": "rabbit", "w1": 1.0, "w2": 0.0},
+    "rabbit_1_1": {"robot": "rabbit", "w1": 1.0, "w2": 1.0},
 }
 NODE_FIELDS = ("q", "dq", "ddq", "u")
 
