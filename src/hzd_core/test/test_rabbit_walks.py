@@ -30,3 +30,15 @@ def test_rabbit_walks_20_steps_in_mujoco(gait):
     result = evaluate_gait(gait, terrain="flat", steps=20, engine="mujoco")
     assert result.walked, result.failure
     assert result.steps == 20
+
+
+def test_ideal_controller_and_return_map_use_rabbits_model(gait):
+    """The exact hybrid model's evaluations take the gait's robot (they used AMBER's model before)."""
+    from hzd_core.evaluation.ideal import IdealController
+    from hzd_core.evaluation.poincare import poincare_analysis
+
+    assert IdealController(gait).field.model is planar_model("rabbit")
+    result = evaluate_gait(gait, terrain="flat", steps=3, engine="hybrid", controller="ideal")
+    assert result.walked, result.failure
+    poincare = poincare_analysis(gait)
+    assert poincare.fixed_point_residual < 1e-8 and poincare.spectral_radius < 1.0     # 0.58: a stable gait

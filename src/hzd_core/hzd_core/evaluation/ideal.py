@@ -36,15 +36,16 @@ class _IdealInfo:
 
 
 class IdealController:
-    """Computed-torque (IO-linearising) tracking of a state-phase AMBER gait; see the module docstring."""
+    """Computed-torque (IO-linearising) tracking of a state-phase planar-biped gait (AMBER-3M, RABBIT) on the
+    gait's robot's model; see the module docstring."""
 
     def __init__(self, gait, *, torque_limit: float | None = None, gains: tuple[float, float] | None = None):
         from hzd_core.hybrid import ClosedLoopField
-        from hzd_core.models.amber import amber_model
+        from hzd_core.models.amber import planar_model
 
         if gait.phase.get("type") != "state_linear":
             raise ValueError("the ideal controller needs a state-phase (HZD) gait")
-        model = amber_model()
+        model = planar_model(gait.robot)
         output_gains = (gait.metrics or {}).get("output_gains") or {}
         kp, kd = gains or (output_gains.get("kp", 100.0), output_gains.get("kd", 20.0))
         self.field = ClosedLoopField(model, gait.alpha, gait.phase["range"], kp=float(kp), kd=float(kd))

@@ -63,12 +63,12 @@ def _finite(value):
 
 
 @lru_cache(maxsize=8)
-def _closed_loop_rk4(degree: int, kp: float, kd: float) -> ca.Function:
-    """One RK4 step of the IO-linearised stance closed loop: (x, alpha, theta, h) -> x."""
+def _closed_loop_rk4(degree: int, kp: float, kd: float, robot: str = "amber3m") -> ca.Function:
+    """One RK4 step of the IO-linearised stance closed loop of ``robot``: (x, alpha, theta, h) -> x."""
     from hzd_core.hybrid import _closed_loop_function
-    from hzd_core.models.amber import amber_model
+    from hzd_core.models.amber import planar_model
 
-    model = amber_model()
+    model = planar_model(robot)
     system = _closed_loop_function(model, degree, kp, kd)
     n = model.n
     x, h = ca.SX.sym("x", 2 * n), ca.SX.sym("h")
@@ -91,16 +91,17 @@ class ReturnMap:
 
     def __init__(self, gait: Gait):
         from hzd_core.hybrid import impact_event
-        from hzd_core.models.amber import amber_model
+        from hzd_core.models import is_planar_biped
+        from hzd_core.models.amber import planar_model
 
-        if gait.robot != "amber3m" or gait.phase.get("type") != "state_linear":
-            raise ValueError("the return map uses the exact AMBER-3M hybrid model and a state-phase gait")
-        self.model = amber_model()
+        if not is_planar_biped(gait.robot) or gait.phase.get("type") != "state_linear":
+            raise ValueError("the return map uses the exact hybrid model of a planar biped and a state-phase gait")
+        self.model = planar_model(gait.robot)
         gains = (gait.metrics or {}).get("output_gains") or {}
         self.alpha = np.asarray(gait.alpha, dtype=float)
         self.theta = np.asarray(gait.phase["range"], dtype=float)
         self._rk4 = _closed_loop_rk4(self.alpha.shape[1] - 1, float(gains.get("kp", 100.0)),
-                                     float(gains.get("kd", 20.0)))
+                                     float(gains.get("kd", 20.0)), gait.robot)
         self._reset = impact_event(self.model).reset.map
         self.max_time = 3.0 * gait.step_duration
         self.start = self.full_state(self.reduce(np.concatenate([gait.post_impact_q, gait.post_impact_dq])))
