@@ -124,7 +124,7 @@ def solve_from_library(problem, subject, time_limit: float, solve: dict):
 plan = plan_atalante        # the registry's name (hzd_core.planning.PLANNERS)
 
 
-def warm_up() -> str:
+def warm_up(robot: str = "atalante") -> str:
     """Nothing: the exoskeleton's NLP depends on the wearer, which only a request names."""
     return "nothing to warm up"
 
