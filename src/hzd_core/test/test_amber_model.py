@@ -3,6 +3,7 @@
 import numpy as np
 import pinocchio as pin
 import pytest
+from planar_states import random_states, to_pinocchio
 
 from hzd_core.hybrid import impact_event, reset_map, swing_foot_impact
 from hzd_core.models.amber import URDF_FILE, amber_model, amber_urdf, pinocchio_model
@@ -17,17 +18,6 @@ def models():
     return model, pin_model, pin_model.createData(), index
 
 
-def random_states(count=5, seed=3):
-    rng = np.random.default_rng(seed)
-    for _ in range(count):
-        q = np.concatenate([rng.uniform(-0.5, 0.5, 2), rng.uniform(-0.3, 0.3, 1), rng.uniform(-1.0, 1.0, 4)])
-        yield q, rng.uniform(-2.0, 2.0, 7)
-
-
-def to_pinocchio(vector, index):
-    out = np.zeros(len(index))
-    out[index] = vector
-    return out
 
 
 def test_committed_urdf_is_generated_from_the_yaml():

@@ -4,6 +4,7 @@ nonLinearEffects, foot frames) on the URDF written from the same numbers, and th
 import numpy as np
 import pinocchio as pin
 import pytest
+from planar_states import random_states, to_pinocchio
 
 from hzd_core.models import MODEL_FILES, model_file_for
 from hzd_core.models.amber import amber_urdf, load_parameters, pinocchio_model, planar_model, urdf_file_for
@@ -18,17 +19,6 @@ def models():
     return model, pin_model, pin_model.createData(), index
 
 
-def random_states(count=5, seed=11):
-    rng = np.random.default_rng(seed)
-    for _ in range(count):
-        q = np.concatenate([rng.uniform(-0.5, 0.5, 2), rng.uniform(-0.3, 0.3, 1), rng.uniform(-1.0, 1.0, 4)])
-        yield q, rng.uniform(-3.0, 3.0, 7)
-
-
-def to_pinocchio(vector, index):
-    out = np.zeros(len(index))
-    out[index] = vector
-    return out
 
 
 def test_rabbit_is_registered_and_built_from_its_own_file(models):
@@ -51,7 +41,7 @@ def test_committed_urdf_is_generated_from_the_yaml():
 
 def test_mass_matrix_and_bias_match_pinocchio(models):
     model, pin_model, data, index = models
-    for q, dq in random_states():
+    for q, dq in random_states(seed=11, speed=3.0):
         qp, vp = to_pinocchio(q, index), to_pinocchio(dq, index)
         crba = pin.crba(pin_model, data, qp)
         crba = np.triu(crba) + np.triu(crba, 1).T
@@ -64,7 +54,7 @@ def test_mass_matrix_and_bias_match_pinocchio(models):
 def test_feet_match_pinocchio(models, frame, side):
     model, pin_model, data, index = models
     frame_id = pin_model.getFrameId(frame)
-    for q, _ in random_states():
+    for q, _ in random_states(seed=11, speed=3.0):
         pin.framesForwardKinematics(pin_model, data, to_pinocchio(q, index))
         position = data.oMf[frame_id].translation[[0, 2]]
         np.testing.assert_allclose(np.array(getattr(model, f"{side}_foot")(q)).ravel(), position, atol=TOLERANCE)

@@ -631,3 +631,19 @@ def solution_to_gait(problem: AtalanteGaitProblem, solution: AtalanteGaitSolutio
         trajectory={"t": solution.time, "q": solution.q.T, "dq": solution.dq.T, "ddq": solution.ddq.T,
                     "u": solution.u.T, "contact_force": solution.contact_force.T},
         metrics=metrics, targets=targets)
+
+
+def independent_checks(metrics: dict) -> list[str]:
+    """The metrics a gait must pass besides its constraints: periodicity, and saltation consistency
+    when the surrogate is in the NLP."""
+    return ["periodicity_error"] + (["saltation_consistency"] if metrics["saltation_consistency"] is not None
+                                    else [])
+
+
+def solution_failures(problem, solution) -> list[str]:
+    """Why a solve is not a gait (empty when it is): not converged, a constraint or an independent check off."""
+    metrics = atalante_gait_metrics(problem, solution)
+    failures = [] if solution.converged else [f"IPOPT did not converge: {solution.status}"]
+    from hzd_core.plan_result import check_failures
+
+    return failures + check_failures(solution, metrics, independent_checks(metrics))

@@ -413,7 +413,6 @@ def build_library(out, *, subjects=None, weights=DEFAULT_WEIGHTS, time_limit: fl
     """
     from hzd_core.human import HumanSubject
     from hzd_core.trajopt import atalante_gait as nlp
-    from hzd_core.trajopt.atalante_planning import solution_failures
 
     subjects = grid_subjects() if subjects is None else subjects
     library = GaitLibrary({}, [], {"command": " ".join(sys.argv), "time": time.strftime("%Y-%m-%d %H:%M:%S")})
@@ -438,14 +437,14 @@ def build_library(out, *, subjects=None, weights=DEFAULT_WEIGHTS, time_limit: fl
                 guess, multipliers = _entry_guess(problem, entry)
                 solution = problem.solve(w1=w1, w2=w2, guess=guess, multipliers=multipliers, time_limit=time_limit)
                 source = f"from {entry.label()} (distance {distance:.2f})"
-                if solution_failures(problem, solution):
+                if nlp.solution_failures(problem, solution):
                     if verbose:
                         print(f"   warm solve {source} failed ({solution.status}); cold", flush=True)
                     solution = None
             if solution is None:
                 solution = problem.solve(w1=w1, w2=w2, time_limit=time_limit)
                 source = "cold"
-            failures = solution_failures(problem, solution)
+            failures = nlp.solution_failures(problem, solution)
             label = f"({w1:g}, {w2:g}) {'empty exoskeleton' if subject is None else subject}"
             if failures:
                 print(f"SKIPPED {label}: {'; '.join(failures)}", flush=True)

@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from hzd_core.plan_result import PlanResult, check_failures, checked_result, guess_from_nodes, request_targets
+from hzd_core.plan_result import PlanResult, checked_result, guess_from_nodes, request_targets
 from hzd_core.trajopt import atalante_gait as nlp
 
 DEFAULT_NUM_NODES = 2 * nlp.DEFAULT_INTERVALS + 1
@@ -58,20 +58,6 @@ def request_problems(request) -> list[str]:
     return problems
 
 
-def independent_checks(metrics: dict) -> list[str]:
-    """The metrics a gait must pass besides its constraints: periodicity, and saltation consistency
-    when the surrogate is in the NLP."""
-    return ["periodicity_error"] + (["saltation_consistency"] if metrics["saltation_consistency"] is not None
-                                    else [])
-
-
-def solution_failures(problem, solution) -> list[str]:
-    """Why a solve is not a gait (empty when it is): not converged, a constraint or an independent check off."""
-    metrics = nlp.atalante_gait_metrics(problem, solution)
-    failures = [] if solution.converged else [f"IPOPT did not converge: {solution.status}"]
-    return failures + check_failures(solution, metrics, independent_checks(metrics))
-
-
 def plan_atalante(request, progress=None) -> PlanResult:
     """Solve the 3D NLP for a validated request; a PlanResult (gait only when every check passes).
 
@@ -96,7 +82,7 @@ def plan_atalante(request, progress=None) -> PlanResult:
     metrics.update(wall_time=wall, build_time=build_time, solve_time=solution.wall_time,
                    solver_status=solution.status, initial_point=source)
     targets = request_targets(request)
-    return checked_result(solution, metrics, independent_checks(metrics), lambda: nlp.solution_to_gait(
+    return checked_result(solution, metrics, nlp.independent_checks(metrics), lambda: nlp.solution_to_gait(
         problem, solution, weights={"w1": request.w1, "w2": request.w2}, metrics=metrics, targets=targets), wall)
 
 
@@ -111,7 +97,7 @@ def solve_from_library(problem, subject, time_limit: float, solve: dict):
     if warm is None:
         return problem.solve(time_limit=time_limit, **solve), f"torque-only gait (cold; {source})"
     solution = problem.solve(guess=warm.guess, multipliers=warm.multipliers, time_limit=time_limit, **solve)
-    failures = solution_failures(problem, solution)
+    failures = nlp.solution_failures(problem, solution)
     if not failures:
         return solution, source
     log.warning("Atalante gait from the %s did not pass (%s); solving it cold", source, "; ".join(failures))
