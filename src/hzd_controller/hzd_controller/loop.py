@@ -2,10 +2,12 @@
 
 Tick k is due at ``start + k * period`` (absolute deadlines: a late tick does not push the later ones
 back). The thread sleeps until ``busy_wait`` seconds before the deadline and spins for the rest: at
-SCHED_FIFO a sleep wakes 20-60 us late on this VM (measured with benchmarks/reference_loop.c), so 50 us
-of spinning keeps the period within 2 % while leaving the CPU to the rest of the stack; at normal
-priority a sleep can overshoot by a few hundred microseconds, and a longer ``busy_wait`` helps.
-Overruns and skipped ticks are
+SCHED_FIFO a sleep wakes 20-60 us late on this VM when it is busy and later when its virtual CPU had
+time to halt (idle: the C reference loop's period p99 was 1.070 ms at 50 us of spinning, 1.008 ms at
+200 us). The default 50 us leaves the CPU to the simulated board that shares it in the demo: at 150 us
+the board fell behind (11 % of its ticks late) and went silent for 16 ms in one 130-step run, while
+50 us walked every run (the 300 us of before cost a third of a core). At normal priority a sleep can
+overshoot by a few hundred microseconds. Overruns and skipped ticks are
 ``hzd_core.timing.PeriodicDeadlines``'s, the one definition every loop of the stack uses: a tick
 *overruns* when it finishes after the time the next tick was due; this loop then skips the ticks whose
 time has already passed instead of running them back to back (no burst of stale commands).
@@ -219,23 +221,31 @@ class ControlLoop:
                     due = deadlines.shift(shift)
 
     def _wait_until(self, due: float) -> None:
+        if self._arrivals_fileno is not None:
+            self._wait_watching_arrivals(due)
+            return
         clock = self._clock
         remaining = due - clock() - self.busy_wait
-        if self._arrivals_fileno is not None:
-            remaining = self._watch_arrival(due, remaining)
         if remaining > 0:
             self._stop.wait(remaining)               # wakes at once on stop()
         while clock() < due:
             pass
 
-    def _watch_arrival(self, due: float, remaining: float) -> float:
-        """Sleep until the board's packet arrives (or the sleep ends) and tell the aligner how long
-        before ``due`` it came; returns the sleep left. A packet already waiting arrived during the
-        last tick: its lead is at most what is left now."""
-        readable, _, _ = select.select([self._arrivals_fileno()], [], [], max(remaining, 0.0))
-        now = self._clock()
-        self._aligner.observe(due - now if readable else None)
-        return due - now - self.busy_wait
+    def _wait_watching_arrivals(self, due: float) -> None:
+        """The same sleep-then-spin, telling the aligner how long before ``due`` the board's packet
+        arrived: ``select`` wakes on it while sleeping, a poll sees it while spinning (None: not by
+        ``due``). A packet already waiting arrived during the last tick: its lead is at most what is
+        left now."""
+        clock, fileno = self._clock, self._arrivals_fileno()
+        readable, _, _ = select.select([fileno], [], [], max(due - clock() - self.busy_wait, 0.0))
+        lead = due - clock() if readable else None
+        remaining = due - clock() - self.busy_wait
+        if remaining > 0:
+            self._stop.wait(remaining)
+        while clock() < due:
+            if lead is None and select.select([fileno], [], [], 0.0)[0]:
+                lead = due - clock()
+        self._aligner.observe(lead)
 
     def _tick(self) -> None:
         try:
