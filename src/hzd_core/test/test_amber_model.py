@@ -3,7 +3,7 @@
 import numpy as np
 import pinocchio as pin
 import pytest
-from planar_states import random_states, to_pinocchio
+from planar_checks import assert_mass_matrix_and_bias_match_pinocchio, random_states, to_pinocchio
 
 from hzd_core.hybrid import impact_event, reset_map, swing_foot_impact
 from hzd_core.models.amber import URDF_FILE, amber_model, amber_urdf, pinocchio_model
@@ -36,13 +36,7 @@ def test_model_shape_and_reflected_inertia(models):
 
 def test_mass_matrix_and_bias_match_pinocchio(models):
     model, pin_model, data, index = models
-    for q, dq in random_states():
-        qp, vp = to_pinocchio(q, index), to_pinocchio(dq, index)
-        crba = pin.crba(pin_model, data, qp)
-        crba = np.triu(crba) + np.triu(crba, 1).T
-        np.testing.assert_allclose(np.array(model.mass_matrix(q)), crba[np.ix_(index, index)], atol=TOLERANCE, rtol=0)
-        nle = pin.nonLinearEffects(pin_model, data, qp, vp)[index]
-        np.testing.assert_allclose(np.array(model.bias(q, dq)).ravel(), nle, atol=TOLERANCE, rtol=0)
+    assert_mass_matrix_and_bias_match_pinocchio(model, pin_model, data, index, random_states(), TOLERANCE)
 
 
 def pinocchio_foot(pin_model, data, qp, vp, index, frame):

@@ -4,7 +4,7 @@ nonLinearEffects, foot frames) on the URDF written from the same numbers, and th
 import numpy as np
 import pinocchio as pin
 import pytest
-from planar_states import random_states, to_pinocchio
+from planar_checks import assert_mass_matrix_and_bias_match_pinocchio, random_states, to_pinocchio
 
 from hzd_core.models import MODEL_FILES, model_file_for
 from hzd_core.models.amber import amber_urdf, load_parameters, pinocchio_model, planar_model, urdf_file_for
@@ -41,13 +41,8 @@ def test_committed_urdf_is_generated_from_the_yaml():
 
 def test_mass_matrix_and_bias_match_pinocchio(models):
     model, pin_model, data, index = models
-    for q, dq in random_states(seed=11, speed=3.0):
-        qp, vp = to_pinocchio(q, index), to_pinocchio(dq, index)
-        crba = pin.crba(pin_model, data, qp)
-        crba = np.triu(crba) + np.triu(crba, 1).T
-        np.testing.assert_allclose(np.array(model.mass_matrix(q)), crba[np.ix_(index, index)], atol=TOLERANCE, rtol=0)
-        nle = pin.nonLinearEffects(pin_model, data, qp, vp)[index]
-        np.testing.assert_allclose(np.array(model.bias(q, dq)).ravel(), nle, atol=TOLERANCE, rtol=0)
+    states = random_states(seed=11, speed=3.0)
+    assert_mass_matrix_and_bias_match_pinocchio(model, pin_model, data, index, states, TOLERANCE)
 
 
 @pytest.mark.parametrize("frame, side", [("right_foot", "stance"), ("left_foot", "swing")])
