@@ -35,7 +35,9 @@ def group_alive(group: int) -> bool:
 def test_killed_recorder_and_planner_are_reported_and_leave_no_orphans(tmp_path):
     out, cache = tmp_path / "demo", tmp_path / "cache"
     demo = subprocess.Popen(
+        # 20 ms: this tests killed processes, not the 5 ms timing (tests/test_walk_end_to_end.py does)
         [sys.executable, "-m", "hzd_bringup.demo", "--steps", "12", "--out", str(out), "--cache-dir", str(cache),
+         "--stale-timeout", "0.02",
          "--max-walk-time", "40"],
         cwd=REPO, env=ros_environment(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     lines, killed = [], {}

@@ -44,9 +44,11 @@ def connect(port: int, timeout: float):
 
 def test_a_websocket_client_receives_live_tf_and_joint_states_from_the_demo(processes, tmp_path):
     port = free_tcp_port()
+    # 20 ms, not the demo's 5 ms: this tests the bridge, and with the bridge running as well a CI run saw
+    # the board silent for 11 ms 30 ms into the walk (the 5 ms walk itself: tests/test_walk_end_to_end.py)
     demo = processes.start("demo", python_module(
         "hzd_bringup.demo", "--steps", "8", "--out", str(tmp_path / "demo"), "--cache-dir", str(tmp_path / "cache"),
-        "--max-walk-time", "40", "--foxglove", str(port)))
+        "--max-walk-time", "40", "--foxglove", str(port), "--stale-timeout", "0.02"))
     assert processes.wait_for_log(demo, "starting the controller", 180), demo.log()
     channels, payloads = {}, {topic: [] for topic in WANTED}
     with connect(port, 60) as client:
