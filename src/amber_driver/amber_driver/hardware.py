@@ -55,6 +55,9 @@ class AmberUdpHardware(PacketHardware):
         if len(self.joint_names) != protocol.NUM_JOINTS:
             raise ValueError(f"the protocol carries {protocol.NUM_JOINTS} joints, the model has {self.joint_names}")
         self.transmission = Transmission.from_parameters(parameters)
+        joint_counts = [self.transmission.joint_counts_per_radian] * protocol.NUM_JOINTS
+        self._raw_per_q = np.array([1.0, 1.0, self.transmission.pitch_counts_per_radian] + joint_counts)
+        self._raw_per_dq = np.array([1.0, 1.0, 1.0] + joint_counts)
         self.command_mode = protocol.CommandMode(command_mode)
         self._command_sequence = 0
         self.last_command_torque = np.zeros(protocol.NUM_JOINTS)
@@ -67,11 +70,13 @@ class AmberUdpHardware(PacketHardware):
 
     # ------------------------------------------------------------ read
     def state_from_packet(self, packet: protocol.StatePacket, *, stamp: float) -> RobotState:
-        t = self.transmission
-        joints = t.counts_to_joint_angle(packet.encoder_counts)
-        joint_rates = t.counts_to_joint_angle(packet.encoder_velocity)
-        q = np.concatenate(([packet.boom_x, packet.boom_z, t.counts_to_pitch(packet.boom_pitch_counts)], joints))
-        dq = np.concatenate(([packet.boom_dx, packet.boom_dz, packet.boom_dpitch], joint_rates))
+        # one array and one division each (this runs every tick): raw fields in q order over the
+        # transmission's counts per radian (1 for the boom's SI fields; the same numbers as
+        # Transmission.counts_to_joint_angle / counts_to_pitch, to the bit)
+        q = np.array((packet.boom_x, packet.boom_z, packet.boom_pitch_counts, *packet.encoder_counts),
+                     dtype=float) / self._raw_per_q
+        dq = np.array((packet.boom_dx, packet.boom_dz, packet.boom_dpitch, *packet.encoder_velocity),
+                      dtype=float) / self._raw_per_dq
         return RobotState(
             stamp=stamp, q=q, dq=dq, contact=np.array(packet.contact, dtype=bool),
             sequence=packet.sequence, status=packet.status & protocol.FAULT_MASK,
@@ -92,7 +97,7 @@ class AmberUdpHardware(PacketHardware):
         self._command_sequence = (self._command_sequence + 1) % protocol.SEQUENCE_MODULUS
         packet = protocol.CommandPacket(
             sequence=self._command_sequence, timestamp_us=int(self._clock() * 1e6), mode=self.command_mode,
-            enable=enable, state_sequence=self.last_state_sequence, setpoints=tuple(float(v) for v in setpoints),
+            enable=enable, state_sequence=self.last_state_sequence, setpoints=tuple(setpoints.tolist()),
         )
         if self._endpoint.send(protocol.encode_command(packet)):
             self.last_command_torque = torque

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -61,31 +62,33 @@ class Transmission:
         """N m per A at the motor shaft."""
         return self.joint_torque_per_amp / self.gear_ratio
 
-    @property
+    # Cached: these run in the 1 kHz tick (np.clip's wrapper alone costs more than the two ufuncs).
+    @cached_property
     def current_limit(self) -> float:
         """The tighter of the current limit and the torque limit, in amperes."""
         return min(self.max_current, self.torque_limit / self.joint_torque_per_amp)
 
+    @cached_property
+    def _torque_clamp(self) -> float:
+        return self.current_limit * self.joint_torque_per_amp
+
     def torque_to_current(self, torque) -> np.ndarray:
         """Joint torques (N m) -> motor currents (A), clamped to the current limit."""
-        current = np.asarray(torque, dtype=float) / self.joint_torque_per_amp
-        return np.clip(current, -self.current_limit, self.current_limit)
+        return _clamp(np.asarray(torque, dtype=float) / self.joint_torque_per_amp, self.current_limit)
 
     def current_to_torque(self, current) -> np.ndarray:
         """Motor currents (A) -> joint torques (N m), the current clamped first (as a drive does)."""
-        current = np.clip(np.asarray(current, dtype=float), -self.current_limit, self.current_limit)
-        return current * self.joint_torque_per_amp
+        return _clamp(np.asarray(current, dtype=float), self.current_limit) * self.joint_torque_per_amp
 
     def clamp_torque(self, torque) -> np.ndarray:
-        limit = self.current_limit * self.joint_torque_per_amp
-        return np.clip(np.asarray(torque, dtype=float), -limit, limit)
+        return _clamp(np.asarray(torque, dtype=float), self._torque_clamp)
 
     # ------------------------------------------------------------ encoders
-    @property
+    @cached_property
     def joint_counts_per_radian(self) -> float:
         return self.encoder_counts_per_rev * self.gear_ratio / (2.0 * math.pi)
 
-    @property
+    @cached_property
     def pitch_counts_per_radian(self) -> float:
         return self.torso_encoder_counts_per_rev * self.torso_encoder_reduction / (2.0 * math.pi)
 
@@ -100,3 +103,8 @@ class Transmission:
 
     def pitch_to_counts(self, pitch: float) -> int:
         return int(round(float(pitch) * self.pitch_counts_per_radian))
+
+
+def _clamp(values: np.ndarray, limit: float) -> np.ndarray:
+    """``np.clip(values, -limit, limit)``; NaN stays NaN (the caller refuses non-finite commands)."""
+    return np.minimum(np.maximum(values, -limit), limit)

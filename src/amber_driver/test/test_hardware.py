@@ -5,6 +5,8 @@ import time
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from amber_driver import protocol
 from amber_driver.hardware import AmberUdpHardware
@@ -216,3 +218,18 @@ def test_activate_before_configure_is_refused():
         hardware.activate()
     with pytest.raises(ValueError):
         AmberUdpHardware(board_port=9, state_timeout=0.0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(counts=st.lists(st.integers(-2**31, 2**31 - 1), min_size=9, max_size=9),
+       boom=st.lists(st.floats(-1e3, 1e3), min_size=5, max_size=5))
+def test_state_from_packet_is_the_transmission_to_the_bit(counts, boom):
+    """The tick's one-division conversion gives exactly Transmission's per-field conversions."""
+    hardware = AmberUdpHardware()
+    t = hardware.transmission
+    packet = protocol.StatePacket(1, 0, tuple(counts[:4]), tuple(counts[4:8]), boom[0], boom[1], counts[8],
+                                  boom[2], boom[3], boom[4], 1, 0)
+    state = hardware.state_from_packet(packet, stamp=0.0)
+    expected_q = np.concatenate(([boom[0], boom[1], t.counts_to_pitch(counts[8])], t.counts_to_joint_angle(counts[:4])))
+    expected_dq = np.concatenate((boom[2:5], t.counts_to_joint_angle(counts[4:8])))
+    assert np.array_equal(state.q, expected_q) and np.array_equal(state.dq, expected_dq)

@@ -33,6 +33,7 @@ __all__ = [
 
 HEADER = struct.Struct("<4sBBIQ")
 CRC = struct.Struct("<I")
+_SEQUENCE_AND_TIME = struct.Struct("<IQ")     # the header after magic, version and type
 
 
 class PacketType(enum.IntEnum):
@@ -64,6 +65,8 @@ class Framing:
         if len(magic) != 4:
             raise ValueError(f"magic must be 4 bytes, got {magic!r}")
         self.magic, self.version, self.packet_types = magic, int(version), packet_types
+        # magic + version + type: the bytes every valid packet of a type starts with (check's fast path)
+        self._prefixes = {kind: magic + bytes((self.version, int(kind))) for kind in packet_types}
 
     def size(self, body: struct.Struct) -> int:
         """Bytes of a whole packet with this body."""
@@ -94,6 +97,12 @@ class Framing:
 
     def check(self, data: bytes, expected, size: int) -> tuple[int, int]:
         """Validate header, length and CRC of a packet of type ``expected``; (sequence, timestamp_us)."""
+        if len(data) == size and data[:6] == self._prefixes[expected]:
+            # The 1 kHz path: a packet of the right length and type needs only its CRC checked (the
+            # same verdicts as below, without building the header's fields and the type enum).
+            (crc,) = CRC.unpack_from(data, size - CRC.size)
+            if crc == zlib.crc32(memoryview(data)[: size - CRC.size]):
+                return _SEQUENCE_AND_TIME.unpack_from(data, 6)
         kind = self.packet_type(data)
         if kind != expected:
             raise MalformedPacket(f"expected a {expected.name} packet, got {kind.name}")

@@ -186,7 +186,7 @@ class PacketHardware(HardwareInterface):
         if not self._active:
             self.dropped_commands_inactive += 1
             return
-        if not np.all(np.isfinite(torque)):
+        if not np.isfinite(torque).all():
             self.nonfinite_commands += 1
             self._disable()
             raise NonFiniteCommand(f"non-finite torque command {torque.tolist()}: drives disabled")
