@@ -72,6 +72,8 @@ class LoopStats:
     median_lead: float = float("nan")  # s between a packet's arrival and the tick that read it (last window)
     state_waits: int = 0             # ticks that found a state older than two periods and waited for the next
     state_waits_answered: int = 0    # ... of which the board answered within state_wait
+    late_p50: float = float("nan")   # s from a tick's deadline to its start (wake-up latency not hidden by busy_wait)
+    late_p99: float = float("nan")
 
 
 class ControlLoop:
@@ -122,6 +124,7 @@ class ControlLoop:
         self._zero_torque = np.zeros(len(hardware.joint_names))
         self._periods = np.zeros(stats_window)
         self._computes = np.zeros(stats_window)
+        self._lateness = np.zeros(stats_window)
         self.ticks = 0
         self._deadlines: PeriodicDeadlines | None = None
         self.errors = 0
@@ -160,25 +163,32 @@ class ControlLoop:
         return self._deadlines.skipped if self._deadlines is not None else 0
 
     def stats(self) -> LoopStats:
-        periods = self._window(self._periods, self.ticks - 1)   # the first tick has no period
-        computes = self._window(self._computes, self.ticks)
+        """Counters and window statistics. Called from another thread while the loop runs: one
+        ``np.sort`` a window (~40 us for 10 000 ticks), where ``np.percentile`` held the GIL ~180 us
+        a call, eight calls a /diagnostics snapshot, and the loop thread waking meanwhile started late)."""
+        # the first tick has no period
+        period_p50, period_p99, period_max = _p50_p99_max(self._window(self._periods, self.ticks - 1))
+        compute_p50, compute_p99, compute_max = _p50_p99_max(self._window(self._computes, self.ticks))
+        late_p50, late_p99, _ = _p50_p99_max(self._window(self._lateness, self.ticks))
         return LoopStats(
             ticks=self.ticks,
             overruns=self.overruns,
             skipped=self.skipped,
             errors=self.errors,
             last_error=self.last_error,
-            period_p50=_percentile(periods, 50),
-            period_p99=_percentile(periods, 99),
-            period_max=float(periods.max()) if periods.size else float("nan"),
-            compute_p50=_percentile(computes, 50),
-            compute_p99=_percentile(computes, 99),
-            compute_max=float(computes.max()) if computes.size else float("nan"),
+            period_p50=period_p50,
+            period_p99=period_p99,
+            period_max=period_max,
+            compute_p50=compute_p50,
+            compute_p99=compute_p99,
+            compute_max=compute_max,
             running=self.running,
             phase_shifts=self._aligner.shifts if self._aligner is not None else 0,
             median_lead=self._aligner.median_lead if self._aligner is not None else float("nan"),
             state_waits=self.state_waits,
             state_waits_answered=self.state_waits_answered,
+            late_p50=late_p50,
+            late_p99=late_p99,
         )
 
     @staticmethod
@@ -212,7 +222,7 @@ class ControlLoop:
             started = clock()
             self._tick()
             finished = clock()
-            self._record(started, finished, previous_start)
+            self._record(started, finished, previous_start, due)
             previous_start = started
             due = deadlines.tick_finished(finished)
             if self._aligner is not None:
@@ -276,13 +286,27 @@ class ControlLoop:
         self.state_waits_answered += 1
         return self.hardware.read()
 
-    def _record(self, started: float, finished: float, previous_start: float | None) -> None:
+    def _record(self, started: float, finished: float, previous_start: float | None, due: float) -> None:
         i = self.ticks % self._computes.size
         self._computes[i] = finished - started
+        self._lateness[i] = started - due
         if previous_start is not None:
             self._periods[(self.ticks - 1) % self._periods.size] = started - previous_start
         self.ticks += 1
 
 
-def _percentile(values: np.ndarray, q: float) -> float:
-    return float(np.percentile(values, q)) if values.size else float("nan")
+def _p50_p99_max(values: np.ndarray) -> tuple[float, float, float]:
+    """``np.percentile(values, [50, 99])`` (its linear interpolation, the same numbers) and the
+    maximum, from one sort of the window; NaN for an empty window."""
+    n = values.size
+    if n == 0:
+        return float("nan"), float("nan"), float("nan")
+    ordered = np.sort(values)
+    return _interpolated(ordered, 0.50), _interpolated(ordered, 0.99), float(ordered[-1])
+
+
+def _interpolated(ordered: np.ndarray, fraction: float) -> float:
+    position = fraction * (ordered.size - 1)
+    below = int(position)
+    above = min(below + 1, ordered.size - 1)
+    return float(ordered[below] + (position - below) * (ordered[above] - ordered[below]))

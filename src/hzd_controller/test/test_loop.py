@@ -4,8 +4,10 @@ import time
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from hzd_controller.loop import ControlLoop
+from hzd_controller.loop import ControlLoop, _p50_p99_max
 from hzd_controller.steady_hardware import SteadyHardware
 from hzd_core.control import ControllerConfig, GaitTracker, HzdController, Mode
 from hzd_core.control.synthetic import make_synthetic_amber_gait
@@ -151,3 +153,34 @@ def test_realtime_priority_is_applied_or_its_refusal_reported(gait):
 def test_bad_wait_and_lead_settings_are_refused_with_their_name(gait, options):
     with pytest.raises(ValueError, match=next(iter(options))):
         ControlLoop(SteadyHardware.from_gait(gait), make_controller(gait), period=0.001, **options)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.floats(0.0, 0.01, allow_nan=False), min_size=1, max_size=3000))
+def test_window_statistics_are_numpys_percentiles(values):
+    """One sort per window gives np.percentile's p50 and p99 (linear interpolation) and the maximum."""
+    values = np.array(values)
+    expected = (*np.percentile(values, [50, 99]), values.max())
+    assert np.allclose(_p50_p99_max(values), expected, rtol=1e-12, atol=1e-18)
+
+
+def test_empty_window_statistics_are_nan():
+    assert all(np.isnan(_p50_p99_max(np.zeros(0))))
+
+
+def test_the_loop_reports_how_late_its_ticks_start():
+    loop = ControlLoop(SteadyHardware(["a"], ["j"], [0.0]), _Zero(), period=0.001)
+    loop.start()
+    time.sleep(0.3)
+    loop.stop()
+    stats = loop.stats()
+    assert stats.ticks > 100
+    assert 0.0 <= stats.late_p50 <= stats.late_p99 < 0.05
+
+
+class _Zero:
+    def update(self, state, now):
+        return np.zeros(1), None
+
+    def fault(self, reason):
+        pass
