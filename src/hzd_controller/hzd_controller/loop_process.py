@@ -205,6 +205,8 @@ def run_control_process(spec: LoopSpec, connection, ring_name: str) -> None:
         gc.collect()
         gc.freeze()
         sys.setswitchinterval(spec.gil_switch_interval)
+        global _service_scheduling
+        _service_scheduling = _prioritise_service_thread(spec.realtime_priority)
         connection.send((0, "ok", None))
         _serve(connection, controller, loop, hardware)
     finally:
@@ -214,6 +216,30 @@ def run_control_process(spec: LoopSpec, connection, ring_name: str) -> None:
             hardware.deactivate()
             hardware.close()
             ring.close()
+
+
+_service_scheduling = "normal scheduling"    # of this process's main thread (set once at start)
+
+
+def service_priority(loop_priority: int) -> int:
+    """The SCHED_FIFO priority of the control process's main thread beside a loop at ``loop_priority``:
+    below the loop and below the simulated board (``hzd_core.sim.served.board_priority``) so that it
+    preempts neither, but above every normal-priority process. Why: the main thread holds the GIL while
+    it answers a request (a /diagnostics snapshot takes ~0.5 ms of Python); at normal priority another
+    process on the CPU can preempt it there for a whole time slice, and the loop thread, which needs the
+    GIL for its next tick, waits as long (a priority inversion). 0 (normal scheduling) stays 0."""
+    return max(1, loop_priority - 2) if loop_priority > 0 else 0
+
+
+def _prioritise_service_thread(loop_priority: int) -> str:
+    priority = service_priority(loop_priority)
+    if not priority:
+        return "normal scheduling"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))   # this (the main) thread
+        return f"SCHED_FIFO priority {priority}"
+    except (AttributeError, OSError) as error:
+        return f"normal scheduling (SCHED_FIFO refused: {error})"
 
 
 def _set_up(spec: LoopSpec, ring_name: str):
@@ -302,7 +328,8 @@ def _snapshot(controller: HzdController, loop: ControlLoop, hardware) -> dict:
         "mode": data.mode.value, "reason": data.reason, "stance_foot": controller.stance_foot,
         "steps": data.steps, "tau": data.tau, "last_impact_phase": data.last_impact_phase,
         "gait_switches": data.gait_switches, "gait_pending": controller.pending_gait is not None,
-        "loop": asdict(loop.stats()), "scheduling": loop.priority_note, "driver": driver,
+        "loop": asdict(loop.stats()), "driver": driver,
+        "scheduling": f"{loop.priority_note}; requests: {_service_scheduling}",
     }
 
 

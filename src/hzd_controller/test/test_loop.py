@@ -184,3 +184,31 @@ class _Zero:
 
     def fault(self, reason):
         pass
+
+
+def test_the_request_thread_runs_below_the_loop_and_the_board_but_above_normal_processes():
+    from hzd_controller.loop_process import service_priority
+    from hzd_core.sim.served import board_priority
+
+    for loop_priority in (3, 50, 99):
+        assert 0 < service_priority(loop_priority) < board_priority(loop_priority) < loop_priority
+    assert service_priority(0) == 0
+
+
+def test_the_control_process_main_thread_is_fifo_when_the_loop_is(tmp_path):
+    """With realtime_priority the thread that answers requests (and holds the GIL meanwhile) is
+    SCHED_FIFO too, or says why not."""
+    from hzd_controller.loop_process import ControlProcess, LoopSpec, service_priority
+
+    gait = make_synthetic_amber_gait()
+    tracker = GaitTracker.from_gait(gait)
+    options = {"board_host": "127.0.0.1", "board_port": 1, "local_port": 0}   # the steady robot opens nothing
+    control = ControlProcess(LoopSpec(gait=gait, config=ControllerConfig.for_tracker(tracker), hardware="steady",
+                                      hardware_options=options, realtime_priority=20))
+    control.start()
+    try:
+        scheduling = control.snapshot()["scheduling"]
+    finally:
+        control.stop()
+    requests = scheduling.split("requests: ")[1]
+    assert requests == f"SCHED_FIFO priority {service_priority(20)}" or "refused" in requests, scheduling
