@@ -102,6 +102,9 @@ def report(summary: dict, c_loop: dict) -> None:
         print(f"board: longest gap between two STATE packets {sim['longest_state_silence_ms']:.2f} ms, "
               f"{sim['state_silences_over_5ms']} gaps over 5 ms; board overruns {sim.get('overruns')} "
               f"of {sim.get('ticks')} ticks")
+    print(f"garbage collections (gen 0/1/2) and the longest pause [ms]: controller "
+          f"{controller.get('gc_collections')} {controller.get('gc_longest_ms')}; board "
+          f"{sim.get('gc_collections')} {sim.get('gc_longest_ms')}")
     round_trip = sim.get("round_trip_us", {})
     if round_trip:
         print(f"board STATE -> COMMAND round trip p50/p99/max [ms]: {round_trip['p50'] / 1e3:.3f} / "

@@ -37,6 +37,7 @@ from hzd_controller.loop import ControlLoop
 from hzd_controller.sample_ring import SampleRing
 from hzd_core.control import ControllerConfig, GaitTracker, HzdController
 from hzd_core.gait import Gait
+from hzd_core.timing import CollectorPauses
 
 START_TIMEOUT = 60.0         # s: imports and hardware set-up in a new interpreter
 REQUEST_TIMEOUT = 2.0        # s
@@ -204,6 +205,7 @@ def run_control_process(spec: LoopSpec, connection, ring_name: str) -> None:
         # The tick allocates; keep the collector's work small: everything alive now is never scanned again.
         gc.collect()
         gc.freeze()
+        _collector_pauses.install()
         sys.setswitchinterval(spec.gil_switch_interval)
         global _service_scheduling
         _service_scheduling = _prioritise_service_thread(spec.realtime_priority)
@@ -219,6 +221,7 @@ def run_control_process(spec: LoopSpec, connection, ring_name: str) -> None:
 
 
 _service_scheduling = "normal scheduling"    # of this process's main thread (set once at start)
+_collector_pauses = CollectorPauses()        # this process's garbage collections (installed at start)
 
 
 def service_priority(loop_priority: int) -> int:
@@ -328,7 +331,7 @@ def _snapshot(controller: HzdController, loop: ControlLoop, hardware) -> dict:
         "mode": data.mode.value, "reason": data.reason, "stance_foot": controller.stance_foot,
         "steps": data.steps, "tau": data.tau, "last_impact_phase": data.last_impact_phase,
         "gait_switches": data.gait_switches, "gait_pending": controller.pending_gait is not None,
-        "loop": asdict(loop.stats()), "driver": driver,
+        "loop": asdict(loop.stats()), "driver": driver, "collector": _collector_pauses.as_dict(),
         "scheduling": f"{loop.priority_note}; requests: {_service_scheduling}",
     }
 

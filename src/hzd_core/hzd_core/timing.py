@@ -12,6 +12,9 @@ deadlines: tick k is due at ``start + k * period``, so a late tick does not push
 
 from __future__ import annotations
 
+import gc
+import time
+
 
 class PeriodicDeadlines:
     """Absolute deadlines every ``period`` seconds from ``start``, with overrun and skip counters."""
@@ -87,3 +90,39 @@ class PhaseAligner:
             return 0.0
         self.shifts += 1
         return -((error + self.period / 2) % self.period - self.period / 2)
+
+
+class CollectorPauses:
+    """How often Python's garbage collector ran in this process, and its longest pause, per generation.
+
+    A 1 kHz loop in Python stops for as long as a collection takes; this makes that visible (the
+    controller's /diagnostics and the simulators' summaries report it). ``install()`` adds a
+    ``gc.callbacks`` hook (two clock reads per collection); ``uninstall()`` removes it.
+    """
+
+    def __init__(self, clock=time.perf_counter):
+        self._clock = clock
+        self._started = 0.0
+        self.collections = [0, 0, 0]
+        self.longest = [0.0, 0.0, 0.0]      # s
+
+    def install(self) -> CollectorPauses:
+        if self._on_collection not in gc.callbacks:
+            gc.callbacks.append(self._on_collection)
+        return self
+
+    def uninstall(self) -> None:
+        if self._on_collection in gc.callbacks:
+            gc.callbacks.remove(self._on_collection)
+
+    def _on_collection(self, phase: str, info: dict) -> None:
+        if phase == "start":
+            self._started = self._clock()
+            return
+        generation = info["generation"]
+        self.collections[generation] += 1
+        self.longest[generation] = max(self.longest[generation], self._clock() - self._started)
+
+    def as_dict(self) -> dict:
+        return {"gc_collections": list(self.collections),
+                "gc_longest_ms": [round(1e3 * pause, 3) for pause in self.longest]}

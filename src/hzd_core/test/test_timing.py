@@ -64,3 +64,23 @@ def test_no_shift_before_a_full_window_or_when_the_board_is_mostly_silent():
 def test_targets_outside_the_period_are_refused(target, tolerance):
     with pytest.raises(ValueError, match="target and tolerance"):
         PhaseAligner(PERIOD, target=target, tolerance=tolerance)
+
+
+def test_collector_pauses_count_each_generation_and_keep_the_longest():
+    import gc
+
+    from hzd_core.timing import CollectorPauses
+
+    pauses = CollectorPauses().install()
+    try:
+        gc.collect(0)
+        gc.collect(2)
+    finally:
+        pauses.uninstall()
+    counted = list(pauses.collections)
+    gc.collect(1)                                   # after uninstall: not counted
+    assert pauses.collections == counted
+    assert pauses.collections[0] >= 1 and pauses.collections[2] >= 1
+    assert pauses.longest[2] > 0.0
+    report = pauses.as_dict()
+    assert report["gc_collections"] == pauses.collections and len(report["gc_longest_ms"]) == 3

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hzd_core.timing import PeriodicDeadlines
+from hzd_core.timing import CollectorPauses, PeriodicDeadlines
 from hzd_core.udp import SEQUENCE_MODULUS
 
 TICK = 0.001                     # s: the hardware's 1 kHz cycle
@@ -60,6 +60,7 @@ class ServedSimulator:
         self.driven_pose: dict | None = None
         self.longest_silence = 0.0        # s: the longest gap between two STATE packets (what a stale limit sees)
         self.silences_over_5ms = 0
+        self.collector_pauses = CollectorPauses()   # installed while serve() runs
 
     # ------------------------------------------------------------ for subclasses
     def state_datagram(self, sequence: int) -> bytes:
@@ -199,6 +200,7 @@ class ServedSimulator:
             # stall the board for milliseconds (a stale state at the controller): never scan it again.
             gc.collect()
             gc.freeze()
+            self.collector_pauses.install()
             host, port = self.endpoint.local_address
             print(f"{name} listening on {host}:{port}", flush=True)
             self.run(duration=duration, realtime=realtime, stop_after_silence=stop_after_silence,
@@ -206,6 +208,7 @@ class ServedSimulator:
         except KeyboardInterrupt:
             pass
         finally:
+            self.collector_pauses.uninstall()
             self.close()
         summary = self.summary()
         print("SUMMARY " + json.dumps(summary), flush=True)
@@ -231,6 +234,7 @@ class ServedSimulator:
             "round_trip_samples": int(latencies_us.size),
             "longest_state_silence_ms": 1e3 * self.longest_silence,
             "state_silences_over_5ms": int(self.silences_over_5ms),
+            **self.collector_pauses.as_dict(),
         }
         if latencies_us.size:
             summary["round_trip_us"] = {
