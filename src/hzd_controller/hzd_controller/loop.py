@@ -39,7 +39,6 @@ priority; if the system refuses, the loop runs at normal priority and says why i
 
 from __future__ import annotations
 
-import os
 import select
 import threading
 import time
@@ -49,6 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hzd_core.hardware import HardwareInterface
+from hzd_core.realtime import use_fifo
 from hzd_core.timing import PeriodicDeadlines, PhaseAligner
 
 
@@ -197,13 +197,8 @@ class ControlLoop:
 
     # ------------------------------------------------------------------ the thread
     def _set_priority(self) -> None:
-        if not self.realtime_priority:
-            return
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.realtime_priority))   # this thread
-            self.priority_note = f"SCHED_FIFO priority {self.realtime_priority}"
-        except (AttributeError, OSError) as error:
-            self.priority_note = f"normal scheduling (SCHED_FIFO refused: {error})"
+        if self.realtime_priority:
+            self.priority_note = use_fifo(self.realtime_priority)       # this thread
 
     def _run(self) -> None:
         self._set_priority()

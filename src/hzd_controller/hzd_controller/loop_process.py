@@ -37,6 +37,7 @@ from hzd_controller.loop import ControlLoop
 from hzd_controller.sample_ring import SampleRing
 from hzd_core.control import ControllerConfig, GaitTracker, HzdController
 from hzd_core.gait import Gait
+from hzd_core.realtime import lock_memory, use_fifo
 from hzd_core.timing import CollectorPauses
 
 START_TIMEOUT = 60.0         # s: imports and hardware set-up in a new interpreter
@@ -208,7 +209,9 @@ def run_control_process(spec: LoopSpec, connection, ring_name: str) -> None:
         _collector_pauses.install()
         sys.setswitchinterval(spec.gil_switch_interval)
         global _service_scheduling
-        _service_scheduling = _prioritise_service_thread(spec.realtime_priority)
+        _service_scheduling = use_fifo(service_priority(spec.realtime_priority))   # this (the main) thread
+        if spec.realtime_priority:
+            _service_scheduling += f"; memory {lock_memory()}"
         connection.send((0, "ok", None))
         _serve(connection, controller, loop, hardware)
     finally:
@@ -232,17 +235,6 @@ def service_priority(loop_priority: int) -> int:
     process on the CPU can preempt it there for a whole time slice, and the loop thread, which needs the
     GIL for its next tick, waits as long (a priority inversion). 0 (normal scheduling) stays 0."""
     return max(1, loop_priority - 2) if loop_priority > 0 else 0
-
-
-def _prioritise_service_thread(loop_priority: int) -> str:
-    priority = service_priority(loop_priority)
-    if not priority:
-        return "normal scheduling"
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))   # this (the main) thread
-        return f"SCHED_FIFO priority {priority}"
-    except (AttributeError, OSError) as error:
-        return f"normal scheduling (SCHED_FIFO refused: {error})"
 
 
 def _set_up(spec: LoopSpec, ring_name: str):

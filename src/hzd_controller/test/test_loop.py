@@ -197,7 +197,7 @@ def test_the_request_thread_runs_below_the_loop_and_the_board_but_above_normal_p
 
 def test_the_control_process_main_thread_is_fifo_when_the_loop_is(tmp_path):
     """With realtime_priority the thread that answers requests (and holds the GIL meanwhile) is
-    SCHED_FIFO too, or says why not."""
+    SCHED_FIFO too, and the process's memory is locked, or the snapshot says why not."""
     from hzd_controller.loop_process import ControlProcess, LoopSpec, service_priority
 
     gait = make_synthetic_amber_gait()
@@ -210,5 +210,6 @@ def test_the_control_process_main_thread_is_fifo_when_the_loop_is(tmp_path):
         scheduling = control.snapshot()["scheduling"]
     finally:
         control.stop()
-    requests = scheduling.split("requests: ")[1]
+    requests, memory = scheduling.split("requests: ")[1].split("; memory ")
     assert requests == f"SCHED_FIFO priority {service_priority(20)}" or "refused" in requests, scheduling
+    assert memory == "locked" or memory.startswith("not locked ("), scheduling

@@ -15,7 +15,6 @@ import argparse
 import collections
 import dataclasses
 import gc
-import os
 import sys
 import threading
 import time
@@ -30,6 +29,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock
 
+from hzd_core.realtime import use_fifo
 from hzd_logging import bag as bagfmt
 from hzd_logging import msgdefs
 
@@ -212,11 +212,8 @@ class Player(Node):
 def use_realtime_priority(priority: int) -> str:
     """Run the calling thread (the one that publishes) as SCHED_FIFO at ``priority``: on a loaded
     machine a normal process wakes up milliseconds late. Returns '' or why it was not possible."""
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    except (OSError, AttributeError, ValueError) as error:
-        return str(error)
-    return ""
+    note = use_fifo(priority)
+    return "" if note.startswith("SCHED_FIFO") else note
 
 
 def build_parser() -> argparse.ArgumentParser:

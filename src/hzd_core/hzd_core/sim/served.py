@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hzd_core.realtime import lock_memory, use_fifo
 from hzd_core.timing import CollectorPauses, PeriodicDeadlines
 from hzd_core.udp import SEQUENCE_MODULUS
 
@@ -301,8 +302,4 @@ def use_realtime_priority(name: str, priority: int) -> None:
     """SCHED_FIFO at ``priority`` (1-99) for this process where the system allows it; 0 = normal. Says which."""
     if not priority:
         return
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-        print(f"{name}: SCHED_FIFO priority {priority}", flush=True)
-    except (OSError, AttributeError) as error:  # no CAP_SYS_NICE, or not Linux: run at normal priority
-        print(f"{name}: normal scheduling (SCHED_FIFO refused: {error})", flush=True)
+    print(f"{name}: {use_fifo(priority)}; memory {lock_memory()}", flush=True)
