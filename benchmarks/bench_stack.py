@@ -101,7 +101,8 @@ def report(summary: dict, c_loop: dict) -> None:
     if "longest_state_silence_ms" in sim:
         print(f"board: longest gap between two STATE packets {sim['longest_state_silence_ms']:.2f} ms, "
               f"{sim['state_silences_over_5ms']} gaps over 5 ms; board overruns {sim.get('overruns')} "
-              f"of {sim.get('ticks')} ticks")
+              f"of {sim.get('ticks')} ticks; its longest tick {sim.get('longest_tick_ms', float('nan')):.2f} ms, "
+              f"latest wake-up {sim.get('longest_late_wake_ms', float('nan')):.2f} ms after its deadline")
     print(f"garbage collections (gen 0/1/2) and the longest pause [ms]: controller "
           f"{controller.get('gc_collections')} {controller.get('gc_longest_ms')}; board "
           f"{sim.get('gc_collections')} {sim.get('gc_longest_ms')}")

@@ -62,6 +62,9 @@ class ServedSimulator:
         self.longest_silence = 0.0        # s: the longest gap between two STATE packets (what a stale limit sees)
         self.silences_over_5ms = 0
         self.collector_pauses = CollectorPauses()   # installed while serve() runs
+        # where a silence comes from: a tick that took long, or a wake-up long after its deadline
+        self.longest_tick = 0.0           # s
+        self.longest_late_wake = 0.0      # s
 
     # ------------------------------------------------------------ for subclasses
     def state_datagram(self, sequence: int) -> bytes:
@@ -149,9 +152,14 @@ class ServedSimulator:
         while max_ticks is None or self.ticks < max_ticks:
             if should_stop() or self._silent_for(stop_after_silence, start):
                 break
+            began = time.monotonic()
             self.tick(wait_for_answer=None if realtime else lockstep_timeout)
+            finished = time.monotonic()
+            self.longest_tick = max(self.longest_tick, finished - began)
             if realtime:
-                self._wait_until(self._deadlines.tick_finished(time.monotonic()))
+                deadline = self._deadlines.tick_finished(finished)
+                self._wait_until(deadline)
+                self.longest_late_wake = max(self.longest_late_wake, time.monotonic() - deadline)
 
     @property
     def overruns(self) -> int:
@@ -235,6 +243,8 @@ class ServedSimulator:
             "round_trip_samples": int(latencies_us.size),
             "longest_state_silence_ms": 1e3 * self.longest_silence,
             "state_silences_over_5ms": int(self.silences_over_5ms),
+            "longest_tick_ms": 1e3 * self.longest_tick,
+            "longest_late_wake_ms": 1e3 * self.longest_late_wake,
             **self.collector_pauses.as_dict(),
         }
         if latencies_us.size:
