@@ -62,7 +62,7 @@ class ServedSimulator:
         self.longest_silence = 0.0        # s: the longest gap between two STATE packets (what a stale limit sees)
         self.silences_over_5ms = 0
         self.collector_pauses = CollectorPauses()   # installed while serve() runs
-        # where a silence comes from: a tick that took long, or a wake-up long after its deadline
+        # where a silence comes from: a tick that took long, or a sleep that ended long after its deadline
         self.longest_tick = 0.0           # s
         self.longest_late_wake = 0.0      # s
 
@@ -159,7 +159,8 @@ class ServedSimulator:
             if realtime:
                 deadline = self._deadlines.tick_finished(finished)
                 self._wait_until(deadline)
-                self.longest_late_wake = max(self.longest_late_wake, time.monotonic() - deadline)
+                if deadline > finished:          # it slept (not catching up on late ticks): how late it woke
+                    self.longest_late_wake = max(self.longest_late_wake, time.monotonic() - deadline)
 
     @property
     def overruns(self) -> int:
