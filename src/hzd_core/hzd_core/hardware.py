@@ -154,6 +154,12 @@ class PacketHardware(HardwareInterface):
         return self._active
 
     @property
+    def endpoint(self):
+        """The endpoint the packets go through (``hzd_core.udp.UdpEndpoint``: its counters, or
+        ``use_transport`` to run the driver over something other than a socket)."""
+        return self._endpoint
+
+    @property
     def local_address(self) -> tuple[str, int]:
         """Where the peer must send its STATE packets (known after configure)."""
         return self._endpoint.local_address

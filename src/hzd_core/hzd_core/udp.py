@@ -116,6 +116,15 @@ class UdpEndpoint:
             self._socket.close()
             self._socket = None
 
+    def use_transport(self, transport) -> UdpEndpoint:
+        """Exchange datagrams through ``transport`` instead of an OS socket: anything with ``sendto``,
+        ``recvfrom`` (raising ``BlockingIOError`` when nothing is due), ``getsockname``, ``fileno`` and
+        ``close``, such as ``hzd_core.evaluation.network``'s lockstep channel. The endpoint's checks,
+        sequence order and counters apply unchanged; an OS socket already open is closed first."""
+        self.close()
+        self._socket = transport
+        return self
+
     @property
     def is_open(self) -> bool:
         return self._socket is not None

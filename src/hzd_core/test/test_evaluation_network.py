@@ -99,7 +99,7 @@ def test_jitter_reorders_and_the_real_endpoint_drops_the_late_ones():
     board = LoopbackSocket(BOARD, to_driver, to_board, lambda: tick[0])
     endpoint = UdpEndpoint(local_host=DRIVER_ADDRESS[0], local_port=DRIVER_ADDRESS[1], peer_host=BOARD[0],
                            peer_port=BOARD[1], decode=protocol.decode_state)
-    endpoint._socket = LoopbackSocket(DRIVER_ADDRESS, to_board, to_driver, lambda: tick[0])
+    endpoint.use_transport(LoopbackSocket(DRIVER_ADDRESS, to_board, to_driver, lambda: tick[0]))
     accepted = []
     for tick[0] in range(1, 400):
         board.sendto(_state_datagram(tick[0]), DRIVER_ADDRESS)
@@ -126,7 +126,7 @@ def test_fuzz_any_datagrams_through_the_channel_and_the_real_endpoint(sends, los
     stranger = LoopbackSocket(("127.0.0.1", 1), to_driver, to_board, lambda: tick[0])
     endpoint = UdpEndpoint(local_host=DRIVER_ADDRESS[0], local_port=DRIVER_ADDRESS[1], peer_host=BOARD[0],
                            peer_port=BOARD[1], decode=protocol.decode_state)
-    endpoint._socket = LoopbackSocket(DRIVER_ADDRESS, to_board, to_driver, lambda: tick[0])
+    endpoint.use_transport(LoopbackSocket(DRIVER_ADDRESS, to_board, to_driver, lambda: tick[0]))
     sent_valid, accepted = {}, []
     for tick[0], (kind, sequence, junk) in enumerate(sends):
         datagram = _state_datagram(sequence)
@@ -267,3 +267,20 @@ def test_the_study_runs_the_network_axes_and_reports_them(tmp_path):
     text = (tmp_path / "gap.md").read_text()
     assert "loss against the stale-state latch alone" in text and "Network (loss and jitter) pooled" in text
     assert "Pooled per gait: plausible" not in text            # no mechanical axes in this study
+
+
+
+def test_use_transport_closes_the_os_socket_and_keeps_the_endpoints_checks():
+    """The public hook the lockstep channel uses: the OS socket goes, decoding, order and counters stay."""
+    to_driver, to_board = LockstepChannel(), LockstepChannel()
+    board = LoopbackSocket(BOARD, to_driver, to_board, lambda: 1)
+    endpoint = UdpEndpoint(local_host=DRIVER_ADDRESS[0], local_port=0, peer_host=BOARD[0], peer_port=BOARD[1],
+                           decode=protocol.decode_state).open()
+    os_socket = endpoint._socket
+    endpoint.use_transport(LoopbackSocket(DRIVER_ADDRESS, to_board, to_driver, lambda: 1))
+    assert os_socket.fileno() == -1                                     # closed
+    board.sendto(b"junk", DRIVER_ADDRESS)
+    board.sendto(_state_datagram(7), DRIVER_ADDRESS)
+    packet = endpoint.poll()
+    assert packet is not None and packet.sequence == 7
+    assert endpoint.counters.dropped_malformed == 1 and endpoint.counters.received == 1

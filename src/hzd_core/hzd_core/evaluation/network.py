@@ -197,8 +197,8 @@ class ProtocolLink:
         self.hardware, self.board, board_address = pair(
             board_sim, engine=engine.inner, clock=clock, state_timeout=state_timeout, driver_address=DRIVER_ADDRESS)
         ticks = lambda: self.tick                # noqa: E731
-        self.hardware._endpoint._socket = LoopbackSocket(DRIVER_ADDRESS, self.to_board, self.to_driver, ticks)
-        self.board.endpoint._socket = LoopbackSocket(board_address, self.to_driver, self.to_board, ticks)
+        self.hardware.endpoint.use_transport(LoopbackSocket(DRIVER_ADDRESS, self.to_board, self.to_driver, ticks))
+        self.board.endpoint.use_transport(LoopbackSocket(board_address, self.to_driver, self.to_board, ticks))
         self.hardware.activate()
 
     def read(self):
