@@ -98,6 +98,9 @@ def report(summary: dict, c_loop: dict) -> None:
     print(f"controller compute per tick p50/p99 [us]: {controller.get('compute_p50_us')} / "
           f"{controller.get('compute_p99_us')}; a tick starts after its deadline by p50/p99 [us] "
           f"{controller.get('late_p50_us')} / {controller.get('late_p99_us')}")
+    print("controller tick phases p50/p99 [us]: " + ", ".join(
+        f"{phase} {controller.get(f'{phase}_p50_us')} / {controller.get(f'{phase}_p99_us')}"
+        for phase in ("read", "update", "write", "sink")))
     if "longest_state_silence_ms" in sim:
         print(f"board: longest gap between two STATE packets {sim['longest_state_silence_ms']:.2f} ms, "
               f"{sim['state_silences_over_5ms']} gaps over 5 ms; board overruns {sim.get('overruns')} "

@@ -43,13 +43,15 @@ import select
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from hzd_core.hardware import HardwareInterface
 from hzd_core.realtime import use_fifo
 from hzd_core.timing import PeriodicDeadlines, PhaseAligner
+
+TICK_PHASES = ("read", "update", "write", "sink")   # what a tick does, in order (timed in LoopStats)
 
 
 @dataclass(frozen=True)
@@ -74,6 +76,9 @@ class LoopStats:
     state_waits_answered: int = 0    # ... of which the board answered within state_wait
     late_p50: float = float("nan")   # s from a tick's deadline to its start (wake-up latency not hidden by busy_wait)
     late_p99: float = float("nan")
+    # the tick's phases (s): hardware read, controller update, hardware write, the sample handed to the sink
+    phase_p50: dict = field(default_factory=dict)
+    phase_p99: dict = field(default_factory=dict)
 
 
 class ControlLoop:
@@ -125,6 +130,8 @@ class ControlLoop:
         self._periods = np.zeros(stats_window)
         self._computes = np.zeros(stats_window)
         self._lateness = np.zeros(stats_window)
+        self._phases = np.zeros((len(TICK_PHASES), stats_window))     # row per phase, the ring like _computes
+        self._phase_marks = [0.0] * (len(TICK_PHASES) + 1)
         self.ticks = 0
         self._deadlines: PeriodicDeadlines | None = None
         self.errors = 0
@@ -170,6 +177,8 @@ class ControlLoop:
         period_p50, period_p99, period_max = _p50_p99_max(self._window(self._periods, self.ticks - 1))
         compute_p50, compute_p99, compute_max = _p50_p99_max(self._window(self._computes, self.ticks))
         late_p50, late_p99, _ = _p50_p99_max(self._window(self._lateness, self.ticks))
+        phases = {name: _p50_p99_max(self._window(row, self.ticks))
+                  for name, row in zip(TICK_PHASES, self._phases, strict=True)}
         return LoopStats(
             ticks=self.ticks,
             overruns=self.overruns,
@@ -189,6 +198,8 @@ class ControlLoop:
             state_waits_answered=self.state_waits_answered,
             late_p50=late_p50,
             late_p99=late_p99,
+            phase_p50={name: values[0] for name, values in phases.items()},
+            phase_p99={name: values[1] for name, values in phases.items()},
         )
 
     @staticmethod
@@ -253,11 +264,17 @@ class ControlLoop:
         self._aligner.observe(lead)
 
     def _tick(self) -> None:
+        marks, mark = self._phase_marks, time.perf_counter
+        marks[0] = mark()
         try:
             state = self.read_state()
+            marks[1] = mark()
             torque, info = self.controller.update(state, self._clock())
+            marks[2] = mark()
             self.hardware.write(torque)
+            marks[3] = mark()
             self._sink(info)
+            marks[4] = mark()
         except Exception as error:  # noqa: BLE001 -- a failed tick must not kill the loop; it damps instead
             self.errors += 1
             self.last_error = f"{type(error).__name__}: {error}"
@@ -285,6 +302,10 @@ class ControlLoop:
         i = self.ticks % self._computes.size
         self._computes[i] = finished - started
         self._lateness[i] = started - due
+        marks = self._phase_marks
+        for phase in range(len(TICK_PHASES)):      # a tick that raised keeps the phases it did not reach at 0
+            self._phases[phase, i] = max(marks[phase + 1] - marks[phase], 0.0)
+        marks[1:] = [marks[0]] * len(TICK_PHASES)
         if previous_start is not None:
             self._periods[(self.ticks - 1) % self._periods.size] = started - previous_start
         self.ticks += 1

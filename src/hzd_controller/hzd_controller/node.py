@@ -370,6 +370,8 @@ class ControllerNode(LifecycleNode):
             "compute_p99_us": f"{stats['compute_p99'] * 1e6:.1f}",
             "compute_max_us": f"{stats['compute_max'] * 1e6:.1f}",
             "late_p50_us": f"{stats['late_p50'] * 1e6:.1f}", "late_p99_us": f"{stats['late_p99'] * 1e6:.1f}",
+            **{f"{phase}_p{q}_us": f"{stats[f'phase_p{q}'][phase] * 1e6:.1f}"
+               for phase in stats["phase_p50"] for q in (50, 99)},
             **{key: str(value) for key, value in snapshot.get("collector", {}).items()},
             "publish_errors": self.publish_errors, "last_publish_error": self.last_publish_error,
             "samples_published": self._published, "samples_dropped": ring.lost if ring is not None else 0,

@@ -213,3 +213,19 @@ def test_the_control_process_main_thread_is_fifo_when_the_loop_is(tmp_path):
     requests, memory = scheduling.split("requests: ")[1].split("; memory ")
     assert requests == f"SCHED_FIFO priority {service_priority(20)}" or "refused" in requests, scheduling
     assert memory == "locked" or memory.startswith("not locked ("), scheduling
+
+
+def test_the_loop_times_each_phase_of_its_tick():
+    class SlowWrite(SteadyHardware):
+        def write(self, torque):
+            time.sleep(0.0002)
+            super().write(torque)
+
+    loop = ControlLoop(SlowWrite(["a"], ["j"], [0.0]), _Zero(), period=0.002)
+    loop.start()
+    time.sleep(0.3)
+    loop.stop()
+    stats = loop.stats()
+    assert set(stats.phase_p50) == {"read", "update", "write", "sink"}
+    assert stats.phase_p50["write"] >= 0.0002 > stats.phase_p50["read"]
+    assert sum(stats.phase_p50.values()) <= stats.compute_p99
