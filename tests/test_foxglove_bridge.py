@@ -17,6 +17,7 @@ import pytest
 from support import python_module
 
 websockets_client = pytest.importorskip("websockets.sync.client")
+websockets_exceptions = pytest.importorskip("websockets.exceptions")
 from rclpy.serialization import deserialize_message  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from tf2_msgs.msg import TFMessage  # noqa: E402
@@ -47,31 +48,47 @@ def test_a_websocket_client_receives_live_tf_and_joint_states_from_the_demo(proc
     # 20 ms, not the demo's 5 ms: this tests the bridge, and with the bridge running as well a CI run saw
     # the board silent for 11 ms 30 ms into the walk (the 5 ms walk itself: tests/test_walk_end_to_end.py)
     demo = processes.start("demo", python_module(
-        "hzd_bringup.demo", "--steps", "8", "--out", str(tmp_path / "demo"), "--cache-dir", str(tmp_path / "cache"),
+        "hzd_bringup.demo", "--steps", "16", "--out", str(tmp_path / "demo"), "--cache-dir", str(tmp_path / "cache"),
         "--max-walk-time", "40", "--foxglove", str(port), "--stale-timeout", "0.02"))
     assert processes.wait_for_log(demo, "starting the controller", 180), demo.log()
     channels, payloads = {}, {topic: [] for topic in WANTED}
+    subscriptions = {}                       # subscription id -> channel id
+    subscribed_at = {}                       # channel id -> when the newest subscription for it was sent
+    ids = iter(range(1, 10**6))
+
+    def subscribe(client, channel_ids):
+        """One subscribe op, a fresh subscription id per channel."""
+        batch = []
+        for channel_id in channel_ids:
+            subscription = next(ids)
+            subscriptions[subscription], subscribed_at[channel_id] = channel_id, time.monotonic()
+            batch.append({"id": subscription, "channelId": channel_id})
+        client.send(json.dumps({"op": "subscribe", "subscriptions": batch}))
+
     with connect(port, 60) as client:
-        subscribed = set()
         deadline = time.monotonic() + 90
         while time.monotonic() < deadline and not all(len(v) >= 20 for v in payloads.values()):
             try:
-                frame = client.recv(timeout=1.0)
+                frame = client.recv(timeout=0.5)
             except TimeoutError:
-                continue
+                frame = None
+            except websockets_exceptions.ConnectionClosed:
+                break                                              # the demo ended: judge what came
             if isinstance(frame, str):
                 message = json.loads(frame)
                 for channel in message.get("channels", []) if message.get("op") == "advertise" else []:
                     channels[channel["id"]] = channel
-                wanted = [channel_id for channel_id, channel in channels.items()
-                          if channel["topic"] in WANTED and channel_id not in subscribed]
-                if wanted:                                         # one subscribe op for what is new
-                    subscribed |= set(wanted)
-                    client.send(json.dumps({"op": "subscribe", "subscriptions": [
-                        {"id": channel_id, "channelId": channel_id} for channel_id in wanted]}))
-            elif frame[0] == 0x01:                                 # message data: op, subscription, time, payload
+            elif frame is not None and frame[0] == 0x01:           # message data: op, subscription, time, payload
                 subscription, _ = struct.unpack_from("<IQ", frame, 1)
-                payloads[channels[subscription]["topic"]].append(bytes(frame[13:]))
+                payloads[channels[subscriptions[subscription]]["topic"]].append(bytes(frame[13:]))
+            # Subscribe to what is new; again to a channel still silent 2 s after subscribing (foxglove-sdk
+            # can take a subscription in the instant a channel is advertised for an unknown channel: CI saw
+            # "attempted to subscribe to unknown channel" and no data for that topic while the demo walked).
+            silent = [channel_id for channel_id, channel in channels.items() if channel["topic"] in WANTED
+                      and (channel_id not in subscribed_at or (not payloads[channel["topic"]]
+                                                              and time.monotonic() - subscribed_at[channel_id] > 2))]
+            if silent:
+                subscribe(client, silent)
     received = {topic: [deserialize_message(data, WANTED[topic]) for data in data_list[-50:]]
                 for topic, data_list in payloads.items()}
     assert demo.popen.wait(timeout=180) == 0, demo.log()[-3000:]
