@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -29,10 +30,17 @@ from machine import describe_machine
 HERE = Path(__file__).resolve().parent
 
 
-def build_reference_loop(folder: Path) -> Path:
-    binary = folder / "reference_loop"
-    subprocess.run(["gcc", "-O2", "-o", str(binary), str(HERE / "reference_loop.c"), "-lm"], check=True)
+def build_reference(folder: Path, name: str, *libraries: str) -> Path:
+    binary = folder / name
+    subprocess.run(["gcc", "-O2", "-o", str(binary), str(HERE / f"{name}.c"), *libraries, "-lm"], check=True)
     return binary
+
+
+def realtime_cpu() -> int:
+    """The CPU the demo puts its controller on (hzd_bringup.demo's default)."""
+    from hzd_bringup.demo import default_realtime_cpu
+
+    return default_realtime_cpu()
 
 
 def main() -> int:
@@ -45,14 +53,23 @@ def main() -> int:
     parser.add_argument("--controller-param", action="append", default=[], metavar="NAME:=VALUE",
                         help="passed to the demo's controller (e.g. busy_wait:=0.0001; repeatable)")
     parser.add_argument("--no-reference", action="store_true", help="do not run the C loop beside the demo")
+    parser.add_argument("--reference-tick", action="store_true",
+                        help="also run reference_tick.c (the controller's tick in C, on loopback UDP) on the "
+                             "controller's CPU at its priority: what a compiled tick would cost in this stack")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as folder:
         out = Path(folder) / "demo"
-        reference = None
+        reference = compiled_tick = None
         if not args.no_reference:
-            binary = build_reference_loop(Path(folder))
+            binary = build_reference(Path(folder), "reference_loop")
             command = [str(binary), "3600", str(args.realtime_priority), str(args.busy_wait)]
             reference = subprocess.Popen(command, stdout=subprocess.PIPE, text=True)
+        if args.reference_tick:
+            binary = build_reference(Path(folder), "reference_tick", "-lz")
+            cpu = realtime_cpu()
+            command = [str(binary), "3600", str(args.realtime_priority), str(args.busy_wait)]
+            compiled_tick = subprocess.Popen(command, stdout=subprocess.PIPE, text=True, preexec_fn=(
+                (lambda: os.sched_setaffinity(0, {cpu})) if cpu >= 0 else None))
         try:
             result = subprocess.run([sys.executable, "-m", "hzd_bringup.demo", "--steps", str(args.steps),
                                      "--out", str(out), "--stale-timeout", str(args.stale_timeout),
@@ -63,11 +80,16 @@ def main() -> int:
                                     capture_output=True, text=True)
         finally:
             c_loop = stop_reference(reference)
+            c_tick = stop_reference(compiled_tick)
         if not (out / "demo_summary.json").exists():
             print(result.stdout[-3000:], result.stderr[-3000:])
             return 1
         summary = json.loads((out / "demo_summary.json").read_text())
     report(summary, c_loop)
+    if c_tick:
+        print(f"compiled tick beside the controller (reference_tick.c, same CPU and priority): compute p50/p99/max "
+              f"[us] {c_tick['compute_p50_us']:.1f} / {c_tick['compute_p99_us']:.1f} / {c_tick['compute_max_us']:.1f}; "
+              f"{c_tick['failed_ticks']} of {c_tick['ticks']} ticks failed ({c_tick['scheduling']})")
     return 0 if summary["outcome"] == "walked" else 1
 
 
