@@ -40,7 +40,7 @@ def test_callback_hessian_equals_automatic_differentiation_of_the_surrogate():
     bottom = ca.horzcat(ca.DM.zeros(1, 3), 1 / kappa)
     surrogate = kappa**2 * schatten_value(s_top / kappa, bottom, p)
     reference = ca.Function("h", [z], [ca.triu(ca.hessian(surrogate, z)[0])])
-    callback = SaltationSurrogateHessian(z, s_top, p)
+    callback = SaltationSurrogateHessian.from_expression(z, s_top, p)
     assert list(callback.index) == [0, 1, 3, 4, 5]
     point = np.array([0.3, -0.8, 11.0, 0.5, 1.2, -0.4])
     got = np.array(callback(point, kappa, factor).full())

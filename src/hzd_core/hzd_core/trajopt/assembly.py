@@ -77,12 +77,13 @@ class PieceAssembly:
         self.x, self.p = x, p
         self._pieces: list[dict] = []
 
-    def add(self, name: str, function: ca.Function, *, columns, rows) -> None:
+    def add(self, name: str, function: ca.Function, *, columns, rows, cse: bool | None = None) -> None:
         """Add ``len(columns)`` copies of ``function(w, p) -> c`` (SX, one copy).
 
         ``columns[k]`` are the indices in ``x`` of the entries of ``w`` in copy ``k``; ``rows[k]`` the
         constraint rows of the entries of ``c`` in copy ``k``, or NOT_A_CONSTRAINT. Every constraint row
-        must be filled by exactly one piece output.
+        must be filled by exactly one piece output. ``cse``: common subexpression elimination of the
+        piece's derivatives (default: when it has several copies).
         """
         columns, rows = np.atleast_2d(np.asarray(columns, dtype=int)), np.atleast_2d(np.asarray(rows, dtype=int))
         copies, size_in = columns.shape
@@ -94,7 +95,7 @@ class PieceAssembly:
         # AD repeats subexpressions (the mass matrix's trigonometry in every derivative): common
         # subexpression elimination halves the instructions. It pays where the piece is evaluated at
         # every node; for a single copy (the boundary) it would cost more build time than it saves.
-        simplify = ca.cse if copies > 1 else (lambda expression: expression)
+        simplify = ca.cse if (copies > 1 if cse is None else cse) else (lambda expression: expression)
         jacobian = simplify(ca.jacobian(c, w))
         # upper triangle in w's order; the scatter below moves each entry to the upper triangle in x's order
         hessian = simplify(ca.triu(ca.hessian(ca.dot(lam, c), w)[0]))

@@ -35,6 +35,14 @@ is minimised; its exact Hessian (dense over those variables) is evaluated numeri
 :class:`hzd_core.trajopt.atalante_surrogate.SaltationSurrogateHessian`. :func:`atalante_gait_metrics` reports the
 true ``sigma_max`` with ``J_Delta`` obtained independently, by AD of the reset map.
 
+Building (issue 16): as AMBER's, from small SX pieces (:mod:`hzd_core.trajopt.assembly`) -- a node, a
+node's outputs, an interval, the step's ends -- whose Jacobians and Lagrangian Hessians are derived on the
+piece and scattered into the NLP's: the same rows in the same order and the same derivatives as the flat
+formulation (checked to round-off), built in ~4 s instead of ~8.5 s (the torque-only NLP 1.2 s instead of
+4.5 s). Most of what is left is the single-copy impact-Jacobian rows (~2.5 s) and the surrogate's numeric
+Hessian (~0.9 s). Not cached on disk: the flat SX Functions serialised to 383 MB and took 4.3 s to load;
+the pieces' boundary Hessian alone is 1.3 M instructions.
+
 Solving: IPOPT, exact Hessian, MUMPS; a continuation as for AMBER: the torque-only gait (1, 0)
 from a kinematic stepping guess, then the requested weights warm-started from it.
 """
@@ -57,8 +65,9 @@ from hzd_core.models.atalante_gaits import standing_posture
 from hzd_core.models.atalante_symbolic import AtalanteSymbolic
 from hzd_core.plan_result import common_metrics
 from hzd_core.saltation import SaltationTerms, largest_singular_value, schatten_norm
+from hzd_core.trajopt.assembly import NOT_A_CONSTRAINT, ConstraintRows, PieceAssembly
 from hzd_core.trajopt.atalante_surrogate import SaltationSurrogateHessian, schatten_value
-from hzd_core.trajopt.layout import ConstraintList, VariableLayout
+from hzd_core.trajopt.layout import VariableLayout
 from hzd_core.trajopt.solve import GaitNlp, GaitSolution, IterationReporter, gait_solution, run_ipopt
 
 DEGREE = 7
@@ -167,8 +176,7 @@ class AtalanteGaitProblem(GaitNlp):
         # and the NLP as a Function: nlpsol's set-up 1.7 s -> 0.3 s a solver (issue 16)
         common = {"iteration_callback": self._reporter, "print_time": False, "calc_lam_p": False,
                   "no_nlp_grad": True, **self._derivatives}
-        nlp_function = ca.Function("nlp", [self.nlp["x"], self.nlp["p"]], [self.nlp["f"], self.nlp["g"]],
-                                   ["x", "p"], ["f", "g"])
+        nlp_function = self.nlp_function
         self.solver = ca.nlpsol("atalante_gait", "ipopt", nlp_function, {**common, "ipopt": ipopt})
         self.warm_solver = ca.nlpsol("atalante_gait_warm", "ipopt", nlp_function, {**common, "ipopt": {
             **ipopt, "warm_start_init_point": "yes", "mu_init": 1e-3, "warm_start_bound_push": 1e-6,
@@ -176,115 +184,225 @@ class AtalanteGaitProblem(GaitNlp):
         self.build_time = time.perf_counter() - start
 
     # ------------------------------------------------------------------ build
-    def _build(self):
-        kin, n, K, N = self.kin, self.kin.n, self.num_nodes, self.num_intervals
+    def _variable_layout(self) -> VariableLayout:
+        n, K = self.kin.n, self.num_nodes
         m = n - 6
         layout = VariableLayout()
-        Q, dQ, ddQ = layout.add("q", n, K), layout.add("dq", n, K), layout.add("ddq", n, K)
-        U, Lam = layout.add("u", m, K), layout.add("lambda", 6, K)
-        T = layout.add("T", 1)
-        alpha = layout.add("alpha", m, DEGREE + 1)
-        impulse = layout.add("impulse", 6)
+        for name, rows in (("q", n), ("dq", n), ("ddq", n), ("u", m), ("lambda", 6)):
+            layout.add(name, rows, K)
+        layout.add("T", 1)
+        layout.add("alpha", m, DEGREE + 1)
+        layout.add("impulse", 6)
         if self.with_saltation:     # the lifted impact Jacobian comes last (the torque-only NLP is a prefix)
-            sensitivity = layout.add("impact_jacobian", n + 6, 2 * n)
-        parameters = ca.SX.sym("p", 3)                        # (w1, w2, kappa)
-        w1, w2, kappa = parameters[0], parameters[1], parameters[2]
-        self.layout = layout
+            layout.add("impact_jacobian", n + 6, 2 * n)
+        return layout
 
-        g = ConstraintList()
+    def _build(self):
+        """The NLP from small pieces (:mod:`hzd_core.trajopt.assembly`): nodes, node outputs, intervals, the
+        step's ends; the same rows in the same order as the flat formulation, derivatives taken per piece."""
+        kin, n, K, N = self.kin, self.kin.n, self.num_nodes, self.num_intervals
+        m = n - 6
+        layout = self.layout = self._variable_layout()
+        index = {name: layout.indices(name) for name in layout.names()}
+        x, parameters = ca.MX.sym("x", layout.size), ca.MX.sym("p", 3)        # p = (w1, w2, kappa)
+        w1, w2, kappa = parameters[0], parameters[1], parameters[2]
+        rows = ConstraintRows()
+        assembly = PieceAssembly(x, parameters)
+        alpha_columns = index["alpha"].ravel(order="F")
+
+        # every node: dynamics, stance, [outputs: own piece], wrench, foot separation, swing corners, clearance
+        node_rows, output_rows = [], []
+        minimum_normal = MIN_NORMAL_FORCE_FRACTION * self.model.total_mass * self.model.gravity
         for k in range(K):
-            self._node_constraints(g, k, Q[:, k], dQ[:, k], ddQ[:, k], U[:, k], Lam[:, k], T, alpha)
-        h = T / N
+            block = [rows.add("dynamics", n), rows.add("stance_acceleration", 6)]
+            output_rows.append(rows.add("output_dynamics", m))
+            block += [rows.add("wrench_normal", 1, minimum_normal, ca.inf), rows.add("wrench_cone", 10, -ca.inf, 0.0),
+                      rows.add("foot_separation", 1, MIN_FOOT_SEPARATION, ca.inf)]
+            block.append(rows.add("swing_corners", 4, 0.0, ca.inf) if 0 < k < K - 1
+                         else np.full(4, NOT_A_CONSTRAINT))
+            block.append(rows.add("swing_clearance", 1, SWING_CLEARANCE, ca.inf) if k == K // 2
+                         else np.full(1, NOT_A_CONSTRAINT))
+            node_rows.append(np.concatenate(block))
+        node_columns = [np.concatenate([index[name][:, k] for name in ("q", "dq", "ddq", "u", "lambda")])
+                        for k in range(K)]
+        # (no common subexpression elimination: on the exoskeleton's node it took 1.8 s and saved 13 % of the
+        # instructions)
+        assembly.add("node", self._node_piece(), columns=node_columns, rows=node_rows, cse=False)
+        # the outputs' basis depends on the node's time: one (small, linear in alpha) piece per node
+        for k in range(K):
+            columns = np.concatenate([index[name][6:, k] for name in ("q", "dq", "ddq")] + [alpha_columns, index["T"]])
+            assembly.add(f"outputs_{k}", self._output_piece(k), columns=[columns], rows=[output_rows[k]])
+
+        # every interval: Hermite-Simpson collocation and midpoint interpolation of q and dq
+        interval_rows, interval_columns = [], []
         for i in range(N):
-            a, mid, b = 2 * i, 2 * i + 1, 2 * i + 2
-            for pos, vel, name in ((Q, dQ, "q"), (dQ, ddQ, "dq")):
-                g.add(f"collocation_{name}", pos[:, b] - pos[:, a] - h / 6 * (vel[:, a] + 4 * vel[:, mid] + vel[:, b]))
-                g.add(f"interpolation_{name}",
-                      pos[:, mid] - (pos[:, a] + pos[:, b]) / 2 - h / 8 * (vel[:, a] - vel[:, b]))
-        q0, dq0, qN, dqN = Q[:, 0], dQ[:, 0], Q[:, K - 1], dQ[:, K - 1]
-        b0, b1, _ = _basis(0.0)
-        g.add("zero_dynamics_start", ca.vertcat(q0[6:] - alpha @ b0, dq0[6:] - alpha @ b1 / T))
-        # guard: the swing sole lands flat, moving down
-        g.add("guard", kin.sole_position[SWING](qN)[2])
-        g.add("guard_flat", kin.flatness(kin.rotation[SWING](qN)))
-        swing_velocity = kin.jacobian[SWING](qN) @ dqN
-        g.add("guard_crossing", swing_velocity[2], -ca.inf, -MIN_IMPACT_SPEED)
-        # reset and periodicity x_0 = Delta(x_N), without an inverse
-        relabel = ca.DM(kin.relabel)
-        g.add("periodicity_q", q0 - kin.position_reset(qN))
-        dq_plus = relabel @ dq0
-        residual, residual_jacobian = kin.impact.residual(qN, dqN, dq_plus, impulse)
-        g.add("periodicity_dq", residual)
-        self._wrench_constraints(g, "impulse", impulse, minimum_normal=0.0)
-        g.add("lift_off", (kin.jacobian[SWING](q0) @ dq0)[2], 0.0, ca.inf)
-        step_length = kin.sole_position[SWING](qN)[0] - kin.sole_position[STANCE](qN)[0]
-        g.add("step_length", step_length, *STEP_LENGTH_RANGE)
-        g.add("mean_speed", step_length / T, *SPEED_RANGE)
-        surrogate_squared = ca.SX(0)
-        if self.with_saltation:
-            # exact impact Jacobian M: K(q-) M = -dG/d(q-, dq-)
-            g.add("impact_jacobian", kin.impact.kkt(qN) @ sensitivity + residual_jacobian)
-            S_top = self._saltation(qN, dqN, ddQ[:, K - 1], dq0, ddQ[:, 0], sensitivity)
-            # S_e / kappa is O(1) (kappa: ||S_e|| of the guess); kappa^2 phi(S_e / kappa) = phi(S_e)
-            bottom = ca.horzcat(ca.SX.zeros(1, 2 * n), 1 / kappa)
-            surrogate_squared = kappa**2 * schatten_value(S_top / kappa, bottom, self.schatten_p)
-            self._saltation_hessian = SaltationSurrogateHessian(layout.vector(), S_top, self.schatten_p)
-            self.saltation_top_fn = ca.Function("saltation_top", [qN, dqN, ddQ[:, K - 1], dq0, ddQ[:, 0],
-                                                                  sensitivity], [S_top])
+            interval_rows.append(np.concatenate([rows.add(group, n) for group in (
+                "collocation_q", "interpolation_q", "collocation_dq", "interpolation_dq")]))
+            interval_columns.append(np.concatenate([index[name][:, [2 * i, 2 * i + 1, 2 * i + 2]].ravel(order="F")
+                                                    for name in ("q", "dq", "ddq")] + [index["T"]]))
+        assembly.add("interval", self._interval_piece(), columns=interval_columns, rows=interval_rows)
+
+        # the step's ends: outputs at the start, guard, reset and periodicity, impulse, step, impact Jacobian
+        boundary, boundary_groups = self._boundary_piece()
+        boundary_rows = np.concatenate([rows.add(group, size, lower, upper)
+                                        for group, size, lower, upper in boundary_groups])
+        boundary_columns = np.concatenate(
+            [index["q"][:, 0], index["dq"][:, 0], index["q"][:, K - 1], index["dq"][:, K - 1], index["T"],
+             alpha_columns, index["impulse"]]
+            + ([index["impact_jacobian"].ravel(order="F")] if self.with_saltation else []))
+        assembly.add("boundary", boundary, columns=[boundary_columns], rows=[boundary_rows])
 
         weights = np.full(K, 2.0)
         weights[1::2] = 4.0
         weights[0] = weights[-1] = 1.0
-        weights = ca.DM(weights / (6.0 * N))                  # Simpson: (1/T) int dt
-        torque_cost = ca.dot(weights, ca.sum1(U**2).T) / (m * TORQUE_REFERENCE**2)
+        weights /= 6.0 * N                                    # Simpson: (1/T) int dt
+        u_index = index["u"].ravel(order="F")
+        U = ca.reshape(x[u_index.tolist()], m, K)
+        torque_cost = ca.mtimes(ca.sum1(U**2), ca.DM(weights)) / (m * TORQUE_REFERENCE**2)
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", rows.size)
+        curvature = np.repeat(2.0 * weights / (m * TORQUE_REFERENCE**2), m)      # d2 cost / du2, column-major U
+        order = np.argsort(u_index)
+        torque_hessian = ca.MX(ca.Sparsity.triplet(layout.size, layout.size, u_index[order].tolist(),
+                                                   u_index[order].tolist()), lam_f * w1 * ca.DM(curvature[order]))
+        hessian = assembly.hessian(lam_g) + torque_hessian
+        surrogate_squared = ca.MX(0)
+        if self.with_saltation:
+            salt_inputs = [index["q"][:, K - 1], index["dq"][:, K - 1], index["ddq"][:, K - 1], index["dq"][:, 0],
+                           index["ddq"][:, 0], index["impact_jacobian"].ravel(order="F")]
+            salt_syms = [ca.SX.sym(name, len(columns)) for name, columns in
+                         zip(("qN", "dqN", "ddqN", "dq0", "ddq0", "sensitivity"), salt_inputs, strict=True)]
+            S_top = self._saltation(*salt_syms[:5], ca.reshape(salt_syms[5], n + 6, 2 * n))
+            self.saltation_top_fn = ca.Function("saltation_top", salt_syms[:5] + [ca.reshape(salt_syms[5], n + 6,
+                                                                                               2 * n)], [S_top])
+            # S_top as a function of the decision entries it depends on (sorted): w = x[salt_index]
+            natural = np.concatenate(salt_inputs)
+            used = np.unique(np.array(ca.jacobian_sparsity(ca.vec(S_top), ca.vertcat(*salt_syms)).get_triplet()[1],
+                                      dtype=int))
+            salt_index = np.unique(natural[used])
+            position = {int(z): j for j, z in enumerate(salt_index)}
+            w = ca.SX.sym("w", salt_index.size)
+            entries = [w[position[int(z)]] if int(z) in position else ca.SX(0) for z in natural]
+            stacked, offset = [], 0
+            for columns in salt_inputs:
+                stacked.append(ca.vertcat(*entries[offset:offset + len(columns)]))
+                offset += len(columns)
+            s_w = ca.vec(self.saltation_top_fn(*stacked[:5], ca.reshape(stacked[5], n + 6, 2 * n)))
+            saltation_of_w = ca.Function("saltation_of_w", [w], [s_w])
+            self._saltation_hessian = SaltationSurrogateHessian(layout.size, salt_index, saltation_of_w, S_top.shape,
+                                                                self.schatten_p)
+            s_top = ca.reshape(saltation_of_w(x[salt_index.tolist()]), *S_top.shape)
+            # S_e / kappa is O(1) (kappa: ||S_e|| of the guess); kappa^2 phi(S_e / kappa) = phi(S_e)
+            bottom = ca.horzcat(ca.MX.zeros(1, 2 * n), 1 / kappa)
+            surrogate_squared = kappa**2 * schatten_value(s_top / kappa, bottom, self.schatten_p)
+            hessian = hessian + self._saltation_hessian(x, kappa, lam_f * w2)
         objective = w1 * torque_cost + w2 * surrogate_squared
 
-        self.constraints = g
-        self.lbg, self.ubg = g.bounds()
-        z = layout.vector()
-        self.nlp = {"x": z, "p": parameters, "f": objective, "g": g.vector()}
-        self._derivatives = self._derivative_functions(z, parameters, g.vector(), w1 * torque_cost, objective, w2)
-        self.torque_cost_fn = ca.Function("torque_cost", [z], [torque_cost])
-        self.surrogate_fn = ca.Function("surrogate", [z, parameters], [ca.sqrt(surrogate_squared)])
-        self.constraint_fn = ca.Function("constraints", [z, parameters], [g.vector()])
-        self.step_length_fn = ca.Function("step_length", [z], [step_length])
+        self.constraints = rows
+        self.lbg, self.ubg = rows.bounds()
+        g = assembly.constraints(rows.size)
+        g_with_jacobian, jacobian = assembly.constraints_and_jacobian(rows.size)
+        self.nlp_function = ca.Function("nlp", [x, parameters], [objective, g], ["x", "p"], ["f", "g"])
+        self._derivatives = {
+            "hess_lag": ca.Function("nlp_hess_l", [x, parameters, lam_f, lam_g], [hessian],
+                                    ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
+            "jac_g": ca.Function("nlp_jac_g", [x, parameters], [g_with_jacobian, jacobian], ["x", "p"],
+                                 ["g", "jac_g_x"]),
+            "grad_f": ca.Function("nlp_grad_f", [x, parameters], [objective, ca.gradient(objective, x)],
+                                  ["x", "p"], ["f", "grad_f_x"])}
+        self.torque_cost_fn = ca.Function("torque_cost", [x], [torque_cost])
+        self.surrogate_fn = ca.Function("surrogate", [x, parameters], [ca.sqrt(surrogate_squared)])
+        self.constraint_fn = ca.Function("constraints", [x, parameters], [g])
+        qN = x[index["q"][:, K - 1].tolist()]
+        self.step_length_fn = ca.Function("step_length", [x], [kin.sole_position[SWING](qN)[0]
+                                                               - kin.sole_position[STANCE](qN)[0]])
         self._box_bounds()
 
-    def _node_constraints(self, g, k, q, dq, ddq, u, lam, T, alpha):
-        kin, K = self.kin, self.num_nodes
+    def _node_piece(self) -> ca.Function:
+        """One node: w = (q, dq, ddq, u, lambda) -> dynamics, stance, wrench, separation, corners, clearance."""
+        kin, n = self.kin, self.kin.n
+        w, parameters = ca.SX.sym("w", 3 * n + (n - 6) + 6), ca.SX.sym("p", 3)
+        q, dq, ddq, u, lam = _split(w, [n, n, n, n - 6, 6])
         J = kin.jacobian[STANCE](q)
-        generalised = ca.vertcat(ca.SX.zeros(6), u) + J.T @ lam
-        g.add("dynamics", kin.sym.rnea(q, dq, ddq) - generalised)
-        g.add("stance_acceleration", J @ ddq + kin.drift[STANCE](q, dq))
-        b0, b1, b2 = _basis(k / (K - 1))
-        y = q[6:] - alpha @ b0
-        dy = dq[6:] - alpha @ b1 / T
-        ddy = ddq[6:] - alpha @ b2 / T**2
-        g.add("output_dynamics", ddy + self.kd * dy + self.kp * y)
-        self._wrench_constraints(g, "wrench", lam, minimum_normal=MIN_NORMAL_FORCE_FRACTION * self.model.total_mass
-                                 * self.model.gravity)
-        swing = kin.sole_position[SWING](q)
-        stance = kin.sole_position[STANCE](q)
-        g.add("foot_separation", swing[1] - stance[1], MIN_FOOT_SEPARATION, ca.inf)
-        if 0 < k < K - 1:
-            corners = ca.vertcat(*[kin.sole_position[f"{SWING}_{corner}"](q)[2]
-                                   for corner in ("front_left", "front_right", "back_left", "back_right")])
-            g.add("swing_corners", corners, 0.0, ca.inf)
-        if k == K // 2:
-            g.add("swing_clearance", swing[2], SWING_CLEARANCE, ca.inf)
+        normal, cone = self._wrench_rows(lam)
+        swing, stance = kin.sole_position[SWING](q), kin.sole_position[STANCE](q)
+        corners = [kin.sole_position[f"{SWING}_{corner}"](q)[2]
+                   for corner in ("front_left", "front_right", "back_left", "back_right")]
+        constraints = ca.vertcat(kin.sym.rnea(q, dq, ddq) - (ca.vertcat(ca.SX.zeros(6), u) + J.T @ lam),
+                                 J @ ddq + kin.drift[STANCE](q, dq), normal, cone, swing[1] - stance[1],
+                                 *corners, swing[2])
+        return ca.Function("node_constraints", [w, parameters], [constraints])
 
-    def _wrench_constraints(self, g, group, wrench, *, minimum_normal):
-        """Friction pyramid, centre of pressure in the sole, bounded torsion (force, moment at the sole centre)."""
+    def _output_piece(self, k: int) -> ca.Function:
+        """Node k's outputs: w = (q, dq, ddq of the joints, vec(alpha), T) -> ddy + kd dy + kp y."""
+        m = self.kin.n - 6
+        w, parameters = ca.SX.sym("w", 3 * m + m * (DEGREE + 1) + 1), ca.SX.sym("p", 3)
+        qa, dqa, ddqa, alpha, T = _split(w, [m, m, m, m * (DEGREE + 1), 1])
+        alpha = ca.reshape(alpha, m, DEGREE + 1)
+        b0, b1, b2 = _basis(k / (self.num_nodes - 1))
+        y, dy, ddy = qa - alpha @ b0, dqa - alpha @ b1 / T, ddqa - alpha @ b2 / T**2
+        return ca.Function(f"output_constraints_{k}", [w, parameters], [ddy + self.kd * dy + self.kp * y])
+
+    def _interval_piece(self) -> ca.Function:
+        """One interval: w = (q, dq, ddq at its start, midpoint and end; T) -> Hermite-Simpson defects."""
+        n = self.kin.n
+        w, parameters = ca.SX.sym("w", 9 * n + 1), ca.SX.sym("p", 3)
+        qa, qm, qb, va, vm, vb, aa, am, ab, T = _split(w, [n] * 9 + [1])
+        h = T / self.num_intervals
+        defects = []
+        for pa, pm, pb, ua, um, ub in ((qa, qm, qb, va, vm, vb), (va, vm, vb, aa, am, ab)):
+            defects += [pb - pa - h / 6 * (ua + 4 * um + ub), pm - (pa + pb) / 2 - h / 8 * (ua - ub)]
+        return ca.Function("interval_constraints", [w, parameters], [ca.vertcat(*defects)])
+
+    def _boundary_piece(self) -> tuple[ca.Function, list]:
+        """The step's ends -> (Function, [(group, size, lower, upper)] in output order)."""
+        kin, n = self.kin, self.kin.n
+        m = n - 6
+        sizes = [n, n, n, n, 1, m * (DEGREE + 1), 6] + ([(n + 6) * 2 * n] if self.with_saltation else [])
+        w, parameters = ca.SX.sym("w", int(sum(sizes))), ca.SX.sym("p", 3)
+        pieces = _split(w, sizes)
+        q0, dq0, qN, dqN, T, alpha, impulse = pieces[:7]
+        alpha = ca.reshape(alpha, m, DEGREE + 1)
+        groups, outputs = [], []
+
+        def add(group, expression, lower=0.0, upper=None):
+            expression = ca.vec(ca.SX(expression))
+            groups.append((group, expression.shape[0], lower, upper))
+            outputs.append(expression)
+
+        b0, b1, _ = _basis(0.0)
+        add("zero_dynamics_start", ca.vertcat(q0[6:] - alpha @ b0, dq0[6:] - alpha @ b1 / T))
+        # guard: the swing sole lands flat, moving down
+        add("guard", kin.sole_position[SWING](qN)[2])
+        add("guard_flat", kin.flatness(kin.rotation[SWING](qN)))
+        add("guard_crossing", (kin.jacobian[SWING](qN) @ dqN)[2], -ca.inf, -MIN_IMPACT_SPEED)
+        # reset and periodicity x_0 = Delta(x_N), without an inverse
+        add("periodicity_q", q0 - kin.position_reset(qN))
+        residual, residual_jacobian = kin.impact.residual(qN, dqN, ca.DM(kin.relabel) @ dq0, impulse)
+        add("periodicity_dq", residual)
+        normal, cone = self._wrench_rows(impulse)
+        add("impulse_normal", normal, 0.0, ca.inf)
+        add("impulse_cone", cone, -ca.inf, 0.0)
+        add("lift_off", (kin.jacobian[SWING](q0) @ dq0)[2], 0.0, ca.inf)
+        step_length = kin.sole_position[SWING](qN)[0] - kin.sole_position[STANCE](qN)[0]
+        add("step_length", step_length, *STEP_LENGTH_RANGE)
+        add("mean_speed", step_length / T, *SPEED_RANGE)
+        if self.with_saltation:
+            # exact impact Jacobian M: K(q-) M = -dG/d(q-, dq-)
+            add("impact_jacobian", kin.impact.kkt(qN) @ ca.reshape(pieces[7], n + 6, 2 * n) + residual_jacobian)
+        return ca.Function("boundary_constraints", [w, parameters], [ca.vertcat(*outputs)]), groups
+
+    def _wrench_rows(self, wrench):
+        """(normal force, the friction pyramid / centre of pressure / torsion rows, each <= 0) of a wrench
+        (force, moment at the sole centre)."""
         mu = float(self.model.parameters["contact"]["friction_coefficient"])
         half_length = COP_MARGIN * self.model.sole["length"] / 2
         half_width = COP_MARGIN * self.model.sole["width"] / 2
         fx, fy, fz, nx, ny, nz = (wrench[i] for i in range(6))
-        g.add(f"{group}_normal", fz, minimum_normal, ca.inf)
         rows = []
         for value, bound in ((fx, mu * fz), (fy, mu * fz), (nx, half_width * fz), (ny, half_length * fz),
                              (nz, TORSION_COEFFICIENT * fz)):
             rows += [value - bound, -value - bound]
-        g.add(f"{group}_cone", ca.vertcat(*rows), -ca.inf, 0.0)
+        return fz, ca.vertcat(*rows)
 
     def _saltation(self, qN, dqN, ddqN, dq0, ddq0, sensitivity):
         """[S, S_g] (36 x 37) from the lifted impact Jacobian: S_e = [[S, S_g], [0, 1]]. The guard-crossing
@@ -294,31 +412,6 @@ class AtalanteGaitProblem(GaitNlp):
                                     guard_height=lambda q: kin.sole_position[SWING](q)[2], relabel=kin.relabel,
                                     q_minus=qN, F_minus=ca.vertcat(dqN, ddqN), F_plus=ca.vertcat(dq0, ddq0),
                                     impact_jacobian=sensitivity)
-
-    def _derivative_functions(self, z, parameters, constraints, torque_term, objective, w2):
-        """grad_f, jac_g by AD; hess_lag = AD of everything but the surrogate + its numeric exact Hessian."""
-        layout = self.layout
-        lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", constraints.shape[0])
-        hessian_rest = ca.triu(ca.hessian(lam_f * torque_term + ca.dot(lam_g, constraints), z)[0])
-        rest = ca.Function("hess_rest", [z, parameters, lam_f, lam_g], [hessian_rest])
-        jac_g = ca.Function("nlp_jac_g", [z, parameters], [constraints, ca.jacobian(constraints, z)],
-                            ["x", "p"], ["g", "jac_g_x"])
-        grad_f = ca.Function("nlp_grad_f", [z, parameters], [objective, ca.gradient(objective, z)],
-                             ["x", "p"], ["f", "grad_f_x"])
-        if not self.with_saltation:
-            return {"hess_lag": ca.Function("nlp_hess_l", [z, parameters, lam_f, lam_g], [hessian_rest],
-                                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
-                    "jac_g": jac_g, "grad_f": grad_f}
-        x, p = ca.MX.sym("x", layout.size), ca.MX.sym("p", 3)
-        lf, lg = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", constraints.shape[0])
-        full = rest(x, p, lf, lg) + self._saltation_hessian(x, p[2], lf * p[1])
-        del w2
-        return {
-            "hess_lag": ca.Function("nlp_hess_l", [x, p, lf, lg], [full], ["x", "p", "lam_f", "lam_g"],
-                                    ["triu_hess_gamma_x_x"]),
-            "jac_g": jac_g,
-            "grad_f": grad_f,
-        }
 
     def _box_bounds(self):
         model, layout, K = self.model, self.layout, self.num_nodes
@@ -647,3 +740,10 @@ def solution_failures(problem, solution) -> list[str]:
     from hzd_core.plan_result import check_failures
 
     return failures + check_failures(solution, metrics, independent_checks(metrics))
+
+
+def _split(vector, sizes) -> list:
+    """Consecutive pieces of ``vector`` of the given sizes."""
+    ends = np.cumsum(sizes)
+    assert ends[-1] == vector.shape[0], (ends[-1], vector.shape)
+    return [vector[end - size:end] for size, end in zip(sizes, ends, strict=True)]

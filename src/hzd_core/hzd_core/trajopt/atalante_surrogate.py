@@ -122,19 +122,19 @@ class _DenseOutputs:
 class SaltationSurrogateHessian(ca.Callback):
     """(z, kappa, factor) -> upper triangle of factor * Hessian_z of kappa^2 phi(S_top(z) / kappa).
 
-    ``s_top`` is the SX expression of S_top in the decision vector ``z``; only the entries of
-    ``z`` it depends on (``self.index``) get Hessian entries, a dense block over them.
+    ``saltation`` is the SX Function ``w -> vec(S_top)`` of the entries ``w = z[index]`` (sorted) that
+    S_top depends on; only they get Hessian entries, a dense block over them. ``size``: len(z).
     """
 
-    def __init__(self, z: ca.SX, s_top: ca.SX, p: int, name: str = "saltation_surrogate_hessian"):
+    def __init__(self, size: int, index, saltation: ca.Function, shape, p: int,
+                 name: str = "saltation_surrogate_hessian"):
         ca.Callback.__init__(self)
         self.p = int(p)
-        self.size = z.shape[0]
-        self.shape = s_top.shape
-        pattern = ca.jacobian_sparsity(ca.vec(s_top), z)
-        self.index = np.unique(np.array(pattern.get_triplet()[1], dtype=int))     # the z entries S_top uses
+        self.size = int(size)
+        self.shape = tuple(shape)
+        self.index = np.asarray(index, dtype=int)
         w = ca.SX.sym("w", self.index.size)
-        s_w = ca.substitute(ca.vec(s_top), z[self.index.tolist()], w)
+        s_w = saltation(w)
         self._values = _DenseOutputs(ca.Function("saltation_and_jacobian", [w], [s_w, ca.jacobian(s_w, w)]))
         weights = ca.SX.sym("G", s_w.shape[0])
         self._curvature = _DenseOutputs(ca.Function("saltation_curvature", [w, weights],
@@ -148,6 +148,15 @@ class SaltationSurrogateHessian(ca.Callback):
         row, col = self._sparsity.get_triplet()
         self._pick_flat = position[np.array(row)] * self.index.size + position[np.array(col)]
         self.construct(name, {})
+
+    @classmethod
+    def from_expression(cls, z: ca.SX, s_top: ca.SX, p: int, name: str = "saltation_surrogate_hessian"):
+        """The callback for ``S_top`` given as an SX expression of the whole decision vector ``z``."""
+        pattern = ca.jacobian_sparsity(ca.vec(s_top), z)
+        index = np.unique(np.array(pattern.get_triplet()[1], dtype=int))      # the z entries S_top uses
+        w = ca.SX.sym("w", index.size)
+        saltation = ca.Function("saltation_of_w", [w], [ca.substitute(ca.vec(s_top), z[index.tolist()], w)])
+        return cls(z.shape[0], index, saltation, s_top.shape, p, name)
 
     def get_n_in(self):
         return 3
