@@ -120,6 +120,34 @@ def test_the_library_is_off_or_skipped_where_it_does_not_fit(small_library, monk
     assert start is None and "off" in note
 
 
+def test_weightings_below_the_minimum_ratio_are_one_problem_for_the_nearest_entry():
+    """(0, 1e6) is (1e-6, 1e6) to IPOPT: the same wearer's (1e-6, 1e6) entry is nearer than a neighbour's (0, 1e6)."""
+    assert library.weight_coordinate(0.0, 1e6) == library.weight_coordinate(1e-6, 1e6)
+    assert library.weight_coordinate(1.0, 1e-3) != library.weight_coordinate(1e-6, 1e6)
+    torque = nlp.atalante_gait_problem(HumanSubject(**NOT_IN_LIBRARY), num_intervals=(NODES - 1) // 2,
+                                       with_saltation=False)
+    stub = type("FullNlpStub", (), {})()            # a full-NLP-kind problem with the torque NLP's signature
+    for name in ("layout", "constraints", "lbg", "num_nodes", "schatten_p", "kp", "kd"):
+        setattr(stub, name, getattr(torque, name))
+    stub.with_saltation = True
+    targets = {"step_duration": 0.8, "step_length": 0.2, "speed": None}
+    empty = np.zeros(1)
+
+    def entry(subject, w1, w2):
+        return library.LibraryEntry("full", subject, w1, w2, targets, 1.0, 1, empty, empty, empty)
+
+    same, neighbour = {"height": 1.58, "mass": 55.0}, {"height": 1.70, "mass": 70.0}
+    shelf = library.GaitLibrary({"full": library.signature(stub)},
+                                [entry(neighbour, 0.0, 1e6), entry(same, 1e-6, 1e6), entry(same, 1.0, 1e-3)])
+    best, distance = shelf.nearest(stub, same, 0.0, 1e6, targets)
+    assert (best.subject, best.w1, best.w2, distance) == (same, 1e-6, 1e6, 0.0)
+    shelf.entries.append(entry(same, 0.0, 1e6))      # a tie: the entry with the very weights asked for wins
+    best, _ = shelf.nearest(stub, same, 0.0, 1e6, targets)
+    assert (best.w1, best.w2) == (0.0, 1e6)
+    best, _ = shelf.nearest(stub, same, 1e-6, 1e6, targets)
+    assert (best.w1, best.w2) == (1e-6, 1e6)
+
+
 def test_the_shipped_library_loads_and_covers_the_issue_weightings():
     shipped = library.GaitLibrary.load(library.LIBRARY_FILE)
     assert library.LIBRARY_FILE.stat().st_size < 600_000

@@ -17,8 +17,13 @@ are candidates):
 
 over the wearer's height, mass, thigh and shank length (each over its fit range; thigh and shank as
 their ratio to Winter's proportion of the height), and the weighting's ratio ``r = w1 / w2``
-(clipped to 1e-15; the optimum depends on the ratio only). WEIGHT_DECADES = 3 makes a weighting
-three decades away as far as the whole range of wearers: the same weighting is preferred.
+(clipped to MIN_RATIO = 1e-12; the optimum depends on the ratio only). WEIGHT_DECADES = 3 makes a
+weighting three decades away as far as the whole range of wearers: the same weighting is preferred.
+Below 1e-12 the torque term (O(1)) moves the objective (O(1) or more in w2's units) by less than 1e-12
+relative, four decades under IPOPT's tolerance (1e-8), so those weightings are one problem: the paper's
+(1e-6, 1e6) and (0, 1e6) are at distance 0 (a (0, 1e6) solve from the same wearer's (1e-6, 1e6) entry
+took 3 iterations, from a grid neighbour's (0, 1e6) entry 92-207). On a tie the entry with the very
+weights asked for is taken.
 
 File: an uncompressed-member-size-checked ``.npz`` (a zip of ``.npy`` arrays, read without pickle):
 ``header`` (UTF-8 JSON as uint8: format, per NLP kind its layout signature, the entries' wearer,
@@ -52,7 +57,7 @@ LIBRARY_FILE = Path(__file__).resolve().parent.parent / "models" / "atalante_gai
 ENVIRONMENT_VARIABLE = "HZD_ATALANTE_LIBRARY"
 KINDS = ("full", "torque")
 WEIGHT_DECADES = 3.0
-MIN_RATIO = 1e-15
+MIN_RATIO = 1e-12           # w1 / w2 below this: the same problem (see the docstring)
 MAX_FILE_BYTES = 8 << 20          # a library is a few hundred kB; refuse to read anything near this
 MAX_MEMBER_BYTES = 8 << 20
 TARGET_TOLERANCE = 1e-9
@@ -244,7 +249,8 @@ class GaitLibrary:
             distance = ((weight - weight_coordinate(entry.w1, entry.w2)) / WEIGHT_DECADES) ** 2
             if wearer is not None:
                 distance += float(np.sum((wearer - wearer_coordinates(entry.subject)) ** 2))
-            if distance < best_distance:
+            exact = (entry.w1, entry.w2) == (w1, w2)
+            if distance < best_distance or (distance == best_distance and exact):
                 best, best_distance = entry, distance
         if best is None:
             return None, "no entry for this kind of wearer and these step targets"
