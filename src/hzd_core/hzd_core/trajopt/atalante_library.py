@@ -441,7 +441,8 @@ def build_library(out, *, subjects=None, weights=DEFAULT_WEIGHTS, time_limit: fl
             solution, source = None, "cold"
             if entry is not None:
                 guess, multipliers = _entry_guess(problem, entry)
-                solution = problem.solve(w1=w1, w2=w2, guess=guess, multipliers=multipliers, time_limit=time_limit)
+                solution = problem.solve(w1=w1, w2=w2, guess=guess, multipliers=multipliers, from_neighbour=True,
+                                         time_limit=time_limit)
                 source = f"from {entry.label()} (distance {distance:.2f})"
                 if nlp.solution_failures(problem, solution):
                     if verbose:

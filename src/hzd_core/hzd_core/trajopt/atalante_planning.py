@@ -96,7 +96,8 @@ def solve_from_library(problem, subject, time_limit: float, solve: dict):
     warm, source = atalante_library.warm_start(problem, subject, solve["w1"], solve["w2"], targets)
     if warm is None:
         return problem.solve(time_limit=time_limit, **solve), f"torque-only gait (cold; {source})"
-    solution = problem.solve(guess=warm.guess, multipliers=warm.multipliers, time_limit=time_limit, **solve)
+    solution = problem.solve(guess=warm.guess, multipliers=warm.multipliers, from_neighbour=True,
+                             time_limit=time_limit, **solve)
     failures = nlp.solution_failures(problem, solution)
     if not failures:
         return solution, source
