@@ -199,3 +199,31 @@ def _as_solution(gait: Gait):
         time=np.asarray(trajectory["t"]), impulse=np.zeros(6), alpha=gait.alpha, step_duration=gait.step_duration,
         step_length=gait.metrics["step_length"], torque_cost=gait.metrics["torque_cost"],
         saltation_surrogate=float("nan"), **fields)
+
+
+def test_the_assembled_derivatives_are_those_of_automatic_differentiation():
+    """The NLP built from pieces (issue 16): its Jacobian, gradient and Lagrangian Hessian against CasADi's AD of
+    the whole NLP's f and g (the torque-only NLP on 5 nodes: the surrogate's numeric Hessian has its own test)."""
+    import casadi as ca
+
+    problem = nlp.AtalanteGaitProblem(build_model(), num_intervals=2, with_saltation=False)
+    x, p = ca.MX.sym("x", problem.layout.size), ca.MX.sym("p", 3)
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", problem.lbg.size)
+    f, g = problem.nlp_function(x, p)
+    automatic = ca.Function("ad", [x, p, lam_f, lam_g], [
+        g, ca.jacobian(g, x), ca.gradient(f, x), ca.triu(ca.hessian(lam_f * f + ca.dot(lam_g, g), x)[0])])
+    rng = np.random.default_rng(0)
+    z = problem.stepping_guess() + 0.01 * rng.normal(size=problem.layout.size)
+    parameters, multipliers = np.array([0.7, 1.3, 2.0]), rng.normal(size=problem.lbg.size)
+    derivatives = problem._derivatives
+    ours = [derivatives["jac_g"](z, parameters)[0], derivatives["jac_g"](z, parameters)[1],
+            derivatives["grad_f"](z, parameters)[1], derivatives["hess_lag"](z, parameters, 0.8, multipliers)]
+    for name, mine, theirs in zip(("g", "jacobian", "gradient", "hessian"), ours,
+                                  automatic(z, parameters, 0.8, multipliers), strict=True):
+        theirs = np.array(ca.densify(theirs))
+        np.testing.assert_allclose(np.array(ca.densify(mine)), theirs, rtol=0,
+                                   atol=1e-12 * max(1.0, np.abs(theirs).max()), err_msg=name)
+    # the constraint groups tile the rows in order, each row once
+    spans = sorted((s.start, s.stop) for spans in problem.constraints.groups.values() for s in spans)
+    assert spans[0][0] == 0 and spans[-1][1] == problem.lbg.size
+    assert all(a[1] == b[0] for a, b in zip(spans, spans[1:], strict=False))
