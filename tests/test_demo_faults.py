@@ -15,7 +15,7 @@ import subprocess
 import sys
 import time
 
-from support import REPO, ros_environment
+from support import DEMO_STALE_TIMEOUT, REPO, ros_environment
 
 
 def pids_matching(pattern: str) -> list[int]:
@@ -35,9 +35,9 @@ def group_alive(group: int) -> bool:
 def test_killed_recorder_and_planner_are_reported_and_leave_no_orphans(tmp_path):
     out, cache = tmp_path / "demo", tmp_path / "cache"
     demo = subprocess.Popen(
-        # 20 ms: this tests killed processes, not the 5 ms timing (tests/test_walk_end_to_end.py does)
+        # this tests killed processes, not the 5 ms timing (see support.DEMO_STALE_TIMEOUT)
         [sys.executable, "-m", "hzd_bringup.demo", "--steps", "12", "--out", str(out), "--cache-dir", str(cache),
-         "--stale-timeout", "0.02",
+         "--stale-timeout", DEMO_STALE_TIMEOUT,
          "--max-walk-time", "40"],
         cwd=REPO, env=ros_environment(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     lines, killed = [], {}

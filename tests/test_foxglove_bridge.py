@@ -14,7 +14,7 @@ import struct
 import time
 
 import pytest
-from support import python_module
+from support import DEMO_STALE_TIMEOUT, python_module
 
 websockets_client = pytest.importorskip("websockets.sync.client")
 websockets_exceptions = pytest.importorskip("websockets.exceptions")
@@ -45,11 +45,10 @@ def connect(port: int, timeout: float):
 
 def test_a_websocket_client_receives_live_tf_and_joint_states_from_the_demo(processes, tmp_path):
     port = free_tcp_port()
-    # 20 ms, not the demo's 5 ms: this tests the bridge, and with the bridge running as well a CI run saw
-    # the board silent for 11 ms 30 ms into the walk (the 5 ms walk itself: tests/test_walk_end_to_end.py)
+    # this tests the bridge, not the 5 ms timing (see support.DEMO_STALE_TIMEOUT)
     demo = processes.start("demo", python_module(
         "hzd_bringup.demo", "--steps", "16", "--out", str(tmp_path / "demo"), "--cache-dir", str(tmp_path / "cache"),
-        "--max-walk-time", "40", "--foxglove", str(port), "--stale-timeout", "0.02"))
+        "--max-walk-time", "40", "--foxglove", str(port), "--stale-timeout", DEMO_STALE_TIMEOUT))
     assert processes.wait_for_log(demo, "starting the controller", 180), demo.log()
     channels, payloads = {}, {topic: [] for topic in WANTED}
     subscriptions = {}                       # subscription id -> channel id

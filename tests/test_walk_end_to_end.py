@@ -12,7 +12,7 @@ import subprocess
 import sys
 
 from bag_checks import check_robot_view
-from support import REPO, ros_environment
+from support import DEMO_STALE_TIMEOUT, REPO, ros_environment
 
 STEPS = 10
 
@@ -35,7 +35,7 @@ def run_demo(out, cache, *options, timeout: float) -> dict:
 
 def test_walks_ten_steps_through_real_processes(tmp_path):
     out = tmp_path / "demo"
-    summary = run_demo(out, tmp_path / "cache", timeout=600)
+    summary = run_demo(out, tmp_path / "cache", "--stale-timeout", DEMO_STALE_TIMEOUT, timeout=600)
     # the robot was still up when the controller last drove it (hip near the gait's 0.85 m; after the
     # controller stops, the unpowered robot sags before the simulator stops) and had moved forward
     sim = summary["sim"]

@@ -33,6 +33,8 @@ def use_fifo(priority: int) -> str:
 def lock_memory() -> str:
     """Lock this process's memory, now and to come, where that cannot make a later allocation fail;
     the note says whether it did and why not."""
+    if os.environ.get("HZD_LOCK_MEMORY", "1") == "0":
+        return "not locked (HZD_LOCK_MEMORY=0)"
     if not _may_lock_without_limit():
         soft, _ = resource.getrlimit(resource.RLIMIT_MEMLOCK)
         return f"not locked (RLIMIT_MEMLOCK is {soft} bytes and no CAP_IPC_LOCK)"
