@@ -6,6 +6,7 @@ closed-loop run here is a few steps of MuJoCo (well under a second each).
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +27,7 @@ from hzd_core.evaluation.gap import (  # noqa: E402
     plan_jobs,
     return_map_slope,
     run_gap_study,
+    run_key,
     wilson_interval,
 )
 from hzd_core.gait import Gait  # noqa: E402
@@ -196,3 +198,93 @@ def test_cli_single_run_and_bad_arguments(gait, tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["gap", str(tmp_path / "missing.yaml"), "--mismatch", "none"])
     capsys.readouterr()
+
+
+# ---------------------------------------------------------------------- the shared runner, Ray, the network in combined
+def _cell_square(x):
+    if x < 0:
+        raise ValueError("negative")
+    return x * x
+
+
+def test_run_cells_reports_every_cell_as_it_finishes_and_routes_failures():
+    from hzd_core.evaluation.parallel import run_cells
+
+    cells = [(f"c{x}", {"x": x}) for x in (1, -1, 3)]
+    for workers in (1, 2):
+        results, failures = {}, {}
+
+        def failed(key, error, failures=failures):
+            failures[key] = str(error)
+
+        assert run_cells(_cell_square, cells, results.__setitem__, workers=workers, failed=failed) == 3
+        assert results == {"c1": 1, "c3": 9} and failures == {"c-1": "negative"}
+    with pytest.raises(ValueError, match="negative"):        # no failure callback: the error propagates
+        run_cells(_cell_square, cells, lambda *_: None)
+    assert run_cells(_cell_square, [], lambda *_: None) == 0
+
+
+def _study_runs(path):
+    runs = {}
+    for line in (path / "gap_runs.jsonl").read_text().splitlines():
+        record = json.loads(line)
+        record.pop("wall_time")
+        runs[record["key"]] = record
+    return runs
+
+
+def test_the_study_on_a_local_ray_cluster_equals_the_process_pool_run(gait, tmp_path, monkeypatch):
+    pytest.importorskip("ray")
+    monkeypatch.setenv("RAY_USAGE_STATS_ENABLED", "0")
+    config = GapConfig(gaits=(str(TORQUE_GAIT),), axes=("friction", "combined"), seeds=2, steps=2, poincare=False,
+                       levels={"friction": (5.0,), "combined": (2.0,)}, workers=2)
+    run_gap_study(tmp_path / "processes", config, log=lambda *_: None)
+    ray_config = replace(config, workers=1, ray_address="local")
+    report = run_gap_study(tmp_path / "ray", ray_config, log=lambda *_: None)
+    processes, ray_runs = _study_runs(tmp_path / "processes"), _study_runs(tmp_path / "ray")
+    assert len(processes) == 1 + 2 * 2 and processes == ray_runs      # every run identical, whichever runner
+    assert "Ray local" not in (tmp_path / "processes" / "gap.md").read_text()
+    assert report["gaits"][0]["cells"]["combined/2"]["n"] == 2
+
+
+def test_the_combined_severities_include_the_network_and_run_through_the_protocol(gait):
+    for severity, mismatch in COMBINED.items():
+        assert mismatch.network and mismatch.loss > 0 and mismatch.jitter > 0, severity
+    losses = [COMBINED[s].loss for s in sorted(COMBINED)]
+    jitters = [COMBINED[s].jitter for s in sorted(COMBINED)]
+    assert losses == sorted(losses) and jitters == sorted(jitters) and max(jitters) <= 0.004
+    run = evaluate_gap(gait, COMBINED[1.0], seed=2, steps=2)
+    assert run.network is not None and run.network["state_channel"]["sent"] > 0
+    # a combined run's cache key names its severity's mismatch: runs cached before the network was added
+    # to the severities are not taken for the new ones
+    config = GapConfig(gaits=("a.yaml",))
+    assert run_key("a.yaml", "combined", 1.0, 0, config).endswith(COMBINED[1.0].spec)
+    assert "jitter=0.001" in run_key("a.yaml", "combined", 1.0, 0, config)
+    assert "|" + COMBINED[1.0].spec not in run_key("a.yaml", "friction", 2.0, 0, config)
+    with pytest.raises(ValueError, match="severity"):
+        axis_mismatch("combined", 9.0)
+
+
+ATALANTE_GAITS = GAITS.parent / "atalante" / "gaits"
+
+
+def test_an_atalante_study_pools_the_wearers_per_weighting(tmp_path):
+    files = [ATALANTE_GAITS / f"atalante_subject{i}_w1_{w}.yaml" for w in ("1_w2_0.001", "1e-06_w2_0") for i in (0, 1)]
+    if not all(f.is_file() for f in files):
+        pytest.skip("Atalante study gaits not in this checkout")
+    config = GapConfig(gaits=tuple(map(str, files)), axes=("inertial", "delay"), seeds=2, max_time=1.0,
+                       stale_timeout=0.05, levels={"inertial": (0.2,), "delay": (0.002,)}, poincare=False)
+    report = run_gap_study(tmp_path, config, log=lambda *_: None)
+    assert [g["name"] for g in report["groups"]] == ["balanced (1, 1e-3)", "torque only (1e-6, 0)"]
+    for group in report["groups"]:
+        assert group["wearers"] == ["subject0", "subject1"] and group["nominal"]["n"] == 2
+        assert group["cells"]["inertial/0.2"]["n"] == 2 * 2 and group["cells"]["delay/0.002"]["n"] == 2
+        assert group["nominal"]["walked"] == 2            # 1 s: no wearer's gait falls that early
+    runs = _study_runs(tmp_path)
+    assert all("|time 1|stale 0.05" in key for key in runs) and len(runs) == 4 * (1 + 1 + 2)
+    assert report["comparisons"][0]["per_axis"]["inertial"] is not None
+    text = (tmp_path / "gap.md").read_text()
+    assert "pooled per weighting" in text and "Fisher" in text
+    assert (tmp_path / "gap_survival.png").stat().st_size > 1000 and (tmp_path / "gap_steps.png").is_file()
+    with pytest.raises(ValueError, match="one robot"):
+        run_gap_study(tmp_path, replace(config, gaits=(str(files[0]), str(TORQUE_GAIT))), log=lambda *_: None)

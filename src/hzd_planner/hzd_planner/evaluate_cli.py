@@ -154,6 +154,7 @@ def cmd_atalante_gaits(args) -> int:
 
 def cmd_gap(args, argv) -> int:
     from hzd_core.evaluation.gap import (
+        ATALANTE_STUDY,
         AXES,
         GapConfig,
         Mismatch,
@@ -181,12 +182,28 @@ def cmd_gap(args, argv) -> int:
             print(json.dumps(summary, default=str))
         _maybe_write_json(args.json, summaries)
         return 0
-    axes = tuple(args.axes) if args.axes else tuple(AXES)
+    # a study of Atalante gaits takes its defaults (axes, levels, 20 s cap, 50 ms stale limit) from ATALANTE_STUDY
+    exo = all(gait.robot == "atalante" for _, gait in gaits)
+    defaults = ATALANTE_STUDY if exo else {}
+    axes = tuple(args.axes) if args.axes else tuple(defaults.get("axes", AXES))
     unknown = [a for a in axes if a not in AXES]
     if unknown:
         raise ValueError(f"unknown mismatch axes {unknown}; expected some of {list(AXES)}")
+    levels = dict(defaults.get("levels", {}))
+    for text in args.levels or ():
+        axis, sep, values = text.partition("=")
+        if not sep or axis not in AXES:
+            raise ValueError(f"bad --levels {text!r}: expected AXIS=V1,V2,... with AXIS in {list(AXES)}")
+        try:
+            levels[axis] = tuple(float(v) for v in values.split(","))
+        except ValueError:
+            raise ValueError(f"bad --levels {text!r}: levels must be numbers") from None
     config = GapConfig(gaits=tuple(args.gaits), axes=axes, seeds=args.seeds, steps=args.steps, terrain=args.terrain,
-                       workers=args.workers, poincare=not args.no_poincare, command=_command_line(argv))
+                       workers=args.workers, poincare=not args.no_poincare and not exo, command=_command_line(argv),
+                       levels=levels or None,
+                       max_time=args.max_time if args.max_time is not None else defaults.get("max_time"),
+                       stale_timeout=args.stale_timeout if args.stale_timeout is not None
+                       else defaults.get("stale_timeout"), ray_address=args.ray_address)
     run_gap_study(args.out, config)
     return 0
 
@@ -313,6 +330,10 @@ def build_parser() -> argparse.ArgumentParser:
                           "protocol loss jitter (default all)")
     gap.add_argument("--terrain", default="flat")
     gap.add_argument("--workers", type=_positive_int, default=1)
+    gap.add_argument("--ray-address", default=None,
+                     help="run the study's runs on this Ray cluster ('auto', 'local', 'ray://host:10001')")
+    gap.add_argument("--levels", nargs="+", default=None, metavar="AXIS=V1,V2",
+                     help="replace an axis' levels (units of --mismatch), e.g. inertial=0.1,0.2 delay=0.001,0.002")
     gap.add_argument("--no-poincare", action="store_true", help="skip the ideal loop's Poincare analysis")
     gap.add_argument("--mismatch", default=None,
                      help="one run per gait instead of the study: NAME=VALUE,... (delay and lag in s)")
@@ -320,10 +341,10 @@ def build_parser() -> argparse.ArgumentParser:
     gap.add_argument("--kp", type=float, default=None, help="with --mismatch: joint P gain (default: the node's)")
     gap.add_argument("--kd", type=float, default=None, help="with --mismatch: joint D gain")
     gap.add_argument("--max-time", type=float, default=None,
-                     help="with --mismatch: time cap [s] instead of a step cap (Atalante: 20)")
+                     help="time cap [s] instead of a step cap (an Atalante study's default: 20)")
     gap.add_argument("--json", default=None, help="with --mismatch: write the summaries here")
     gap.add_argument("--stale-timeout", type=float, default=None,
-                     help="with --mismatch: the controller's stale-state limit [s] (the Atalante demo: 0.05)")
+                     help="the controller's stale-state limit [s] (the Atalante demo and study default: 0.05)")
     gap.add_argument("--protocol", action="store_true",
                      help="with --mismatch: through the driver protocol even with no loss or jitter")
 
@@ -360,6 +381,13 @@ def main(argv=None) -> int:
     except ValueError as error:
         print(f"hzd-evaluate: {error}", file=sys.stderr)
         return 2
+    except RuntimeError as error:
+        from hzd_core.evaluation.parallel import RAY_MISSING
+
+        if str(error) != RAY_MISSING:
+            raise
+        print(f"hzd-evaluate: {error}", file=sys.stderr)
+        return 3
 
 
 if __name__ == "__main__":

@@ -366,15 +366,19 @@ AXES = {
 }
 NETWORK_AXES = ("loss", "jitter")
 MECHANICAL_AXES = ("inertial", "torque_scale", "friction", "velocity_noise", "combined")   # pooled "random" runs
-COMBINED = {   # severity -> every axis at once (1-2: a plausible lab robot; 3-4: past most single-axis limits)
+# severity -> every axis at once (1-2: a plausible lab robot; 3-4: past most single-axis limits), the
+# network included: with loss and jitter > 0 every combined run goes through the driver protocol
+# (network.py). Network levels: 1 ms jitter each way is the demo's measured round trip (2.4 ms p99 on two
+# shared cores); 4 ms is the most that never makes the newest state 5 ms old on its own.
+COMBINED = {
     1.0: Mismatch(inertial=0.1, torque_scale=0.1, friction=1.0, delay=0.002, lag=0.005, quantisation=10,
-                  velocity_noise=0.1),
+                  velocity_noise=0.1, loss=0.01, jitter=0.001),
     2.0: Mismatch(inertial=0.2, torque_scale=0.2, friction=2.0, delay=0.005, lag=0.01, quantisation=30,
-                  velocity_noise=0.2),
+                  velocity_noise=0.2, loss=0.02, jitter=0.002),
     3.0: Mismatch(inertial=0.3, torque_scale=0.3, friction=5.0, delay=0.01, lag=0.02, quantisation=100,
-                  velocity_noise=0.3),
+                  velocity_noise=0.3, loss=0.05, jitter=0.003),
     4.0: Mismatch(inertial=0.5, torque_scale=0.5, friction=10.0, delay=0.015, lag=0.03, quantisation=200,
-                  velocity_noise=0.5),
+                  velocity_noise=0.5, loss=0.1, jitter=0.004),
 }
 # Levels of the random axes a lab robot plausibly sees (identified model within 30 %, a few N m of
 # gearbox friction, low-noise velocity estimates) and those beyond; pooled per gait in the report.
@@ -391,6 +395,8 @@ def axis_mismatch(axis: str, level: float) -> Mismatch:
     if axis == "nominal":
         return Mismatch()
     if axis == "combined":
+        if level and float(level) not in COMBINED:
+            raise ValueError(f"unknown combined severity {level:g}; expected one of {sorted(COMBINED)}")
         return COMBINED[float(level)] if level else Mismatch()
     if axis == "protocol":
         return Mismatch()                   # the change is the path, not the robot: see axis_protocol
@@ -409,6 +415,32 @@ class GapConfig:
     workers: int = 1
     poincare: bool = True             # also the ideal loop's Poincare spectral radius (nominal model)
     command: str = ""
+    levels: dict | None = None        # axis -> levels, replacing AXES' for those axes
+    max_time: float | None = None     # time cap [s] instead of the step cap (survived: did not fail by then)
+    stale_timeout: float | None = None   # the controller's (and driver's) stale-state limit [s]; None: defaults
+    ray_address: str | None = None    # run the cells on this Ray cluster ("local": a private one)
+
+    def axis_levels(self, axis: str) -> tuple:
+        if self.levels and axis in self.levels:
+            return tuple(float(v) for v in self.levels[axis])
+        return AXES[axis][0]
+
+    @property
+    def controller_options(self) -> dict | None:
+        return None if self.stale_timeout is None else {"stale_timeout": self.stale_timeout}
+
+
+# Defaults of a study of Atalante gaits (every gait file robot: atalante): the paper's 20 s cap, the
+# exoskeleton bridge's 50 ms state watchdog as the stale limit (as the real-time demo runs it), and levels
+# for a robot that falls earlier than AMBER-3M (quantisation: the axis knows AMBER-3M's encoders only).
+ATALANTE_STUDY = {
+    "max_time": 20.0, "stale_timeout": 0.05,
+    "levels": {"inertial": (0.1, 0.2, 0.3), "torque_scale": (0.1, 0.2, 0.3), "friction": (2.0, 5.0, 10.0),
+               "velocity_noise": (0.1, 0.3, 0.5), "delay": (0.001, 0.002, 0.005), "lag": (0.002, 0.005, 0.01),
+               "loss": (0.05, 0.1), "jitter": (0.001, 0.002), "combined": (1.0, 2.0, 3.0)},
+    "axes": ("inertial", "torque_scale", "friction", "velocity_noise", "delay", "lag", "combined", "protocol",
+             "loss", "jitter"),
+}
 
 
 def axis_protocol(axis: str, level: float) -> bool | None:
@@ -418,18 +450,31 @@ def axis_protocol(axis: str, level: float) -> bool | None:
 
 
 def run_key(gait_file: str, axis: str, level: float, seed: int, config: GapConfig) -> str:
-    return f"{Path(gait_file).name}|{axis}|{level:g}|{seed}|{config.steps}|{config.terrain}"
+    """The cache key of one run: what decides its outcome (a combined run's key has the severity's spec,
+    so that runs cached before the severities changed are not taken for the new ones)."""
+    key = f"{Path(gait_file).name}|{axis}|{level:g}|{seed}|{config.steps}|{config.terrain}"
+    if config.max_time is not None:
+        key += f"|time {config.max_time:g}"
+    if config.stale_timeout is not None:
+        key += f"|stale {config.stale_timeout:g}"
+    if axis == "combined":
+        key += f"|{axis_mismatch(axis, level).spec}"
+    return key
 
 
-def _gap_job(gait_file, axis, level, seed, steps, terrain) -> dict:
+def _gap_job(gait_file, axis, level, seed, steps, terrain, max_time=None, stale_timeout=None) -> dict:
     from hzd_core.gait import Gait
 
     gait = Gait.load(gait_file)
+    if max_time is not None:                 # time-capped (Atalante: 20 s), not step-capped
+        steps = int(max_time / gait.step_duration) + 10
     result = evaluate_gap(gait, axis_mismatch(axis, level), seed=seed, steps=steps, terrain=terrain,
-                          protocol=axis_protocol(axis, level))
+                          protocol=axis_protocol(axis, level), max_time=max_time,
+                          controller_options=None if stale_timeout is None else {"stale_timeout": stale_timeout})
     slope = return_map_slope(result)
-    return {"gait": Path(gait_file).name, "axis": axis, "level": level, "seed": seed, "walked": result.walked,
-            "steps": result.steps, "failure": result.failure,
+    walked = result.walked or (max_time is not None and bool(result.reached_time_cap))
+    return {"gait": Path(gait_file).name, "axis": axis, "level": level, "seed": seed, "walked": walked,
+            "steps": result.steps, "failure": None if walked else result.failure,
             "time_to_failure": None if result.time_to_failure is None else round(result.time_to_failure, 4),
             "torque_squared_per_step": result.summary()["torque_squared_per_step"],
             "slope": None if slope is None else round(slope, 5), "wall_time": round(result.wall_time, 3),
@@ -465,7 +510,7 @@ def plan_jobs(config: GapConfig) -> list[tuple[str, tuple]]:
             if seed == 0:
                 jobs.append((run_key(gait_file, "nominal", 0.0, 0, config), (gait_file, "nominal", 0.0, 0)))
             for axis in config.axes:
-                levels, random = AXES[axis]
+                levels, random = config.axis_levels(axis), AXES[axis][1]
                 if seed > 0 and not random:
                     continue
                 for level in levels:
@@ -487,37 +532,31 @@ def _load_cache(path: Path) -> dict:
 
 
 def _run_all(config: GapConfig, cache_path: Path, log) -> dict:
-    from concurrent.futures import ProcessPoolExecutor
+    """Every run of the study not yet in ``gap_runs.jsonl``, on the shared runner (:func:`.parallel.run_cells`:
+    local processes or Ray); each run is appended to the file as it finishes, so a stopped study resumes."""
+    from hzd_core.evaluation.parallel import run_cells
 
     cache = _load_cache(cache_path)
     todo = [(key, args) for key, args in plan_jobs(config) if key not in cache]
-    log(f"{len(cache)} runs cached, {len(todo)} to run on {config.workers} worker(s)")
-    calls = [dict(gait_file=a[0], axis=a[1], level=a[2], seed=a[3], steps=config.steps, terrain=config.terrain)
-             for _, a in todo]
+    where = f"Ray ({config.ray_address})" if config.ray_address else f"{config.workers} worker(s)"
+    log(f"{len(cache)} runs cached, {len(todo)} to run on {where}")
+    cells = [(key, dict(gait_file=a[0], axis=a[1], level=a[2], seed=a[3], steps=config.steps, terrain=config.terrain,
+                        max_time=config.max_time, stale_timeout=config.stale_timeout)) for key, a in todo]
     started = time.perf_counter()
+    done = 0
     with cache_path.open("a") as handle:
-        if config.workers == 1:
-            outcomes = (_gap_job(**call) for call in calls)
-            pool = None
-        else:
-            pool = ProcessPoolExecutor(max_workers=config.workers)
-            outcomes = pool.map(_call_gap, calls, chunksize=1)
-        try:
-            for done, ((key, _), record) in enumerate(zip(todo, outcomes, strict=True), start=1):
-                record["key"] = key
-                cache[key] = record
-                handle.write(json.dumps(record) + "\n")
-                handle.flush()
-                if done % 50 == 0 or done == len(todo):
-                    log(f"  {done}/{len(todo)} runs, {time.perf_counter() - started:.0f} s")
-        finally:
-            if pool is not None:
-                pool.shutdown()
+        def report(key, record):
+            nonlocal done
+            record["key"] = key
+            cache[key] = record
+            handle.write(json.dumps(record) + "\n")
+            handle.flush()
+            done += 1
+            if done % 50 == 0 or done == len(todo):
+                log(f"  {done}/{len(todo)} runs, {time.perf_counter() - started:.0f} s")
+
+        run_cells(_gap_job, cells, report, workers=config.workers, ray_address=config.ray_address)
     return cache
-
-
-def _call_gap(call):
-    return _gap_job(**call)
 
 
 def run_gap_study(out_dir, config: GapConfig, *, log=print) -> dict:
@@ -530,13 +569,21 @@ def run_gap_study(out_dir, config: GapConfig, *, log=print) -> dict:
         if axis not in AXES:
             raise ValueError(f"unknown mismatch axis {axis!r}; expected one of {sorted(AXES)}")
     gaits = {str(path): Gait.load(path) for path in config.gaits}
-    for path, gait in gaits.items():
-        if gait.robot != "amber3m":
-            raise ValueError(f"{path}: the gap study runs AMBER-3M gaits (Atalante: not built yet)")
+    robots = {gait.robot for gait in gaits.values()}
+    if len(robots) > 1 or not robots <= {"amber3m", "atalante"}:
+        raise ValueError(f"the gap study runs AMBER-3M or Atalante gaits, one robot per study; got {sorted(robots)}")
+    for axis in config.axes:
+        for level in config.axis_levels(axis):
+            axis_mismatch(axis, level)          # a bad level (or severity) fails now, not in a worker
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     cache = _run_all(config, out_dir / "gap_runs.jsonl", log)
+    if robots == {"atalante"}:
+        from hzd_core.evaluation.gap_groups import write_group_report
+
+        return write_group_report(out_dir, cache, config, gaits, started=started, runs_wall=time.perf_counter()
+                                  - started, log=log)
     runs_wall = time.perf_counter() - started
     measures_path = out_dir / "gap_measures.json"
     measures = json.loads(measures_path.read_text()) if measures_path.is_file() else {}
@@ -575,7 +622,7 @@ def summarise(cache: dict, config: GapConfig, gaits: dict, measures: dict) -> di
     records = _selected(cache, config)
     out = {"config": asdict(config), "axes": {}, "gaits": []}
     for axis in config.axes:
-        levels, random = AXES[axis]
+        levels, random = config.axis_levels(axis), AXES[axis][1]
         out["axes"][axis] = {"levels": list(levels), "random": random, "unit": UNITS[axis]}
     out["combined"] = {f"{k:g}": asdict(v) for k, v in COMBINED.items()}
     for path, gait in gaits.items():
@@ -584,7 +631,7 @@ def summarise(cache: dict, config: GapConfig, gaits: dict, measures: dict) -> di
         nominal = next((r for r in mine if r["axis"] == "nominal"), None)
         cells = {}
         for axis in config.axes:
-            for level in AXES[axis][0]:
+            for level in config.axis_levels(axis):
                 cell = [r for r in mine if r["axis"] == axis and r["level"] == level]
                 if cell:
                     cells[f"{axis}/{level:g}"] = _cell(cell, config.steps)

@@ -12,8 +12,9 @@
   failed cell is retried on the next run (unless ``retry_failed=False``).
 * ``library.json`` indexes the cells and their files.
 
-Local parallelism is :class:`concurrent.futures.ProcessPoolExecutor`; with ``ray_address`` the same
-cell function runs as Ray tasks (``ray`` is imported only then; it is not a dependency otherwise).
+The cells run on :func:`hzd_core.evaluation.parallel.run_cells` (shared with the reality-gap study):
+local processes, or with ``ray_address`` the same cell function as Ray tasks (``ray`` is imported
+only then).
 """
 
 from __future__ import annotations
@@ -23,9 +24,10 @@ import os
 import tempfile
 import time
 import traceback
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass
 from pathlib import Path
+
+from hzd_core.evaluation.parallel import run_cells
 
 FAILURES_FILE = "failures.json"
 INDEX_FILE = "library.json"
@@ -151,10 +153,7 @@ def build_library(cells: list[LibraryCell], out_dir, *, workers: int = 1, ray_ad
     ledger.flush()
     log(f"library {out_dir}: {len(cells)} cells, {skipped} already done, {len(todo)} to plan")
     started = time.perf_counter()
-    if ray_address:
-        records = _run_ray(todo, subjects, ray_address, ledger, log)
-    else:
-        records = _run_local(todo, subjects, workers, ledger, log)
+    records = _plan_records(todo, subjects, workers, ray_address, ledger, log)
     planned = sum(r["status"] == "planned" for r in records)
     failed = [r for r in records if r["status"] == "failed"]
     summary = {"cells": len(cells), "skipped": skipped, "planned": planned, "failed": len(failed),
@@ -176,53 +175,19 @@ def _report(record, ledger, log):
     log(f"  {record['status']:8s} {record['name']} ({record['wall_time']} s): {detail}")
 
 
-def _run_local(cells, subjects, workers, ledger, log) -> list[dict]:
+def _plan_records(cells, subjects, workers, ray_address, ledger, log) -> list[dict]:
+    """Plan the cells on the shared runner (:func:`.parallel.run_cells`), writing each gait as it comes."""
+    by_name = {cell.name: cell for cell in cells}
     records = []
-    if workers <= 1 or len(cells) <= 1:
-        for cell in cells:
-            record = plan_cell(cell, subjects)
-            _report(record, ledger, log)
-            records.append(record)
-        return records
-    with ProcessPoolExecutor(max_workers=min(workers, len(cells))) as pool:
-        pending = {pool.submit(plan_cell, cell, subjects): cell for cell in cells}
-        while pending:
-            done, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for future in done:
-                cell = pending.pop(future)
-                try:
-                    record = future.result()
-                except Exception as error:   # the worker process died  # noqa: BLE001
-                    record = _record(cell, "failed", time.perf_counter(), error=f"worker died: {error}")
-                _report(record, ledger, log)
-                records.append(record)
+
+    def report(name, record):
+        _report(record, ledger, log)
+        records.append(record)
+
+    def failed(name, error):      # a worker process or Ray task died (plan_cell itself never raises)
+        report(name, _record(by_name[name], "failed", time.perf_counter(),
+                             error=f"{'ray task' if ray_address else 'worker'} died: {error}"))
+
+    run_cells(plan_cell, [(cell.name, {"cell": cell, "subjects": subjects}) for cell in cells], report,
+              workers=workers, ray_address=ray_address, failed=failed)
     return records
-
-
-def _run_ray(cells, subjects, address, ledger, log) -> list[dict]:
-    try:
-        import ray
-    except ImportError:
-        raise RuntimeError("--ray-address needs the 'ray' package, which is not installed in this environment "
-                           "(pip install 'ray[default]'); without it, use --workers N for local processes") from None
-    # "local" starts a private single-machine cluster (tests, laptops) on the loopback interface, without
-    # the dashboard; anything else connects to an existing cluster.
-    options = {"_node_ip_address": "127.0.0.1", "include_dashboard": False} if address == "local" else {}
-    ray.init(address=address, ignore_reinit_error=True, log_to_driver=False, **options)
-    try:
-        remote_plan = ray.remote(plan_cell)
-        pending = {remote_plan.remote(cell, subjects): cell for cell in cells}
-        records = []
-        while pending:
-            done, _ = ray.wait(list(pending), num_returns=1)
-            for reference in done:
-                cell = pending.pop(reference)
-                try:
-                    record = ray.get(reference)
-                except Exception as error:   # a task or node died  # noqa: BLE001
-                    record = _record(cell, "failed", time.perf_counter(), error=f"ray task failed: {error}")
-                _report(record, ledger, log)
-                records.append(record)
-        return records
-    finally:
-        ray.shutdown()

@@ -1,0 +1,264 @@
+"""The reality-gap study pooled per weighting: many gait files (one per wearer) per weighting.
+
+For Atalante every weighting has one gait file per wearer (``hzd-evaluate atalante-gaits``), so a
+curve per gait file would be eighteen curves; this report pools the runs of one weighting over its
+wearers and seeds instead: per (axis, level) the survival (did not fail before the cap) with its
+Wilson 95 % interval and the steps before failure (mean, standard error), per axis the levels pooled
+with Fisher's exact test between every two weightings, and the same restricted to the wearers for
+whom every weighting walks the nominal model (so that a gait's nominal margin is not counted as
+robustness to the gap). Written by :func:`hzd_core.evaluation.gap.run_gap_study` when every gait of
+the study is an Atalante gait: ``gap.json``, ``gap.md``, ``gap_survival.png``, ``gap_steps.png``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import platform
+import re
+import time
+from dataclasses import asdict
+from itertools import combinations
+from pathlib import Path
+
+import numpy as np
+
+from hzd_core.evaluation.gap import (
+    AXES,
+    COMBINED,
+    DISPLAY_SCALE,
+    MECHANICAL_AXES,
+    NETWORK_AXES,
+    UNITS,
+    _label,
+    _reason,
+    _selected,
+    wilson_interval,
+)
+
+NOT_MISMATCH = ("nominal", "protocol")      # runs of the nominal robot (direct loop, or its protocol)
+NAMES = {"(1e-06, 0)": "torque only (1e-6, 0)", "(1, 0.001)": "balanced (1, 1e-3)",
+         "(1e-06, 1e+06)": "paper (1e-6, 1e6)", "(0, 1e+06)": "saltation only (0, 1e6)"}
+
+
+def _wearer(file_name: str, gait) -> str:
+    """The wearer of a gait: its file's ``subjectN`` (the study's gait names), else height and mass."""
+    match = re.search(r"subject(\d+)", file_name)
+    if match:
+        return f"subject{match.group(1)}"
+    subject = (gait.targets or {}).get("subject")
+    if isinstance(subject, dict):
+        return f"{subject.get('height', 0):.2f} m {subject.get('mass', 0):.0f} kg"
+    return "empty"
+
+
+def pooled(runs: list[dict]) -> dict | None:
+    """Survival with its Wilson interval, steps and time before failure, failures by kind."""
+    if not runs:
+        return None
+    walked = sum(bool(r["walked"]) for r in runs)
+    low, high = wilson_interval(walked, len(runs))
+    steps = np.array([r["steps"] for r in runs], dtype=float)
+    fell = [r["time_to_failure"] for r in runs if not r["walked"] and r.get("time_to_failure") is not None]
+    kinds = {}
+    for r in runs:
+        if not r["walked"] and r.get("failure"):
+            kind = _reason(r["failure"])
+            kinds[kind] = kinds.get(kind, 0) + 1
+    return {"n": len(runs), "walked": walked, "survival": round(walked / len(runs), 4),
+            "wilson_low": round(low, 3), "wilson_high": round(high, 3), "mean_steps": round(float(steps.mean()), 2),
+            "steps_standard_error": round(float(steps.std(ddof=1) / math.sqrt(len(steps))), 2) if len(steps) > 1
+            else None, "median_time_to_failure": round(float(np.median(fell)), 2) if fell else None,
+            "failure_counts": dict(sorted(kinds.items()))}
+
+
+def fisher(a: dict | None, b: dict | None) -> float | None:
+    """Two-sided Fisher exact p of two pooled survival counts."""
+    if not a or not b:
+        return None
+    from scipy.stats import fisher_exact
+
+    table = [[a["walked"], a["n"] - a["walked"]], [b["walked"], b["n"] - b["walked"]]]
+    return round(float(fisher_exact(table)[1]), 4)
+
+
+def summarise_groups(cache: dict, config, gaits: dict) -> dict:
+    records = _selected(cache, config)
+    files = {Path(path).name: gait for path, gait in gaits.items()}
+    for record in records:
+        record["wearer"] = _wearer(record["gait"], files[record["gait"]])
+    labels = list(dict.fromkeys(_label(gait) for gait in gaits.values()))
+    by_label = {label: [r for r in records if _label(files[r["gait"]]) == label] for label in labels}
+    # wearers for whom every weighting walks the nominal model
+    walking = {label: {r["wearer"] for r in runs if r["axis"] == "nominal" and r["walked"]}
+               for label, runs in by_label.items()}
+    both = set.intersection(*walking.values()) if walking else set()
+    out = {"config": asdict(config), "axes": {}, "groups": [], "combined": {f"{k:g}": asdict(v)
+                                                                          for k, v in COMBINED.items()},
+           "wearers_walking_nominal_in_every_group": sorted(both)}
+    for axis in config.axes:
+        out["axes"][axis] = {"levels": list(config.axis_levels(axis)), "random": AXES[axis][1], "unit": UNITS[axis]}
+    for label in labels:
+        runs = by_label[label]
+        mismatched = [r for r in runs if r["axis"] not in NOT_MISMATCH]
+        group = {"label": label, "name": NAMES.get(label, label),
+                 "files": sorted({r["gait"] for r in runs}), "wearers": sorted({r["wearer"] for r in runs}),
+                 "nominal": pooled([r for r in runs if r["axis"] == "nominal"]),
+                 "cells": {}, "axis_pooled": {}, "axis_pooled_nominal_walkers": {},
+                 "mismatched": pooled(mismatched),
+                 "mismatched_nominal_walkers": pooled([r for r in mismatched if r["wearer"] in both]),
+                 "mechanical": pooled([r for r in runs if r["axis"] in MECHANICAL_AXES]),
+                 "network": pooled([r for r in runs if r["axis"] in NETWORK_AXES])}
+        for axis in config.axes:
+            axis_runs = [r for r in runs if r["axis"] == axis]
+            for level in config.axis_levels(axis):
+                cell = pooled([r for r in axis_runs if r["level"] == level])
+                if cell:
+                    group["cells"][f"{axis}/{level:g}"] = cell
+            group["axis_pooled"][axis] = pooled(axis_runs)
+            group["axis_pooled_nominal_walkers"][axis] = pooled([r for r in axis_runs if r["wearer"] in both])
+        out["groups"].append(group)
+    comparisons = []
+    for a, b in combinations(out["groups"], 2):
+        row = {"pair": f"{a['name']} vs {b['name']}",
+               "mismatched": fisher(a["mismatched"], b["mismatched"]),
+               "mismatched_nominal_walkers": fisher(a["mismatched_nominal_walkers"], b["mismatched_nominal_walkers"]),
+               "nominal": fisher(a["nominal"], b["nominal"]),
+               "per_axis": {axis: fisher(a["axis_pooled"][axis], b["axis_pooled"][axis]) for axis in config.axes},
+               "per_axis_nominal_walkers": {axis: fisher(a["axis_pooled_nominal_walkers"][axis],
+                                                         b["axis_pooled_nominal_walkers"][axis])
+                                            for axis in config.axes}}
+        comparisons.append(row)
+    out["comparisons"] = comparisons
+    return out
+
+
+def write_group_figures(out_dir: Path, report: dict, *, robot: str = "Atalante") -> None:
+    from hzd_core.evaluation.figures import COLORS, _pyplot
+
+    plt = _pyplot()
+    axes = list(report["axes"])
+    config = report["config"]
+    cap = f"{config['max_time']:g} s" if config.get("max_time") else f"{config['steps']} steps"
+    for quantity, filename, ylabel in (("survival", "gap_survival.png", f"survival (no fall in {cap})"),
+                                       ("mean_steps", "gap_steps.png", "mean steps before failure")):
+        columns = min(4, len(axes))
+        rows = math.ceil(len(axes) / columns)
+        figure, grid = plt.subplots(rows, columns, figsize=(3.3 * columns, 3.0 * rows), squeeze=False)
+        count = len(report["groups"])
+        for panel, axis in zip(grid.flat, axes, strict=False):
+            scale = DISPLAY_SCALE.get(axis, 1.0)
+            levels = report["axes"][axis]["levels"]
+            span = max(levels) * scale
+            for i, (color, group) in enumerate(zip(COLORS, report["groups"], strict=False)):
+                points = [(0.0, group["nominal"])] + [(level * scale, group["cells"].get(f"{axis}/{level:g}"))
+                                                      for level in levels]
+                points = [(x, c) for x, c in points if c]
+                if not points:
+                    continue
+                xs = np.array([x for x, _ in points]) + 0.015 * (i - (count - 1) / 2) * span
+                if quantity == "survival":
+                    ys = np.array([c["survival"] for _, c in points])
+                    errors = [ys - [c["wilson_low"] for _, c in points], [c["wilson_high"] for _, c in points] - ys]
+                else:
+                    ys = np.array([c["mean_steps"] for _, c in points])
+                    e = np.array([c["steps_standard_error"] or 0.0 for _, c in points])
+                    errors = [e, e]
+                panel.errorbar(xs, ys, yerr=np.clip(errors, 0, None), fmt="o-", color=color, lw=1.5, ms=4,
+                               capsize=2, elinewidth=0.8, label=group["name"])
+            n = next((c["n"] for g in report["groups"] for k, c in g["cells"].items() if k.startswith(axis + "/")), 0)
+            panel.set_title(f"{axis} ({n} runs/point)", fontsize=9)
+            panel.set_xlabel(UNITS[axis] + ("" if axis != "combined" else "; 0 = nominal"), fontsize=8)
+            panel.set_ylabel(ylabel, fontsize=8)
+            if quantity == "survival":
+                panel.set_ylim(-0.05, 1.05)
+            panel.grid(alpha=0.3)
+        for panel in list(grid.flat)[len(axes):]:
+            panel.axis("off")
+        grid.flat[0].legend(fontsize=7)
+        band = "Wilson 95 % intervals" if quantity == "survival" else "+-1 standard error"
+        wearers = len(report["groups"][0]["wearers"]) if report["groups"] else 0
+        figure.suptitle(f"{robot} in MuJoCo across the reality gap, {wearers} wearers x {config['seeds']} seeds: "
+                        f"{ylabel} ({band}; x = 0: the nominal robot)", fontsize=10)
+        figure.tight_layout()
+        figure.savefig(out_dir / filename, dpi=72)
+        plt.close(figure)
+
+
+def _cell_text(cell: dict | None) -> str:
+    if not cell:
+        return "-"
+    return (f"{cell['walked']}/{cell['n']} [{cell['wilson_low']:.2f}, {cell['wilson_high']:.2f}] "
+            f"({cell['mean_steps']:g} st)")
+
+
+def group_markdown(report: dict, *, robot: str = "Atalante") -> str:
+    config, groups = report["config"], report["groups"]
+    cap = f"{config['max_time']:g} s" if config.get("max_time") else f"{config['steps']} steps"
+    where = f"Ray {config['ray_address']}" if config.get("ray_address") else f"{config['workers']} worker(s)"
+    lines = [f"# {robot} across the reality gap (MuJoCo), pooled per weighting", "",
+             "Generated by (from the repository root):", "", "```", config["command"] or "hzd-evaluate gap", "```",
+             "", f"Machine: {report['machine']}. Wall time of this invocation: {report['timing']['study_wall_s']} s "
+             f"({where}; runs cached in `gap_runs.jsonl` are not rerun); the simulated runs, summed over the "
+             f"invocations that made them: {report['timing']['simulated_run_wall_s']} s.", "",
+             f"Each run: one wearer's gait in MuJoCo through `HzdController` (the evaluation's defaults for the "
+             f"robot; stale-state limit {config.get('stale_timeout') or 'default'} s), capped at {cap}; it "
+             f"*survived* when it did not fall before the cap. Random axes: {config['seeds']} seeds per level and "
+             "wearer (a seed is one robot; the same seed at a larger level is the same robot further off); "
+             "deterministic axes (delay, lag, protocol): one run per level and wearer. Cells: walked / runs "
+             "[Wilson 95 %] (mean steps before failure).", "",
+             "| weighting | wearers | nominal |", "|---|---|---|"]
+    for g in groups:
+        lines.append(f"| {g['name']} | {len(g['wearers'])} | {_cell_text(g['nominal'])} |")
+    lines += ["", "## Survival per axis and level", ""]
+    for axis, info in report["axes"].items():
+        scale = DISPLAY_SCALE.get(axis, 1.0)
+        lines += [f"**{axis}** ({info['unit']}{'' if info['random'] else ', deterministic'})", "",
+                  "| weighting | " + " | ".join(f"{level * scale:g}" for level in info["levels"]) + " | pooled |",
+                  "|---|" + "---|" * (len(info["levels"]) + 1)]
+        for g in groups:
+            lines.append(f"| {g['name']} | " + " | ".join(_cell_text(g["cells"].get(f"{axis}/{level:g}"))
+                                                     for level in info["levels"])
+                         + f" | {_cell_text(g['axis_pooled'][axis])} |")
+        lines.append("")
+    both = report["wearers_walking_nominal_in_every_group"]
+    lines += ["## Pooled", "",
+              f"Wearers for whom every weighting walks the nominal model: {', '.join(both) or 'none'}.", "",
+              "| weighting | every mismatched run | the same, those wearers only | mechanical + sensing axes | "
+              "network axes (loss, jitter) | median time to failure [s] | failures |", "|---|---|---|---|---|---|---|"]
+    for g in groups:
+        m = g["mismatched"] or {}
+        lines.append(f"| {g['name']} | {_cell_text(g['mismatched'])} | {_cell_text(g['mismatched_nominal_walkers'])} "
+                     f"| {_cell_text(g['mechanical'])} | {_cell_text(g['network'])} | "
+                     f"{m.get('median_time_to_failure', '-')} | {m.get('failure_counts') or 'none'} |")
+    lines += ["", "## Fisher's exact test between weightings (two-sided p)", "",
+              "| pair | nominal | every mismatched run | those wearers only | " + " | ".join(report["axes"]) + " |",
+              "|---|---|---|---|" + "---|" * len(report["axes"])]
+    for row in report["comparisons"]:
+        lines.append(f"| {row['pair']} | {row['nominal']} | {row['mismatched']} | "
+                     f"{row['mismatched_nominal_walkers']} | "
+                     + " | ".join(str(row["per_axis"][axis]) for axis in report["axes"]) + " |")
+    lines += ["", "Combined severities (every axis at once; with loss or jitter through the driver protocol; "
+              "quantisation acts on AMBER-3M only):", "",
+              "| severity | " + " | ".join(next(iter(report["combined"].values()))) + " |",
+              "|---|" + "---|" * len(next(iter(report["combined"].values())))]
+    for severity, values in report["combined"].items():
+        lines.append(f"| {severity} | " + " | ".join(f"{v:g}" for v in values.values()) + " |")
+    lines += ["", "## Figures", "", "![survival](gap_survival.png)", "", "![steps](gap_steps.png)", "",
+              "Every number is in `gap.json`; every run in `gap_runs.jsonl`."]
+    return "\n".join(lines) + "\n"
+
+
+def write_group_report(out_dir: Path, cache: dict, config, gaits: dict, *, started: float, runs_wall: float,
+                       log=print) -> dict:
+    robot = {"atalante": "Atalante", "amber3m": "AMBER-3M"}.get(next(iter(gaits.values())).robot, "robot")
+    report = summarise_groups(cache, config, gaits)
+    report["timing"] = {"study_wall_s": round(time.perf_counter() - started, 1), "runs_wall_s": round(runs_wall, 1),
+                        "simulated_run_wall_s": round(sum(r["wall_time"] for r in _selected(cache, config)), 1)}
+    report["machine"] = (f"{platform.node()} ({platform.processor() or platform.machine()}, "
+                         f"{__import__('os').cpu_count()} cores), Python {platform.python_version()}")
+    (out_dir / "gap.json").write_text(json.dumps(report, indent=1))
+    write_group_figures(out_dir, report, robot=robot)
+    (out_dir / "gap.md").write_text(group_markdown(report, robot=robot))
+    log(f"gap study done in {report['timing']['study_wall_s']} s: {out_dir / 'gap.md'}")
+    return report
