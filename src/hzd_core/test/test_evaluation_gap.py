@@ -195,6 +195,8 @@ def test_cli_single_run_and_bad_arguments(gait, tmp_path, capsys):
     assert summary["walked"] and summary["mismatch"] == "delay=0.002"
     assert main(["gap", str(TORQUE_GAIT), "--mismatch", "mass=2"]) == 2
     assert main(["gap", str(TORQUE_GAIT), "--axes", "wind", "--out", str(tmp_path)]) == 2
+    for bad in ("wind=1", "friction=a", "friction", "combined=9"):
+        assert main(["gap", str(TORQUE_GAIT), "--axes", "combined", "--levels", bad, "--out", str(tmp_path)]) == 2
     with pytest.raises(SystemExit):
         main(["gap", str(tmp_path / "missing.yaml"), "--mismatch", "none"])
     capsys.readouterr()

@@ -12,10 +12,13 @@
     hzd-evaluate gap GAIT.yaml --mismatch inertial=0.2,delay=0.002 --seed 3   # one run, no study
     hzd-evaluate gap EXO_GAIT.yaml --mismatch delay=0.003 --kp 3000 --kd 60 --max-time 20   # Atalante too
     hzd-evaluate gap GAIT.yaml --mismatch loss=0.1,jitter=0.002 [--protocol]   # through the driver protocol
+    hzd-evaluate gap GAIT.yaml ... --seeds 100 --ray-address auto|local   # the study's runs as Ray tasks
+    hzd-evaluate gap EXO_GAIT.yaml ... --seeds 5 --out docs/results/gap/atalante   # Atalante: pooled per weighting
     hzd-evaluate sensitivity GAIT.yaml ... --tradeoff docs/results/tradeoff.json --gap docs/results/gap/gap.json \
         [--network docs/results/gap/network/gap.json] --out docs/results/gap   # GSN vs rho vs ||S_e||_2
 
-Exit status: 0 on success, 2 for bad arguments or unreadable gait files (with a message saying which).
+Exit status: 0 on success, 2 for bad arguments or unreadable gait files (with a message saying which), 3 when
+--ray-address is given but Ray is not installed.
 """
 
 from __future__ import annotations

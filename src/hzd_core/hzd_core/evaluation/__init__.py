@@ -11,7 +11,9 @@
 * :mod:`.study`: the three AMBER gaits on every terrain, the results table and figures;
 * :mod:`.sweep`: the w2/w1 trade-off sweep and its Pareto front;
 * :mod:`.library`: gait libraries over a grid, in parallel (processes or Ray), resumable;
-* :mod:`.gap`: the reality gap -- runs on a robot that differs from the model (``hzd-evaluate gap``).
+* :mod:`.gap`: the reality gap -- runs on a robot that differs from the model (``hzd-evaluate gap``);
+  :mod:`.gap_groups` pools a study's runs per weighting over the wearers (Atalante);
+* :mod:`.parallel`: the job runners (serial, processes, Ray) of the studies and the library.
 """
 
 from hzd_core.evaluation.closed_loop import ENGINES, evaluate_gait
