@@ -284,9 +284,29 @@ def test_an_atalante_study_pools_the_wearers_per_weighting(tmp_path):
         assert group["nominal"]["walked"] == 2            # 1 s: no wearer's gait falls that early
     runs = _study_runs(tmp_path)
     assert all("|time 1|stale 0.05" in key for key in runs) and len(runs) == 4 * (1 + 1 + 2)
-    assert report["comparisons"][0]["per_axis"]["inertial"] is not None
+    comparison = report["comparisons"][0]
+    assert comparison["per_axis"]["inertial"] is not None
+    assert comparison["paired"]["pairs"] == 2 * 2 + 2 and comparison["paired_per_axis"]["delay"]["pairs"] == 2
     text = (tmp_path / "gap.md").read_text()
-    assert "pooled per weighting" in text and "Fisher" in text
+    assert "pooled per weighting" in text and "Fisher" in text and "McNemar" in text
     assert (tmp_path / "gap_survival.png").stat().st_size > 1000 and (tmp_path / "gap_steps.png").is_file()
     with pytest.raises(ValueError, match="one robot"):
         run_gap_study(tmp_path, replace(config, gaits=(str(files[0]), str(TORQUE_GAIT))), log=lambda *_: None)
+
+
+def test_pooled_counts_fisher_and_the_paired_test():
+    from hzd_core.evaluation.gap_groups import fisher, paired, pooled
+
+    def run(wearer, seed, walked, steps=10):
+        return {"wearer": wearer, "axis": "inertial", "level": 0.2, "seed": seed, "walked": walked, "steps": steps,
+                "time_to_failure": None if walked else 3.0, "failure": None if walked else "fell: COM 0.3 m"}
+
+    a = [run("s0", k, True) for k in range(10)]
+    b = [run("s0", k, k < 2, 4) for k in range(10)]
+    cell = pooled(b)
+    assert (cell["n"], cell["walked"], cell["median_time_to_failure"]) == (10, 2, 3.0)
+    assert cell["failure_counts"] == {"fell": 8} and cell["wilson_low"] < 0.2 < cell["wilson_high"]
+    assert fisher(pooled(a), cell) < 0.001 and fisher(cell, None) is None
+    test = paired(a, b)
+    assert (test["pairs"], test["only_first_walked"], test["only_second_walked"]) == (10, 8, 0)
+    assert test["p"] == round(2 * 0.5 ** 8, 4) and paired(a, a)["p"] == 1.0 and paired(a, []) is None

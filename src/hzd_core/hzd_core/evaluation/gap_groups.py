@@ -82,6 +82,22 @@ def fisher(a: dict | None, b: dict | None) -> float | None:
     return round(float(fisher_exact(table)[1]), 4)
 
 
+def paired(a_runs: list[dict], b_runs: list[dict]) -> dict | None:
+    """McNemar's exact test on the runs of two weightings matched by (wearer, axis, level, seed): the same
+    wearer's model with the same random draws. Counts of the discordant pairs and the two-sided p."""
+    from scipy.stats import binomtest
+
+    key = lambda r: (r["wearer"], r["axis"], r["level"], r["seed"])     # noqa: E731
+    b_by_key = {key(r): r for r in b_runs}
+    pairs = [(r, b_by_key[key(r)]) for r in a_runs if key(r) in b_by_key]
+    if not pairs:
+        return None
+    only_a = sum(bool(a["walked"]) and not b["walked"] for a, b in pairs)
+    only_b = sum(bool(b["walked"]) and not a["walked"] for a, b in pairs)
+    p = 1.0 if only_a + only_b == 0 else float(binomtest(only_a, only_a + only_b).pvalue)
+    return {"pairs": len(pairs), "only_first_walked": only_a, "only_second_walked": only_b, "p": round(p, 4)}
+
+
 def summarise_groups(cache: dict, config, gaits: dict) -> dict:
     records = _selected(cache, config)
     files = {Path(path).name: gait for path, gait in gaits.items()}
@@ -120,7 +136,12 @@ def summarise_groups(cache: dict, config, gaits: dict) -> dict:
         out["groups"].append(group)
     comparisons = []
     for a, b in combinations(out["groups"], 2):
+        a_runs = [r for r in by_label[a["label"]] if r["axis"] not in NOT_MISMATCH]
+        b_runs = [r for r in by_label[b["label"]] if r["axis"] not in NOT_MISMATCH]
         row = {"pair": f"{a['name']} vs {b['name']}",
+               "paired": paired(a_runs, b_runs),
+               "paired_per_axis": {axis: paired([r for r in a_runs if r["axis"] == axis],
+                                                [r for r in b_runs if r["axis"] == axis]) for axis in config.axes},
                "mismatched": fisher(a["mismatched"], b["mismatched"]),
                "mismatched_nominal_walkers": fisher(a["mismatched_nominal_walkers"], b["mismatched_nominal_walkers"]),
                "nominal": fisher(a["nominal"], b["nominal"]),
@@ -238,6 +259,17 @@ def group_markdown(report: dict, *, robot: str = "Atalante") -> str:
         lines.append(f"| {row['pair']} | {row['nominal']} | {row['mismatched']} | "
                      f"{row['mismatched_nominal_walkers']} | "
                      + " | ".join(str(row["per_axis"][axis]) for axis in report["axes"]) + " |")
+    lines += ["", "Paired (McNemar's exact test): runs matched by wearer, axis, level and seed -- the same wearer's "
+              "model with the same draws; counts of the pairs where only the first / only the second walked, and p.",
+              "", "| pair | every mismatched run | " + " | ".join(report["axes"]) + " |",
+              "|---|---|" + "---|" * len(report["axes"])]
+
+    def _paired_text(cell):
+        return "-" if not cell else f"{cell['only_first_walked']} / {cell['only_second_walked']} (p {cell['p']:g})"
+
+    for row in report["comparisons"]:
+        lines.append(f"| {row['pair']} | {_paired_text(row['paired'])} | "
+                     + " | ".join(_paired_text(row["paired_per_axis"][axis]) for axis in report["axes"]) + " |")
     lines += ["", "Combined severities (every axis at once; with loss or jitter through the driver protocol; "
               "quantisation acts on AMBER-3M only):", "",
               "| severity | " + " | ".join(next(iter(report["combined"].values()))) + " |",
