@@ -287,6 +287,8 @@ def test_an_atalante_study_pools_the_wearers_per_weighting(tmp_path):
     comparison = report["comparisons"][0]
     assert comparison["per_axis"]["inertial"] is not None
     assert comparison["paired"]["pairs"] == 2 * 2 + 2 and comparison["paired_per_axis"]["delay"]["pairs"] == 2
+    assert comparison["wearers_both_walk_nominally"] == ["subject0", "subject1"]
+    assert comparison["both_walk_nominally"]["first"]["n"] == 2 * 2 + 2
     text = (tmp_path / "gap.md").read_text()
     assert "pooled per weighting" in text and "Fisher" in text and "McNemar" in text
     assert (tmp_path / "gap_survival.png").stat().st_size > 1000 and (tmp_path / "gap_steps.png").is_file()
@@ -309,4 +311,4 @@ def test_pooled_counts_fisher_and_the_paired_test():
     assert fisher(pooled(a), cell) < 0.001 and fisher(cell, None) is None
     test = paired(a, b)
     assert (test["pairs"], test["only_first_walked"], test["only_second_walked"]) == (10, 8, 0)
-    assert test["p"] == round(2 * 0.5 ** 8, 4) and paired(a, a)["p"] == 1.0 and paired(a, []) is None
+    assert test["p"] == pytest.approx(2 * 0.5 ** 8, rel=1e-3) and paired(a, a)["p"] == 1.0 and paired(a, []) is None

@@ -79,7 +79,7 @@ def fisher(a: dict | None, b: dict | None) -> float | None:
     from scipy.stats import fisher_exact
 
     table = [[a["walked"], a["n"] - a["walked"]], [b["walked"], b["n"] - b["walked"]]]
-    return round(float(fisher_exact(table)[1]), 4)
+    return float(f"{fisher_exact(table)[1]:.3g}")
 
 
 def paired(a_runs: list[dict], b_runs: list[dict]) -> dict | None:
@@ -95,7 +95,7 @@ def paired(a_runs: list[dict], b_runs: list[dict]) -> dict | None:
     only_a = sum(bool(a["walked"]) and not b["walked"] for a, b in pairs)
     only_b = sum(bool(b["walked"]) and not a["walked"] for a, b in pairs)
     p = 1.0 if only_a + only_b == 0 else float(binomtest(only_a, only_a + only_b).pvalue)
-    return {"pairs": len(pairs), "only_first_walked": only_a, "only_second_walked": only_b, "p": round(p, 4)}
+    return {"pairs": len(pairs), "only_first_walked": only_a, "only_second_walked": only_b, "p": float(f"{p:.3g}")}
 
 
 def summarise_groups(cache: dict, config, gaits: dict) -> dict:
@@ -108,10 +108,8 @@ def summarise_groups(cache: dict, config, gaits: dict) -> dict:
     # wearers for whom every weighting walks the nominal model
     walking = {label: {r["wearer"] for r in runs if r["axis"] == "nominal" and r["walked"]}
                for label, runs in by_label.items()}
-    both = set.intersection(*walking.values()) if walking else set()
     out = {"config": asdict(config), "axes": {}, "groups": [], "combined": {f"{k:g}": asdict(v)
-                                                                          for k, v in COMBINED.items()},
-           "wearers_walking_nominal_in_every_group": sorted(both)}
+                                                                          for k, v in COMBINED.items()}}
     for axis in config.axes:
         out["axes"][axis] = {"levels": list(config.axis_levels(axis)), "random": AXES[axis][1], "unit": UNITS[axis]}
     for label in labels:
@@ -120,9 +118,10 @@ def summarise_groups(cache: dict, config, gaits: dict) -> dict:
         group = {"label": label, "name": NAMES.get(label, label),
                  "files": sorted({r["gait"] for r in runs}), "wearers": sorted({r["wearer"] for r in runs}),
                  "nominal": pooled([r for r in runs if r["axis"] == "nominal"]),
-                 "cells": {}, "axis_pooled": {}, "axis_pooled_nominal_walkers": {},
+                 "wearers_walking_nominal": sorted(walking[label]),
+                 "cells": {}, "axis_pooled": {},
                  "mismatched": pooled(mismatched),
-                 "mismatched_nominal_walkers": pooled([r for r in mismatched if r["wearer"] in both]),
+                 "mismatched_nominal_walkers": pooled([r for r in mismatched if r["wearer"] in walking[label]]),
                  "mechanical": pooled([r for r in runs if r["axis"] in MECHANICAL_AXES]),
                  "network": pooled([r for r in runs if r["axis"] in NETWORK_AXES])}
         for axis in config.axes:
@@ -132,23 +131,25 @@ def summarise_groups(cache: dict, config, gaits: dict) -> dict:
                 if cell:
                     group["cells"][f"{axis}/{level:g}"] = cell
             group["axis_pooled"][axis] = pooled(axis_runs)
-            group["axis_pooled_nominal_walkers"][axis] = pooled([r for r in axis_runs if r["wearer"] in both])
         out["groups"].append(group)
     comparisons = []
     for a, b in combinations(out["groups"], 2):
         a_runs = [r for r in by_label[a["label"]] if r["axis"] not in NOT_MISMATCH]
         b_runs = [r for r in by_label[b["label"]] if r["axis"] not in NOT_MISMATCH]
+        # the wearers for whom both weightings walk the nominal model: robustness to the gap, not nominal margin
+        both = walking[a["label"]] & walking[b["label"]]
+        a_both, b_both = ([r for r in runs if r["wearer"] in both] for runs in (a_runs, b_runs))
         row = {"pair": f"{a['name']} vs {b['name']}",
+               "nominal": fisher(a["nominal"], b["nominal"]),
+               "mismatched": fisher(a["mismatched"], b["mismatched"]),
+               "per_axis": {axis: fisher(a["axis_pooled"][axis], b["axis_pooled"][axis]) for axis in config.axes},
                "paired": paired(a_runs, b_runs),
                "paired_per_axis": {axis: paired([r for r in a_runs if r["axis"] == axis],
                                                 [r for r in b_runs if r["axis"] == axis]) for axis in config.axes},
-               "mismatched": fisher(a["mismatched"], b["mismatched"]),
-               "mismatched_nominal_walkers": fisher(a["mismatched_nominal_walkers"], b["mismatched_nominal_walkers"]),
-               "nominal": fisher(a["nominal"], b["nominal"]),
-               "per_axis": {axis: fisher(a["axis_pooled"][axis], b["axis_pooled"][axis]) for axis in config.axes},
-               "per_axis_nominal_walkers": {axis: fisher(a["axis_pooled_nominal_walkers"][axis],
-                                                         b["axis_pooled_nominal_walkers"][axis])
-                                            for axis in config.axes}}
+               "wearers_both_walk_nominally": sorted(both),
+               "both_walk_nominally": {"first": pooled(a_both), "second": pooled(b_both),
+                                       "fisher": fisher(pooled(a_both), pooled(b_both)),
+                                       "paired": paired(a_both, b_both)}}
         comparisons.append(row)
     out["comparisons"] = comparisons
     return out
@@ -206,6 +207,12 @@ def write_group_figures(out_dir: Path, report: dict, *, robot: str = "Atalante")
         plt.close(figure)
 
 
+def _p(value) -> str:
+    if value is None:
+        return "-"
+    return "< 1e-4" if value < 1e-4 else f"{value:.2g}"
+
+
 def _cell_text(cell: dict | None) -> str:
     if not cell:
         return "-"
@@ -242,30 +249,41 @@ def group_markdown(report: dict, *, robot: str = "Atalante") -> str:
                                                      for level in info["levels"])
                          + f" | {_cell_text(g['axis_pooled'][axis])} |")
         lines.append("")
-    both = report["wearers_walking_nominal_in_every_group"]
     lines += ["## Pooled", "",
-              f"Wearers for whom every weighting walks the nominal model: {', '.join(both) or 'none'}.", "",
-              "| weighting | every mismatched run | the same, those wearers only | mechanical + sensing axes | "
-              "network axes (loss, jitter) | median time to failure [s] | failures |", "|---|---|---|---|---|---|---|"]
+              "| weighting | every mismatched run | the wearers it walks nominally: their mismatched runs | "
+              "mechanical + sensing axes | network axes (loss, jitter) | median time to failure [s] | failures |",
+              "|---|---|---|---|---|---|---|"]
     for g in groups:
         m = g["mismatched"] or {}
-        lines.append(f"| {g['name']} | {_cell_text(g['mismatched'])} | {_cell_text(g['mismatched_nominal_walkers'])} "
-                     f"| {_cell_text(g['mechanical'])} | {_cell_text(g['network'])} | "
-                     f"{m.get('median_time_to_failure', '-')} | {m.get('failure_counts') or 'none'} |")
+        walkers = ", ".join(g["wearers_walking_nominal"]) or "none"
+        lines.append(f"| {g['name']} | {_cell_text(g['mismatched'])} | {walkers}: "
+                     f"{_cell_text(g['mismatched_nominal_walkers'])} | {_cell_text(g['mechanical'])} | "
+                     f"{_cell_text(g['network'])} | {m.get('median_time_to_failure', '-')} | "
+                     f"{m.get('failure_counts') or 'none'} |")
     lines += ["", "## Fisher's exact test between weightings (two-sided p)", "",
-              "| pair | nominal | every mismatched run | those wearers only | " + " | ".join(report["axes"]) + " |",
-              "|---|---|---|---|" + "---|" * len(report["axes"])]
+              "| pair | nominal | every mismatched run | " + " | ".join(report["axes"]) + " |",
+              "|---|---|---|" + "---|" * len(report["axes"])]
     for row in report["comparisons"]:
-        lines.append(f"| {row['pair']} | {row['nominal']} | {row['mismatched']} | "
-                     f"{row['mismatched_nominal_walkers']} | "
-                     + " | ".join(str(row["per_axis"][axis]) for axis in report["axes"]) + " |")
+        lines.append(f"| {row['pair']} | {_p(row['nominal'])} | {_p(row['mismatched'])} | "
+                     + " | ".join(_p(row["per_axis"][axis]) for axis in report["axes"]) + " |")
+    lines += ["", "Restricted to the wearers for whom both weightings walk the nominal model (so that a gait's "
+              "nominal margin does not count as robustness to the gap): every mismatched run of those wearers.", "",
+              "| pair | wearers | first | second | Fisher p | paired: only first / only second walked (p) |",
+              "|---|---|---|---|---|---|"]
+    for row in report["comparisons"]:
+        both = row["both_walk_nominally"]
+        pair_test = both["paired"]
+        lines.append(f"| {row['pair']} | {', '.join(row['wearers_both_walk_nominally']) or 'none'} | "
+                     f"{_cell_text(both['first'])} | {_cell_text(both['second'])} | {_p(both['fisher'])} | "
+                     + ("-" if not pair_test else f"{pair_test['only_first_walked']} / "
+                        f"{pair_test['only_second_walked']} ({_p(pair_test['p'])})") + " |")
     lines += ["", "Paired (McNemar's exact test): runs matched by wearer, axis, level and seed -- the same wearer's "
               "model with the same draws; counts of the pairs where only the first / only the second walked, and p.",
               "", "| pair | every mismatched run | " + " | ".join(report["axes"]) + " |",
               "|---|---|" + "---|" * len(report["axes"])]
 
     def _paired_text(cell):
-        return "-" if not cell else f"{cell['only_first_walked']} / {cell['only_second_walked']} (p {cell['p']:g})"
+        return "-" if not cell else f"{cell['only_first_walked']} / {cell['only_second_walked']} (p {_p(cell['p'])})"
 
     for row in report["comparisons"]:
         lines.append(f"| {row['pair']} | {_paired_text(row['paired'])} | "
