@@ -15,19 +15,7 @@
 #include <stdlib.h>
 #include <time.h>
 
-static volatile sig_atomic_t stop_requested = 0;
-static void on_signal(int signal_number) { (void)signal_number; stop_requested = 1; }
-
-static double now(void) {
-    struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
-    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
-
-static int by_value(const void *a, const void *b) {
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
+#include "reference_common.h"
 
 int main(int argc, char **argv) {
     if (argc < 2) {
@@ -36,25 +24,14 @@ int main(int argc, char **argv) {
     }
     const double duration = atof(argv[1]), period = 1e-3;
     const double busy_wait = argc > 3 ? atof(argv[3]) : 5e-5;   /* the controller's busy_wait parameter */
-    int priority = argc > 2 ? atoi(argv[2]) : 0;
-    const char *scheduling = "normal";
-    if (priority > 0) {
-        struct sched_param parameters = {.sched_priority = priority};
-        scheduling = sched_setscheduler(0, SCHED_FIFO, &parameters) == 0 ? "SCHED_FIFO" : "normal (SCHED_FIFO refused)";
-    }
-    signal(SIGINT, on_signal);
-    signal(SIGTERM, on_signal);
+    const char *scheduling = start_loop(argc > 2 ? atoi(argv[2]) : 0);
     long capacity = (long)(duration / period) + 16, count = 0, overruns = 0, skipped = 0;
     double *periods = malloc((size_t)capacity * sizeof(double));
     if (periods == NULL) return 1;
     double due = now(), previous = -1.0;
     const double end = due + duration;
     while (!stop_requested) {
-        double remaining = due - now() - busy_wait;
-        if (remaining > 0) {
-            struct timespec pause = {(time_t)remaining, (long)((remaining - floor(remaining)) * 1e9)};
-            nanosleep(&pause, NULL);
-        }
+        sleep_until(due - busy_wait);
         while (now() < due) {}
         double started = now();
         if (started > end) break;

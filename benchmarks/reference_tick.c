@@ -32,19 +32,7 @@
 
 enum { JOINTS = 4, COORDINATES = 7, DEGREE = 5, STATE_SIZE = 81, COMMAND_SIZE = 44, HEADER_SIZE = 18 };
 
-static volatile sig_atomic_t stop_requested = 0;
-static void on_signal(int signal_number) { (void)signal_number; stop_requested = 1; }
-
-static double now(void) {
-    struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
-    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
-
-static int by_value(const void *a, const void *b) {
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
+#include "reference_common.h"
 
 /* ------------------------------------------------------------------ the packets (protocol.py's layout) */
 static void put_header(uint8_t *packet, uint8_t kind, uint32_t sequence, uint64_t timestamp_us) {
@@ -176,14 +164,7 @@ int main(int argc, char **argv) {
     }
     const double duration = atof(argv[1]), period = 1e-3;
     const double busy_wait = argc > 3 ? atof(argv[3]) : 5e-5;
-    int priority = argc > 2 ? atoi(argv[2]) : 0;
-    const char *scheduling = "normal";
-    if (priority > 0) {
-        struct sched_param parameters = {.sched_priority = priority};
-        scheduling = sched_setscheduler(0, SCHED_FIFO, &parameters) == 0 ? "SCHED_FIFO" : "normal (SCHED_FIFO refused)";
-    }
-    signal(SIGINT, on_signal);
-    signal(SIGTERM, on_signal);
+    const char *scheduling = start_loop(argc > 2 ? atoi(argv[2]) : 0);
 
     struct sockaddr_in board_address, driver_address;
     int board = bound_socket(&board_address), driver = bound_socket(&driver_address);
@@ -204,11 +185,7 @@ int main(int argc, char **argv) {
     double due = now(), previous = -1.0;
     const double end = due + duration;
     while (!stop_requested) {
-        double remaining = due - now() - busy_wait;
-        if (remaining > 0) {
-            struct timespec pause = {(time_t)remaining, (long)((remaining - floor(remaining)) * 1e9)};
-            nanosleep(&pause, NULL);
-        }
+        sleep_until(due - busy_wait);
         build_state(state, (uint32_t)ticks + 1, 1e-3 * (double)ticks);      /* the board's packet, untimed */
         sendto(board, state, STATE_SIZE, 0, (struct sockaddr *)&driver_address, sizeof driver_address);
         while (now() < due) {}

@@ -68,7 +68,7 @@ import numpy as np
 from hzd_core.hybrid import output_derivatives, reset_configuration, swing_foot_impact
 from hzd_core.impact import lifted_saltation_top
 from hzd_core.models.amber import AmberModel, amber_model
-from hzd_core.trajopt.assembly import NOT_A_CONSTRAINT, ConstraintRows, PieceAssembly
+from hzd_core.trajopt.assembly import NOT_A_CONSTRAINT, ConstraintRows, PieceAssembly, add_collocation_intervals, split
 from hzd_core.trajopt.layout import VariableLayout
 from hzd_core.trajopt.schatten import schatten_squared
 from hzd_core.trajopt.solve import GaitNlp, GaitSolution, IterationReporter, gait_solution, run_ipopt
@@ -205,13 +205,7 @@ class AmberGaitProblem(GaitNlp):
         assembly.add("node", self._node_constraints(), columns=node_columns, rows=node_rows)
 
         # Every interval: Hermite-Simpson collocation and midpoint interpolation of q and dq.
-        interval_rows, interval_columns = [], []
-        for i in range(N):
-            interval_rows.append(np.concatenate([rows.add(group, n) for group in (
-                "collocation_q", "collocation_dq", "interpolation_q", "interpolation_dq")]))
-            interval_columns.append(np.concatenate([index[name][:, [2 * i, 2 * i + 1, 2 * i + 2]].ravel(order="F")
-                                                    for name in ("q", "dq", "ddq")] + [index["T"]]))
-        assembly.add("interval", self._interval_constraints(), columns=interval_columns, rows=interval_rows)
+        add_collocation_intervals(assembly, rows, index, n=n, intervals=N)
 
         # The step's ends: phase, guard, periodicity through the reset, impact Jacobian, saltation matrix.
         boundary, boundary_groups = self._boundary_constraints()
@@ -270,7 +264,7 @@ class AmberGaitProblem(GaitNlp):
         model, n, m = self.model, self.model.n, self.model.m
         mu = model.bounds["friction_coefficient"]
         w, parameters = ca.SX.sym("w", 3 * n + m + 2 + 6 * m + 2), ca.SX.sym("p", 3)
-        q, dq, ddq, u, lam, alpha, theta = _split(w, [n, n, n, m, 2, 6 * m, 2])
+        q, dq, ddq, u, lam, alpha, theta = split(w, [n, n, n, m, 2, 6 * m, 2])
         alpha = ca.reshape(alpha, m, 6)
         (y, dy, ddy), _ = output_derivatives(model, alpha, theta[0], theta[1], q, dq, ddq)
         constraints = ca.vertcat(
@@ -281,26 +275,13 @@ class AmberGaitProblem(GaitNlp):
             model.swing_foot(q)[1])
         return ca.Function("node_constraints", [w, parameters], [constraints])
 
-    def _interval_constraints(self) -> ca.Function:
-        """One interval: w = (q, dq, ddq at its start, midpoint and end; T) -> Hermite-Simpson defects."""
-        n = self.model.n
-        w, parameters = ca.SX.sym("w", 9 * n + 1), ca.SX.sym("p", 3)
-        qa, qm, qb, va, vm, vb, aa, am, ab, T = _split(w, [n] * 9 + [1])
-        h = T / self.num_intervals
-        defects = []
-        for (pa, pb, ua, um, ub) in ((qa, qb, va, vm, vb), (va, vb, aa, am, ab)):
-            defects.append(pb - pa - h / 6 * (ua + 4 * um + ub))
-        for (pa, pm, pb, ua, ub) in ((qa, qm, qb, va, vb), (va, vm, vb, aa, ab)):
-            defects.append(pm - (pa + pb) / 2 - h / 8 * (ua - ub))
-        return ca.Function("interval_constraints", [w, parameters], [ca.vertcat(*defects)])
-
     def _boundary_constraints(self) -> tuple[ca.Function, list]:
         """The step's ends -> (Function, [(group, size, lower, upper)] in output order)."""
         model, n, m = self.model, self.model.n, self.model.m
         kept = impact_columns(n)
         mu = model.bounds["friction_coefficient"]
         w, parameters = ca.SX.sym("w", 6 * n + 1 + 6 * m + 2 + 2 + (n + 2) * len(kept) + 4 * n * n), ca.SX.sym("p", 3)
-        q0, dq0, ddq0, qN, dqN, ddqN, T, alpha, theta, impulse, sensitivity_kept, s_top = _split(
+        q0, dq0, ddq0, qN, dqN, ddqN, T, alpha, theta, impulse, sensitivity_kept, s_top = split(
             w, [n] * 6 + [1, 6 * m, 2, 2, (n + 2) * len(kept), 4 * n * n])
         alpha = ca.reshape(alpha, m, 6)
         sensitivity_kept = ca.reshape(sensitivity_kept, n + 2, len(kept))
@@ -591,11 +572,6 @@ def _saltation_top(model: AmberModel, qN, dqN, ddqN, dq0, ddq0, impact_jacobian,
                                 impact_jacobian=impact_jacobian, rate_floor=rate_floor)
 
 
-def _split(vector, sizes) -> list:
-    """Consecutive pieces of ``vector`` of the given sizes."""
-    ends = np.cumsum(sizes)
-    assert ends[-1] == vector.shape[0], (ends[-1], vector.shape)
-    return [vector[end - size:end] for size, end in zip(sizes, ends, strict=True)]
 
 
 def impact_columns(n: int) -> list[int]:

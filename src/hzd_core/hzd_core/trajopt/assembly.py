@@ -188,3 +188,41 @@ class PieceAssembly:
         pattern = ca.Sparsity.triplet(size, size, (unique % size).tolist(), (unique // size).tolist())
         summation = ca.DM(ca.Sparsity.triplet(unique.size, offset, target.tolist(), sources.tolist()), 1.0)
         return ca.MX(pattern, ca.mtimes(summation, ca.vertcat(*nonzeros)))
+
+
+
+# The rows one Hermite-Simpson interval fills, in the order of its defects.
+COLLOCATION_GROUPS = ("collocation_q", "interpolation_q", "collocation_dq", "interpolation_dq")
+
+
+def split(vector, sizes) -> list:
+    """Consecutive pieces of ``vector`` of the given sizes."""
+    ends = np.cumsum(sizes)
+    assert ends[-1] == vector.shape[0], (ends[-1], vector.shape)
+    return [vector[end - size:end] for size, end in zip(sizes, ends, strict=True)]
+
+
+def hermite_simpson_interval(n: int, intervals: int) -> ca.Function:
+    """One interval of a gait NLP: ``w = (q, dq, ddq at its start, midpoint and end; T)`` -> the
+    Hermite-Simpson defects of q (from dq) and of dq (from ddq), in ``COLLOCATION_GROUPS`` order;
+    ``T / intervals`` is the interval's length. (The piece's ``p``, the NLP's 3 parameters, is unused.)"""
+    w, parameters = ca.SX.sym("w", 9 * n + 1), ca.SX.sym("p", 3)
+    qa, qm, qb, va, vm, vb, aa, am, ab, T = split(w, [n] * 9 + [1])
+    h = T / intervals
+    defects = []
+    for pa, pm, pb, ua, um, ub in ((qa, qm, qb, va, vm, vb), (va, vm, vb, aa, am, ab)):
+        defects += [pb - pa - h / 6 * (ua + 4 * um + ub), pm - (pa + pb) / 2 - h / 8 * (ua - ub)]
+    return ca.Function("interval_constraints", [w, parameters], [ca.vertcat(*defects)])
+
+
+def add_collocation_intervals(assembly: PieceAssembly, rows: ConstraintRows, index: dict, *, n: int,
+                              intervals: int) -> None:
+    """The Hermite-Simpson intervals of a gait NLP with ``n`` coordinates, one copy each: interval ``i``
+    reads nodes ``2i, 2i+1, 2i+2`` of ``q``, ``dq``, ``ddq`` (column-major) and the step time ``T`` from
+    ``index`` (variable name -> indices in x) and fills ``n`` new rows of each of ``COLLOCATION_GROUPS``."""
+    interval_rows, interval_columns = [], []
+    for i in range(intervals):
+        interval_rows.append(np.concatenate([rows.add(group, n) for group in COLLOCATION_GROUPS]))
+        interval_columns.append(np.concatenate([index[name][:, [2 * i, 2 * i + 1, 2 * i + 2]].ravel(order="F")
+                                                for name in ("q", "dq", "ddq")] + [index["T"]]))
+    assembly.add("interval", hermite_simpson_interval(n, intervals), columns=interval_columns, rows=interval_rows)

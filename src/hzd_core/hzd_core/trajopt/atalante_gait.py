@@ -65,7 +65,7 @@ from hzd_core.models.atalante_gaits import standing_posture
 from hzd_core.models.atalante_symbolic import AtalanteSymbolic
 from hzd_core.plan_result import common_metrics
 from hzd_core.saltation import SaltationTerms, largest_singular_value, schatten_norm
-from hzd_core.trajopt.assembly import NOT_A_CONSTRAINT, ConstraintRows, PieceAssembly
+from hzd_core.trajopt.assembly import NOT_A_CONSTRAINT, ConstraintRows, PieceAssembly, add_collocation_intervals, split
 from hzd_core.trajopt.atalante_surrogate import SaltationSurrogateHessian, schatten_value
 from hzd_core.trajopt.layout import VariableLayout
 from hzd_core.trajopt.solve import GaitNlp, GaitSolution, IterationReporter, gait_solution, run_ipopt
@@ -242,13 +242,7 @@ class AtalanteGaitProblem(GaitNlp):
             assembly.add(f"outputs_{k}", self._output_piece(k), columns=[columns], rows=[output_rows[k]])
 
         # every interval: Hermite-Simpson collocation and midpoint interpolation of q and dq
-        interval_rows, interval_columns = [], []
-        for i in range(N):
-            interval_rows.append(np.concatenate([rows.add(group, n) for group in (
-                "collocation_q", "interpolation_q", "collocation_dq", "interpolation_dq")]))
-            interval_columns.append(np.concatenate([index[name][:, [2 * i, 2 * i + 1, 2 * i + 2]].ravel(order="F")
-                                                    for name in ("q", "dq", "ddq")] + [index["T"]]))
-        assembly.add("interval", self._interval_piece(), columns=interval_columns, rows=interval_rows)
+        add_collocation_intervals(assembly, rows, index, n=n, intervals=N)
 
         # the step's ends: outputs at the start, guard, reset and periodicity, impulse, step, impact Jacobian
         boundary, boundary_groups = self._boundary_piece()
@@ -329,7 +323,7 @@ class AtalanteGaitProblem(GaitNlp):
         """One node: w = (q, dq, ddq, u, lambda) -> dynamics, stance, wrench, separation, corners, clearance."""
         kin, n = self.kin, self.kin.n
         w, parameters = ca.SX.sym("w", 3 * n + (n - 6) + 6), ca.SX.sym("p", 3)
-        q, dq, ddq, u, lam = _split(w, [n, n, n, n - 6, 6])
+        q, dq, ddq, u, lam = split(w, [n, n, n, n - 6, 6])
         J = kin.jacobian[STANCE](q)
         normal, cone = self._wrench_rows(lam)
         swing, stance = kin.sole_position[SWING](q), kin.sole_position[STANCE](q)
@@ -344,22 +338,11 @@ class AtalanteGaitProblem(GaitNlp):
         """Node k's outputs: w = (q, dq, ddq of the joints, vec(alpha), T) -> ddy + kd dy + kp y."""
         m = self.kin.n - 6
         w, parameters = ca.SX.sym("w", 3 * m + m * (DEGREE + 1) + 1), ca.SX.sym("p", 3)
-        qa, dqa, ddqa, alpha, T = _split(w, [m, m, m, m * (DEGREE + 1), 1])
+        qa, dqa, ddqa, alpha, T = split(w, [m, m, m, m * (DEGREE + 1), 1])
         alpha = ca.reshape(alpha, m, DEGREE + 1)
         b0, b1, b2 = _basis(k / (self.num_nodes - 1))
         y, dy, ddy = qa - alpha @ b0, dqa - alpha @ b1 / T, ddqa - alpha @ b2 / T**2
         return ca.Function(f"output_constraints_{k}", [w, parameters], [ddy + self.kd * dy + self.kp * y])
-
-    def _interval_piece(self) -> ca.Function:
-        """One interval: w = (q, dq, ddq at its start, midpoint and end; T) -> Hermite-Simpson defects."""
-        n = self.kin.n
-        w, parameters = ca.SX.sym("w", 9 * n + 1), ca.SX.sym("p", 3)
-        qa, qm, qb, va, vm, vb, aa, am, ab, T = _split(w, [n] * 9 + [1])
-        h = T / self.num_intervals
-        defects = []
-        for pa, pm, pb, ua, um, ub in ((qa, qm, qb, va, vm, vb), (va, vm, vb, aa, am, ab)):
-            defects += [pb - pa - h / 6 * (ua + 4 * um + ub), pm - (pa + pb) / 2 - h / 8 * (ua - ub)]
-        return ca.Function("interval_constraints", [w, parameters], [ca.vertcat(*defects)])
 
     def _boundary_piece(self) -> tuple[ca.Function, list]:
         """The step's ends -> (Function, [(group, size, lower, upper)] in output order)."""
@@ -367,7 +350,7 @@ class AtalanteGaitProblem(GaitNlp):
         m = n - 6
         sizes = [n, n, n, n, 1, m * (DEGREE + 1), 6] + ([(n + 6) * 2 * n] if self.with_saltation else [])
         w, parameters = ca.SX.sym("w", int(sum(sizes))), ca.SX.sym("p", 3)
-        pieces = _split(w, sizes)
+        pieces = split(w, sizes)
         q0, dq0, qN, dqN, T, alpha, impulse = pieces[:7]
         alpha = ca.reshape(alpha, m, DEGREE + 1)
         groups, outputs = [], []
@@ -760,8 +743,3 @@ def solution_failures(problem, solution) -> list[str]:
     return failures + check_failures(solution, metrics, independent_checks(metrics))
 
 
-def _split(vector, sizes) -> list:
-    """Consecutive pieces of ``vector`` of the given sizes."""
-    ends = np.cumsum(sizes)
-    assert ends[-1] == vector.shape[0], (ends[-1], vector.shape)
-    return [vector[end - size:end] for size, end in zip(sizes, ends, strict=True)]
