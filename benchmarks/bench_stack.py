@@ -27,6 +27,8 @@ from pathlib import Path
 
 from machine import describe_machine
 
+from hzd_core.sim.served import board_priority
+
 HERE = Path(__file__).resolve().parent
 
 
@@ -55,7 +57,7 @@ def main() -> int:
     parser.add_argument("--no-reference", action="store_true", help="do not run the C loop beside the demo")
     parser.add_argument("--reference-tick", action="store_true",
                         help="also run reference_tick.c (the controller's tick in C, on loopback UDP) on the "
-                             "controller's CPU at its priority: what a compiled tick would cost in this stack")
+                             "controller's CPU, one priority below it: what a compiled tick would cost in this stack")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as folder:
         out = Path(folder) / "demo"
@@ -67,7 +69,8 @@ def main() -> int:
         if args.reference_tick:
             binary = build_reference(Path(folder), "reference_tick", "-lz")
             cpu = realtime_cpu()
-            command = [str(binary), "3600", str(args.realtime_priority), str(args.busy_wait)]
+            # one priority below the controller (the board's): it must not delay the loop under test
+            command = [str(binary), "3600", str(board_priority(args.realtime_priority)), str(args.busy_wait)]
             compiled_tick = subprocess.Popen(command, stdout=subprocess.PIPE, text=True, preexec_fn=(
                 (lambda: os.sched_setaffinity(0, {cpu})) if cpu >= 0 else None))
         try:
@@ -87,8 +90,8 @@ def main() -> int:
         summary = json.loads((out / "demo_summary.json").read_text())
     report(summary, c_loop)
     if c_tick:
-        print(f"compiled tick beside the controller (reference_tick.c, same CPU and priority): compute p50/p99/max "
-              f"[us] {c_tick['compute_p50_us']:.1f} / {c_tick['compute_p99_us']:.1f} / {c_tick['compute_max_us']:.1f}; "
+        print(f"compiled tick beside the controller (reference_tick.c, its CPU, the board's priority): compute "
+              f"p50/p99/max [us] {c_tick['compute_p50_us']:.1f} / {c_tick['compute_p99_us']:.1f} / {c_tick['compute_max_us']:.1f}; "
               f"{c_tick['failed_ticks']} of {c_tick['ticks']} ticks failed ({c_tick['scheduling']})")
     return 0 if summary["outcome"] == "walked" else 1
 
