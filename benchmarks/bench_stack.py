@@ -90,9 +90,10 @@ def main() -> int:
         summary = json.loads((out / "demo_summary.json").read_text())
     report(summary, c_loop)
     if c_tick:
+        figures = " / ".join(f"{c_tick[f'compute_{q}_us']:.1f}" for q in ("p50", "p99", "max"))
         print(f"compiled tick beside the controller (reference_tick.c, its CPU, the board's priority): compute "
-              f"p50/p99/max [us] {c_tick['compute_p50_us']:.1f} / {c_tick['compute_p99_us']:.1f} / {c_tick['compute_max_us']:.1f}; "
-              f"{c_tick['failed_ticks']} of {c_tick['ticks']} ticks failed ({c_tick['scheduling']})")
+              f"p50/p99/max [us] {figures}; {c_tick['failed_ticks']} of {c_tick['ticks']} ticks failed "
+              f"({c_tick['scheduling']})")
     return 0 if summary["outcome"] == "walked" else 1
 
 
