@@ -204,7 +204,8 @@ class ControlLoop:
 
     @staticmethod
     def _window(ring: np.ndarray, count: int) -> np.ndarray:
-        return ring[: max(0, min(count, ring.size))].copy()
+        """The filled part of a statistics ring, as a view (``_p50_p99_max`` sorts a copy of it)."""
+        return ring[: max(0, min(count, ring.size))]
 
     # ------------------------------------------------------------------ the thread
     def _set_priority(self) -> None:
