@@ -173,6 +173,9 @@ def test_board_starts_at_the_gaits_post_impact_state_and_stops_after_silence(tmp
     assert summary["driven_pose"] is None                # never driven
     # one STATE a tick: the longest silence a stale-state limit would see is about a period
     assert 0.5 <= summary["longest_state_silence_ms"] < 200 and summary["state_silences_over_5ms"] >= 0
+    # where a silence would come from: its longest tick and its latest wake-up, both measured and bounded
+    assert 0.0 < summary["longest_tick_ms"] < 200 and 0.0 <= summary["longest_late_wake_ms"] < 200
+    assert len(summary["gc_collections"]) == 3 and len(summary["gc_longest_ms"]) == 3
     first = protocol.decode_state(driver.recvfrom(2048)[0])
     assert first.status == protocol.Status.DISABLED      # waiting for a driver is not a fault
     hardware = AmberUdpHardware(board_port=9)
