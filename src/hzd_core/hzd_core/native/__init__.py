@@ -28,7 +28,9 @@ from pathlib import Path
 from hzd_core.native import layout
 
 SOURCE_DIR = Path(__file__).resolve().parent
-COMPILE = ("gcc", "-O2", "-std=gnu11", "-fPIC", "-shared", "-Wall", "-Wextra", "-fno-strict-aliasing")
+# -ffp-contract=off: no fused multiply-adds, so each product is rounded as numpy rounds it
+COMPILE = ("gcc", "-O2", "-std=gnu11", "-fPIC", "-shared", "-Wall", "-Wextra", "-Wno-format-truncation",
+           "-fno-strict-aliasing", "-ffp-contract=off")
 LINK = ("-lz", "-lm")
 
 

@@ -179,6 +179,7 @@ typedef struct {
     double safety_low[HZD_MAX_COORDINATES], safety_high[HZD_MAX_COORDINATES];
     char safety_names[HZD_MAX_COORDINATES][32];
     int32_t feedforward, filter_enabled, filter_reference_command, check_status, initial_stance;
+    int32_t feet;                        /* foot_order's length: contact entries the controller looks at */
     double stale_timeout, blend_fraction, startup_blend_time, contact_min_phase, phase_overshoot, min_step_fraction;
 } hzd_config;
 

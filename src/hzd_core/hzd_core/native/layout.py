@@ -99,7 +99,7 @@ class Config(ctypes.Structure):
         ("safety_low", _double * MAX_COORDINATES), ("safety_high", _double * MAX_COORDINATES),
         ("safety_names", (ctypes.c_char * 32) * MAX_COORDINATES),
         ("feedforward", _int32), ("filter_enabled", _int32), ("filter_reference_command", _int32),
-        ("check_status", _int32), ("initial_stance", _int32),
+        ("check_status", _int32), ("initial_stance", _int32), ("feet", _int32),
         ("stale_timeout", _double), ("blend_fraction", _double), ("startup_blend_time", _double),
         ("contact_min_phase", _double), ("phase_overshoot", _double), ("min_step_fraction", _double),
     ]
