@@ -33,6 +33,11 @@ of up to a whole period more, whatever the two clocks' phase was at start. 0: ne
 If a tick raises, the loop writes zero torque, reports the error to the controller (which latches
 its damping mode), counts it, and goes on.
 
+``native_tick``: a compiled tick (``hzd_core.native.tick.NativeTick``) that does the read, update, write
+and sink in one C call; the loop around it (deadlines, waiting, statistics) is the same. ``hardware`` and
+``controller`` are then the compiled driver and controller the tick drives (the loop uses them only when a
+tick fails: zero torque, fault).
+
 ``realtime_priority`` (Linux, needs CAP_SYS_NICE) puts the loop thread in the SCHED_FIFO class at that
 priority; if the system refuses, the loop runs at normal priority and says why in ``priority_note``.
 """
@@ -101,6 +106,7 @@ class ControlLoop:
         realtime_priority: int | None = None,
         sink=None,
         clock=time.monotonic,
+        native_tick=None,
     ):
         if not period > 0:
             raise ValueError(f"period must be positive, got {period}")
@@ -113,8 +119,9 @@ class ControlLoop:
         self.period = float(period)
         self.busy_wait = float(busy_wait)
         self.state_wait = float(state_wait)
-        self.state_waits = 0          # ticks that waited for a late state
-        self.state_waits_answered = 0  # ... and got it within state_wait
+        self._state_waits = 0          # ticks that waited for a late state
+        self._state_waits_answered = 0  # ... and got it within state_wait
+        self.native_tick = native_tick
         fileno = getattr(hardware, "fileno", None)
         fileno = fileno if callable(fileno) else None
         self._state_fileno = fileno if state_wait > 0 else None
@@ -161,6 +168,14 @@ class ControlLoop:
                 raise RuntimeError("the control loop did not stop within its timeout")
 
     # ------------------------------------------------------------------ statistics
+    @property
+    def state_waits(self) -> int:
+        return self.native_tick.state_waits if self.native_tick is not None else self._state_waits
+
+    @property
+    def state_waits_answered(self) -> int:
+        return self.native_tick.state_waits_answered if self.native_tick is not None else self._state_waits_answered
+
     @property
     def overruns(self) -> int:
         return self._deadlines.overruns if self._deadlines is not None else 0
@@ -265,6 +280,9 @@ class ControlLoop:
         self._aligner.observe(lead)
 
     def _tick(self) -> None:
+        if self.native_tick is not None:
+            self._compiled_tick()
+            return
         marks, mark = self._phase_marks, time.perf_counter
         marks[0] = mark()
         try:
@@ -285,6 +303,24 @@ class ControlLoop:
             except Exception as write_error:  # noqa: BLE001
                 self.last_error += f"; zero-torque write raised {type(write_error).__name__}: {write_error}"
 
+    def _compiled_tick(self) -> None:
+        """The same tick in one C call; its phases come back measured in C (marks from 0)."""
+        tick = self.native_tick
+        try:
+            result = tick()
+        except Exception as error:  # noqa: BLE001 -- as _tick: a failed tick damps, the loop goes on
+            self.errors += 1
+            self.last_error = f"{type(error).__name__}: {error}"
+            self.controller.fault(f"control tick raised {self.last_error}")
+            return
+        marks, phases = self._phase_marks, tick.phase_seconds
+        marks[0] = 0.0
+        for phase in range(len(TICK_PHASES)):
+            marks[phase + 1] = marks[phase] + phases[phase]
+        if result != 0:                          # the C tick has faulted the controller and written zero torque
+            self.errors += 1
+            self.last_error = tick.error_text
+
     def read_state(self):
         """The tick's read: the hardware's newest state, after waiting up to ``state_wait`` for the
         board's next packet when the newest is more than two periods old (see the module docstring)."""
@@ -292,11 +328,11 @@ class ControlLoop:
         # before the first state there is nothing to be late (the hardware commands nothing anyway)
         if self._state_fileno is None or state is None or self._clock() - state.stamp <= 2 * self.period:
             return state
-        self.state_waits += 1
+        self._state_waits += 1
         readable, _, _ = select.select([self._state_fileno()], [], [], self.state_wait)
         if not readable:
             return state
-        self.state_waits_answered += 1
+        self._state_waits_answered += 1
         return self.hardware.read()
 
     def _record(self, started: float, finished: float, previous_start: float | None, due: float) -> None:

@@ -98,6 +98,11 @@ class SampleRing:
                 pass
 
     # ------------------------------------------------------------------ producer (the control loop)
+    def producer_buffers(self) -> tuple[np.ndarray, np.ndarray]:
+        """(header, records): the views a producer in another language writes through, in this layout
+        (``hzd_core.native``'s compiled tick; the same order of stores as ``write``)."""
+        return self._header, self._records
+
     def write(self, info) -> None:
         """Store one ``ControlInfo`` (the controller's tick result)."""
         written = int(self._header[0])
