@@ -103,6 +103,37 @@ class AmberUdpHardware(PacketHardware):
             self.last_command_torque = torque
             self.last_command_current = current
 
+    # ------------------------------------------------------------ the compiled driver
+    def native_protocol(self):
+        """This board's packets and transmission as ``hzd_core.native.layout.Protocol`` (for
+        ``hzd_core.native.driver.NativeDriver``): offsets from the protocol's struct formats, scales from
+        the transmission, the command mode of this hardware."""
+        from hzd_core.native.driver import make_protocol
+
+        state = protocol.field_offsets(protocol.STATE_BODY)     # in decode_state's order
+        counts, velocity = state[0:4], state[4:8]
+        boom_x, boom_z, pitch, boom_dx, boom_dz, boom_dpitch, contact, status = state[8:]
+        q_fields = (boom_x, boom_z, pitch, *counts)                      # state_from_packet's q order
+        dq_fields = (boom_dx, boom_dz, boom_dpitch, *velocity)
+        mode, flags, state_sequence, *setpoints = protocol.field_offsets(protocol.COMMAND_BODY)
+        t = self.transmission
+        joints = protocol.NUM_JOINTS
+        return make_protocol(
+            framing=protocol.FRAMING, state_size=protocol.STATE_SIZE, command_size=protocol.COMMAND_SIZE,
+            q=[(offset, code, scale) for (offset, code), scale in zip(q_fields, self._raw_per_q.tolist(), strict=True)],
+            dq=[(offset, code, scale)
+                for (offset, code), scale in zip(dq_fields, self._raw_per_dq.tolist(), strict=True)],
+            finite=[boom_x, boom_z, boom_dx, boom_dz, boom_dpitch],
+            contact_offset=contact[0], feet=2, status_offset=status[0], fault_mask=protocol.FAULT_MASK,
+            flags_offset=flags[0], mode_offset=mode[0], mode_value=int(self.command_mode),
+            state_sequence_offset=state_sequence[0], setpoint_offset=setpoints[0][0],
+            setpoint_is_torque=self.command_mode is protocol.CommandMode.TORQUE,
+            # Transmission.clamp_torque, torque_to_current: the tighter limit in both units
+            torque_limit=[t._torque_clamp] * joints, torque_per_amp=[t.joint_torque_per_amp] * joints,
+            max_current=[t.current_limit] * joints, current_rate_limit=float("inf"),
+            state_timeout=self.state_timeout,
+        )
+
 
 def create(settings: HardwareSettings) -> AmberUdpHardware:
     """The ``amber_udp`` hardware plugin (entry-point group ``hzd_hardware``)."""

@@ -95,6 +95,33 @@ class AtalanteHardware(PacketHardware):
         """The joint torque the last command asks of the drives (N m)."""
         return self.transmission.current_to_torque(self.last_command_current)
 
+    # ------------------------------------------------------------ the compiled driver
+    def native_protocol(self):
+        """This bridge's packets and transmission as ``hzd_core.native.layout.Protocol`` (for
+        ``hzd_core.native.driver.NativeDriver``): offsets from the protocol's struct formats, scales from
+        the transmission."""
+        from hzd_core.native.driver import make_protocol
+
+        n = protocol.NUM_JOINTS
+        state = protocol.field_offsets(protocol.STATE_BODY)     # in decode_state's order
+        counts, velocity, current = state[0:n], state[n:2 * n], state[2 * n:3 * n]
+        pose, base_velocity = state[4 * n:4 * n + 6], state[4 * n + 6:4 * n + 12]
+        contact, status = state[4 * n + 12:]
+        flags, _reserved, state_sequence, *currents = protocol.field_offsets(protocol.COMMAND_BODY)
+        t = self.transmission
+        return make_protocol(
+            framing=protocol.FRAMING, state_size=protocol.STATE_SIZE, command_size=protocol.COMMAND_SIZE,
+            q=[(offset, code, 1.0) for offset, code in pose]
+            + [(offset, code, t.counts_per_radian) for offset, code in counts],
+            dq=[(offset, code, 1.0) for offset, code in (*base_velocity, *velocity)],
+            finite=[*velocity, *current, *pose, *base_velocity],
+            contact_offset=contact[0], feet=2, status_offset=status[0], fault_mask=protocol.FAULT_MASK,
+            flags_offset=flags[0], mode_offset=-1, mode_value=0,
+            state_sequence_offset=state_sequence[0], setpoint_offset=currents[0][0], setpoint_is_torque=False,
+            torque_limit=t.torque_limit, torque_per_amp=t.torque_per_amp, max_current=t.max_current,
+            current_rate_limit=t.current_rate_limit, state_timeout=self.state_timeout,
+        )
+
 
 def create(settings: HardwareSettings) -> AtalanteHardware:
     """The ``atalante_udp`` hardware plugin (entry-point group ``hzd_hardware``): the exoskeleton with the

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import enum
 import math
+import re
 import struct
 import zlib
 
@@ -28,7 +29,7 @@ from hzd_core.udp import (
 __all__ = [
     "CONTACT_LEFT", "CONTACT_RIGHT", "CRC", "FAULT_MASK", "FLAG_ENABLE", "HEADER", "SEQUENCE_MODULUS",
     "ChecksumError", "Framing", "MalformedPacket", "PacketType", "ProtocolError", "TruncatedPacket",
-    "check_contact_bits", "contact_bits", "require_finite", "sequence_newer",
+    "check_contact_bits", "contact_bits", "field_offsets", "require_finite", "sequence_newer",
 ]
 
 HEADER = struct.Struct("<4sBBIQ")
@@ -116,6 +117,29 @@ class Framing:
             raise ChecksumError(f"crc32 {crc:#010x} does not match the computed {computed:#010x}")
         _, _, _, sequence, timestamp_us = HEADER.unpack_from(data)
         return sequence, timestamp_us
+
+
+_ITEM = re.compile(r"(\d*)([xcbB?hHiIlLqQnNefdspP])")
+
+
+def field_offsets(body: struct.Struct) -> list[tuple[int, str]]:
+    """Where each value ``body.unpack`` returns lies in the whole packet: ``[(offset, code), ...]`` in unpack
+    order (offset from the packet's first byte, after the header; code the item's ``struct`` letter).
+    Derived from the format itself (``struct.calcsize`` of each prefix), so it cannot drift from it; the
+    compiled driver (``hzd_core.native.driver``) reads its fields from these."""
+    order, items = body.format[:1], body.format[1:]
+    if order not in "<>!=@":
+        order, items = "@", body.format
+    fields, prefix = [], ""
+    for count, code in _ITEM.findall(items):
+        repeat = 1 if code in "sp" else int(count or 1)    # "4s" is one bytes item
+        for _ in range(repeat):
+            if code != "x":
+                fields.append((HEADER.size + struct.calcsize(order + prefix), code))
+            prefix += code if code not in "sp" else count + code
+    if struct.calcsize(order + prefix) != body.size:
+        raise ValueError(f"cannot follow the struct format {body.format!r}")
+    return fields
 
 
 def require_finite(what: str, values) -> None:
