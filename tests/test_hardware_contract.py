@@ -315,7 +315,7 @@ def wait_for(condition, timeout: float, what: str):
     raise AssertionError(f"timed out waiting for {what}")
 
 
-def control_process(rig, peer_port: int, driver_port: int):
+def control_process(rig, peer_port: int, driver_port: int, tick: str = "compiled"):
     from hzd_controller.hardware_factory import robot_settings
     from hzd_controller.loop_process import ControlProcess, LoopSpec
     from hzd_core.control import ControllerConfig, GaitTracker
@@ -326,21 +326,28 @@ def control_process(rig, peer_port: int, driver_port: int):
     tracker = GaitTracker.from_gait(gait)
     model, model_file = controller_model(gait, None)
     config = ControllerConfig.for_tracker(tracker, model=model, stale_timeout=0.02, **robot_settings(gait))
-    return ControlProcess(LoopSpec(gait=gait, config=config, hardware=rig.name, hardware_options={
+    return ControlProcess(LoopSpec(gait=gait, config=config, hardware=rig.name, tick=tick, hardware_options={
         "board_host": "127.0.0.1", "board_port": peer_port, "local_port": driver_port,
         "model_file": str(model_file)}))
 
 
+@pytest.mark.parametrize("tick", ("compiled", "python"))
 @pytest.mark.parametrize("name", RIG_NAMES)
-def test_the_controller_keeps_the_contract_end_to_end(name):
+def test_the_controller_keeps_the_contract_end_to_end(name, tick):
+    from hzd_core import native
+
+    built, why_not = native.available()
+    if tick == "compiled" and not built:
+        pytest.skip(f"the compiled tick cannot be built here: {why_not}")
     rig = RIGS[name]
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
         probe.bind(("127.0.0.1", 0))
         driver_port = probe.getsockname()[1]
     with PlayedPeer(rig, driver_port) as peer:
-        control = control_process(rig, peer.socket.getsockname()[1], driver_port)
+        control = control_process(rig, peer.socket.getsockname()[1], driver_port, tick)
         control.start()
         try:
+            assert control.snapshot()["tick"].startswith(tick), control.snapshot()["tick"]
             control.activate()
             started = time.monotonic()
             wait_for(lambda: len(peer.commands_since(started)) > 50, 10, "commands before any state")

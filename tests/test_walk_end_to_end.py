@@ -14,6 +14,8 @@ import sys
 from bag_checks import check_robot_view
 from support import DEMO_STALE_TIMEOUT, REPO, ros_environment
 
+from hzd_core import native
+
 STEPS = 10
 
 
@@ -44,6 +46,9 @@ def test_walks_ten_steps_through_real_processes(tmp_path):
     assert x > 0.5, f"walked only {x:.3f} m"
     # every process stopped on SIGINT, none had to be killed
     assert all(code in (0, -2, 130) for code in summary["exit_codes"].values()), summary["exit_codes"]
+    # the loop ran the compiled tick (the default) wherever it can be built
+    expected_tick = "compiled" if native.available()[0] else "python"
+    assert summary["controller"]["tick"].startswith(expected_tick), summary["controller"]
     # the log was recorded and analysed
     analysis = summary["analysis"]
     assert analysis.get("steps", 0) >= STEPS - 2, analysis.keys()

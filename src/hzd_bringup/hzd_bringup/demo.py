@@ -373,7 +373,7 @@ def print_summary(summary: dict, out: Path) -> None:
     print(f"loop period p50/p99/max: {controller.get('period_p50_ms', '?')} / {controller.get('period_p99_ms', '?')} / "
           f"{controller.get('period_max_ms', '?')} ms; overruns {controller.get('overruns', '?')}")
     print(f"controller compute p50/p99: {controller.get('compute_p50_us', '?')} / "
-          f"{controller.get('compute_p99_us', '?')} us")
+          f"{controller.get('compute_p99_us', '?')} us ({controller.get('tick', '?')} tick)")
     driver = {key.removeprefix("driver."): value for key, value in controller.items()
               if key.startswith("driver.") and (key.startswith("driver.dropped") or key.endswith("timeouts"))}
     print(f"dropped packets at the board: {dropped}; at the driver: {driver}")

@@ -12,6 +12,11 @@ tripped and the robot fell (issue 17). Here the ROS node only steers and watches
 * the *ROS process* (``controller_node``) sends commands (gait switch, reset, snapshot, stop) and
   publishes what it reads from the ring.
 
+The tick itself is compiled (``tick="compiled"``, the default): ``hzd_core.native`` runs the driver's
+read and write, the controller and the ring write in one C call (150-185 us of Python become ~10 us; the
+Python tick stays the reference the compiled one is tested against, and runs with ``tick="python"`` or
+when the compiled one cannot be built or does not fit the robot; the snapshot's ``tick`` says which and why).
+
 If the ROS process dies, the control process sees the pipe close, stops its loop and deactivates the
 hardware (a disabling zero-current command). If the control process dies, every request raises
 :class:`ControlProcessGone` and the node reports it on ``/diagnostics``. SIGINT is ignored in the
@@ -68,6 +73,7 @@ class LoopSpec:
     gil_switch_interval: float = 0.0002
     cpu: int = -1                                          # pin the control process to this CPU; -1: not pinned
     ring_capacity: int = 4096
+    tick: str = "compiled"                                 # "compiled" (hzd_core.native) or "python"
 
 
 class ControlProcess:
@@ -224,6 +230,7 @@ def run_control_process(spec: LoopSpec, connection, ring_name: str) -> None:
 
 
 _service_scheduling = "normal scheduling"    # of this process's main thread (set once at start)
+_tick_note = "python"                        # which tick runs, and why (set once at start)
 _collector_pauses = CollectorPauses()        # this process's garbage collections (installed at start)
 
 
@@ -238,23 +245,53 @@ def service_priority(loop_priority: int) -> int:
 
 
 def _set_up(spec: LoopSpec, ring_name: str):
+    if spec.tick not in TICKS:
+        raise ValueError(f"tick must be one of {TICKS}, got {spec.tick!r}")
     if spec.cpu >= 0:
         os.sched_setaffinity(0, {spec.cpu})
     gait = spec.gait
-    controller = HzdController(GaitTracker.from_gait(gait), spec.config)
+    tracker = GaitTracker.from_gait(gait)
     hardware = make_hardware(spec.hardware, gait, state_timeout=spec.config.stale_timeout, **spec.hardware_options)
     check_names(hardware, gait)
     ring = SampleRing.attach(ring_name, len(gait.coordinates), len(gait.actuated), spec.ring_capacity)
-    loop = ControlLoop(hardware, controller, period=spec.period, busy_wait=spec.busy_wait,
-                       state_wait=spec.state_wait, phase_lead=spec.phase_lead,
-                       realtime_priority=spec.realtime_priority or None, sink=ring.write)
     try:
         hardware.configure()
+        controller, hardware, tick = _compiled_or_python(spec, tracker, hardware, ring)
     except Exception:
         hardware.close()
         ring.close()
         raise
+    loop = ControlLoop(hardware, controller, period=spec.period, busy_wait=spec.busy_wait,
+                       state_wait=spec.state_wait, phase_lead=spec.phase_lead,
+                       realtime_priority=spec.realtime_priority or None, sink=ring.write, native_tick=tick)
     return controller, loop, hardware, ring
+
+
+TICKS = ("compiled", "python")
+
+
+def _compiled_or_python(spec: LoopSpec, tracker: GaitTracker, hardware, ring):
+    """(controller, hardware, tick): the compiled ones when asked for and possible, else the Python ones
+    (tick None); ``_tick_note`` says which, and why not compiled."""
+    global _tick_note
+    if spec.tick == "python":
+        _tick_note = "python (asked for)"
+        return HzdController(tracker, spec.config), hardware, None
+    from hzd_core.native import NativeUnavailable
+
+    try:
+        from hzd_core.native.controller import NativeController
+        from hzd_core.native.driver import NativeDriver
+        from hzd_core.native.tick import NativeTick
+
+        controller = NativeController(tracker, spec.config)
+        driver = NativeDriver(hardware)
+        tick = NativeTick(driver, controller, period=spec.period, state_wait=spec.state_wait, ring=ring)
+    except NativeUnavailable as error:
+        _tick_note = f"python (compiled tick unavailable: {error})"
+        return HzdController(tracker, spec.config), hardware, None
+    _tick_note = "compiled"
+    return controller, driver, tick
 
 
 def _serve(connection, controller: HzdController, loop: ControlLoop, hardware) -> None:
@@ -324,7 +361,7 @@ def _snapshot(controller: HzdController, loop: ControlLoop, hardware) -> dict:
         "steps": data.steps, "tau": data.tau, "last_impact_phase": data.last_impact_phase,
         "gait_switches": data.gait_switches, "gait_pending": controller.pending_gait is not None,
         "loop": asdict(loop.stats()), "driver": driver, "collector": _collector_pauses.as_dict(),
-        "scheduling": f"{loop.priority_note}; requests: {_service_scheduling}",
+        "scheduling": f"{loop.priority_note}; requests: {_service_scheduling}", "tick": _tick_note,
     }
 
 

@@ -198,7 +198,7 @@ class ControllerNode(LifecycleNode):
             period=p["period"], busy_wait=p["busy_wait"], state_wait=p["state_wait"],
             phase_lead=p["phase_lead"],
             realtime_priority=p["realtime_priority"],
-            gil_switch_interval=p["gil_switch_interval"], cpu=p["control_cpu"],
+            gil_switch_interval=p["gil_switch_interval"], cpu=p["control_cpu"], tick=p["tick"],
         ))
 
     def _end_control_process(self) -> None:
@@ -363,7 +363,7 @@ class ControllerNode(LifecycleNode):
             "phase_shifts": stats["phase_shifts"], "median_lead_us": f"{stats['median_lead'] * 1e6:.0f}",
             "state_waits": stats["state_waits"], "state_waits_answered": stats["state_waits_answered"],
             "tick_errors": stats["errors"], "last_tick_error": stats["last_error"],
-            "scheduling": snapshot["scheduling"], "control_process": control.pid,
+            "scheduling": snapshot["scheduling"], "tick": snapshot["tick"], "control_process": control.pid,
             "period_p50_ms": f"{stats['period_p50'] * 1e3:.4f}", "period_p99_ms": f"{stats['period_p99'] * 1e3:.4f}",
             "period_max_ms": f"{stats['period_max'] * 1e3:.4f}",
             "compute_p50_us": f"{stats['compute_p50'] * 1e6:.1f}",

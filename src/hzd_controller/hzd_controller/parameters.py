@@ -54,6 +54,9 @@ PARAMETERS = (
                   "(needs CAP_SYS_NICE)", low=0, high=99),
     ParameterSpec("autostart", True, "configure and activate at start (false: wait for the lifecycle "
                   "transitions, e.g. from a lifecycle manager)"),
+    ParameterSpec("tick", "compiled", "compiled: read, control law and write in one C call (hzd_core.native; "
+                  "/diagnostics 'tick' says if it fell back to python and why); python: the reference tick",
+                  choices=("compiled", "python")),
     ParameterSpec("control_cpu", -1, "CPU to pin the control process to (-1: not pinned)", low=-1, high=1023),
 )
 

@@ -29,7 +29,7 @@ from atalante_driver.hardware import AtalanteHardware
 from hzd_core import framing, native
 from hzd_core.hardware import NonFiniteCommand
 from hzd_core.models.atalante import build_model
-from hzd_core.native import layout
+from hzd_core.native import NativeUnavailable, layout
 from hzd_core.udp import RESYNC_AFTER, ChecksumError, MalformedPacket, TruncatedPacket
 
 AVAILABLE, WHY_NOT = native.available()
@@ -606,8 +606,14 @@ def test_the_driver_needs_a_configured_udp_socket(udp_socket):
             pass
 
     hardware.endpoint.use_transport(Transport())
-    with pytest.raises(ValueError, match="socket"):
+    with pytest.raises(NativeUnavailable, match="socket"):
         NativeDriver(hardware)
+
+    class SteadyHardware:                                       # no packets: hzd_controller's steady kind
+        joint_names = coordinate_names = ()
+
+    with pytest.raises(NativeUnavailable, match="SteadyHardware has no compiled driver"):
+        NativeDriver(SteadyHardware())
 
 
 def test_a_socket_error_is_reported_with_its_errno(native_rig):

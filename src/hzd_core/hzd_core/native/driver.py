@@ -99,14 +99,19 @@ class NativeDriver:
     """``PacketHardware.read/write`` in C over a configured Python hardware's socket.
 
     ``NativeDriver(hardware)``: ``hardware`` is a ``PacketHardware`` with ``native_protocol()`` (AMBER,
-    Atalante) whose endpoint is open (``configure()`` first) on an OS UDP socket. The hardware's endpoint
-    keeps owning the socket; do not read from both. ``clock_override`` (seconds) replaces the monotonic
+    Atalante) whose endpoint is open (``configure()`` first) on an OS UDP socket. Hardware without a
+    compiled counterpart (the steady and simulated kinds, a lockstep transport, a robot larger than the
+    fixed sizes) raises ``NativeUnavailable``: the caller runs the Python driver instead. The hardware's
+    endpoint keeps owning the socket; do not read from both. ``clock_override`` (seconds) replaces the monotonic
     clock (tests); None: ``time.monotonic``'s clock.
     """
 
     def __init__(self, hardware, *, protocol: layout.Protocol | None = None, clock_override: float | None = None):
         from hzd_core import native
 
+        if not callable(getattr(hardware, "native_protocol", None)) or getattr(hardware, "endpoint", None) is None:
+            raise native.NativeUnavailable(f"{type(hardware).__name__} has no compiled driver (only packet "
+                                           "hardware with native_protocol(): AMBER, Atalante)")
         self._lib = native.library()
         self._hardware = hardware
         self._endpoint = hardware.endpoint
@@ -114,7 +119,10 @@ class NativeDriver:
             raise RuntimeError("configure() the hardware before building its native driver")
         fd = self._endpoint.fileno()
         _require_udp_socket(fd)
-        self.protocol = hardware.native_protocol() if protocol is None else protocol
+        try:
+            self.protocol = hardware.native_protocol() if protocol is None else protocol
+        except ValueError as error:                          # larger than the compiled driver's fixed sizes
+            raise native.NativeUnavailable(str(error)) from None
         self.status_name = hardware.status_name
         self.joint_names = list(hardware.joint_names)
         self.coordinate_names = list(hardware.coordinate_names)
@@ -249,13 +257,16 @@ class NativeDriver:
 
 def _require_udp_socket(fd: int) -> None:
     """The compiled driver calls recvfrom/sendto on ``fd``: it must be an IPv4 UDP socket (not a lockstep
-    transport's stand-in)."""
+    transport's stand-in); NativeUnavailable if not."""
+    from hzd_core.native import NativeUnavailable
+
     try:
         probe = socket.socket(fileno=os.dup(fd))
     except OSError as error:
-        raise ValueError(f"the endpoint's fd {fd} is not a socket the compiled driver can use: {error}") from None
+        raise NativeUnavailable(f"the endpoint's fd {fd} is not a socket the compiled driver can use: {error}") \
+            from None
     try:
         if probe.family != socket.AF_INET or probe.type != socket.SOCK_DGRAM:
-            raise ValueError(f"the compiled driver needs an IPv4 UDP socket, the endpoint has {probe}")
+            raise NativeUnavailable(f"the compiled driver needs an IPv4 UDP socket, the endpoint has {probe}")
     finally:
         probe.close()
