@@ -121,7 +121,8 @@ def report(summary: dict, c_loop: dict) -> None:
           f"{controller.get('median_lead_us')} us before the tick that reads it (median, last window)")
     print(f"controller ticks that waited for a late state: {controller.get('state_waits')} "
           f"({controller.get('state_waits_answered')} answered in time)")
-    print(f"controller compute per tick p50/p99 [us]: {controller.get('compute_p50_us')} / "
+    print(f"controller compute per tick ({controller.get('tick')} tick) p50/p99 [us]: "
+          f"{controller.get('compute_p50_us')} / "
           f"{controller.get('compute_p99_us')}; a tick starts after its deadline by p50/p99 [us] "
           f"{controller.get('late_p50_us')} / {controller.get('late_p99_us')}")
     print("controller tick phases p50/p99 [us]: " + ", ".join(

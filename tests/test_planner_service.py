@@ -147,3 +147,46 @@ def test_a_flood_of_requests_is_answered_busy_never_dropped(processes, tmp_path,
     busy = [answer for answer in answers if "planner busy" in answer.message]
     solved = [answer for answer in answers if answer.success]
     assert len(busy) >= 8 and len(solved) + len(busy) == len(answers), [answer.message for answer in answers]
+
+
+def test_a_lost_answer_is_recovered_by_sending_the_request_again(client_node):
+    """A server whose first answer never comes (as when Fast DDS drops a response to a client it has not
+    matched yet): ``call`` sends the request again and returns the first answer that arrives; a server that
+    never answers ends in TimeoutError saying how often it was asked."""
+    import threading
+    import time
+
+    from rclpy.callback_groups import ReentrantCallbackGroup
+    from rclpy.executors import MultiThreadedExecutor
+
+    server = Node("test_forgetful_planner")
+    release, received, answered = threading.Event(), [], []
+
+    def forgetful(request, response):
+        received.append(time.monotonic())
+        number = len(received)
+        if number == 1 or request.w1 < 0:            # the first answer is lost; w1 < 0: every answer is
+            release.wait(30)
+        response.success, response.message = True, f"answer to request {number}"
+        answered.append(number)
+        return response
+
+    server.create_service(PlanGait, "forgetful_plan_gait", forgetful, callback_group=ReentrantCallbackGroup())
+    executor = MultiThreadedExecutor(num_threads=4)
+    executor.add_node(server)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    try:
+        started = time.monotonic()
+        answer = call(client_node, "forgetful_plan_gait", amber_request(), wait=10, timeout=30, resend_after=0.3)
+        assert answer.success and answer.message == "answer to request 2", answer.message
+        assert len(received) == 2 and received[1] - started >= 0.3
+        with pytest.raises(TimeoutError, match=r"within 2 s \(3 requests sent\)"):
+            call(client_node, "forgetful_plan_gait", amber_request(w1=-1.0), wait=10, timeout=2, resend_after=0.4)
+    finally:
+        release.set()                                 # the held callbacks return before the server goes
+        deadline = time.monotonic() + 5
+        while len(answered) < len(received) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        executor.shutdown()
+        server.destroy_node()

@@ -59,16 +59,38 @@ def build_request(args) -> PlanGait.Request:
     return request
 
 
-def call(node: Node, service: str, request: PlanGait.Request, *, wait: float, timeout: float):
+FIRST_RESEND_AFTER = 1.0
+"""s without an answer before a service request is sent again (then 2, 4, 8 ... s after the last)."""
+
+
+def call(node: Node, service: str, request: PlanGait.Request, *, wait: float, timeout: float,
+         resend_after: float = FIRST_RESEND_AFTER):
+    """One plan_gait service call: the first answer to arrive within ``timeout`` s, else TimeoutError.
+
+    The request is sent again, with a doubling interval, while no answer came: just after a server
+    appears, wait_for_service can succeed before the server's response writer has matched this client,
+    and Fast DDS then drops the answer ("failed to send response (timeout): client will not receive
+    response"; seen here once in a CI run, a planner answering from its cache 0.9 s after it started).
+    A repeat costs the planner nothing: it answers from its cache, or joins the running solve of the same
+    request (never a second solve, never counted against max_queued_solves)."""
     client = node.create_client(PlanGait, service)
-    if not client.wait_for_service(timeout_sec=wait):
-        raise TimeoutError(f"no {service} service after {wait:.0f} s: is the planner node running "
-                           f"(same ROS_DOMAIN_ID)?")
-    future = client.call_async(request)
-    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
-    if not future.done():
-        raise TimeoutError(f"no answer from {service} within {timeout:.0f} s")
-    return future.result()
+    try:
+        if not client.wait_for_service(timeout_sec=wait):
+            raise TimeoutError(f"no {service} service after {wait:.0f} s: is the planner node running "
+                               f"(same ROS_DOMAIN_ID)?")
+        deadline = time.monotonic() + timeout
+        pending, interval = [], resend_after
+        while True:
+            pending.append(client.call_async(request))
+            resend_at = min(deadline, time.monotonic() + interval)
+            answered = _spin_until(node, lambda: any(future.done() for future in pending), resend_at - time.monotonic())
+            if answered:
+                return next(future for future in pending if future.done()).result()
+            if time.monotonic() >= deadline:
+                raise TimeoutError(f"no answer from {service} within {timeout:.0f} s ({len(pending)} requests sent)")
+            interval *= 2
+    finally:
+        node.destroy_client(client)
 
 
 # exit codes: what happened, for scripts
