@@ -32,6 +32,7 @@ import pytest
 from robot_rigs import RIG_NAMES, Clock, rigs
 
 from hzd_controller.loop import ControlLoop
+from hzd_core.framing import HEADER
 from hzd_core.hardware import NonFiniteCommand
 from hzd_core.udp import RESYNC_AFTER
 
@@ -268,6 +269,7 @@ class PlayedPeer:
         self.sending = threading.Event()
         self.sequence = 100_000          # well above RESYNC_AFTER: counting up afresh from 0 must resync
         self.commands: list[tuple[float, bool, np.ndarray]] = []
+        self.command_sequences: list[int] = []        # each command's own header sequence, as received
         self._stop = threading.Event()
         self._threads = [threading.Thread(target=self._send, daemon=True),
                          threading.Thread(target=self._receive, daemon=True)]
@@ -301,6 +303,13 @@ class PlayedPeer:
                 continue
             enabled, setpoints = self.rig.read_command(data)
             self.commands.append((time.monotonic(), enabled, setpoints))
+            self.command_sequences.append(HEADER.unpack_from(data)[3])
+
+    def last_sent_command(self) -> bool:
+        """Whether the command the driver sent last (the highest sequence received) enabled the drives:
+        by the driver's own numbering, not by when this thread got round to reading it."""
+        commands, sequences = list(self.commands), self.command_sequences[: len(self.commands)]
+        return commands[int(np.argmax(sequences))][1]
 
     def commands_since(self, moment: float):
         return [(enabled, setpoints) for at, enabled, setpoints in list(self.commands) if at >= moment]
@@ -381,10 +390,11 @@ def test_the_controller_keeps_the_contract_end_to_end(name, tick):
             assert driver["resyncs"] == 1, driver
 
             control.deactivate()
-            returned = time.monotonic()
+            sent = control.snapshot()["driver"]["sent"]             # the disabling command included
             time.sleep(0.2)
-            assert not any(enabled for enabled, _ in peer.commands_since(returned)), "ENABLE after deactivate"
-            assert not peer.commands[-1][1], "deactivate did not disable the drives"
+            assert control.snapshot()["driver"]["sent"] == sent, "commands sent while deactivated"
+            assert not peer.last_sent_command(), "deactivate did not disable the drives"
         finally:
             control.stop()
-        assert peer.commands and not peer.commands[-1][1]             # the last word disabled the drives
+        assert control.exitcode == 0, f"the control process ended with code {control.exitcode}"   # closed cleanly
+        assert peer.commands and not peer.last_sent_command()          # the last word disabled the drives

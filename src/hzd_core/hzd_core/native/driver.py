@@ -165,6 +165,12 @@ class NativeDriver:
             return
         self._lib.hzd_driver_deactivate(self.pointer)
 
+    def close(self) -> None:
+        """As ``PacketHardware.close``: the disabling command if active, then the socket closed (by the
+        Python hardware, which owns it); safe to call twice."""
+        self.deactivate()
+        self._hardware.close()
+
     @property
     def active(self) -> bool:
         return bool(self.driver.active)
