@@ -24,6 +24,8 @@ from __future__ import annotations
 import os
 import random
 import socket
+import subprocess
+import sys
 import threading
 import time
 
@@ -206,6 +208,76 @@ def test_a_fresh_state_is_used_without_waiting(rig):
     loop = ControlLoop(hardware, controller=None, state_wait=5.0, clock=clock)
     clock.now += 0.0015                                  # within two periods: the normal case
     assert loop.read_state().sequence == 1 and loop.state_waits == 0
+
+
+def send_later(sock: socket.socket, datagram: bytes, address, delay: float) -> subprocess.Popen:
+    """``sock.sendto(datagram, address)`` ``delay`` s from now, done by a child process given the socket
+    (the same source address, so the driver takes it for its peer's)."""
+    script = ("import socket, sys, time; sock = socket.socket(fileno=int(sys.argv[1])); time.sleep(float(sys.argv[2]));"
+              " sock.sendto(bytes.fromhex(sys.argv[3]), (sys.argv[4], int(sys.argv[5])))")
+    return subprocess.Popen([sys.executable, "-c", script, str(sock.fileno()), str(delay), datagram.hex(),
+                             address[0], str(address[1])], pass_fds=(sock.fileno(),))
+
+
+def compiled_tick(rig, hardware, clock, state_wait: float):
+    """The compiled tick (driver, controller, no ring) over the rig's configured hardware, on its clock."""
+    from hzd_controller.hardware_factory import robot_settings
+    from hzd_core.control import ControllerConfig, GaitTracker
+    from hzd_core.gait import Gait
+    from hzd_core.native.controller import NativeController
+    from hzd_core.native.driver import NativeDriver
+    from hzd_core.native.tick import NativeTick
+
+    gait = Gait.load(rig.gait_file)
+    tracker = GaitTracker.from_gait(gait)
+    controller = NativeController(tracker, ControllerConfig.for_tracker(tracker, **robot_settings(gait)))
+    driver = NativeDriver(hardware, clock_override=clock.now)
+    return driver, NativeTick(driver, controller, period=0.001, state_wait=state_wait)
+
+
+@pytest.mark.parametrize("name", RIG_NAMES)
+def test_the_compiled_tick_waits_for_a_late_state_as_the_python_loop_does(name):
+    """The three state-wait cases above (fresh: no wait; late: waits, takes the next packet; silent: the
+    wait ends and the stale limit still disables the drives) through one compiled tick each."""
+    from hzd_core import native
+
+    built, why_not = native.available()
+    if not built:
+        pytest.skip(f"the compiled tick cannot be built here: {why_not}")
+    rig, peer, clock = RIGS[name], udp_socket(), Clock()
+    hardware = rig.hardware(peer.getsockname()[1], clock)
+    hardware.configure()
+    try:
+        for age, wait, answer, expected in ((0.0015, 5.0, False, (0, 0)), (0.003, 5.0, True, (1, 1)),
+                                            (0.006, 0.02, False, (1, 0))):
+            driver, tick = compiled_tick(rig, hardware, clock, state_wait=wait)
+            driver.activate()
+            peer.sendto(rig.state(1), driver.local_address)
+            assert tick() == 0 and driver.last_state_sequence == 1 and command_sent(rig, peer)[0]
+            driver.clock_override = clock.now + age                      # the state is this old now
+            if answer:     # from another process: the compiled tick holds this process's GIL while it waits
+                late_packet = send_later(peer, rig.state(2), driver.local_address, delay=0.05)
+            started = time.monotonic()
+            assert tick() == 0, tick.error_text
+            if answer:
+                assert late_packet.wait(10) == 0
+            assert (tick.state_waits, tick.state_waits_answered) == expected, age
+            enabled, setpoints = command_sent(rig, peer)
+            if answer:
+                assert driver.last_state_sequence == 2 and driver.driver.state.stamp == clock.now + age
+                assert enabled
+            elif expected[0]:                                            # silent: waited, then stale
+                assert time.monotonic() - started >= 0.019
+                assert driver.last_state_sequence == 1 and not enabled and not np.any(setpoints)
+            else:
+                assert enabled and time.monotonic() - started < 0.05        # fresh: no wait
+            driver.deactivate()
+            command_sent(rig, peer)                                      # the disabling command
+            hardware.endpoint.close()                                    # a fresh endpoint (sequences) per case
+            hardware.configure()
+    finally:
+        hardware.close()
+        peer.close()
 
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])

@@ -3,6 +3,9 @@
 
 The loop around it (deadlines, sleep-then-spin, statistics, phase alignment) stays Python: a tick is
 one ctypes call that holds the GIL for its ~10 us, and nothing else in the control process runs then.
+A tick that waits for a late state (``state_wait``, 0.5 ms at most by default) holds it while it waits,
+too: the control process's request thread answers that much later, and a packet can only come from
+another process (the board always is one; the tests send theirs from a child process).
 """
 
 from __future__ import annotations
