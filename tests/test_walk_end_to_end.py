@@ -61,6 +61,7 @@ def test_exoskeleton_demo_walks_ten_steps_forward_and_stays_up(tmp_path):
     """The same stack on the exoskeleton: (1, 1e-3) gait over the service, atalante_udp driver, sim_exo."""
     out = tmp_path / "demo_exo"
     summary = run_demo(out, tmp_path / "cache", "--robot", "atalante", "--time-limit", "300", timeout=900)
+    assert summary["controller"]["tick"].startswith("compiled" if native.available()[0] else "python")
     sim = summary["sim"]
     com = sim["driven_pose"]["com_height"]          # when the controller last drove it (see the AMBER test)
     assert com > 0.6, f"COM {com:.3f} m at the last driven tick: the exoskeleton fell"
