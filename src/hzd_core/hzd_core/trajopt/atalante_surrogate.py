@@ -21,8 +21,13 @@ instead: ~0.2 s an iteration.
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+from functools import lru_cache
+
 import casadi as ca
 import numpy as np
+from scipy import sparse
 
 
 def schatten_value(s_top, s_bottom, p: int):
@@ -52,49 +57,104 @@ def schatten_gradient_numeric(s_top: np.ndarray, s_bottom: np.ndarray, p: int) -
     return g ** (1.0 / p - 1) * 2.0 * (s_top @ powers[p - 1])
 
 
-def schatten_hessian_in_directions(s_top: np.ndarray, s_bottom: np.ndarray, p: int,
-                                   directions: np.ndarray) -> np.ndarray:
-    """``D^T H_phi D`` for the columns of ``directions`` (each a column-major vec of an S_top perturbation).
+def schatten_hessian_in_directions(s_top: np.ndarray, s_bottom: np.ndarray, p: int, directions) -> np.ndarray:
+    """``D^T H_phi D`` for the columns of ``directions`` (each a column-major vec of an S_top perturbation;
+    a dense array or a scipy sparse matrix).
 
-    With ``A = S^T S = V diag(lam) V^T``, ``g = trace(A^p)`` and ``dA[E] = E^T S + S^T E``
-    (E: zero bottom row),
+    With ``A = S^T S = V diag(lam) V^T``, ``g = trace(A^p)`` and ``dA[E] = E^T S + S^T E`` (E: zero bottom row),
 
-        d^2 g [E, F] = 2p <E A^(p-1), F> + p sum_{r=0}^{p-2} <A^r dA[E] A^(p-2-r), dA[F]>
-                     = 2p sum_rj lam_j^(p-1) Et_rj Ft_rj + p sum_ij Gamma_ij dAt[E]_ij dAt[F]_ij,
+        d^2 g [E, F] = 2p <E A^(p-1), F> + p sum_{r=0}^{p-2} <A^r dA[E] A^(p-2-r), dA[F]> = <H_g[E], F>,
+        H_g[E] = 2p (Et diag(lam^(p-1)) + P (Gamma o dAt[E])) V^T,
 
-    in the eigenbasis (``Et = E V``, ``dAt = V^T dA V``, ``Gamma_ij = sum_r lam_i^r lam_j^(p-2-r) >= 0``),
-    so ``d^2 g = F F^T`` for one weighted feature matrix F: a single BLAS product, no 1332 x 1332
-    matrix. ``phi = g^(1/p)``: ``d^2 phi = (1/p) g^(1/p-1) d^2 g + (1/p)(1/p - 1) g^(1/p-2) dg dg^T``.
+    in the eigenbasis (``Et = E V``, ``P = S_top V``, ``dAt = V^T dA V = Et^T P + P^T Et``,
+    ``Gamma_ij = sum_r lam_i^r lam_j^(p-2-r)``), so ``d^2 g = D^T [vec H_g[E_k]]_k``: the Hessian applied
+    to each direction (37 x 37 products, stacked into single BLAS calls), then one sparse product with
+    ``D^T``. No 1332 x 1332 matrix. (The Jacobian ``D`` of the Atalante saltation matrix has 2 % nonzeros:
+    this is ~5x fewer operations than the rank-(1332 + 703) product ``F F^T`` it replaces, issue 16.)
+    ``phi = g^(1/p)``: ``d^2 phi = (1/p) g^(1/p-1) d^2 g + (1/p)(1/p - 1) g^(1/p-2) dg dg^T``.
     """
     rows, cols = s_top.shape
+    directions = sparse.csr_matrix(directions)
     count = directions.shape[1]
     full = np.vstack([s_top, s_bottom])
     lam, basis = np.linalg.eigh(full.T @ full)
     lam = np.maximum(lam, 0.0)                                   # A is PSD; clip round-off
     g = float(np.sum(lam**p))
-    # Et_k = E_k V as (count, rows, cols); vec(E) is column-major: directions[c * rows + r] = E[r, c]
-    rotated = np.tensordot(directions.reshape(cols, rows, count), basis, axes=([0], [0])).transpose(1, 0, 2)
-    half = np.swapaxes(rotated, 1, 2) @ (s_top @ basis)          # Et^T (S V): (count, cols, cols)
-    gram_change = half + np.swapaxes(half, 1, 2)                 # V^T dA[E] V
-    dg = p * np.einsum("kjj,j->k", gram_change, lam ** (p - 1))
+    projected = s_top @ basis                                    # P = S_top V
+    # the directions E_k stacked as (rows, count, cols), row-major: E_k[r, c] at [r, k, c]
+    entries = directions.tocoo()
+    row, col = entries.row % rows, entries.row // rows
+    stacked = sparse.csr_matrix((entries.data, (row * count + entries.col, col)), shape=(rows * count, cols))
+    rotated = (stacked @ basis).reshape(rows, count, cols)         # Et_k = E_k V
+    # dAt_k = Et_k^T P + P^T Et_k; (P^T Et_k)[a, b] at [a, k, b], one product for all k
+    half = (projected.T @ rotated.reshape(rows, count * cols)).reshape(cols, count, cols)
+    gram_change = half + half.transpose(2, 1, 0)
+    dg = p * np.einsum("jkj,j->k", gram_change, lam ** (p - 1))
     gamma = sum(np.outer(lam**r, lam ** (p - 2 - r)) for r in range(p - 1))
-    upper_rows, upper_cols = np.triu_indices(cols)
-    symmetric_weight = np.where(upper_rows == upper_cols, 1.0, 2.0)   # each off-diagonal pair counted twice
-    features = np.hstack([
-        (rotated * np.sqrt(2 * p * lam ** (p - 1))).reshape(count, -1),
-        gram_change[:, upper_rows, upper_cols] * np.sqrt(p * gamma[upper_rows, upper_cols] * symmetric_weight)])
-    d2g = features @ features.T
+    weighted = (gamma[:, None, :] * gram_change).reshape(cols, count * cols)     # Gamma o dAt_k
+    applied = rotated * lam ** (p - 1) + (projected @ weighted).reshape(rows, count, cols)
+    # H_g[E_k] / 2p = applied_k V^T, as a column-major vec per direction: (cols * rows, count)
+    hessian_applied = (applied.reshape(rows * count, cols) @ basis.T).reshape(rows, count, cols)
+    vectors = hessian_applied.transpose(2, 0, 1).reshape(cols * rows, count)
+    d2g = 2.0 * p * (directions.T @ vectors)
+    d2g = 0.5 * (d2g + d2g.T)                                    # symmetric up to round-off
     return (1.0 / p) * g ** (1.0 / p - 1) * d2g + (1.0 / p) * (1.0 / p - 1) * g ** (1.0 / p - 2) * np.outer(dg, dg)
 
 
-class _DenseOutputs:
-    """Call a CasADi Function on numpy vectors through its buffers; outputs as dense numpy arrays.
+# ---------------------------------------------------------------------- numpy's BLAS threads
+# numpy's OpenBLAS (a pool of its own, beside the one MUMPS uses) with its default two threads made the
+# callback 2x slower inside IPOPT on the 2-core machine (0.12-0.14 s against 0.05-0.08 s an evaluation at
+# load 3.3-3.9, issue 16): its 37 x 37 blocks and 26 k x 37 products are too small to share, and its
+# worker spins against MUMPS's. One thread for the evaluation, the caller's setting restored after it.
+_OPENBLAS_SETTERS = (("scipy_openblas_get_num_threads64_", "scipy_openblas_set_num_threads64_"),
+                     ("openblas_get_num_threads64_", "openblas_set_num_threads64_"),
+                     ("openblas_get_num_threads", "openblas_set_num_threads"))
+
+
+@lru_cache(maxsize=1)
+def _numpy_openblas():
+    """(get, set) of the thread count of the OpenBLAS numpy loaded, or None (another BLAS, not found)."""
+    try:
+        with open("/proc/self/maps") as maps:
+            paths = {line.split()[-1] for line in maps if "openblas" in line and "numpy" in line}
+    except OSError:
+        return None
+    for path in sorted(paths):
+        try:
+            library = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for getter, setter in _OPENBLAS_SETTERS:
+            if hasattr(library, getter) and hasattr(library, setter):
+                return getattr(library, getter), getattr(library, setter)
+    return None
+
+
+@contextlib.contextmanager
+def single_threaded_numpy_blas():
+    """numpy's OpenBLAS on one thread inside the block (a no-op where it cannot be found)."""
+    functions = _numpy_openblas()
+    if functions is None:
+        yield
+        return
+    get, set_threads = functions
+    previous = get()
+    set_threads(1)
+    try:
+        yield
+    finally:
+        set_threads(previous)
+
+
+class _BufferedOutputs:
+    """Call a CasADi Function on numpy vectors through its buffers; outputs as dense numpy arrays, or as
+    scipy CSC matrices (CasADi's own column-compressed layout: no scatter) for the indices in ``sparse_outputs``.
 
     (Converting the DM outputs -- a 1332 x 729 Jacobian, a 729 x 729 Hessian -- to numpy took
     ~80 ms an evaluation; the buffers plus a precomputed scatter take a few.)
     """
 
-    def __init__(self, function: ca.Function):
+    def __init__(self, function: ca.Function, sparse_outputs=()):
         self.function = function
         self._buffer, self._evaluate = function.buffer()
         self._outputs = []
@@ -102,19 +162,26 @@ class _DenseOutputs:
             sparsity = function.sparsity_out(i)
             nonzeros = np.zeros(sparsity.nnz())
             self._buffer.set_res(i, memoryview(nonzeros))
+            if i in sparse_outputs:
+                layout = (np.array(sparsity.row(), dtype=np.int32), np.array(sparsity.colind(), dtype=np.int32))
+                self._outputs.append((nonzeros, layout, sparsity.shape))
+                continue
             rows, cols = sparsity.get_triplet()
             flat = np.array(rows, dtype=int) + sparsity.size1() * np.array(cols, dtype=int)   # column-major
             self._outputs.append((nonzeros, flat, sparsity.shape))
 
-    def __call__(self, *args) -> list[np.ndarray]:
+    def __call__(self, *args) -> list:
         inputs = [np.ascontiguousarray(a, dtype=np.float64) for a in args]    # kept alive during the call
         for i, value in enumerate(inputs):
             self._buffer.set_arg(i, memoryview(value))
         self._evaluate()
         results = []
-        for nonzeros, flat, shape in self._outputs:
+        for nonzeros, layout, shape in self._outputs:
+            if isinstance(layout, tuple):
+                results.append(sparse.csc_matrix((nonzeros.copy(), *layout), shape=shape))
+                continue
             dense = np.zeros(shape[0] * shape[1])
-            dense[flat] = nonzeros
+            dense[layout] = nonzeros
             results.append(dense.reshape(shape, order="F"))
         return results
 
@@ -135,9 +202,11 @@ class SaltationSurrogateHessian(ca.Callback):
         self.index = np.asarray(index, dtype=int)
         w = ca.SX.sym("w", self.index.size)
         s_w = saltation(w)
-        self._values = _DenseOutputs(ca.Function("saltation_and_jacobian", [w], [s_w, ca.jacobian(s_w, w)]))
+        # the Jacobian stays sparse (2 % nonzeros for Atalante): schatten_hessian_in_directions uses that
+        self._values = _BufferedOutputs(ca.Function("saltation_and_jacobian", [w], [s_w, ca.jacobian(s_w, w)]),
+                                        sparse_outputs=(1,))
         weights = ca.SX.sym("G", s_w.shape[0])
-        self._curvature = _DenseOutputs(ca.Function("saltation_curvature", [w, weights],
+        self._curvature = _BufferedOutputs(ca.Function("saltation_curvature", [w, weights],
                                                     [ca.hessian(ca.dot(weights, s_w), w)[0]]))
         first, second = np.triu_indices(self.index.size)
         self._sparsity = ca.Sparsity.triplet(self.size, self.size, self.index[first].tolist(),
@@ -193,6 +262,7 @@ class SaltationSurrogateHessian(ca.Callback):
         if factor == 0.0:
             out[:] = 0.0
             return 0
-        block = self.hessian_block(z[self.index], kappa)
+        with single_threaded_numpy_blas():
+            block = self.hessian_block(z[self.index], kappa)
         np.multiply(block.ravel()[self._pick_flat], factor, out=out)
         return 0
