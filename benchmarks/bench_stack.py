@@ -50,7 +50,7 @@ def main() -> int:
     parser.add_argument("--steps", type=int, default=60)
     parser.add_argument("--stale-timeout", type=float, default=0.005)
     parser.add_argument("--realtime-priority", type=int, default=50)
-    parser.add_argument("--busy-wait", type=float, default=5e-5,
+    parser.add_argument("--busy-wait", type=float, default=1e-4,
                         help="s the C loop spins before each deadline (the controller's busy_wait default)")
     parser.add_argument("--controller-param", action="append", default=[], metavar="NAME:=VALUE",
                         help="passed to the demo's controller (e.g. busy_wait:=0.0001; repeatable)")

@@ -4,10 +4,12 @@ Tick k is due at ``start + k * period`` (absolute deadlines: a late tick does no
 back). The thread sleeps until ``busy_wait`` seconds before the deadline and spins for the rest: at
 SCHED_FIFO a sleep wakes 20-60 us late on this VM when it is busy and later when its virtual CPU had
 time to halt (idle: the C reference loop's period p99 was 1.070 ms at 50 us of spinning, 1.008 ms at
-200 us). The default 50 us leaves the CPU to the simulated board that shares it in the demo: at 150 us
-the board fell behind (11 % of its ticks late) and went silent for 16 ms in one 130-step run, while
-50 us walked every run (the 300 us of before cost a third of a core). At normal priority a sleep can
-overshoot by a few hundred microseconds. Overruns and skipped ticks are
+200 us). The default 100 us: with the compiled tick (~30 us instead of ~200) the controller's CPU
+idles most of each period and its wake-ups from a 50 us margin came late (period p99 1.017-1.035 ms,
+idle, in three 130-step demos), 100 us gave 1.0019-1.0021 ms in three, and it still leaves the CPU to
+the simulated board that shares it (at 150 us its round trip p99 rose to 1.26 ms; with the Python tick
+150 us starved the board into a 16 ms silence; the 300 us of before cost a third of a core). At normal
+priority a sleep can overshoot by a few hundred microseconds. Overruns and skipped ticks are
 ``hzd_core.timing.PeriodicDeadlines``'s, the one definition every loop of the stack uses: a tick
 *overruns* when it finishes after the time the next tick was due; this loop then skips the ticks whose
 time has already passed instead of running them back to back (no burst of stale commands).
@@ -98,7 +100,7 @@ class ControlLoop:
         controller,
         period: float = 0.001,
         *,
-        busy_wait: float = 5e-5,
+        busy_wait: float = 1e-4,
         state_wait: float = 0.0,
         phase_lead: float = 0.0,
         sample_buffer: int = 4000,

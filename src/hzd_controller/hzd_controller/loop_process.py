@@ -66,7 +66,7 @@ class LoopSpec:
     hardware: str
     hardware_options: dict = field(default_factory=dict)   # board_host, board_port, local_port
     period: float = 0.001
-    busy_wait: float = 5e-5                                # s spun before each deadline (see ControlLoop)
+    busy_wait: float = 1e-4                                # s spun before each deadline (see ControlLoop)
     state_wait: float = 5e-4                               # s a tick waits for a late state (see ControlLoop)
     phase_lead: float = 1.5e-4                             # s from a packet's arrival to the tick (see ControlLoop)
     realtime_priority: int = 0

@@ -24,7 +24,7 @@ PARAMETERS = (
     ParameterSpec("board_port", 25000, "UDP port of the board or bridge", low=1, high=65535),
     ParameterSpec("local_port", 25001, "UDP port the STATE packets come to (0: any free port)", low=0, high=65535),
     ParameterSpec("period", 0.001, "control period, s", low=0.0002, high=0.02),
-    ParameterSpec("busy_wait", 5e-5, "s before each deadline that the loop spins instead of sleeping (a sleep "
+    ParameterSpec("busy_wait", 1e-4, "s before each deadline that the loop spins instead of sleeping (a sleep "
                   "wakes 20-60 us late here, more on an idle virtual CPU; every microsecond spun at SCHED_FIFO "
                   "is CPU the simulator and the rest of the stack lose)", low=0.0, high=0.001),
     ParameterSpec("state_wait", 5e-4, "s a tick waits for the board's next packet when its newest state is "
