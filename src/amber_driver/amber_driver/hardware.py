@@ -129,7 +129,7 @@ class AmberUdpHardware(PacketHardware):
             state_sequence_offset=state_sequence[0], setpoint_offset=setpoints[0][0],
             setpoint_is_torque=self.command_mode is protocol.CommandMode.TORQUE,
             # Transmission.clamp_torque, torque_to_current: the tighter limit in both units
-            torque_limit=[t._torque_clamp] * joints, torque_per_amp=[t.joint_torque_per_amp] * joints,
+            torque_limit=[t.torque_clamp] * joints, torque_per_amp=[t.joint_torque_per_amp] * joints,
             max_current=[t.current_limit] * joints, current_rate_limit=float("inf"),
             state_timeout=self.state_timeout,
         )

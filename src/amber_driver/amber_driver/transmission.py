@@ -69,7 +69,8 @@ class Transmission:
         return min(self.max_current, self.torque_limit / self.joint_torque_per_amp)
 
     @cached_property
-    def _torque_clamp(self) -> float:
+    def torque_clamp(self) -> float:
+        """The joint torque that the current limit allows, N m (commands are clamped to it)."""
         return self.current_limit * self.joint_torque_per_amp
 
     def torque_to_current(self, torque) -> np.ndarray:
@@ -81,7 +82,7 @@ class Transmission:
         return _clamp(np.asarray(current, dtype=float), self.current_limit) * self.joint_torque_per_amp
 
     def clamp_torque(self, torque) -> np.ndarray:
-        return _clamp(np.asarray(torque, dtype=float), self._torque_clamp)
+        return _clamp(np.asarray(torque, dtype=float), self.torque_clamp)
 
     # ------------------------------------------------------------ encoders
     @cached_property

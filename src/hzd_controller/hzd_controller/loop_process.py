@@ -274,22 +274,26 @@ def _compiled_or_python(spec: LoopSpec, tracker: GaitTracker, hardware, ring):
     """(controller, hardware, tick): the compiled ones when asked for and possible, else the Python ones
     (tick None); ``_tick_note`` says which, and why not compiled."""
     global _tick_note
-    if spec.tick == "python":
-        _tick_note = "python (asked for)"
-        return HzdController(tracker, spec.config), hardware, None
-    from hzd_core.native import NativeUnavailable
+    _tick_note = "python (asked for)"
+    if spec.tick == "compiled":
+        from hzd_core.native import NativeUnavailable
 
-    try:
-        from hzd_core.native.controller import NativeController
-        from hzd_core.native.driver import NativeDriver
-        from hzd_core.native.tick import NativeTick
+        try:
+            return _compiled(spec, tracker, hardware, ring)
+        except NativeUnavailable as error:
+            _tick_note = f"python (compiled tick unavailable: {error})"
+    return HzdController(tracker, spec.config), hardware, None
 
-        controller = NativeController(tracker, spec.config)
-        driver = NativeDriver(hardware)
-        tick = NativeTick(driver, controller, period=spec.period, state_wait=spec.state_wait, ring=ring)
-    except NativeUnavailable as error:
-        _tick_note = f"python (compiled tick unavailable: {error})"
-        return HzdController(tracker, spec.config), hardware, None
+
+def _compiled(spec: LoopSpec, tracker: GaitTracker, hardware, ring):
+    global _tick_note
+    from hzd_core.native.controller import NativeController
+    from hzd_core.native.driver import NativeDriver
+    from hzd_core.native.tick import NativeTick
+
+    controller = NativeController(tracker, spec.config)
+    driver = NativeDriver(hardware)
+    tick = NativeTick(driver, controller, period=spec.period, state_wait=spec.state_wait, ring=ring)
     _tick_note = "compiled"
     return controller, driver, tick
 

@@ -588,7 +588,7 @@ def test_amber_torque_mode_sends_the_clamped_torque(native_rig):
     give_state(driver, peer, "amber_torque", 1)
     driver.write([1000.0, -1000.0, 2.0, 0.0])
     command = next_command(peer, "amber_torque")
-    limit = HARDWARE["amber"].transmission._torque_clamp
+    limit = HARDWARE["amber"].transmission.torque_clamp
     assert command.mode is amber.CommandMode.TORQUE
     assert command.setpoints == pytest.approx((limit, -limit, 2.0, 0.0), rel=1e-6)
 
