@@ -227,3 +227,40 @@ def test_the_assembled_derivatives_are_those_of_automatic_differentiation():
     spans = sorted((s.start, s.stop) for spans in problem.constraints.groups.values() for s in spans)
     assert spans[0][0] == 0 and spans[-1][1] == problem.lbg.size
     assert all(a[1] == b[0] for a, b in zip(spans, spans[1:], strict=False))
+
+
+def test_the_saltation_terms_hessian_is_the_derivative_of_the_objectives_gradient():
+    """The full NLP's objective (issue 16): its Lagrangian Hessian at lam_g = 0 (the torques' diagonal and the
+    surrogate's numeric block, the impact Jacobian solved inside the saltation matrix, derivatives by the
+    implicit-function theorem) against central differences of its gradient (CasADi's AD through the solve),
+    over the 96 entries the saltation matrix depends on and the torques; zero elsewhere. (The constraints
+    are the torque-only NLP's, checked above; CasADi's own MX Hessian through the solve takes 30 s.)"""
+    import casadi as ca
+
+    problem = nlp.AtalanteGaitProblem(build_model(), num_intervals=2, with_saltation=True)
+    rng = np.random.default_rng(1)
+    z = problem.stepping_guess() + 0.01 * rng.normal(size=problem.layout.size)
+    problem.fill_lifted(z)
+    parameters, lam_f = np.array([0.7, 1.3, 2.0]), 0.8
+    index = problem._saltation_hessian.index
+    assert index.size == 96
+    active = np.concatenate([index, np.sort(problem.layout.indices("u").ravel())])
+    derivatives = problem._derivatives
+
+    def gradient(point):
+        return np.array(derivatives["grad_f"](point, parameters)[1]).ravel()
+
+    step = 1e-5
+    differences = np.zeros((active.size, active.size))
+    for j, column in enumerate(active):
+        plus, minus = z.copy(), z.copy()
+        plus[column] += step
+        minus[column] -= step
+        differences[:, j] = ((gradient(plus) - gradient(minus)) / (2 * step))[active]
+    ours = np.array(ca.densify(derivatives["hess_lag"](z, parameters, lam_f, np.zeros(problem.lbg.size))))
+    block = ours[np.ix_(active, active)]
+    expected = lam_f * 0.5 * (differences + differences.T)
+    np.testing.assert_allclose(block + np.triu(block, 1).T, expected, rtol=0, atol=1e-6 * np.abs(expected).max())
+    ours[np.ix_(active, active)] = 0.0
+    assert not ours.any()
+    assert not np.delete(gradient(z), active).any()

@@ -27,21 +27,25 @@ impulse is in the friction pyramid with its centre of pressure in the sole, the 
 lifts off. Periodicity ``x_0 = Delta(x_N)`` is imposed on all 36 coordinates; the translation
 in ``shift`` is what makes it hold "up to the forward/lateral position".
 
-Saltation: exactly as for AMBER. ``J_Delta`` uses the exact impact Jacobian, a lifted block of
-variables defined by ``K(q-) M = -dG/dx-`` (implicit-function theorem, no inverse), ``F-`` /
-``F+`` are the trajectory's own ``(dq, ddq)`` at the last / first node. ``S_e`` stays an expression
-of the ~740 variables it depends on (not lifted) and the Schatten-2p surrogate of ``sigma_max^2``
-is minimised; its exact Hessian (dense over those variables) is evaluated numerically by
-:class:`hzd_core.trajopt.atalante_surrogate.SaltationSurrogateHessian`. :func:`atalante_gait_metrics` reports the
-true ``sigma_max`` with ``J_Delta`` obtained independently, by AD of the reset map.
+Saltation: ``J_Delta`` uses the exact impact Jacobian ``X = d(dq+, Lambda)/dx-``, which
+``K(q-) X = -dG/dx-`` defines (implicit-function theorem), ``F-`` / ``F+`` are the trajectory's own
+``(dq, ddq)`` at the last / first node. ``S_e`` is a function of the 96 variables it depends on (the
+last node's ``q, dq, ddq``, the first node's ``dq, ddq``, the impulse) with ``X`` solved inside it, and
+the Schatten-2p surrogate of ``sigma_max^2`` is minimised; its exact Hessian (dense over those 96) is
+evaluated numerically by :class:`hzd_core.trajopt.atalante_surrogate.SaltationSurrogateHessian` with
+:class:`~hzd_core.trajopt.atalante_surrogate.ImplicitSaltation`. Up to session 8 ``X`` was lifted as 864
+variables with 864 constraints (as AMBER's still is): ``S_e`` then depended on ~740 variables, MUMPS
+factorised a dense front of ~1140 rows twice an iteration (0.17 s) and a paper-weight gait took 30-44 s;
+solved inside, the factorisations take 25 ms an iteration and the whole process 13-15 s, the same optima
+(issue 16). :func:`atalante_gait_metrics` reports the true ``sigma_max`` with ``J_Delta`` obtained
+independently, by AD of the reset map.
 
 Building (issue 16): as AMBER's, from small SX pieces (:mod:`hzd_core.trajopt.assembly`) -- a node, a
 node's outputs, an interval, the step's ends -- whose Jacobians and Lagrangian Hessians are derived on the
 piece and scattered into the NLP's: the same rows in the same order and the same derivatives as the flat
-formulation (checked to round-off), built in ~4 s instead of ~8.5 s (the torque-only NLP 1.2 s instead of
-4.5 s). Most of what is left is the single-copy impact-Jacobian rows (~2.5 s) and the surrogate's numeric
-Hessian (~0.9 s). Not cached on disk: the flat SX Functions serialised to 383 MB and took 4.3 s to load;
-the pieces' boundary Hessian alone is 1.3 M instructions.
+formulation (checked to round-off); the torque-only NLP in ~1.2 s, the full one in ~4.5 s, of which ~3 s
+are the surrogate's derivatives (the impact's residual Jacobian differentiated twice: third derivatives of
+the mass matrix). Not cached on disk: the model, so every Function, depends on the wearer.
 
 Solving: IPOPT, exact Hessian, MUMPS; a continuation as for AMBER: the torque-only gait (1, 0)
 from a kinematic stepping guess, then the requested weights warm-started from it.
@@ -66,7 +70,7 @@ from hzd_core.models.atalante_symbolic import AtalanteSymbolic
 from hzd_core.plan_result import common_metrics
 from hzd_core.saltation import SaltationTerms, largest_singular_value, schatten_norm
 from hzd_core.trajopt.assembly import NOT_A_CONSTRAINT, ConstraintRows, PieceAssembly, add_collocation_intervals, split
-from hzd_core.trajopt.atalante_surrogate import SaltationSurrogateHessian, schatten_value
+from hzd_core.trajopt.atalante_surrogate import ImplicitSaltation, SaltationSurrogateHessian, schatten_value
 from hzd_core.trajopt.layout import VariableLayout
 from hzd_core.trajopt.solve import GaitNlp, GaitSolution, IterationReporter, gait_solution, run_ipopt
 
@@ -201,8 +205,6 @@ class AtalanteGaitProblem(GaitNlp):
         layout.add("T", 1)
         layout.add("alpha", m, DEGREE + 1)
         layout.add("impulse", 6)
-        if self.with_saltation:     # the lifted impact Jacobian comes last (the torque-only NLP is a prefix)
-            layout.add("impact_jacobian", n + 6, 2 * n)
         return layout
 
     def _build(self):
@@ -250,8 +252,7 @@ class AtalanteGaitProblem(GaitNlp):
                                         for group, size, lower, upper in boundary_groups])
         boundary_columns = np.concatenate(
             [index["q"][:, 0], index["dq"][:, 0], index["q"][:, K - 1], index["dq"][:, K - 1], index["T"],
-             alpha_columns, index["impulse"]]
-            + ([index["impact_jacobian"].ravel(order="F")] if self.with_saltation else []))
+             alpha_columns, index["impulse"]])
         assembly.add("boundary", boundary, columns=[boundary_columns], rows=[boundary_rows])
 
         weights = np.full(K, 2.0)
@@ -269,29 +270,24 @@ class AtalanteGaitProblem(GaitNlp):
         hessian = assembly.hessian(lam_g) + torque_hessian
         surrogate_squared = ca.MX(0)
         if self.with_saltation:
-            salt_inputs = [index["q"][:, K - 1], index["dq"][:, K - 1], index["ddq"][:, K - 1], index["dq"][:, 0],
-                           index["ddq"][:, 0], index["impact_jacobian"].ravel(order="F")]
-            salt_syms = [ca.SX.sym(name, len(columns)) for name, columns in
-                         zip(("qN", "dqN", "ddqN", "dq0", "ddq0", "sensitivity"), salt_inputs, strict=True)]
-            S_top = self._saltation(*salt_syms[:5], ca.reshape(salt_syms[5], n + 6, 2 * n))
-            self.saltation_top_fn = ca.Function("saltation_top", salt_syms[:5] + [ca.reshape(salt_syms[5], n + 6,
-                                                                                               2 * n)], [S_top])
-            # S_top as a function of the decision entries it depends on (sorted): w = x[salt_index]
-            natural = np.concatenate(salt_inputs)
-            used = np.unique(np.array(ca.jacobian_sparsity(ca.vec(S_top), ca.vertcat(*salt_syms)).get_triplet()[1],
-                                      dtype=int))
-            salt_index = np.unique(natural[used])
-            position = {int(z): j for j, z in enumerate(salt_index)}
-            w = ca.SX.sym("w", salt_index.size)
-            entries = [w[position[int(z)]] if int(z) in position else ca.SX(0) for z in natural]
-            stacked, offset = [], 0
-            for columns in salt_inputs:
-                stacked.append(ca.vertcat(*entries[offset:offset + len(columns)]))
-                offset += len(columns)
-            s_w = ca.vec(self.saltation_top_fn(*stacked[:5], ca.reshape(stacked[5], n + 6, 2 * n)))
-            saltation_of_w = ca.Function("saltation_of_w", [w], [s_w])
-            self._saltation_hessian = SaltationSurrogateHessian(layout.size, salt_index, saltation_of_w, S_top.shape,
+            salt_syms = [ca.SX.sym(name, n) for name in ("qN", "dqN", "ddqN", "dq0", "ddq0")]
+            sensitivity = ca.SX.sym("sensitivity", n + 6, 2 * n)
+            S_top = self._saltation(*salt_syms, sensitivity)
+            self.saltation_top_fn = ca.Function("saltation_top", [*salt_syms, sensitivity], [S_top])
+            # S_top as a function of the decision entries it depends on, w = x[salt_index] (sorted), through the
+            # impact Jacobian X that K(q-) X = -dG/dx- defines, solved inside (not lifted as 864 variables with
+            # 864 constraints, as up to session 8: the KKT matrix's dense block is over these 96 entries instead
+            # of ~740, and its factorisation 25 ms instead of 170 ms an iteration; issue 16)
+            natural = np.concatenate([index["q"][:, K - 1], index["dq"][:, K - 1], index["ddq"][:, K - 1],
+                                      index["dq"][:, 0], index["ddq"][:, 0], index["impulse"]])
+            salt_index = np.sort(natural)
+            implicit = self._implicit_saltation(natural, salt_index)
+            self._saltation_hessian = SaltationSurrogateHessian(layout.size, salt_index, implicit, S_top.shape,
                                                                 self.schatten_p)
+            # the objective's S_top(w) (its value and gradient): MX, the 24 x 24 solve one node
+            w = ca.MX.sym("w", salt_index.size)
+            kkt, rhs, saltation = implicit.functions
+            saltation_of_w = ca.Function("saltation_of_w", [w], [saltation(w, -ca.solve(kkt(w), rhs(w)))])
             s_top = ca.reshape(saltation_of_w(x[salt_index.tolist()]), *S_top.shape)
             # S_e / kappa is O(1) (kappa: ||S_e|| of the guess); kappa^2 phi(S_e / kappa) = phi(S_e)
             bottom = ca.horzcat(ca.MX.zeros(1, 2 * n), 1 / kappa)
@@ -348,10 +344,10 @@ class AtalanteGaitProblem(GaitNlp):
         """The step's ends -> (Function, [(group, size, lower, upper)] in output order)."""
         kin, n = self.kin, self.kin.n
         m = n - 6
-        sizes = [n, n, n, n, 1, m * (DEGREE + 1), 6] + ([(n + 6) * 2 * n] if self.with_saltation else [])
+        sizes = [n, n, n, n, 1, m * (DEGREE + 1), 6]
         w, parameters = ca.SX.sym("w", int(sum(sizes))), ca.SX.sym("p", 3)
         pieces = split(w, sizes)
-        q0, dq0, qN, dqN, T, alpha, impulse = pieces[:7]
+        q0, dq0, qN, dqN, T, alpha, impulse = pieces
         alpha = ca.reshape(alpha, m, DEGREE + 1)
         groups, outputs = [], []
 
@@ -368,7 +364,7 @@ class AtalanteGaitProblem(GaitNlp):
         add("guard_crossing", (kin.jacobian[SWING](qN) @ dqN)[2], -ca.inf, -MIN_IMPACT_SPEED)
         # reset and periodicity x_0 = Delta(x_N), without an inverse
         add("periodicity_q", q0 - kin.position_reset(qN))
-        residual, residual_jacobian = kin.impact.residual(qN, dqN, ca.DM(kin.relabel) @ dq0, impulse)
+        residual, _ = kin.impact.residual(qN, dqN, ca.DM(kin.relabel) @ dq0, impulse)
         add("periodicity_dq", residual)
         normal, cone = self._wrench_rows(impulse)
         add("impulse_normal", normal, 0.0, ca.inf)
@@ -377,9 +373,6 @@ class AtalanteGaitProblem(GaitNlp):
         step_length = kin.sole_position[SWING](qN)[0] - kin.sole_position[STANCE](qN)[0]
         add("step_length", step_length, *STEP_LENGTH_RANGE)
         add("mean_speed", step_length / T, *SPEED_RANGE)
-        if self.with_saltation:
-            # exact impact Jacobian M: K(q-) M = -dG/d(q-, dq-)
-            add("impact_jacobian", kin.impact.kkt(qN) @ ca.reshape(pieces[7], n + 6, 2 * n) + residual_jacobian)
         return ca.Function("boundary_constraints", [w, parameters], [ca.vertcat(*outputs)]), groups
 
     def _wrench_rows(self, wrench):
@@ -403,6 +396,21 @@ class AtalanteGaitProblem(GaitNlp):
                                     guard_height=lambda q: kin.sole_position[SWING](q)[2], relabel=kin.relabel,
                                     q_minus=qN, F_minus=ca.vertcat(dqN, ddqN), F_plus=ca.vertcat(dq0, ddq0),
                                     impact_jacobian=sensitivity)
+
+    def _implicit_saltation(self, natural, salt_index) -> ImplicitSaltation:
+        """vec(S_top) of ``w = x[salt_index]`` (sorted) through the impact Jacobian X that ``K(q-) X = -dG/dx-``
+        defines, ``natural`` the same entries as (qN, dqN, ddqN, dq0, ddq0, impulse)."""
+        kin, n = self.kin, self.kin.n
+        w = ca.SX.sym("w", salt_index.size)
+        qN, dqN, ddqN, dq0, ddq0, impulse = ca.vertsplit(w[np.searchsorted(salt_index, natural).tolist()],
+                                                         [0, n, 2 * n, 3 * n, 4 * n, 5 * n, 5 * n + 6])
+        _, residual_jacobian = kin.impact.residual(qN, dqN, ca.DM(kin.relabel) @ dq0, impulse)
+        x = ca.SX.sym("X", *residual_jacobian.shape)
+        kkt = ca.Function("impact_kkt_of_w", [w], [kin.impact.kkt(qN)])
+        rhs = ca.Function("impact_rhs_of_w", [w], [residual_jacobian])
+        saltation = ca.Function("saltation_of_w_x", [w, x], [ca.vec(self.saltation_top_fn(qN, dqN, ddqN, dq0, ddq0,
+                                                                                          x))])
+        return ImplicitSaltation(saltation, kkt, rhs)
 
     def _box_bounds(self):
         model, layout, K = self.model, self.layout, self.num_nodes
@@ -506,17 +514,12 @@ class AtalanteGaitProblem(GaitNlp):
         return impulse, -np.linalg.solve(np.array(impact.kkt(qN)), jacobian)
 
     def fill_lifted(self, flat) -> None:
-        """Set the lifted variables (impulse, impact Jacobian M) consistently with the trajectory."""
-        if not self.with_saltation:
-            self.layout.set(flat, "impulse", self._impulse(flat))
-            return
-        impulse, sensitivity = self._impact_values(flat)
-        self.layout.set(flat, "impulse", impulse)
-        self.layout.set(flat, "impact_jacobian", sensitivity)
+        """Set the lifted variable (the impulse) consistently with the trajectory."""
+        self.layout.set(flat, "impulse", self._impulse(flat))
 
     @property
     def torque_problem(self) -> AtalanteGaitProblem:
-        """The same NLP without the saltation blocks (a prefix of this one): the (w1, 0) stage, fast."""
+        """The same NLP without the saltation term (the same variables and constraints): the (w1, 0) stage, fast."""
         if not self.with_saltation:
             return self
         if self._torque_problem is None and self._torque_factory is not None:
@@ -528,7 +531,7 @@ class AtalanteGaitProblem(GaitNlp):
         return self._torque_problem
 
     def lift(self, prefix: np.ndarray, multipliers=None, kappa=None):
-        """A torque-only solution extended to this NLP: lifted blocks filled, their multipliers zero."""
+        """A torque-only solution as a start of this NLP (the same variables and constraints; the impulse refilled)."""
         flat = np.zeros(self.layout.size)
         flat[:prefix.size] = prefix
         self.fill_lifted(flat)

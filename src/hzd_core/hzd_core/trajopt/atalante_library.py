@@ -27,10 +27,10 @@ weights asked for is taken.
 
 File: an uncompressed-member-size-checked ``.npz`` (a zip of ``.npy`` arrays, read without pickle):
 ``header`` (UTF-8 JSON as uint8: format, per NLP kind its layout signature, the entries' wearer,
-weights, targets and figures) and per kind ``<kind>_x``, ``<kind>_lam_x`` (the torque-only prefix of
-the decision vector and of its bound multipliers; the lifted impact blocks are recomputed from the
-trajectory) and ``<kind>_lam_g``, float32. Anything wrong with the file raises :class:`LibraryError`
-with the reason; the planner logs it and solves cold.
+weights, targets and figures) and per kind ``<kind>_x``, ``<kind>_lam_x`` (the decision vector and its
+bound multipliers; the impulse is recomputed from the trajectory) and ``<kind>_lam_g``, float32.
+Anything wrong with the file raises :class:`LibraryError` with the reason; the planner logs it and
+solves cold.
 
 ``$HZD_ATALANTE_LIBRARY``: another library file, or ``off``. Build (or rebuild after a change of the
 NLP) with ``python -m hzd_core.trajopt.atalante_library build`` (see :func:`build_library`).
@@ -113,12 +113,6 @@ def signature(problem) -> dict:
             "schatten_p": int(problem.schatten_p), "gains": [float(problem.kp), float(problem.kd)],
             "blocks": [[name, int(layout.slice(name).start), int(layout.slice(name).stop)] for name in layout.names()],
             "groups": {name: int(sum(s.stop - s.start for s in spans)) for name, spans in rows.groups.items()}}
-
-
-def prefix_size(problem) -> int:
-    """Entries store the decision vector without the lifted impact Jacobian (recomputed from the trajectory)."""
-    names = problem.layout.names()
-    return problem.layout.slice("impact_jacobian").start if "impact_jacobian" in names else problem.layout.size
 
 
 def weight_coordinate(w1: float, w2: float) -> float:
@@ -323,15 +317,8 @@ def _entry(raw, signatures, arrays, counts) -> LibraryEntry:
         if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
             raise LibraryError(f"{kind} signature without {key}")
         sizes[key] = value
-    blocks = sig.get("blocks")
-    prefix = sizes["variables"]
-    if isinstance(blocks, list):
-        for block in blocks:
-            if isinstance(block, list) and len(block) == 3 and block[0] == "impact_jacobian" \
-                    and isinstance(block[1], int) and 0 < block[1] <= prefix:
-                prefix = block[1]
     vectors = {}
-    for name, size in (("x", prefix), ("lam_x", prefix), ("lam_g", sizes["constraints"])):
+    for name, size in (("x", sizes["variables"]), ("lam_x", sizes["variables"]), ("lam_g", sizes["constraints"])):
         array = arrays.get(f"{kind}_{name}")
         if array is None or array.dtype != np.float32 or array.ndim != 2 or array.shape[1] != size:
             raise LibraryError(f"{kind}_{name} missing or not float32 (entries x {size})")
@@ -456,11 +443,10 @@ def build_library(out, *, subjects=None, weights=DEFAULT_WEIGHTS, time_limit: fl
             if failures:
                 print(f"SKIPPED {label}: {'; '.join(failures)}", flush=True)
                 continue
-            prefix = prefix_size(problem)
             library.entries.append(LibraryEntry(
                 kind=kind, subject=mapping, w1=float(w1), w2=float(w2), targets=targets,
                 objective=float(solution.objective), iterations=int(solution.iterations),
-                x=solution.variables[:prefix].copy(), lam_x=solution.multipliers[0][:prefix].copy(),
+                x=solution.variables.copy(), lam_x=solution.multipliers[0].copy(),
                 lam_g=solution.multipliers[1].copy()))
             if verbose:
                 print(f"{label}: {solution.iterations} it, {solution.wall_time:.1f} s, objective "
@@ -485,14 +471,9 @@ def _nearest_any_wearer(library, problem, w1, w2, targets):
 
 
 def _entry_guess(problem, entry):
-    prefix = prefix_size(problem)
-    guess = np.zeros(problem.layout.size)
-    guess[:prefix] = entry.x
-    guess = np.clip(guess, problem.lbx, problem.ubx)
-    problem.fill_lifted(guess)
-    lam_x = np.zeros(problem.layout.size)
-    lam_x[:prefix] = entry.lam_x
-    return guess, (lam_x, entry.lam_g.copy())
+    guess = np.clip(entry.x, problem.lbx, problem.ubx)
+    problem.fill_lifted(guess)          # the impulse of the (float32-rounded) trajectory
+    return guess, (entry.lam_x.copy(), entry.lam_g.copy())
 
 
 def main(argv=None) -> int:

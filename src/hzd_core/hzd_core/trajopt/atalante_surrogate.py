@@ -6,17 +6,19 @@ with ``S = [S_top; e_last^T / kappa]`` and only ``S_top`` variable.
 Why a numeric Hessian, and why not lifted: ``S_top`` has 36 x 37 = 1332 entries. Lifting them
 (and, on top, the Gram matrix) as NLP variables made the objective's Hessian a dense block over
 those variables, and MUMPS factorised a dense front of ~2000 rows in every IPOPT iteration:
-2.2 s an iteration, 270 s a gait. ``S_top`` is a function of only ~740 decision variables ``w``
-(the pre-/post-impact node states and the dq+ rows of the lifted impact Jacobian), so the NLP
-keeps ``S_top(w)`` as an expression and :class:`SaltationSurrogateHessian` returns the exact
-Hessian of ``kappa^2 phi(S_top(w) / kappa)`` over ``w`` by the chain rule,
+2.2 s an iteration, 270 s a gait. ``S_top`` is a function of only 96 decision variables ``w`` (the
+pre-/post-impact node states and the impulse; the impact Jacobian is solved inside, see
+:class:`ImplicitSaltation`), so the NLP keeps ``S_top(w)`` as a function and
+:class:`SaltationSurrogateHessian` returns the exact Hessian of ``kappa^2 phi(S_top(w) / kappa)`` over
+``w`` by the chain rule,
 
     H_w = J^T H_phi J + sum_ij (d phi / d S_ij) d^2 S_ij / dw^2,     J = d vec(S_top) / dw,
 
 with ``J^T H_phi J`` computed in the directions ``J`` (:func:`schatten_hessian_in_directions`,
-never forming the 1332 x 1332 ``H_phi``) and the second term by CasADi AD of the scalar
-``<G, S_top(w)>`` for the numeric weights ``G``. The KKT matrix then has a dense ~740 block
-instead: ~0.2 s an iteration.
+never forming the 1332 x 1332 ``H_phi``) and the second term from the saltation's own derivatives for
+the numeric weights ``G``. The KKT matrix then has a dense 96 x 96 block: ~30 ms an evaluation, ~25 ms
+of linear algebra an iteration. (Up to session 8 the impact Jacobian was lifted and ``w`` had ~740
+entries: a dense ~740 block, 0.17 s of linear algebra an iteration.)
 """
 
 from __future__ import annotations
@@ -186,28 +188,116 @@ class _BufferedOutputs:
         return results
 
 
+class ExplicitSaltation:
+    """``vec(S_top)(w)`` given as one CasADi Function of ``w``: its value, Jacobian and ``d^2 <G, S_top> / dw^2``."""
+
+    def __init__(self, saltation: ca.Function):
+        # the symbols of the function's kind (an MX one may hold a linear solve that SX would expand)
+        w = (ca.MX if saltation.is_a("MXFunction") else ca.SX).sym("w", saltation.size1_in(0))
+        s_w = saltation(w)
+        # the Jacobian stays sparse (2 % nonzeros for Atalante): schatten_hessian_in_directions uses that
+        self._values = _BufferedOutputs(ca.Function("saltation_and_jacobian", [w], [s_w, ca.jacobian(s_w, w)]),
+                                        sparse_outputs=(1,))
+        weights = type(w).sym("G", s_w.shape[0])
+        self._curvature = _BufferedOutputs(ca.Function("saltation_curvature", [w, weights],
+                                                    [ca.hessian(ca.dot(weights, s_w), w)[0]]))
+
+    def values(self, w):
+        """(vec S_top, d vec S_top / dw as a scipy CSC matrix)."""
+        return self._values(w)
+
+    def curvature(self, w, weights) -> np.ndarray:
+        """d^2 <weights, vec S_top> / dw^2 (dense)."""
+        return self._curvature(w, weights)[0]
+
+
+class ImplicitSaltation:
+    """``vec(S_top)(w) = F(w, X(w))`` with ``X`` the solution of ``K(w) X + R(w) = 0`` (``K`` square), ``F``
+    and ``R`` affine in ``X``: the exoskeleton's saltation matrix from its impact Jacobian ``X = d(dq+,
+    Lambda)/dx-``, which the impact's KKT matrix ``K(q-)`` defines (implicit-function theorem).
+
+    Why not one Function of ``w`` with the solve inside: CasADi's MX derivatives through the solve took
+    60 ms (Jacobian) + 95 ms (curvature) an evaluation and 8 s to build. Here every derivative is of SX
+    expressions in ``(w, X)`` with ``X`` an independent symbol, and the solve is numeric (24 x 24):
+
+        dS/dw = F_w + F_X D,          D = dX/dw = -K^{-1} c_w,          c(w, X) = vec(K(w) X + R(w)),
+        d^2 <G, S>/dw^2 = L_ww + L_wX D + D^T L_Xw     (L = <G, F> + <mu, c>,  K^T mu = -F_X^T G),
+
+    the adjoint ``mu`` cancelling the second derivative of ``X`` and ``L_XX = 0`` because ``F`` and ``c`` are
+    affine in ``X`` (checked when built). ``saltation(w, X)``, ``kkt(w)`` and ``rhs(w)``: SX Functions.
+    """
+
+    def __init__(self, saltation: ca.Function, kkt: ca.Function, rhs: ca.Function):
+        self.functions = (kkt, rhs, saltation)
+        w = ca.SX.sym("w", saltation.size1_in(0))
+        size, columns = rhs.size_out(0)
+        x = ca.SX.sym("X", size, columns)
+        self.shape = (size, columns)
+        s, c = saltation(w, x), ca.vec(kkt(w) @ x + rhs(w))
+        x_vec = ca.vec(x)
+        self._system = _BufferedOutputs(ca.Function("implicit_system", [w], [kkt(w), rhs(w)]))
+        self._first = _BufferedOutputs(ca.Function("implicit_first", [w, x], [s, ca.jacobian(s, w),
+                                                                                 ca.jacobian(s, x_vec),
+                                                                                 ca.jacobian(c, w)]),
+                                       sparse_outputs=(1, 2, 3))
+        weights, adjoint = ca.SX.sym("G", s.shape[0]), ca.SX.sym("mu", c.shape[0])
+        lagrangian = ca.dot(weights, s) + ca.dot(adjoint, c)
+        # L_Xw from the X-gradient (K and F_X: no derivative of R in it), 10x faster to derive than d/dX of the
+        # w-gradient; L_ww by CasADi's hessian (third derivatives of the mass matrix through R: ~1 s)
+        gradient_x = ca.gradient(lagrangian, x_vec)
+        if ca.jacobian(gradient_x, x_vec).nnz():
+            raise ValueError("ImplicitSaltation needs S and the implicit equation affine in X")
+        self._second = _BufferedOutputs(ca.Function("implicit_second", [w, x, weights, adjoint],
+                                                    [ca.hessian(lagrangian, w)[0], ca.jacobian(gradient_x, w)]),
+                                        sparse_outputs=(1,))
+        self._point = None          # (w, K, X, F_X, D) of the last values() call, for curvature() at that w
+
+    def solution(self, w) -> np.ndarray:
+        """X(w), numerically."""
+        kkt, rhs = self._system(w)
+        return -np.linalg.solve(kkt, rhs)
+
+    def values(self, w):
+        """(vec S_top, d vec S_top / dw, dense)."""
+        w = np.array(w, dtype=float)
+        kkt, rhs = self._system(w)
+        x = -np.linalg.solve(kkt, rhs)
+        s, s_w, s_x, c_w = self._first(w, x.ravel(order="F"))
+        rows, columns = self.shape
+        # D: each column of c_w is vec of a (rows x columns) block; K^{-1} acts on its rows
+        blocks = c_w.toarray().reshape(rows, columns * w.size, order="F")
+        change = -np.linalg.solve(kkt, blocks).reshape(rows * columns, w.size, order="F")
+        self._point = (w, kkt, x, s_x, change)
+        return s, s_w.toarray() + s_x @ change
+
+    def curvature(self, w, weights) -> np.ndarray:
+        """d^2 <weights, vec S_top> / dw^2 (dense), along the solution X(w)."""
+        if self._point is None or not np.array_equal(self._point[0], w):
+            self.values(w)
+        _, kkt, x, s_x, change = self._point
+        rows, columns = self.shape
+        adjoint = -np.linalg.solve(kkt.T, (s_x.T @ weights).reshape(rows, columns, order="F"))
+        l_ww, l_xw = self._second(w, x.ravel(order="F"), weights, adjoint.ravel(order="F"))
+        cross = (l_xw.T @ change)
+        return l_ww + cross + cross.T
+
+
 class SaltationSurrogateHessian(ca.Callback):
     """(z, kappa, factor) -> upper triangle of factor * Hessian_z of kappa^2 phi(S_top(z) / kappa).
 
-    ``saltation`` is the SX Function ``w -> vec(S_top)`` of the entries ``w = z[index]`` (sorted) that
-    S_top depends on; only they get Hessian entries, a dense block over them. ``size``: len(z).
+    ``saltation``: ``w -> vec(S_top)`` of the entries ``w = z[index]`` (sorted) that S_top depends on, as an
+    :class:`ExplicitSaltation`, an :class:`ImplicitSaltation` or a CasADi Function (made explicit); only they get
+    Hessian entries, a dense block over them. ``size``: len(z).
     """
 
-    def __init__(self, size: int, index, saltation: ca.Function, shape, p: int,
+    def __init__(self, size: int, index, saltation, shape, p: int,
                  name: str = "saltation_surrogate_hessian"):
         ca.Callback.__init__(self)
         self.p = int(p)
         self.size = int(size)
         self.shape = tuple(shape)
         self.index = np.asarray(index, dtype=int)
-        w = ca.SX.sym("w", self.index.size)
-        s_w = saltation(w)
-        # the Jacobian stays sparse (2 % nonzeros for Atalante): schatten_hessian_in_directions uses that
-        self._values = _BufferedOutputs(ca.Function("saltation_and_jacobian", [w], [s_w, ca.jacobian(s_w, w)]),
-                                        sparse_outputs=(1,))
-        weights = ca.SX.sym("G", s_w.shape[0])
-        self._curvature = _BufferedOutputs(ca.Function("saltation_curvature", [w, weights],
-                                                    [ca.hessian(ca.dot(weights, s_w), w)[0]]))
+        self.saltation = ExplicitSaltation(saltation) if isinstance(saltation, ca.Function) else saltation
         first, second = np.triu_indices(self.index.size)
         self._sparsity = ca.Sparsity.triplet(self.size, self.size, self.index[first].tolist(),
                                              self.index[second].tolist())
@@ -241,14 +331,14 @@ class SaltationSurrogateHessian(ca.Callback):
 
     def hessian_block(self, w: np.ndarray, kappa: float) -> np.ndarray:
         """The dense Hessian over ``w`` = z[index] of kappa^2 phi(S_top(w) / kappa)."""
-        values, jacobian = self._values(w)
+        values, jacobian = self.saltation.values(w)
         s_top = values.reshape(self.shape, order="F") / kappa
         bottom = np.zeros((1, self.shape[1]))
         bottom[0, -1] = 1.0 / kappa
         directions = jacobian / kappa                                  # d vec(S_top / kappa) / dw
         gauss = kappa**2 * schatten_hessian_in_directions(s_top, bottom, self.p, directions)
         weights = kappa * schatten_gradient_numeric(s_top, bottom, self.p).ravel(order="F")
-        return gauss + self._curvature(w, weights)[0]
+        return gauss + self.saltation.curvature(w, weights)
 
     # CasADi's buffer interface: numpy reads the inputs and writes the 266 k nonzeros in place
     # (building a DM from them cost 25 ms an evaluation)
