@@ -52,5 +52,23 @@ cd "$WS"
 colcon build --base-paths "${base_paths[@]}" --symlink-install --event-handlers console_cohesion- summary+ \
   --cmake-args -DBUILD_TESTING=OFF -Wno-dev
 
+# Built once per model / source here rather than in the first user's process (issue 16): the AMBER NLP in
+# the on-disk NLP cache (a first hzd-plan then takes ~1.2 s instead of ~2-2.5 s) and the compiled 1 kHz
+# tick (~1.5 s of gcc). Each lands in the user's cache directory, keyed by content; a failure only costs
+# the first process that time.
+step "preparing the AMBER NLP cache and the compiled controller tick"
+if ! (set +u; source "$WS/env.sh" >/dev/null 2>&1; python - <<'PY'
+from hzd_core import native
+from hzd_core.planning import warm_up
+
+print("  ", warm_up("amber3m"))
+ready, why = native.available()
+print("   compiled tick:", "ready" if ready else f"not available ({why})")
+PY
+)
+then
+  echo "   (not prepared: the first planning or control process builds what it needs)"
+fi
+
 echo
 echo "setup finished in $(( $(date +%s) - started )) s; use it with: source ros2_ws/env.sh"

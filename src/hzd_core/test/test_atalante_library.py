@@ -150,11 +150,14 @@ def test_weightings_below_the_minimum_ratio_are_one_problem_for_the_nearest_entr
 
 def test_the_shipped_library_loads_and_covers_the_issue_weightings():
     shipped = library.GaitLibrary.load(library.LIBRARY_FILE)
-    assert library.LIBRARY_FILE.stat().st_size < 600_000
+    assert library.LIBRARY_FILE.stat().st_size < 1_000_000         # 5 x 5 wearers + the empty one: 0.82 MB
     weights = {(entry.w1, entry.w2) for entry in shipped.entries}
-    assert {(1.0, 1e-3), (1e-6, 1e6), (0.0, 1e6)} <= weights
+    assert {(1.0, 0.0), (1.0, 1e-3), (1e-6, 1e6)} <= weights
+    # (0, 1e6) is at weight distance 0 from the (1e-6, 1e6) entries
+    assert library.weight_coordinate(0.0, 1e6) in {library.weight_coordinate(*w) for w in weights}
     assert any(entry.subject is None for entry in shipped.entries)
-    assert len({(entry.subject or {}).get("height") for entry in shipped.entries}) >= 3
+    wearers = {(entry.subject["height"], entry.subject["mass"]) for entry in shipped.entries if entry.subject}
+    assert len({h for h, _ in wearers}) >= 5 and len({m for _, m in wearers}) >= 5
 
 
 def test_the_shipped_library_matches_this_nlp():

@@ -61,11 +61,15 @@ MIN_RATIO = 1e-12           # w1 / w2 below this: the same problem (see the docs
 MAX_FILE_BYTES = 8 << 20          # a library is a few hundred kB; refuse to read anything near this
 MAX_MEMBER_BYTES = 8 << 20
 TARGET_TOLERANCE = 1e-9
-# The library's default grid: the empty exoskeleton and wearers at the corners and centre of the fit range,
-# the issue's weightings and the torque-only gait; default step targets.
-DEFAULT_HEIGHTS = (1.50, 1.70, 1.90)
-DEFAULT_MASSES = (40.0, 70.0, 100.0)
-DEFAULT_WEIGHTS = ((1.0, 0.0), (1.0, 1e-3), (1e-6, 1e6), (0.0, 1e6))
+# The library's default grid: the empty exoskeleton and a 5 x 5 grid of wearers over the fit range (every
+# wearer within 0.18 of an entry in the distance below), the issue's weightings and the torque-only gait;
+# default step targets. (The paper-weight solve's iterations grow with that distance: 54 / 115-134 / 140 /
+# 166-189 / 180-196 at 0.14 / 0.19 / 0.21 / 0.25 / 0.32 from a 3 x 3 grid's entries, issue 16.)
+DEFAULT_HEIGHTS = (1.50, 1.60, 1.70, 1.80, 1.90)
+DEFAULT_MASSES = (40.0, 55.0, 70.0, 85.0, 100.0)
+# (0, 1e6) needs no entries of its own: to the distance it is the same problem as (1e-6, 1e6) (8-45 it from
+# the same wearer's entry); without them the 5 x 5 grid's file is 0.82 MB instead of 0.99
+DEFAULT_WEIGHTS = ((1.0, 0.0), (1.0, 1e-3), (1e-6, 1e6))
 
 log = logging.getLogger(__name__)
 

@@ -23,13 +23,11 @@ entries: a dense ~740 block, 0.17 s of linear algebra an iteration.)
 
 from __future__ import annotations
 
-import contextlib
-import ctypes
-from functools import lru_cache
-
 import casadi as ca
 import numpy as np
 from scipy import sparse
+
+from hzd_core.trajopt.blas_threads import single_threaded
 
 
 def schatten_value(s_top, s_bottom, p: int):
@@ -101,51 +99,6 @@ def schatten_hessian_in_directions(s_top: np.ndarray, s_bottom: np.ndarray, p: i
     d2g = 2.0 * p * (directions.T @ vectors)
     d2g = 0.5 * (d2g + d2g.T)                                    # symmetric up to round-off
     return (1.0 / p) * g ** (1.0 / p - 1) * d2g + (1.0 / p) * (1.0 / p - 1) * g ** (1.0 / p - 2) * np.outer(dg, dg)
-
-
-# ---------------------------------------------------------------------- numpy's BLAS threads
-# numpy's OpenBLAS (a pool of its own, beside the one MUMPS uses) with its default two threads made the
-# callback 2x slower inside IPOPT on the 2-core machine (0.12-0.14 s against 0.05-0.08 s an evaluation at
-# load 3.3-3.9, issue 16): its 37 x 37 blocks and 26 k x 37 products are too small to share, and its
-# worker spins against MUMPS's. One thread for the evaluation, the caller's setting restored after it.
-_OPENBLAS_SETTERS = (("scipy_openblas_get_num_threads64_", "scipy_openblas_set_num_threads64_"),
-                     ("openblas_get_num_threads64_", "openblas_set_num_threads64_"),
-                     ("openblas_get_num_threads", "openblas_set_num_threads"))
-
-
-@lru_cache(maxsize=1)
-def _numpy_openblas():
-    """(get, set) of the thread count of the OpenBLAS numpy loaded, or None (another BLAS, not found)."""
-    try:
-        with open("/proc/self/maps") as maps:
-            paths = {line.split()[-1] for line in maps if "openblas" in line and "numpy" in line}
-    except OSError:
-        return None
-    for path in sorted(paths):
-        try:
-            library = ctypes.CDLL(path)
-        except OSError:
-            continue
-        for getter, setter in _OPENBLAS_SETTERS:
-            if hasattr(library, getter) and hasattr(library, setter):
-                return getattr(library, getter), getattr(library, setter)
-    return None
-
-
-@contextlib.contextmanager
-def single_threaded_numpy_blas():
-    """numpy's OpenBLAS on one thread inside the block (a no-op where it cannot be found)."""
-    functions = _numpy_openblas()
-    if functions is None:
-        yield
-        return
-    get, set_threads = functions
-    previous = get()
-    set_threads(1)
-    try:
-        yield
-    finally:
-        set_threads(previous)
 
 
 class _BufferedOutputs:
@@ -352,7 +305,9 @@ class SaltationSurrogateHessian(ca.Callback):
         if factor == 0.0:
             out[:] = 0.0
             return 0
-        with single_threaded_numpy_blas():
+        # numpy's OpenBLAS with two threads made the callback 2x slower inside IPOPT (0.12-0.14 s against
+        # 0.05-0.08 s an evaluation at load 3.3-3.9): its blocks are too small to share (issue 16)
+        with single_threaded("numpy"):
             block = self.hessian_block(z[self.index], kappa)
         np.multiply(block.ravel()[self._pick_flat], factor, out=out)
         return 0

@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from hzd_core.trajopt.blas_threads import single_threaded
+
 
 @dataclass
 class GaitSolution:
@@ -117,7 +119,8 @@ def run_ipopt(solvers, reporter: IterationReporter, *, guess, parameters, bounds
     solver = solvers[0] if multipliers is None else solvers[1]
     warm = {} if multipliers is None else {"lam_x0": multipliers[0], "lam_g0": multipliers[1]}
     start = time.perf_counter()
-    result = solver(x0=guess, p=parameters, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **warm)
+    with single_threaded("casadi"):          # MUMPS's BLAS: see hzd_core.trajopt.blas_threads
+        result = solver(x0=guess, p=parameters, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **warm)
     wall = time.perf_counter() - start
     stats = solver.stats()
     return IpoptRun(
