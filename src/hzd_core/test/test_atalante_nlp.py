@@ -264,3 +264,14 @@ def test_the_saltation_terms_hessian_is_the_derivative_of_the_objectives_gradien
     ours[np.ix_(active, active)] = 0.0
     assert not ours.any()
     assert not np.delete(gradient(z), active).any()
+
+
+@pytest.mark.slow
+def test_the_cold_path_of_a_saltation_heavy_weighting_goes_through_the_balanced_gait():
+    """Without a start, (0, 1) is solved torque-only -> balanced (w2 / w1 = 1e-3) -> (0, 1), each stage from the
+    one before (issue 16, session 9: the direct path reached worse local optima; 5 nodes, ~35 s)."""
+    problem = nlp.AtalanteGaitProblem(build_model(), num_intervals=2, with_saltation=True)
+    heavy = problem.solve(w1=0.0, w2=1.0, time_limit=120.0)
+    assert [stage["weights"] for stage in heavy.stages] == [[1.0, 0.0], [1.0 / nlp.BALANCED_RATIO, 1.0], [0.0, 1.0]]
+    assert heavy.converged and all(stage["status"] == "Solve_Succeeded" for stage in heavy.stages)
+    assert heavy.iterations == sum(stage["iterations"] for stage in heavy.stages)

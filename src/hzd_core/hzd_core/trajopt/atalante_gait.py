@@ -47,8 +47,10 @@ formulation (checked to round-off); the torque-only NLP in ~1.2 s, the full one 
 are the surrogate's derivatives (the impact's residual Jacobian differentiated twice: third derivatives of
 the mass matrix). Not cached on disk: the model, so every Function, depends on the wearer.
 
-Solving: IPOPT, exact Hessian, MUMPS; a continuation as for AMBER: the torque-only gait (1, 0)
-from a kinematic stepping guess, then the requested weights warm-started from it.
+Solving: IPOPT, exact Hessian, MUMPS; from the nearest gait of the shipped library
+(:mod:`hzd_core.trajopt.atalante_library`), else a continuation: the torque-only gait (1, 0) from a
+kinematic stepping guess, then, for weightings with w2 / w1 above BALANCED_RATIO, the balanced (1, 1e-3)
+gait, then the requested weights, each warm-started from the stage before.
 """
 
 from __future__ import annotations
@@ -98,6 +100,7 @@ BASE_BOUNDS = {"z": (0.6, 1.1), "roll": (-0.3, 0.3), "pitch": (-0.3, 0.3), "yaw"
 STANCE, SWING = "right_sole", "left_sole"
 WIDE = 1e3
 NEIGHBOUR_BOUND_PUSH = 1e-3           # IPOPT's warm-start bound pushes from a gait library entry (see __init__)
+BALANCED_RATIO = 1e-3                 # w2 / w1 of the balanced gait, the cold path's middle stage above it
 
 
 AtalanteGaitSolution = GaitSolution      # the one solution type of every gait NLP
@@ -590,22 +593,43 @@ class AtalanteGaitProblem(GaitNlp):
         torque_bounds = torque.bounds_for(step_duration=step_duration, step_length=step_length, speed=speed)
         if w2 == 0:
             return torque._run(w1, w2, guess, *torque_bounds, time_limit, progress)
-        first = torque._run(1.0, 0.0, guess, *torque_bounds, time_limit, progress)
+        runs = [torque._run(1.0, 0.0, guess, *torque_bounds, time_limit, progress)]
+        first = runs[0]
         guess, multipliers, kappa = self.lift(first.variables if first.converged else guess,
                                               first.multipliers if first.converged else None)
-        offset = first.iterations + 1
-        shifted = None if progress is None else (
-            lambda i, f, inf, elapsed: progress(i + offset, f, inf, elapsed + first.wall_time))
-        second = self._run(w1, w2, guess, *bounds, max(time_limit - first.wall_time, 1e-3), shifted,
-                           multipliers, kappa=kappa)
-        second.stages = [
-            {"weights": [1.0, 0.0], "status": first.status, "iterations": first.iterations,
-             "wall_time": first.wall_time},
-            {"weights": [float(w1), float(w2)], "status": second.status, "iterations": second.iterations,
-             "wall_time": second.wall_time}]
-        second.iterations += first.iterations
-        second.wall_time += first.wall_time
-        return second
+        from_balanced = False
+        if w1 == 0 or w2 / w1 > BALANCED_RATIO:
+            # a saltation-heavy weighting through the balanced gait: straight from the torque gait, IPOPT
+            # reached worse local optima (||S_e|| 4.16 / 4.94 for the empty exoskeleton / a 1.58 m wearer at
+            # (1e-6, 1e6), against 2.63 / 2.80 through (1, 1e-3), the optimum the lifted formulation reached
+            # directly in 431 it; session 9, issue 16)
+            balanced = self._run(1.0 / BALANCED_RATIO, 1.0, guess, *bounds, self._time_left(time_limit, runs),
+                                 self._shifted(progress, runs), multipliers, kappa=kappa)
+            runs.append(balanced)
+            if balanced.converged:      # from another problem's solution: IPOPT's start pushed inside as for a
+                guess, multipliers, kappa = balanced.variables, balanced.multipliers, None     # library entry
+                from_balanced = True
+        final = self._run(w1, w2, guess, *bounds, self._time_left(time_limit, runs), self._shifted(progress, runs),
+                          multipliers, kappa=kappa, from_neighbour=from_balanced)
+        runs.append(final)
+        weights = [[1.0, 0.0]] + [[1.0 / BALANCED_RATIO, 1.0]] * (len(runs) - 2) + [[float(w1), float(w2)]]
+        final.stages = [{"weights": stage_weights, "status": run.status, "iterations": run.iterations,
+                         "wall_time": run.wall_time} for stage_weights, run in zip(weights, runs, strict=True)]
+        final.iterations = sum(run.iterations for run in runs)
+        final.wall_time = sum(run.wall_time for run in runs)
+        return final
+
+    @staticmethod
+    def _time_left(time_limit: float, runs) -> float:
+        return max(time_limit - sum(run.wall_time for run in runs), 1e-3)
+
+    @staticmethod
+    def _shifted(progress, runs):
+        """``progress`` continued after the earlier stages (iterations and time counted on)."""
+        if progress is None:
+            return None
+        offset, elapsed = sum(run.iterations + 1 for run in runs), sum(run.wall_time for run in runs)
+        return lambda i, f, inf, seconds: progress(i + offset, f, inf, seconds + elapsed)
 
     def _run(self, w1, w2, guess, lbx, ubx, lbg, ubg, time_limit, progress, multipliers=None,
              kappa=None, from_neighbour=False) -> AtalanteGaitSolution:
