@@ -37,8 +37,8 @@ evaluated numerically by :class:`hzd_core.trajopt.atalante_surrogate.SaltationSu
 variables with 864 constraints (as AMBER's still is): ``S_e`` then depended on ~740 variables, MUMPS
 factorised a dense front of ~1140 rows twice an iteration (0.17 s) and a paper-weight gait took 30-44 s;
 solved inside, the factorisations take 25 ms an iteration, a paper-weight process 6-16 s from the gait
-library, and from the same start IPOPT reaches the same optimum (issue 16). :func:`atalante_gait_metrics` reports the true ``sigma_max`` with ``J_Delta`` obtained
-independently, by AD of the reset map.
+library, and from the same start IPOPT reaches the same optimum (issue 16). :func:`atalante_gait_metrics`
+reports the true ``sigma_max`` with ``J_Delta`` obtained independently, by AD of the reset map.
 
 Building (issue 16): as AMBER's, from small SX pieces (:mod:`hzd_core.trajopt.assembly`) -- a node, a
 node's outputs, an interval, the step's ends -- whose Jacobians and Lagrangian Hessians are derived on the
