@@ -81,6 +81,7 @@ def test_the_implicit_saltation_equals_automatic_differentiation_through_the_sol
         value, jacobian = implicit.values(w)
         expected_value, expected_jacobian = explicit.values(w)
         np.testing.assert_allclose(value, expected_value, rtol=1e-12, atol=1e-13)
+        np.testing.assert_allclose(implicit.value(w), expected_value.ravel(), rtol=1e-12, atol=1e-13)
         np.testing.assert_allclose(jacobian, expected_jacobian.toarray(), rtol=1e-11, atol=1e-12)
         np.testing.assert_allclose(implicit.curvature(w, weights), explicit.curvature(w, weights),
                                    rtol=1e-10, atol=1e-11)

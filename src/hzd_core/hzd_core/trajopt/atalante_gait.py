@@ -492,13 +492,11 @@ class AtalanteGaitProblem(GaitNlp):
         return q
 
     def saltation_scale(self, flat) -> float:
-        """kappa for a guess: its ||S_e||_2, so the lifted S_e / kappa starts O(1)."""
+        """kappa for a guess (its impulse filled): its ||S_e||_2, so S_e / kappa starts O(1)."""
         if not self.with_saltation:
             return 1.0
-        layout = self.layout
-        q, dq, ddq = (layout.get(flat, name) for name in ("q", "dq", "ddq"))
-        _, sensitivity = self._impact_values(flat)
-        s_top = np.array(self.saltation_top_fn(q[:, -1], dq[:, -1], ddq[:, -1], dq[:, 0], ddq[:, 0], sensitivity))
+        callback = self._saltation_hessian
+        s_top = callback.saltation.value(np.asarray(flat)[callback.index]).reshape(callback.shape, order="F")
         matrix = np.vstack([s_top, np.eye(1, s_top.shape[1], s_top.shape[1] - 1)])
         return max(largest_singular_value(matrix), 1.0)
 
@@ -506,15 +504,6 @@ class AtalanteGaitProblem(GaitNlp):
         """The plastic impulse at the last node (exact when the trajectory is feasible)."""
         q, dq = self.layout.get(flat, "q"), self.layout.get(flat, "dq")
         return self.kin.impact.impulse(q[:, -1], dq[:, -1])
-
-    def _impact_values(self, flat):
-        """(impulse, impact Jacobian M) consistent with the trajectory in ``flat``."""
-        layout, impact = self.layout, self.kin.impact
-        q, dq = layout.get(flat, "q"), layout.get(flat, "dq")
-        qN, dqN = q[:, -1], dq[:, -1]
-        impulse = self._impulse(flat)
-        jacobian = np.array(impact.residual(qN, dqN, self.kin.relabel @ dq[:, 0], impulse)[1])
-        return impulse, -np.linalg.solve(np.array(impact.kkt(qN)), jacobian)
 
     def fill_lifted(self, flat) -> None:
         """Set the lifted variable (the impulse) consistently with the trajectory."""

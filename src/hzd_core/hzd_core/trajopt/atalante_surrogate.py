@@ -205,16 +205,21 @@ class ImplicitSaltation:
                                         sparse_outputs=(1,))
         self._point = None          # (w, K, X, F_X, D) of the last values() call, for curvature() at that w
 
-    def solution(self, w) -> np.ndarray:
-        """X(w), numerically."""
+    def _solution(self, w):
+        """(K(w), X(w)), numerically."""
         kkt, rhs = self._system(w)
-        return -np.linalg.solve(kkt, rhs)
+        return kkt, -np.linalg.solve(kkt, rhs)
+
+    def value(self, w) -> np.ndarray:
+        """vec S_top(w) alone (no derivatives)."""
+        w = np.array(w, dtype=float)
+        _, x = self._solution(w)
+        return np.array(self.functions[2](w, x)).ravel()
 
     def values(self, w):
         """(vec S_top, d vec S_top / dw, dense)."""
         w = np.array(w, dtype=float)
-        kkt, rhs = self._system(w)
-        x = -np.linalg.solve(kkt, rhs)
+        kkt, x = self._solution(w)
         s, s_w, s_x, c_w = self._first(w, x.ravel(order="F"))
         rows, columns = self.shape
         # D: each column of c_w is vec of a (rows x columns) block; K^{-1} acts on its rows
