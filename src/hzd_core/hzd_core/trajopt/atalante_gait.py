@@ -522,16 +522,12 @@ class AtalanteGaitProblem(GaitNlp):
                                                        with_saltation=False)
         return self._torque_problem
 
-    def lift(self, prefix: np.ndarray, multipliers=None, kappa=None):
-        """A torque-only solution as a start of this NLP (the same variables and constraints; the impulse refilled)."""
-        flat = np.zeros(self.layout.size)
-        flat[:prefix.size] = prefix
+    def lift(self, start: np.ndarray, multipliers=None, kappa=None):
+        """A torque-only solution as a start of this NLP (the same variables and constraints since the impact
+        Jacobian is no longer lifted): a copy with the impulse refilled, and its kappa."""
+        flat = np.array(start, dtype=float)
         self.fill_lifted(flat)
         kappa = self.saltation_scale(flat) if kappa is None else kappa
-        if multipliers is not None:
-            lam_x, lam_g = multipliers
-            multipliers = (np.concatenate([lam_x, np.zeros(self.layout.size - lam_x.size)]),
-                           np.concatenate([lam_g, np.zeros(self.lbg.size - lam_g.size)]))
         return flat, multipliers, kappa
 
     # ------------------------------------------------------------------ solve
