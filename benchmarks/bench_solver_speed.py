@@ -101,7 +101,10 @@ def amber_hzd_plan(repeat: int, warm_cache: Path, domain: int, folder: Path) -> 
         cold.append(run_hzd_plan(arguments, empty, domain, folder, timeout=300))
     run_hzd_plan(arguments, warm_cache, domain, folder, timeout=300)       # fills the warm cache
     warm = [run_hzd_plan(arguments, warm_cache, domain, folder, timeout=300) for _ in range(repeat)]
-    return {"empty_nlp_cache": cold, "warm_nlp_cache": warm}
+    # (1, 1) is a gait library entry (one short solve from it); (1, 0.3) is between two (two solves)
+    between = ["--robot", "amber3m", "--w1", "1", "--w2", "0.3"]
+    off_grid = [run_hzd_plan(between, warm_cache, domain, folder, timeout=300) for _ in range(repeat)]
+    return {"empty_nlp_cache": cold, "warm_nlp_cache": warm, "warm_nlp_cache_between_entries": off_grid}
 
 
 # ---------------------------------------------------------------------- the planner node
@@ -304,15 +307,17 @@ def _difference(run: dict, reference: dict) -> dict:
 def report(results: dict) -> None:
     rows = []
     plan = results.get("hzd_plan_amber", {})
-    for label, key in (("empty NLP cache", "empty_nlp_cache"), ("warm NLP cache", "warm_nlp_cache")):
+    for label, key in (("(1, 1), empty NLP cache", "empty_nlp_cache"), ("(1, 1), warm NLP cache", "warm_nlp_cache"),
+                       ("(1, 0.3), warm NLP cache", "warm_nlp_cache_between_entries")):
         if key not in plan:
             continue
         walls = [run["wall"] for run in plan[key]]
         first = plan[key][-1]
-        rows.append((f"hzd-plan amber3m (1, 1), {label}", _seconds(statistics.median(walls)),
+        rows.append((f"hzd-plan amber3m {label}", _seconds(statistics.median(walls)),
                      f"min {min(walls):.2f} s of {len(walls)}; build {first.get('build_time', 0):.2f} s, "
                      f"solve {first.get('solve_time', 0):.2f} s, {first.get('iterations')} it, "
-                     f"objective {first.get('objective')}", "< 1.5 s"))
+                     f"objective {first.get('objective')}; from {first.get('initial_point')}",
+                     "< 1.5 s" if key != "warm_nlp_cache_between_entries" else ""))
     planner = results.get("planner", {})
     for label, key in (("empty NLP cache", "empty_nlp_cache"), ("warm NLP cache", "warm_nlp_cache")):
         if key not in planner:

@@ -17,6 +17,7 @@ from hzd_core.human import HumanSubject
 from hzd_core.planning import PlanRequest, plan_gait
 from hzd_core.trajopt import atalante_gait as nlp
 from hzd_core.trajopt import atalante_library as library
+from hzd_core.trajopt import gait_library
 
 # The cheap case: the torque-only NLP on 7 nodes (seconds to build and solve). The library mechanism is the
 # same for every NLP kind, node count and weighting; the shipped file's full-NLP entries are checked
@@ -76,7 +77,7 @@ def _damaged(damage, source, path):
 
 
 EXPECTED = {"missing": "cannot be read", "garbage": "damaged", "truncated": "damaged",
-            "other_format": "not a 'hzd-atalante-gait-library 1' file", "other_layout": "another NLP layout"}
+            "other_format": "not a 'hzd-gait-library 1' file", "other_layout": "another NLP layout"}
 
 
 @pytest.mark.parametrize("damage", list(EXPECTED))
@@ -243,6 +244,6 @@ def test_the_loader_refuses_a_well_formed_file_with_a_wrong_header_with_a_librar
 def test_the_loader_refuses_oversized_members_before_reading_them():
     buffer = io.BytesIO()
     with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as archive:
-        archive.writestr("header.npy", b"\0" * (library.MAX_MEMBER_BYTES + 1))
+        archive.writestr("header.npy", b"\0" * (gait_library.MAX_MEMBER_BYTES + 1))
     with pytest.raises(library.LibraryError, match="uncompressed"):
         library.GaitLibrary.from_bytes(buffer.getvalue())

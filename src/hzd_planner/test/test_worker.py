@@ -10,6 +10,8 @@ from hzd_planner.worker import serve_one, solve_request
 
 def test_a_spare_solver_process_warms_up_then_answers_its_one_job(tmp_path, monkeypatch):
     monkeypatch.setenv("HZD_NLP_CACHE_DIR", str(tmp_path / "nlp"))        # inherited by the spawned process
+    # without the gait library a request goes the continuation's way, whose first stage the warm-up solves
+    monkeypatch.setenv("HZD_AMBER_LIBRARY", "off")
     context = multiprocessing.get_context("spawn")
     jobs_out, jobs_in = context.Pipe(duplex=False)
     answers_out, answers_in = context.Pipe(duplex=False)

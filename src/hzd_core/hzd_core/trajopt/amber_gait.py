@@ -452,8 +452,12 @@ class AmberGaitProblem(GaitNlp):
 
     # ------------------------------------------------------------------ solve
     def solve(self, *, w1: float, w2: float, guess=None, step_duration=None, step_length=None, speed=None,
-              time_limit: float = 60.0, progress=None) -> GaitSolution:
+              time_limit: float = 60.0, progress=None, multipliers=None, kappa=None) -> GaitSolution:
         """Solve for the weights (w1, w2) and the optional targets.
+
+        With a ``guess`` one IPOPT run from it: warm-started with ``multipliers`` ``(lam_x, lam_g)`` when
+        given (a solved neighbour's, e.g. a library entry's), with the saltation scale ``kappa`` (default:
+        the guess's own, :meth:`saltation_scale`).
 
         Without a ``guess`` the solve is a two-stage continuation: the torque-only HZD gait (1, 0) from
         the reference guess, then the requested weights from that gait. The saltation cost is strongly
@@ -464,12 +468,13 @@ class AmberGaitProblem(GaitNlp):
         ``reused``; its wall time is then not this request's).
         """
         with self._lock:     # one IPOPT instance per problem: solves of one problem are serialised
-            return self._solve(w1, w2, guess, step_duration, step_length, speed, time_limit, progress)
+            if guess is not None:
+                bounds = self.bounds_for(step_duration=step_duration, step_length=step_length, speed=speed)
+                return self._run(w1, w2, guess, *bounds, time_limit, progress, multipliers, kappa=kappa)
+            return self._solve(w1, w2, step_duration, step_length, speed, time_limit, progress)
 
-    def _solve(self, w1, w2, guess, step_duration, step_length, speed, time_limit, progress) -> GaitSolution:
+    def _solve(self, w1, w2, step_duration, step_length, speed, time_limit, progress) -> GaitSolution:
         bounds = self.bounds_for(step_duration=step_duration, step_length=step_length, speed=speed)
-        if guess is not None:
-            return self._run(w1, w2, guess, *bounds, time_limit, progress)
         if step_length is None and speed is not None and step_duration is not None:
             step_length = speed * step_duration
         targets = (step_duration, step_length, speed)

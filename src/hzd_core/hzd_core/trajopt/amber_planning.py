@@ -5,6 +5,7 @@ request's robot name (:data:`hzd_core.models.MODEL_FILES`)."""
 
 from __future__ import annotations
 
+import logging
 import time
 
 import numpy as np
@@ -21,6 +22,9 @@ from hzd_core.plan_result import (
 
 DEFAULT_NUM_NODES = 21
 MAX_STEP_LENGTH = 0.8          # m: the leg's reach
+INDEPENDENT_CHECKS = ("periodicity_error", "saltation_consistency")     # metrics held to CHECK_TOLERANCE
+
+log = logging.getLogger(__name__)
 
 
 def request_problems(request) -> list[str]:
@@ -60,7 +64,12 @@ def _consistency_problems(request, v_low, v_high) -> list[str]:
 
 
 def plan(request, progress=None) -> PlanResult:
-    """Solve the planar gait NLP for a validated request; a PlanResult (a gait only when every check passes)."""
+    """Solve the planar gait NLP for a validated request; a PlanResult (a gait only when every check passes).
+
+    Without an ``initial_guess`` the solve starts from the shipped gait library's entries on either side of
+    the request's weighting (:mod:`hzd_core.trajopt.amber_library`); where none fits, or no start gives a
+    gait that passes the checks, by the continuation from the torque-only gait.
+    """
     from hzd_core.models.amber import planar_model
     from hzd_core.trajopt.amber_gait import gait_problem
 
@@ -68,27 +77,79 @@ def plan(request, progress=None) -> PlanResult:
     problem = gait_problem(planar_model(request.robot),
                            num_intervals=((request.num_nodes or DEFAULT_NUM_NODES) - 1) // 2)
     build_time = time.perf_counter() - start
-    guess = None if request.initial_guess is None else guess_from_gait(problem, request.initial_guess)
-    solution = problem.solve(w1=request.w1, w2=request.w2, guess=guess, step_duration=request.step_duration,
-                             step_length=request.step_length, speed=request.speed,
-                             time_limit=request.time_limit, progress=progress)
+    targets = dict(step_duration=request.step_duration, step_length=request.step_length, speed=request.speed)
+    solve = dict(w1=request.w1, w2=request.w2, **targets, progress=progress)
+    if request.initial_guess is not None:
+        guess = guess_from_gait(problem, request.initial_guess)
+        solution, source = problem.solve(guess=guess, time_limit=request.time_limit, **solve), "initial_guess"
+    else:
+        solution, source = solve_from_library(problem, request.time_limit, solve)
     wall = time.perf_counter() - start
     metrics = gait_metrics(problem, solution)
-    metrics.update(wall_time=wall, build_time=build_time, solve_time=solution.wall_time)
-    return checked_result(solution, metrics, ("periodicity_error", "saltation_consistency"),
+    metrics.update(wall_time=wall, build_time=build_time, solve_time=solution.wall_time, initial_point=source)
+    return checked_result(solution, metrics, INDEPENDENT_CHECKS,
                           lambda: solution_to_gait(problem, solution, request, metrics), wall)
 
 
+def solve_from_library(problem, time_limit: float, solve: dict):
+    """(solution, where it started): the best checked gait from the library's starts
+    (:func:`hzd_core.trajopt.amber_library.starts`), else the continuation from the torque-only gait."""
+    from hzd_core.plan_result import check_failures
+    from hzd_core.trajopt import amber_library
+
+    targets = {key: solve[key] for key in ("step_duration", "step_length", "speed")}
+    starts, source = amber_library.starts(problem, solve["w1"], solve["w2"], targets)
+    best, stages, spent, iterations = None, [], 0.0, 0
+    progress = solve["progress"]
+    for start in starts:
+        offset, elapsed = iterations, spent
+
+        def shifted(i, f, inf, t, offset=offset, elapsed=elapsed):
+            progress(i + offset, f, inf, t + elapsed)
+
+        solution = problem.solve(**{**solve, "progress": None if progress is None else shifted},
+                                 guess=start.guess, multipliers=start.multipliers, kappa=start.kappa,
+                                 time_limit=max(time_limit - spent, 1e-3))
+        spent, iterations = spent + solution.wall_time, iterations + solution.iterations
+        failures = check_failures(solution, gait_metrics(problem, solution), INDEPENDENT_CHECKS)
+        passed = solution.converged and not failures
+        stages.append({"weights": [float(solve["w1"]), float(solve["w2"])], "start": start.label(),
+                       "status": solution.status if not failures else "checks_failed",
+                       "iterations": solution.iterations, "wall_time": solution.wall_time,
+                       "objective": float(solution.objective)})
+        if passed and (best is None or solution.objective < best.objective):
+            best, kept = solution, start.label()
+    if best is not None:
+        best.iterations, best.wall_time, best.stages = iterations, spent, stages
+        if len(starts) == 1:
+            return best, f"library entry {kept}"
+        return best, f"{source}; kept the gait from {kept}"
+    if starts:
+        log.warning("no gait from the %s passed its checks; solving by the continuation", source)
+        source = f"the {source} gave no gait that passes the checks"
+    solution = problem.solve(**solve, time_limit=max(time_limit - spent, 1e-3))
+    solution.wall_time += spent
+    solution.iterations += iterations
+    solution.stages = stages + solution.stages
+    return solution, f"torque-only gait (continuation; {source})"
+
+
 def warm_up(robot: str = "amber3m") -> str:
-    """Load (or build) the default NLP and solve the first continuation stage, the torque-only gait from the
-    reference guess, which every default request starts with (it does not depend on the weights)."""
+    """Load (or build) the default NLP, read the gait library, and solve the first continuation stage (the
+    torque-only gait from the reference guess, which requests with step targets start from)."""
     from hzd_core.models.amber import planar_model
+    from hzd_core.trajopt import amber_library
     from hzd_core.trajopt.amber_gait import gait_problem
+    from hzd_core.trajopt.gait_library import LibraryError
 
     problem = gait_problem(planar_model(robot), num_intervals=(DEFAULT_NUM_NODES - 1) // 2)
     status = problem.warm_up()
+    try:
+        library = f"gait library of {len(amber_library.load_library(robot).entries)} gaits"
+    except LibraryError as error:
+        library = f"no gait library ({error})"
     label = "AMBER" if robot == "amber3m" else robot
-    return f"{label} NLP cache {problem.cache_status}, torque-only stage {status}"
+    return f"{label} NLP cache {problem.cache_status}, {library}, torque-only stage {status}"
 
 
 def gait_metrics(problem, solution) -> dict:

@@ -25,12 +25,7 @@ relative, four decades under IPOPT's tolerance (1e-8), so those weightings are o
 took 3 iterations, from a grid neighbour's (0, 1e6) entry 92-207). On a tie the entry with the very
 weights asked for is taken.
 
-File: an uncompressed-member-size-checked ``.npz`` (a zip of ``.npy`` arrays, read without pickle):
-``header`` (UTF-8 JSON as uint8: format, per NLP kind its layout signature, the entries' wearer,
-weights, targets and figures) and per kind ``<kind>_x``, ``<kind>_lam_x`` (the decision vector and its
-bound multipliers; the impulse is recomputed from the trajectory) and ``<kind>_lam_g``, float32.
-Anything wrong with the file raises :class:`LibraryError` with the reason; the planner logs it and
-solves cold.
+The file format and its checks: :mod:`hzd_core.trajopt.gait_library` (shared with AMBER's library).
 
 ``$HZD_ATALANTE_LIBRARY``: another library file, or ``off``. Build (or rebuild after a change of the
 NLP) with ``python -m hzd_core.trajopt.atalante_library build`` (see :func:`build_library`).
@@ -39,28 +34,32 @@ NLP) with ``python -m hzd_core.trajopt.atalante_library build`` (see :func:`buil
 from __future__ import annotations
 
 import argparse
-import io
-import json
 import logging
 import math
-import os
 import sys
 import time
-import zipfile
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-FORMAT = "hzd-atalante-gait-library 1"
+from hzd_core.trajopt import gait_library as shared
+from hzd_core.trajopt.gait_library import (  # noqa: F401 -- re-exported: this module's API since the first library
+    KINDS,
+    MIN_RATIO,
+    WEIGHT_DECADES,
+    GaitLibrary,
+    LibraryEntry,
+    LibraryError,
+    WarmStart,
+    problem_kind,
+    same_targets,
+    signature,
+    wearer_coordinates,
+    weight_coordinate,
+)
+
 LIBRARY_FILE = Path(__file__).resolve().parent.parent / "models" / "atalante_gait_library.npz"
 ENVIRONMENT_VARIABLE = "HZD_ATALANTE_LIBRARY"
-KINDS = ("full", "torque")
-WEIGHT_DECADES = 3.0
-MIN_RATIO = 1e-12           # w1 / w2 below this: the same problem (see the docstring)
-MAX_FILE_BYTES = 8 << 20          # a library is a few hundred kB; refuse to read anything near this
-MAX_MEMBER_BYTES = 8 << 20
-TARGET_TOLERANCE = 1e-9
 # The library's default grid: the empty exoskeleton and a 5 x 5 grid of wearers over the fit range (every
 # wearer within 0.18 of an entry in the distance below), the issue's weightings and the torque-only gait;
 # default step targets. (The paper-weight solve's iterations grow with that distance: 54 / 115-134 / 140 /
@@ -74,278 +73,10 @@ DEFAULT_WEIGHTS = ((1.0, 0.0), (1.0, 1e-3), (1e-6, 1e6))
 log = logging.getLogger(__name__)
 
 
-class LibraryError(ValueError):
-    """The library file is missing, damaged or not for this code; the message says which."""
-
-
-@dataclass(frozen=True)
-class LibraryEntry:
-    kind: str
-    subject: dict | None
-    w1: float
-    w2: float
-    targets: dict
-    objective: float
-    iterations: int
-    x: np.ndarray
-    lam_x: np.ndarray
-    lam_g: np.ndarray
-
-    def label(self) -> str:
-        wearer = ("empty exoskeleton" if self.subject is None
-                  else f"{self.subject['height']:.2f} m, {self.subject['mass']:.0f} kg")
-        return f"({self.w1:g}, {self.w2:g}), {wearer}"
-
-
-@dataclass(frozen=True)
-class WarmStart:
-    guess: np.ndarray
-    multipliers: tuple[np.ndarray, np.ndarray]
-    entry: LibraryEntry
-    distance: float
-
-
-# ---------------------------------------------------------------------- keys and distances
-def problem_kind(problem) -> str:
-    return "full" if problem.with_saltation else "torque"
-
-
-def signature(problem) -> dict:
-    """What an entry's vectors must agree with: the NLP's variable blocks, constraint groups and options."""
-    layout, rows = problem.layout, problem.constraints
-    return {"variables": int(layout.size), "constraints": int(problem.lbg.size), "num_nodes": int(problem.num_nodes),
-            "schatten_p": int(problem.schatten_p), "gains": [float(problem.kp), float(problem.kd)],
-            "blocks": [[name, int(layout.slice(name).start), int(layout.slice(name).stop)] for name in layout.names()],
-            "groups": {name: int(sum(s.stop - s.start for s in spans)) for name, spans in rows.groups.items()}}
-
-
-def weight_coordinate(w1: float, w2: float) -> float:
-    if w2 <= 0:
-        return math.log10(1.0 / MIN_RATIO)      # torque-only entries are only compared among themselves
-    return math.log10(max(w1 / w2, MIN_RATIO))
-
-
-def wearer_coordinates(subject: dict | None) -> np.ndarray | None:
-    from hzd_core import human
-
-    if subject is None:
-        return None
-    height, mass = float(subject["height"]), float(subject["mass"])
-    thigh = float(subject.get("thigh_length") or human.THIGH_FRACTION * height)
-    shank = float(subject.get("shank_length") or human.SHANK_FRACTION * height)
-    (h_low, h_high), (m_low, m_high) = human.HEIGHT_RANGE, human.MASS_RANGE
-    tolerance = 2 * human.LENGTH_TOLERANCE
-    return np.array([(height - h_low) / (h_high - h_low), (mass - m_low) / (m_high - m_low),
-                     (thigh / (human.THIGH_FRACTION * height) - 1) / tolerance,
-                     (shank / (human.SHANK_FRACTION * height) - 1) / tolerance])
-
-
-def same_targets(a: dict, b: dict) -> bool:
-    for key in ("step_duration", "step_length", "speed"):
-        x, y = a.get(key), b.get(key)
-        if (x is None) != (y is None) or (x is not None and abs(x - y) > TARGET_TOLERANCE):
-            return False
-    return True
-
-
-# ---------------------------------------------------------------------- the file
-class GaitLibrary:
-    def __init__(self, signatures: dict, entries: list[LibraryEntry], built: dict | None = None):
-        self.signatures = signatures
-        self.entries = entries
-        self.built = built or {}
-
-    # ------------------------------------------------------------------ reading
-    @classmethod
-    def load(cls, path) -> GaitLibrary:
-        """The library in ``path``; LibraryError (with the reason) for anything but a valid file."""
-        path = Path(path)
-        try:
-            size = path.stat().st_size
-        except OSError as error:
-            raise LibraryError(f"gait library {path} cannot be read: {error.strerror or error}") from None
-        if size > MAX_FILE_BYTES:
-            raise LibraryError(f"gait library {path} is {size} bytes, more than a library can be ({MAX_FILE_BYTES})")
-        try:
-            data = path.read_bytes()
-        except OSError as error:
-            raise LibraryError(f"gait library {path} cannot be read: {error.strerror or error}") from None
-        return cls.from_bytes(data, source=str(path))
-
-    @classmethod
-    def from_bytes(cls, data: bytes, source: str = "gait library") -> GaitLibrary:
-        try:
-            arrays = _read_arrays(data)
-            return cls._from_arrays(arrays)
-        except LibraryError as error:
-            raise LibraryError(f"{source}: {error}") from None
-        except Exception as error:  # noqa: BLE001 -- zip/npy parsing of arbitrary bytes: any failure is "damaged"
-            raise LibraryError(f"{source} is damaged ({type(error).__name__}: {error})") from None
-
-    @classmethod
-    def _from_arrays(cls, arrays: dict) -> GaitLibrary:
-        header_bytes = arrays.get("header")
-        if header_bytes is None or header_bytes.dtype != np.uint8 or header_bytes.ndim != 1:
-            raise LibraryError("no header")
-        header = json.loads(header_bytes.tobytes().decode("utf-8"))
-        if not isinstance(header, dict) or header.get("format") != FORMAT:
-            raise LibraryError(f"not a {FORMAT!r} file")
-        signatures, raw_entries = header.get("signatures"), header.get("entries")
-        if not isinstance(signatures, dict) or not isinstance(raw_entries, list):
-            raise LibraryError("header without signatures or entries")
-        entries, counts = [], dict.fromkeys(KINDS, 0)
-        for raw in raw_entries:
-            entry = _entry(raw, signatures, arrays, counts)
-            entries.append(entry)
-        for kind, count in counts.items():
-            if count and arrays[f"{kind}_x"].shape[0] != count:
-                raise LibraryError(f"{kind}: {arrays[f'{kind}_x'].shape[0]} rows for {count} entries")
-        built = header.get("built")
-        return cls(signatures, entries, built if isinstance(built, dict) else {})
-
-    # ------------------------------------------------------------------ writing
-    def to_bytes(self) -> bytes:
-        arrays, records = {}, []
-        for kind in KINDS:
-            chosen = [entry for entry in self.entries if entry.kind == kind]
-            if not chosen:
-                continue
-            for name in ("x", "lam_x", "lam_g"):
-                arrays[f"{kind}_{name}"] = np.array([getattr(entry, name) for entry in chosen], dtype=np.float32)
-            for row, entry in enumerate(chosen):
-                records.append({"kind": kind, "row": row, "subject": entry.subject, "w1": entry.w1, "w2": entry.w2,
-                                "targets": entry.targets, "objective": entry.objective,
-                                "iterations": entry.iterations})
-        header = {"format": FORMAT, "signatures": self.signatures, "entries": records, "built": self.built}
-        arrays["header"] = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
-        buffer = io.BytesIO()
-        np.savez_compressed(buffer, **arrays)
-        return buffer.getvalue()
-
-    def save(self, path) -> Path:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        temporary = path.with_name(f".{path.name}.tmp")
-        temporary.write_bytes(self.to_bytes())
-        os.replace(temporary, path)
-        return path
-
-    # ------------------------------------------------------------------ lookup
-    def nearest(self, problem, subject: dict | None, w1: float, w2: float, targets: dict):
-        """``(entry, distance)`` of the nearest fitting entry, or ``(None, reason)``."""
-        kind = problem_kind(problem)
-        if self.signatures.get(kind) != signature(problem):
-            return None, f"its {kind} entries are for another NLP layout (rebuild it: python -m {__name__} build)"
-        wearer = wearer_coordinates(subject)
-        weight = weight_coordinate(w1, w2)
-        best, best_distance = None, math.inf
-        for entry in self.entries:
-            if entry.kind != kind or (entry.subject is None) != (subject is None):
-                continue
-            if not same_targets(entry.targets, targets):
-                continue
-            distance = ((weight - weight_coordinate(entry.w1, entry.w2)) / WEIGHT_DECADES) ** 2
-            if wearer is not None:
-                distance += float(np.sum((wearer - wearer_coordinates(entry.subject)) ** 2))
-            exact = (entry.w1, entry.w2) == (w1, w2)
-            if distance < best_distance or (distance == best_distance and exact):
-                best, best_distance = entry, distance
-        if best is None:
-            return None, "no entry for this kind of wearer and these step targets"
-        return best, math.sqrt(best_distance)
-
-
-def _read_arrays(data: bytes) -> dict:
-    """The members of an npz held in ``data``: each one's declared size checked before it is read, no pickle."""
-    arrays = {}
-    with zipfile.ZipFile(io.BytesIO(data)) as archive:
-        members = archive.infolist()
-        if len(members) > 16:
-            raise LibraryError(f"{len(members)} members, more than a library has")
-        for member in members:
-            if member.file_size > MAX_MEMBER_BYTES:
-                raise LibraryError(f"member {member.filename!r} is {member.file_size} bytes uncompressed")
-            name = member.filename.removesuffix(".npy")
-            with archive.open(member) as handle:
-                raw = handle.read(MAX_MEMBER_BYTES + 1)
-            if len(raw) > MAX_MEMBER_BYTES:
-                raise LibraryError(f"member {member.filename!r} is larger than it says")
-            arrays[name] = np.load(io.BytesIO(raw), allow_pickle=False)
-    return arrays
-
-
-def _number(raw, key, *, positive=False, allow_none=False):
-    value = raw.get(key)
-    if value is None and allow_none:
-        return None
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise LibraryError(f"entry field {key!r} = {value!r} is not a finite number")
-    if positive and value < 0:
-        raise LibraryError(f"entry field {key!r} = {value!r} is negative")
-    return float(value)
-
-
-def _entry(raw, signatures, arrays, counts) -> LibraryEntry:
-    from hzd_core.human import HumanSubject
-
-    if not isinstance(raw, dict):
-        raise LibraryError("an entry is not a mapping")
-    kind = raw.get("kind")
-    if kind not in KINDS or not isinstance(signatures.get(kind), dict):
-        raise LibraryError(f"entry of unknown kind {kind!r}")
-    row = raw.get("row")
-    if isinstance(row, bool) or not isinstance(row, int) or row != counts[kind]:
-        raise LibraryError(f"entry row {row!r} out of order")
-    counts[kind] += 1
-    subject = raw.get("subject")
-    if subject is not None:
-        try:
-            subject = HumanSubject.from_mapping(subject).as_mapping()
-        except (ValueError, TypeError) as error:
-            raise LibraryError(f"entry wearer: {error}") from None
-    w1, w2 = _number(raw, "w1", positive=True), _number(raw, "w2", positive=True)
-    if not (w1 > 0 or w2 > 0) or (kind == "full") != (w2 > 0):
-        raise LibraryError(f"entry weights ({w1}, {w2}) do not fit a {kind} entry")
-    targets = raw.get("targets")
-    if not isinstance(targets, dict) or set(targets) - {"step_duration", "step_length", "speed"}:
-        raise LibraryError("entry targets must be a mapping of step_duration, step_length, speed")
-    targets = {key: _number(targets, key, positive=True, allow_none=True)
-               for key in ("step_duration", "step_length", "speed")}
-    iterations = raw.get("iterations")
-    if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 0:
-        raise LibraryError(f"entry iterations {iterations!r}")
-    sig = signatures[kind]
-    sizes = {}
-    for key in ("variables", "constraints"):
-        value = sig.get(key)
-        if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
-            raise LibraryError(f"{kind} signature without {key}")
-        sizes[key] = value
-    vectors = {}
-    for name, size in (("x", sizes["variables"]), ("lam_x", sizes["variables"]), ("lam_g", sizes["constraints"])):
-        array = arrays.get(f"{kind}_{name}")
-        if array is None or array.dtype != np.float32 or array.ndim != 2 or array.shape[1] != size:
-            raise LibraryError(f"{kind}_{name} missing or not float32 (entries x {size})")
-        if row >= array.shape[0]:
-            raise LibraryError(f"{kind}_{name} has no row {row}")
-        vector = array[row].astype(float)
-        if not np.all(np.isfinite(vector)):
-            raise LibraryError(f"{kind}_{name} row {row} is not finite")
-        vectors[name] = vector
-    return LibraryEntry(kind=kind, subject=subject, w1=w1, w2=w2, targets=targets,
-                        objective=_number(raw, "objective"), iterations=iterations, **vectors)
-
-
 # ---------------------------------------------------------------------- use
 def library_path() -> Path | None:
     """The library file in use, or None when ``$HZD_ATALANTE_LIBRARY`` is ``off``."""
-    explicit = os.environ.get(ENVIRONMENT_VARIABLE)
-    if explicit is not None:
-        return None if explicit.strip().lower() in ("", "off", "0", "no", "none") else Path(explicit)
-    return LIBRARY_FILE
-
-
-_loaded: dict = {}
+    return shared.library_path(ENVIRONMENT_VARIABLE, LIBRARY_FILE)
 
 
 def load_library(path=None) -> GaitLibrary:
@@ -353,17 +84,9 @@ def load_library(path=None) -> GaitLibrary:
     path = library_path() if path is None else Path(path)
     if path is None:
         raise LibraryError(f"the gait library is off (${ENVIRONMENT_VARIABLE})")
-    try:
-        stat = path.stat()
-        key = (str(path), stat.st_mtime_ns, stat.st_size)
-    except OSError:
-        key = None
-    if key is not None and key in _loaded:
-        return _loaded[key]
-    library = GaitLibrary.load(path)
-    if key is not None:
-        _loaded.clear()
-        _loaded[key] = library
+    library = shared.load_library(path)
+    if library.robot != "atalante":
+        raise LibraryError(f"{path} is a library of {library.robot} gaits, not of Atalante's")
     return library
 
 

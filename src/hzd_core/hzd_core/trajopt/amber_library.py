@@ -1,0 +1,171 @@
+"""A shipped library of solved planar-biped gaits over the weighting, the start of a new solve (issue 16).
+
+Why: a new weighting solved from the torque-only gait (the continuation of
+:meth:`hzd_core.trajopt.amber_gait.AmberGaitProblem.solve`) takes 14-57 IPOPT iterations (0.2-0.9 s) and
+the longest ones are near w2 / w1 = 0.3, where the optimum moves from a low-torque gait (torque cost ~3)
+to a low-saltation one (~5.5) and IPOPT wanders between the two. From the solved gait of a nearby
+weighting the same optimum takes 4-11 iterations (0.06-0.15 s).
+
+Entries: the torque-only gait (1, 0), w2 / w1 = 10^(k / 10) for k = -20 ... 20 (ten a decade, the larger
+weight 1) and the saltation-only gait (0, 1), each solved by the continuation (the optimum a request
+without the library reaches), default step targets and node count. A request is solved from the entries
+on either side of its weighting in ``log10(w1 / w2)`` (:meth:`~hzd_core.trajopt.gait_library.GaitLibrary.either_side`;
+one when it is an entry's) and the converged gait that passes the checks with the lower objective is
+kept: near the switch between the two kinds of gait an entry of either kind leads to its own local
+optimum, and the better of the two is the one the continuation reaches or a better one. The answer
+depends only on the request and the library file, never on what was asked before. Requests with step
+targets, another node count, w2 = 0, a robot without a library, or a file that does not fit (it says why)
+go the continuation's way.
+
+File: :mod:`hzd_core.trajopt.gait_library`'s format, ``models/<robot>_gait_library.npz``.
+``$HZD_AMBER_LIBRARY``: another library file, or ``off``. Build (or rebuild after a change of the NLP) with
+``python -m hzd_core.trajopt.amber_library build`` (about a minute).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hzd_core.trajopt import gait_library as shared
+from hzd_core.trajopt.gait_library import GaitLibrary, LibraryEntry, LibraryError
+
+MODELS = Path(__file__).resolve().parent.parent / "models"
+ENVIRONMENT_VARIABLE = "HZD_AMBER_LIBRARY"
+STEPS_PER_DECADE = 10
+DECADES = 2                   # w2 / w1 from 10^-2 to 10^2
+DEFAULT_TARGETS = {"step_duration": None, "step_length": None, "speed": None}
+
+log = logging.getLogger(__name__)
+
+
+def default_weights() -> list[tuple[float, float]]:
+    """(1, 0), the ratios w2 / w1 = 10^(k / STEPS_PER_DECADE) with the larger weight 1, and (0, 1)."""
+    weights = [(1.0, 0.0)]
+    for k in range(-DECADES * STEPS_PER_DECADE, DECADES * STEPS_PER_DECADE + 1):
+        ratio = 10.0 ** (k / STEPS_PER_DECADE)
+        weights.append((1.0, ratio) if ratio <= 1.0 else (1.0 / ratio, 1.0))
+    return weights + [(0.0, 1.0)]
+
+
+def library_file(robot: str) -> Path:
+    return MODELS / f"{robot}_gait_library.npz"
+
+
+@dataclass(frozen=True)
+class Start:
+    """One initial point of a solve: a library entry's gait and multipliers, ready for ``problem``."""
+
+    guess: np.ndarray
+    multipliers: tuple[np.ndarray, np.ndarray]
+    kappa: float
+    entry: LibraryEntry
+
+    def label(self) -> str:
+        return self.entry.label(without_wearer=None)
+
+
+def load_library(robot: str, path=None) -> GaitLibrary:
+    """The robot's library (LibraryError when it is off, missing, damaged or another robot's)."""
+    path = shared.library_path(ENVIRONMENT_VARIABLE, library_file(robot)) if path is None else Path(path)
+    if path is None:
+        raise LibraryError(f"the gait library is off (${ENVIRONMENT_VARIABLE})")
+    library = shared.load_library(path)
+    if library.robot != robot:
+        raise LibraryError(f"{path} is a library of {library.robot} gaits, not of {robot}'s")
+    return library
+
+
+def starts(problem, w1: float, w2: float, targets: dict, path=None) -> tuple[list[Start], str]:
+    """The initial points of a solve of ``problem`` for ``(w1, w2)`` and ``targets`` (a dict of step_duration,
+    step_length, speed; None: free): the entries on either side of the weighting, or ``([], why not)``."""
+    if w2 <= 0:
+        return [], "a torque-only request starts from the reference gait"
+    robot = problem.model.name
+    try:
+        library = load_library(robot, path)
+    except LibraryError as error:
+        # a missing or damaged file is worth a warning (the solve takes longer); off or no library is not
+        quiet = "is off" in str(error) or (path is None and ENVIRONMENT_VARIABLE not in os.environ
+                                           and not library_file(robot).exists())
+        log.log(logging.INFO if quiet else logging.WARNING, "%s gait library not used: %s", robot, error)
+        return [], str(error)
+    entries, reason = library.either_side(problem, w1, w2, targets)
+    if not entries:
+        log.info("%s gait library not used: %s", robot, reason)
+        return [], f"gait library: {reason}"
+    chosen = [_start(problem, entry) for entry in entries]
+    return chosen, "library entries " + " and ".join(start.label() for start in chosen)
+
+
+def _start(problem, entry: LibraryEntry) -> Start:
+    guess = np.clip(entry.x, problem.lbx, problem.ubx)
+    kappa = entry.kappa if entry.kappa is not None else problem.saltation_scale(guess)
+    problem.fill_lifted(guess, kappa)          # the lifted values of the (float32-rounded) trajectory
+    return Start(guess, (entry.lam_x.copy(), entry.lam_g.copy()), float(kappa), entry)
+
+
+# ---------------------------------------------------------------------- build
+def build_library(out, *, robot: str = "amber3m", weights=None, verbose: bool = True) -> GaitLibrary:
+    """Solve every weighting by the continuation (default targets and nodes) and write the library to ``out``.
+
+    Every entry converged and passed the planner's checks; a weighting that does not is left out (said)."""
+    from hzd_core.models.amber import planar_model
+    from hzd_core.plan_result import check_failures
+    from hzd_core.trajopt.amber_gait import gait_problem
+    from hzd_core.trajopt.amber_planning import DEFAULT_NUM_NODES, INDEPENDENT_CHECKS, gait_metrics
+
+    problem = gait_problem(planar_model(robot), num_intervals=(DEFAULT_NUM_NODES - 1) // 2)
+    library = GaitLibrary({"full": shared.signature(problem)}, [],
+                          {"command": " ".join(sys.argv), "time": time.strftime("%Y-%m-%d %H:%M:%S")}, robot=robot)
+    start = time.perf_counter()
+    for w1, w2 in default_weights() if weights is None else weights:
+        solution = problem.solve(w1=w1, w2=w2)
+        failures = check_failures(solution, gait_metrics(problem, solution), INDEPENDENT_CHECKS)
+        if not solution.converged or failures:
+            print(f"SKIPPED ({w1:g}, {w2:g}): {solution.status}; {'; '.join(failures)}", flush=True)
+            continue
+        library.entries.append(LibraryEntry(
+            kind="full", subject=None, w1=float(w1), w2=float(w2), targets=dict(DEFAULT_TARGETS),
+            objective=float(solution.objective), iterations=int(solution.iterations), x=solution.variables.copy(),
+            lam_x=solution.multipliers[0].copy(), lam_g=solution.multipliers[1].copy(), kappa=float(solution.kappa)))
+        if verbose:
+            print(f"({w1:g}, {w2:g}): {solution.iterations} it, objective {solution.objective:.10g}, torque cost "
+                  f"{solution.torque_cost:.4f}", flush=True)
+    library.built["seconds"] = round(time.perf_counter() - start, 1)
+    library.save(out)
+    return library
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog=f"python -m {__name__}", description=__doc__.split("\n\n")[0])
+    commands = parser.add_subparsers(dest="command", required=True)
+    build = commands.add_parser("build", help="solve the weightings and write the library (about a minute)")
+    build.add_argument("--robot", default="amber3m")
+    build.add_argument("--out", type=Path, default=None,
+                       help="default: the shipped file, models/<robot>_gait_library.npz")
+    show = commands.add_parser("show", help="list a library's entries")
+    show.add_argument("path", type=Path, nargs="?", default=library_file("amber3m"))
+    args = parser.parse_args(argv)
+    if args.command == "show":
+        library = GaitLibrary.load(args.path)
+        print(f"{args.path}: {library.robot}, {len(library.entries)} entries, {args.path.stat().st_size} bytes; "
+              f"built {library.built}")
+        for entry in library.entries:
+            print(f"  {entry.label(without_wearer=None):28s} objective {entry.objective:.10g}, {entry.iterations} it")
+        return 0
+    out = args.out or library_file(args.robot)
+    library = build_library(out, robot=args.robot)
+    print(f"wrote {out}: {len(library.entries)} entries, {out.stat().st_size} bytes")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
