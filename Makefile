@@ -4,7 +4,7 @@ ROOT := $(abspath .)
 STAMP := ros2_ws/install/.setup-stamp
 SOURCES := $(shell find src ros2_ws/fallback -name package.xml -o -name setup.py -o -name CMakeLists.txt -o -name '*.msg' -o -name '*.srv' 2>/dev/null)
 
-.PHONY: setup demo demo-exo test lint bench atalante-library clean
+.PHONY: setup demo demo-exo test lint bench atalante-library amber-library clean
 
 $(STAMP): ros2_ws/requirements.txt ros2_ws/bootstrap.sh ros2_ws/fix_wheels.py $(SOURCES)
 	bash ros2_ws/bootstrap.sh
@@ -31,6 +31,10 @@ bench: $(STAMP)
 # rebuild the shipped Atalante gait library (after a change of the NLP; tens of minutes on 2 cores)
 atalante-library: $(STAMP)
 	source ros2_ws/env.sh && python -m hzd_core.trajopt.atalante_library build
+
+# rebuild the shipped AMBER-3M gait library (after a change of the NLP; about 15 s)
+amber-library: $(STAMP)
+	source ros2_ws/env.sh && python -m hzd_core.trajopt.amber_library build
 
 clean:
 	rm -rf ros2_ws/build ros2_ws/install ros2_ws/log

@@ -5,7 +5,7 @@ In one run, on this machine (printed first, with its load):
 
 * ``hzd-plan --robot amber3m --w1 1 --w2 1``: the whole process (interpreter, imports, NLP, solve,
   gait file), a fresh process each time: with an empty NLP cache (a machine's first run) and with a
-  warm one (every later run);
+  warm one (every later run); and ``--w1 1 --w2 0.3`` (between two gait library entries: two solves) warm;
 * the planner node, started as a process in a ROS domain of its own with localhost discovery and an
   empty gait cache (so that every request is solved): start to "serving /plan_gait"; the first AMBER
   request, sent the moment it serves (with a warm and with an empty NLP cache); then new AMBER gaits
