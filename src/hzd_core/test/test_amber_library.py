@@ -110,7 +110,7 @@ def test_a_request_the_library_does_not_fit_goes_the_continuations_way(monkeypat
     torque = _plan(monkeypatch, None, w1=1.0, w2=0.0)
     assert torque.metrics["initial_point"].startswith("torque-only gait (continuation; a torque-only request")
     targeted = _plan(monkeypatch, None, w1=1.0, w2=1.0, step_duration=0.45)
-    assert "no entry for this kind of wearer and these step targets" in targeted.metrics["initial_point"]
+    assert "no entry for these step targets" in targeted.metrics["initial_point"]
     assert targeted.gait.step_duration == pytest.approx(0.45)
 
 

@@ -113,9 +113,9 @@ def test_the_library_is_off_or_skipped_where_it_does_not_fit(small_library, monk
     for other in ({"step_duration": 0.9, "step_length": 0.2, "speed": None},
                   {"step_duration": 0.8, "step_length": None, "speed": 0.25}):
         start, note = library.warm_start(problem, HumanSubject(**NOT_IN_LIBRARY), 1.0, 0.0, other)
-        assert start is None and "no entry" in note
+        assert start is None and "no entry for these step targets" in note
     start, note = library.warm_start(problem, None, 1.0, 0.0, targets)     # the empty exoskeleton: no entry
-    assert start is None and "no entry" in note
+    assert start is None and "no entry for the empty exoskeleton" in note
     monkeypatch.setenv(library.ENVIRONMENT_VARIABLE, "off")
     start, note = library.warm_start(problem, HumanSubject(**NOT_IN_LIBRARY), 1.0, 0.0, targets)
     assert start is None and "off" in note

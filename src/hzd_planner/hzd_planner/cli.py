@@ -77,6 +77,9 @@ def main(argv=None) -> int:
           f"torque cost = {m['torque_cost']:.4f}, max |u| = {m['max_torque']:.1f} N m")
     print(f"  step length {m['step_length']:.3f} m, duration {m['step_duration']:.3f} s, "
           f"speed {m['mean_speed']:.3f} m/s")
+    if m.get("initial_point"):
+        print(f"  started from the {m['initial_point']}" if m["initial_point"].startswith(("library", "torque"))
+              else f"  started from {m['initial_point']}")
     return 0
 
 

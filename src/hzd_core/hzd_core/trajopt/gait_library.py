@@ -222,11 +222,12 @@ class GaitLibrary:
         if self.signatures.get(kind) != signature(problem):
             command = REBUILD_COMMANDS.get(self.robot, "its robot's library build command")
             return [], f"its {kind} entries are for another NLP layout (rebuild it: {command})"
-        fitting = [entry for entry in self.entries
-                   if entry.kind == kind and (entry.subject is None) == (subject is None)
-                   and same_targets(entry.targets, targets)]
+        with_targets = [entry for entry in self.entries if entry.kind == kind and same_targets(entry.targets, targets)]
+        if not with_targets:
+            return [], "no entry for these step targets"
+        fitting = [entry for entry in with_targets if (entry.subject is None) == (subject is None)]
         if not fitting:
-            return [], "no entry for this kind of wearer and these step targets"
+            return [], "no entry " + ("for the empty exoskeleton" if subject is None else "with a wearer")
         return fitting, None
 
     def nearest(self, problem, subject: dict | None, w1: float, w2: float, targets: dict):
