@@ -5,6 +5,8 @@ targets go the continuation's way and say why."""
 
 from __future__ import annotations
 
+import io
+import json
 import logging
 import math
 
@@ -26,12 +28,12 @@ def problem():
     return gait_problem(planar_model("amber3m"), num_intervals=(DEFAULT_NUM_NODES - 1) // 2)
 
 
-def _plan(monkeypatch, setting, **request):
+def _plan(monkeypatch, setting, progress=None, **request):
     if setting is None:
         monkeypatch.delenv(amber_library.ENVIRONMENT_VARIABLE, raising=False)
     else:
         monkeypatch.setenv(amber_library.ENVIRONMENT_VARIABLE, str(setting))
-    result = plan_gait(PlanRequest(robot="amber3m", **request))
+    result = plan_gait(PlanRequest(robot="amber3m", **request), progress=progress)
     assert result.success, result.message
     return result
 
@@ -74,12 +76,33 @@ def test_the_lower_of_the_two_starts_is_kept(monkeypatch):
     assert result.metrics["objective"] == low
     kept = min(stages, key=lambda stage: stage["objective"])["start"]
     assert result.metrics["initial_point"].endswith(f"kept the gait from {kept}")
+    continuation = _plan(monkeypatch, "off", w1=1.0, w2=0.345)
+    assert low <= continuation.metrics["objective"] * (1 + 1e-9)
 
 
-def test_a_weighting_of_the_library_starts_from_its_own_entry(monkeypatch):
-    result = _plan(monkeypatch, None, w1=2.0, w2=2.0)          # the ratio of the (1, 1) entry
-    assert result.metrics["initial_point"] == "library entry (1, 1)"
-    assert result.iterations <= 10 and len(result.metrics["stages"]) == 1     # (1, 1) itself: 4; continuation: 48
+@pytest.mark.parametrize("scale", [1.0, 2.0, 100.0])
+def test_a_weighting_of_the_library_starts_from_its_own_entry_at_any_scale(scale, monkeypatch):
+    """(c, c) is the (1, 1) entry's problem with c times its objective: the entry's multipliers scaled by c."""
+    result = _plan(monkeypatch, None, w1=scale, w2=scale)
+    unit = _plan(monkeypatch, None, w1=1.0, w2=1.0)
+    assert result.metrics["initial_point"] == "library entry (1, 1)" and len(result.metrics["stages"]) == 1
+    assert result.iterations == unit.iterations <= 5        # the continuation: 48
+    assert result.metrics["objective"] == pytest.approx(scale * unit.metrics["objective"], rel=1e-9)
+
+
+def test_the_progress_of_two_starts_counts_on_and_the_time_limit_holds(monkeypatch):
+    reports = []
+    result = _plan(monkeypatch, None, w1=1.0, w2=0.3, progress=lambda i, f, inf, t: reports.append((i, t)))
+    iterations = [i for i, _ in reports]
+    assert len(result.metrics["stages"]) == 2 and iterations == list(range(len(iterations)))
+    assert iterations[-1] == result.iterations + 1          # two runs, each reporting its iterations 0..n
+    assert all(b[1] >= a[1] for a, b in zip(reports, reports[1:], strict=False))
+    monkeypatch.delenv(amber_library.ENVIRONMENT_VARIABLE, raising=False)
+    late = plan_gait(PlanRequest(robot="amber3m", w1=1.0, w2=0.3, time_limit=1e-3))
+    assert not late.success and late.status == "Maximum_WallTime_Exceeded"
+    assert [stage["status"] for stage in late.metrics["stages"]] == ["Maximum_WallTime_Exceeded"], (
+        "neither the second start nor the continuation runs once the time is spent")
+    assert late.metrics["initial_point"].endswith("(time limit reached)")
 
 
 def test_either_side_picks_the_neighbours_in_the_weighting(problem):
@@ -101,20 +124,51 @@ def test_either_side_picks_the_neighbours_in_the_weighting(problem):
     assert sides(1.0, 1e-3) == [(1.0, 0.1), (1.0, 0.0)]      # the torque-only gait bounds the small ratios
     assert sides(1e-3, 1.0) == [(0.0, 1.0), (1.0, 1.0)]
     assert sides(0.0, 5.0) == [(0.0, 1.0)]
+    assert sides(3.0, 0.3) == [(1.0, 0.1)]                    # log10(3 / 0.3) = 1.0000000000000002: the same
+    del shelf.entries[-1]                                      # without the (0, 1) end: the last entry alone
+    assert sides(1e-3, 1.0) == [(1.0, 1.0)]
     assert "no entry" in sides(1.0, 0.5, dict(DEFAULTS, step_duration=0.5))
     shelf.signatures["full"] = dict(shelf.signatures["full"], num_nodes=99)
     assert "another NLP layout" in sides(1.0, 0.5) and "amber_library build" in sides(1.0, 0.5)
 
 
-def test_a_request_the_library_does_not_fit_goes_the_continuations_way(monkeypatch):
+def test_a_torque_only_request_starts_from_the_torque_only_entry(monkeypatch):
     torque = _plan(monkeypatch, None, w1=1.0, w2=0.0)
-    assert torque.metrics["initial_point"].startswith("torque-only gait (continuation; a torque-only request")
+    reference = _plan(monkeypatch, "off", w1=1.0, w2=0.0)       # IPOPT from the reference guess
+    assert torque.metrics["initial_point"] == "library entry (1, 0)"
+    assert torque.metrics["objective"] == pytest.approx(reference.metrics["objective"], rel=1e-6)
+    assert torque.iterations < reference.iterations
+
+
+def test_a_request_the_library_does_not_fit_goes_the_continuations_way(monkeypatch):
     targeted = _plan(monkeypatch, None, w1=1.0, w2=1.0, step_duration=0.45)
     assert "no entry for these step targets" in targeted.metrics["initial_point"]
     assert targeted.gait.step_duration == pytest.approx(0.45)
 
 
-@pytest.mark.parametrize("damage", ["missing", "garbage", "truncated", "atalante"])
+def _rewritten(data: bytes, damage: str) -> bytes:
+    """The library ``data`` with one field or array made invalid."""
+    arrays = dict(np.load(io.BytesIO(data)))
+    header = json.loads(arrays["header"].tobytes())
+    if damage == "extra_rows":
+        arrays["full_lam_x"] = np.vstack([arrays["full_lam_x"], arrays["full_lam_x"][:1]])
+    elif damage == "zero_target":
+        header["entries"][3]["targets"]["step_duration"] = 0.0
+    elif damage == "infinite_ratio":
+        header["entries"][5].update(w1=1e308, w2=1e-308)
+    arrays["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    return buffer.getvalue()
+
+
+EXPECTED = {"missing": "cannot be read", "garbage": "damaged", "truncated": "damaged",
+            "atalante": "is a library of atalante gaits, not of amber3m's",
+            "extra_rows": "full_lam_x: 44 rows for 43 entries", "zero_target": "'step_duration' = 0.0 is zero",
+            "infinite_ratio": "entry weights (1e+308, 1e-308) do not fit"}
+
+
+@pytest.mark.parametrize("damage", list(EXPECTED))
 def test_a_missing_damaged_or_other_robots_library_is_not_used_and_says_why(damage, tmp_path, monkeypatch, caplog):
     path = tmp_path / "library.npz"
     shipped = amber_library.library_file("amber3m").read_bytes()
@@ -124,8 +178,9 @@ def test_a_missing_damaged_or_other_robots_library_is_not_used_and_says_why(dama
         path.write_bytes(shipped[: len(shipped) // 3])
     elif damage == "atalante":
         path.write_bytes(atalante_library.LIBRARY_FILE.read_bytes())
-    expected = {"missing": "cannot be read", "garbage": "damaged", "truncated": "damaged",
-                "atalante": "is a library of atalante gaits, not of amber3m's"}[damage]
+    elif damage != "missing":
+        path.write_bytes(_rewritten(shipped, damage))
+    expected = EXPECTED[damage]
     with caplog.at_level(logging.INFO, logger=amber_library.__name__):
         result = _plan(monkeypatch, path, w1=1.0, w2=0.6)
     assert expected in result.metrics["initial_point"], result.metrics["initial_point"]

@@ -139,7 +139,8 @@ def test_weightings_below_the_minimum_ratio_are_one_problem_for_the_nearest_entr
 
     same, neighbour = {"height": 1.58, "mass": 55.0}, {"height": 1.70, "mass": 70.0}
     shelf = library.GaitLibrary({"full": library.signature(stub)},
-                                [entry(neighbour, 0.0, 1e6), entry(same, 1e-6, 1e6), entry(same, 1.0, 1e-3)])
+                                [entry(neighbour, 0.0, 1e6), entry(same, 1e-6, 1e6), entry(same, 1.0, 1e-3)],
+                                robot="atalante")
     best, distance = shelf.nearest(stub, same, 0.0, 1e6, targets)
     assert (best.subject, best.w1, best.w2, distance) == (same, 1e-6, 1e6, 0.0)
     shelf.entries.append(entry(same, 0.0, 1e6))      # a tie: the entry with the very weights asked for wins
@@ -176,7 +177,7 @@ def _valid_bytes() -> bytes:
     entries = [library.LibraryEntry("torque", None if i == 0 else {"height": 1.7, "mass": 70.0}, 1.0, 0.0,
                                     {"step_duration": 0.8, "step_length": 0.2, "speed": None}, 0.1, 10,
                                     np.arange(5.0), np.zeros(5), np.ones(3)) for i in range(2)]
-    return library.GaitLibrary({"torque": signature}, entries).to_bytes()
+    return library.GaitLibrary({"torque": signature}, entries, robot="atalante").to_bytes()
 
 
 VALID = _valid_bytes()

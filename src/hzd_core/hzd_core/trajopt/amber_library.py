@@ -14,12 +14,13 @@ one when it is an entry's) and the converged gait that passes the checks with th
 kept: near the switch between the two kinds of gait an entry of either kind leads to its own local
 optimum, and the better of the two is the one the continuation reaches or a better one. The answer
 depends only on the request and the library file, never on what was asked before. Requests with step
-targets, another node count, w2 = 0, a robot without a library, or a file that does not fit (it says why)
-go the continuation's way.
+targets, another node count, a robot without a library, or a file that does not fit (it says why) go the
+continuation's way. A torque-only request (w2 = 0) starts from the (1, 0) entry, the same gait the
+continuation's first stage solves from the reference guess.
 
 File: :mod:`hzd_core.trajopt.gait_library`'s format, ``models/<robot>_gait_library.npz``.
 ``$HZD_AMBER_LIBRARY``: another library file, or ``off``. Build (or rebuild after a change of the NLP) with
-``python -m hzd_core.trajopt.amber_library build`` (about a minute).
+``python -m hzd_core.trajopt.amber_library build`` or ``make amber-library`` (about 15 s).
 """
 
 from __future__ import annotations
@@ -38,7 +39,8 @@ from hzd_core.trajopt import gait_library as shared
 from hzd_core.trajopt.gait_library import GaitLibrary, LibraryEntry, LibraryError
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
-ENVIRONMENT_VARIABLE = "HZD_AMBER_LIBRARY"
+ENVIRONMENT_VARIABLE = "HZD_AMBER_LIBRARY"      # AMBER-3M's file; another planar robot's is only the shipped one
+AMBER = "amber3m"
 STEPS_PER_DECADE = 10
 DECADES = 2                   # w2 / w1 from 10^-2 to 10^2
 DEFAULT_TARGETS = {"step_duration": None, "step_length": None, "speed": None}
@@ -65,16 +67,23 @@ class Start:
 
     guess: np.ndarray
     multipliers: tuple[np.ndarray, np.ndarray]
-    kappa: float
+    kappa: float | None             # None: the guess's own saltation scale
     entry: LibraryEntry
 
     def label(self) -> str:
         return self.entry.label(without_wearer=None)
 
 
+def library_path(robot: str) -> Path | None:
+    """The robot's library file: ``$HZD_AMBER_LIBRARY`` for AMBER-3M when set (None: off), else the shipped one."""
+    if robot == AMBER:
+        return shared.library_path(ENVIRONMENT_VARIABLE, library_file(robot))
+    return library_file(robot)
+
+
 def load_library(robot: str, path=None) -> GaitLibrary:
     """The robot's library (LibraryError when it is off, missing, damaged or another robot's)."""
-    path = shared.library_path(ENVIRONMENT_VARIABLE, library_file(robot)) if path is None else Path(path)
+    path = library_path(robot) if path is None else Path(path)
     if path is None:
         raise LibraryError(f"the gait library is off (${ENVIRONMENT_VARIABLE})")
     library = shared.load_library(path)
@@ -85,15 +94,17 @@ def load_library(robot: str, path=None) -> GaitLibrary:
 
 def starts(problem, w1: float, w2: float, targets: dict, path=None) -> tuple[list[Start], str]:
     """The initial points of a solve of ``problem`` for ``(w1, w2)`` and ``targets`` (a dict of step_duration,
-    step_length, speed; None: free): the entries on either side of the weighting, or ``([], why not)``."""
-    if w2 <= 0:
-        return [], "a torque-only request starts from the reference gait"
+    step_length, speed; None: free): the entries on either side of the weighting, or ``([], why not)``.
+
+    An entry's multipliers are scaled to the request's objective: the entries' larger weight is 1, and
+    the multipliers of ``c (w1, w2)`` are c times those of ``(w1, w2)`` (unscaled, (10, 10) took 9 iterations
+    from the (1, 1) entry instead of 4)."""
     robot = problem.model.name
     try:
         library = load_library(robot, path)
     except LibraryError as error:
         # a missing or damaged file is worth a warning (the solve takes longer); off or no library is not
-        quiet = "is off" in str(error) or (path is None and ENVIRONMENT_VARIABLE not in os.environ
+        quiet = "is off" in str(error) or (path is None and (robot != AMBER or ENVIRONMENT_VARIABLE not in os.environ)
                                            and not library_file(robot).exists())
         log.log(logging.INFO if quiet else logging.WARNING, "%s gait library not used: %s", robot, error)
         return [], str(error)
@@ -101,19 +112,22 @@ def starts(problem, w1: float, w2: float, targets: dict, path=None) -> tuple[lis
     if not entries:
         log.info("%s gait library not used: %s", robot, reason)
         return [], f"gait library: {reason}"
-    chosen = [_start(problem, entry) for entry in entries]
+    chosen = [_start(problem, entry, max(w1, w2)) for entry in entries]
+    if len(chosen) == 1:
+        return chosen, f"library entry {chosen[0].label()}"
     return chosen, "library entries " + " and ".join(start.label() for start in chosen)
 
 
-def _start(problem, entry: LibraryEntry) -> Start:
-    guess = np.clip(entry.x, problem.lbx, problem.ubx)
-    kappa = entry.kappa if entry.kappa is not None else problem.saltation_scale(guess)
-    problem.fill_lifted(guess, kappa)          # the lifted values of the (float32-rounded) trajectory
-    return Start(guess, (entry.lam_x.copy(), entry.lam_g.copy()), float(kappa), entry)
+def _start(problem, entry: LibraryEntry, weight_scale: float) -> Start:
+    """The entry as a start for weights whose larger one is ``weight_scale`` (the lifted saltation variables
+    of the float32-rounded trajectory are refilled by the solve, with the entry's saltation scale)."""
+    scale = weight_scale / max(entry.w1, entry.w2)
+    multipliers = (entry.lam_x * scale, entry.lam_g * scale)
+    return Start(np.clip(entry.x, problem.lbx, problem.ubx), multipliers, entry.kappa, entry)
 
 
 # ---------------------------------------------------------------------- build
-def build_library(out, *, robot: str = "amber3m", weights=None, verbose: bool = True) -> GaitLibrary:
+def build_library(out, *, robot: str = AMBER, weights=None, verbose: bool = True) -> GaitLibrary:
     """Solve every weighting by the continuation (default targets and nodes) and write the library to ``out``.
 
     Every entry converged and passed the planner's checks; a weighting that does not is left out (said)."""
@@ -147,8 +161,8 @@ def build_library(out, *, robot: str = "amber3m", weights=None, verbose: bool = 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog=f"python -m {__name__}", description=__doc__.split("\n\n")[0])
     commands = parser.add_subparsers(dest="command", required=True)
-    build = commands.add_parser("build", help="solve the weightings and write the library (about a minute)")
-    build.add_argument("--robot", default="amber3m")
+    build = commands.add_parser("build", help="solve the weightings and write the library (about 15 s)")
+    build.add_argument("--robot", default=AMBER)
     build.add_argument("--out", type=Path, default=None,
                        help="default: the shipped file, models/<robot>_gait_library.npz")
     show = commands.add_parser("show", help="list a library's entries")

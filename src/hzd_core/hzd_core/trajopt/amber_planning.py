@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import logging
 import time
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -94,44 +95,79 @@ def plan(request, progress=None) -> PlanResult:
 def solve_from_library(problem, time_limit: float, solve: dict):
     """(solution, where it started): the best checked gait from the library's starts
     (:func:`hzd_core.trajopt.amber_library.starts`), else the continuation from the torque-only gait."""
-    from hzd_core.plan_result import check_failures
     from hzd_core.trajopt import amber_library
 
     targets = {key: solve[key] for key in ("step_duration", "step_length", "speed")}
     starts, source = amber_library.starts(problem, solve["w1"], solve["w2"], targets)
-    best, stages, spent, iterations = None, [], 0.0, 0
-    progress = solve["progress"]
-    for start in starts:
-        offset, elapsed = iterations, spent
-
-        def shifted(i, f, inf, t, offset=offset, elapsed=elapsed):
-            progress(i + offset, f, inf, t + elapsed)
-
-        solution = problem.solve(**{**solve, "progress": None if progress is None else shifted},
-                                 guess=start.guess, multipliers=start.multipliers, kappa=start.kappa,
-                                 time_limit=max(time_limit - spent, 1e-3))
-        spent, iterations = spent + solution.wall_time, iterations + solution.iterations
-        failures = check_failures(solution, gait_metrics(problem, solution), INDEPENDENT_CHECKS)
-        passed = solution.converged and not failures
-        stages.append({"weights": [float(solve["w1"]), float(solve["w2"])], "start": start.label(),
-                       "status": solution.status if not failures else "checks_failed",
-                       "iterations": solution.iterations, "wall_time": solution.wall_time,
-                       "objective": float(solution.objective)})
-        if passed and (best is None or solution.objective < best.objective):
-            best, kept = solution, start.label()
-    if best is not None:
-        best.iterations, best.wall_time, best.stages = iterations, spent, stages
-        if len(starts) == 1:
-            return best, f"library entry {kept}"
-        return best, f"{source}; kept the gait from {kept}"
+    runs = _solve_from_starts(problem, starts, time_limit, solve)
+    if runs.best is not None:
+        return runs.totalled(runs.best), source if len(starts) == 1 else f"{source}; kept the gait from {runs.kept}"
+    if runs.timed_out:            # the time is spent: the last start's unconverged gait, reported as such
+        return runs.totalled(runs.last), f"{source} (time limit reached)"
     if starts:
-        log.warning("no gait from the %s passed its checks; solving by the continuation", source)
+        log.warning("no gait from the %s converged and passed its checks; solving by the continuation", source)
         source = f"the {source} gave no gait that passes the checks"
-    solution = problem.solve(**solve, time_limit=max(time_limit - spent, 1e-3))
-    solution.wall_time += spent
-    solution.iterations += iterations
-    solution.stages = stages + solution.stages
-    return solution, f"torque-only gait (continuation; {source})"
+    solution = problem.solve(**{**solve, "progress": runs.shifted(solve["progress"])},
+                             time_limit=max(time_limit - runs.wall_time, 1e-3))
+    return runs.totalled(solution), f"torque-only gait (continuation; {source})"
+
+
+def _solve_from_starts(problem, starts, time_limit: float, solve: dict) -> _Runs:
+    """Solve from each start while there is time; keep the converged, checked gait of least objective."""
+    from hzd_core.plan_result import check_failures
+
+    runs = _Runs([float(solve["w1"]), float(solve["w2"])])
+    for start in starts:
+        if runs.wall_time >= time_limit or runs.timed_out:
+            break
+        solution = problem.solve(**{**solve, "progress": runs.shifted(solve["progress"])}, guess=start.guess,
+                                 multipliers=start.multipliers, kappa=start.kappa,
+                                 time_limit=time_limit - runs.wall_time)
+        runs.add(solution, start.label(), check_failures(solution, gait_metrics(problem, solution), INDEPENDENT_CHECKS))
+    return runs
+
+
+@dataclass
+class _Runs:
+    """The IPOPT runs of one request from the library's starts: the best that passed, the totals, the stages."""
+
+    weights: list
+    best: object = None
+    kept: str = ""
+    last: object = None
+    timed_out: bool = False
+    wall_time: float = 0.0
+    iterations: int = 0
+    reports: int = 0              # progress reports so far: a run reports its iterations 0..n
+    stages: list = field(default_factory=list)
+
+    def shifted(self, progress):
+        """``progress`` continued after the runs so far (iteration numbers and elapsed time), or None."""
+        if progress is None:
+            return None
+        offset, elapsed = self.reports, self.wall_time
+        return lambda i, f, inf, t: progress(i + offset, f, inf, t + elapsed)
+
+    def add(self, solution, label: str, failures: list[str]) -> None:
+        self.wall_time += solution.wall_time
+        self.iterations += solution.iterations
+        self.reports += solution.iterations + 1
+        self.last, self.timed_out = solution, solution.status == "Maximum_WallTime_Exceeded"
+        self.stages.append({"weights": list(self.weights), "start": label, "status": solution.status,
+                            "checks": failures, "iterations": solution.iterations, "wall_time": solution.wall_time,
+                            "objective": float(solution.objective)})
+        if solution.converged and not failures and (self.best is None or solution.objective < self.best.objective):
+            self.best, self.kept = solution, label
+
+    def totalled(self, solution):
+        """``solution`` (one of these runs, or a later solve) with the iterations, time and stages of them all."""
+        if any(solution is stage_solution for stage_solution in (self.best, self.last)):
+            solution.wall_time, solution.iterations, solution.stages = self.wall_time, self.iterations, self.stages
+        else:
+            solution.wall_time += self.wall_time
+            solution.iterations += self.iterations
+            solution.stages = self.stages + solution.stages
+        return solution
 
 
 def warm_up(robot: str = "amber3m") -> str:

@@ -60,6 +60,8 @@ from hzd_core.trajopt.gait_library import (  # noqa: F401 -- re-exported: this m
 
 LIBRARY_FILE = Path(__file__).resolve().parent.parent / "models" / "atalante_gait_library.npz"
 ENVIRONMENT_VARIABLE = "HZD_ATALANTE_LIBRARY"
+ROBOT = "atalante"
+EMPTY = "empty exoskeleton"         # how an entry without a wearer is labelled
 # The library's default grid: the empty exoskeleton and a 5 x 5 grid of wearers over the fit range (every
 # wearer within 0.18 of an entry in the distance below), the weightings and the torque-only gait;
 # default step targets. (The paper-weight solve's iterations grow with that distance: 54 / 115-134 / 140 /
@@ -85,7 +87,7 @@ def load_library(path=None) -> GaitLibrary:
     if path is None:
         raise LibraryError(f"the gait library is off (${ENVIRONMENT_VARIABLE})")
     library = shared.load_library(path)
-    if library.robot != "atalante":
+    if library.robot != ROBOT:
         raise LibraryError(f"{path} is a library of {library.robot} gaits, not of Atalante's")
     return library
 
@@ -108,7 +110,7 @@ def warm_start(problem, subject, w1: float, w2: float, targets: dict, path=None)
         log.info("Atalante gait library not used, solving cold: %s", distance)
         return None, f"gait library: {distance}"
     guess, multipliers = _entry_guess(problem, entry)
-    return WarmStart(guess, multipliers, entry, distance), f"library entry {entry.label()}"
+    return WarmStart(guess, multipliers, entry, distance), f"library entry {entry.label(EMPTY)}"
 
 
 # ---------------------------------------------------------------------- build
@@ -135,7 +137,8 @@ def build_library(out, *, subjects=None, weights=DEFAULT_WEIGHTS, time_limit: fl
     from hzd_core.trajopt import atalante_gait as nlp
 
     subjects = grid_subjects() if subjects is None else subjects
-    library = GaitLibrary({}, [], {"command": " ".join(sys.argv), "time": time.strftime("%Y-%m-%d %H:%M:%S")})
+    library = GaitLibrary({}, [], {"command": " ".join(sys.argv), "time": time.strftime("%Y-%m-%d %H:%M:%S")},
+                          robot=ROBOT)
     seeds = (GaitLibrary.load(seed_from).entries if seed_from else []) + list(seeds)
     start = time.perf_counter()
     for subject in subjects:
@@ -148,7 +151,7 @@ def build_library(out, *, subjects=None, weights=DEFAULT_WEIGHTS, time_limit: fl
             duration, length, speed = problem.default_targets()
             targets = {"step_duration": duration, "step_length": length, "speed": speed}
             mapping = None if human is None else human.as_mapping()
-            candidates = GaitLibrary(library.signatures, library.entries + seeds)
+            candidates = GaitLibrary(library.signatures, library.entries + seeds, robot=ROBOT)
             entry, distance = candidates.nearest(problem, mapping, w1, w2, targets)
             if entry is None and subject is not None:      # a wearer's first gait: from the empty exoskeleton's
                 entry, distance = _nearest_any_wearer(candidates, problem, w1, w2, targets)
@@ -157,7 +160,7 @@ def build_library(out, *, subjects=None, weights=DEFAULT_WEIGHTS, time_limit: fl
                 guess, multipliers = _entry_guess(problem, entry)
                 solution = problem.solve(w1=w1, w2=w2, guess=guess, multipliers=multipliers, from_neighbour=True,
                                          time_limit=time_limit)
-                source = f"from {entry.label()} (distance {distance:.2f})"
+                source = f"from {entry.label(EMPTY)} (distance {distance:.2f})"
                 if nlp.solution_failures(problem, solution):
                     if verbose:
                         print(f"   warm solve {source} failed ({solution.status}); cold", flush=True)
@@ -226,14 +229,14 @@ def main(argv=None) -> int:
         library = GaitLibrary.load(args.path)
         print(f"{args.path}: {len(library.entries)} entries, {args.path.stat().st_size} bytes; built {library.built}")
         for entry in library.entries:
-            print(f"  {entry.kind:6s} {entry.label():40s} objective {entry.objective:.10g}, {entry.iterations} it")
+            print(f"  {entry.kind:6s} {entry.label(EMPTY):40s} objective {entry.objective:.10g}, {entry.iterations} it")
         return 0
     if args.command == "merge":
         parts = [GaitLibrary.load(path) for path in args.parts]
         if any(part.signatures != parts[0].signatures for part in parts):
             raise SystemExit("the parts were built for different NLP layouts")
         merged = GaitLibrary(parts[0].signatures, [entry for part in parts for entry in part.entries],
-                             {"parts": [part.built for part in parts]})
+                             {"parts": [part.built for part in parts]}, robot=ROBOT)
         merged.save(args.out)
         print(f"wrote {args.out}: {len(merged.entries)} entries, {args.out.stat().st_size} bytes")
         return 0

@@ -43,6 +43,7 @@ MIN_RATIO = 1e-12           # w1 / w2 below this: the same problem (see the docs
 MAX_FILE_BYTES = 8 << 20          # a library is a few hundred kB; refuse to read anything near this
 MAX_MEMBER_BYTES = 8 << 20
 TARGET_TOLERANCE = 1e-9
+SAME_WEIGHTING = 1e-9       # decades of w1 / w2: round-off, e.g. log10(3 / 0.3) = 1.0000000000000002
 OFF_WORDS = ("", "off", "0", "no", "none")
 REBUILD_COMMANDS = {"atalante": "python -m hzd_core.trajopt.atalante_library build",
                     "amber3m": "python -m hzd_core.trajopt.amber_library build"}
@@ -66,7 +67,7 @@ class LibraryEntry:
     lam_g: np.ndarray
     kappa: float | None = None      # the saltation scale the entry was solved with (NLPs that have one)
 
-    def label(self, without_wearer: str | None = "empty exoskeleton") -> str:
+    def label(self, without_wearer: str | None = None) -> str:
         """``(w1, w2)`` and the wearer; ``without_wearer``: what to say when there is none (None: nothing)."""
         weights = f"({self.w1:g}, {self.w2:g})"
         if self.subject is not None:
@@ -128,8 +129,7 @@ def same_targets(a: dict, b: dict) -> bool:
 
 # ---------------------------------------------------------------------- the file
 class GaitLibrary:
-    def __init__(self, signatures: dict, entries: list[LibraryEntry], built: dict | None = None,
-                 robot: str = "atalante"):
+    def __init__(self, signatures: dict, entries: list[LibraryEntry], built: dict | None = None, *, robot: str):
         self.signatures = signatures
         self.entries = entries
         self.built = built or {}
@@ -181,10 +181,12 @@ class GaitLibrary:
             entry = _entry(raw, signatures, arrays, counts)
             entries.append(entry)
         for kind, count in counts.items():
-            if count and arrays[f"{kind}_x"].shape[0] != count:
-                raise LibraryError(f"{kind}: {arrays[f'{kind}_x'].shape[0]} rows for {count} entries")
+            for name in ("x", "lam_x", "lam_g") if count else ():
+                rows = arrays[f"{kind}_{name}"].shape[0]
+                if rows != count:
+                    raise LibraryError(f"{kind}_{name}: {rows} rows for {count} entries")
         built = header.get("built")
-        return cls(signatures, entries, built if isinstance(built, dict) else {}, robot)
+        return cls(signatures, entries, built if isinstance(built, dict) else {}, robot=robot)
 
     # ------------------------------------------------------------------ writing
     def to_bytes(self) -> bytes:
@@ -256,10 +258,10 @@ class GaitLibrary:
             return [], reason
         weight = weight_coordinate(w1, w2)
         offsets = [(weight_coordinate(entry.w1, entry.w2) - weight, entry) for entry in fitting]
-        at = [entry for offset, entry in offsets if offset == 0]
+        at = [entry for offset, entry in offsets if abs(offset) <= SAME_WEIGHTING]
         if at:
             return at[:1], None
-        below = [pair for pair in offsets if pair[0] < 0]
+        below = [pair for pair in offsets if pair[0] < 0]      # none is within SAME_WEIGHTING now
         above = [pair for pair in offsets if pair[0] > 0]
         sides = ([max(below, key=lambda pair: pair[0])] if below else []) + \
                 ([min(above, key=lambda pair: pair[0])] if above else [])
@@ -285,14 +287,14 @@ def _read_arrays(data: bytes) -> dict:
     return arrays
 
 
-def _number(raw, key, *, positive=False, allow_none=False):
+def _number(raw, key, *, non_negative=False, positive=False, allow_none=False):
     value = raw.get(key)
     if value is None and allow_none:
         return None
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         raise LibraryError(f"entry field {key!r} = {value!r} is not a finite number")
-    if positive and value < 0:
-        raise LibraryError(f"entry field {key!r} = {value!r} is negative")
+    if (non_negative and value < 0) or (positive and not value > 0):
+        raise LibraryError(f"entry field {key!r} = {value!r} is {'negative' if value < 0 else 'zero'}")
     return float(value)
 
 
@@ -314,13 +316,14 @@ def _entry(raw, signatures, arrays, counts) -> LibraryEntry:
             subject = HumanSubject.from_mapping(subject).as_mapping()
         except (ValueError, TypeError) as error:
             raise LibraryError(f"entry wearer: {error}") from None
-    w1, w2 = _number(raw, "w1", positive=True), _number(raw, "w2", positive=True)
-    if not (w1 > 0 or w2 > 0) or (kind == "torque" and w2 > 0):
+    w1, w2 = _number(raw, "w1", non_negative=True), _number(raw, "w2", non_negative=True)
+    # a full NLP also solves w2 = 0 (AMBER's library has its torque-only gait); a torque-only NLP has no w2
+    if not (w1 > 0 or w2 > 0) or (kind == "torque" and w2 > 0) or not math.isfinite(weight_coordinate(w1, w2)):
         raise LibraryError(f"entry weights ({w1}, {w2}) do not fit a {kind} entry")
     targets = raw.get("targets")
     if not isinstance(targets, dict) or set(targets) - {"step_duration", "step_length", "speed"}:
         raise LibraryError("entry targets must be a mapping of step_duration, step_length, speed")
-    targets = {key: _number(targets, key, positive=True, allow_none=True)
+    targets = {key: _number(targets, key, positive=True, allow_none=True)      # None: free
                for key in ("step_duration", "step_length", "speed")}
     iterations = raw.get("iterations")
     if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 0:
@@ -343,9 +346,7 @@ def _entry(raw, signatures, arrays, counts) -> LibraryEntry:
         if not np.all(np.isfinite(vector)):
             raise LibraryError(f"{kind}_{name} row {row} is not finite")
         vectors[name] = vector
-    kappa = _number(raw, "kappa", allow_none=True)
-    if kappa is not None and kappa <= 0:
-        raise LibraryError(f"entry saltation scale {kappa!r} is not positive")
+    kappa = _number(raw, "kappa", positive=True, allow_none=True)
     return LibraryEntry(kind=kind, subject=subject, w1=w1, w2=w2, targets=targets,
                         objective=_number(raw, "objective"), iterations=iterations, kappa=kappa, **vectors)
 
