@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import os
 import sys
 import time
 from dataclasses import dataclass
@@ -83,13 +82,7 @@ def library_path(robot: str) -> Path | None:
 
 def load_library(robot: str, path=None) -> GaitLibrary:
     """The robot's library (LibraryError when it is off, missing, damaged or another robot's)."""
-    path = library_path(robot) if path is None else Path(path)
-    if path is None:
-        raise LibraryError(f"the gait library is off (${ENVIRONMENT_VARIABLE})")
-    library = shared.load_library(path)
-    if library.robot != robot:
-        raise LibraryError(f"{path} is a library of {library.robot} gaits, not of {robot}'s")
-    return library
+    return shared.load_robot_library(library_path(robot) if path is None else Path(path), robot, ENVIRONMENT_VARIABLE)
 
 
 def starts(problem, w1: float, w2: float, targets: dict, path=None) -> tuple[list[Start], str]:
@@ -104,8 +97,8 @@ def starts(problem, w1: float, w2: float, targets: dict, path=None) -> tuple[lis
         library = load_library(robot, path)
     except LibraryError as error:
         # a missing or damaged file is worth a warning (the solve takes longer); off or no library is not
-        quiet = "is off" in str(error) or (path is None and (robot != AMBER or ENVIRONMENT_VARIABLE not in os.environ)
-                                           and not library_file(robot).exists())
+        shipped = path is None and library_path(robot) == library_file(robot)
+        quiet = isinstance(error, shared.LibraryOff) or (shipped and not library_file(robot).exists())
         log.log(logging.INFO if quiet else logging.WARNING, "%s gait library not used: %s", robot, error)
         return [], str(error)
     entries, reason = library.either_side(problem, w1, w2, targets)

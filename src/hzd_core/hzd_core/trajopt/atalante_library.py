@@ -83,13 +83,7 @@ def library_path() -> Path | None:
 
 def load_library(path=None) -> GaitLibrary:
     """The library (LibraryError when it is off, missing or damaged); read once per process and file state."""
-    path = library_path() if path is None else Path(path)
-    if path is None:
-        raise LibraryError(f"the gait library is off (${ENVIRONMENT_VARIABLE})")
-    library = shared.load_library(path)
-    if library.robot != ROBOT:
-        raise LibraryError(f"{path} is a library of {library.robot} gaits, not of Atalante's")
-    return library
+    return shared.load_robot_library(library_path() if path is None else Path(path), ROBOT, ENVIRONMENT_VARIABLE)
 
 
 def warm_start(problem, subject, w1: float, w2: float, targets: dict, path=None) -> tuple[WarmStart | None, str]:
@@ -101,7 +95,7 @@ def warm_start(problem, subject, w1: float, w2: float, targets: dict, path=None)
         library = load_library(path)
     except LibraryError as error:
         # a missing or damaged file is worth a warning (the solve takes minutes instead of seconds); off is not
-        log.log(logging.INFO if "is off" in str(error) else logging.WARNING,
+        log.log(logging.INFO if isinstance(error, shared.LibraryOff) else logging.WARNING,
                 "Atalante gait library not used, solving cold: %s", error)
         return None, str(error)
     mapping = None if subject is None else subject.as_mapping()

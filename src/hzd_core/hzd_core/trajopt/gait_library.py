@@ -53,6 +53,10 @@ class LibraryError(ValueError):
     """The library file is missing, damaged or not for this code; the message says which."""
 
 
+class LibraryOff(LibraryError):
+    """The library is switched off (its environment variable says ``off``): nothing to warn about."""
+
+
 @dataclass(frozen=True)
 class LibraryEntry:
     kind: str
@@ -361,6 +365,17 @@ def library_path(environment_variable: str, default: Path) -> Path | None:
 
 
 _loaded: dict = {}
+
+
+def load_robot_library(path: Path | None, robot: str, environment_variable: str) -> GaitLibrary:
+    """``robot``'s library in ``path`` (None: switched off by ``environment_variable``): LibraryOff, or
+    LibraryError when the file is missing, damaged or another robot's."""
+    if path is None:
+        raise LibraryOff(f"the gait library is off (${environment_variable})")
+    library = load_library(path)
+    if library.robot != robot:
+        raise LibraryError(f"{path} is a library of {library.robot} gaits, not of {robot}'s")
+    return library
 
 
 def load_library(path) -> GaitLibrary:
