@@ -83,7 +83,7 @@ def running(request):
     yield node, client, simulator, peer, base, namespace
     rclpy.shutdown(context=context)
     spin_thread.join(timeout=5)
-    node._release()
+    node.release()
     node.destroy_node()
     client.destroy_node()
     stop.set()

@@ -52,13 +52,13 @@ import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from hzd_ros.managed_node import ManagedNode
 from hzd_ros.parameters import check_changes, declare_parameters
 from hzd_ros.robot_view import RobotView
 from hzd_ros.spinning import spin_until_shutdown
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
-from rclpy.lifecycle import Node as LifecycleNode
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -84,7 +84,7 @@ PUBLISHER_NICE = 5
 LEVELS = {"walking": DiagnosticStatus.OK, "waiting": DiagnosticStatus.WARN, "damping": DiagnosticStatus.ERROR}
 
 
-class ControllerNode(LifecycleNode):
+class ControllerNode(ManagedNode):
     """A managed node: configure loads the gait and starts the control process with the hardware
     configured (sockets open, nothing commanded); activate enables the hardware and starts the loop;
     deactivate stops the loop and disables the drives; cleanup ends the control process. With
@@ -104,7 +104,6 @@ class ControllerNode(LifecycleNode):
         self.robot_model_file = None
         self.pending_gait_file = ""
         self.last_gait_error = ""
-        self.last_transition_error = ""
 
         self._state_publisher = self.create_publisher(JointState, "controller/state", SAMPLE_QOS)
         self._command_publisher = self.create_publisher(JointState, "controller/command", SAMPLE_QOS)
@@ -136,7 +135,7 @@ class ControllerNode(LifecycleNode):
         except (ValueError, OSError) as error:      # a bad gait or model, a port in use: say so, stay unconfigured
             self.last_transition_error = f"{type(error).__name__}: {error}"
             self.get_logger().error(f"configure failed: {self.last_transition_error}")
-            self._end_control_process()
+            self.release()
             return TransitionCallbackReturn.FAILURE
         self.get_logger().info(f"configured: {self.hardware_kind} hardware, gait {self.gait_file} "
                                f"(control process {self.control.pid})")
@@ -161,11 +160,11 @@ class ControllerNode(LifecycleNode):
         return super().on_deactivate(state)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._end_control_process()
+        self.release()
         return TransitionCallbackReturn.SUCCESS
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._end_control_process()
+        self.release()
         return TransitionCallbackReturn.SUCCESS
 
     def _control_process(self) -> ControlProcess:
@@ -201,7 +200,8 @@ class ControllerNode(LifecycleNode):
             gil_switch_interval=p["gil_switch_interval"], cpu=p["control_cpu"], tick=p["tick"],
         ))
 
-    def _end_control_process(self) -> None:
+    def release(self) -> None:
+        """End the control process: its loop stops and the drives are disabled on its way out."""
         control, self.control = self.control, None
         if control is not None:
             control.stop()
@@ -230,7 +230,7 @@ class ControllerNode(LifecycleNode):
     def stop(self) -> None:
         """The control process first (loop stopped, hardware at zero), then the publisher thread."""
         try:
-            self._end_control_process()
+            self.release()
         finally:
             self._stop_publishing.set()
             if self._publisher_thread.is_alive() and self._publisher_thread is not threading.current_thread():

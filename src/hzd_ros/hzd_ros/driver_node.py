@@ -41,12 +41,13 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException
-from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout, UInt8
 
 from hzd_core.hardware import HardwareSettings, create_hardware, hardware_names
 from hzd_core.timing import PeriodicDeadlines
+from hzd_ros.managed_node import ManagedNode
 from hzd_ros.parameters import ParameterSpec, check_changes, declare_parameters
 from hzd_ros.spinning import spin_until_shutdown
 
@@ -158,7 +159,7 @@ class DriverLoop:
         return torque
 
 
-class DriverNode(LifecycleNode):
+class DriverNode(ManagedNode):
     """A managed bring-up node over one hardware plugin. Subclasses set the class attributes."""
 
     node_name = "driver"
@@ -177,7 +178,6 @@ class DriverNode(LifecycleNode):
         self.loop: DriverLoop | None = None
         self.rejected_commands = 0
         self.ignored_commands = 0           # well-formed, but the node was not active
-        self.last_transition_error = ""
         self._timers = []
         self._joint_publisher = self.create_lifecycle_publisher(JointState, "joint_states", 10)
         self._base_publisher = self.create_lifecycle_publisher(Float64MultiArray, "~/floating_base", 10)
@@ -197,7 +197,7 @@ class DriverNode(LifecycleNode):
         except (ValueError, OSError) as error:       # a bad model or wearer, a port in use: say so, stay unconfigured
             self.last_transition_error = f"{type(error).__name__}: {error}"
             self.get_logger().error(f"configure failed: {self.last_transition_error}")
-            self._release()
+            self.release()
             return TransitionCallbackReturn.FAILURE
         coordinates = list(self.hardware.coordinate_names)
         self._joint_index = {name: i for i, name in enumerate(self.hardware.joint_names)}
@@ -227,19 +227,14 @@ class DriverNode(LifecycleNode):
         return super().on_deactivate(state)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._release()
+        self.release()
         return TransitionCallbackReturn.SUCCESS
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._release()
+        self.release()
         return TransitionCallbackReturn.SUCCESS
 
-    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self.get_logger().error(f"error in state {state.label}: drives disabled, socket closed")
-        self._release()
-        return TransitionCallbackReturn.SUCCESS
-
-    def _release(self) -> None:
+    def release(self) -> None:
         """Stop the loop (drives disabled on its way out), then close the socket; safe to call twice."""
         for timer in self._timers:
             self.destroy_timer(timer)
@@ -349,7 +344,7 @@ def run_driver(node_class, args=None) -> int:
         pass
     finally:
         if node is not None:
-            node._release()
+            node.release()
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
