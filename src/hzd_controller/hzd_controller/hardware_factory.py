@@ -16,10 +16,16 @@ def make_hardware(kind: str, gait: Gait, *, board_host: str, board_port: int, lo
     """The robot to drive: the hardware registered as ``kind`` (entry-point group ``hzd_hardware``).
     ``state_timeout``: the driver's stale-state limit (give the controller's own, so that driver and
     controller agree on when a state is too old to drive from); ``model_file``: the controller's robot
-    model (AMBER's transmission and limits), default the gait's."""
-    return create_hardware(kind, HardwareSettings(
-        peer_host=board_host, peer_port=board_port, local_port=local_port, state_timeout=state_timeout,
-        model_file=model_file, gait=gait))
+    model (AMBER's transmission and limits), default the gait's. ValueError naming the hardware and the
+    gait's robot when the plugin cannot read that robot's model (a gait for another robot)."""
+    settings = HardwareSettings(peer_host=board_host, peer_port=board_port, local_port=local_port,
+                                state_timeout=state_timeout, model_file=model_file, gait=gait)
+    try:
+        return create_hardware(kind, settings)
+    except (KeyError, TypeError, AttributeError, IndexError) as error:
+        raise ValueError(f"hardware {kind!r} cannot drive the gait's robot {gait.robot!r} (model "
+                         f"{model_file or gait.model_file}): {type(error).__name__} {error}; choose the "
+                         f"hardware of {gait.robot!r} or a gait planned for the robot {kind!r} drives") from None
 
 
 def robot_settings(gait: Gait) -> dict:

@@ -49,15 +49,13 @@ import time
 from array import array
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from hzd_ros.managed_node import ManagedNode
 from hzd_ros.parameters import check_changes, declare_parameters
 from hzd_ros.robot_view import RobotView
-from hzd_ros.spinning import spin_until_shutdown
+from hzd_ros.startup import run_managed_node
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -71,6 +69,7 @@ from hzd_controller.parameters import BY_NAME, PARAMETERS
 from hzd_core.control import ControllerConfig, GaitTracker
 from hzd_core.control.config import controller_model
 from hzd_core.gait import Gait
+from hzd_core.gait_model_check import check_on_model
 
 __all__ = ["ControllerNode", "main", "make_hardware"]
 
@@ -175,6 +174,7 @@ class ControllerNode(ManagedNode):
         tracker = GaitTracker.from_gait(gait)
         # Safety ranges and torque limits: from this controller's robot model, never from the gait's file.
         model, self.robot_model_file = controller_model(gait, p["robot_model"] or None)
+        check_on_model(gait, self.robot_model_file)      # the gait agrees with itself on this controller's model
         config = ControllerConfig.for_tracker(
             tracker, model=model, kp=p["kp"], kd=p["kd"], kd_damping=p["kd_damping"], feedforward=p["feedforward"],
             stale_timeout=p["stale_timeout"], blend_fraction=p["blend_fraction"],
@@ -209,6 +209,7 @@ class ControllerNode(ManagedNode):
     def _declare_parameters(self) -> dict:
         """Declare every parameter of the table with its descriptor; the checked values by name."""
         values = declare_parameters(self, PARAMETERS)
+        check_control_cpu(values["control_cpu"])
         self.add_on_set_parameters_callback(self._on_set_parameters)
         return values
 
@@ -390,6 +391,14 @@ class ControllerNode(ManagedNode):
         self._diagnostics_publisher.publish(DiagnosticArray(header=_header(self), status=[status]))
 
 
+def check_control_cpu(cpu: int) -> None:
+    """The CPU range of the parameter table is static; the CPUs this process may run on are not."""
+    allowed = sorted(os.sched_getaffinity(0))
+    if cpu >= 0 and cpu not in allowed:
+        raise ValueError(f"control_cpu {cpu} is not a CPU this process may run on (allowed: {allowed}; "
+                         "-1: not pinned)")
+
+
 def _lower_this_threads_priority(nice: int) -> None:
     """Linux: a thread is a schedulable task of its own, so its nice value can differ from the process's."""
     try:
@@ -409,28 +418,8 @@ def _doubles(values: np.ndarray) -> array:
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = ControllerNode()
-        if node.parameters["autostart"]:
-            if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
-                raise ValueError(node.last_transition_error)
-            if node.trigger_activate() != TransitionCallbackReturn.SUCCESS:
-                raise ValueError(node.last_transition_error)
-        spin_until_shutdown(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass                                     # stopped before the spin began
-    except (ValueError, OSError) as error:       # bad parameters, gait file, sockets: say so, exit non-zero
-        print(f"controller_node: {type(error).__name__}: {error}", file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.stop()
-            rclpy.try_shutdown()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_managed_node("controller_node", ControllerNode, args=args, specs=PARAMETERS,
+                            summary="the 1 kHz HZD controller (gait_file is required)")
 
 
 if __name__ == "__main__":

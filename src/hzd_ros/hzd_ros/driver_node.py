@@ -37,10 +37,8 @@ import threading
 import time
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout, UInt8
@@ -49,7 +47,7 @@ from hzd_core.hardware import HardwareSettings, create_hardware, hardware_names
 from hzd_core.timing import PeriodicDeadlines
 from hzd_ros.managed_node import ManagedNode
 from hzd_ros.parameters import ParameterSpec, check_changes, declare_parameters
-from hzd_ros.spinning import spin_until_shutdown
+from hzd_ros.startup import run_managed_node
 
 REQUEST_TIMEOUT = 2.0       # s a lifecycle transition waits for the loop thread to apply it
 
@@ -170,8 +168,7 @@ class DriverNode(ManagedNode):
 
     def __init__(self, **node_options):
         super().__init__(self.node_name, **node_options)
-        self.specs = driver_parameters(hardware=self.hardware_name, peer=self.peer, port=self.default_port,
-                                       state_timeout=self.default_state_timeout)
+        self.specs = self.parameter_table()
         self.parameters = declare_parameters(self, self.specs)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.hardware = None
@@ -184,6 +181,11 @@ class DriverNode(ManagedNode):
         self._contact_publisher = self.create_lifecycle_publisher(UInt8, "~/contact", 10)
         self._diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(JointState, "~/joint_commands", self._on_command, 10)
+
+    @classmethod
+    def parameter_table(cls) -> tuple[ParameterSpec, ...]:
+        return driver_parameters(hardware=cls.hardware_name, peer=cls.peer, port=cls.default_port,
+                                 state_timeout=cls.default_state_timeout)
 
     # ------------------------------------------------------------ lifecycle
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -329,22 +331,7 @@ class DriverNode(ManagedNode):
 
 def run_driver(node_class, args=None) -> int:
     """A driver node's ``main``: spin until SIGINT / shutdown, then disable the drives and close.
-    Exit status 2 when a parameter is refused (the message says which and why)."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = node_class()
-        if node.parameters["autostart"] and node.trigger_configure() == TransitionCallbackReturn.SUCCESS:
-            node.trigger_activate()
-        spin_until_shutdown(node)
-    except ValueError as error:
-        print(f"{node_class.node_name}: {error}", flush=True)
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.release()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    Exit status 2 when a parameter is refused or autostart fails (the message says which and why)."""
+    return run_managed_node(f"{node_class.node_name}_node", node_class, args=args, specs=node_class.parameter_table(),
+                            summary=f"{node_class.node_name}: the {node_class.hardware_name} hardware as a "
+                                    "managed bring-up node")

@@ -44,6 +44,10 @@ class ManagedNode(LifecycleNode):
     def release(self) -> None:
         """Disable the drives and free what configure acquired; safe to call in any state, twice."""
 
+    def stop(self) -> None:
+        """At the end of the process: everything :meth:`release` does, and whatever else the node runs."""
+        self.release()
+
     # ------------------------------------------------------------ transitions
     @property
     def state_label(self) -> str:

@@ -10,6 +10,7 @@ read-only parameter, an unknown name or a value out of range is refused with the
 
 from __future__ import annotations
 
+import difflib
 import math
 from dataclasses import dataclass
 
@@ -47,6 +48,10 @@ class ParameterSpec:
                     (self.high is not None and number > self.high):
                 raise ValueError(f"{self.name} must be in [{self.low}, {self.high}], got {value!r}")
             return number
+        if isinstance(self.default, (list, tuple)):
+            if not isinstance(value, (list, tuple)) or not all(isinstance(item, str) for item in value):
+                raise ValueError(f"{self.name} must be a list of strings, got {value!r}")
+            return list(value)
         if not isinstance(value, str):
             raise ValueError(f"{self.name} must be a string, got {value!r}")
         if self.choices and value not in self.choices:
@@ -67,9 +72,23 @@ def descriptor(spec: ParameterSpec) -> ParameterDescriptor:
     return result
 
 
+def usage(specs) -> str:
+    """The parameters of a table as ``--help`` shows them: name, default, what is allowed, description."""
+    lines = []
+    for spec in specs:
+        allowed = f"one of {list(spec.choices)}" if spec.choices else (
+            f"[{spec.low:g}, {spec.high:g}]" if spec.is_number and spec.low is not None else "")
+        change = "changes at runtime" if spec.runtime else "read-only"
+        details = ", ".join(item for item in (f"default {spec.default!r}", allowed, change) if item)
+        lines.append(f"  {spec.name} ({details})\n      {spec.description}")
+    return "\n".join(lines)
+
+
 def declare_parameters(node, specs) -> dict:
     """Declare every row on ``node``; the checked values by name. ValueError (the node refuses to
-    start, and says why) for a value the row does not allow."""
+    start, and says why) for a value the row does not allow, and for an override (``-p``, a params file)
+    that names no row: a typo must not leave the robot walking with the default."""
+    refuse_unknown_overrides(node, specs)
     values = {}
     for spec in specs:
         try:
@@ -79,6 +98,31 @@ def declare_parameters(node, specs) -> dict:
             raise ValueError(f"{spec.name} must be {allowed} ({error})") from None
         values[spec.name] = spec.check(value)
     return values
+
+
+# Parameters every rclpy node has, and the QoS overrides rclpy reads by prefix.
+BUILT_IN = ("use_sim_time", "start_type_description_service")
+BUILT_IN_PREFIXES = ("qos_overrides.",)
+
+
+def unknown_overrides(node, specs) -> list[str]:
+    """The names given on the command line or in a params file that the node does not declare."""
+    declared = {spec.name for spec in specs} | set(BUILT_IN)
+    return sorted(name for name in node._parameter_overrides
+                  if name not in declared and not name.startswith(BUILT_IN_PREFIXES))
+
+
+def refuse_unknown_overrides(node, specs) -> None:
+    unknown = unknown_overrides(node, specs)
+    if not unknown:
+        return
+    names = [spec.name for spec in specs]
+    hints = []
+    for name in unknown:
+        close = difflib.get_close_matches(name, names, n=1, cutoff=0.5)
+        hints.append(f"{name!r}" + (f" (did you mean {close[0]!r}?)" if close else ""))
+    raise ValueError(f"unknown parameter{'s' if len(unknown) > 1 else ''} {', '.join(hints)}; "
+                     f"{node.get_name()} declares: {', '.join(sorted(names))}")
 
 
 def check_changes(parameters, specs_by_name: dict) -> tuple[dict, str]:
