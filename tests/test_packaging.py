@@ -1,5 +1,6 @@
 """ROS 2 conventions: package.xml format 3, executables where `ros2 run` looks, ROS-free core."""
 
+import ast
 import subprocess
 import sys
 import xml.etree.ElementTree as ElementTree
@@ -76,3 +77,37 @@ def test_package_xml_declares_what_the_code_imports(package):
     missing = sorted(PROVIDED_BY.get(name, name) for name in imported_packages(package)
                      if PROVIDED_BY.get(name, name) not in declared)
     assert not missing, f"{package.name}/package.xml does not declare {missing}"
+
+
+# The licence of the repository (LICENSE) and of every package: the SPDX identifier package.xml and
+# setup.py declare, and the title line the LICENSE file of that licence has.
+LICENCE = "Apache-2.0"
+LICENCE_TITLE = "Apache License\n                           Version 2.0, January 2004"
+
+
+def test_the_repository_has_the_licence_file():
+    text = (REPO / "LICENSE").read_text()
+    assert LICENCE_TITLE in text[:200], f"LICENSE is not the {LICENCE} text"
+    assert "TERMS AND CONDITIONS FOR USE, REPRODUCTION, AND DISTRIBUTION" in text
+
+
+@pytest.mark.parametrize("package", PACKAGES, ids=lambda path: path.name)
+def test_package_xml_declares_the_licence(package):
+    licences = [element.text for element in ElementTree.parse(package / "package.xml").getroot().iter("license")]
+    assert licences == [LICENCE], f"{package.name}/package.xml declares {licences}, the repository is {LICENCE}"
+
+
+def setup_keyword(path, name: str):
+    """The literal value of keyword ``name`` in the ``setup(...)`` call of a setup.py (None: not given)."""
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Call) and getattr(node.func, "id", "") == "setup":
+            for keyword in node.keywords:
+                if keyword.arg == name:
+                    return ast.literal_eval(keyword.value)
+    return None
+
+
+@pytest.mark.parametrize("package", [p for p in PACKAGES if (p / "setup.py").exists()], ids=lambda path: path.name)
+def test_setup_py_declares_the_licence(package):
+    licence = setup_keyword(package / "setup.py", "license")
+    assert licence == LICENCE, f"{package.name}/setup.py declares license={licence!r}, the repository is {LICENCE}"

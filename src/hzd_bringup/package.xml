@@ -17,6 +17,7 @@
   <exec_depend>hzd_logging</exec_depend>
   <exec_depend>hzd_planner</exec_depend>
   <exec_depend>hzd_controller</exec_depend>
+  <exec_depend>hzd_ros</exec_depend>
   <exec_depend>amber_driver</exec_depend>
   <exec_depend>atalante_driver</exec_depend>
   <exec_depend>action_msgs</exec_depend>
