@@ -13,12 +13,15 @@ import os
 from pathlib import Path
 
 import rclpy
+from bag_checks import check_tf_tree
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import UInt32
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String, UInt32
 from support import REPO, python_module, wait_for
+from tf2_msgs.msg import TFMessage
 
 from hzd_core.sim.served import board_priority
 from hzd_core.udp import free_udp_port
@@ -67,6 +70,19 @@ def test_two_namespaced_robots_walk_side_by_side(processes, tmp_path):
             statuses[status.name] = (status.hardware_id, {item.key: item.value for item in status.values})
 
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
+    parents, descriptions, joint_states = {}, {}, {}
+
+    def on_tf(message):
+        for transform in message.transforms:
+            parents.setdefault(transform.child_frame_id, set()).add(transform.header.frame_id)
+
+    node.create_subscription(TFMessage, "/tf", on_tf, 100)
+    node.create_subscription(TFMessage, "/tf_static", on_tf, LATCHED)
+    for name in ROBOTS:
+        node.create_subscription(String, f"/{name}/robot_description",
+                                 lambda message, name=name: descriptions.__setitem__(name, message.data), LATCHED)
+        node.create_subscription(JointState, f"/{name}/joint_states",
+                                 lambda message, name=name: joint_states.__setitem__(name, message), 10)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
 
@@ -87,6 +103,15 @@ def test_two_namespaced_robots_walk_side_by_side(processes, tmp_path):
         assert board.stop() == 0, board.log()[-3000:]
     logs = "\n".join(process.log()[-1500:] for robot in robots.values() for process in robot[:2])
     assert min(steps.values()) >= WALK_STEPS, f"steps {steps}; diagnostics {statuses}\n{logs}"
+    # each robot's tf tree is complete under its own prefix, and the two share no frame
+    for name in ROBOTS:
+        check_tf_tree(parents, descriptions[name], frame_prefix=f"{name}/", base_link="torso")
+    unprefixed = [frame for frame in parents if not frame.startswith(tuple(f"{name}/" for name in ROBOTS))]
+    assert not unprefixed, f"frames without a robot's prefix: {unprefixed}"
+    for name in ROBOTS:                                # joint_states of the actuated joints while walking
+        message = joint_states[name]
+        assert list(message.name) == ["q_hipR", "q_kneeR", "q_hipL", "q_kneeL"], message
+        assert len(message.position) == len(message.velocity) == len(message.effort) == 4, message
     names = {f"/{name}/controller: control loop" for name in ROBOTS}
     assert names <= set(statuses), statuses.keys()
     hardware_ids = {statuses[name][0] for name in names}

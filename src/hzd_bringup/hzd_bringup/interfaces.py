@@ -57,9 +57,11 @@ def sub(name, type_, description):
 
 ROBOT_VIEW = (
     pub("robot_description", "std_msgs/msg/String", "the robot's URDF with visual geometry; transient local"),
-    pub("/tf", "tf2_msgs/msg/TFMessage", "every link by forward kinematics of the measured state"),
-    pub("/tf_static", "tf2_msgs/msg/TFMessage", "fixed frames (feet, soles); transient local"),
-    pub("odom", "nav_msgs/msg/Odometry", "the floating base"),
+    pub("/tf", "tf2_msgs/msg/TFMessage", "`odom` -> `base_link` (REP 105) and every link below it by forward "
+        "kinematics of the measured state; frames named with `frame_prefix`"),
+    pub("/tf_static", "tf2_msgs/msg/TFMessage", "fixed frames (feet, soles), `base_link` -> the URDF's base link; "
+        "transient local"),
+    pub("odom", "nav_msgs/msg/Odometry", "the floating base, frames `odom` -> `base_link`"),
 )
 
 DIAGNOSTICS = pub("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray",
@@ -120,6 +122,8 @@ NODES = (
             pub("controller/command", "sensor_msgs/msg/JointState",
                 "every tick: commanded position, velocity, effort = the torque written; best effort"),
             pub("controller/step_count", "std_msgs/msg/UInt32", "at every footstrike; transient local"),
+            pub("joint_states", "sensor_msgs/msg/JointState",
+                "actuated joints at the tf rate: measured position, velocity, effort = the torque written"),
             DIAGNOSTICS,
             *ROBOT_VIEW,
             sub("controller/gait_file", "std_msgs/msg/String", "a gait file to switch to at the next footstrike"),

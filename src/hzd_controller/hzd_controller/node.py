@@ -15,8 +15,11 @@ Publications
       control process's shared-memory sample ring every 2 ms.
   ``controller/step_count`` std_msgs/UInt32 at every footstrike; reliable, transient local, depth 1
   ``robot_description``   std_msgs/String: the robot's URDF with visual geometry (transient local)
-  ``/tf``, ``/tf_static``  tf2_msgs/TFMessage: every link by forward kinematics of the measured state,
-                          at 100 Hz (``hzd_ros.robot_view``); ``odom`` nav_msgs/Odometry of the base
+  ``joint_states``        sensor_msgs/JointState of the actuated joints at the tf rate: measured position,
+                          velocity, effort = the torque written
+  ``/tf``, ``/tf_static``  tf2_msgs/TFMessage: ``odom`` -> ``base_link`` and every link below it by
+                          forward kinematics of the measured state, at 100 Hz, each frame named with
+                          ``frame_prefix`` (``hzd_ros.robot_view``); ``odom`` nav_msgs/Odometry of the base
   ``/diagnostics``        diagnostic_msgs/DiagnosticArray at ``diagnostics_rate`` (5 Hz): mode,
                           reason, steps, phase, overruns, period and compute statistics, the
                           driver's counters; level OK walking, WARN waiting, ERROR damping
@@ -106,6 +109,7 @@ class ControllerNode(ManagedNode):
 
         self._state_publisher = self.create_publisher(JointState, "controller/state", SAMPLE_QOS)
         self._command_publisher = self.create_publisher(JointState, "controller/command", SAMPLE_QOS)
+        self._joint_state_publisher = self.create_publisher(JointState, "joint_states", 10)
         self._step_publisher = self.create_publisher(UInt32, "controller/step_count", STEP_QOS)
         self._diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(String, "controller/gait_file", self._on_gait_file, 10)
@@ -185,9 +189,12 @@ class ControllerNode(ManagedNode):
         self.robot = gait.robot
         if self._view is None:                       # the robot cannot change: gait_file is read-only
             urdf, base_link = robot_description(gait, str(self.robot_model_file))
-            self._view = RobotView(self, urdf, gait.coordinates, base_link=base_link)
+            self._view = RobotView(self, urdf, gait.coordinates, base_link=base_link,
+                                   frame_prefix=frame_prefix(p["frame_prefix"], self.get_namespace()))
+            self._joint_columns = [list(gait.coordinates).index(name) for name in gait.actuated]
         self._state_message = JointState(name=list(gait.coordinates))
         self._command_message = JointState(name=list(gait.actuated))
+        self._joint_state_message = JointState(name=list(gait.actuated))
         # The loop, the controller and the hardware interface run in a process of their own (see
         # hzd_controller.loop_process): nothing this process does with the GIL can delay a tick.
         return ControlProcess(LoopSpec(
@@ -270,6 +277,7 @@ class ControllerNode(ManagedNode):
             if info.stamp - self._view_stamp >= VIEW_INTERVAL and self._view is not None:
                 self._view_stamp = info.stamp
                 self._view.publish(stamp, info.q, info.dq)
+                self._publish_joint_states(stamp, info)
         message = self._command_message
         message.header.stamp = stamp
         message.position = _doubles(info.position)
@@ -280,6 +288,17 @@ class ControllerNode(ManagedNode):
         if info.steps != self._published_steps:
             self._published_steps = info.steps
             self._step_publisher.publish(UInt32(data=info.steps))
+
+    def _publish_joint_states(self, stamp: Time, info) -> None:
+        """The actuated joints for robot_state_publisher, RViz and Foxglove: measured position and
+        velocity, effort = the torque written (N m)."""
+        columns = self._joint_columns
+        message = self._joint_state_message
+        message.header.stamp = stamp
+        message.position = _doubles(info.q[columns])
+        message.velocity = _doubles(info.dq[columns])
+        message.effort = _doubles(info.torque)
+        self._joint_state_publisher.publish(message)
 
     def _ros_time(self, monotonic_seconds: float) -> Time:
         nanoseconds = int(monotonic_seconds * 1e9) + self._monotonic_to_ros_ns
@@ -389,6 +408,14 @@ class ControllerNode(ManagedNode):
             values=[KeyValue(key=key, value=str(value)) for key, value in values.items()],
         )
         self._diagnostics_publisher.publish(DiagnosticArray(header=_header(self), status=[status]))
+
+
+def frame_prefix(parameter: str, namespace: str) -> str:
+    """``auto``: the namespace as a frame prefix (``/r1`` -> ``r1/``; ``/`` -> none); else the parameter."""
+    if parameter != "auto":
+        return parameter
+    stripped = namespace.strip("/")
+    return f"{stripped}/" if stripped else ""
 
 
 def check_control_cpu(cpu: int) -> None:

@@ -58,6 +58,8 @@ PARAMETERS = (
                   "/diagnostics 'tick' says if it fell back to python and why); python: the reference tick",
                   choices=("compiled", "python")),
     ParameterSpec("control_cpu", -1, "CPU to pin the control process to (-1: not pinned)", low=-1, high=1023),
+    ParameterSpec("frame_prefix", "auto", "prefix of every tf frame and of odometry's frames (as "
+                  "robot_state_publisher's); auto: the node's namespace ('r1/' under /r1, none at the root)"),
 )
 
 BY_NAME = {spec.name: spec for spec in PARAMETERS}

@@ -5,13 +5,18 @@
 
 * ``robot_description`` (``std_msgs/String``, reliable, transient local: a late subscriber and every bag
   get it) once, at construction;
-* ``/tf_static``: every fixed joint (feet, sole frames), once, transient local;
-* ``/tf`` (``tf2_msgs/TFMessage``): parent link -> child link for every movable joint of the URDF;
-* ``odom`` (``nav_msgs/Odometry``): the floating base link in the URDF's root frame, twist in the
-  base link's frame (the nav_msgs convention).
+* ``/tf_static``: every fixed joint (feet, sole frames) and ``base_link`` -> the URDF's floating-base
+  link (identity), once, transient local;
+* ``/tf`` (``tf2_msgs/TFMessage``): ``odom`` -> ``base_link`` (REP 105: the floating base in the odometry
+  frame, which is the URDF's root), then parent link -> child link for every movable joint below the
+  floating base. The URDF's virtual base joints (x, z, pitch for a planar robot) are the odom ->
+  base_link edge and are not published again, so that every frame has one parent;
+* ``odom`` (``nav_msgs/Odometry``): ``odom`` -> ``base_link``, twist in ``base_link`` (nav_msgs).
 
+Every frame name carries ``frame_prefix`` (robot_state_publisher's parameter): two robots under
+``/r1`` and ``/r2`` publish ``r1/odom``, ``r1/base_link``, ``r1/torso``, ... on the global ``/tf``.
 Joint names of the URDF are the ``JointState`` names of the stack, so a tool that runs its own
-robot_state_publisher on ``controller/state`` draws the same robot.
+robot_state_publisher on ``joint_states`` draws the same robot.
 """
 
 from __future__ import annotations
@@ -45,6 +50,21 @@ def urdf_joints(urdf: str) -> list[UrdfJoint]:
                       joint.find("child").get("link")) for joint in root.iter("joint")]
 
 
+def floating_base_chain(joints, base_link: str) -> set[str]:
+    """The links from the URDF's root down to ``base_link`` (both included)."""
+    parent_of = {joint.child: joint.parent for joint in joints}
+    chain = {base_link}
+    link = base_link
+    while link in parent_of:
+        link = parent_of[link]
+        chain.add(link)
+    return chain
+
+
+def prefixed(prefix: str, frame: str) -> str:
+    return f"{prefix}{frame}"
+
+
 def urdf_root(urdf: str) -> str:
     """The link that is nobody's child."""
     root = ElementTree.fromstring(urdf)
@@ -55,20 +75,28 @@ def urdf_root(urdf: str) -> str:
     return roots[0]
 
 
+ODOM_FRAME = "odom"
+BASE_FRAME = "base_link"
+
+
 class RobotView:
-    def __init__(self, node, urdf: str, coordinate_names, *, base_link: str, odom_topic: str = "odom"):
+    def __init__(self, node, urdf: str, coordinate_names, *, base_link: str, odom_topic: str = "odom",
+                 frame_prefix: str = ""):
         self.urdf = urdf
         self.model = pin.buildModelFromXML(urdf)
         self.data = self.model.createData()
         self.root = urdf_root(urdf)
         self.base_link = base_link
+        self.prefix = frame_prefix
+        self.odom_frame, self.base_frame = prefixed(frame_prefix, ODOM_FRAME), prefixed(frame_prefix, BASE_FRAME)
         self._q_index = self._pinocchio_indices(coordinate_names)
         joints = urdf_joints(urdf)
-        self.moving = [joint for joint in joints if joint.kind != "fixed"]
-        self.fixed = [joint for joint in joints if joint.kind == "fixed"]
         self._frame = {name: self.model.getFrameId(name) for name in self._links(joints)}
         if base_link not in self._frame:
             raise ValueError(f"base link {base_link!r} is not a link of the URDF")
+        above_base = floating_base_chain(joints, base_link)
+        self.moving = [joint for joint in joints if joint.kind != "fixed" and joint.child not in above_base]
+        self.fixed = [joint for joint in joints if joint.kind == "fixed" and joint.child not in above_base]
         node.create_publisher(String, "robot_description", LATCHED).publish(String(data=urdf))
         self._static = node.create_publisher(TFMessage, "/tf_static", LATCHED)
         self._tf = node.create_publisher(TFMessage, "/tf", 10)
@@ -99,17 +127,27 @@ class RobotView:
     def _publish_static(self) -> None:
         pin.framesForwardKinematics(self.model, self.data, pin.neutral(self.model))
         stamp = Time()
-        self._static.publish(TFMessage(transforms=[self._transform(stamp, joint) for joint in self.fixed]))
+        transforms = [self._transform(stamp, joint) for joint in self.fixed]
+        if self.base_link != BASE_FRAME:
+            transforms.append(self._stamped(stamp, self.base_frame, prefixed(self.prefix, self.base_link),
+                                            _transform(pin.SE3.Identity())))
+        self._static.publish(TFMessage(transforms=transforms))
 
     def publish(self, stamp: Time, q, dq) -> None:
         """tf of every movable joint and the base's odometry for the measured ``q``, ``dq``."""
         q_pin, v_pin = self._configuration(q), self._configuration(dq)
         pin.forwardKinematics(self.model, self.data, q_pin, v_pin)
         pin.updateFramePlacements(self.model, self.data)
+        base = self.data.oMf[self._frame[self.base_link]]
         if self._tf_message is None:          # built once, then only its numbers change (it runs at 125 Hz)
-            self._tf_message = TFMessage(transforms=[self._transform(stamp, joint) for joint in self.moving])
+            self._tf_message = TFMessage(transforms=[self._stamped(stamp, self.odom_frame, self.base_frame,
+                                                                   _transform(base))]
+                                         + [self._transform(stamp, joint) for joint in self.moving])
         else:
-            for joint, message in zip(self.moving, self._tf_message.transforms, strict=True):
+            odometry, *links = self._tf_message.transforms
+            odometry.header.stamp = stamp
+            _set_transform(odometry.transform, base)
+            for joint, message in zip(self.moving, links, strict=True):
                 message.header.stamp = stamp
                 _set_transform(message.transform, self._relative(joint))
         self._tf.publish(self._tf_message)
@@ -119,10 +157,15 @@ class RobotView:
         return self.data.oMf[self._frame[joint.parent]].actInv(self.data.oMf[self._frame[joint.child]])
 
     def _transform(self, stamp: Time, joint: UrdfJoint) -> TransformStamped:
-        message = TransformStamped(transform=_transform(self._relative(joint)))
+        return self._stamped(stamp, prefixed(self.prefix, joint.parent), prefixed(self.prefix, joint.child),
+                             _transform(self._relative(joint)))
+
+    @staticmethod
+    def _stamped(stamp: Time, parent: str, child: str, transform: Transform) -> TransformStamped:
+        message = TransformStamped(transform=transform)
         message.header.stamp = stamp
-        message.header.frame_id = joint.parent
-        message.child_frame_id = joint.child
+        message.header.frame_id = parent
+        message.child_frame_id = child
         return message
 
     def _odometry_message(self, stamp: Time) -> Odometry:
@@ -131,8 +174,8 @@ class RobotView:
         velocity = pin.getFrameVelocity(self.model, self.data, frame, pin.ReferenceFrame.LOCAL)
         message = Odometry()
         message.header.stamp = stamp
-        message.header.frame_id = self.root
-        message.child_frame_id = self.base_link
+        message.header.frame_id = self.odom_frame
+        message.child_frame_id = self.base_frame
         pose = _transform(placement)
         message.pose.pose.position.x, message.pose.pose.position.y, message.pose.pose.position.z = (
             pose.translation.x, pose.translation.y, pose.translation.z)
