@@ -20,7 +20,18 @@ if [ -f "$_hzd_root/ros2_ws/install/setup.bash" ]; then
   done
   export PATH
 fi
-# Never let discovery leave this machine; pick a domain unless the caller chose one.
+# Never let discovery leave this machine.
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
-export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( 60 + $$ % 40 ))}"
-unset _hzd_root _hzd_had_u _hzd_bin
+# One domain for every shell of this workspace, so that planner_node in one terminal and request_gait
+# in another meet: the caller's ROS_DOMAIN_ID wins; else the workspace's own, chosen once in 60-99 (away
+# from the default 0 of other ROS users of this machine) and kept in ros2_ws/domain_id.
+if [ -z "${ROS_DOMAIN_ID:-}" ]; then
+  _hzd_domain_file="$_hzd_root/ros2_ws/domain_id"
+  _hzd_domain="$(cat "$_hzd_domain_file" 2>/dev/null || true)"
+  case "$_hzd_domain" in
+    ''|*[!0-9]*) _hzd_domain=$(( 60 + RANDOM % 40 )); echo "$_hzd_domain" > "$_hzd_domain_file" 2>/dev/null || true;;
+  esac
+  export ROS_DOMAIN_ID="$_hzd_domain"
+  echo "ROS_DOMAIN_ID=$ROS_DOMAIN_ID (this workspace's, kept in ros2_ws/domain_id; export ROS_DOMAIN_ID to choose)" >&2
+fi
+unset _hzd_root _hzd_had_u _hzd_bin _hzd_domain _hzd_domain_file
