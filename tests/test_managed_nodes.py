@@ -19,7 +19,7 @@ rclpy = pytest.importorskip("rclpy")
 from lifecycle_msgs.msg import State, Transition  # noqa: E402
 from lifecycle_msgs.srv import ChangeState, GetState  # noqa: E402
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
-from rcl_interfaces.srv import DescribeParameters, ListParameters, SetParameters  # noqa: E402
+from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters, SetParameters  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 
 from hzd_core.udp import free_udp_port  # noqa: E402
@@ -107,3 +107,18 @@ def test_each_node_has_its_own_executable_on_path():
              for name in ("controller_node", "amber_driver_node", "atalante_driver_node")}
     assert all(found.values()), found
     assert len({os.path.dirname(path) for path in found.values()}) == 3       # one per package: nothing shadows
+
+
+def test_an_integer_gain_is_stored_as_a_double_and_use_sim_time_changes_at_runtime(processes, client):
+    process = processes.start("controller", NODES["/controller"])
+    integer = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=300)
+    result = call(client, SetParameters, "/controller/set_parameters",
+                  SetParameters.Request(parameters=[Parameter(name="kp", value=integer)]))
+    assert result.results[0].successful, result.results[0].reason
+    stored = call(client, GetParameters, "/controller/get_parameters", GetParameters.Request(names=["kp"])).values[0]
+    assert stored.type == ParameterType.PARAMETER_DOUBLE and stored.double_value == 300.0, stored
+    sim_time = ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=True)
+    result = call(client, SetParameters, "/controller/set_parameters",
+                  SetParameters.Request(parameters=[Parameter(name="use_sim_time", value=sim_time)]))
+    assert result.results[0].successful, result.results[0].reason
+    assert process.running, process.log()[-3000:]

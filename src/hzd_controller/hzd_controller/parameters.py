@@ -52,7 +52,8 @@ PARAMETERS = (
                   low=1e-5, high=0.01),
     ParameterSpec("realtime_priority", 0, "0: normal scheduling; 1-99: SCHED_FIFO for the loop thread "
                   "(needs CAP_SYS_NICE)", low=0, high=99),
-    ParameterSpec("autostart", True, "configure and activate at start (false: wait for the lifecycle "
+    ParameterSpec("autostart", True, "configure and activate at start: starting the controller is the "
+                  "operator's request to walk the gait (false: wait for the lifecycle "
                   "transitions, e.g. from a lifecycle manager)"),
     ParameterSpec("tick", "compiled", "compiled: read, control law and write in one C call (hzd_core.native; "
                   "/diagnostics 'tick' says if it fell back to python and why); python: the reference tick",

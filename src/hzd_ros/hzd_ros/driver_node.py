@@ -73,7 +73,9 @@ def driver_parameters(*, hardware: str, peer: str, port: int, state_timeout: flo
         ParameterSpec("model_file", "", "robot model file (empty: the packaged model)"),
         ParameterSpec("subject", "", "the wearer inside an exoskeleton, HEIGHT,MASS[,THIGH,SHANK] in m and kg "
                       "(empty: none; robots without a wearer ignore it)"),
-        ParameterSpec("autostart", False, "configure and activate at start"),
+        ParameterSpec("autostart", False, "configure and activate at start; off by default, unlike the "
+                      "controller's: a bring-up node enables the drives for whatever publishes joint_commands, so "
+                      "an operator turns it on"),
     )
 
 

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.parameter import Parameter
 
 
 @dataclass(frozen=True)
@@ -89,6 +90,8 @@ def declare_parameters(node, specs) -> dict:
     start, and says why) for a value the row does not allow, and for an override (``-p``, a params file)
     that names no row: a typo must not leave the robot walking with the default."""
     refuse_unknown_overrides(node, specs)
+    by_name = {spec.name: spec for spec in specs}
+    node.add_pre_set_parameters_callback(lambda parameters: [as_declared(p, by_name) for p in parameters])
     values = {}
     for spec in specs:
         try:
@@ -125,10 +128,23 @@ def refuse_unknown_overrides(node, specs) -> None:
                      f"{node.get_name()} declares: {', '.join(sorted(names))}")
 
 
+def as_declared(parameter: Parameter, specs_by_name: dict) -> Parameter:
+    """An integer set on a floating-point parameter (``ros2 param set /controller kp 300``) stored as the
+    double it means, so that ``ros2 param get`` and every reader see the parameter's own type."""
+    spec = specs_by_name.get(parameter.name)
+    value = parameter.value
+    if spec is not None and isinstance(spec.default, float) and isinstance(value, int) and not isinstance(value, bool):
+        return Parameter(parameter.name, Parameter.Type.DOUBLE, float(value))
+    return parameter
+
+
 def check_changes(parameters, specs_by_name: dict) -> tuple[dict, str]:
-    """A runtime change: (the checked new values by name, "") or ({}, why it is refused)."""
+    """A runtime change: (the checked new values by name, "") or ({}, why it is refused). ``use_sim_time``
+    (every node's) may change at any time and is none of the table's business."""
     changes = {}
     for parameter in parameters:
+        if parameter.name == "use_sim_time":
+            continue
         spec = specs_by_name.get(parameter.name)
         if spec is None:
             return {}, f"unknown parameter {parameter.name}"
