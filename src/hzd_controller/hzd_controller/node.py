@@ -327,6 +327,7 @@ class ControllerNode(ManagedNode):
             gait = make_gait()
             GaitTracker.from_gait(gait)            # refuse a bad gait here, before it reaches the control process
             controller_model(gait, self.robot_model_file)     # planned on this controller's model, or refused
+            check_on_model(gait, self.robot_model_file)       # and agrees with itself on that model
             if gait.robot != self.robot:
                 raise ValueError(f"the gait is for {gait.robot!r}, this controller drives {self.robot!r}")
             if self.control is None:

@@ -23,6 +23,11 @@ A gait file is self-describing YAML (format version ``FORMAT_VERSION``). Top-lev
 ``metrics``       ``saltation_norm`` (largest singular value of S_e), ``torque_cost``, solver
                   ``status``, ``iterations``, ``wall_time`` and whatever else the planner adds
 ``targets``       what was asked for (speed, step length, ...), optional
+
+A loaded gait must agree with itself (:mod:`hzd_core.gait_consistency`: the Bezier outputs reproduce the
+trajectory's joints at the nodes, the output dynamics hold with the recorded gains, the post-impact state
+is the first node, the step lasts as long as its nodes), or loading fails with a ``ValueError`` naming the
+figure.
 """
 
 from __future__ import annotations
@@ -35,6 +40,8 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+
+from hzd_core.gait_consistency import check_self_consistency
 
 FORMAT_VERSION = 1
 MAX_FILE_BYTES = 4 * 1024 * 1024     # a gait file is 20-30 kB; refuse anything far larger before parsing
@@ -168,10 +175,14 @@ class Gait:
             raise GaitFileError(f"gait format {data.get('format')!r} is not supported (expected {FORMAT_VERSION})")
         _check_keys(data)
         try:
-            return cls._from_checked_dict(data, relative_to)
+            gait = cls._from_checked_dict(data, relative_to)
         except (TypeError, KeyError, AttributeError, IndexError) as error:
             # a value of the wrong kind somewhere (a string for a list, a list for a number, ...)
             raise GaitFileError(f"invalid gait: {type(error).__name__}: {error}") from None
+        # a file can be edited and re-hashed: its parts must still agree (figures on a robot model:
+        # hzd_core.gait_model_check, at the entries that know the receiving side's model)
+        check_self_consistency(gait)
+        return gait
 
     @classmethod
     def _from_checked_dict(cls, data: dict, relative_to: Path | None) -> Gait:

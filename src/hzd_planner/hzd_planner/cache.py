@@ -6,10 +6,12 @@ atomically by ``Gait.save`` (temporary file + rename), so a crash never leaves a
 An entry is trusted only when it is what this planner wrote: beside ``<key>.yaml`` lies
 ``<key>.sha256``, the SHA-256 of the file's bytes; on read the file must match it, load as a valid
 gait (``Gait.load``: finite arrays of the declared shapes, no aliases, bounded size), be for the
-requested robot and weights, and have been planned on the robot model this planner has now (content
-hash). Anything else is a miss (logged, and the entry is moved aside as ``.rejected``): the planner
-solves again instead of serving an edited, truncated or stale gait. A failed write (disk full,
-read-only folder) is logged and answered, never fatal: the gait is served uncached.
+requested robot and weights, have been planned on the robot model this planner has now (content
+hash), and agree with itself on that model (``hzd_core.gait_model_check``, every figure: the hash
+catches accidents, an edited and re-hashed file fails the figures). Anything else is a miss (logged,
+and the entry is moved aside as ``.rejected``): the planner solves again instead of serving an edited,
+truncated or stale gait. A failed write (disk full, read-only folder) is logged and answered, never
+fatal: the gait is served uncached.
 """
 
 from __future__ import annotations
@@ -23,6 +25,8 @@ import threading
 from pathlib import Path
 
 from hzd_core.gait import Gait
+from hzd_core.gait_model_check import check_on_model
+from hzd_core.models import model_digest, model_file_for
 
 # Bump when the NLP changes in a way that makes cached gaits stale.
 PLANNER_CACHE_VERSION = 4  # 2: Simpson weights of the torque cost; 3: swing and normal-force margins;
@@ -103,10 +107,10 @@ class GaitCache:
             stored = float(gait.weights.get(weight, math.nan))
             if weight in expect and not math.isclose(stored, float(expect[weight]), rel_tol=1e-9, abs_tol=1e-12):
                 raise ValueError(f"its {weight} = {stored} differs from the request's {expect[weight]}")
-        from hzd_core.models import model_digest, model_file_for
-
-        if gait.model_sha256 and gait.model_sha256 != model_digest(model_file_for(gait.robot)):
+        model_file = model_file_for(gait.robot)
+        if gait.model_sha256 and gait.model_sha256 != model_digest(model_file):
             raise ValueError("it was planned on another version of the robot model")
+        check_on_model(gait, model_file, complete=True)      # the planner writes only gaits that carry every figure
         return gait
 
     def _set_aside(self, key: str) -> None:

@@ -1,4 +1,7 @@
-"""Conversions between hzd_core.gait.Gait and hzd_interfaces/msg/Gait. Nothing else lives here."""
+"""Conversions between hzd_core.gait.Gait and hzd_interfaces/msg/Gait. Nothing else lives here.
+
+A message becomes a gait only if it agrees with itself on this machine's model of its robot
+(:func:`hzd_core.gait_model_check.check_on_model`): a ValueError names the figure that failed."""
 
 from __future__ import annotations
 
@@ -8,7 +11,8 @@ import numpy as np
 import yaml
 from diagnostic_msgs.msg import KeyValue
 
-from hzd_core.gait import Gait, plain
+from hzd_core.gait import Gait, GaitFileError, parse_gait_yaml, plain
+from hzd_core.gait_model_check import check_on_model
 from hzd_core.models import local_model_file
 from hzd_interfaces.msg import Gait as GaitMsg
 
@@ -56,7 +60,7 @@ def gait_to_msg(gait: Gait, *, stamp=None) -> GaitMsg:
     msg.iterations = int(metrics.get("iterations", 0))
     msg.wall_time = float(metrics.get("wall_time", 0.0))
     msg.extra_metrics = [
-        KeyValue(key=str(key), value=str(value)) for key, value in metrics.items() if key not in _METRIC_FIELDS
+        KeyValue(key=str(key), value=_metric_text(value)) for key, value in metrics.items() if key not in _METRIC_FIELDS
     ]
     msg.model_sha256 = gait.planned_model_digest()
     msg.targets_yaml = yaml.safe_dump(plain(gait.targets), sort_keys=True) if gait.targets else ""
@@ -88,8 +92,8 @@ def msg_to_gait(msg: GaitMsg) -> Gait:
         "iterations": msg.iterations,
         "wall_time": msg.wall_time,
     }
-    metrics.update({item.key: _parse_number(item.value) for item in msg.extra_metrics})
-    return Gait(
+    metrics.update({item.key: _parse_value(item.value) for item in msg.extra_metrics})
+    gait = Gait(
         robot=msg.robot,
         model_file=local_model_file(msg.robot, msg.model_file),   # another machine's path: ours
         coordinates=list(msg.coordinates),
@@ -109,6 +113,8 @@ def msg_to_gait(msg: GaitMsg) -> Gait:
         targets=_targets(msg.targets_yaml),
         model_sha256=msg.model_sha256,
     )
+    check_on_model(gait)
+    return gait
 
 
 def _table(values, nodes: int, width: int, name: str) -> np.ndarray:
@@ -127,8 +133,21 @@ def _targets(text: str) -> dict:
     return targets
 
 
-def _parse_number(text: str):
+def _metric_text(value) -> str:
+    """A metric as text; a mapping or list (the output gains, the stages) as one line of YAML, read back as such."""
+    if isinstance(value, (dict, list, tuple)):
+        return yaml.safe_dump(plain(value), default_flow_style=True, width=10**9).strip()
+    return str(value)
+
+
+def _parse_value(text: str):
     try:
         return float(text)
     except ValueError:
-        return text
+        pass
+    if text[:1] in ("{", "["):
+        try:
+            return parse_gait_yaml(text, "extra metric")       # bounded, no aliases
+        except GaitFileError:
+            pass
+    return text
