@@ -3,6 +3,7 @@
     source ros2_ws/env.sh   # or: AMENT_PREFIX_PATH=.venv PYTHONPATH=src/hzd_logging ...
     python benchmarks/bench_recorder.py                      # 60 s per configuration
     python benchmarks/bench_recorder.py --duration 10 --compressions zstd lz4 none
+    python benchmarks/bench_recorder.py --kill-only                     # only the kill -9 loss
 
 For each chunk compression a recorder process (the ``recorder``
 CLI) records a synthetic walking run published here at 1 kHz on three JointState topics
@@ -14,11 +15,18 @@ Then replay timing: the ``replay`` CLI plays 10 s of the recorded /controller/st
 priority, then SCHED_FIFO 10) and a subscriber here takes, per message, the time it was put on the
 topic (middleware source timestamp) and the time it arrived, minus the recorded time (all relative
 to the first message).
+Then the loss at kill -9: a recorder records the same three 1 kHz topics and is killed with SIGKILL
+after ``--kill-after`` s (per ``--flush-intervals``); the file it leaves is opened as it is with
+mcap's seeking reader (``make_reader``), mcap's streaming reader (``NonSeekingReader``), rosbags and
+``bag.read_messages``. Printed: messages each reader got, the messages published before the kill that
+no reader has (per topic, the most of the three) and how many seconds before the kill the last kept
+sample of each topic was published.
 """
 
 from __future__ import annotations
 
 import argparse
+import bisect
 import json
 import os
 import shutil
@@ -42,6 +50,7 @@ os.environ["PYTHONPATH"] = os.pathsep.join(
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
 from machine import describe_machine  # noqa: E402 (benchmarks/machine.py, next to this script)
+from mcap.reader import NonSeekingReader, make_reader  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
@@ -119,6 +128,76 @@ def record_once(node, workdir: Path, *, compression: str, duration: float) -> di
             "bytes": size, "bytes_per_message": size / max(1, message_count), "bag": str(directory)}
 
 
+def kill_once(node, workdir: Path, *, flush_interval: float, kill_after: float, repeat: int = 0) -> dict:
+    """Record the three 1 kHz topics, kill the recorder with SIGKILL after ``kill_after`` s, and read
+    what it left with every reader, unchanged (no reindex)."""
+    directory = workdir / f"killed_{flush_interval:g}_{repeat}"
+    run = synthetic.make_run(duration=kill_after + 5.0, seed=7)
+    publisher = synthetic.SyntheticPublisher(node, run, extra_topics=1)
+    recorder = subprocess.Popen(
+        [sys.executable, "-m", "hzd_logging.recorder", "-o", str(directory), *FAST_TOPICS,
+         "--flush-interval", str(flush_interval)],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        if not wait_for(lambda: all(p.get_subscription_count() > 0 for p in
+                                    (publisher.state, publisher.command, publisher.extra[0])), 30.0):
+            raise RuntimeError("the recorder did not subscribe within 30 s")
+        time.sleep(1.0)            # the recorder's readers must also have matched
+        publisher.start()
+        time.sleep(kill_after)
+        recorder.send_signal(signal.SIGKILL)
+        killed_ns = time.time_ns()
+        recorder.wait(timeout=30)
+        publisher.stop()
+        publisher.wait()
+    finally:
+        if recorder.poll() is None:
+            recorder.kill()
+        recorder.communicate()
+        for entity in (publisher.state, publisher.command, *publisher.extra, publisher.diagnostics):
+            node.destroy_publisher(entity)
+    stamps = [stamp for stamp in publisher.published_stamps if stamp <= killed_ns]
+    return {"flush_interval_s": flush_interval, "kill_after_s": kill_after,
+            "published_before_kill_per_topic": len(stamps), **killed_bag_losses(directory, killed_ns, stamps)}
+
+
+def killed_bag_losses(directory: Path, killed_ns: int, published_stamps: list[int]) -> dict:
+    """What each reader reads of a killed recorder's file, and what was lost at its end: the samples
+    published after the last kept one and before the kill (those before the recorder's subscription
+    matched are discovery, not the kill)."""
+    from rosbags.rosbag2 import Reader
+
+    (file,) = bagfmt.bag_files(directory)
+    counts = {}
+    with open(file, "rb") as handle:
+        counts["mcap_seeking"] = sum(1 for _ in make_reader(handle).iter_messages(log_time_order=False))
+    with open(file, "rb") as handle:
+        counts["mcap_streaming"] = sum(1 for _ in NonSeekingReader(handle).iter_messages(log_time_order=False))
+    with Reader(directory) as reader:
+        counts["rosbags"] = sum(1 for _ in reader.messages())
+    last_stamp = {topic: 0 for topic in FAST_TOPICS}
+    kept = {topic: 0 for topic in FAST_TOPICS}
+    for message in bagfmt.read_messages(directory):
+        stamp = deserialize_message(message.data, JointState).header.stamp
+        last_stamp[message.topic] = max(last_stamp[message.topic], stamp.sec * 1_000_000_000 + stamp.nanosec)
+        kept[message.topic] += 1
+    counts["bag.read_messages"] = sum(kept.values())
+    lost_s = {topic: (killed_ns - stamp) * 1e-9 for topic, stamp in last_stamp.items()}
+    lost = {topic: len(published_stamps) - bisect.bisect_right(published_stamps, stamp)
+            for topic, stamp in last_stamp.items()}
+    return {"read": counts, "kept_per_topic": kept, "lost_at_kill_per_topic": lost,
+            "lost_messages_max_per_topic": max(lost.values()),
+            "lost_seconds_max": max(lost_s.values()), "file_bytes": file.stat().st_size}
+
+
+def print_kill(result: dict) -> None:
+    print(f"\nkill -9 after {result['kill_after_s']:.0f} s, flush interval {result['flush_interval_s']:g} s "
+          f"(3 topics at 1 kHz, {result['published_before_kill_per_topic']} samples each before the kill):")
+    print("  read as left: " + ", ".join(f"{reader} {n}" for reader, n in result["read"].items()))
+    print(f"  lost: at most {result['lost_messages_max_per_topic']} messages per topic, the last "
+          f"{result['lost_seconds_max']:.3f} s before the kill", flush=True)
+
+
 def trim_bag(source_bag: Path, workdir: Path, seconds: float) -> Path:
     """`seconds` of /controller/state from the recorded bag, as /bench/replayed, with its recorded timing."""
     trimmed = workdir / "replay_source"
@@ -182,6 +261,11 @@ def main(argv=None) -> int:
     parser.add_argument("--replay-seconds", type=float, default=10.0)
     parser.add_argument("--json", help="also write the results to this file")
     parser.add_argument("--keep", action="store_true", help="keep the bags (printed path)")
+    parser.add_argument("--kill-after", type=float, default=5.0, help="s of recording before the kill -9")
+    parser.add_argument("--flush-intervals", nargs="+", type=float, default=[0.1, 0.5],
+                        help="recorder --flush-interval values for the kill -9 runs (default 0.1 0.5)")
+    parser.add_argument("--kill-repeats", type=int, default=3, help="kill -9 runs per flush interval (default 3)")
+    parser.add_argument("--kill-only", action="store_true", help="only the kill -9 runs")
     args = parser.parse_args(argv)
 
     print(describe_machine(), flush=True)
@@ -192,9 +276,14 @@ def main(argv=None) -> int:
     executor.add_node(node)
     spinner = threading.Thread(target=executor.spin, daemon=True)
     spinner.start()
-    results = {"machine": describe_machine(), "records": []}
+    results = {"machine": describe_machine(), "records": [], "kills": []}
     try:
-        for compression in args.compressions:
+        for flush_interval in args.flush_intervals:
+            for repeat in range(args.kill_repeats):
+                results["kills"].append(kill_once(node, workdir, flush_interval=flush_interval,
+                                                  kill_after=args.kill_after, repeat=repeat))
+                print_kill(results["kills"][-1])
+        for compression in [] if args.kill_only else args.compressions:
             result = record_once(node, workdir, compression=compression, duration=args.duration)
             results["records"].append(result)
             print(f"\n{compression} chunks, {args.duration:.0f} s at 1 kHz x 3 topics:")
@@ -204,9 +293,9 @@ def main(argv=None) -> int:
             print(f"  recorder CPU {result['recorder_cpu_pct_of_one_core']:.1f} % of one core; "
                   f"{result['bytes'] / 1e6:.2f} MB, {result['bytes_per_message']:.1f} bytes/message "
                   f"({result['messages_in_bag']} messages)", flush=True)
-        trimmed = trim_bag(Path(results["records"][0]["bag"]), workdir, args.replay_seconds)
         results["replay"] = []
-        for priority in (0, 10):
+        for priority in () if args.kill_only else (0, 10):
+            trimmed = trim_bag(Path(results["records"][0]["bag"]), workdir, args.replay_seconds)
             timing = replay_timing(node, trimmed, priority=priority, seconds=args.replay_seconds)
             results["replay"].append(timing)
             print(f"\nreplay of {timing['messages']} messages (1 kHz, {args.replay_seconds:.0f} s), "

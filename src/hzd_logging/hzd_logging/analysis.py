@@ -48,29 +48,11 @@ from mcap.records import Schema
 from mcap_ros2.decoder import DecoderFactory
 
 from hzd_logging import bag as bagfmt
+from hzd_logging import report
+from hzd_logging.walk import DEFAULT_OPTIONS, IMPACTS_FROM_DATA, AnalysisOptions, phase_band
 
 GAIT_TYPE = "hzd_interfaces/msg/Gait"
 RIGHT, LEFT = 0, 1
-
-
-@dataclasses.dataclass(frozen=True)
-class AnalysisOptions:
-    state_topic: str = "/controller/state"
-    command_topic: str = "/controller/command"
-    diagnostics_topic: str = "/diagnostics"
-    events_topic: str = "/controller/events"
-    steps_topic: str = "/controller/step_count"   # the controller's step counter: an impact per increment
-    gait_topic: str | None = None        # None: any topic of type hzd_interfaces/msg/Gait
-    gait_file: str | None = None         # a gait YAML file, used instead of a gait recorded in the bag
-    model_file: str | None = None        # robot YAML (default: the gait's model, else the one named like the state)
-    pitch: str | None = None             # None: the coordinate named "pitch"
-    legs: tuple | None = None            # ((hip, knee) of right, (hip, knee) of left); None: from the names
-    stance_margin: float = 0.002         # m: the other foot must be this much lower to switch stance
-    min_step_duration: float = 0.15      # s: impacts closer than this are one impact
-    reset_fraction: float = 0.5          # a drop of p by this fraction of its range in one sample is a reset
-    phase_samples: int = 101
-    walk_end: float | None = None        # s since 1970: when the walk ended (diagnostics after it are shutdown)
-    notes: tuple = ()                    # (name, text) pairs shown first in the report (the demo's outcome)
 
 
 @dataclasses.dataclass
@@ -207,6 +189,7 @@ class RecordedRun:
     origin_ns: int = 0
     bag: str = ""
     step_count_times: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))   # s, counter increments
+    recovery: list[str] = dataclasses.field(default_factory=list)   # what was read of files not finalised
 
 
 # ------------------------------------------------------------------------------------- loading
@@ -241,7 +224,7 @@ def _to_series(rows: list, origin_ns: int) -> Series | None:
     return series
 
 
-def load_run(bag_path, options: AnalysisOptions = AnalysisOptions()) -> RecordedRun:
+def load_run(bag_path, options: AnalysisOptions = DEFAULT_OPTIONS) -> RecordedRun:
     schemas = bagfmt.bag_schemas(bag_path)
     factory = DecoderFactory()
     decoders = {}
@@ -258,7 +241,8 @@ def load_run(bag_path, options: AnalysisOptions = AnalysisOptions()) -> Recorded
     topics = {options.state_topic, options.command_topic, options.diagnostics_topic, options.events_topic,
               options.steps_topic}
     state_rows, command_rows, diagnostics, events, counts, gait = [], [], [], [], [], None
-    for message in bagfmt.read_messages(bag_path):
+    scans: list[bagfmt.FileScan] = []
+    for message in bagfmt.read_messages(bag_path, scans=scans):
         if message.topic not in topics and not is_gait(message):
             continue
         decoded = decode(message)
@@ -275,8 +259,10 @@ def load_run(bag_path, options: AnalysisOptions = AnalysisOptions()) -> Recorded
             counts.append((message.log_time, getattr(decoded, "data", 0)))
         else:
             gait = PlannedGait.from_message(decoded, f"{message.topic} topic")   # the last gait recorded
+    recovery = bagfmt.recovery_notes(scans)
     if len(state_rows) < 3:
-        raise ValueError(f"bag {bag_path} has no (or too few) messages on the state topic {options.state_topic}")
+        raise ValueError(f"bag {bag_path} has no (or too few) messages on the state topic {options.state_topic}"
+                         + "".join(f"; {note}" for note in recovery))
     if options.gait_file:
         gait = PlannedGait.from_file(options.gait_file)
     origin = min(stamp for _, stamp, _ in state_rows)   # float seconds since 1970 would lose ~0.2 us
@@ -287,7 +273,7 @@ def load_run(bag_path, options: AnalysisOptions = AnalysisOptions()) -> Recorded
         state, _to_series(command_rows, origin),
         [((stamp - origin) * 1e-9, values) for stamp, values in diagnostics],
         np.array(sorted((stamp - origin) * 1e-9 for stamp in events)), gait, origin, str(bag_path),
-        _step_count_times(counts, state, origin))
+        _step_count_times(counts, state, origin), recovery)
 
 
 def _step_count_times(counts: list[tuple[int, int]], state: Series, origin_ns: int) -> np.ndarray:
@@ -409,7 +395,7 @@ def leg_lengths(model: dict, model_file, gait: PlannedGait | None) -> tuple[floa
                      "geometry.thigh_length and geometry.shank_length); pass the robot's model with --model")
 
 
-def robot_layout(state: Series, gait: PlannedGait | None, options: AnalysisOptions = AnalysisOptions()) -> RobotLayout:
+def robot_layout(state: Series, gait: PlannedGait | None, options: AnalysisOptions = DEFAULT_OPTIONS) -> RobotLayout:
     """Names and lengths for this run: from the options, else the gait, else the robot's model file."""
     model_file = find_model_file(gait, state.names, options)
     if model_file is None:
@@ -617,8 +603,6 @@ def _debounce(times: np.ndarray, min_gap: float) -> np.ndarray:
     return np.array(kept)
 
 
-IMPACTS_FROM_DATA = "data: stance-leg switches and phase resets"
-
 
 def _stance_per_step(t: np.ndarray, stance: np.ndarray, impacts: np.ndarray) -> np.ndarray:
     """Between two recorded impacts, the stance leg the data shows most of the time (the lower foot
@@ -632,7 +616,7 @@ def _stance_per_step(t: np.ndarray, stance: np.ndarray, impacts: np.ndarray) -> 
     return result
 
 
-def analyse(run: RecordedRun, options: AnalysisOptions = AnalysisOptions()) -> dict:
+def analyse(run: RecordedRun, options: AnalysisOptions = DEFAULT_OPTIONS) -> dict:
     """All numbers behind the plots, as plain Python (JSON-able) plus arrays under ``_arrays``."""
     state = run.state
     layout = robot_layout(state, run.gait, options)
@@ -766,23 +750,6 @@ def _torques(command: Series, steps):
     return stats, (t, u, squared)
 
 
-def phase_band(t, p, dp, steps, samples: int):
-    """Per step p(tau), dp(tau) on a normalised time grid; mean and std over steps."""
-    grid = np.linspace(0.0, 1.0, samples)
-    curves_p, curves_dp = [], []
-    for start, end in steps:
-        inside = (t >= start) & (t < end)
-        if inside.sum() < 3:
-            continue
-        tau = (t[inside] - start) / (end - start)
-        curves_p.append(np.interp(grid, tau, p[inside]))
-        curves_dp.append(np.interp(grid, tau, dp[inside]))
-    if not curves_p:
-        return grid, None, None, None, None
-    curves_p, curves_dp = np.array(curves_p), np.array(curves_dp)
-    return grid, curves_p, curves_dp, curves_p.mean(axis=0), (curves_dp.mean(axis=0), curves_dp.std(axis=0))
-
-
 def _phase_portrait_stats(t, p, dp, steps, planned, samples: int) -> dict:
     """Steps in the portrait, the band's width and, with a planned orbit, how far the measured mean is
     from it on normalised step time (RMS of p and dp differences)."""
@@ -798,10 +765,8 @@ def _phase_portrait_stats(t, p, dp, steps, planned, samples: int) -> dict:
 
 
 # ------------------------------------------------------------------------------------- outputs
-def write_outputs(summary: dict, output_dir, options: AnalysisOptions = AnalysisOptions()) -> dict[str, Path]:
+def write_outputs(summary: dict, output_dir, options: AnalysisOptions = DEFAULT_OPTIONS) -> dict[str, Path]:
     """The plots, report.html, summary.txt and summary.json of ``analyse``'s summary (hzd_logging.report)."""
-    from hzd_logging import report
-
     return report.write_outputs(summary, output_dir, options)
 
 
@@ -862,8 +827,14 @@ def main(argv=None) -> int:
     output = Path(args.output) if args.output else Path(str(Path(args.bag).resolve()) + "_analysis")
     try:
         run = load_run(args.bag, options)
+    except (OSError, ValueError) as error:        # no bag, not a bag, a broken metadata.yaml, no state
+        print(f"hzd-analyze: {error}", file=sys.stderr)
+        return 2
+    for note in run.recovery:                      # files not finalised: what was read of them
+        print(f"hzd-analyze: {note}", file=sys.stderr)
+    try:
         summary = analyse(run, options)
-    except (FileNotFoundError, ValueError) as error:
+    except ValueError as error:                    # too little of a walk to analyse
         print(f"hzd-analyze: {error}", file=sys.stderr)
         return 2
     files = write_outputs(summary, output, options)

@@ -9,15 +9,20 @@ A bag is a directory ``<name>/`` holding ``<name>_0.mcap`` (``_1``, ... after sp
 * a ``rosbag2`` metadata record (``serialized_metadata``: the bag metadata as YAML) in each file;
 * ``metadata.yaml`` with ``rosbag2_bagfile_information`` beside the files.
 
-Chunks are small and flushed by time (:class:`BagWriter` ``flush_interval``) and the file is
-written unbuffered, so a writer killed with SIGKILL leaves every message up to its last complete
-chunk readable: :func:`read_messages` reads such a file as it is and :func:`reindex` rewrites it
-into a finalised bag for tools that need an MCAP summary (rosbags, Foxglove's seeking reader).
+Every file is a complete MCAP file after each chunk: each chunk, with its message indexes, goes to
+the file in one write that also replaces the file's provisional end (Data End, a Footer without a
+summary, the magic) with a new one (:class:`_RecordBoundarySink`), and chunks are closed by time
+(:class:`BagWriter` ``flush_interval``). A writer killed with SIGKILL thus leaves a file that mcap's
+seeking and streaming readers and rosbags open as it is, holding every message of its last chunk and
+before; :func:`read_messages` also reads a file cut anywhere (a copy cut short) up to its last complete
+chunk and says what it recovered, and :func:`reindex` rewrites unfinished files into finalised ones
+(summary, indexes, statistics, the message counts in ``metadata.yaml``).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import heapq
 import io
 import os
 import struct
@@ -26,10 +31,13 @@ from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 
 import yaml
+from mcap.data_stream import RecordBuilder
 from mcap.exceptions import McapError
 from mcap.records import Channel, Chunk, DataEnd, Footer, Message, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.writer import MCAP0_MAGIC as MCAP_MAGIC
 from mcap.writer import CompressionType, Writer
+from zstandard import ZstdError
 
 from hzd_logging import msgdefs
 
@@ -126,27 +134,74 @@ class _FileStats:
         self.message_count += 1
 
 
-class _UnbufferedSink:
-    """A write-through file for the MCAP writer: bytes reach the OS at each write (whole records),
-    so a SIGKILL loses only the chunk being built, never a half-flushed buffer."""
+def _provisional_tail() -> bytes:
+    """Data End, a Footer without a summary, the closing magic: the smallest ending that makes the
+    records before it a complete MCAP file for every reader (mcap's seeking reader looks for the footer
+    at the end of the file, rosbags insists on it, a streaming reader stops at it)."""
+    builder = RecordBuilder()
+    DataEnd(data_section_crc=0).write(builder)
+    Footer(summary_start=0, summary_offset_start=0, summary_crc=0).write(builder)
+    return builder.end() + MCAP_MAGIC
 
-    def __init__(self, path: Path):
+
+PROVISIONAL_TAIL = _provisional_tail()
+
+
+class _RecordBoundarySink:
+    """The MCAP writer's output file, kept a complete MCAP file at every moment.
+
+    What the writer emits is held in memory until :meth:`commit` (called after whole chunks with
+    their message indexes), then goes to the file in one ``pwrite`` together with
+    :data:`PROVISIONAL_TAIL`, written over the previous commit's tail. A process killed at any moment
+    leaves the previous or the new committed state (the page cache keeps what a write put there; only
+    a kill inside that one write, a few microseconds per flush, can make it a short write), both
+    ending in a footer, so the standard readers open the file and read every committed chunk.
+    ``sync``: fdatasync after each commit, for power loss (a killed process needs no sync).
+    """
+
+    def __init__(self, path: Path, *, sync: bool = False):
         self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
-        self._position = 0
+        self._committed = 0          # bytes of whole records in the file, before its tail
+        self._pending = bytearray()
+        self._sync = sync
 
     def write(self, data) -> int:
-        view = memoryview(data)
-        while view:
-            written = os.write(self._fd, view)
-            view = view[written:]
-        self._position += len(data)
+        self._pending += data
         return len(data)
 
     def tell(self) -> int:
-        return self._position
+        return self._committed + len(self._pending)
 
     def flush(self) -> None:
-        pass
+        """The MCAP writer's flush: a no-op, the bag commits at chunk boundaries."""
+
+    @property
+    def has_pending(self) -> bool:
+        return bool(self._pending)
+
+    def commit(self, *, final: bool = False) -> None:
+        """Write the pending records (and the provisional tail, unless ``final``: the writer's own
+        summary and footer are pending then). On a write error the file is cut back to the last
+        commit with its tail and the records stay pending."""
+        data = bytes(self._pending) + (b"" if final else PROVISIONAL_TAIL)
+        try:
+            _pwrite_all(self._fd, data, self._committed)
+        except OSError:
+            self._restore_tail()
+            raise
+        self._committed += len(self._pending)
+        self._pending.clear()
+        if final:
+            os.ftruncate(self._fd, self._committed)
+        if self._sync:
+            os.fdatasync(self._fd)
+
+    def _restore_tail(self) -> None:
+        try:
+            os.ftruncate(self._fd, self._committed)
+            _pwrite_all(self._fd, PROVISIONAL_TAIL, self._committed)
+        except OSError:
+            pass          # the disk refuses even that: read_messages and reindex still read the chunks
 
     def close(self) -> None:
         if self._fd >= 0:
@@ -154,12 +209,34 @@ class _UnbufferedSink:
             self._fd = -1
 
 
+def _pwrite_all(fd: int, data: bytes, offset: int) -> None:
+    view = memoryview(data)
+    while view:
+        written = os.pwrite(fd, view, offset)
+        view, offset = view[written:], offset + written
+
+
+@dataclasses.dataclass(order=True)
+class _Held:
+    log_time: int
+    order: int
+    topic: str = dataclasses.field(compare=False)
+    data: bytes = dataclasses.field(compare=False)
+    publish_time: int = dataclasses.field(compare=False)
+    sequence: int = dataclasses.field(compare=False)
+
+
 class BagWriter:
     """Writes a rosbag2-layout MCAP bag directory. Not thread safe: call it from one thread.
 
     Topics are added with :meth:`add_topic` (schemas are built from the installed .msg files unless
-    given), messages with :meth:`write` (CDR bytes). Call :meth:`maybe_flush` regularly (or rely on
-    ``chunk_size``) so a crash loses at most ``flush_interval`` seconds; :meth:`close` finalises.
+    given), messages with :meth:`write` (CDR bytes). Call :meth:`maybe_flush` regularly so a crash
+    loses at most ``flush_interval`` + ``reorder_window`` seconds; :meth:`close` finalises.
+
+    Messages are held for ``reorder_window`` seconds of log time and written in log-time order: a
+    recorder takes messages of different topics in the executor's order, not in the order they
+    arrived, and a reader that streams an unfinished file (rosbags) refuses messages out of time
+    order. Every file is a complete MCAP file after each chunk (:class:`_RecordBoundarySink`).
     """
 
     def __init__(
@@ -168,13 +245,17 @@ class BagWriter:
         *,
         compression: str = "zstd",
         chunk_size: int = 256 * 1024,
-        flush_interval: float = 0.5,
+        flush_interval: float = 0.1,
+        reorder_window: float = 0.02,
         max_file_size: int = 0,
         max_file_duration: float = 0.0,
         custom_data: dict | None = None,
+        sync: bool = False,
     ):
         if compression not in COMPRESSIONS:
             raise ValueError(f"compression must be one of {sorted(COMPRESSIONS)}, got {compression!r}")
+        if reorder_window < 0:
+            raise ValueError(f"reorder_window must be >= 0, got {reorder_window}")
         self.directory = Path(directory)
         if self.directory.exists() and any(self.directory.iterdir()):
             raise FileExistsError(f"bag directory {self.directory} exists and is not empty")
@@ -182,18 +263,26 @@ class BagWriter:
         self.compression = compression
         self.chunk_size = int(chunk_size)
         self.flush_interval = float(flush_interval)
+        self.reorder_window_ns = int(reorder_window * 1e9)
         self.max_file_size = int(max_file_size)
         self.max_file_duration_ns = int(max_file_duration * 1e9)
         self.custom_data = dict(custom_data or {})
+        self.sync = sync
         self.topics: dict[str, TopicInfo] = {}
         self._definitions: dict[str, str] = {}
         self._files: list[_FileStats] = []
         self._writer: Writer | None = None
-        self._sink: _UnbufferedSink | None = None
+        self._sink: _RecordBoundarySink | None = None
         self._schema_ids: dict[str, int] = {}
         self._channel_ids: dict[str, int] = {}
         self._last_flush = time.monotonic()
         self._pending_bytes = 0      # message bytes in the chunk being built (not yet in the file)
+        self._held: list[_Held] = []     # heap by log time: messages not yet given to the MCAP writer
+        self._held_bytes = 0
+        self._received = 0
+        self._newest_log_time = 0
+        self._last_written_log_time = 0
+        self.late_messages = 0       # written after a message with a later log time (beyond the window)
         self.closed = False
         self._open_file()
         self.write_metadata_yaml()
@@ -206,7 +295,7 @@ class BagWriter:
     def _open_file(self) -> None:
         name = f"{self.directory.name}_{len(self._files)}.mcap"
         self._files.append(_FileStats(path=name))
-        self._sink = _UnbufferedSink(self.directory / name)
+        self._sink = _RecordBoundarySink(self.directory / name, sync=self.sync)
         self._writer = Writer(
             self._sink, chunk_size=self.chunk_size, compression=COMPRESSIONS[self.compression],
         )
@@ -215,6 +304,7 @@ class BagWriter:
         self._channel_ids.clear()
         for topic in self.topics.values():
             self._register(topic)
+        self._sink.commit()
 
     def _close_file(self) -> None:
         self._writer.add_metadata("rosbag2", {
@@ -222,6 +312,7 @@ class BagWriter:
             "ROS_DISTRO": ROS_DISTRO,
         })
         self._writer.finish()
+        self._sink.commit(final=True)
         self._sink.close()
         self._writer = None
 
@@ -267,17 +358,38 @@ class BagWriter:
 
     def write(self, topic: str, data: bytes, log_time: int, *, publish_time: int | None = None,
               sequence: int = 0) -> None:
-        stats = self._files[-1]
-        if self._needs_split(log_time, len(data)):
+        if topic not in self._channel_ids:
+            raise KeyError(f"topic {topic!r} was not added to the bag")
+        heapq.heappush(self._held, _Held(log_time, self._received, topic, data,
+                                         log_time if publish_time is None else publish_time, sequence))
+        self._received += 1
+        self._held_bytes += len(data)
+        self._newest_log_time = max(self._newest_log_time, log_time)
+        if self._held_bytes > self.chunk_size:     # bound the memory held at high data rates
+            self._release(self._newest_log_time - self.reorder_window_ns)
+
+    def _release(self, up_to_log_time: int | None = None) -> None:
+        """Give the held messages up to this log time (all: None) to the MCAP writer, oldest first,
+        and commit the chunks that closed meanwhile."""
+        while self._held and (up_to_log_time is None or self._held[0].log_time <= up_to_log_time):
+            held = heapq.heappop(self._held)
+            self._held_bytes -= len(held.data)
+            self._emit(held)
+        if self._sink.has_pending:
+            self._sink.commit()
+
+    def _emit(self, held: _Held) -> None:
+        if self._needs_split(held.log_time, len(held.data)):
             self.split()
-            stats = self._files[-1]
-        self._writer.add_message(
-            self._channel_ids[topic], log_time, data,
-            log_time if publish_time is None else publish_time, sequence & 0xFFFFFFFF)
-        stats.add(log_time)
-        self.topics[topic].message_count += 1
-        self._pending_bytes += len(data) + 31      # message record overhead
-        if self._pending_bytes > self.chunk_size:  # the writer has just closed the chunk
+        if held.log_time < self._last_written_log_time:
+            self.late_messages += 1
+        self._last_written_log_time = max(self._last_written_log_time, held.log_time)
+        self._writer.add_message(self._channel_ids[held.topic], held.log_time, held.data, held.publish_time,
+                                 held.sequence & 0xFFFFFFFF)
+        self._files[-1].add(held.log_time)
+        self.topics[held.topic].message_count += 1
+        self._pending_bytes += len(held.data) + 31      # message record overhead
+        if self._pending_bytes > self.chunk_size:       # the writer has just closed the chunk
             self._pending_bytes = 0
 
     def _needs_split(self, log_time: int, size: int) -> bool:
@@ -289,21 +401,27 @@ class BagWriter:
         return bool(self.max_file_duration_ns and log_time - stats.start_ns >= self.max_file_duration_ns)
 
     def maybe_flush(self) -> bool:
-        """Close the chunk being built if ``flush_interval`` has passed; True if it did."""
+        """If ``flush_interval`` has passed, write what is older than the reorder window as a
+        complete chunk (messages still inside the window wait for later ones); True if it did."""
         now = time.monotonic()
         if now - self._last_flush < self.flush_interval:
             return False
-        self.flush()
+        self.flush(keep_window=True)
         return True
 
-    def flush(self) -> None:
+    def flush(self, *, keep_window: bool = False) -> None:
+        """Write the held messages (``keep_window``: those older than the reorder window) as a
+        complete chunk and commit it to the file."""
+        self._release(self._newest_log_time - self.reorder_window_ns if keep_window else None)
         self._writer.flush()
+        self._sink.commit()
         self._pending_bytes = 0
         self._last_flush = time.monotonic()
 
     def close(self) -> None:
         if self.closed:
             return
+        self._release()
         self._close_file()
         self.write_metadata_yaml()
         self.closed = True
@@ -317,7 +435,8 @@ class BagWriter:
     # -- metadata
     @property
     def message_count(self) -> int:
-        return sum(f.message_count for f in self._files)
+        """Messages written so far, those held for ordering included."""
+        return sum(f.message_count for f in self._files) + len(self._held)
 
     def bag_metadata(self) -> dict:
         counted = [f for f in self._files if f.message_count]
@@ -328,7 +447,7 @@ class BagWriter:
             "storage_identifier": "mcap",
             "duration": {"nanoseconds": end - start},
             "starting_time": {"nanoseconds_since_epoch": start},
-            "message_count": self.message_count,
+            "message_count": sum(f.message_count for f in self._files),
             "topics_with_message_count": [
                 {"topic_metadata": {
                     "name": t.name, "type": t.type, "serialization_format": t.serialization_format,
@@ -373,6 +492,10 @@ class BagMessage:
     data: bytes
 
 
+class BagError(ValueError):
+    """A bag that cannot be read at all: not an MCAP file, a broken metadata.yaml."""
+
+
 @dataclasses.dataclass
 class FileScan:
     """What a tolerant read of one MCAP file found."""
@@ -380,9 +503,52 @@ class FileScan:
     path: Path
     schemas: dict[int, Schema]
     channels: dict[int, Channel]
-    complete: bool                  # footer present: the writer finished the file
-    error: str = ""                 # why reading stopped early, for a truncated file
+    complete: bool                  # the writer finished the file (footer with a summary)
+    error: str = ""                 # why reading stopped before a footer: a file cut short
     message_count: int = 0
+    first_log_time: int = 0
+    last_log_time: int = 0
+
+    def add(self, message: Message) -> None:
+        first = message.log_time if self.message_count == 0 else self.first_log_time
+        self.first_log_time = min(first, message.log_time)
+        self.last_log_time = max(self.last_log_time, message.log_time)
+        self.message_count += 1
+
+    def note(self) -> str:
+        """'' for a finished file, else one line on what was recovered from it and why it is short."""
+        if self.complete:
+            return ""
+        span = (self.last_log_time - self.first_log_time) * 1e-9 if self.message_count else 0.0
+        why = f"cut short ({self.error})" if self.error else "not finalised (its writer was stopped or killed)"
+        return f"{self.path.name} {why}: recovered {self.message_count} messages, {span:.3f} s"
+
+
+def recovery_notes(scans: Iterable[FileScan]) -> list[str]:
+    """One line per file of a bag that was not finished, saying what was recovered from it."""
+    return [note for note in (scan.note() for scan in scans) if note]
+
+
+def read_bag_metadata(directory) -> dict:
+    """``rosbag2_bagfile_information`` of a bag directory's metadata.yaml ({} when there is none)."""
+    path = Path(directory) / METADATA_FILE
+    if not path.is_file():
+        return {}
+    try:
+        document = yaml.safe_load(path.read_text())
+    except (yaml.YAMLError, UnicodeDecodeError) as error:
+        raise BagError(f"{path} is not valid YAML ({_first_line(error)})") from None
+    info = document.get("rosbag2_bagfile_information") if isinstance(document, dict) else None
+    if not isinstance(info, dict):
+        raise BagError(f"{path} has no rosbag2_bagfile_information mapping: not a rosbag2 metadata file")
+    names = info.get("relative_file_paths", [])
+    if not isinstance(names, list) or not all(isinstance(name, str) for name in names):
+        raise BagError(f"{path}: relative_file_paths is not a list of file names")
+    return info
+
+
+def _first_line(error: Exception) -> str:
+    return " ".join(str(error).split())
 
 
 def bag_files(path) -> list[Path]:
@@ -392,12 +558,9 @@ def bag_files(path) -> list[Path]:
         return [path]
     if not path.is_dir():
         raise FileNotFoundError(f"no bag at {path}")
-    metadata = path / METADATA_FILE
-    if metadata.is_file():
-        info = yaml.safe_load(metadata.read_text()).get("rosbag2_bagfile_information", {})
-        files = [path / name for name in info.get("relative_file_paths", [])]
-        if files and all(f.is_file() for f in files):
-            return files
+    files = [path / name for name in read_bag_metadata(path).get("relative_file_paths", [])]
+    if files and all(f.is_file() for f in files):
+        return files
     files = sorted(path.glob("*.mcap"), key=_split_index)
     if not files:
         raise FileNotFoundError(f"no .mcap files in {path}")
@@ -411,8 +574,13 @@ def _split_index(path: Path):
 
 def iter_file(path, scan: FileScan) -> Iterator[Message]:
     """Messages of one MCAP file in file order, read lazily chunk by chunk; fills ``scan`` as it goes
-    and stops cleanly where a killed writer left off (``scan.error`` says why)."""
+    and stops cleanly where a killed writer left off (``scan.error`` says why). A file that does not
+    begin with the MCAP magic raises :class:`BagError`."""
     with open(path, "rb") as handle:
+        head = handle.read(len(MCAP_MAGIC))
+        if not MCAP_MAGIC.startswith(head):
+            raise BagError(f"{path} is not an MCAP file (it does not begin with the MCAP magic)")
+        handle.seek(0)
         reader = StreamReader(handle, skip_magic=False, emit_chunks=True)
         try:
             for record in reader.records:
@@ -422,12 +590,14 @@ def iter_file(path, scan: FileScan) -> Iterator[Message]:
                     elif isinstance(inner, Channel):
                         scan.channels[inner.id] = inner
                     elif isinstance(inner, Message):
-                        scan.message_count += 1
+                        scan.add(inner)
                         yield inner
-                    elif isinstance(inner, (DataEnd, Footer)):
-                        scan.complete = scan.complete or isinstance(inner, Footer)
-        except (McapError, EOFError, ValueError, OSError, RuntimeError, struct.error) as error:  # truncated tail
-            scan.error = f"{type(error).__name__}: {error}"
+                    elif isinstance(inner, Footer):
+                        scan.complete = inner.summary_start != 0
+        except (McapError, EOFError, ValueError, OSError, RuntimeError, struct.error, ZstdError) as error:
+            # a file cut short (or damaged after its last good record)
+            scan.error = f"{type(error).__name__}: {_first_line(error)}" if str(error) else type(error).__name__
+            scan.complete = False        # a footer followed by a cut magic: bytes are missing all the same
 
 
 def scan_file(path, *, on_message=None) -> FileScan:
@@ -443,12 +613,15 @@ def scan_file(path, *, on_message=None) -> FileScan:
     return scan
 
 
-def read_messages(path, *, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
+def read_messages(path, *, topics: Iterable[str] | None = None,
+                  scans: list[FileScan] | None = None) -> Iterator[BagMessage]:
     """Messages of a bag (directory or file) in recorded (file) order, streamed chunk by chunk,
-    tolerant of a truncated last chunk."""
+    tolerant of a file cut short; each file's :class:`FileScan` is appended to ``scans``."""
     wanted = None if topics is None else set(topics)
     for file in bag_files(path):
         scan = FileScan(path=file, schemas={}, channels={}, complete=False)
+        if scans is not None:
+            scans.append(scan)
         for message in iter_file(file, scan):
             channel = scan.channels.get(message.channel_id)
             if channel is None or (wanted is not None and channel.topic not in wanted):
@@ -458,8 +631,9 @@ def read_messages(path, *, topics: Iterable[str] | None = None) -> Iterator[BagM
                              message.publish_time, message.sequence, bytes(message.data))
 
 
-def bag_topics(path) -> dict[str, TopicInfo]:
-    """Topics (name -> TopicInfo with QoS, hash and message counts) found in a bag's files."""
+def bag_topics(path, *, scans: list[FileScan] | None = None) -> dict[str, TopicInfo]:
+    """Topics (name -> TopicInfo with QoS, hash and message counts) found in a bag's files; each
+    file's :class:`FileScan` is appended to ``scans``."""
     topics: dict[str, TopicInfo] = {}
     for file in bag_files(path):
         counts: dict[int, int] = {}
@@ -468,6 +642,8 @@ def bag_topics(path) -> dict[str, TopicInfo]:
             counts[message.channel_id] = counts.get(message.channel_id, 0) + 1
 
         scan = scan_file(file, on_message=count)
+        if scans is not None:
+            scans.append(scan)
         for channel_id, channel in scan.channels.items():
             schema = scan.schemas.get(channel.schema_id)
             topic = topics.setdefault(channel.topic, TopicInfo(

@@ -8,8 +8,10 @@ Topics are discovered periodically (``get_topic_names_and_types``); each is subs
 bytes, no deserialisation) with its publishers' QoS: best effort if any publisher is best effort
 (a reliable subscription would receive nothing from it), transient local if every publisher is
 (to get latched messages such as /gait). A later publisher that needs weaker QoS makes the recorder
-re-subscribe. SIGINT/SIGTERM finalise the bag; a SIGKILL loses at most the chunk being built
-(``--flush-interval`` seconds, default 0.5 s).
+re-subscribe. SIGINT/SIGTERM finalise the bag. After each chunk the file is a complete MCAP file
+(a footer without summary at its end), so what a SIGKILL leaves opens in mcap's readers and rosbags
+as it is and holds every message older than ``--flush-interval`` + ``--reorder-window`` seconds
+(default 0.1 + 0.02 s); ``--reindex`` adds the summary (indexes, statistics) and the message counts.
 
 A write error (disk full, the disk gone read-only) stops the recording cleanly: no traceback, no more
 writes, the bag is finalised if the disk lets it (else its complete chunks stay readable and
@@ -49,7 +51,9 @@ class RecorderOptions:
     include_hidden: bool = False
     compression: str = "zstd"
     chunk_size: int = 256 * 1024
-    flush_interval: float = 0.5
+    flush_interval: float = 0.1
+    reorder_window: float = 0.02      # s of log time held to write messages in time order
+    sync: bool = False                # fdatasync each chunk (power loss; a killed process needs none)
     max_bag_size: int = 0             # bytes per file, 0 = no split
     max_bag_duration: float = 0.0     # seconds per file, 0 = no split
     discovery_period: float = 0.1
@@ -61,6 +65,8 @@ class RecorderOptions:
             raise ValueError("give topics to record, or record all of them (-a, all_topics=True)")
         if self.flush_interval <= 0 or self.discovery_period <= 0:
             raise ValueError("flush_interval and discovery_period must be positive")
+        if self.reorder_window < 0:
+            raise ValueError("reorder_window must be >= 0")
 
 
 @dataclasses.dataclass
@@ -97,8 +103,8 @@ class Recorder(Node):
         self._lock = threading.Lock()   # bag writes vs flush/close from another thread
         self.bag = bagfmt.BagWriter(
             options.output, compression=options.compression, chunk_size=options.chunk_size,
-            flush_interval=options.flush_interval, max_file_size=options.max_bag_size,
-            max_file_duration=options.max_bag_duration,
+            flush_interval=options.flush_interval, reorder_window=options.reorder_window,
+            max_file_size=options.max_bag_size, max_file_duration=options.max_bag_duration, sync=options.sync,
         )
         self.subscribed: dict[str, _Subscribed] = {}
         self._unrecordable: set[str] = set()
@@ -245,8 +251,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--compression", choices=sorted(bagfmt.COMPRESSIONS), default="zstd",
                         help="chunk compression (default zstd)")
     parser.add_argument("--chunk-size", type=int, default=256 * 1024, help="chunk size in bytes (default 256 KiB)")
-    parser.add_argument("--flush-interval", type=float, default=0.5,
-                        help="close the chunk at least this often, s: bounds what a SIGKILL loses (default 0.5)")
+    parser.add_argument("--flush-interval", type=float, default=0.1,
+                        help="close the chunk at least this often, s: bounds what a SIGKILL loses (default 0.1)")
+    parser.add_argument("--reorder-window", type=float, default=0.02,
+                        help="s of log time messages are held to be written in time order (default 0.02)")
+    parser.add_argument("--fsync", action="store_true",
+                        help="fdatasync the file after each chunk, so a power loss loses no more than a kill")
     parser.add_argument("-b", "--max-bag-size", type=int, default=0, help="split files at this size, bytes")
     parser.add_argument("-d", "--max-bag-duration", type=float, default=0.0, help="split files after this long, s")
     parser.add_argument("--discovery-period", type=float, default=0.1, help="topic discovery period, s")
@@ -261,7 +271,8 @@ def options_from_args(args) -> RecorderOptions:
     return RecorderOptions(
         output=Path(args.output or default_bag_name()), topics=tuple(args.topics), all_topics=args.all,
         exclude=args.exclude, include_hidden=args.include_hidden, compression=args.compression,
-        chunk_size=args.chunk_size, flush_interval=args.flush_interval, max_bag_size=args.max_bag_size,
+        chunk_size=args.chunk_size, flush_interval=args.flush_interval, reorder_window=args.reorder_window,
+        sync=args.fsync, max_bag_size=args.max_bag_size,
         max_bag_duration=args.max_bag_duration, discovery_period=args.discovery_period,
         queue_depth=args.queue_depth,
     )

@@ -91,7 +91,12 @@ class Player(Node):
         self.rate = float(rate)
         self.loop = loop
         self.busy_wait = float(busy_wait)
-        recorded = bagfmt.bag_topics(bag_path)
+        scans: list[bagfmt.FileScan] = []
+        recorded = bagfmt.bag_topics(bag_path, scans=scans)
+        self.recovery = bagfmt.recovery_notes(scans)     # what was read of files not finalised
+        if not any(scan.message_count for scan in scans):
+            raise bagfmt.BagError(f"no messages could be read from {bag_path}"
+                                  + "".join(f"; {note}" for note in self.recovery))
         wanted = set(topics) if topics else set(recorded)
         missing = wanted - set(recorded)
         if missing:
@@ -244,6 +249,8 @@ def main(argv=None) -> int:
     try:
         player = Player(args.bag, rate=args.rate, loop=args.loop, topics=args.topics, busy_wait=args.busy_wait,
                         clock_rate=args.clock)
+        for note in player.recovery:
+            print(f"replay: {note}", file=sys.stderr, flush=True)
         if args.realtime_priority:
             refused = use_realtime_priority(args.realtime_priority)
             if refused:
@@ -251,7 +258,7 @@ def main(argv=None) -> int:
         player.play(delay=args.delay, wait_for_subscribers=args.wait_for_subscribers)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (FileNotFoundError, ValueError) as error:
+    except (OSError, ValueError) as error:        # no bag, not a bag, a broken metadata.yaml
         print(f"replay: {error}", file=sys.stderr)
         return 2
     finally:

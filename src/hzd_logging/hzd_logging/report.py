@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hzd_logging.analysis import IMPACTS_FROM_DATA, AnalysisOptions, phase_band
+from hzd_logging.walk import IMPACTS_FROM_DATA, AnalysisOptions, phase_band
 
 FIGURES = {   # file -> (report heading, what it shows)
     "phase_portrait.png": ("Phase portrait", "Measured steps (grey), their mean and 1-sigma band, and the "
@@ -166,7 +166,10 @@ def loop_period_figure(plt, summary: dict, options: AnalysisOptions):
     """Histogram of the state stamps' period."""
     fig, ax = plt.subplots(figsize=(6.5, 3.8))
     periods = np.diff(summary["_arrays"]["t"]) * 1e3
-    ax.hist(periods[np.isfinite(periods)], bins=100, log=True)
+    periods = periods[np.isfinite(periods)]
+    # equal periods (a short run with exact stamps) leave no range to split: widen it by 1 us each side
+    span = (periods.min() - 1e-3, periods.max() + 1e-3) if periods.size else None
+    ax.hist(periods, bins=100, range=span, log=True)
     ax.set_xlabel("state stamp period [ms]")
     ax.set_ylabel("count")
     ax.set_title(f"{summary.get('robot', '')}: control loop period (state stamps)")

@@ -36,9 +36,8 @@ for _path in (str(_interfaces_site), str(PACKAGE_ROOT), str(Path(__file__).paren
         sys.path.insert(0, _path)
 
 
-@pytest.fixture
-def make_context():
-    """make_context(domain_id) -> an rclpy context of its own, shut down after the test."""
+def _contexts():
+    """make(domain_id) -> an rclpy context of its own; every context made is shut down after."""
     import rclpy
     from rclpy.context import Context
 
@@ -53,3 +52,15 @@ def make_context():
     yield make
     for context in contexts:
         rclpy.try_shutdown(context=context)
+
+
+@pytest.fixture
+def make_context():
+    """make_context(domain_id) -> an rclpy context of its own, shut down after the test."""
+    yield from _contexts()
+
+
+@pytest.fixture(scope="module")
+def make_module_context():
+    """make_module_context(domain_id) -> an rclpy context of its own, shut down after the module."""
+    yield from _contexts()

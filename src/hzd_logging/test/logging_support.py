@@ -53,3 +53,22 @@ def rosbags_decode(store, raw: bytes, type_name: str):
     message, position = decoder(raw[4:], 0, definition.cls, store)
     assert len(raw) - 4 - position < 4 * 64, "more unread bytes than any alignment slack"
     return message
+
+
+def standard_reader_counts(directory) -> dict[str, int]:
+    """Messages each standard reader reads from a bag directory of one file, exactly as it is on
+    disk: mcap's seeking reader (``make_reader`` on a file), mcap's streaming reader, rosbags."""
+    from pathlib import Path
+
+    from mcap.reader import NonSeekingReader, make_reader
+    from rosbags.rosbag2 import Reader
+
+    (file,) = sorted(Path(directory).glob("*.mcap"))
+    counts = {}
+    with open(file, "rb") as handle:
+        counts["mcap seeking"] = sum(1 for _ in make_reader(handle).iter_messages(log_time_order=False))
+    with open(file, "rb") as handle:
+        counts["mcap streaming"] = sum(1 for _ in NonSeekingReader(handle).iter_messages(log_time_order=False))
+    with Reader(directory) as reader:
+        counts["rosbags"] = sum(1 for _ in reader.messages())
+    return counts

@@ -1,11 +1,19 @@
 """The bag layout on its own (no DDS): definitions, rosbag2 metadata, independent readers, splits,
-and a file cut like a SIGKILL would leave it."""
+a file complete for the standard readers after every chunk, messages in time order, and a file cut
+like a SIGKILL would leave it."""
 
 import os
+import shutil
 
+import numpy as np
 import pytest
 import yaml
-from logging_support import hzd_interfaces_available, rosbags_decode, rosbags_typestore_from_bag
+from logging_support import (
+    hzd_interfaces_available,
+    rosbags_decode,
+    rosbags_typestore_from_bag,
+    standard_reader_counts,
+)
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rclpy.serialization import serialize_message
@@ -149,6 +157,50 @@ def test_cut_file_reads_up_to_its_last_complete_chunk_and_reindexes(tmp_path):
         positions = [rosbags_decode(store, raw, "sensor_msgs/msg/JointState").position[0]
                      for _, _, raw in reader.messages()]
     assert positions == [float(i) for i in range(len(kept))]
+
+
+def test_after_every_chunk_the_file_is_complete_for_every_standard_reader(tmp_path):
+    """What a writer killed between two chunks leaves: mcap's seeking and streaming readers and rosbags
+    read it as it is, every message older than the reorder window, in time order, although the two
+    topics were written out of time order (as a recorder's executor takes them)."""
+    directory = tmp_path / "live"
+    writer = bagfmt.BagWriter(directory, chunk_size=4096, reorder_window=0.02)
+    for topic in ("/a", "/b"):
+        writer.add_topic(topic, "sensor_msgs/msg/JointState")
+    jitter = np.random.default_rng(1).integers(0, 5_000_000, 300)      # /b taken up to 5 ms late
+    log_times = []
+    for step in range(30):
+        for topic, late in (("/a", 0), ("/b", 1)):
+            for i in range(10 * step, 10 * step + 10):
+                log_times.append(1_000_000_000 + i * 1_000_000 - late * int(jitter[i]))
+                writer.write(topic, serialize_message(joint_state(i)), log_times[-1])
+        writer.flush(keep_window=True)
+        snapshot = tmp_path / f"at_{step}"
+        shutil.copytree(directory, snapshot)
+        ours = [m.log_time for m in bagfmt.read_messages(snapshot)]
+        assert ours == sorted(ours)
+        assert len(ours) == sum(t <= max(log_times) - 20_000_000 for t in log_times)
+        assert standard_reader_counts(snapshot) == {"mcap seeking": len(ours), "mcap streaming": len(ours),
+                                                    "rosbags": len(ours)}
+    assert writer.message_count == len(log_times)                  # the held ones included
+    writer.close()
+    assert bagfmt.scan_file(writer.current_file).complete
+    assert set(standard_reader_counts(directory).values()) == {len(log_times)}
+    assert writer.late_messages == 0
+
+
+def test_a_message_later_than_the_reorder_window_is_kept_and_counted(tmp_path):
+    writer = bagfmt.BagWriter(tmp_path / "late", reorder_window=0.01)
+    writer.add_topic("/a", "sensor_msgs/msg/JointState")
+    for i in range(100):
+        writer.write("/a", serialize_message(joint_state(i)), i * 1_000_000)
+    writer.flush(keep_window=True)                          # up to 89 ms written, 90-99 ms held
+    writer.write("/a", serialize_message(joint_state(1000)), 50_000_000)
+    writer.write("/a", serialize_message(joint_state(1001)), 95_000_000)     # inside the window
+    writer.close()
+    log_times = [m.log_time for m in bagfmt.read_messages(tmp_path / "late")]
+    assert writer.late_messages == 1 and len(log_times) == 102
+    assert log_times[89:93] == [89_000_000, 50_000_000, 90_000_000, 91_000_000]
 
 
 def test_qos_profiles_round_trip_and_accept_v8_integers():

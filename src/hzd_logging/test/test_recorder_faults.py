@@ -20,6 +20,7 @@ import uuid
 from contextlib import contextmanager
 
 import pytest
+from logging_support import standard_reader_counts
 from test_recorder import publish_probe, start_recorder
 
 from hzd_logging import bag as bagfmt
@@ -125,6 +126,9 @@ def test_a_recorder_on_a_disk_that_fills_up_stops_cleanly_and_keeps_its_messages
         assert "Traceback" not in output and "stopped on a write error" in output, output
         kept = int(output.split("; kept ")[1].split(" ")[0])
         assert kept > 100, output
+        # on the full disk, as it was left: every standard reader reads the same committed chunks
+        left = sum(1 for _ in bagfmt.read_messages(disk / "bag"))
+        assert set(standard_reader_counts(disk / "bag").values()) == {left}
         subprocess.run(["mount", "-o", "remount,size=4m", str(disk)], check=True)   # space again
         if not all(bagfmt.scan_file(file).complete for file in bagfmt.bag_files(disk / "bag")):
             bagfmt.reindex(disk / "bag")
