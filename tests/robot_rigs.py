@@ -2,7 +2,9 @@
 
 A ``Rig`` says how to build a valid STATE datagram, how to read a COMMAND back, how to make the
 robot's hardware interface on a given peer port, and which gait the controller walks on it. The
-hardware-contract tests are parametrised over ``RIGS``: a new robot adds one rig here.
+hardware-contract tests are parametrised over ``RIGS``: a new robot adds one rig here. A played
+board has a boot nonce (``BOOT`` unless told) and answers a driver by echoing its session and the
+sequence of its newest command (``answer``); a STATE answering nothing drives no enabled command.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
+BOOT = 0x5EED0001          # the played board's boot nonce
 
 
 @dataclass(frozen=True)
@@ -23,9 +26,14 @@ class Rig:
     gait_file: Path
     protocol: object
 
-    def state(self, sequence: int) -> bytes:
-        """A valid STATE datagram in a standing pose, numbered ``sequence``."""
+    def state(self, sequence: int, *, boot: int = BOOT, session: int = 0, command: int = 0) -> bytes:
+        """A valid STATE datagram in a standing pose, numbered ``sequence``, of the board booted as ``boot``,
+        answering ``command`` of ``session`` (0, 0: answering nothing)."""
         raise NotImplementedError
+
+    def answer(self, driver, sequence: int, *, boot: int = BOOT) -> bytes:
+        """STATE ``sequence`` answering the newest command ``driver`` (a PacketHardware or NativeDriver) sent."""
+        return self.state(sequence, boot=boot, session=driver.session, command=driver.last_command_sequence)
 
     def command(self, sequence: int) -> bytes:
         """A valid COMMAND datagram (the wrong direction for a driver)."""
@@ -35,10 +43,11 @@ class Rig:
         """(ENABLE set, setpoints) of a COMMAND datagram."""
         raise NotImplementedError
 
-    def hardware(self, peer_port: int, clock, state_timeout: float = 0.005):
+    def hardware(self, peer_port: int, clock, state_timeout: float = 0.005, link_key: bytes | None = None):
         from hzd_core.hardware import HardwareSettings, create_hardware
 
-        hardware = create_hardware(self.name, HardwareSettings(peer_port=peer_port, state_timeout=state_timeout))
+        hardware = create_hardware(self.name, HardwareSettings(peer_port=peer_port, state_timeout=state_timeout,
+                                                               link_key=link_key))
         hardware._clock = clock                      # the test's clock: staleness without sleeping
         return hardware
 
@@ -50,7 +59,7 @@ class AmberRig(Rig):
         super().__init__("amber_udp", 4, protocol.STATE_SIZE,
                          REPO / "docs" / "results" / "gaits" / "amber3m_w1_1_w2_1.yaml", protocol)
 
-    def state(self, sequence: int) -> bytes:
+    def state(self, sequence: int, *, boot: int = BOOT, session: int = 0, command: int = 0) -> bytes:
         from amber_driver.transmission import Transmission
 
         p = self.protocol
@@ -58,7 +67,8 @@ class AmberRig(Rig):
         return p.encode_state(p.StatePacket(
             sequence=sequence, timestamp_us=sequence * 1000, encoder_counts=tuple(int(c) for c in counts),
             encoder_velocity=(0, 0, 0, 0), boom_x=0.0, boom_z=0.85, boom_pitch_counts=0, boom_dx=0.0,
-            boom_dz=0.0, boom_dpitch=0.0, contact_bits=p.contact_bits(True, False), status=0))
+            boom_dz=0.0, boom_dpitch=0.0, contact_bits=p.contact_bits(True, False), status=0, boot_nonce=boot,
+            session_echo=session, command_echo=command))
 
     def command(self, sequence: int) -> bytes:
         p = self.protocol
@@ -77,12 +87,13 @@ class AtalanteRig(Rig):
                          REPO / "docs" / "results" / "atalante" / "gaits" / "atalante_subject0_w1_1_w2_0.001.yaml",
                          protocol)
 
-    def state(self, sequence: int) -> bytes:
+    def state(self, sequence: int, *, boot: int = BOOT, session: int = 0, command: int = 0) -> bytes:
         p = self.protocol
         return p.encode_state(p.StatePacket(
             sequence=sequence, timestamp_us=sequence * 1000, encoder_counts=(0,) * 12, joint_velocity=(0.0,) * 12,
             measured_current=(0.0,) * 12, drive_status=(1,) * 12, base_pose=(0.0, 0.0, 0.9, 0.0, 0.0, 0.0),
-            base_velocity=(0.0,) * 6, contact_bits=p.contact_bits(True, True), status=0))
+            base_velocity=(0.0,) * 6, contact_bits=p.contact_bits(True, True), status=0, boot_nonce=boot,
+            session_echo=session, command_echo=command))
 
     def command(self, sequence: int) -> bytes:
         p = self.protocol

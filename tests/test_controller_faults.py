@@ -23,8 +23,9 @@ from amber_driver.transmission import Transmission
 GAIT = REPO / "docs" / "results" / "gaits" / "amber3m_w1_1_w2_1.yaml"
 
 
-def board_states(board: socket.socket, driver_port: int, stop: threading.Event) -> None:
-    """STATE packets at about 1 kHz in the gait's standing pose (the robot does not move: no physics)."""
+def board_states(board: socket.socket, driver_port: int, stop: threading.Event, answering: list) -> None:
+    """STATE packets at about 1 kHz in the gait's standing pose (the robot does not move: no physics),
+    answering the newest command read (``answering``: its [session, sequence]), as a board must."""
     transmission = Transmission.from_file()
     sequence = 0
     while not stop.is_set():
@@ -33,7 +34,8 @@ def board_states(board: socket.socket, driver_port: int, stop: threading.Event) 
             sequence=sequence, timestamp_us=sequence * 1000,
             encoder_counts=tuple(int(c) for c in transmission.joint_angle_to_counts((0.2, 0.3, -0.1, 0.4))),
             encoder_velocity=(0, 0, 0, 0), boom_x=0.0, boom_z=0.85, boom_pitch_counts=0, boom_dx=0.0,
-            boom_dz=0.0, boom_dpitch=0.0, contact_bits=protocol.contact_bits(True, False), status=0)
+            boom_dz=0.0, boom_dpitch=0.0, contact_bits=protocol.contact_bits(True, False), status=0,
+            boot_nonce=1, session_echo=answering[0], command_echo=answering[1])
         board.sendto(protocol.encode_state(packet), ("127.0.0.1", driver_port))
         time.sleep(0.001)
 
@@ -60,8 +62,8 @@ def test_killing_the_ros_process_disables_the_drives_and_ends_the_control_proces
                       "-p", f"board_port:={board.getsockname()[1]}", "-p", f"local_port:={driver_port}",
                       "-p", "stale_timeout:=0.05"),
         env=ros_environment(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
-    stop = threading.Event()
-    sender = threading.Thread(target=board_states, args=(board, driver_port, stop), daemon=True)
+    stop, answering = threading.Event(), [0, 0]
+    sender = threading.Thread(target=board_states, args=(board, driver_port, stop, answering), daemon=True)
     sender.start()
     try:
         enabled = 0
@@ -71,7 +73,9 @@ def test_killing_the_ros_process_disables_the_drives_and_ends_the_control_proces
                 data, _ = board.recvfrom(2048)
             except TimeoutError:
                 continue
-            enabled += protocol.decode_command(data).enable
+            command = protocol.decode_command(data)
+            answering[:] = command.session, command.sequence
+            enabled += command.enable
         assert enabled >= 200, "the controller never enabled the drives"
         control = control_process_of(controller.pid)
         os.kill(controller.pid, signal.SIGKILL)

@@ -12,8 +12,13 @@ staleness is tested without sleeping:
   packet; a silent board still trips the stale limit;
 * a non-finite torque is a fault (raised, drives disabled), never a silently zeroed joint;
 * deactivate sends the disabling command at once, and nothing is enabled until activated again;
-* a replayed old STATE, however often, is never accepted as a peer restart; a fresh, strictly
-  increasing numbering is;
+* a replayed old STATE, however often, is never accepted as a peer restart; while nothing answers the
+  driver, a fresh, strictly increasing numbering is; once the board answers, only a STATE that answers
+  this session (a restarted board's boot nonce) is;
+* a captured window of 60 STATEs replayed in order from the board's address (this boot's, 2000 ticks
+  later, and a previous boot's after a restart) is never taken and no enabled command is computed from
+  it; one forged STATE numbered 2**31 - 1 ahead loses the real stream for at most one packet and
+  disables nothing; the same through the compiled driver;
 * the controller (its real control process over the same hardware) obeys the same rules end to end:
   ENABLE only from fresh states, disabled when the peer goes quiet, deactivate disables, foreign and
   malformed datagrams are counted and change nothing, a restarted peer is followed.
@@ -36,7 +41,7 @@ from robot_rigs import RIG_NAMES, Clock, rigs
 from hzd_controller.loop import ControlLoop
 from hzd_core.framing import HEADER
 from hzd_core.hardware import NonFiniteCommand
-from hzd_core.udp import RESYNC_AFTER
+from hzd_core.udp import ANSWER_WINDOW, RESYNC_AFTER
 
 RIGS = dict(zip(RIG_NAMES, rigs(), strict=True))
 
@@ -56,30 +61,32 @@ def rig(request):
     hardware = rig.hardware(peer.getsockname()[1], clock)
     hardware.configure()
     hardware.activate()
+    assert not command_sent(rig, peer)[0]              # activate's disabling command: the session's first
     yield rig, hardware, peer, intruder, clock
     hardware.close()
     peer.close()
     intruder.close()
 
 
-def seen(counters) -> int:
-    c = counters
-    return c.received + c.dropped_malformed + c.dropped_checksum + c.dropped_out_of_order + c.dropped_foreign
+def seen(driver) -> int:
+    c = driver.diagnostics()
+    return sum(c[name] for name in ("received", "dropped_malformed", "dropped_checksum", "dropped_out_of_order",
+                                    "dropped_foreign", "dropped_stale", "dropped_unauthenticated"))
 
 
 def deliver(hardware, sender, *datagrams):
     """Send datagrams to the driver and read until each was accepted or dropped (and counted); the
     state the driver holds afterwards."""
-    before = seen(hardware.counters())
+    before = seen(hardware)
     for datagram in datagrams:
         sender.sendto(datagram, hardware.local_address)
     deadline = time.monotonic() + 2.0
     while time.monotonic() < deadline:
         state = hardware.read()
-        if seen(hardware.counters()) >= before + len(datagrams):
+        if seen(hardware) >= before + len(datagrams):
             return state
         time.sleep(0.001)
-    raise AssertionError(f"only {seen(hardware.counters()) - before} of {len(datagrams)} datagrams arrived")
+    raise AssertionError(f"only {seen(hardware) - before} of {len(datagrams)} datagrams arrived")
 
 
 def command_sent(rig, peer):
@@ -158,7 +165,7 @@ def test_no_enable_before_the_first_state(rig):
 
 def test_stale_state_disables_the_drives_until_a_fresh_one_comes(rig):
     rig, hardware, peer, _, clock = rig
-    deliver(hardware, peer, rig.state(1))
+    deliver(hardware, peer, rig.answer(hardware, 1))
     hardware.write(np.full(rig.joints, 5.0))
     enabled, setpoints = command_sent(rig, peer)
     assert enabled and np.all(setpoints > 0)
@@ -169,7 +176,7 @@ def test_stale_state_disables_the_drives_until_a_fresh_one_comes(rig):
         enabled, setpoints = command_sent(rig, peer)
         assert not enabled and not np.any(setpoints)
     assert hardware.diagnostics()["watchdog_commands"] == 3
-    deliver(hardware, peer, rig.state(2))                # the peer is back: commands flow again
+    deliver(hardware, peer, rig.answer(hardware, 2))     # the peer is back: commands flow again
     hardware.write(np.full(rig.joints, 5.0))
     enabled, _ = command_sent(rig, peer)
     assert enabled
@@ -252,11 +259,12 @@ def test_the_compiled_tick_waits_for_a_late_state_as_the_python_loop_does(name):
                                             (0.006, 0.02, False, (1, 0))):
             driver, tick = compiled_tick(rig, hardware, clock, state_wait=wait)
             driver.activate()
-            peer.sendto(rig.state(1), driver.local_address)
+            assert not command_sent(rig, peer)[0]                        # the opening command
+            peer.sendto(rig.answer(driver, 1), driver.local_address)
             assert tick() == 0 and driver.last_state_sequence == 1 and command_sent(rig, peer)[0]
             driver.clock_override = clock.now + age                      # the state is this old now
             if answer:     # from another process: the compiled tick holds this process's GIL while it waits
-                late_packet = send_later(peer, rig.state(2), driver.local_address, delay=0.05)
+                late_packet = send_later(peer, rig.answer(driver, 2), driver.local_address, delay=0.05)
             started = time.monotonic()
             assert tick() == 0, tick.error_text
             if answer:
@@ -295,7 +303,7 @@ def test_a_non_finite_torque_is_a_fault_not_a_zero(rig, bad):
 
 def test_deactivate_disables_at_once_and_nothing_is_enabled_until_activated(rig):
     rig, hardware, peer, _, _ = rig
-    deliver(hardware, peer, rig.state(1))
+    deliver(hardware, peer, rig.answer(hardware, 1))
     hardware.write(np.full(rig.joints, 5.0))
     assert command_sent(rig, peer)[0]
     hardware.deactivate()
@@ -307,9 +315,10 @@ def test_deactivate_disables_at_once_and_nothing_is_enabled_until_activated(rig)
         peer.recvfrom(4096)
     assert hardware.diagnostics()["dropped_commands_inactive"] == 1
     hardware.activate()
-    deliver(hardware, peer, rig.state(2))
-    hardware.write(np.full(rig.joints, 5.0))
     peer.settimeout(1.0)
+    assert not command_sent(rig, peer)[0]                # activate's disabling command
+    deliver(hardware, peer, rig.answer(hardware, 2))
+    hardware.write(np.full(rig.joints, 5.0))
     assert command_sent(rig, peer)[0]
 
 
@@ -322,13 +331,190 @@ def test_a_replayed_old_state_is_never_taken_for_a_restart(rig):
     assert counters.resyncs == 0 and counters.dropped_out_of_order == 3 * RESYNC_AFTER
 
 
-def test_a_restarted_peer_counting_up_afresh_is_accepted(rig):
+def test_an_unanswered_driver_follows_a_peer_counting_up_afresh(rig):
     rig, hardware, peer, _, _ = rig
     deliver(hardware, peer, rig.state(1000))
     for sequence in range(1, RESYNC_AFTER):
         assert deliver(hardware, peer, rig.state(sequence)).sequence == 1000
     assert deliver(hardware, peer, rig.state(RESYNC_AFTER)).sequence == RESYNC_AFTER
     assert hardware.counters().resyncs == 1
+
+
+# ---------------------------------------------------------------- replays and forgeries (both drivers)
+CAPTURED = 60            # STATEs in the captured window
+LATER = 2000             # ticks between the capture and the replay: 2 s at 1 kHz
+OTHER_BOOT = 0x0BAD0002  # the boot nonce of the board after its restart
+
+
+def driver_of(kind, hardware, clock, rig, peer):
+    """The Python hardware itself, or the compiled driver over it (activated: its opening command read)."""
+    if kind == "python":
+        return hardware
+    from hzd_core import native
+
+    built, why_not = native.available()
+    if not built:
+        pytest.skip(f"the compiled driver cannot be built here: {why_not}")
+    from hzd_core.native.driver import NativeDriver
+
+    driver = NativeDriver(hardware, clock_override=clock.now)
+    driver.activate()
+    assert not command_sent(rig, peer)[0]
+    return driver
+
+
+class AnsweringBoard:
+    """The board played tick by tick: STATE ``sequence`` answering the driver's newest command, the driver
+    reads and writes, the command it sent comes back decoded."""
+
+    def __init__(self, rig, driver, peer, *, boot=None, sequence=0):
+        from robot_rigs import BOOT
+
+        self.rig, self.driver, self.peer = rig, driver, peer
+        self.boot, self.sequence = BOOT if boot is None else boot, sequence
+
+    def tick(self, *extra: bytes, answering: bool = True):
+        """(the STATE sent, the state the driver holds after it, the command it sent)."""
+        self.sequence += 1
+        data = (self.rig.answer(self.driver, self.sequence, boot=self.boot) if answering
+                else self.rig.state(self.sequence, boot=self.boot))
+        state = deliver(self.driver, self.peer, *extra, data)
+        self.driver.write(np.full(self.rig.joints, 5.0))
+        command, _ = self.peer.recvfrom(4096)
+        return data, state, self.rig.protocol.decode_command(command)
+
+
+@pytest.mark.parametrize("kind", ("python", "compiled"))
+def test_a_captured_window_replayed_in_order_drives_nothing(rig, kind):
+    rig, hardware, peer, _, clock = rig
+    driver = driver_of(kind, hardware, clock, rig, peer)
+    board = AnsweringBoard(rig, driver, peer, sequence=10_000)
+    window = [board.tick()[0] for _ in range(CAPTURED)]
+    for _ in range(LATER):
+        board.tick()
+    real = set()
+
+    def assert_real(state, command):
+        assert state.sequence == board.sequence and state.sequence in real
+        assert command.enable and command.state_sequence == board.sequence      # computed from the real one
+
+    for burst in (window, *[window[k:k + 10] for k in range(0, CAPTURED, 10)]):   # all at once, then 10 a tick
+        real.add(board.sequence + 1)
+        _, state, command = board.tick(*burst)
+        assert_real(state, command)
+    counters = driver.diagnostics()
+    assert counters["resyncs"] == 0 and counters["dropped_out_of_order"] == 2 * CAPTURED
+    # the board restarts: its first STATE answers nothing yet, the next answers the command that followed
+    restarted = AnsweringBoard(rig, driver, peer, boot=OTHER_BOOT)
+    _, state, _ = restarted.tick(answering=False)
+    assert state.sequence == board.sequence                # not taken: the stream answered, this one does not
+    _, state, command = restarted.tick()
+    assert state.sequence == restarted.sequence and command.enable and driver.diagnostics()["resyncs"] == 1
+    board = restarted
+    for _ in range(ANSWER_WINDOW):
+        board.tick()
+    real = set()
+    for burst in (window, *[window[k:k + 10] for k in range(0, CAPTURED, 10)]):   # the previous boot's window
+        real.add(board.sequence + 1)
+        _, state, command = board.tick(*burst)
+        assert_real(state, command)
+    counters = driver.diagnostics()
+    assert counters["resyncs"] == 1 and counters["dropped_stale"] == 1 + 2 * CAPTURED
+    assert counters["watchdog_commands"] == counters["unanswered_commands"] == 0
+
+
+def forged_copy(data: bytes, sequence: int) -> bytes:
+    """``data`` renumbered ``sequence`` with its CRC fixed: what a forger on the link sends."""
+    import struct
+    import zlib
+
+    copy = bytearray(data)
+    struct.pack_into("<I", copy, 6, sequence % 2**32)
+    copy[-4:] = struct.pack("<I", zlib.crc32(bytes(copy[:-4])))
+    return bytes(copy)
+
+
+@pytest.mark.parametrize("kind", ("python", "compiled"))
+def test_one_forged_far_ahead_state_does_not_lose_the_real_stream(rig, kind):
+    rig, hardware, peer, intruder, clock = rig
+    driver = driver_of(kind, hardware, clock, rig, peer)
+    board = AnsweringBoard(rig, driver, peer, sequence=500)
+    for _ in range(10):
+        newest, _, _ = board.tick()
+    jump = board.sequence + 2**31 - 1
+    # a copy of the newest STATE numbered 2**31 - 1 ahead: taken once (it is that state's copy)
+    state = deliver(driver, peer, forged_copy(newest, jump))
+    assert state.sequence == jump % 2**32
+    driver.write(np.full(rig.joints, 5.0))
+    assert command_sent(rig, peer)[0]
+    # the board's next STATE still answers the command before: dropped; the one after answers the newest
+    board.sequence += 1
+    stale_echo = rig.state(board.sequence, session=driver.session, command=driver.last_command_sequence - 1)
+    deliver(driver, peer, stale_echo)
+    driver.write(np.full(rig.joints, 5.0))
+    assert command_sent(rig, peer)[0]
+    for _ in range(100):
+        _, state, command = board.tick()
+        assert state.sequence == board.sequence and command.enable and command.state_sequence == board.sequence
+    # forgeries that answer nothing: another nonce, the same nonce without an echo, far ahead: never taken
+    for forged in (rig.state(board.sequence + 2**31 - 1, boot=OTHER_BOOT), rig.state(board.sequence + 2**30)):
+        assert deliver(driver, peer, forged).sequence == board.sequence
+        _, state, command = board.tick()
+        assert state.sequence == board.sequence and command.enable
+    counters = driver.diagnostics()
+    assert counters["resequenced"] == 1 and counters["dropped_stale"] == 2 and counters["resyncs"] == 0
+    assert counters["watchdog_commands"] == counters["unanswered_commands"] == 0
+
+
+@pytest.mark.parametrize("kind", ("python", "compiled"))
+def test_no_enable_from_a_state_that_answers_no_command_of_this_session(rig, kind):
+    rig, hardware, peer, _, clock = rig
+    driver = driver_of(kind, hardware, clock, rig, peer)
+    board = AnsweringBoard(rig, driver, peer)
+    _, _, command = board.tick(answering=False)            # a board that has taken no command of ours yet
+    assert not command.enable and driver.diagnostics()["unanswered_commands"] == 1
+    _, _, command = board.tick()                            # it answers the disabling command: enabled
+    assert command.enable
+    other_session = rig.state(board.sequence + 1, session=driver.session ^ 1, command=driver.last_command_sequence)
+    deliver(driver, peer, other_session)                   # another driver's answer: dropped, nothing changes
+    assert driver.diagnostics()["dropped_stale"] == 1
+
+
+LINK_KEY = bytes(range(32))
+
+
+@pytest.mark.parametrize("name", RIG_NAMES)
+def test_a_keyed_link_takes_only_datagrams_with_the_right_mac(name):
+    """A keyed link: every COMMAND carries the HMAC tag; a STATE without it, with another key's or with a
+    damaged one is dropped before decoding (counted), one with the right tag is taken. The compiled driver
+    has no MAC and refuses the keyed link by name (the Python driver runs it)."""
+    from hzd_core import native
+    from hzd_core.udp import MAC_SIZE, link_mac
+
+    rig, peer, clock = RIGS[name], udp_socket(), Clock()
+    hardware = rig.hardware(peer.getsockname()[1], clock, link_key=LINK_KEY)
+    hardware.configure()
+    hardware.activate()
+    try:
+        data, _ = peer.recvfrom(4096)                        # activate's disabling command, tagged
+        assert data[-MAC_SIZE:] == link_mac(LINK_KEY, data[:-MAC_SIZE]) and not rig.read_command(data[:-MAC_SIZE])[0]
+        state = rig.answer(hardware, 1)
+        damaged = state + bytes(a ^ 1 for a in link_mac(LINK_KEY, state))
+        for forged in (state, state + link_mac(bytes(32), state), damaged):
+            assert deliver(hardware, peer, forged) is None
+        assert hardware.counters().dropped_unauthenticated == 3 and hardware.counters().received == 0
+        assert deliver(hardware, peer, state + link_mac(LINK_KEY, state)).sequence == 1
+        hardware.write(np.full(rig.joints, 5.0))
+        data, _ = peer.recvfrom(4096)
+        assert data[-MAC_SIZE:] == link_mac(LINK_KEY, data[:-MAC_SIZE]) and rig.read_command(data[:-MAC_SIZE])[0]
+        if native.available()[0]:
+            from hzd_core.native.driver import NativeDriver
+
+            with pytest.raises(native.NativeUnavailable, match="keyed link"):
+                NativeDriver(hardware)
+    finally:
+        hardware.close()
+        peer.close()
 
 
 # ---------------------------------------------------------------- the controller over the same hardware
@@ -340,6 +526,8 @@ class PlayedPeer:
         self.socket = udp_socket(timeout=0.01)
         self.sending = threading.Event()
         self.sequence = 100_000          # well above RESYNC_AFTER: counting up afresh from 0 must resync
+        self.boot = 0x5EED0001
+        self.answering = (0, 0)          # (session, sequence) of the newest command taken: what STATEs echo
         self.commands: list[tuple[float, bool, np.ndarray]] = []
         self.command_sequences: list[int] = []        # each command's own header sequence, as received
         self._stop = threading.Event()
@@ -358,13 +546,16 @@ class PlayedPeer:
         self.socket.close()
 
     def restart_numbering(self) -> None:
-        self.sequence = 0                # as a rebooted board does
+        self.sequence = 0                # as a rebooted board does: a new boot nonce, no command taken yet
+        self.boot, self.answering = OTHER_BOOT, (0, 0)
 
     def _send(self):
         while not self._stop.is_set():
             if self.sending.is_set():
                 self.sequence += 1
-                self.socket.sendto(self.rig.state(self.sequence), ("127.0.0.1", self.driver_port))
+                session, command = self.answering
+                self.socket.sendto(self.rig.state(self.sequence, boot=self.boot, session=session, command=command),
+                                   ("127.0.0.1", self.driver_port))
             time.sleep(0.001)
 
     def _receive(self):
@@ -374,6 +565,8 @@ class PlayedPeer:
             except TimeoutError:
                 continue
             enabled, setpoints = self.rig.read_command(data)
+            packet = self.rig.protocol.decode_command(data)
+            self.answering = (packet.session, packet.sequence)
             self.commands.append((time.monotonic(), enabled, setpoints))
             self.command_sequences.append(HEADER.unpack_from(data)[3])
 

@@ -43,12 +43,12 @@ class AmberUdpHardware(PacketHardware):
                  local_host: str = "127.0.0.1", local_port: int = 0, model_file: str | Path | None = None,
                  state_timeout: float = DEFAULT_STATE_TIMEOUT,
                  command_mode: protocol.CommandMode = protocol.CommandMode.CURRENT,
-                 clock=time.monotonic):
+                 clock=time.monotonic, link_key: bytes | None = None):
         with open(model_file or default_model_file()) as handle:
             parameters = yaml.safe_load(handle)
         super().__init__(
             endpoint=UdpEndpoint(local_host=local_host, local_port=local_port, peer_host=board_host,
-                                 peer_port=board_port, decode=protocol.decode_state),
+                                 peer_port=board_port, decode=protocol.decode_state, key=link_key),
             coordinate_names=parameters["coordinates"], joint_names=parameters["actuated"],
             state_timeout=state_timeout, clock=clock,
         )
@@ -97,9 +97,9 @@ class AmberUdpHardware(PacketHardware):
         self._command_sequence = (self._command_sequence + 1) % protocol.SEQUENCE_MODULUS
         packet = protocol.CommandPacket(
             sequence=self._command_sequence, timestamp_us=int(self._clock() * 1e6), mode=self.command_mode,
-            enable=enable, state_sequence=self.last_state_sequence, setpoints=tuple(setpoints.tolist()),
+            enable=enable, setpoints=tuple(setpoints.tolist()), **self._answer(),
         )
-        if self._endpoint.send(protocol.encode_command(packet)):
+        if self._endpoint.send(protocol.encode_command(packet), packet.sequence):
             self.last_command_torque = torque
             self.last_command_current = current
 
@@ -112,10 +112,10 @@ class AmberUdpHardware(PacketHardware):
 
         state = protocol.field_offsets(protocol.STATE_BODY)     # in decode_state's order
         counts, velocity = state[0:4], state[4:8]
-        boom_x, boom_z, pitch, boom_dx, boom_dz, boom_dpitch, contact, status = state[8:]
+        boom_x, boom_z, pitch, boom_dx, boom_dz, boom_dpitch, contact, status, *echoes = state[8:]
         q_fields = (boom_x, boom_z, pitch, *counts)                      # state_from_packet's q order
         dq_fields = (boom_dx, boom_dz, boom_dpitch, *velocity)
-        mode, flags, state_sequence, *setpoints = protocol.field_offsets(protocol.COMMAND_BODY)
+        mode, flags, state_sequence, *setpoints, session, boot_echo = protocol.field_offsets(protocol.COMMAND_BODY)
         t = self.transmission
         joints = protocol.NUM_JOINTS
         return make_protocol(
@@ -125,8 +125,10 @@ class AmberUdpHardware(PacketHardware):
                 for (offset, code), scale in zip(dq_fields, self._raw_per_dq.tolist(), strict=True)],
             finite=[boom_x, boom_z, boom_dx, boom_dz, boom_dpitch],
             contact_offset=contact[0], feet=2, status_offset=status[0], fault_mask=protocol.FAULT_MASK,
+            echoes=[offset for offset, _ in echoes],
             flags_offset=flags[0], mode_offset=mode[0], mode_value=int(self.command_mode),
-            state_sequence_offset=state_sequence[0], setpoint_offset=setpoints[0][0],
+            state_sequence_offset=state_sequence[0], answer=[session[0], boot_echo[0]],
+            setpoint_offset=setpoints[0][0],
             setpoint_is_torque=self.command_mode is protocol.CommandMode.TORQUE,
             # Transmission.clamp_torque, torque_to_current: the tighter limit in both units
             torque_limit=[t.torque_clamp] * joints, torque_per_amp=[t.joint_torque_per_amp] * joints,
@@ -141,4 +143,5 @@ def create(settings: HardwareSettings) -> AmberUdpHardware:
     return AmberUdpHardware(
         board_host=settings.peer_host, board_port=settings.peer_port or DEFAULT_BOARD_PORT,
         local_host=settings.local_host, local_port=settings.local_port,
-        model_file=settings.model_file or gait_model, state_timeout=settings.state_timeout or DEFAULT_STATE_TIMEOUT)
+        model_file=settings.model_file or gait_model, state_timeout=settings.state_timeout or DEFAULT_STATE_TIMEOUT,
+        link_key=settings.link_key)

@@ -40,7 +40,7 @@ from hzd_core.sim.served import (
     serve_from_arguments,
     served_argument_parser,
 )
-from hzd_core.udp import UdpEndpoint
+from hzd_core.udp import UdpEndpoint, random_nonce
 
 COMMAND_TIMEOUT_TICKS = 50       # board safety: no command for 50 ms -> zero current
 INT32 = (-(2**31), 2**31 - 1)
@@ -51,14 +51,15 @@ class SimBoard(ServedSimulator):
 
     def __init__(self, sim, *, board_host: str = "127.0.0.1", board_port: int = 0,
                  driver_host: str = "127.0.0.1", driver_port: int, transmission: Transmission | None = None,
-                 hold_until_enabled: bool = True):
+                 hold_until_enabled: bool = True, boot_nonce: int | None = None, link_key: bytes | None = None):
         super().__init__()
         self.sim = sim
         self.held = bool(hold_until_enabled)
         self.held_ticks = 0
         self.transmission = transmission or Transmission.from_parameters(sim.parameters)
         self.endpoint = UdpEndpoint(local_host=board_host, local_port=board_port, peer_host=driver_host,
-                                    peer_port=driver_port, decode=protocol.decode_command)
+                                    peer_port=driver_port, decode=protocol.decode_command,
+                                    nonce=boot_nonce or random_nonce(), key=link_key)
         self.substeps = max(1, round(TICK / sim.timestep))
         self.applied_torque = np.zeros(protocol.NUM_JOINTS)
         self._clamped = False
@@ -88,6 +89,7 @@ class SimBoard(ServedSimulator):
             boom_x=float(q[0]), boom_z=float(q[1]), boom_pitch_counts=t.pitch_to_counts(q[2]),
             boom_dx=float(dq[0]), boom_dz=float(dq[1]), boom_dpitch=float(dq[2]),
             contact_bits=protocol.contact_bits(bool(contact[0]), bool(contact[1])), status=int(self.status()),
+            **self.echoes(),
         )
 
     def status(self) -> protocol.Status:
@@ -171,7 +173,7 @@ def main(argv=None) -> int:
     sim.reset(q, dq)
     board = SimBoard(sim, board_host=arguments.board_host, board_port=arguments.board_port,
                      driver_host=arguments.driver_host, driver_port=arguments.driver_port,
-                     hold_until_enabled=arguments.hold_until_enabled)
+                     hold_until_enabled=arguments.hold_until_enabled, link_key=arguments.link_key)
     serve_from_arguments(board, "sim_board", arguments)
     return 0
 

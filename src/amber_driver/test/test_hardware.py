@@ -16,14 +16,18 @@ TRANSMISSION = Transmission.from_file()
 
 
 def state_packet(sequence: int, *, joints=(0.1, 0.4, -0.2, 0.3), joint_rates=(1.0, -0.5, 0.25, 0.0),
-                 boom=(0.3, 0.85, 0.05), boom_rates=(0.4, -0.01, 0.2), contact=(True, False), status=0) -> bytes:
+                 boom=(0.3, 0.85, 0.05), boom_rates=(0.4, -0.01, 0.2), contact=(True, False), status=0,
+                 answering=None) -> bytes:
+    """A STATE; ``answering``: a hardware whose newest command it answers (None: answering nothing)."""
+    echoes = {} if answering is None else {"boot_nonce": 7, "session_echo": answering.session,
+                                           "command_echo": answering.last_command_sequence}
     return protocol.encode_state(protocol.StatePacket(
         sequence=sequence, timestamp_us=sequence * 1000,
         encoder_counts=tuple(int(c) for c in TRANSMISSION.joint_angle_to_counts(joints)),
         encoder_velocity=tuple(int(round(r * TRANSMISSION.joint_counts_per_radian)) for r in joint_rates),
         boom_x=boom[0], boom_z=boom[1], boom_pitch_counts=TRANSMISSION.pitch_to_counts(boom[2]),
         boom_dx=boom_rates[0], boom_dz=boom_rates[1], boom_dpitch=boom_rates[2],
-        contact_bits=protocol.contact_bits(*contact), status=status))
+        contact_bits=protocol.contact_bits(*contact), status=status, **echoes))
 
 
 @pytest.fixture
@@ -160,13 +164,22 @@ def test_a_silent_board_leaves_the_old_state_and_counts_timeouts(rig):
 
 
 # ---------------------------------------------------------------- write
+def activate_and_answer(hardware, board, sequence=2):
+    """activate(): its disabling command comes first (the session's first); then a STATE answering it."""
+    hardware.activate()
+    opening = receive_command(board)
+    assert not opening.enable and opening.session == hardware.session
+    board.sendto(state_packet(sequence, answering=hardware), hardware.local_address)
+    read_new(hardware, after_sequence=1)
+
+
 def test_commands_flow_only_while_active(live_rig):
     hardware, board = live_rig
     hardware.write(np.array([1.0, 2.0, 3.0, 4.0]))
     assert_nothing_received(board)
     assert hardware.diagnostics()["dropped_commands_inactive"] == 1
 
-    hardware.activate()
+    activate_and_answer(hardware, board)
     hardware.write(np.array([23.13, -11.565, 0.0, 4.0]))
     command = receive_command(board)
     assert command.enable and command.mode is protocol.CommandMode.CURRENT
@@ -182,7 +195,7 @@ def test_commands_flow_only_while_active(live_rig):
 
 def test_write_clamps_torques_to_the_current_limit(live_rig):
     hardware, board = live_rig
-    hardware.activate()
+    activate_and_answer(hardware, board)
     hardware.write(np.array([100.0, -1000.0, 10.0, 0.0]))
     command = receive_command(board)
     limit = TRANSMISSION.current_limit
@@ -199,11 +212,12 @@ def test_command_echoes_the_state_it_answers_and_torque_mode(udp_socket):
     hardware.configure()
     try:
         hardware.activate()
-        board.sendto(state_packet(77), hardware.local_address)
+        receive_command(board)                               # the opening command
+        board.sendto(state_packet(77, answering=hardware), hardware.local_address)
         read_new(hardware)
         hardware.write(np.array([70.0, -5.0, 0.0, 1.0]))
         command = receive_command(board)
-        assert command.state_sequence == 77
+        assert command.state_sequence == 77 and command.boot_echo == 7 and command.session == hardware.session
         assert command.mode is protocol.CommandMode.TORQUE
         np.testing.assert_allclose(command.setpoints, [TRANSMISSION.current_limit * 23.13, -5.0, 0.0, 1.0],
                                    rtol=1e-6)

@@ -20,21 +20,22 @@ STATE = StatePacket(
     sequence=0x01020304, timestamp_us=1_234_567_890, encoder_counts=(100, -200, 300000, -4),
     encoder_velocity=(5, -6, 70000, 0), boom_x=0.5, boom_z=0.875, boom_pitch_counts=-123,
     boom_dx=0.25, boom_dz=-0.125, boom_dpitch=2.0, contact_bits=protocol.CONTACT_RIGHT, status=0x0011,
+    boot_nonce=0xA1B2C3D4, session_echo=0x01020304, command_echo=6,
 )
 COMMAND = CommandPacket(sequence=7, timestamp_us=99, mode=CommandMode.CURRENT, enable=True, state_sequence=42,
-                        setpoints=(0.5, -1.25, 2.0, 0.0))
+                        setpoints=(0.5, -1.25, 2.0, 0.0), session=0x01020304, boot_echo=0xA1B2C3D4)
 
 
 def test_sizes_match_the_documented_layout():
     assert protocol.HEADER.size == 18
-    assert protocol.STATE_SIZE == 81
-    assert protocol.COMMAND_SIZE == 44
+    assert protocol.STATE_SIZE == 93
+    assert protocol.COMMAND_SIZE == 52
 
 
 def test_state_encodes_to_the_documented_bytes():
     data = protocol.encode_state(STATE)
     assert data[0:4] == b"AMB3"
-    assert data[4] == 1 and data[5] == protocol.PacketType.STATE
+    assert data[4] == 2 and data[5] == protocol.PacketType.STATE
     assert data[6:10] == bytes([0x04, 0x03, 0x02, 0x01])          # little-endian u32 sequence
     assert struct.unpack_from("<Q", data, 10)[0] == 1_234_567_890
     assert struct.unpack_from("<4i", data, 18) == (100, -200, 300000, -4)
@@ -44,12 +45,14 @@ def test_state_encodes_to_the_documented_bytes():
     assert struct.unpack_from("<3f", data, 62) == (0.25, -0.125, 2.0)
     assert data[74] == 0b01
     assert data[75:77] == b"\x11\x00"
-    assert data[77:81] == struct.pack("<I", zlib.crc32(data[:77]))
+    assert struct.unpack_from("<3I", data, 77) == (0xA1B2C3D4, 0x01020304, 6)
+    assert data[89:93] == struct.pack("<I", zlib.crc32(data[:89]))
 
 
 def test_command_encodes_to_the_documented_bytes():
     data = protocol.encode_command(COMMAND)
-    expected_body = struct.pack("<4sBBIQBBI4f", b"AMB3", 1, 2, 7, 99, 0, 1, 42, 0.5, -1.25, 2.0, 0.0)
+    expected_body = struct.pack("<4sBBIQBBI4fII", b"AMB3", 2, 2, 7, 99, 0, 1, 42, 0.5, -1.25, 2.0, 0.0,
+                                0x01020304, 0xA1B2C3D4)
     assert data == expected_body + struct.pack("<I", zlib.crc32(expected_body))
 
 
@@ -77,7 +80,7 @@ def _recrc(data: bytes) -> bytes:
     return data[:-4] + struct.pack("<I", zlib.crc32(data[:-4]))
 
 
-@pytest.mark.parametrize("length", [0, 3, 17, 18, 50, 80])
+@pytest.mark.parametrize("length", [0, 3, 17, 18, 50, 80, 92])
 def test_truncated_state_is_refused(length):
     with pytest.raises(TruncatedPacket):
         protocol.decode_state(protocol.encode_state(STATE)[:length])
@@ -108,7 +111,7 @@ def test_checksum_mismatch_is_its_own_error():
 
 @pytest.mark.parametrize(
     "offset, value, message",
-    [(0, b"XMB3", "magic"), (4, b"\x02", "version"), (5, b"\x09", "type"), (5, b"\x02", "expected a STATE")],
+    [(0, b"XMB3", "magic"), (4, b"\x01", "version"), (5, b"\x09", "type"), (5, b"\x02", "expected a STATE")],
 )
 def test_bad_header_fields_are_malformed(offset, value, message):
     data = bytearray(protocol.encode_state(STATE))
@@ -154,6 +157,6 @@ def test_the_examples_in_protocol_md_are_what_the_code_sends():
     examples = text.split("## Example (bytes in hex)")[1].split("\n\n")
     hex_blocks = ["".join(block.split()) for block in examples if block.startswith("    41 4d")]
     state = StatePacket(1, 1000, (11920, 47680, -23840, 35760), (119200, 0, 0, 0), 0.25, 0.85, 196, 0.5, 0.0, 0.0,
-                        protocol.CONTACT_RIGHT, 0)
-    command = CommandPacket(1, 1000, CommandMode.CURRENT, True, 1, (1.0, -0.5, 0.0, 0.25))
+                        protocol.CONTACT_RIGHT, 0, 0xA1B2C3D4, 0x01020304, 1)
+    command = CommandPacket(1, 1000, CommandMode.CURRENT, True, 1, (1.0, -0.5, 0.0, 0.25), 0x01020304, 0xA1B2C3D4)
     assert hex_blocks == [protocol.encode_state(state).hex(), protocol.encode_command(command).hex()]

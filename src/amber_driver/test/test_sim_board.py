@@ -108,10 +108,13 @@ def test_lockstep_board_applies_exactly_the_commanded_torque(hardware, start_boa
     drive(hardware, process, torque)
     summary = finish(process, summary_file)
     assert summary["ticks"] == 300 and summary["commands_applied"] == 300
+    # the first STATE answers no command of the driver's session (activate's went out before the board
+    # listened): the driver disables, the board holds the robot that one tick, then the torque flows
+    assert summary["held_ticks"] == 1
 
     reference = AmberMujocoSim()
     applied = hardware.transmission.current_to_torque(np.float32(torque / 23.13))
-    for _ in range(300):
+    for _ in range(299):
         reference.step(applied, n=2)
     np.testing.assert_allclose(summary["q"], reference.state()[0], atol=1e-9)
     # ... and the torque really moved the robot (the same run without torque ends elsewhere).
@@ -191,3 +194,39 @@ def test_bad_options_exit_with_a_message(options, source_environment):
                             env=source_environment, capture_output=True, text=True, timeout=60)
     assert result.returncode == 2
     assert result.stderr.strip()
+
+
+def test_a_keyed_link_runs_with_its_key(free_udp_port, start_board, tmp_path):
+    """--link-key-file: the board tags its STATEs and takes only tagged COMMANDs; a driver with the same
+    key walks it as an unkeyed one does, nothing dropped on either side."""
+    key = bytes(range(32))
+    key_file = tmp_path / "link.key"
+    key_file.write_bytes(key)
+    hardware = AmberUdpHardware(board_port=free_udp_port(), link_key=key, state_timeout=1.0)
+    hardware.configure()
+    hardware.activate()
+    torque = np.array([6.0, -2.0, 1.0, 0.5])
+    try:
+        summary_file = tmp_path / "summary.json"
+        process = start_board("--duration", "0.2", "--no-realtime", "--lockstep-timeout", "1.0",
+                              "--link-key-file", str(key_file), board_port=hardware.board_address[1],
+                              driver_port=hardware.local_address[1], summary=summary_file)
+        drive(hardware, process, torque)
+        summary = finish(process, summary_file)
+    finally:
+        hardware.close()
+    assert summary["ticks"] == 200 and summary["commands_applied"] == 200
+    assert summary["counters"]["dropped_unauthenticated"] == 0 and hardware.counters().dropped_unauthenticated == 0
+    np.testing.assert_allclose(summary["applied_torque"], torque, rtol=1e-6)
+
+
+@pytest.mark.parametrize("content", [None, b"short"])
+def test_a_missing_or_short_link_key_is_refused_in_one_line(tmp_path, source_environment, content):
+    key_file = tmp_path / "link.key"
+    if content is not None:
+        key_file.write_bytes(content)
+    result = subprocess.run([sys.executable, "-m", "amber_driver.sim_board", "--link-key-file", str(key_file)],
+                            capture_output=True, text=True, env=source_environment, timeout=60)
+    assert result.returncode == 2
+    message = result.stderr.strip().splitlines()[-1]
+    assert "--link-key-file" in message and ("No such file" in message or "at least 16 bytes" in message)

@@ -40,12 +40,12 @@ class AtalanteHardware(PacketHardware):
 
     def __init__(self, *, bridge_host: str = "127.0.0.1", bridge_port: int = DEFAULT_BRIDGE_PORT,
                  local_host: str = "127.0.0.1", local_port: int = 0, model: AtalanteModel | None = None,
-                 state_timeout: float | None = None, clock=time.monotonic):
+                 state_timeout: float | None = None, clock=time.monotonic, link_key: bytes | None = None):
         self.model = build_model() if model is None else model
         drivers = self.model.parameters["drivers"]
         super().__init__(
             endpoint=UdpEndpoint(local_host=local_host, local_port=local_port, peer_host=bridge_host,
-                                 peer_port=bridge_port, decode=protocol.decode_state),
+                                 peer_port=bridge_port, decode=protocol.decode_state, key=link_key),
             coordinate_names=self.model.coordinates, joint_names=self.model.actuated,
             state_timeout=float(drivers["state_watchdog"] if state_timeout is None else state_timeout), clock=clock,
         )
@@ -83,12 +83,12 @@ class AtalanteHardware(PacketHardware):
         self._command_sequence = (self._command_sequence + 1) % protocol.SEQUENCE_MODULUS
         packet = protocol.CommandPacket(
             sequence=self._command_sequence, timestamp_us=int(self._clock() * 1e6), enable=enable,
-            state_sequence=self.last_state_sequence, currents=tuple(current.tolist()),
+            currents=tuple(current.tolist()), **self._answer(),
         )
         # The limiter follows what was decided, sent or not: a refused send must not let the next jump.
         self.last_command_current = np.asarray(current, dtype=float)
         self.last_command_enabled = enable
-        self._endpoint.send(protocol.encode_command(packet))
+        self._endpoint.send(protocol.encode_command(packet), packet.sequence)
 
     @property
     def last_command_torque(self) -> np.ndarray:
@@ -106,8 +106,8 @@ class AtalanteHardware(PacketHardware):
         state = protocol.field_offsets(protocol.STATE_BODY)     # in decode_state's order
         counts, velocity, current = state[0:n], state[n:2 * n], state[2 * n:3 * n]
         pose, base_velocity = state[4 * n:4 * n + 6], state[4 * n + 6:4 * n + 12]
-        contact, status = state[4 * n + 12:]
-        flags, _reserved, state_sequence, *currents = protocol.field_offsets(protocol.COMMAND_BODY)
+        contact, status, *echoes = state[4 * n + 12:]
+        flags, _reserved, state_sequence, *currents, session, boot_echo = protocol.field_offsets(protocol.COMMAND_BODY)
         t = self.transmission
         return make_protocol(
             framing=protocol.FRAMING, state_size=protocol.STATE_SIZE, command_size=protocol.COMMAND_SIZE,
@@ -116,8 +116,9 @@ class AtalanteHardware(PacketHardware):
             dq=[(offset, code, 1.0) for offset, code in (*base_velocity, *velocity)],
             finite=[*velocity, *current, *pose, *base_velocity],
             contact_offset=contact[0], feet=2, status_offset=status[0], fault_mask=protocol.FAULT_MASK,
-            flags_offset=flags[0], mode_offset=-1, mode_value=0,
-            state_sequence_offset=state_sequence[0], setpoint_offset=currents[0][0], setpoint_is_torque=False,
+            echoes=[offset for offset, _ in echoes], flags_offset=flags[0], mode_offset=-1, mode_value=0,
+            state_sequence_offset=state_sequence[0], answer=[session[0], boot_echo[0]],
+            setpoint_offset=currents[0][0], setpoint_is_torque=False,
             torque_limit=t.torque_limit, torque_per_amp=t.torque_per_amp, max_current=t.max_current,
             current_rate_limit=t.current_rate_limit, state_timeout=self.state_timeout,
         )
@@ -129,7 +130,8 @@ def create(settings: HardwareSettings) -> AtalanteHardware:
     return AtalanteHardware(
         bridge_host=settings.peer_host, bridge_port=settings.peer_port or DEFAULT_BRIDGE_PORT,
         local_host=settings.local_host, local_port=settings.local_port,
-        model=exoskeleton_model(settings.gait, settings.subject), state_timeout=settings.state_timeout)
+        model=exoskeleton_model(settings.gait, settings.subject), state_timeout=settings.state_timeout,
+        link_key=settings.link_key)
 
 
 def exoskeleton_model(gait=None, subject: str = "") -> AtalanteModel:

@@ -13,20 +13,23 @@ Header (18 bytes, ``<4sBBIQ``)::
 
     offset size type  field
     0      4    char  magic         b"ATL1"
-    4      1    u8    version       1
+    4      1    u8    version       2
     5      1    u8    packet type   1 = STATE (bridge -> controller), 2 = COMMAND (controller -> bridge)
     6      4    u32   sequence      +1 per packet from this sender, wraps at 2**32
     10     8    u64   timestamp_us  sender clock, microseconds (bridge: time since boot / sim time)
 
-COMMAND body (54 bytes, ``<BBI12f``), packet = 76 bytes::
+COMMAND body (62 bytes, ``<BBI12fII``), packet = 84 bytes::
 
     18     1    u8    flags                   bit 0 ENABLE: drive the motors; clear = zero current
     19     1    u8    reserved                must be 0
     20     4    u32   state sequence          sequence of the newest STATE the command was computed
                                               from (lets the bridge measure the round trip)
     24     48   12 x f32 motor currents       A, motor side (joint torque = gear * kt * current)
+    72     4    u32   session                 random, non-zero, chosen by the controller per session
+    76     4    u32   boot echo               boot nonce of the STATE the command was computed from
+    80     4    u32   crc32
 
-STATE body (255 bytes, ``<12i12f12f12B6d6dBH``), packet = 277 bytes::
+STATE body (267 bytes, ``<12i12f12f12B6d6dBHIII``), packet = 289 bytes::
 
     18     48   12 x i32 encoder counts       joint-side absolute encoders (counts_per_rev in the yaml)
     66     48   12 x f32 joint velocities     rad/s, the drives' velocity estimate
@@ -37,7 +40,13 @@ STATE body (255 bytes, ``<12i12f12f12B6d6dBH``), packet = 277 bytes::
     222    48   6 x f64  base velocity        time derivatives of the six above
     270    1    u8    contact bits            bit 0 right foot, bit 1 left foot (sole force sensors)
     271    2    u16   status bits             see ``Status``: low byte faults (0 = healthy), high byte info
-    273    4    u32   crc32
+    273    4    u32   boot nonce              random, non-zero, chosen by the bridge at boot
+    277    4    u32   session echo            session of the newest COMMAND the bridge applied (0: none)
+    281    4    u32   command echo            sequence of that COMMAND (0: none)
+    285    4    u32   crc32
+
+The nonces and echoes make every packet answer the other side's recent ones (``hzd_core.udp``): a
+replayed or forged STATE that answers no recent COMMAND of this session never drives an enabled one.
 
 Decoding never trusts the input: a wrong length, magic, version or type raises
 ``MalformedPacket`` (``TruncatedPacket`` when shorter than the packet), a CRC mismatch raises
@@ -55,8 +64,8 @@ from hzd_core import framing
 from hzd_core.framing import *  # noqa: F403 (re-exported)
 
 NUM_JOINTS = 12
-STATE_BODY, COMMAND_BODY = struct.Struct("<12i12f12f12B6d6dBH"), struct.Struct("<BBI12f")
-FRAMING = framing.Framing(b"ATL1", 1, framing.PacketType)      # magic, version; header, length and CRC
+STATE_BODY, COMMAND_BODY = struct.Struct("<12i12f12f12B6d6dBHIII"), struct.Struct("<BBI12fII")
+FRAMING = framing.Framing(b"ATL1", 2, framing.PacketType)      # magic, version; header, length and CRC
 MAGIC, VERSION = FRAMING.magic, FRAMING.version
 STATE_SIZE, COMMAND_SIZE = FRAMING.size(STATE_BODY), FRAMING.size(COMMAND_BODY)
 
@@ -83,16 +92,18 @@ class DriveStatus(enum.IntFlag):
 
 
 @dataclass(frozen=True)
-class CommandPacket:
+class CommandPacket(framing.CommandEchoes):
     sequence: int
     timestamp_us: int
     enable: bool
     state_sequence: int
     currents: tuple[float, ...]              # 12, A
+    session: int = 0
+    boot_echo: int = 0
 
 
 @dataclass(frozen=True)
-class StatePacket:
+class StatePacket(framing.StateEchoes):
     sequence: int
     timestamp_us: int
     encoder_counts: tuple[int, ...]          # 12
@@ -103,6 +114,9 @@ class StatePacket:
     base_velocity: tuple[float, ...]         # 6
     contact_bits: int
     status: int
+    boot_nonce: int = 0
+    session_echo: int = 0
+    command_echo: int = 0
 
     @property
     def contact(self) -> tuple[bool, bool]:
@@ -114,7 +128,8 @@ class StatePacket:
 def encode_command(packet: CommandPacket) -> bytes:
     _require_count("currents", packet.currents)
     flags = framing.FLAG_ENABLE if packet.enable else 0
-    body = COMMAND_BODY.pack(flags, 0, packet.state_sequence % framing.SEQUENCE_MODULUS, *packet.currents)
+    body = COMMAND_BODY.pack(flags, 0, packet.state_sequence % framing.SEQUENCE_MODULUS, *packet.currents,
+                             packet.session, packet.boot_echo)
     return FRAMING.frame(framing.PacketType.COMMAND, packet.sequence, packet.timestamp_us, body)
 
 
@@ -125,7 +140,8 @@ def encode_state(packet: StatePacket) -> bytes:
         raise ValueError("base pose and velocity need 6 entries each")
     body = STATE_BODY.pack(
         *packet.encoder_counts, *packet.joint_velocity, *packet.measured_current, *packet.drive_status,
-        *packet.base_pose, *packet.base_velocity, packet.contact_bits, packet.status,
+        *packet.base_pose, *packet.base_velocity, packet.contact_bits, packet.status, packet.boot_nonce,
+        packet.session_echo, packet.command_echo % framing.SEQUENCE_MODULUS,
     )
     return FRAMING.frame(framing.PacketType.STATE, packet.sequence, packet.timestamp_us, body)
 
@@ -143,13 +159,14 @@ def packet_type(data: bytes) -> framing.PacketType:
 
 def decode_command(data: bytes) -> CommandPacket:
     sequence, timestamp_us = FRAMING.check(data, framing.PacketType.COMMAND, COMMAND_SIZE)
-    flags, reserved, state_sequence, *currents = COMMAND_BODY.unpack_from(data, framing.HEADER.size)
+    flags, reserved, state_sequence, *currents, session, boot_echo = COMMAND_BODY.unpack_from(data, framing.HEADER.size)
     if flags & ~framing.FLAG_ENABLE:
         raise framing.MalformedPacket(f"command flags {flags:#04x} use undefined bits")
     if reserved != 0:
         raise framing.MalformedPacket(f"reserved command byte is {reserved}, must be 0")
     framing.require_finite("command", currents)
-    return CommandPacket(sequence, timestamp_us, bool(flags & framing.FLAG_ENABLE), state_sequence, tuple(currents))
+    return CommandPacket(sequence, timestamp_us, bool(flags & framing.FLAG_ENABLE), state_sequence, tuple(currents),
+                         session, boot_echo)
 
 
 def decode_state(data: bytes) -> StatePacket:
@@ -158,11 +175,11 @@ def decode_state(data: bytes) -> StatePacket:
     n = NUM_JOINTS
     counts, velocity, current, drives = fields[0:n], fields[n:2 * n], fields[2 * n:3 * n], fields[3 * n:4 * n]
     pose, base_velocity = fields[4 * n:4 * n + 6], fields[4 * n + 6:4 * n + 12]
-    contact, status = fields[4 * n + 12:]
+    contact, status, *echoes = fields[4 * n + 12:]
     framing.require_finite("state", velocity + current + pose + base_velocity)
     framing.check_contact_bits(contact)
     return StatePacket(sequence, timestamp_us, tuple(counts), tuple(velocity), tuple(current), tuple(drives),
-                       tuple(pose), tuple(base_velocity), contact, status)
+                       tuple(pose), tuple(base_velocity), contact, status, *echoes)
 
 
 DECODERS = {framing.PacketType.STATE: decode_state, framing.PacketType.COMMAND: decode_command}

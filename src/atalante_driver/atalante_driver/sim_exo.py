@@ -43,7 +43,7 @@ from hzd_core.sim.served import (
     serve_from_arguments,
     served_argument_parser,
 )
-from hzd_core.udp import UdpEndpoint
+from hzd_core.udp import UdpEndpoint, random_nonce
 
 INT32 = (-(2**31), 2**31 - 1)
 
@@ -52,13 +52,15 @@ class SimExo(ServedSimulator):
     """The bridge around an ``AtalanteMujocoSim``; drive it with ``run()`` or ``tick()``."""
 
     def __init__(self, sim, *, bridge_host: str = "127.0.0.1", bridge_port: int = 0,
-                 driver_host: str = "127.0.0.1", driver_port: int, hold_until_command: bool = False):
+                 driver_host: str = "127.0.0.1", driver_port: int, hold_until_command: bool = False,
+                 boot_nonce: int | None = None, link_key: bytes | None = None):
         super().__init__()
         self.sim = sim
         self.transmission = Transmission.from_model(sim.model)
         self.watchdog_ticks = int(round(float(sim.model.parameters["drivers"]["command_watchdog"]) / TICK))
         self.endpoint = UdpEndpoint(local_host=bridge_host, local_port=bridge_port, peer_host=driver_host,
-                                    peer_port=driver_port, decode=protocol.decode_command)
+                                    peer_port=driver_port, decode=protocol.decode_command,
+                                    nonce=boot_nonce or random_nonce(), key=link_key)
         self.substeps = max(1, round(TICK / sim.timestep))
         self.hold_until_command = hold_until_command
         self.held_ticks = 0
@@ -105,6 +107,7 @@ class SimExo(ServedSimulator):
             measured_current=tuple(float(i) for i in self.applied_current), drive_status=tuple(drives),
             base_pose=tuple(float(v) for v in q[:6]), base_velocity=tuple(float(v) for v in dq[:6]),
             contact_bits=protocol.contact_bits(right, left), status=int(self.status()),
+            **self.echoes(),
         )
 
     def status(self) -> protocol.Status:
@@ -196,7 +199,7 @@ def main(argv=None) -> int:
         return 2
     exo = SimExo(sim, bridge_host=arguments.bridge_host, bridge_port=arguments.bridge_port,
                  driver_host=arguments.driver_host, driver_port=arguments.driver_port,
-                 hold_until_command=arguments.hold_until_command)
+                 hold_until_command=arguments.hold_until_command, link_key=arguments.link_key)
     serve_from_arguments(exo, "sim_exo", arguments)
     return 0
 

@@ -27,13 +27,16 @@ class FakeClock:
         return self.now
 
 
-def state_bytes(sequence: int, *, counts=None, status=int(protocol.Status.OK)) -> bytes:
+def state_bytes(sequence: int, *, counts=None, status=int(protocol.Status.OK), answering=None) -> bytes:
+    """A STATE; ``answering``: a hardware whose newest command it answers (None: answering nothing)."""
     counts = tuple(range(0, 12000, 1000)) if counts is None else counts
+    echoes = {} if answering is None else {"boot_nonce": 7, "session_echo": answering.session,
+                                           "command_echo": answering.last_command_sequence}
     return protocol.encode_state(protocol.StatePacket(
         sequence=sequence, timestamp_us=sequence * 1000, encoder_counts=counts,
         joint_velocity=tuple(0.1 * i for i in range(12)), measured_current=(1.5,) * 12, drive_status=(1,) * 12,
         base_pose=(0.5, -0.01, 0.92, 0.02, -0.04, 0.1), base_velocity=(0.2, 0.0, 0.0, 0.0, 0.0, 0.01),
-        contact_bits=protocol.contact_bits(False, True), status=status))
+        contact_bits=protocol.contact_bits(False, True), status=status, **echoes))
 
 
 @pytest.fixture
@@ -47,8 +50,9 @@ def rig(udp_socket):
     hardware.close()
 
 
-def give_state(hardware, bridge, sequence: int, **fields):
-    bridge.sendto(state_bytes(sequence, **fields), hardware.local_address)
+def give_state(hardware, bridge, sequence: int, *, answering=False, **fields):
+    """The bridge's STATE ``sequence`` (answering the hardware's newest command, or nothing), read."""
+    bridge.sendto(state_bytes(sequence, answering=hardware if answering else None, **fields), hardware.local_address)
     for _ in range(400):
         state = hardware.read()
         if state is not None and state.sequence == sequence:
@@ -60,6 +64,14 @@ def give_state(hardware, bridge, sequence: int, **fields):
 def next_command(bridge) -> protocol.CommandPacket:
     data, _ = bridge.recvfrom(2048)
     return protocol.decode_command(data)
+
+
+def activate(hardware, bridge, sequence: int = 1):
+    """activate(): its disabling command (the session's first) comes at once; then a STATE answering it."""
+    hardware.activate()
+    opening = next_command(bridge)
+    assert not opening.enable and opening.currents == (0.0,) * 12 and opening.session == hardware.session
+    give_state(hardware, bridge, sequence, answering=True)
 
 
 def assert_nothing_sent(bridge):
@@ -99,7 +111,7 @@ def test_commands_flow_only_while_active(rig):
     hardware.write(np.ones(12))
     assert hardware.dropped_commands_inactive == 1
     assert_nothing_sent(bridge)
-    hardware.activate()
+    activate(hardware, bridge, 2)
     hardware.write(np.ones(12))
     assert next_command(bridge).enable
     hardware.deactivate()
@@ -112,8 +124,7 @@ def test_commands_flow_only_while_active(rig):
 
 def test_torque_becomes_motor_current_through_gear_and_torque_constant(rig):
     hardware, bridge, _ = rig
-    give_state(hardware, bridge, 1)
-    hardware.activate()
+    activate(hardware, bridge)
     torque = np.linspace(-15.0, 15.0, 12)            # small: below every clamp and the rate limit
     hardware.write(torque)
     sent = next_command(bridge)
@@ -126,8 +137,7 @@ def test_torque_becomes_motor_current_through_gear_and_torque_constant(rig):
 
 def test_current_ramps_at_the_rate_limit_and_stops_at_the_clamps(rig):
     hardware, bridge, _ = rig
-    give_state(hardware, bridge, 1)
-    hardware.activate()
+    activate(hardware, bridge)
     huge = np.full(12, 1e4)
     sent = []
     for _ in range(12):
@@ -149,10 +159,11 @@ def test_current_ramps_at_the_rate_limit_and_stops_at_the_clamps(rig):
 def test_stale_state_trips_the_watchdog_to_zero_current(rig):
     hardware, bridge, clock = rig
     hardware.activate()
+    assert not next_command(bridge).enable              # the opening command
     hardware.write(np.full(12, 10.0))                   # no state ever received
     first = next_command(bridge)
     assert not first.enable and first.currents == (0.0,) * 12
-    give_state(hardware, bridge, 1)
+    give_state(hardware, bridge, 1, answering=True)
     for _ in range(3):
         hardware.write(np.full(12, 1e4))
         next_command(bridge)
@@ -164,7 +175,7 @@ def test_stale_state_trips_the_watchdog_to_zero_current(rig):
     tripped = next_command(bridge)
     assert not tripped.enable and tripped.currents == (0.0,) * 12
     assert hardware.watchdog_commands == 2
-    give_state(hardware, bridge, 2)                      # state is back: ramp again from zero
+    give_state(hardware, bridge, 2, answering=True)      # state is back: ramp again from zero
     hardware.write(np.full(12, 1e4))
     resumed = next_command(bridge)
     assert resumed.enable
@@ -173,8 +184,7 @@ def test_stale_state_trips_the_watchdog_to_zero_current(rig):
 
 def test_bad_torque_vectors(rig):
     hardware, bridge, _ = rig
-    give_state(hardware, bridge, 1)
-    hardware.activate()
+    activate(hardware, bridge)
     with pytest.raises(ValueError, match="12 entries"):
         hardware.write(np.zeros(11))
     torque = np.full(12, 10.0)

@@ -14,7 +14,8 @@ CURRENTS = tuple(float(i) - 5.5 for i in range(12))
 
 
 def command(**changes) -> protocol.CommandPacket:
-    fields = dict(sequence=7, timestamp_us=123456789, enable=True, state_sequence=41, currents=CURRENTS)
+    fields = dict(sequence=7, timestamp_us=123456789, enable=True, state_sequence=41, currents=CURRENTS,
+                  session=0x01020304, boot_echo=0xA1B2C3D4)
     fields.update(changes)
     return protocol.CommandPacket(**fields)
 
@@ -25,6 +26,7 @@ def state(**changes) -> protocol.StatePacket:
         joint_velocity=tuple(0.25 * i for i in range(12)), measured_current=tuple(-0.5 * i for i in range(12)),
         drive_status=(1,) * 11 + (3,), base_pose=(1.0, -0.02, 0.93, 0.01, -0.03, 0.2),
         base_velocity=(0.3, 0.0, -0.01, 0.0, 0.05, 0.0), contact_bits=protocol.contact_bits(True, False), status=0,
+        boot_nonce=0xA1B2C3D4, session_echo=0x01020304, command_echo=6,
     )
     fields.update(changes)
     return protocol.StatePacket(**fields)
@@ -32,26 +34,27 @@ def state(**changes) -> protocol.StatePacket:
 
 def test_sizes_match_the_documented_layout():
     assert protocol.HEADER.size == 18
-    assert protocol.COMMAND_SIZE == 76
-    assert protocol.STATE_SIZE == 277
+    assert protocol.COMMAND_SIZE == 84
+    assert protocol.STATE_SIZE == 289
 
 
 def test_command_bytes_at_documented_offsets():
     data = protocol.encode_command(command())
-    assert len(data) == 76
-    assert data[0:4] == b"ATL1" and data[4] == 1 and data[5] == 2
+    assert len(data) == 84
+    assert data[0:4] == b"ATL1" and data[4] == 2 and data[5] == 2
     assert struct.unpack_from("<I", data, 6)[0] == 7
     assert struct.unpack_from("<Q", data, 10)[0] == 123456789
     assert data[18] == 0x01 and data[19] == 0                      # ENABLE, reserved
     assert struct.unpack_from("<I", data, 20)[0] == 41
     assert struct.unpack_from("<12f", data, 24) == CURRENTS
-    assert struct.unpack_from("<I", data, 72)[0] == zlib.crc32(data[:72])
+    assert struct.unpack_from("<2I", data, 72) == (0x01020304, 0xA1B2C3D4)        # session, boot echo
+    assert struct.unpack_from("<I", data, 80)[0] == zlib.crc32(data[:80])
 
 
 def test_state_bytes_at_documented_offsets():
     packet = state()
     data = protocol.encode_state(packet)
-    assert len(data) == 277
+    assert len(data) == 289
     assert data[5] == 1
     assert struct.unpack_from("<12i", data, 18) == packet.encoder_counts
     assert struct.unpack_from("<12f", data, 66) == packet.joint_velocity
@@ -61,7 +64,8 @@ def test_state_bytes_at_documented_offsets():
     assert struct.unpack_from("<6d", data, 222) == packet.base_velocity
     assert data[270] == 0x01
     assert struct.unpack_from("<H", data, 271)[0] == 0
-    assert struct.unpack_from("<I", data, 273)[0] == zlib.crc32(data[:273])
+    assert struct.unpack_from("<3I", data, 273) == (0xA1B2C3D4, 0x01020304, 6)    # boot nonce, echoes
+    assert struct.unpack_from("<I", data, 285)[0] == zlib.crc32(data[:285])
 
 
 def test_round_trips():
@@ -88,10 +92,10 @@ def test_decoding_errors_say_what_is_wrong():
     body = good[:-4]
     cases = [
         (good[:10], protocol.TruncatedPacket, "shorter than"),
-        (good[:60], protocol.TruncatedPacket, "expected 76"),
-        (good + b"\x00", protocol.MalformedPacket, "expected 76"),
+        (good[:60], protocol.TruncatedPacket, "expected 84"),
+        (good + b"\x00", protocol.MalformedPacket, "expected 84"),
         (with_crc(b"XXXX" + body[4:]), protocol.MalformedPacket, "magic"),
-        (with_crc(body[:4] + b"\x02" + body[5:]), protocol.MalformedPacket, "version"),
+        (with_crc(body[:4] + b"\x01" + body[5:]), protocol.MalformedPacket, "version"),
         (with_crc(body[:5] + b"\x09" + body[6:]), protocol.MalformedPacket, "unknown packet type"),
         (with_crc(body[:18] + b"\x03" + body[19:]), protocol.MalformedPacket, "undefined bits"),
         (with_crc(body[:19] + b"\x01" + body[20:]), protocol.MalformedPacket, "reserved"),
@@ -134,8 +138,8 @@ def test_the_examples_in_protocol_md_are_what_the_code_sends():
     counts = (-4172, 0, 0, 8344, -4172, 0) * 2           # round(angle * 524288 / 2 pi) of the standing posture
     assert counts[:4] == tuple(round(a * 524288 / (2 * math.pi)) for a in (-0.05, 0.0, 0.0, 0.1))
     standing = protocol.StatePacket(1, 1000, counts, (0.0,) * 12, (0.5,) * 12, (1,) * 12,
-                                    (0.0, 0.0, 0.93, 0.0, 0.0, 0.0), (0.0,) * 6, 3, 0)
-    command = protocol.CommandPacket(1, 1000, True, 1, (1.0, -0.5) + (0.0,) * 10)
+                                    (0.0, 0.0, 0.93, 0.0, 0.0, 0.0), (0.0,) * 6, 3, 0, 0xA1B2C3D4, 0x01020304, 1)
+    command = protocol.CommandPacket(1, 1000, True, 1, (1.0, -0.5) + (0.0,) * 10, 0x01020304, 0xA1B2C3D4)
     assert hex_blocks == [protocol.encode_state(standing).hex(), protocol.encode_command(command).hex()]
 
 

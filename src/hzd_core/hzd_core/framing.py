@@ -28,7 +28,8 @@ from hzd_core.udp import (
 # errors the endpoint counts, sequence order, and the bits both protocols define the same way.
 __all__ = [
     "CONTACT_LEFT", "CONTACT_RIGHT", "CRC", "FAULT_MASK", "FLAG_ENABLE", "HEADER", "SEQUENCE_MODULUS",
-    "ChecksumError", "Framing", "MalformedPacket", "PacketType", "ProtocolError", "TruncatedPacket",
+    "ChecksumError", "CommandEchoes", "Framing", "MalformedPacket", "PacketType", "ProtocolError", "StateEchoes",
+    "TruncatedPacket",
     "check_contact_bits", "contact_bits", "field_offsets", "require_finite", "sequence_newer",
 ]
 
@@ -46,6 +47,42 @@ FAULT_MASK = 0x00FF    # low byte of a STATE's status: faults ("do not trust thi
 FLAG_ENABLE = 1 << 0   # COMMAND flags bit 0: drive the motors; clear = zero current, drives disabled
 CONTACT_RIGHT = 1 << 0
 CONTACT_LEFT = 1 << 1
+
+
+class StateEchoes:
+    """A STATE's answering fields as ``hzd_core.udp.Answering`` reads them: the board's ``boot_nonce``
+    (random, chosen at boot), and the ``session_echo`` and ``command_echo`` (session and sequence) of the
+    newest COMMAND the board applied. Mixed into each protocol's StatePacket."""
+
+    @property
+    def nonce(self) -> int:
+        return self.boot_nonce
+
+    @property
+    def echo_nonce(self) -> int:
+        return self.session_echo
+
+    @property
+    def echo_sequence(self) -> int:
+        return self.command_echo
+
+
+class CommandEchoes:
+    """A COMMAND's answering fields as ``hzd_core.udp.Answering`` reads them: the driver's ``session``
+    (random, chosen when its endpoint opens), the ``boot_echo`` of the board it answers and the
+    ``state_sequence`` of the STATE it was computed from. Mixed into each protocol's CommandPacket."""
+
+    @property
+    def nonce(self) -> int:
+        return self.session
+
+    @property
+    def echo_nonce(self) -> int:
+        return self.boot_echo
+
+    @property
+    def echo_sequence(self) -> int:
+        return self.state_sequence
 
 
 def contact_bits(right: bool, left: bool) -> int:

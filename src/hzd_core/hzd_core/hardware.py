@@ -89,13 +89,18 @@ class PacketHardware(HardwareInterface):
     * **no ENABLE without a valid state**: while no state has arrived, or the newest one is older than
       ``state_timeout`` (the controller's stale-state limit), every write sends the disabling
       zero-current command instead (counted in ``watchdog_commands``);
+    * **no ENABLE from a state that answers no recent command of this session** (``hzd_core.udp``: the
+      board echoes its boot nonce and the session and sequence of the newest command it applied): a
+      replayed or forged STATE, or one from before the board took this session's first command, gets
+      the disabling command (counted in ``unanswered_commands``). ``activate()`` sends one disabling
+      command at once, so the board has a command of this session to answer from its next STATE on;
     * a non-finite torque is a fault: the drives are disabled and :class:`NonFiniteCommand` is raised,
       so the control loop reports it and the controller damps (counted in ``nonfinite_commands``);
     * ``deactivate()`` sends the disabling command at once; ``close()`` deactivates first.
 
     ``read()`` never blocks: it returns the newest state (unchanged, same stamp, when no packet came)
-    and counts one ``timeout`` per read past ``state_timeout``. Peer restarts and replayed packets are
-    the endpoint's business (``hzd_core.udp``: only a fresh, strictly increasing numbering resyncs).
+    and counts one ``timeout`` per read past ``state_timeout``. Which packets are taken (order, peer
+    restarts, replays, forged sequence jumps) is the endpoint's business (``hzd_core.udp``).
     """
 
     status_name = "peer"       # how diagnostics name the peer ("board", "bridge")
@@ -110,9 +115,12 @@ class PacketHardware(HardwareInterface):
         self._clock = clock
         self._active = False
         self._last_state: RobotState | None = None
+        self._last_state_nonce = 0          # the boot nonce of the newest state (its COMMANDs echo it)
+        self._last_state_answered = False   # the newest state answers a recent command of this session
         self.dropped_commands_inactive = 0
         self.nonfinite_commands = 0
         self.watchdog_commands = 0
+        self.unanswered_commands = 0
 
     # ------------------------------------------------------------ what a driver supplies
     @abc.abstractmethod
@@ -139,6 +147,7 @@ class PacketHardware(HardwareInterface):
             raise RuntimeError("configure() the hardware before activate()")
         self._on_activate()
         self._active = True
+        self._disable()                  # this session's first command: what the board's STATEs answer
 
     def deactivate(self) -> None:
         if self._active and self._endpoint.is_open:
@@ -174,6 +183,8 @@ class PacketHardware(HardwareInterface):
         now = self._clock()
         if packet is not None:
             self._last_state = self.state_from_packet(packet, stamp=now)
+            self._last_state_nonce = packet.nonce
+            self._last_state_answered = self._endpoint.answered
         elif self._last_state is not None and self.state_is_stale(now):
             self._endpoint.counters.timeouts += 1
         return self._last_state
@@ -196,8 +207,12 @@ class PacketHardware(HardwareInterface):
             self.nonfinite_commands += 1
             self._disable()
             raise NonFiniteCommand(f"non-finite torque command {torque.tolist()}: drives disabled")
-        if self.state_is_stale():
-            self.watchdog_commands += 1
+        stale = self.state_is_stale()
+        if stale or not self._last_state_answered:
+            if stale:
+                self.watchdog_commands += 1
+            else:
+                self.unanswered_commands += 1
             self._disable()
             self._on_activate()          # e.g. current ramps up again from zero once state returns
             return
@@ -206,6 +221,22 @@ class PacketHardware(HardwareInterface):
     @property
     def last_state_sequence(self) -> int:
         return self._last_state.sequence if self._last_state is not None else 0
+
+    @property
+    def session(self) -> int:
+        """This session's nonce: what a board's STATEs echo once they answer this driver."""
+        return self._endpoint.nonce
+
+    @property
+    def last_command_sequence(self) -> int:
+        """The sequence of the newest command sent in this session (0: none yet)."""
+        return self._endpoint.last_sent or 0
+
+    def _answer(self) -> dict:
+        """The answering fields of the next COMMAND (``hzd_core.framing.CommandEchoes``): this session,
+        and the boot nonce and sequence of the newest state, the one the command is computed from."""
+        return {"session": self._endpoint.nonce, "boot_echo": self._last_state_nonce,
+                "state_sequence": self.last_state_sequence}
 
     # ------------------------------------------------------------ diagnostics
     def counters(self):
@@ -217,6 +248,7 @@ class PacketHardware(HardwareInterface):
         values["dropped_commands_inactive"] = self.dropped_commands_inactive
         values["nonfinite_commands"] = self.nonfinite_commands
         values["watchdog_commands"] = self.watchdog_commands
+        values["unanswered_commands"] = self.unanswered_commands
         values["active"] = self._active
         if self._last_state is not None:
             values["state_age"] = self._clock() - self._last_state.stamp
@@ -245,6 +277,7 @@ class HardwareSettings:
     model_file: str | None = None       # the robot model to drive with (None: the packaged one)
     gait: object = None                 # hzd_core.gait.Gait the controller walks (wearer, posture), if any
     subject: str = ""                   # a wearer "HEIGHT,MASS[,THIGH,SHANK]" when there is no gait
+    link_key: bytes | None = None       # a keyed link's key (hzd_core.udp: HMAC on every datagram); None: none
 
 
 def hardware_names() -> tuple[str, ...]:

@@ -3,8 +3,9 @@
 Codec parity: the same verdict class, the same q/dq to the bit and the same status/contact as the protocols'
 decode_state + state_from_packet on valid and mutated datagrams; the same COMMAND bytes as encode_command.
 Driver parity: one datagram sequence (reordered, duplicated, replayed, a restarted peer, foreign senders,
-garbage) played to a Python hardware and to a NativeDriver, each on its own real loopback socket, with one
-fixed clock: identical states, counters and command bytes at the peer. Then PacketHardware's rules on the
+garbage, states that answer no command of the session, forged sequence jumps, another boot's window) played
+to a Python hardware and to a NativeDriver, each on its own real loopback socket, with one fixed clock and one
+session: identical states, counters and command bytes at the peer. Then PacketHardware's rules on the
 NativeDriver alone.
 """
 
@@ -71,12 +72,13 @@ def n_of(strategy, n):
 AMBER_STATES = st.builds(
     amber.StatePacket, sequence=u32, timestamp_us=u64, encoder_counts=n_of(i32, 4), encoder_velocity=n_of(i32, 4),
     boom_x=f32, boom_z=f32, boom_pitch_counts=i32, boom_dx=f32, boom_dz=f32, boom_dpitch=f32,
-    contact_bits=st.integers(0, 3), status=st.integers(0, 0xFFFF))
+    contact_bits=st.integers(0, 3), status=st.integers(0, 0xFFFF), boot_nonce=u32, session_echo=u32,
+    command_echo=u32)
 ATALANTE_STATES = st.builds(
     atalante.StatePacket, sequence=u32, timestamp_us=u64, encoder_counts=n_of(i32, 12),
     joint_velocity=n_of(f32, 12), measured_current=n_of(f32, 12), drive_status=n_of(st.integers(0, 255), 12),
     base_pose=n_of(f64, 6), base_velocity=n_of(f64, 6), contact_bits=st.integers(0, 3),
-    status=st.integers(0, 0xFFFF))
+    status=st.integers(0, 0xFFFF), boot_nonce=u32, session_echo=u32, command_echo=u32)
 STATES = {"amber": AMBER_STATES, "amber_torque": AMBER_STATES, "atalante": ATALANTE_STATES}
 
 
@@ -176,6 +178,8 @@ def assert_same_decoded(robot, data):
     assert (state.sequence, state.status, state.status_bits) == (
         expected.sequence, expected.status, expected.extra[f"{name}_status_bits"])
     assert state.peer_timestamp_us == packet.timestamp_us and state.stamp == 0.5
+    assert (state.nonce, state.echo_nonce, state.echo_sequence) == (
+        packet.boot_nonce, packet.session_echo, packet.command_echo)
 
 
 @pytest.mark.parametrize("robot", ("amber", "atalante"))
@@ -202,34 +206,52 @@ def test_decode_verdicts_by_hand(robot):
         assert_same_decoded(robot, data)
 
 
-def _sample_state(robot, sequence=1, shift=0.0, contact=(True, False), status=0):
+BOOT, OTHER_BOOT = 0x5EED0001, 0x0BAD0002        # the played board's boot nonce; another boot's
+
+
+def _sample_state(robot, sequence=1, shift=0.0, contact=(True, False), status=0, *, boot=BOOT, session=0,
+                  command=0):
+    """A STATE of the played board (``boot``) answering ``command`` of ``session`` (0, 0: answering none)."""
+    echoes = {"boot_nonce": boot, "session_echo": session, "command_echo": command}
     if PROTOCOL_MODULES[robot] is amber:
         return amber.encode_state(amber.StatePacket(
             sequence=sequence, timestamp_us=sequence * 1000, encoder_counts=(1000, -2000, 3000, 4000),
             encoder_velocity=(10, 20, -30, 40), boom_x=0.3 + shift, boom_z=0.85, boom_pitch_counts=200,
             boom_dx=0.4, boom_dz=-0.01, boom_dpitch=0.2, contact_bits=framing.contact_bits(*contact),
-            status=status))
+            status=status, **echoes))
     return atalante.encode_state(atalante.StatePacket(
         sequence=sequence, timestamp_us=sequence * 1000, encoder_counts=tuple(range(0, 12000, 1000)),
         joint_velocity=tuple(0.1 * i for i in range(12)), measured_current=(1.5,) * 12, drive_status=(1,) * 12,
         base_pose=(0.5 + shift, -0.01, 0.92, 0.02, -0.04, 0.1), base_velocity=(0.2, 0.0, 0.0, 0.0, 0.0, 0.01),
-        contact_bits=framing.contact_bits(*contact), status=status))
+        contact_bits=framing.contact_bits(*contact), status=status, **echoes))
+
+
+def with_sequence(data: bytes, sequence: int) -> bytes:
+    """The packet renumbered (a forger's copy), its CRC fixed."""
+    copy = bytearray(data)
+    struct.pack_into("<I", copy, 6, sequence % 2**32)
+    return bytes(fix_crc(copy))
 
 
 def test_offsets_follow_the_protocol_documents():
     amber_state = framing.field_offsets(amber.STATE_BODY)
-    assert amber_state[0] == (18, "i") and amber_state[8] == (50, "f") and amber_state[-2:] == [(74, "B"), (75, "H")]
-    assert [offset for offset, _ in framing.field_offsets(amber.COMMAND_BODY)] == [18, 19, 20, 24, 28, 32, 36]
+    assert amber_state[0] == (18, "i") and amber_state[8] == (50, "f") and amber_state[-5:-3] == [(74, "B"), (75, "H")]
+    assert amber_state[-3:] == [(77, "I"), (81, "I"), (85, "I")]
+    assert [offset for offset, _ in framing.field_offsets(amber.COMMAND_BODY)] == [18, 19, 20, 24, 28, 32, 36, 40, 44]
     atalante_state = framing.field_offsets(atalante.STATE_BODY)
-    assert len(atalante_state) == 62 and atalante_state[48] == (174, "d") and atalante_state[-1] == (271, "H")
+    assert len(atalante_state) == 65 and atalante_state[48] == (174, "d") and atalante_state[-4] == (271, "H")
     assert framing.field_offsets(atalante.COMMAND_BODY)[3] == (24, "f")
     assert framing.field_offsets(struct.Struct("<4sBxH")) == [(18, "s"), (22, "B"), (24, "H")]
     p = PROTOCOLS["atalante"]
-    assert (p.state_size, p.command_size, p.coordinates, p.joints, p.finite_count) == (277, 76, 18, 12, 36)
+    assert (p.state_size, p.command_size, p.coordinates, p.joints, p.finite_count) == (289, 84, 18, 12, 36)
     assert (p.contact_offset, p.status_offset, p.mode_offset, p.setpoint_offset) == (270, 271, -1, 24)
+    assert (p.nonce_offset, p.echo_nonce_offset, p.echo_sequence_offset) == (273, 277, 281)
+    assert (p.session_offset, p.boot_echo_offset) == (72, 76)
     assert p.current_rate_limit == 2.0
     p = PROTOCOLS["amber"]
-    assert (p.state_size, p.command_size, p.coordinates, p.joints, p.finite_count) == (81, 44, 7, 4, 5)
+    assert (p.state_size, p.command_size, p.coordinates, p.joints, p.finite_count) == (93, 52, 7, 4, 5)
+    assert (p.nonce_offset, p.echo_nonce_offset, p.echo_sequence_offset, p.session_offset, p.boot_echo_offset) == (
+        77, 81, 85, 40, 44)
     assert (p.mode_offset, p.mode_value, p.flags_offset, p.setpoint_is_torque) == (18, 0, 19, 0)
     assert math.isinf(p.current_rate_limit)
     assert (PROTOCOLS["amber_torque"].mode_value, PROTOCOLS["amber_torque"].setpoint_is_torque) == (1, 1)
@@ -237,22 +259,23 @@ def test_offsets_follow_the_protocol_documents():
 
 @pytest.mark.parametrize("robot", ROBOTS)
 @FAST
-@given(sequence=u32, timestamp_us=u64, enable=st.booleans(), state_sequence=u32,
+@given(sequence=u32, timestamp_us=u64, enable=st.booleans(), state_sequence=u32, session=u32, boot_echo=u32,
        setpoints=st.lists(st.floats(-1e38, 1e38), min_size=12, max_size=12))
-def test_encode_matches_the_python_encoder(robot, sequence, timestamp_us, enable, state_sequence, setpoints):
+def test_encode_matches_the_python_encoder(robot, sequence, timestamp_us, enable, state_sequence, session, boot_echo,
+                                           setpoints):
     protocol = PROTOCOLS[robot]
     joints = protocol.joints
     if PROTOCOL_MODULES[robot] is amber:
         expected = amber.encode_command(amber.CommandPacket(
             sequence, timestamp_us, amber.CommandMode(protocol.mode_value), enable, state_sequence,
-            tuple(setpoints[:joints])))
+            tuple(setpoints[:joints]), session, boot_echo))
     else:
         expected = atalante.encode_command(atalante.CommandPacket(
-            sequence, timestamp_us, enable, state_sequence, tuple(setpoints)))
+            sequence, timestamp_us, enable, state_sequence, tuple(setpoints), session, boot_echo))
     out = ctypes.create_string_buffer(protocol.command_size)
     values = (ctypes.c_double * layout.MAX_JOINTS)(*setpoints[:joints])
     size = LIB.hzd_encode_command(ctypes.byref(protocol), out, sequence, timestamp_us, int(enable), state_sequence,
-                                  values)
+                                  session, boot_echo, values)
     assert size == len(expected) and out.raw == expected
 
 
@@ -270,6 +293,7 @@ class Pair:
         self.python.configure()
         self.owner = make_hardware(robot, peer_port=port, clock=lambda: self.time, state_timeout=state_timeout)
         self.owner.configure()
+        self.owner.endpoint.nonce = self.python.endpoint.nonce       # one session: the same command bytes
         self.native = NativeDriver(self.owner, clock_override=self.time)
         self.targets = (self.python.local_address, self.native.local_address)
         self.commands = 0
@@ -278,6 +302,11 @@ class Pair:
         self.python.close()
         self.native.deactivate()
         self.owner.close()
+
+    def answer(self, sequence, **options):
+        """A STATE answering the newest command both drivers sent (the same numbering: parity)."""
+        return _sample_state(self.robot, sequence, session=self.python.endpoint.nonce,
+                             command=self.python.endpoint.last_sent or 0, **options)
 
     def advance(self, seconds):
         self.time += seconds
@@ -394,13 +423,20 @@ def test_driver_parity_on_a_noisy_wire(pair, robot, seed):
     for step in range(220):
         batch = []
         for _ in range(int(rng.integers(0, 4))):
-            event = rng.choice(("next", "next", "next", "duplicate", "old", "garbage", "truncated", "bad_crc",
-                                "extended", "command", "nonfinite", "contact"))
-            if event == "next" or not history:
+            event = rng.choice(("next", "next", "next", "next", "duplicate", "old", "garbage", "truncated",
+                                "bad_crc", "extended", "command", "nonfinite", "contact", "unanswered", "forged",
+                                "other_boot"))
+            if event in ("next", "unanswered") or not history:
                 sequence += int(rng.integers(1, 3))
-                data = _sample_state(robot, sequence, shift=float(rng.normal()),
-                                     contact=tuple(rng.random(2) < 0.5), status=int(rng.integers(0, 0x400)))
+                options = {"shift": float(rng.normal()), "contact": tuple(rng.random(2) < 0.5),
+                           "status": int(rng.integers(0, 0x400))}
+                data = (_sample_state(robot, sequence, **options) if event == "unanswered"
+                        else rig.answer(sequence, **options))
                 history.append(data)
+            elif event == "forged":                      # a copy numbered far ahead
+                data = with_sequence(history[-1], sequence + int(rng.integers(2**20, 2**31)))
+            elif event == "other_boot":                  # another boot's packet, answering or not
+                data = _sample_state(robot, sequence + 1, boot=OTHER_BOOT)
             elif event == "duplicate":
                 data = history[-1]
             elif event == "old":
@@ -445,6 +481,7 @@ def test_driver_parity_on_a_noisy_wire(pair, robot, seed):
     assert counters["dropped_malformed"] > counters["dropped_truncated"] > 0 and counters["dropped_checksum"] > 0
     assert counters["dropped_foreign"] > 0 and counters["timeouts"] > 0 and counters["watchdog_commands"] > 1
     assert counters["nonfinite_commands"] > 0 and counters["dropped_commands_inactive"] == 2
+    assert counters["dropped_stale"] > 0 and counters["resequenced"] > 0     # unanswered and forged ones
 
 
 @pytest.mark.parametrize("robot", ("amber", "atalante"))
@@ -476,6 +513,77 @@ def test_driver_parity_across_restarts_replays_and_wraparound(pair, robot):
     rig.deactivate()
 
 
+WINDOW = 60          # STATEs captured and replayed
+
+
+def exchange(rig, sequence, *, extra=()):
+    """One tick of a board that answers: STATE ``sequence`` (with ``extra`` datagrams first), read, write;
+    the state both drivers took and whether their command enabled the drives."""
+    data = rig.answer(sequence)
+    rig.send([*extra, data])
+    rig.advance(0.001)
+    state = rig.read()
+    rig.write(np.full(PROTOCOLS[rig.robot].joints, 2.0))
+    return data, state, rig.native.last_command_enabled
+
+
+@pytest.mark.parametrize("robot", ("amber", "atalante"))
+def test_driver_parity_against_replayed_windows_and_forged_jumps(pair, robot):
+    """A captured window of 60 STATEs replayed in order (this boot's, and after a restart the previous
+    boot's) is never taken and drives nothing; one forged far-ahead STATE loses the real stream for at most
+    one packet and disables nothing. The same verdicts, states and commands from both drivers."""
+    rig = pair(robot)
+    rig.activate()
+    captured, sequence = [], 5000
+    for _ in range(WINDOW + 80):                               # the window, then longer than ANSWER_WINDOW
+        sequence += 1
+        data, state, enabled = exchange(rig, sequence)
+        captured.append(data)
+        assert state.sequence == sequence
+    window = captured[:WINDOW]
+    for replayed in window:                                    # this boot's window, in order, between real ones
+        sequence += 1
+        _, state, enabled = exchange(rig, sequence, extra=[replayed])
+        assert state.sequence == sequence and enabled
+    counters = rig.native.counters()
+    assert counters["resyncs"] == 0 and counters["dropped_out_of_order"] == WINDOW
+    assert counters["unanswered_commands"] == 0 and counters["watchdog_commands"] == 0
+    # the board restarts (another boot nonce): taken at once, because its first STATE answers us
+    restarted = rig.answer(1, boot=OTHER_BOOT)
+    rig.send([restarted])
+    rig.advance(0.001)
+    assert rig.read().sequence == 1 and rig.native.counters()["resyncs"] == 1
+    rig.write(np.full(PROTOCOLS[robot].joints, 2.0))
+    sequence = 1
+    for replayed in window:                                    # the previous boot's window: another nonce
+        sequence += 1
+        data = rig.answer(sequence, boot=OTHER_BOOT)
+        rig.send([replayed, data])
+        rig.advance(0.001)
+        assert rig.read().sequence == sequence
+        rig.write(np.full(PROTOCOLS[robot].joints, 2.0))
+        assert rig.native.last_command_enabled
+    counters = rig.native.counters()
+    assert counters["resyncs"] == 1 and counters["dropped_stale"] == WINDOW
+    # one forged copy of the newest STATE numbered 2**31 - 1 ahead: taken once, then the real stream again
+    forged = with_sequence(data, sequence + 2**31 - 1)
+    rig.send([forged])
+    rig.advance(0.001)
+    assert rig.read().sequence == (sequence + 2**31 - 1) % 2**32
+    rig.write(np.full(PROTOCOLS[robot].joints, 2.0))
+    for _ in range(20):
+        sequence += 1
+        data = _sample_state(robot, sequence, boot=OTHER_BOOT, session=rig.python.endpoint.nonce,
+                             command=rig.python.endpoint.last_sent)
+        rig.send([data])
+        rig.advance(0.001)
+        assert rig.read().sequence == sequence
+        rig.write(np.full(PROTOCOLS[robot].joints, 2.0))
+        assert rig.native.last_command_enabled
+    counters = rig.native.counters()
+    assert counters["resequenced"] == 1 and counters["watchdog_commands"] == counters["unanswered_commands"] == 0
+
+
 # ---------------------------------------------------------------- PacketHardware's rules on the NativeDriver
 @pytest.fixture
 def native_rig(udp_socket):
@@ -496,8 +604,10 @@ def native_rig(udp_socket):
         hardware.close()
 
 
-def give_state(driver, peer, robot, sequence):
-    peer.sendto(_sample_state(robot, sequence), driver.local_address)
+def give_state(driver, peer, robot, sequence, *, answering=True):
+    """The played board's STATE ``sequence``, answering the driver's newest command (or none), read."""
+    echo = {"session": driver.driver.session, "command": driver.driver.command_sequence} if answering else {}
+    peer.sendto(_sample_state(robot, sequence, **echo), driver.local_address)
     select.select([driver.fileno()], [], [], 2.0)
     state = driver.read()
     assert state is not None and state.sequence == sequence
@@ -524,13 +634,19 @@ def test_no_enable_before_activate_or_without_a_fresh_state(native_rig, robot):
     assert_nothing_sent(peer)
     assert driver.counters()["dropped_commands_inactive"] == 1
     driver.activate()
+    opening = next_command(peer, robot)                         # activate: the session's first command
+    assert not opening.enable and opening.session == driver.driver.session != 0
     driver.write(np.ones(joints))                               # no state yet
     command = next_command(peer, robot)
     assert not command.enable and driver.counters()["watchdog_commands"] == 1
+    give_state(driver, peer, robot, 6, answering=False)         # fresh, but it answers no command of ours
+    driver.write(np.ones(joints))
+    assert not next_command(peer, robot).enable and driver.counters()["unanswered_commands"] == 1
     give_state(driver, peer, robot, 7)
     driver.write(np.ones(joints))
     command = next_command(peer, robot)
     assert command.enable and command.state_sequence == 7 and command.timestamp_us == 500_000_000
+    assert (command.session, command.boot_echo) == (driver.driver.session, BOOT)
     driver.clock_override = 500.006                             # past the 5 ms state timeout
     assert driver.read().sequence == 7 and driver.counters()["timeouts"] == 1
     driver.write(np.ones(joints))
@@ -548,6 +664,7 @@ def test_a_nonfinite_torque_is_refused_with_the_drives_disabled(native_rig, robo
     driver, peer = native_rig(robot, state_timeout=1.0)
     joints = PROTOCOLS[robot].joints
     driver.activate()
+    next_command(peer, robot)                                   # the opening command
     give_state(driver, peer, robot, 1)
     for bad in (math.nan, math.inf, -math.inf):
         torque = np.ones(joints)
@@ -567,6 +684,7 @@ def test_atalante_current_ramps_from_zero_again_after_the_watchdog(native_rig):
     driver, peer = native_rig("atalante")
     rate = PROTOCOLS["atalante"].current_rate_limit
     driver.activate()
+    next_command(peer, "atalante")                              # the opening command
     give_state(driver, peer, "atalante", 1)
     big = np.full(12, 1000.0)
     driver.write(big)
@@ -585,6 +703,7 @@ def test_atalante_current_ramps_from_zero_again_after_the_watchdog(native_rig):
 def test_amber_torque_mode_sends_the_clamped_torque(native_rig):
     driver, peer = native_rig("amber_torque", state_timeout=1.0)
     driver.activate()
+    next_command(peer, "amber_torque")                          # the opening command
     give_state(driver, peer, "amber_torque", 1)
     driver.write([1000.0, -1000.0, 2.0, 0.0])
     command = next_command(peer, "amber_torque")

@@ -1,9 +1,11 @@
 /* PacketHardware + UdpEndpoint + the drivers' commands in C (hzd_tick.h), rule for rule as the Python reference:
  *
  * - hzd_core.udp.UdpEndpoint: poll() drains up to HZD_MAX_DRAIN datagrams, drops and counts what is not
- *   accepted (foreign sender, truncated, malformed, checksum, out of order), resyncs after a restarted peer;
+ *   accepted (foreign sender, truncated, malformed, checksum, out of order, stale), takes a restarted peer by
+ *   its answer to this session (boot nonce, echoed session and command sequence), a forged jump never;
  * - hzd_core.framing.Framing.check and the protocols' decode_state: the same verdicts in the same classes;
- * - hzd_core.hardware.PacketHardware: read/write/activate/deactivate, the state watchdog, non-finite refusal;
+ * - hzd_core.hardware.PacketHardware: read/write/activate/deactivate, the state watchdog, no ENABLE from a state
+ *   that answers no recent command of this session, non-finite refusal;
  * - amber_driver / atalante_driver transmissions: torque clamp, / torque_per_amp, current clamp, then (Atalante)
  *   the rate limit from the last current; described by hzd_protocol, so one code path serves both robots.
  */
@@ -78,11 +80,16 @@ int hzd_decode_state(const hzd_protocol *protocol, const uint8_t *data, size_t s
     uint16_t status = get_u16(data + protocol->status_offset);
     out->status_bits = status;
     out->status = status & (uint32_t)protocol->fault_mask;
+    out->nonce = get_u32(data + protocol->nonce_offset);
+    out->echo_nonce = get_u32(data + protocol->echo_nonce_offset);
+    out->echo_sequence = get_u32(data + protocol->echo_sequence_offset);
+    out->answered = 0;
     return HZD_OK;
 }
 
 int hzd_encode_command(const hzd_protocol *protocol, uint8_t *out, uint32_t sequence, uint64_t timestamp_us,
-                       int enable, uint32_t state_sequence, const double *setpoints) {
+                       int enable, uint32_t state_sequence, uint32_t session, uint32_t boot_echo,
+                       const double *setpoints) {
     int size = protocol->command_size;
     memset(out, 0, (size_t)size);
     memcpy(out, protocol->magic, 4);
@@ -93,6 +100,8 @@ int hzd_encode_command(const hzd_protocol *protocol, uint8_t *out, uint32_t sequ
     if (protocol->mode_offset >= 0) out[protocol->mode_offset] = (uint8_t)protocol->mode_value;
     out[protocol->flags_offset] = enable ? FLAG_ENABLE : 0u;
     put_u32(out + protocol->state_sequence_offset, state_sequence);
+    put_u32(out + protocol->session_offset, session);
+    put_u32(out + protocol->boot_echo_offset, boot_echo);
     for (int j = 0; j < protocol->joints; j++) {
         float value = (float)setpoints[j];
         memcpy(out + protocol->setpoint_offset + 4 * j, &value, sizeof value);
@@ -109,8 +118,9 @@ void hzd_driver_init(hzd_driver *driver, const hzd_protocol *protocol) {
     driver->clock_override = NAN;
 }
 
-void hzd_driver_configure(hzd_driver *driver, int fd, uint32_t peer_address, uint16_t peer_port) {
+void hzd_driver_configure(hzd_driver *driver, int fd, uint32_t peer_address, uint16_t peer_port, uint32_t session) {
     driver->fd = fd;
+    driver->session = session;
     driver->peer_address = peer_address;
     driver->peer_port = peer_port;
 }
@@ -122,9 +132,12 @@ static void on_activate(hzd_driver *driver) {
     if (has_rate_limit(&driver->protocol)) memset(driver->last_current, 0, sizeof driver->last_current);
 }
 
+static void send_disable(hzd_driver *driver);
+
 void hzd_driver_activate(hzd_driver *driver) {
     on_activate(driver);
     driver->active = 1;
+    if (driver->fd >= 0) send_disable(driver);     /* this session's first command: what the board answers */
 }
 
 double hzd_driver_now(const hzd_driver *driver) {
@@ -140,28 +153,69 @@ static int sequence_newer(uint32_t candidate, uint32_t reference) {
     return difference != 0 && difference < 0x80000000u;
 }
 
-/* UdpEndpoint._in_order */
-static int in_order(hzd_driver *driver, uint32_t sequence) {
-    if (!driver->has_last_sequence || sequence_newer(sequence, driver->last_sequence)) {
-        driver->has_last_sequence = 1;
-        driver->last_sequence = sequence;
-        driver->old_in_a_row = 0;
-        driver->has_candidate = 0;
-        return 1;
-    }
-    if (driver->has_candidate && sequence_newer(sequence, driver->candidate_sequence))
+/* UdpEndpoint.answers_us: it echoes this session and one of its last HZD_ANSWER_WINDOW commands. */
+static int answers_us(const hzd_driver *driver, const hzd_state *packet) {
+    return driver->has_sent && packet->echo_nonce == driver->session &&
+           (uint32_t)(driver->command_sequence - packet->echo_sequence) < HZD_ANSWER_WINDOW;
+}
+
+/* UdpEndpoint._take */
+static int take(hzd_driver *driver, hzd_state *packet, int fresh) {
+    driver->has_peer = 1;
+    driver->peer_nonce = packet->nonce;
+    driver->last_sequence = packet->sequence;
+    driver->answered = fresh;
+    driver->last_echo = fresh ? packet->echo_sequence : 0;
+    driver->old_in_a_row = 0;
+    driver->has_candidate = 0;
+    driver->stale_in_a_row = 0;
+    packet->answered = fresh;
+    return 1;
+}
+
+/* UdpEndpoint._runs_afresh */
+static int runs_afresh(hzd_driver *driver, const hzd_state *packet) {
+    if (driver->has_candidate && driver->candidate_nonce == packet->nonce &&
+        sequence_newer(packet->sequence, driver->candidate_sequence))
         driver->old_in_a_row++;
     else
         driver->old_in_a_row = 1;
     driver->has_candidate = 1;
-    driver->candidate_sequence = sequence;
-    if (driver->old_in_a_row >= HZD_RESYNC_AFTER) {
-        driver->counters.resyncs++;
-        driver->last_sequence = sequence;
-        driver->old_in_a_row = 0;
-        driver->has_candidate = 0;
-        return 1;
+    driver->candidate_nonce = packet->nonce;
+    driver->candidate_sequence = packet->sequence;
+    return driver->old_in_a_row >= HZD_RESYNC_AFTER;
+}
+
+/* UdpEndpoint._in_order: take the packet (1) or drop it, counted (0). */
+static int in_order(hzd_driver *driver, hzd_state *packet) {
+    hzd_driver_counters *counters = &driver->counters;
+    int fresh = answers_us(driver, packet);
+    if (!driver->has_peer) return take(driver, packet, fresh);
+    int same_peer = packet->nonce == driver->peer_nonce;
+    if (same_peer && sequence_newer(packet->sequence, driver->last_sequence)) {
+        if (driver->answered && !fresh && driver->stale_in_a_row + 1 < HZD_ANSWER_WINDOW) {
+            driver->stale_in_a_row++;
+            counters->dropped_stale++;
+            return 0;
+        }
+        return take(driver, packet, fresh);
     }
+    if (fresh && !same_peer) {
+        counters->resyncs++;
+        return take(driver, packet, fresh);
+    }
+    if (fresh && (!driver->answered || sequence_newer(packet->echo_sequence, driver->last_echo))) {
+        counters->resequenced++;
+        return take(driver, packet, fresh);
+    }
+    if (!driver->answered && runs_afresh(driver, packet)) {
+        counters->resyncs++;
+        return take(driver, packet, fresh);
+    }
+    if (same_peer)
+        counters->dropped_out_of_order++;
+    else
+        counters->dropped_stale++;
     return 0;
 }
 
@@ -180,10 +234,7 @@ static int accept_datagram(hzd_driver *driver, const uint8_t *data, size_t size,
     case HZD_CHECKSUM: counters->dropped_checksum++; return 0;
     default: counters->dropped_malformed++; return 0;
     }
-    if (!in_order(driver, out->sequence)) {
-        counters->dropped_out_of_order++;
-        return 0;
-    }
+    if (!in_order(driver, out)) return 0;
     counters->received++;
     return 1;
 }
@@ -245,9 +296,11 @@ static void send_command(hzd_driver *driver, const double *current, const double
     double micros = now * 1e6;
     uint64_t timestamp_us = micros > 0.0 ? (uint64_t)micros : 0;      /* int(clock() * 1e6) */
     driver->command_sequence += 1;                                    /* mod 2**32 */
+    driver->has_sent = 1;                      /* UdpEndpoint.send: answers to it are fresh from now on */
     uint32_t state_sequence = driver->has_state ? driver->state.sequence : 0;
+    uint32_t boot_echo = driver->has_state ? driver->state.nonce : 0;
     int size = hzd_encode_command(protocol, packet, driver->command_sequence, timestamp_us, enable, state_sequence,
-                                  protocol->setpoint_is_torque ? torque : current);
+                                  driver->session, boot_echo, protocol->setpoint_is_torque ? torque : current);
     /* What was decided, sent or not (Atalante's rule: the limiter must not jump after a refused send). */
     memcpy(driver->last_current, current, sizeof(double) * (size_t)protocol->joints);
     memcpy(driver->last_torque, torque, sizeof(double) * (size_t)protocol->joints);
@@ -310,8 +363,12 @@ int hzd_driver_write(hzd_driver *driver, const double *torque) {
             return HZD_ERROR_NONFINITE_COMMAND;
         }
     }
-    if (hzd_driver_state_is_stale(driver, hzd_driver_now(driver))) {
-        driver->counters.watchdog_commands++;
+    int stale = hzd_driver_state_is_stale(driver, hzd_driver_now(driver));
+    if (stale || !driver->state.answered) {
+        if (stale)
+            driver->counters.watchdog_commands++;
+        else
+            driver->counters.unanswered_commands++;
         send_disable(driver);
         on_activate(driver);             /* current ramps up again from zero once state returns */
         return HZD_OK;

@@ -42,14 +42,16 @@ def _fits(what: str, count: int, limit: int) -> None:
 def make_protocol(*, framing, state_size: int, command_size: int,
                   q: Sequence[tuple[int, str, float]], dq: Sequence[tuple[int, str, float]],
                   finite: Sequence[tuple[int, str]], contact_offset: int, feet: int,
-                  status_offset: int, fault_mask: int,
+                  status_offset: int, fault_mask: int, echoes: Sequence[int],
                   flags_offset: int, mode_offset: int, mode_value: int, state_sequence_offset: int,
-                  setpoint_offset: int, setpoint_is_torque: bool,
+                  answer: Sequence[int], setpoint_offset: int, setpoint_is_torque: bool,
                   torque_limit, torque_per_amp, max_current, current_rate_limit: float,
                   state_timeout: float) -> layout.Protocol:
     """A ``layout.Protocol`` (``hzd_protocol``): ``q``/``dq`` entries are ``(offset, struct code, scale)``
-    (value = raw / scale), ``finite`` the ``(offset, code)`` of the floats that must be finite; offsets from
-    the packet's first byte. Per-joint arrays (``torque_limit``, ...) give the joint count. ValueError when
+    (value = raw / scale), ``finite`` the ``(offset, code)`` of the floats that must be finite; ``echoes`` the
+    offsets of a STATE's u32 boot nonce, session echo and command echo, ``answer`` those of a COMMAND's u32
+    session and boot echo (``hzd_core.framing.StateEchoes``, ``CommandEchoes``); offsets from the packet's
+    first byte. Per-joint arrays (``torque_limit``, ...) give the joint count. ValueError when
     the robot does not fit the compiled driver's fixed sizes."""
     protocol = layout.Protocol()
     if len(framing.magic) != 4:
@@ -76,6 +78,8 @@ def make_protocol(*, framing, state_size: int, command_size: int,
     _fits("feet", feet, layout.MAX_FEET)
     protocol.contact_offset, protocol.feet = int(contact_offset), int(feet)
     protocol.status_offset, protocol.fault_mask = int(status_offset), int(fault_mask)
+    protocol.nonce_offset, protocol.echo_nonce_offset, protocol.echo_sequence_offset = (int(o) for o in echoes)
+    protocol.session_offset, protocol.boot_echo_offset = (int(o) for o in answer)
     torque_limit, torque_per_amp, max_current = (np.asarray(a, dtype=float).reshape(-1)
                                                  for a in (torque_limit, torque_per_amp, max_current))
     joints = len(torque_limit)
@@ -117,6 +121,9 @@ class NativeDriver:
         self._endpoint = hardware.endpoint
         if not self._endpoint.is_open:
             raise RuntimeError("configure() the hardware before building its native driver")
+        if getattr(self._endpoint, "key", None) is not None:
+            raise native.NativeUnavailable("a keyed link (HMAC over every datagram): the compiled driver has no "
+                                           "MAC; the Python driver runs it")
         fd = self._endpoint.fileno()
         _require_udp_socket(fd)
         try:
@@ -134,7 +141,8 @@ class NativeDriver:
         self._lib.hzd_driver_init(self.pointer, ctypes.byref(self.protocol))
         host, port = self._endpoint.peer
         address = struct.unpack("=I", socket.inet_aton(host))[0]     # network byte order, as s_addr
-        self._lib.hzd_driver_configure(self.pointer, fd, address, socket.htons(int(port)))
+        # the session of the endpoint the socket belongs to: the board answers the Python driver's and this one alike
+        self._lib.hzd_driver_configure(self.pointer, fd, address, socket.htons(int(port)), self._endpoint.nonce)
         self.clock_override = clock_override
         self._torque = (ctypes.c_double * layout.MAX_JOINTS)()
         self._state: RobotState | None = None
@@ -154,6 +162,7 @@ class NativeDriver:
 
     # ------------------------------------------------------------ lifecycle
     def activate(self) -> None:
+        """As ``PacketHardware.activate``: the disabling command at once, the session's first."""
         if not self._endpoint.is_open:
             raise RuntimeError("configure() the hardware before activate()")
         self._lib.hzd_driver_activate(self.pointer)
@@ -231,6 +240,16 @@ class NativeDriver:
     @property
     def last_state_sequence(self) -> int:
         return int(self.driver.state.sequence) if self.driver.has_state else 0
+
+    @property
+    def session(self) -> int:
+        """As ``PacketHardware.session`` (the Python endpoint's nonce, shared)."""
+        return int(self.driver.session)
+
+    @property
+    def last_command_sequence(self) -> int:
+        """As ``PacketHardware.last_command_sequence``: this driver's own numbering (0: none sent yet)."""
+        return int(self.driver.command_sequence) if self.driver.has_sent else 0
 
     @property
     def last_command_current(self) -> np.ndarray:

@@ -31,6 +31,7 @@
 #define HZD_MAX_DATAGRAM 2048            /* as hzd_core.udp.MAX_DATAGRAM */
 #define HZD_MAX_DRAIN 1000               /* as hzd_core.udp.MAX_DRAIN */
 #define HZD_RESYNC_AFTER 50              /* as hzd_core.udp.RESYNC_AFTER */
+#define HZD_ANSWER_WINDOW 50             /* as hzd_core.udp.ANSWER_WINDOW */
 
 /* ------------------------------------------------------------------ results and errors */
 enum {
@@ -71,12 +72,17 @@ typedef struct {
     int32_t feet;                        /* contact entries (2) */
     int32_t status_offset;               /* u16; RobotState.status = bits & fault_mask */
     int32_t fault_mask;
+    int32_t nonce_offset;                /* u32: the board's boot nonce (StateEchoes) */
+    int32_t echo_nonce_offset;           /* u32: session of the newest COMMAND the board applied */
+    int32_t echo_sequence_offset;        /* u32: sequence of that COMMAND */
     /* torque -> COMMAND (PacketHardware._command / the drivers' transmissions) */
     int32_t joints;                      /* m */
     int32_t flags_offset;                /* u8: bit 0 ENABLE */
     int32_t mode_offset;                 /* u8 set to mode_value in every command; -1: none (byte stays 0) */
     int32_t mode_value;
     int32_t state_sequence_offset;       /* u32: sequence of the newest STATE */
+    int32_t session_offset;              /* u32: this driver's session (CommandEchoes) */
+    int32_t boot_echo_offset;            /* u32: the boot nonce of the newest STATE */
     int32_t setpoint_offset;             /* m x f32 */
     int32_t setpoint_is_torque;          /* 1: the clamped torque (N m); 0: the motor current (A) */
     double torque_limit[HZD_MAX_JOINTS]; /* |torque| clamp, applied first */
@@ -95,14 +101,17 @@ typedef struct {
     uint32_t sequence;
     uint32_t status;                     /* fault bits only */
     uint32_t status_bits;                /* every bit the peer sent */
+    uint32_t nonce, echo_nonce, echo_sequence;   /* StateEchoes */
+    int32_t answered;                    /* it answers a recent command of this session (UdpEndpoint.answered) */
     uint64_t peer_timestamp_us;
 } hzd_state;
 
-/* hzd_core.udp.TransportCounters plus PacketHardware's own. */
+/* hzd_core.udp.TransportCounters plus PacketHardware's own (dropped_unauthenticated stays 0: keyed links run
+ * the Python driver, NativeDriver refuses them). */
 typedef struct {
     uint64_t received, sent, dropped_malformed, dropped_checksum, dropped_out_of_order, dropped_foreign, timeouts;
-    uint64_t dropped_truncated, resyncs, send_errors, superseded;
-    uint64_t dropped_commands_inactive, nonfinite_commands, watchdog_commands;
+    uint64_t dropped_truncated, resyncs, resequenced, dropped_stale, dropped_unauthenticated, send_errors, superseded;
+    uint64_t dropped_commands_inactive, nonfinite_commands, watchdog_commands, unanswered_commands;
 } hzd_driver_counters;
 
 /* PacketHardware + UdpEndpoint over a socket the Python endpoint opened (and owns, and closes). */
@@ -114,13 +123,19 @@ typedef struct {
     int32_t active;
     int32_t has_state;
     hzd_state state;
-    /* sequence order (UdpEndpoint._in_order) */
-    int32_t has_last_sequence;
+    /* which packets are taken (UdpEndpoint._in_order) */
+    int32_t has_peer;                    /* a packet was taken: peer_nonce and last_sequence are set */
+    uint32_t peer_nonce;
     uint32_t last_sequence;
+    int32_t answered;                    /* the newest taken packet answers us; last_echo is what it answered */
+    uint32_t last_echo;
+    int32_t stale_in_a_row;
     int32_t old_in_a_row;
     int32_t has_candidate;
-    uint32_t candidate_sequence;
+    uint32_t candidate_nonce, candidate_sequence;
     /* commands */
+    uint32_t session;                    /* this session's nonce (the Python endpoint's) */
+    int32_t has_sent;                    /* a command was sent in this session: command_sequence is its number */
     uint32_t command_sequence;
     double last_current[HZD_MAX_JOINTS]; /* what the rate limiter starts from (decided, sent or not) */
     double last_torque[HZD_MAX_JOINTS];
@@ -134,12 +149,13 @@ typedef struct {
 int hzd_decode_state(const hzd_protocol *protocol, const uint8_t *data, size_t size, double stamp, hzd_state *out);
 /* The COMMAND bytes for these setpoints (already converted); returns protocol->command_size. */
 int hzd_encode_command(const hzd_protocol *protocol, uint8_t *out, uint32_t sequence, uint64_t timestamp_us,
-                       int enable, uint32_t state_sequence, const double *setpoints);
+                       int enable, uint32_t state_sequence, uint32_t session, uint32_t boot_echo,
+                       const double *setpoints);
 
 void hzd_driver_init(hzd_driver *driver, const hzd_protocol *protocol);
 /* After the Python endpoint opened its socket: receive on fd, send to the peer (network byte order). */
-void hzd_driver_configure(hzd_driver *driver, int fd, uint32_t peer_address, uint16_t peer_port);
-void hzd_driver_activate(hzd_driver *driver);
+void hzd_driver_configure(hzd_driver *driver, int fd, uint32_t peer_address, uint16_t peer_port, uint32_t session);
+void hzd_driver_activate(hzd_driver *driver);             /* sends the disabling command (session's first) */
 void hzd_driver_deactivate(hzd_driver *driver);        /* sends the disabling command if active */
 double hzd_driver_now(const hzd_driver *driver);
 /* PacketHardware.read: drain the socket; 1 a new state, 0 none (driver->state unchanged), <0 HZD_ERROR_*. */

@@ -39,8 +39,10 @@ class Protocol(ctypes.Structure):
         ("coordinates", _int32), ("q", Field * MAX_COORDINATES), ("dq", Field * MAX_COORDINATES),
         ("finite_count", _int32), ("finite", Field * MAX_FINITE_FIELDS),
         ("contact_offset", _int32), ("feet", _int32), ("status_offset", _int32), ("fault_mask", _int32),
+        ("nonce_offset", _int32), ("echo_nonce_offset", _int32), ("echo_sequence_offset", _int32),
         ("joints", _int32), ("flags_offset", _int32), ("mode_offset", _int32), ("mode_value", _int32),
-        ("state_sequence_offset", _int32), ("setpoint_offset", _int32), ("setpoint_is_torque", _int32),
+        ("state_sequence_offset", _int32), ("session_offset", _int32), ("boot_echo_offset", _int32),
+        ("setpoint_offset", _int32), ("setpoint_is_torque", _int32),
         ("torque_limit", _double * MAX_JOINTS), ("torque_per_amp", _double * MAX_JOINTS),
         ("max_current", _double * MAX_JOINTS), ("current_rate_limit", _double), ("state_timeout", _double),
     ]
@@ -50,14 +52,16 @@ class State(ctypes.Structure):
     _fields_ = [
         ("stamp", _double), ("q", _double * MAX_COORDINATES), ("dq", _double * MAX_COORDINATES),
         ("contact", _uint8 * MAX_FEET), ("sequence", _uint32), ("status", _uint32), ("status_bits", _uint32),
+        ("nonce", _uint32), ("echo_nonce", _uint32), ("echo_sequence", _uint32), ("answered", _int32),
         ("peer_timestamp_us", _uint64),
     ]
 
 
 DRIVER_COUNTER_NAMES = (
     "received", "sent", "dropped_malformed", "dropped_checksum", "dropped_out_of_order", "dropped_foreign",
-    "timeouts", "dropped_truncated", "resyncs", "send_errors", "superseded",
-    "dropped_commands_inactive", "nonfinite_commands", "watchdog_commands",
+    "timeouts", "dropped_truncated", "resyncs", "resequenced", "dropped_stale", "dropped_unauthenticated",
+    "send_errors", "superseded",
+    "dropped_commands_inactive", "nonfinite_commands", "watchdog_commands", "unanswered_commands",
 )
 
 
@@ -69,10 +73,11 @@ class Driver(ctypes.Structure):
     _fields_ = [
         ("protocol", Protocol), ("fd", _int32), ("peer_address", _uint32), ("peer_port", _uint16),
         ("active", _int32), ("has_state", _int32), ("state", State),
-        ("has_last_sequence", _int32), ("last_sequence", _uint32), ("old_in_a_row", _int32),
-        ("has_candidate", _int32), ("candidate_sequence", _uint32),
-        ("command_sequence", _uint32), ("last_current", _double * MAX_JOINTS),
-        ("last_torque", _double * MAX_JOINTS), ("last_enabled", _int32),
+        ("has_peer", _int32), ("peer_nonce", _uint32), ("last_sequence", _uint32), ("answered", _int32),
+        ("last_echo", _uint32), ("stale_in_a_row", _int32), ("old_in_a_row", _int32),
+        ("has_candidate", _int32), ("candidate_nonce", _uint32), ("candidate_sequence", _uint32),
+        ("session", _uint32), ("has_sent", _int32), ("command_sequence", _uint32),
+        ("last_current", _double * MAX_JOINTS), ("last_torque", _double * MAX_JOINTS), ("last_enabled", _int32),
         ("counters", DriverCounters), ("last_errno", _int32), ("clock_override", _double),
     ]
 

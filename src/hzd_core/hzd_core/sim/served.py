@@ -10,7 +10,11 @@ A subclass owns the physics and the protocol; this base owns the timing and the 
   with the driver;
 * the round trip of each STATE to the COMMAND that names it (``state_sequence``), for benchmarks.
 
-Subclasses set ``self.endpoint`` (a ``hzd_core.udp.UdpEndpoint`` receiving commands) and implement
+Every STATE carries the simulator's boot nonce (``endpoint.nonce``, random unless given) and echoes the
+session and sequence of the newest COMMAND it applied (``echoes()``), as the protocols require.
+
+Subclasses set ``self.endpoint`` (a ``hzd_core.udp.UdpEndpoint`` receiving commands, its nonce the boot
+nonce) and implement
 ``state_datagram(sequence) -> bytes``, ``step_physics()``, ``driving()`` (a fresh enabled command
 drives the robot now) and ``pose()`` (a JSON-able summary of where the robot is). The summary's
 ``driven_pose`` is the pose when the drives last stopped driving (or now, while they drive): where a
@@ -33,7 +37,7 @@ import numpy as np
 
 from hzd_core.realtime import lock_memory, use_fifo
 from hzd_core.timing import CollectorPauses, PeriodicDeadlines
-from hzd_core.udp import SEQUENCE_MODULUS
+from hzd_core.udp import SEQUENCE_MODULUS, check_link_key
 
 TICK = 0.001                     # s: the hardware's 1 kHz cycle
 MAX_LAG_TICKS = 20               # further behind than this, skip ahead instead of catching up
@@ -117,8 +121,15 @@ class ServedSimulator:
         self._sent_at[self._state_sequence] = now
         if len(self._sent_at) > LATENCY_MEMORY:
             self._sent_at.popitem(last=False)
-        self.endpoint.send(datagram)
+        self.endpoint.send(datagram, self._state_sequence)
         return self._state_sequence
+
+    def echoes(self) -> dict:
+        """A STATE's answering fields (``hzd_core.framing.StateEchoes``): the boot nonce, and the session and
+        sequence of the newest COMMAND taken (0 and 0 before any)."""
+        command = self._command
+        return {"boot_nonce": self.endpoint.nonce, "session_echo": 0 if command is None else command.session,
+                "command_echo": 0 if command is None else command.sequence}
 
     def _note_send_gap(self, now: float) -> None:
         if self._last_state_wall is not None:
@@ -273,6 +284,8 @@ def served_argument_parser(prog: str, description: str, *, peer: str, port: int)
     parser.add_argument("--stop-after-silence", type=float,
                         help="exit when no valid command arrived for this many seconds")
     parser.add_argument("--summary", type=Path, help="also write the exit summary (JSON) here")
+    parser.add_argument("--link-key-file", type=Path,
+                        help="a keyed link: the file's bytes are the key of an HMAC on every datagram (default: none)")
     parser.add_argument("--realtime-priority", type=int, default=0,
                         help=f"SCHED_FIFO priority 1-99 for the {peer} loop (needs CAP_SYS_NICE); 0 = normal")
     parser.add_argument("--cpu", type=int, default=-1,
@@ -288,6 +301,12 @@ def check_served_arguments(parser: argparse.ArgumentParser, arguments: argparse.
         parser.error("--stop-after-silence must be positive")
     if arguments.cpu != -1 and arguments.cpu not in os.sched_getaffinity(0):
         parser.error(f"--cpu {arguments.cpu} is not one of this machine's CPUs {sorted(os.sched_getaffinity(0))}")
+    arguments.link_key = None
+    if arguments.link_key_file is not None:
+        try:
+            arguments.link_key = check_link_key(arguments.link_key_file.read_bytes())
+        except (OSError, ValueError) as error:
+            parser.error(f"--link-key-file {arguments.link_key_file}: {error}")
     return arguments
 
 
