@@ -3,7 +3,7 @@
 Why: in one process with rclpy, a ``publish`` (of ``/diagnostics``, or of a 1 kHz sample while a
 subscriber is being matched) runs inside Fast DDS with the GIL held; measured on main, such a call
 held it for 306-333 ms early in a walk, the loop thread could not run, the board's command watchdog
-tripped and the robot fell (issue 17). Here the ROS node only steers and watches:
+tripped and the robot fell. Here the ROS node only steers and watches:
 
 * the *control process* (started with ``spawn``: no fork of a process that runs DDS threads) builds
   the hardware interface, the controller and the :class:`ControlLoop` and runs them; it never imports

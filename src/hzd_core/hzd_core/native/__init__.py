@@ -2,7 +2,7 @@
 
 Why compiled: in the running stack the Python tick (read, update, write) costs 150-185 us at the
 median, most of it cache misses after the loop slept (the same tick back to back costs ~60 us); the
-issue-17 target is 50 us at p99. The same work in C costs ~5-15 us (``benchmarks/reference_tick.c``).
+target is 50 us at p99. The same work in C costs ~5-15 us (``benchmarks/reference_tick.c``).
 
 Build: ``gcc`` compiles every ``*.c`` here into one shared library, cached under
 ``$HZD_NATIVE_CACHE_DIR`` (default ``~/.cache/hzd/native``) by the SHA-256 of the sources and the

@@ -1,4 +1,4 @@
-"""A shipped library of solved planar-biped gaits over the weighting, the start of a new solve (issue 16).
+"""A shipped library of solved planar-biped gaits over the weighting, the start of a new solve.
 
 Why: a new weighting solved from the torque-only gait (the continuation of
 :meth:`hzd_core.trajopt.amber_gait.AmberGaitProblem.solve`) takes 14-57 IPOPT iterations (0.2-0.9 s) and

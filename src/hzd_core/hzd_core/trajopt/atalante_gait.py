@@ -33,14 +33,14 @@ Saltation: ``J_Delta`` uses the exact impact Jacobian ``X = d(dq+, Lambda)/dx-``
 last node's ``q, dq, ddq``, the first node's ``dq, ddq``, the impulse) with ``X`` solved inside it, and
 the Schatten-2p surrogate of ``sigma_max^2`` is minimised; its exact Hessian (dense over those 96) is
 evaluated numerically by :class:`hzd_core.trajopt.atalante_surrogate.SaltationSurrogateHessian` with
-:class:`~hzd_core.trajopt.atalante_surrogate.ImplicitSaltation`. Up to session 8 ``X`` was lifted as 864
-variables with 864 constraints (as AMBER's still is): ``S_e`` then depended on ~740 variables, MUMPS
+:class:`~hzd_core.trajopt.atalante_surrogate.ImplicitSaltation`. Lifted as 864
+variables with 864 constraints (as AMBER's is), ``X`` made ``S_e`` depend on ~740 variables, MUMPS
 factorised a dense front of ~1140 rows twice an iteration (0.17 s) and a paper-weight gait took 30-44 s;
 solved inside, the factorisations take 25 ms an iteration, a paper-weight process 6-16 s from the gait
-library, and from the same start IPOPT reaches the same optimum (issue 16). :func:`atalante_gait_metrics`
+library, and from the same start IPOPT reaches the same optimum. :func:`atalante_gait_metrics`
 reports the true ``sigma_max`` with ``J_Delta`` obtained independently, by AD of the reset map.
 
-Building (issue 16): as AMBER's, from small SX pieces (:mod:`hzd_core.trajopt.assembly`) -- a node, a
+Building: as AMBER's, from small SX pieces (:mod:`hzd_core.trajopt.assembly`) -- a node, a
 node's outputs, an interval, the step's ends -- whose Jacobians and Lagrangian Hessians are derived on the
 piece and scattered into the NLP's: the same rows in the same order and the same derivatives as the flat
 formulation (checked to round-off); the torque-only NLP in ~1.2 s, the full one in ~4.5 s, of which ~3 s
@@ -181,7 +181,7 @@ class AtalanteGaitProblem(GaitNlp):
             # slowed it down (223 iterations against 62 from the stepping guess)
             ipopt["nlp_scaling_method"] = "none"
         # No lam_p and no nlp_grad (nothing reads the parameters' multipliers; the derivatives are given),
-        # and the NLP as a Function: nlpsol's set-up 1.7 s -> 0.3 s a solver (issue 16)
+        # and the NLP as a Function: nlpsol's set-up 1.7 s -> 0.3 s a solver
         common = {"iteration_callback": self._reporter, "print_time": False, "calc_lam_p": False,
                   "no_nlp_grad": True, **self._derivatives}
         nlp_function = self.nlp_function
@@ -279,8 +279,8 @@ class AtalanteGaitProblem(GaitNlp):
             self.saltation_top_fn = ca.Function("saltation_top", [*salt_syms, sensitivity], [S_top])
             # S_top as a function of the decision entries it depends on, w = x[salt_index] (sorted), through the
             # impact Jacobian X that K(q-) X = -dG/dx- defines, solved inside (not lifted as 864 variables with
-            # 864 constraints, as up to session 8: the KKT matrix's dense block is over these 96 entries instead
-            # of ~740, and its factorisation 25 ms instead of 170 ms an iteration; issue 16)
+            # 864 constraints: the KKT matrix's dense block is over these 96 entries instead
+            # of ~740, and its factorisation 25 ms instead of 170 ms an iteration)
             natural = np.concatenate([index["q"][:, K - 1], index["dq"][:, K - 1], index["ddq"][:, K - 1],
                                       index["dq"][:, 0], index["ddq"][:, 0], index["impulse"]])
             salt_index = np.sort(natural)
@@ -587,7 +587,7 @@ class AtalanteGaitProblem(GaitNlp):
             # a saltation-heavy weighting through the balanced gait: straight from the torque gait, IPOPT
             # reached worse local optima (||S_e|| 4.16 / 4.94 for the empty exoskeleton / a 1.58 m wearer at
             # (1e-6, 1e6), against 2.63 / 2.80 through (1, 1e-3), the optimum the lifted formulation reached
-            # directly in 431 it; session 9, issue 16)
+            # directly in 431 it)
             balanced = self._run(1.0 / BALANCED_RATIO, 1.0, guess, *bounds, self._time_left(time_limit, runs),
                                  self._shifted(progress, runs), multipliers, kappa=kappa)
             runs.append(balanced)

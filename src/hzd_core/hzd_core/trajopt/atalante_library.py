@@ -1,4 +1,4 @@
-"""A shipped library of solved Atalante gaits, the initial point of a new solve (issue 16).
+"""A shipped library of solved Atalante gaits, the initial point of a new solve.
 
 Why: from the torque-only gait, IPOPT needs ~400 iterations (0.3 s each) to reach the paper's
 (1e-6, 1e6) optimum, and most of them walk the long way from a torque-optimal gait to a
@@ -65,7 +65,7 @@ EMPTY = "empty exoskeleton"         # how an entry without a wearer is labelled
 # The library's default grid: the empty exoskeleton and a 5 x 5 grid of wearers over the fit range (every
 # wearer within 0.18 of an entry in the distance below), the issue's weightings and the torque-only gait;
 # default step targets. (The paper-weight solve's iterations grow with that distance: 54 / 115-134 / 140 /
-# 166-189 / 180-196 at 0.14 / 0.19 / 0.21 / 0.25 / 0.32 from a 3 x 3 grid's entries, issue 16.)
+# 166-189 / 180-196 at 0.14 / 0.19 / 0.21 / 0.25 / 0.32 from a 3 x 3 grid's entries.)
 DEFAULT_HEIGHTS = (1.50, 1.60, 1.70, 1.80, 1.90)
 DEFAULT_MASSES = (40.0, 55.0, 70.0, 85.0, 100.0)
 # (0, 1e6) needs no entries of its own: to the distance it is the same problem as (1e-6, 1e6) (8-45 it from

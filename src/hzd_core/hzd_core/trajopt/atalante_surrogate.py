@@ -17,7 +17,7 @@ pre-/post-impact node states and the impulse; the impact Jacobian is solved insi
 with ``J^T H_phi J`` computed in the directions ``J`` (:func:`schatten_hessian_in_directions`,
 never forming the 1332 x 1332 ``H_phi``) and the second term from the saltation's own derivatives for
 the numeric weights ``G``. The KKT matrix then has a dense 96 x 96 block: ~30 ms an evaluation, ~25 ms
-of linear algebra an iteration. (Up to session 8 the impact Jacobian was lifted and ``w`` had ~740
+of linear algebra an iteration. (With the impact Jacobian lifted as variables, ``w`` would have ~740
 entries: a dense ~740 block, 0.17 s of linear algebra an iteration.)
 """
 
@@ -70,7 +70,7 @@ def schatten_hessian_in_directions(s_top: np.ndarray, s_bottom: np.ndarray, p: i
     ``Gamma_ij = sum_r lam_i^r lam_j^(p-2-r)``), so ``d^2 g = D^T [vec H_g[E_k]]_k``: the Hessian applied
     to each direction (37 x 37 products, stacked into single BLAS calls), then one sparse product with
     ``D^T``. No 1332 x 1332 matrix. (The Jacobian ``D`` of the Atalante saltation matrix has 2 % nonzeros:
-    this is ~5x fewer operations than the rank-(1332 + 703) product ``F F^T`` it replaces, issue 16.)
+    this is ~5x fewer operations than the rank-(1332 + 703) product ``F F^T`` it replaces.)
     ``phi = g^(1/p)``: ``d^2 phi = (1/p) g^(1/p-1) d^2 g + (1/p)(1/p - 1) g^(1/p-2) dg dg^T``.
     """
     rows, cols = s_top.shape
@@ -311,7 +311,7 @@ class SaltationSurrogateHessian(ca.Callback):
             out[:] = 0.0
             return 0
         # numpy's OpenBLAS with two threads made the callback 2x slower inside IPOPT (0.12-0.14 s against
-        # 0.05-0.08 s an evaluation at load 3.3-3.9): its blocks are too small to share (issue 16)
+        # 0.05-0.08 s an evaluation at load 3.3-3.9): its blocks are too small to share
         with single_threaded("numpy"):
             block = self.hessian_block(z[self.index], kappa)
         np.multiply(block.ravel()[self._pick_flat], factor, out=out)

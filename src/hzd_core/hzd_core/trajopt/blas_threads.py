@@ -1,4 +1,4 @@
-"""One-thread OpenBLAS around a block of work, for the OpenBLAS that numpy or CasADi loaded (issue 16).
+"""One-thread OpenBLAS around a block of work, for the OpenBLAS that numpy or CasADi loaded.
 
 Why: this process has two OpenBLAS pools -- numpy's, and the one CasADi's MUMPS uses -- each with a
 thread per core. On the 2-core machine their idle workers spin (``sched_yield``) after every call and

@@ -1,4 +1,4 @@
-"""Shipped libraries of solved gaits, the initial points of new solves (shared by the robots, issue 16).
+"""Shipped libraries of solved gaits, the initial points of new solves (shared by the robots).
 
 A library holds solved gaits of one robot's gait NLP -- per entry the decision vector and its multipliers, the
 weighting, the step targets, the wearer (the exoskeleton's; None otherwise) and the objective -- so that a
