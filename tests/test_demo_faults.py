@@ -41,7 +41,7 @@ def test_killed_recorder_and_planner_are_reported_and_leave_no_orphans(tmp_path)
          "--max-walk-time", "40"],
         cwd=REPO, env=ros_environment(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     lines, killed = [], {}
-    targets = (("planner", f"hzd_planner.node.*{cache}"), ("recorder", f"hzd_logging.recorder.*{out}"))
+    targets = (("planner", f"planner_node.*{cache}"), ("recorder", f"hzd_logging.recorder.*{out}"))
     try:
         for line in demo.stdout:
             lines.append(line)

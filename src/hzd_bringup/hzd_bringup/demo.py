@@ -33,6 +33,8 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import UInt32
 
+from hzd_bringup.launch_cli import launch_file
+from hzd_bringup.launch_files import LaunchedProcess, load
 from hzd_bringup.processes import ProcessGroup, python_module
 from hzd_core.sim.atalante_mujoco import FALL_COM_HEIGHT
 from hzd_core.sim.served import board_priority
@@ -40,22 +42,21 @@ from hzd_core.udp import free_udp_port
 from hzd_interfaces.action import PlanGait as PlanGaitAction
 from hzd_planner.conversions import msg_to_gait
 
-# Per robot: the default weights, the controller's hardware and gains, and the simulator. Atalante's
-# (1, 1e-3) balances its two normalised cost terms (the paper's (1e-6, 1e6) saturates the actuators
-# and falls in this model: docs/evaluation.md). Its gains: 3000 / 60 walk in the evaluation's direct
-# MuJoCo loop but fell in this real-time demo (UDP round trip p99 2.4 ms on two shared cores);
-# 1000 / 30 walked 1 run in 3, 2000 / 45 walked 3 of 3.
+# Per robot: the default weights and the launch file of its simulation stack (the controller's hardware,
+# gains and stale-state limit, and the simulator, are the launch file's). Atalante's (1, 1e-3) balances its
+# two normalised cost terms (the paper's (1e-6, 1e6) saturates the actuators and falls in this model:
+# docs/evaluation.md). Its gains in exo_sim.launch.yaml: 3000 / 60 walk in the evaluation's direct MuJoCo
+# loop but fell in this real-time demo (UDP round trip p99 2.4 ms on two shared cores); 1000 / 30 walked 1
+# run in 3, 2000 / 45 walked 3 of 3. Its stale-state limit is the bridge's own watchdog, 50 ms.
+# Both simulators share the control process's CPU (--realtime-cpu) one SCHED_FIFO priority below the
+# controller, so a pause of that virtual CPU stops both instead of silencing the board alone.
 ROBOTS = {
-    # Both simulators share the control process's CPU (--realtime-cpu) one SCHED_FIFO priority below the
-    # controller, so a pause of that virtual CPU stops both instead of silencing the board alone.
-    # AMBER-3M: the controller's own stale-state limit (5 ms).
-    "amber3m": {"weights": (1.0, 1.0), "hardware": "amber_udp", "gains": (None, None), "sim": "amber_driver.sim_board",
-                "name": "AMBER-3M", "stale_timeout": None},
-    # The exoskeleton: the bridge's own state watchdog, 50 ms (atalante.yaml drivers.state_watchdog). Its
-    # simulator costs ~85 us a tick now; at normal priority it was starved at load 8-12 (50 ms old states).
-    "atalante": {"weights": (1.0, 1e-3), "hardware": "atalante_udp", "gains": (2000.0, 45.0),
-                 "sim": "atalante_driver.sim_exo", "name": "Atalante exoskeleton", "stale_timeout": 0.05},
+    "amber3m": {"weights": (1.0, 1.0), "name": "AMBER-3M", "launch": "amber_sim.launch.yaml",
+                "port_argument": "board_port"},
+    "atalante": {"weights": (1.0, 1e-3), "name": "Atalante exoskeleton", "launch": "exo_sim.launch.yaml",
+                 "port_argument": "bridge_port"},
 }
+STACK = ("planner", "recorder", "controller")       # the launch file's processes by label; the other is the simulator
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -89,8 +90,8 @@ def parse_args(argv):
     parser.add_argument("--robot", choices=sorted(ROBOTS), default="amber3m")
     parser.add_argument("--w1", type=float, help="torque weight (default 1)")
     parser.add_argument("--w2", type=float, help="saltation weight (default 1 for AMBER-3M, 1e-3 for Atalante)")
-    parser.add_argument("--kp", type=float, help="joint P gain override (default: 2000 for Atalante)")
-    parser.add_argument("--kd", type=float, help="joint D gain override (default: 45 for Atalante)")
+    parser.add_argument("--kp", type=float, help="joint P gain override (default: the launch file's)")
+    parser.add_argument("--kd", type=float, help="joint D gain override (default: the launch file's)")
     parser.add_argument("--subject", help="Atalante wearer HEIGHT,MASS (m, kg); default: the empty exoskeleton")
     parser.add_argument("--terrain", default="flat",
                         help="AMBER-3M sim terrain: flat | slope:DEG | step:H@X | rough:AMP:SEED (Atalante: flat)")
@@ -104,10 +105,9 @@ def parse_args(argv):
     parser.add_argument("--realtime-cpu", type=int, default=default_realtime_cpu(),
                         help="the control process's CPU, shared with the simulated AMBER board (everything "
                              "else keeps the others); -1: not pinned. Default: the last CPU where there are two")
-    # Per robot (see ROBOTS): the controller's default (5 ms) for AMBER-3M, 50 ms for the exoskeleton.
     parser.add_argument("--stale-timeout", type=float,
-                        help="s: state older than this puts the controller into damping (default: the "
-                             "controller's 5 ms for AMBER-3M, 50 ms for the simulated exoskeleton)")
+                        help="s: state older than this puts the controller into damping (default: the launch "
+                             "file's: the controller's 5 ms for AMBER-3M, 50 ms for the simulated exoskeleton)")
     parser.add_argument("--controller-param", action="append", default=[], metavar="NAME:=VALUE",
                         help="any other controller_node parameter, e.g. --controller-param busy_wait:=0.0001 "
                              "(repeatable; the node checks names and ranges)")
@@ -118,8 +118,6 @@ def parse_args(argv):
     default_w1, default_w2 = ROBOTS[args.robot]["weights"]
     args.w1 = default_w1 if args.w1 is None else args.w1
     args.w2 = default_w2 if args.w2 is None else args.w2
-    if args.stale_timeout is None:
-        args.stale_timeout = ROBOTS[args.robot]["stale_timeout"]
     for setting in args.controller_param:
         if ":=" not in setting or not setting.split(":=", 1)[0]:
             parser.error(f"--controller-param takes NAME:=VALUE, got {setting!r}")
@@ -181,14 +179,31 @@ def request_gait(node: Node, args):
     return result
 
 
-def sim_arguments(args, board_port: int, driver_port: int, gait_file: Path, out: Path) -> list:
-    """The simulator's command line: the same UDP ports, start state, CPU and priority for both robots."""
-    shared = ["--driver-port", driver_port, "--initial-gait", gait_file, "--summary", out / "sim_summary.json",
-              "--cpu", args.realtime_cpu, "--realtime-priority", board_priority(args.realtime_priority)]
-    if args.robot == "atalante":
-        subject = ["--subject", args.subject] if args.subject else []
-        return ["--bridge-port", board_port, *shared, "--hold-until-command", *subject]
-    return ["--board-port", board_port, *shared, "--terrain", args.terrain]
+def launch_stack(args, out: Path, board_port: int, driver_port: int) -> dict[str, LaunchedProcess]:
+    """The robot's simulation launch file with this run's ports, files and overrides, by process label."""
+    robot = ROBOTS[args.robot]
+    arguments = {"gait_file": out / "gait.yaml", robot["port_argument"]: board_port, "local_port": driver_port,
+                 "bag": out / "bag"}
+    if args.robot == "amber3m":
+        arguments["terrain"] = args.terrain
+    stack = {process.label: process for process in load(launch_file(robot["launch"]), arguments)}
+    simulators = [label for label in stack if label not in STACK]
+    if sorted(stack) != sorted([*STACK, *simulators]) or len(simulators) != 1:
+        raise RuntimeError(f"{robot['launch']} must start {list(STACK)} and one simulator, it starts {list(stack)}")
+    stack["sim"] = stack.pop(simulators[0])
+    if args.cache_dir:
+        stack["planner"].parameters["cache_dir"] = str(args.cache_dir)
+    controller = stack["controller"].parameters
+    overrides = {"kp": args.kp, "kd": args.kd, "stale_timeout": args.stale_timeout,
+                 "realtime_priority": args.realtime_priority, "control_cpu": args.realtime_cpu}
+    controller.update({name: str(float(value) if name in ("kp", "kd") else value)
+                       for name, value in overrides.items() if value is not None})
+    controller.update(dict(setting.split(":=", 1) for setting in args.controller_param))
+    stack["sim"].arguments += ["--summary", str(out / "sim_summary.json"), "--cpu", str(args.realtime_cpu),
+                               "--realtime-priority", str(board_priority(args.realtime_priority))]
+    if args.subject:
+        stack["sim"].arguments += ["--subject", args.subject]
+    return stack
 
 
 def walk(node: Node, monitor: WalkMonitor, group: ProcessGroup, watched, *, steps: int, max_time: float) -> str:
@@ -232,9 +247,9 @@ def main(argv=None) -> int:
     group = ProcessGroup(out / "logs")
     outcome, steps, diagnostics, start_x = "not started", 0, {}, 0.0
     try:
-        print("== demo: starting the planner node")
-        planner_args = ["--ros-args"] + (["-p", f"cache_dir:={args.cache_dir}"] if args.cache_dir else [])
-        planner = group.start("planner", python_module("hzd_planner.node", *planner_args))
+        stack = launch_stack(args, out, board_port, driver_port)
+        print(f"== demo: starting the planner node ({ROBOTS[args.robot]['launch']})")
+        planner = group.start("planner", stack["planner"].argv())
         if not group.wait_for_log(planner, "serving /plan_gait", timeout=60):
             raise RuntimeError(f"the planner did not start:\n{planner.log()}")
 
@@ -245,11 +260,11 @@ def main(argv=None) -> int:
             return 1
         gait = msg_to_gait(response.gait)
         start_x = float(gait.post_impact_q[0])
-        gait_file = gait.save(out / "gait.yaml")
+        gait.save(out / "gait.yaml")                     # where the launch file's gait_file points
 
         if not args.no_record:
             print("== demo: starting the MCAP recorder (all topics)")
-            recorder = group.start("recorder", python_module("hzd_logging.recorder", "-a", "-o", str(out / "bag")))
+            recorder = group.start("recorder", stack["recorder"].argv())
             time.sleep(1.0)  # let it discover the planner's latched gait before the walk starts
             if not recorder.running:
                 raise RuntimeError(f"the recorder did not start:\n{recorder.log()}")
@@ -263,25 +278,14 @@ def main(argv=None) -> int:
         # holds the robot until the first enabled command, so nothing moves before both are up and
         # the recorder has subscribed to the controller's topics.
         robot = ROBOTS[args.robot]
-        print(f"== demo: starting the controller (1 kHz loop and {robot['hardware']} driver in its control process)")
-        # --kp / --kd, else the robot's demo gains, else the controller node's own defaults
-        chosen = (args.kp if args.kp is not None else robot["gains"][0], args.kd if args.kd is not None else
-                  robot["gains"][1])
-        gains = [item for name, value in zip(("kp", "kd"), chosen, strict=True) if value is not None
-                 for item in ("-p", f"{name}:={float(value)}")]
-        controller = group.start("controller", python_module(
-            "hzd_controller.node", "--ros-args", "-p", f"gait_file:={gait_file}",
-            "-p", f"hardware:={robot['hardware']}", "-p", f"board_port:={board_port}",
-            "-p", f"local_port:={driver_port}", *gains,
-            "-p", f"realtime_priority:={args.realtime_priority}", "-p", f"control_cpu:={args.realtime_cpu}",
-            *(["-p", f"stale_timeout:={args.stale_timeout}"] if args.stale_timeout is not None else []),
-            *[item for setting in args.controller_param for item in ("-p", setting)]))
+        print(f"== demo: starting the controller (1 kHz loop and the {stack['controller'].parameters['hardware']} "
+              "driver in its control process)")
+        controller = group.start("controller", stack["controller"].argv())
         if not args.no_record and not group.wait_for_log(recorder, "recording /controller/state", timeout=30):
             raise RuntimeError(f"the recorder did not see the controller's topics:\n{recorder.log()}")
         print(f"== demo: starting the simulated {robot['name']} (MuJoCo, {args.terrain} ground), "
               f"udp 127.0.0.1:{board_port}")
-        board = group.start("sim", python_module(robot["sim"], *sim_arguments(args, board_port, driver_port,
-                                                                              gait_file, out)))
+        board = group.start("sim", stack["sim"].argv())
 
         print(f"== demo: walking {args.steps} steps")
         # every child is watched: a walk without its recorder (an incomplete bag) is not a walk
