@@ -4,7 +4,7 @@ ROOT := $(abspath .)
 STAMP := ros2_ws/install/.setup-stamp
 SOURCES := $(shell find src ros2_ws/fallback -name package.xml -o -name setup.py -o -name CMakeLists.txt -o -name '*.msg' -o -name '*.srv' 2>/dev/null)
 
-.PHONY: setup demo demo-exo test lint bench atalante-library amber-library clean
+.PHONY: setup demo demo-exo test test-robust lint bench atalante-library amber-library clean
 
 $(STAMP): ros2_ws/requirements.txt ros2_ws/bootstrap.sh ros2_ws/fix_wheels.py $(SOURCES)
 	bash ros2_ws/bootstrap.sh
@@ -21,6 +21,10 @@ demo-exo: $(STAMP)
 
 test: $(STAMP)
 	bash ros2_ws/run_tests.sh
+
+# machine dependence: the numerical tests under another BLAS kernel type, the system tests under load (long)
+test-robust: $(STAMP)
+	bash ros2_ws/run_tests_robust.sh
 
 lint: $(STAMP)
 	source ros2_ws/env.sh && ruff check src tests benchmarks ros2_ws

@@ -1,8 +1,11 @@
-"""Fixtures every test folder shares: real UDP sockets on 127.0.0.1 (no test sends anywhere else)."""
+"""Fixtures every test folder shares: real UDP sockets on 127.0.0.1 (no test sends anywhere else); and the
+skip policy (tests/skip_policy.py: a skip whose reason tests/skip_allowlist.txt does not name fails)."""
 
 import socket
 
 import pytest
+
+pytest_plugins = ("skip_policy",)
 
 
 @pytest.fixture

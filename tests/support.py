@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+import pytest
 from hzd_bringup.processes import ProcessGroup, python_module, ros_environment  # noqa: F401 (re-exported)
 
 REPO = Path(__file__).resolve().parents[1]
@@ -15,6 +16,16 @@ REPO = Path(__file__).resolve().parents[1]
 # walk together, not this host's timing; the 5 ms walk is measured by benchmarks/bench_stack.py.
 # 50 ms is the board's own command watchdog and the simulated exoskeleton's limit.
 DEMO_STALE_TIMEOUT = "0.05"
+
+
+def committed_file(path: Path) -> Path:
+    """``path``, a file the repository ships (a gait under docs/results, ...): a test that needs one fails
+    where it is missing, never skips, since a checkout without it is a broken one."""
+    if not path.is_file():
+        shown = path.relative_to(REPO) if path.is_relative_to(REPO) else path
+        pytest.fail(f"{shown} is committed data and missing from this checkout (git checkout -- {shown})",
+                    pytrace=False)
+    return path
 
 
 def wait_for(predicate, timeout: float, interval: float = 0.05) -> bool:

@@ -11,6 +11,7 @@ from hzd_core.gait import Gait
 from hzd_core.hybrid import ClosedLoopField, amber_saltation, output_derivatives, reset_map
 from hzd_core.models.amber import amber_model
 from hzd_core.planning import PlanRequest, plan_gait
+from hzd_core.trajopt.solve import CONVERGED_STATUSES
 
 TOL = 1e-6
 
@@ -122,7 +123,7 @@ def test_gait_file_round_trip(gaits, tmp_path):
     assert loaded.alpha.shape == (4, 6)
     for key in ("saltation_norm", "torque_cost", "status", "iterations", "wall_time"):
         assert key in loaded.metrics
-    assert loaded.metrics["status"] == "Solve_Succeeded"
+    assert loaded.metrics["status"] in CONVERGED_STATUSES
 
 
 # ------------------------------------------------------------------ first-order property
@@ -193,7 +194,11 @@ def test_invalid_requests_say_what_to_fix(changes, words):
         plan_gait(request)
 
 
-def test_unconverged_solve_is_not_success():
-    result = plan_gait(PlanRequest(w1=1.0, w2=1.0, time_limit=0.05))
+def test_unconverged_solve_is_not_success(planner_clock):
+    """The time limit spent at the first iteration (by the stepped clock; the real solve takes a second or two):
+    no gait, and a message that says so."""
+    result = plan_gait(PlanRequest(w1=1.0, w2=1.0, time_limit=10.0))
     assert not result.success and result.gait is None
+    assert result.status == "Maximum_WallTime_Exceeded" and result.iterations == 0, result.message
     assert "did not converge" in result.message
+    assert planner_clock.reads > 0

@@ -10,6 +10,7 @@ import yaml
 
 from hzd_core.models.amber import MODEL_FILE, AmberModel, amber_model
 from hzd_core.trajopt.amber_gait import AmberGaitProblem
+from hzd_core.trajopt.solve import CONVERGED_STATUSES
 
 
 @pytest.fixture
@@ -103,7 +104,7 @@ def test_the_torque_stage_is_kept_and_gives_the_same_optimum(nlp_cache_dir):
 
 def test_warm_up_solves_the_first_stage_and_changes_no_result(nlp_cache_dir):
     warm = AmberGaitProblem(amber_model())
-    assert warm.warm_up() == "Solve_Succeeded"
+    assert warm.warm_up() in CONVERGED_STATUSES
     solution = warm.solve(w1=0.0, w2=1.0)
     assert solution.converged and solution.stages[0]["reused"]
     cold = AmberGaitProblem(amber_model()).solve(w1=0.0, w2=1.0)      # the same request in a fresh problem

@@ -18,9 +18,11 @@ from hzd_core.bezier import bezier
 from hzd_core.gait import Gait
 from hzd_core.human import random_subjects
 from hzd_core.models.atalante import build_model
+from hzd_core.plan_result import CHECK_TOLERANCE
 from hzd_core.planning import PlanRequest, plan_gait
 from hzd_core.trajopt import atalante_gait as nlp
 from hzd_core.trajopt.atalante_planning import subject_from_request
+from hzd_core.trajopt.solve import CONVERGED_STATUSES
 
 TOLERANCE = 1e-6
 
@@ -269,9 +271,13 @@ def test_the_saltation_terms_hessian_is_the_derivative_of_the_objectives_gradien
 @pytest.mark.slow
 def test_the_cold_path_of_a_saltation_heavy_weighting_goes_through_the_balanced_gait():
     """Without a start, (0, 1) is solved torque-only -> balanced (w2 / w1 = 1e-3) -> (0, 1), each stage from the
-    one before (issue 16, session 9: the direct path reached worse local optima; 5 nodes, ~35 s)."""
+    one before (the direct path reached worse local optima; 5 nodes, ~35 s). Each stage converged, to either
+    IPOPT status: which one is the iteration path's, and the path the host's BLAS kernels'."""
     problem = nlp.AtalanteGaitProblem(build_model(), num_intervals=2, with_saltation=True)
-    heavy = problem.solve(w1=0.0, w2=1.0, time_limit=120.0)
+    heavy = problem.solve(w1=0.0, w2=1.0, time_limit=600.0)        # bounds a hang, never the solve
     assert [stage["weights"] for stage in heavy.stages] == [[1.0, 0.0], [1.0 / nlp.BALANCED_RATIO, 1.0], [0.0, 1.0]]
-    assert heavy.converged and all(stage["status"] == "Solve_Succeeded" for stage in heavy.stages)
+    assert heavy.converged and all(stage["status"] in CONVERGED_STATUSES for stage in heavy.stages), heavy.stages
+    assert max(heavy.residuals.values()) <= CHECK_TOLERANCE, heavy.residuals
+    # one optimum whatever the path: SkylakeX, Haswell and Prescott kernels agree on it to 13 digits
+    assert heavy.objective == pytest.approx(5.9721645437, rel=1e-6)
     assert heavy.iterations == sum(stage["iterations"] for stage in heavy.stages)

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from support import committed_file
 
 pytest.importorskip("mujoco")
 
@@ -40,9 +41,7 @@ BALANCED_GAIT = GAITS / "amber3m_w1_1_w2_1.yaml"
 
 @pytest.fixture(scope="module")
 def gait():
-    if not TORQUE_GAIT.is_file():
-        pytest.skip(f"{TORQUE_GAIT} not in this checkout")
-    return Gait.load(TORQUE_GAIT)
+    return Gait.load(committed_file(TORQUE_GAIT))
 
 
 def _same_run(a, b):
@@ -167,8 +166,7 @@ def test_jobs_put_seeds_outermost_and_run_deterministic_axes_once():
 
 
 def test_the_study_writes_its_report_and_resumes(gait, tmp_path):
-    if not BALANCED_GAIT.is_file():
-        pytest.skip("balanced gait file missing")
+    committed_file(BALANCED_GAIT)
     logs = []
     config = GapConfig(gaits=(str(TORQUE_GAIT), str(BALANCED_GAIT)), axes=("quantisation",), seeds=2, steps=2,
                        poincare=False, command="hzd-evaluate gap ...")
@@ -271,9 +269,8 @@ ATALANTE_GAITS = GAITS.parent / "atalante" / "gaits"
 
 
 def test_an_atalante_study_pools_the_wearers_per_weighting(tmp_path):
-    files = [ATALANTE_GAITS / f"atalante_subject{i}_w1_{w}.yaml" for w in ("1_w2_0.001", "1e-06_w2_0") for i in (0, 1)]
-    if not all(f.is_file() for f in files):
-        pytest.skip("Atalante study gaits not in this checkout")
+    files = [committed_file(ATALANTE_GAITS / f"atalante_subject{i}_w1_{w}.yaml")
+             for w in ("1_w2_0.001", "1e-06_w2_0") for i in (0, 1)]
     config = GapConfig(gaits=tuple(map(str, files)), axes=("inertial", "delay"), seeds=2, max_time=1.0,
                        stale_timeout=0.05, levels={"inertial": (0.2,), "delay": (0.002,)}, poincare=False)
     report = run_gap_study(tmp_path, config, log=lambda *_: None)

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from support import committed_file
 
 pytest.importorskip("mujoco")
 pytest.importorskip("amber_driver")
@@ -33,9 +34,7 @@ BOARD = ("127.0.0.1", 25000)
 
 @pytest.fixture(scope="module")
 def gait():
-    if not TORQUE_GAIT.is_file():
-        pytest.skip(f"{TORQUE_GAIT} not in this checkout")
-    return Gait.load(TORQUE_GAIT)
+    return Gait.load(committed_file(TORQUE_GAIT))
 
 
 def _summary(result):
@@ -156,6 +155,67 @@ def test_fuzz_any_datagrams_through_the_channel_and_the_real_endpoint(sends, los
     assert to_driver.counters.delivered + to_driver.counters.lost == to_driver.counters.sent == len(sends)
 
 
+def _answering_state(sequence: int, boot: int, session: int, command: int) -> bytes:
+    return protocol.encode_state(protocol.StatePacket(
+        sequence=sequence % 2**32, timestamp_us=1000 * sequence, encoder_counts=(1, 2, 3, 4),
+        encoder_velocity=(0, 0, 0, 0), boom_x=0.1, boom_z=0.8, boom_pitch_counts=5, boom_dx=0.0, boom_dz=0.0,
+        boom_dpitch=0.0, contact_bits=1, status=0, boot_nonce=boot, session_echo=session,
+        command_echo=command % 2**32))
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.tuples(st.sampled_from(["replay", "forged", "other_boot", "no_echo", "restart", "quiet"]),
+                          st.integers(0, 2**32 - 1), st.booleans()), min_size=1, max_size=120),
+       st.floats(0.0, 0.3), st.integers(0, 2**16))
+def test_fuzz_nonces_and_echoes_never_let_a_replay_or_a_forgery_take_the_stream(attacks, loss, seed):
+    """A board that answers every command (its STATEs lost at random) and, each tick, one attack from its
+    own address: a captured STATE replayed, a forged one numbered far ahead, another boot's, one echoing
+    nothing, any boot and echo numbers; now and then the board restarts (a new boot nonce). The endpoint
+    never takes an attack, takes every real STATE that arrives, and counts every datagram once."""
+    from hzd_core.udp import ANSWER_WINDOW
+
+    tick = [0]
+    to_driver, to_board = LockstepChannel(loss=loss, seed=seed), LockstepChannel()
+    board = LoopbackSocket(BOARD, to_driver, to_board, lambda: tick[0])
+    endpoint = UdpEndpoint(local_host=DRIVER_ADDRESS[0], local_port=DRIVER_ADDRESS[1], peer_host=BOARD[0],
+                           peer_port=BOARD[1], decode=protocol.decode_state)
+    endpoint.use_transport(LoopbackSocket(DRIVER_ADDRESS, to_board, to_driver, lambda: tick[0]))
+    boot, sequence, captured, real_taken = 0x5EED, 1000, [], False
+    real_delivered = 0
+    for tick[0], (kind, number, attack_first) in enumerate(attacks, start=1):
+        endpoint.send(b"command", tick[0])                  # the driver's command of this tick
+        if kind == "restart" and real_taken:
+            boot, sequence = boot + 1 + number % 1000, number % 100    # a new boot nonce, a low numbering
+        sequence += 1
+        real = _answering_state(sequence, boot, endpoint.nonce, tick[0])
+        captured.append(real)
+        attack = None
+        if real_taken:
+            if kind == "replay" and len(captured) > ANSWER_WINDOW + 1:
+                attack = captured[number % (len(captured) - ANSWER_WINDOW - 1)]
+            elif kind == "forged":                           # far ahead, echoing a command long gone
+                attack = _answering_state(sequence + 1 + number % 2**31, boot, endpoint.nonce,
+                                          tick[0] - ANSWER_WINDOW - 1 - number % 1000)
+            elif kind == "other_boot":
+                attack = _answering_state(number, boot ^ 0xFFFF, endpoint.nonce ^ (number | 1), number)
+            elif kind == "no_echo":
+                attack = _answering_state(sequence + number % 2**31, boot, 0, 0)
+        for datagram in ([attack, real] if attack_first else [real, attack]):
+            if datagram is not None:
+                lost_before = to_driver.counters.lost
+                board.sendto(datagram, DRIVER_ADDRESS)
+                real_delivered += datagram is real and to_driver.counters.lost == lost_before
+        received_before = endpoint.counters.received
+        packet = endpoint.poll()
+        if packet is not None:
+            assert protocol.encode_state(packet) == real           # only the real STATE, never an attack
+            real_taken = True
+        assert endpoint.counters.received - received_before <= 1
+    c = endpoint.counters
+    assert c.received == real_delivered                             # every real STATE that arrived was taken
+    assert c.received + c.dropped_out_of_order + c.dropped_stale == to_driver.counters.delivered
+
+
 # ---------------------------------------------------------------------- the link in the closed loop
 def test_zero_loss_and_jitter_reproduce_the_nominal_evaluation_exactly(gait):
     nominal = evaluate_gait(gait, terrain="flat", steps=3, engine="mujoco", safety=False)
@@ -218,9 +278,7 @@ def test_five_lost_states_in_a_row_latch_the_controller_and_the_watchdog_disable
 
 
 def test_atalante_runs_through_its_own_protocol():
-    if not ATALANTE_GAIT.is_file():
-        pytest.skip("Atalante gait file missing")
-    exo = Gait.load(ATALANTE_GAIT)
+    exo = Gait.load(committed_file(ATALANTE_GAIT))
     run = evaluate_gap(exo, Mismatch(), steps=1, protocol=True)
     assert run.steps == 1 and run.network["state_channel"]["lost"] == 0
     assert run.network["driver"]["watchdog_commands"] == 0 and run.network["driver"]["received"] > 100
@@ -255,8 +313,7 @@ def test_the_driver_takes_the_controllers_stale_limit(gait):
 
 
 def test_the_study_runs_the_network_axes_and_reports_them(tmp_path):
-    if not TORQUE_GAIT.is_file():
-        pytest.skip("gait file missing")
+    committed_file(TORQUE_GAIT)
     from hzd_core.evaluation.gap import GapConfig, run_gap_study
 
     config = GapConfig(gaits=(str(TORQUE_GAIT),), axes=("protocol", "loss"), seeds=1, steps=1, poincare=False)

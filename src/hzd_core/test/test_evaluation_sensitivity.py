@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from support import committed_file
 
 from hzd_core.evaluation.sensitivity import (
     bootstrap_interval,
@@ -22,8 +23,7 @@ BALANCED_GAIT = GAITS / "amber3m_w1_1_w2_0.3.yaml"
 
 def test_the_linearised_response_matches_the_nonlinear_step_to_step_map():
     pytest.importorskip("casadi")
-    if not BALANCED_GAIT.is_file():
-        pytest.skip(f"{BALANCED_GAIT} not in this checkout")
+    committed_file(BALANCED_GAIT)
     from hzd_core.evaluation.poincare import ReturnMap, gait_sensitivity_norm, poincare_analysis
     from hzd_core.gait import Gait
 

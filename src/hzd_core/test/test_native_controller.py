@@ -7,10 +7,12 @@ outputs and torque) through footstrikes, a gait switch, the output blend, and ev
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
+from support import committed_file
 
 from hzd_core import native
 from hzd_core.control import ControllerConfig, GaitTracker, HzdController, Mode
@@ -75,10 +77,7 @@ def shipped_gait(name):
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[3]
-    path = root / "docs" / "results" / name
-    if not path.exists():
-        pytest.skip(f"{path} not in this checkout")
-    return Gait.load(path)
+    return Gait.load(committed_file(root / "docs" / "results" / name))
 
 
 @pytest.mark.parametrize("reference", ["actual", "command"])
@@ -183,15 +182,31 @@ def test_a_non_finite_gait_output_is_never_a_torque():
 
 
 def test_gains_change_at_run_time():
+    """New gains set on a running pair change both ticks' torque by exactly the new PD term, against a pair
+    that keeps the old gains. The pairs start on the gait (no start-up blend) and are then held off it, so
+    the position error is not zero."""
     gait, twin = synthetic_twin()
-    twin.update(state_at(gait, 0.2, 0.0), 0.0)
-    import dataclasses
+    _, unchanged = synthetic_twin()
+    joints = twin.python._joints
 
-    stiffer = dataclasses.replace(twin.python.config, kp=np.full(4, 350.0))
+    def off_gait(k):
+        state = state_at(gait, 0.2 + 0.01 * k, 0.001 * k)
+        state.q[joints] += 0.02
+        return state
+
+    for pair in (twin, unchanged):
+        pair.update(state_at(gait, 0.2, 0.0), 0.0)
+    old_kp, new_kp = twin.python.config.kp, np.full(4, 350.0)
+    stiffer = dataclasses.replace(twin.python.config, kp=new_kp)
     twin.python.config = stiffer
     twin.compiled.config = stiffer
     for k in range(1, 20):
-        twin.update(state_at(gait, 0.2 + 0.01 * k, 0.001 * k), 0.001 * k)
+        state = off_gait(k)
+        torque, info = twin.update(state, 0.001 * k)          # the compiled tick compared on every tick
+        before, _ = unchanged.update(state, 0.001 * k)
+        expected = (new_kp - old_kp) * (info.position - state.q[joints])
+        assert np.abs(expected).max() > 1.0, "the joints are on the gait: the gains change nothing"
+        np.testing.assert_allclose(torque - before, expected, rtol=0, atol=1e-9, err_msg=f"tick {k}")
 
 
 def test_a_gait_that_does_not_fit_is_refused_with_the_reason():

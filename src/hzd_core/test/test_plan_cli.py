@@ -6,6 +6,7 @@ from pathlib import Path
 import pytest
 
 from hzd_core.gait import Gait
+from hzd_core.trajopt.solve import CONVERGED_STATUSES
 
 try:
     from hzd_planner import cli
@@ -25,7 +26,7 @@ def test_cli_writes_a_reloadable_gait_with_progress(tmp_path, capsys):
     assert gait.weights == {"w1": 1.0, "w2": 0.0}
     for key in ("saltation_norm", "torque_cost", "status", "iterations", "wall_time"):
         assert key in gait.metrics
-    assert gait.metrics["status"] == "Solve_Succeeded"
+    assert gait.metrics["status"] in CONVERGED_STATUSES
 
 
 @pytest.mark.parametrize("argv", [["--w1", "0", "--w2", "0"], ["--robot", "nao"], ["--speed", "3"],

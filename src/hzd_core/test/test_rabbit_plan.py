@@ -12,6 +12,7 @@ from hzd_core.hybrid import impact_event
 from hzd_core.models import MODEL_FILES, model_digest
 from hzd_core.models.amber import planar_model
 from hzd_core.planning import PLANNERS, SUPPORTED_ROBOTS, PlanRequest
+from hzd_core.trajopt.solve import CONVERGED_STATUSES
 
 try:
     from hzd_planner import cli
@@ -40,7 +41,7 @@ def test_hzd_plan_rabbit_torque_only_and_robust(gaits):
         assert gait.robot == "rabbit" and Path(gait.model_file).name == "rabbit.yaml"
         assert gait.planned_model_digest() == model_digest(MODEL_FILES["rabbit"])
         assert gait.weights == {"w1": 1.0, "w2": float(w2)}
-        assert gait.metrics["status"] == "Solve_Succeeded"
+        assert gait.metrics["status"] in CONVERGED_STATUSES
         assert gait.metrics["periodicity_error"] < 1e-6
         assert abs(gait.metrics["max_torque"]) <= 150.0 + 1e-6          # rabbit.yaml's torque limit
     # the saltation term does what it is for: a much smaller ||S_e||_2 than the torque-only gait's

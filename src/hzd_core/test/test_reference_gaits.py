@@ -1,9 +1,10 @@
 """Every gait the stack plans today comes out the same: re-plan the reference gaits and compare.
 
 The references (``data/reference_gait_*.json``, written by ``data/make_reference_gaits.py``) pin the
-solver's result, not its path: the same status, the objective within 1e-5 relative and every node
-state (q, dq) and the step duration within 1e-4, i.e. the same local optimum. The iteration count
-is reported on failure but not compared (a faster solver may take another path to the same optimum).
+solver's result, not its path: converged (either converged IPOPT status), the objective within 1e-5
+relative and every node state (q, dq) and the step duration within 1e-4, i.e. the same local optimum.
+The status and the iteration count are reported on failure but not compared: another CPU's BLAS
+kernels may take another path to the same optimum.
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from hzd_core.trajopt.solve import CONVERGED_STATUSES
 
 DATA = Path(__file__).resolve().parent / "data"
 OBJECTIVE_RTOL = 1e-5
@@ -47,8 +50,9 @@ def test_replanned_gait_matches_its_reference(name):
     result = GENERATOR.plan(reference["request"])
     assert result.success, result.message
     replanned = GENERATOR.record(reference["request"], result)
-    path = f"{result.iterations} iterations (reference {reference['iterations']})"
-    assert replanned["status"] == reference["status"], path
+    path = (f"{replanned['status']} after {result.iterations} iterations "
+            f"(reference: {reference['status']} after {reference['iterations']})")
+    assert replanned["status"] in CONVERGED_STATUSES, path
     assert replanned["objective"] == pytest.approx(reference["objective"], rel=OBJECTIVE_RTOL), path
     assert replanned["step_duration"] == pytest.approx(reference["step_duration"], abs=STATE_ATOL), path
     for field in ("q", "dq"):

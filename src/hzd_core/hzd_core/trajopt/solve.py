@@ -19,6 +19,10 @@ import numpy as np
 
 from hzd_core.trajopt.blas_threads import single_threaded
 
+# The IPOPT statuses of a converged run (CasADi's ``success``). Which of them a run ends with depends on its
+# iteration path, and the path on the BLAS kernels the host's CPU gets: a check of convergence takes either.
+CONVERGED_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
 
 @dataclass
 class GaitSolution:
@@ -54,12 +58,14 @@ class IterationReporter(ca.Callback):
 
     One per problem (a CasADi callback lives as long as the solvers built with it); :meth:`reset` before
     each run sets its progress function, time limit and the constraint bounds it measures violations with.
+    ``clock`` (seconds, monotonic) times the runs: a test replaces it to reach the time limit at a chosen
+    iteration on any machine, however fast.
     """
 
-    def __init__(self, nx, ng, np_, lbg, ubg):
+    def __init__(self, nx, ng, np_, lbg, ubg, clock=time.perf_counter):
         ca.Callback.__init__(self)
         self.sizes = {"x": nx, "f": 1, "g": ng, "lam_x": nx, "lam_g": ng, "lam_p": np_}
-        self.lbg, self.ubg = lbg, ubg
+        self.lbg, self.ubg, self.clock = lbg, ubg, clock
         self.reset(None, math.inf)
         self.construct("gait_iteration_callback", {})
 
@@ -67,7 +73,7 @@ class IterationReporter(ca.Callback):
         self.progress, self.time_limit = progress, time_limit
         if bounds is not None:
             self.lbg, self.ubg = bounds
-        self.iteration, self.start, self.timed_out = -1, time.perf_counter(), False
+        self.iteration, self.start, self.timed_out = -1, self.clock(), False
 
     def get_n_in(self):
         return ca.nlpsol_n_out()
@@ -86,7 +92,7 @@ class IterationReporter(ca.Callback):
 
     def eval(self, arg):
         self.iteration += 1
-        elapsed = time.perf_counter() - self.start
+        elapsed = self.clock() - self.start
         if self.progress is not None:
             g = np.array(arg[2]).ravel()
             violation = np.maximum(np.maximum(self.lbg - g, g - self.ubg), 0.0)
@@ -118,10 +124,10 @@ def run_ipopt(solvers, reporter: IterationReporter, *, guess, parameters, bounds
     reporter.reset(progress, time_limit, (lbg, ubg))
     solver = solvers[0] if multipliers is None else solvers[1]
     warm = {} if multipliers is None else {"lam_x0": multipliers[0], "lam_g0": multipliers[1]}
-    start = time.perf_counter()
+    start = reporter.clock()
     with single_threaded("casadi"):          # MUMPS's BLAS: see hzd_core.trajopt.blas_threads
         result = solver(x0=guess, p=parameters, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **warm)
-    wall = time.perf_counter() - start
+    wall = reporter.clock() - start
     stats = solver.stats()
     return IpoptRun(
         variables=np.array(result["x"]).ravel(), objective=float(result["f"]),
