@@ -35,9 +35,12 @@ from hzd_core.plan_result import CHECK_TOLERANCE
 # max |q_a - b(tau)| at the nodes, by contact type (the robot family: planar point-foot bipeds, the
 # flat-foot exoskeleton). Measured on the shipped gaits (docs/results) and planned RABBIT gaits: point
 # 8.8e-4 rad (AMBER, 21 nodes), 1.0e-3 rad (RABBIT, 21 nodes); flat_foot 5.8e-2 rad (Atalante, 11 nodes).
-# About 3x and 2x margin. The sharp figure is output_dynamics: with the model's figures, any one number of
-# alpha or the trajectory moved by 1e-3 fails (test_gait_consistency, hypothesis).
-OUTPUT_ERROR_TOLERANCE = {"point": 3e-3, "flat_foot": 0.12}
+# About 3x and 2x margin at those node counts. The drift is the transcription's error, so it grows as the
+# intervals get longer: 4.7e-3 rad for an 11-node AMBER gait, about (20 / 10)^2.4 times the 21-node figure;
+# the tolerance is scaled by (reference intervals / the gait's)^3 for coarser gaits. The sharp figure is
+# output_dynamics: with the model's figures, any one number of alpha or the trajectory moved by 1e-3
+# fails (test_gait_consistency, hypothesis).
+OUTPUT_ERROR_TOLERANCE = {"point": (3e-3, 21), "flat_foot": (0.12, 11)}   # (rad, at this many nodes)
 OUTPUT_DYNAMICS_TOLERANCE = CHECK_TOLERANCE   # rad/s^2: a constraint of the NLP (shipped gaits: <= 5e-11)
 OUTPUT_START_TOLERANCE = CHECK_TOLERANCE      # rad, rad/s: a boundary constraint of the NLP (<= 1e-12)
 PHASE_LIMIT = 1e3                             # |tau| at a node beyond which the outputs count as infinitely off
@@ -89,6 +92,13 @@ def self_consistency_figures(gait) -> list[Figure]:
         return _figures(gait, NodeOutputs(gait))
 
 
+def output_error_tolerance(family: str, nodes: int) -> float:
+    """The bound on max |q_a - b(tau)| at the nodes for a gait of ``family`` with ``nodes`` nodes."""
+    base, reference_nodes = OUTPUT_ERROR_TOLERANCE.get(family, max(OUTPUT_ERROR_TOLERANCE.values()))
+    coarser = (reference_nodes - 1) / max(nodes - 1, 1)
+    return base * max(1.0, coarser) ** 3
+
+
 def _figures(gait, outputs: NodeOutputs) -> list[Figure]:
     trajectory = gait.trajectory
     t = np.asarray(trajectory["t"], dtype=float)
@@ -96,7 +106,7 @@ def _figures(gait, outputs: NodeOutputs) -> list[Figure]:
                Figure("step_duration", abs(float(gait.step_duration) - (t[-1] - t[0])), POST_IMPACT_TOLERANCE, "s")]
     # a family not in the table gets the loosest tolerance: an edit of the size that matters still fails
     family = str(gait.contact.get("type"))
-    tolerance = OUTPUT_ERROR_TOLERANCE.get(family, max(OUTPUT_ERROR_TOLERANCE.values()))
+    tolerance = output_error_tolerance(family, len(t))
     figures.append(Figure("output_error", float(np.abs(outputs.y).max()), tolerance, "rad"))
     gains = output_gains(gait)
     if gains is not None and "ddq" in trajectory:
