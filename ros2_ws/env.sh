@@ -20,6 +20,13 @@ if [ -f "$_hzd_root/ros2_ws/install/setup.bash" ]; then
   done
   export PATH
 fi
+# numpy's OpenBLAS picks its kernels by CPU at run time, and the Atalante NLP's saltation Hessian runs
+# through numpy inside every IPOPT iteration: one kernel family (every AVX2 x86 CPU has Haswell's) gives
+# every such machine the same iterations, in tests and in the planner alike (measured: no slower).
+# CasADi's own OpenBLAS (MUMPS's) is built for one CPU type only. The caller's choice wins.
+if [ -z "${OPENBLAS_CORETYPE:-}" ] && grep -qw avx2 /proc/cpuinfo 2>/dev/null; then
+  export OPENBLAS_CORETYPE=Haswell
+fi
 # Never let discovery leave this machine.
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 # One domain for every shell of this workspace, so that planner_node in one terminal and request_gait

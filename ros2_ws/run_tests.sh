@@ -10,12 +10,6 @@ export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( 60 + $$ % 40 ))}"
 # shellcheck disable=SC1091
 source ros2_ws/env.sh
 export ROS_PYTHON_CHECK_FIELDS=1
-# numpy's OpenBLAS picks its kernels by CPU at run time, and the Atalante NLP's saltation Hessian runs
-# through numpy inside every IPOPT iteration: one kernel family (every AVX2 x86 CPU has Haswell's) gives
-# every such machine the same iterations. CasADi's own OpenBLAS (MUMPS's) is built for one CPU type only.
-if [[ -z "${OPENBLAS_CORETYPE:-}" ]] && grep -qw avx2 /proc/cpuinfo 2>/dev/null; then
-  export OPENBLAS_CORETYPE=Haswell
-fi
 # shellcheck disable=SC2206 # the folders are globs
 paths=(${TEST_PATHS:-src/*/test tests})
 echo "== test: ROS_DOMAIN_ID=$ROS_DOMAIN_ID ROS_AUTOMATIC_DISCOVERY_RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE" \
