@@ -127,7 +127,7 @@ def build_library(out, *, robot: str = AMBER, weights=None, verbose: bool = True
     from hzd_core.models.amber import planar_model
     from hzd_core.plan_result import check_failures
     from hzd_core.trajopt.amber_gait import gait_problem
-    from hzd_core.trajopt.amber_planning import DEFAULT_NUM_NODES, INDEPENDENT_CHECKS, gait_metrics
+    from hzd_core.trajopt.amber_metrics import DEFAULT_NUM_NODES, INDEPENDENT_CHECKS, gait_metrics
 
     problem = gait_problem(planar_model(robot), num_intervals=(DEFAULT_NUM_NODES - 1) // 2)
     library = GaitLibrary({"full": shared.signature(problem)}, [],

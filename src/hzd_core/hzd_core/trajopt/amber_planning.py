@@ -15,15 +15,13 @@ from hzd_core.gait import Gait
 from hzd_core.plan_result import (
     PlanResult,
     checked_result,
-    common_metrics,
     guess_from_nodes,
     is_number,
     request_targets,
 )
+from hzd_core.trajopt.amber_metrics import DEFAULT_NUM_NODES, INDEPENDENT_CHECKS, gait_metrics
 
-DEFAULT_NUM_NODES = 21
 MAX_STEP_LENGTH = 0.8          # m: the leg's reach
-INDEPENDENT_CHECKS = ("periodicity_error", "saltation_consistency")     # metrics held to CHECK_TOLERANCE
 
 log = logging.getLogger(__name__)
 
@@ -186,35 +184,6 @@ def warm_up(robot: str = "amber3m") -> str:
         library = f"no gait library ({error})"
     label = "AMBER" if robot == "amber3m" else robot
     return f"{label} NLP cache {problem.cache_status}, {library}, torque-only stage {status}"
-
-
-def gait_metrics(problem, solution) -> dict:
-    """Metrics computed independently of the NLP's own lifted variables where possible."""
-    from hzd_core.hybrid import impact_event
-    from hzd_core.saltation import schatten_norm
-    from hzd_core.trajopt.amber_gait import TORQUE_REFERENCE
-
-    model, K = problem.model, problem.num_nodes
-    event = impact_event(model)
-    x_minus = np.concatenate([solution.q[:, K - 1], solution.dq[:, K - 1]])
-    x_first = np.concatenate([solution.q[:, 0], solution.dq[:, 0]])
-    try:
-        terms = event.saltation(x_minus, np.concatenate([solution.dq[:, K - 1], solution.ddq[:, K - 1]]),
-                                np.concatenate([solution.dq[:, 0], solution.ddq[:, 0]]))
-        sigma = terms.norm
-        consistency = abs(solution.saltation_surrogate - schatten_norm(terms.S_e, problem.schatten_p))
-    except (ValueError, np.linalg.LinAlgError):    # e.g. a grazing impact in an unconverged iterate
-        sigma = consistency = float("nan")
-    metrics = common_metrics(problem, solution, saltation_norm=sigma, consistency=consistency,
-                             periodicity=float(np.abs(event.reset.apply(x_minus) - x_first).max()),
-                             torque_reference=TORQUE_REFERENCE)
-    step_length = float(model.swing_foot(solution.q[:, K - 1])[0] - model.stance_foot(solution.q[:, K - 1])[0])
-    metrics.update(
-        solver_status=solution.status,       # the same as status, under the name the ROS message uses
-        solver="IPOPT (MUMPS, AMD ordering), exact Hessian; CasADi SX pieces mapped in MX",
-        nlp_cache=getattr(problem, "cache_status", "off"),      # hit: the NLP was loaded, not built
-        step_length=step_length, mean_speed=step_length / solution.step_duration)
-    return metrics
 
 
 def solution_to_gait(problem, solution, request, metrics) -> Gait:
