@@ -10,6 +10,7 @@ export OMP_NUM_THREADS=1
 run() { echo; echo "== bench: $*"; python "$@"; }
 run benchmarks/bench_amber_gaits.py --repeat 3
 run benchmarks/bench_solver_speed.py --repeat 3
+run benchmarks/bench_planner_flood.py --repeat 3
 run benchmarks/bench_amber_library.py --random 30
 run benchmarks/bench_controller.py --seconds 10 --drain
 run benchmarks/bench_amber_sim.py --duration 5

@@ -86,10 +86,13 @@ def start_planner(processes, name: str, *parameters: str):
 
 
 def test_unconverged_solve_is_reported_as_failure(planner, client_node):
-    """A time limit too short to converge: success=False and no gait, never a half-solved one."""
-    response = call(client_node, "plan_gait", amber_request(w1=1.0, w2=0.5, time_limit=0.05), wait=30, timeout=120)
+    """A solve stopped before it converged: success=False and no gait, never a half-solved one. The time limit
+    is 1 ns, spent before IPOPT's first iteration on any machine however fast (a library warm start
+    converges in a few iterations: a limit of milliseconds is a race); the message says it stopped at 0."""
+    response = call(client_node, "plan_gait", amber_request(w1=1.0, w2=0.5, time_limit=1e-9), wait=30, timeout=120)
     assert not response.success
-    assert "solve failed" in response.message
+    assert "solve failed (Maximum_WallTime_Exceeded)" in response.message, response.message
+    assert "after 0 iterations" in response.message, response.message
     assert response.gait.num_nodes == 0
 
 
@@ -129,7 +132,7 @@ def test_a_flood_of_requests_is_answered_busy_never_dropped(processes, tmp_path,
     import time
 
     start_planner(processes, "planner_flood", f"cache_dir:={tmp_path / 'cache'}", "max_queued_solves:=2")
-    from hzd_planner.node import SERVICE_QOS
+    from hzd_planner.plan_requests import SERVICE_QOS
 
     client = client_node.create_client(PlanGait, "plan_gait", qos_profile=SERVICE_QOS)   # room for 13 answers
     assert client.wait_for_service(timeout_sec=30)

@@ -5,9 +5,9 @@ There is no `ros2 action send_goal` on a PyPI install of ROS 2; this is the equi
     request_gait --robot amber3m --w1 1 --w2 1 -o gait.yaml [--ros-args -r __ns:=/r1]
 
 Shows the solve's progress on one line (queue position, IPOPT iteration, objective), cancels the goal
-on Ctrl-C, prints the planner's answer and writes the gait file. Exit status: 0 solved, 1 failed,
-2 refused (no planner, queue full, bad usage), 3 cancelled, 4 timed out. ``--use-service`` makes one
-plain service call instead.
+on Ctrl-C, prints the planner's answer and writes the gait file. Exit status, the same by action and by
+service: 0 solved, 1 failed, 2 refused (no planner, queue full, an invalid request, bad usage),
+3 cancelled, 4 timed out. ``--use-service`` makes one plain service call instead.
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from rclpy.utilities import remove_ros_args
 from hzd_interfaces.action import PlanGait as PlanGaitAction
 from hzd_interfaces.srv import PlanGait
 from hzd_planner.conversions import msg_to_gait
+from hzd_planner.plan_requests import INVALID_REQUEST, PLANNER_BUSY
 
 
 def parse_args(argv):
@@ -59,6 +60,10 @@ def build_request(args) -> PlanGait.Request:
     return request
 
 
+class NoPlanner(TimeoutError):
+    """Nobody serves the service (or action) within the wait."""
+
+
 FIRST_RESEND_AFTER = 1.0
 """s without an answer before a service request is sent again (then 2, 4, 8 ... s after the last)."""
 
@@ -76,8 +81,8 @@ def call(node: Node, service: str, request: PlanGait.Request, *, wait: float, ti
     client = node.create_client(PlanGait, service)
     try:
         if not client.wait_for_service(timeout_sec=wait):
-            raise TimeoutError(f"no {service} service after {wait:.0f} s: is the planner node running "
-                               f"(same ROS_DOMAIN_ID)?")
+            raise NoPlanner(f"no {service} service after {wait:.0f} s: is the planner node running "
+                            f"(same ROS_DOMAIN_ID)?")
         deadline = time.monotonic() + timeout
         pending, interval = [], resend_after
         while True:
@@ -124,10 +129,21 @@ def _by_service(node, args):
     try:
         response = call(node, args.service, build_request(args), wait=args.wait,
                         timeout=max(args.time_limit, 1.0) * 3 + 30)
+    except NoPlanner as error:
+        print(f"error: {error}", file=sys.stderr)
+        return EXIT_REFUSED, None
     except TimeoutError as error:
         print(f"error: {error}", file=sys.stderr)
         return EXIT_TIMED_OUT, None
-    return (EXIT_OK if response.success else EXIT_FAILED), response
+    return outcome_code(response, succeeded=response.success), response
+
+
+def outcome_code(answer, *, succeeded: bool) -> int:
+    """The exit status of an answer: solved, refused (an invalid request, a busy planner) or failed."""
+    if succeeded:
+        return EXIT_OK
+    refused = answer.message.startswith((INVALID_REQUEST, PLANNER_BUSY))
+    return EXIT_REFUSED if refused else EXIT_FAILED
 
 
 def _by_action(node, args):
@@ -146,7 +162,10 @@ def _by_action(node, args):
     sent = client.send_goal_async(goal, feedback_callback=lambda message: progress.show(message.feedback))
     handle = None
     try:
-        if not _spin_until(node, sent.done, args.wait) or not sent.result().accepted:
+        if not _spin_until(node, sent.done, args.wait):
+            print(f"error: the planner did not answer the goal within {args.wait:.0f} s", file=sys.stderr)
+            return EXIT_TIMED_OUT, None
+        if not sent.result().accepted:
             print("error: the planner refused the goal (queue full): try again later", file=sys.stderr)
             return EXIT_REFUSED, None
         handle = sent.result()
@@ -166,7 +185,7 @@ def _by_action(node, args):
     wrapped = outcome.result()
     if wrapped.status == GoalStatus.STATUS_CANCELED:
         return EXIT_CANCELLED, wrapped.result
-    return (EXIT_OK if wrapped.status == GoalStatus.STATUS_SUCCEEDED else EXIT_FAILED), wrapped.result
+    return outcome_code(wrapped.result, succeeded=wrapped.status == GoalStatus.STATUS_SUCCEEDED), wrapped.result
 
 
 def _spin_until(node, predicate, timeout: float) -> bool:

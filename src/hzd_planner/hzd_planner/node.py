@@ -1,4 +1,4 @@
-"""The planner node: serves robust HZD gaits over the ``plan_gait`` service.
+"""The planner node: serves robust HZD gaits over the ``plan_gait`` service and action.
 
 Thin over hzd_core.planning. Every request is validated and answered (a bad request gets
 success=False and a message that says what to fix); solves run in worker processes so the
@@ -8,20 +8,19 @@ served is latched on ``~/gait``. The worker processes start with the node and wa
 first request (hzd_planner.worker.prewarm: the AMBER NLP from its disk cache, the first stage of the
 continuation), so a request pays only for the part of the solve that depends on it.
 
-Parameters:
-  cache_dir (str)            where solved gaits are kept (default $HZD_CACHE_DIR/gaits or ~/.cache/hzd/gaits)
-  preload_gaits (str[])      gait files served for the requests they answer, loaded at start
-  max_parallel_solves (int)  worker processes (default 1: the solves share 2 cores)
-  max_queued_solves (int)    distinct solves running or waiting at once (default 4); a request beyond
-                             that is answered at once with "busy", never dropped
+Parameters: ``hzd_planner.parameters`` (``planner_node --help`` lists them). ``max_queued_solves`` counts
+the distinct solves running or waiting, goals and service requests together (one :class:`SolveBudget`); a
+goal beyond it is rejected and a request answered "planner busy", both at once.
 
 The same solve is also the ``plan_gait`` action (``hzd_interfaces/action/PlanGait``: feedback with the
-queue position and IPOPT's progress, cancel that stops the solver process; ``hzd_planner.action_server``);
-the service stays for cache lookups and one-call clients.
+queue position and IPOPT's progress, cancel that stops the solver process; ``hzd_planner.action_server``,
+where a waiting goal holds no thread); the service stays for cache lookups and one-call clients.
 
-The executor has ``2 max_queued_solves + 2`` threads: at most ``max_queued_solves`` service solves and
-as many action goals wait, so validation, cache hits and "busy" answers never queue behind solves. A
-request joins a running solve only when it asks for the same gait with the same time limit.
+A service request that waits for its solve holds an executor thread (an rclpy service answers from its
+callback), so the executor has a thread for each of the most service solves ``max_queued_solves`` may
+ever allow, one per running goal, and two more always free for cheap requests; the pool starts threads
+only as they are needed. A request joins a running solve only when it asks for the same gait with the
+same time limit.
 """
 
 from __future__ import annotations
@@ -29,10 +28,15 @@ from __future__ import annotations
 import concurrent.futures
 import multiprocessing
 import queue
+import sys
 import threading
 import time
 
 import rclpy
+from hzd_ros.parameters import check_changes, declare_parameters
+from hzd_ros.spinning import spin_until_shutdown
+from hzd_ros.startup import USAGE_ERROR, help_text, init_ros, wants_help
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
@@ -42,105 +46,37 @@ from hzd_core.gait import Gait
 from hzd_interfaces.msg import Gait as GaitMsg
 from hzd_interfaces.msg import PlanProgress
 from hzd_interfaces.srv import PlanGait
-from hzd_planner.action_server import PlanGaitActionServer
-from hzd_planner.cache import GaitCache, default_cache_dir, request_key
+from hzd_planner.action_server import PlanGaitActionServer, SolveBudget
+from hzd_planner.cache import GaitCache
 from hzd_planner.conversions import gait_to_msg
+from hzd_planner.parameters import BY_NAME, MAX_QUEUED_SOLVES, PARAMETERS, usable_cache_dir
+from hzd_planner.plan_requests import (
+    PLANNER_BUSY,
+    SERVICE_QOS,
+    cache_key_of,
+    gait_request_fields,
+    invalid_reason,
+    request_fields,
+)
 from hzd_planner.worker import prewarm, ready, solve_request
 
-# Reliable like the default service QoS, but a deep queue: a burst of requests is taken and answered
-# ("busy" beyond max_queued_solves), not dropped by a keep-last-10 history.
-SERVICE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-def request_fields(request: PlanGait.Request) -> dict:
-    """PlanRequest keyword arguments from a service request (0 means 'free' for targets)."""
-
-    def optional(value: float):
-        return None if value == 0.0 else float(value)
-
-    subject_values = (
-        request.subject_height,
-        request.subject_mass,
-        request.subject_thigh_length,
-        request.subject_shank_length,
-    )
-    subject = None
-    if any(value != 0.0 for value in subject_values):
-        subject = {
-            "height": request.subject_height,
-            "mass": request.subject_mass,
-            "thigh_length": optional(request.subject_thigh_length),
-            "shank_length": optional(request.subject_shank_length),
-        }
-    return {
-        "robot": request.robot.strip().lower(),
-        "w1": float(request.w1),
-        "w2": float(request.w2),
-        "speed": optional(request.speed),
-        "step_length": optional(request.step_length),
-        "step_duration": optional(request.step_duration),
-        "num_nodes": int(request.num_nodes) or None,
-        "time_limit": float(request.time_limit),
-        "subject": subject,
-    }
-
-
-def gait_request_fields(gait: Gait) -> dict:
-    """The request a ready-made gait file answers (for preloading)."""
-    targets = gait.targets or {}
-    return {
-        "robot": gait.robot,
-        "w1": float(gait.weights.get("w1", 0.0)),
-        "w2": float(gait.weights.get("w2", 0.0)),
-        "speed": targets.get("speed"),
-        "step_length": targets.get("step_length"),
-        "step_duration": targets.get("step_duration"),
-        "num_nodes": targets.get("num_nodes") or gait.metrics.get("num_nodes") or len(gait.trajectory.get("t", [])),
-        "subject": targets.get("subject"),
-    }
-
-
-def cache_key_of(fields: dict) -> str:
-    return request_key(normalised_request(fields))
-
-
-def normalised_request(fields: dict) -> dict:
-    """What determines the gait, in one form for service requests and preloaded gait files alike: no time
-    limit (a gait solved with more time is the same gait), the default node count filled in, and a
-    wearer's segment lengths filled in from the height as the planner does (Winter's proportions)."""
-    from hzd_core.human import HumanSubject
-    from hzd_core.planning import default_num_nodes
-
-    normal = {key: value for key, value in fields.items() if key != "time_limit"}
-    normal["num_nodes"] = int(normal.get("num_nodes") or default_num_nodes(normal.get("robot", "")))
-    subject = normal.get("subject")
-    if isinstance(subject, dict):
-        try:
-            human = HumanSubject.from_mapping(subject)
-        except ValueError:
-            return normal                       # invalid: validation refuses the request anyway
-        normal["subject"] = human.as_mapping()
-    return normal
 
 
 class PlannerNode(Node):
     def __init__(self):
         super().__init__("hzd_planner")
-        self.declare_parameter("cache_dir", str(default_cache_dir()))
-        self.declare_parameter("preload_gaits", [""])
-        self.declare_parameter("max_parallel_solves", 1)
-        self.declare_parameter("max_queued_solves", 4)
-
-        self._cache = GaitCache(self.get_parameter("cache_dir").value)
-        self._preload(self.get_parameter("preload_gaits").value)
+        self.parameters = declare_parameters(self, PARAMETERS)
+        self._cache = GaitCache(usable_cache_dir(self.parameters["cache_dir"]))
+        self._preload(self.parameters["preload_gaits"])
+        self._budget = SolveBudget(self.parameters["max_queued_solves"])
+        self.add_on_set_parameters_callback(self._on_set_parameters)
 
         context = multiprocessing.get_context("spawn")  # never fork a process that runs DDS threads
         self._progress_queue = context.Manager().Queue()
         self._pool = self._new_pool()
         self._pool_lock = threading.Lock()
         self._in_flight: dict[tuple, concurrent.futures.Future] = {}
-        self.max_queued_solves = max(1, int(self.get_parameter("max_queued_solves").value))
 
         self._progress_pub = self.create_publisher(PlanProgress, "~/progress", 10)
         self._gait_pub = self.create_publisher(GaitMsg, "~/gait", LATCHED)
@@ -149,14 +85,31 @@ class PlannerNode(Node):
             qos_profile=SERVICE_QOS,
         )
         # the same solve as a goal, with feedback and cancel (hzd_planner.action_server)
-        self._action = PlanGaitActionServer(self, parallel=int(self.get_parameter("max_parallel_solves").value),
-                                            queued=self.max_queued_solves)
+        self._action = PlanGaitActionServer(self, cache=self._cache, answer=self._answer, budget=self._budget,
+                                            progress_queue=self._progress_queue,
+                                            parallel=self.parameters["max_parallel_solves"])
         self._stop = threading.Event()
         self._progress_thread = threading.Thread(target=self._relay_progress, name="progress", daemon=True)
         self._progress_thread.start()
         self.get_logger().info(
             f"serving /plan_gait; cache {self._cache.cache_dir} ({len(self._cache)} gaits)"
         )
+
+    @property
+    def executor_threads(self) -> int:
+        """Every service solve that may wait, every running goal, and two free for cheap requests."""
+        return MAX_QUEUED_SOLVES + self.parameters["max_parallel_solves"] + 2
+
+    def _on_set_parameters(self, parameters) -> SetParametersResult:
+        """Runtime changes: only max_queued_solves (validated); it holds for the next goal or request."""
+        changes, refused = check_changes(parameters, BY_NAME)
+        if refused:
+            return SetParametersResult(successful=False, reason=refused)
+        if "max_queued_solves" in changes:
+            self._budget.limit = changes["max_queued_solves"]
+            self.parameters.update(changes)
+            self.get_logger().info(f"max_queued_solves is now {self._budget.limit}")
+        return SetParametersResult(successful=True)
 
     # ------------------------------------------------------------------ start-up
     def _preload(self, paths: list[str]) -> None:
@@ -174,11 +127,9 @@ class PlannerNode(Node):
     def _handle_plan_gait(self, request: PlanGait.Request, response: PlanGait.Response) -> PlanGait.Response:
         started = time.monotonic()
         fields = request_fields(request)
-        try:
-            self._validate(fields)
-        except ValueError as error:
-            response.success = False
-            response.message = f"invalid request: {error}"
+        refusal = invalid_reason(fields)
+        if refusal:
+            response.success, response.message = False, refusal
             self.get_logger().warning(response.message)
             return response
 
@@ -190,8 +141,7 @@ class PlannerNode(Node):
         future = self._join_or_submit(key, fields)
         if future is None:
             response.success = False
-            response.message = (f"planner busy: {len(self._in_flight)} solves running or queued (max_queued_solves "
-                                f"{self.max_queued_solves}); try again when one has finished")
+            response.message = f"{PLANNER_BUSY}: {self._budget.describe()}; try again when one has finished"
             self.get_logger().warning(response.message)
             return response
         answer = self._result_of(future)
@@ -211,19 +161,13 @@ class PlannerNode(Node):
             note += f"; not cached ({self._cache.last_write_error})"
         return self._answer(response, gait, from_cache=False, note=note)
 
-    @staticmethod
-    def _validate(fields: dict) -> None:
-        from hzd_core.planning import PlanRequest
-
-        PlanRequest(**fields).validate()
-
     def _join_or_submit(self, key: str, fields: dict) -> concurrent.futures.Future | None:
         """The running solve with the same gait and settings, a new one, or None when the queue is full."""
         flight = (key, fields.get("time_limit"))
         with self._pool_lock:
             future = self._in_flight.get(flight)
             if future is None:
-                if len(self._in_flight) >= self.max_queued_solves:
+                if not self._budget.take():
                     return None
                 future = self._submit(key, fields)
                 self._in_flight[flight] = future
@@ -233,6 +177,7 @@ class PlannerNode(Node):
     def _finished(self, flight: tuple) -> None:
         with self._pool_lock:
             self._in_flight.pop(flight, None)
+        self._budget.give_back()
 
     def _result_of(self, future: concurrent.futures.Future) -> dict:
         try:
@@ -249,7 +194,7 @@ class PlannerNode(Node):
         """Solver workers that warm up when they start (worker.prewarm: the default AMBER NLP and the first
         stage of its continuation); one is started now, with a no-op job, so the first request finds it warm."""
         pool = concurrent.futures.ProcessPoolExecutor(
-            max_workers=max(1, int(self.get_parameter("max_parallel_solves").value)),
+            max_workers=self.parameters["max_parallel_solves"],
             mp_context=multiprocessing.get_context("spawn"), initializer=prewarm,
         )
         pool.submit(ready)
@@ -322,23 +267,33 @@ class PlannerNode(Node):
             manager.join(timeout=5.0)
 
 
-def main(args=None) -> None:
-    rclpy.init(args=args)
+SUMMARY = ("plans robust HZD gaits on request: the plan_gait action and service (hzd_interfaces), progress on "
+           "~/progress, the last gait served latched on ~/gait")
+
+
+def main(args=None) -> int:
     node = None
     try:
+        if wants_help(args):
+            print(help_text("planner_node", SUMMARY, PARAMETERS), end="")
+            return 0
+        init_ros(args)
         node = PlannerNode()
-        # threads: every service solve and action goal that may wait, plus two always free for cheap requests
-        executor = MultiThreadedExecutor(num_threads=2 * node.max_queued_solves + 2)
+        executor = MultiThreadedExecutor(num_threads=node.executor_threads)
         executor.add_node(node)
-        executor.spin()
+        spin_until_shutdown(node, executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except ValueError as error:                 # a bad parameter or command line: say which, no traceback
+        print(f"planner_node: {error}", file=sys.stderr, flush=True)
+        return USAGE_ERROR
     finally:
         if node is not None:
             node.close()
             node.destroy_node()
         rclpy.try_shutdown()
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -1,4 +1,4 @@
-"""One cache key for service requests and preloaded gait files (issue 13, part 4)."""
+"""One cache key for service requests and preloaded gait files."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ from pathlib import Path
 
 from hzd_core.gait import Gait
 from hzd_interfaces.srv import PlanGait
-from hzd_planner.node import cache_key_of, gait_request_fields, request_fields
+from hzd_planner.plan_requests import cache_key_of, gait_request_fields, request_fields
 
 DOCS = Path(__file__).resolve().parents[3] / "docs" / "results"
 

@@ -1,0 +1,99 @@
+"""What the planner's service and action share with their clients: a request's fields, its cache key, its
+validation, the answer an invalid one gets, and the QoS of the request channels. No node here, so that the
+node, the action server and the clients all import it (and not each other)."""
+
+from __future__ import annotations
+
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+from hzd_core.gait import Gait
+from hzd_core.human import HumanSubject
+from hzd_core.planning import PlanRequest, default_num_nodes
+from hzd_planner.cache import request_key
+
+# Reliable like the default service QoS, but a deep queue: a burst of requests (or goals, cancels and
+# result requests) is taken and answered, not dropped by a keep-last-10 history on either side.
+SERVICE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+
+INVALID_REQUEST = "invalid request"
+"""How the answer to a request that fails validation begins (request_gait exits 2 on it)."""
+
+PLANNER_BUSY = "planner busy"
+"""How the answer to a request beyond ``max_queued_solves`` begins (request_gait exits 2 on it)."""
+
+
+def request_fields(request) -> dict:
+    """PlanRequest keyword arguments from a service request or an action goal (0 means 'free' for targets)."""
+
+    def optional(value: float):
+        return None if value == 0.0 else float(value)
+
+    subject_values = (
+        request.subject_height,
+        request.subject_mass,
+        request.subject_thigh_length,
+        request.subject_shank_length,
+    )
+    subject = None
+    if any(value != 0.0 for value in subject_values):
+        subject = {
+            "height": request.subject_height,
+            "mass": request.subject_mass,
+            "thigh_length": optional(request.subject_thigh_length),
+            "shank_length": optional(request.subject_shank_length),
+        }
+    return {
+        "robot": request.robot.strip().lower(),
+        "w1": float(request.w1),
+        "w2": float(request.w2),
+        "speed": optional(request.speed),
+        "step_length": optional(request.step_length),
+        "step_duration": optional(request.step_duration),
+        "num_nodes": int(request.num_nodes) or None,
+        "time_limit": float(request.time_limit),
+        "subject": subject,
+    }
+
+
+def gait_request_fields(gait: Gait) -> dict:
+    """The request a ready-made gait file answers (for preloading)."""
+    targets = gait.targets or {}
+    return {
+        "robot": gait.robot,
+        "w1": float(gait.weights.get("w1", 0.0)),
+        "w2": float(gait.weights.get("w2", 0.0)),
+        "speed": targets.get("speed"),
+        "step_length": targets.get("step_length"),
+        "step_duration": targets.get("step_duration"),
+        "num_nodes": targets.get("num_nodes") or gait.metrics.get("num_nodes") or len(gait.trajectory.get("t", [])),
+        "subject": targets.get("subject"),
+    }
+
+
+def cache_key_of(fields: dict) -> str:
+    return request_key(normalised_request(fields))
+
+
+def normalised_request(fields: dict) -> dict:
+    """What determines the gait, in one form for service requests and preloaded gait files alike: no time
+    limit (a gait solved with more time is the same gait), the default node count filled in, and a
+    wearer's segment lengths filled in from the height as the planner does (Winter's proportions)."""
+    normal = {key: value for key, value in fields.items() if key != "time_limit"}
+    normal["num_nodes"] = int(normal.get("num_nodes") or default_num_nodes(normal.get("robot", "")))
+    subject = normal.get("subject")
+    if isinstance(subject, dict):
+        try:
+            human = HumanSubject.from_mapping(subject)
+        except ValueError:
+            return normal                       # invalid: validation refuses the request anyway
+        normal["subject"] = human.as_mapping()
+    return normal
+
+
+def invalid_reason(fields: dict) -> str:
+    """Why the request cannot be planned (the answer's message), or "" when it is valid."""
+    try:
+        PlanRequest(**fields).validate()
+    except ValueError as error:
+        return f"{INVALID_REQUEST}: {error}"
+    return ""
