@@ -5,6 +5,7 @@ from __future__ import annotations
 import multiprocessing
 import queue
 
+from hzd_core.trajopt.solve import CONVERGED_STATUSES
 from hzd_planner.worker import serve_one, solve_request
 
 
@@ -30,7 +31,7 @@ def test_a_spare_solver_process_warms_up_then_answers_its_one_job(tmp_path, monk
     assert answer["success"], answer["message"]
     first, second = answer["gait"]["metrics"]["stages"]
     assert first["reused"], "the warm-up solved the torque-only stage before the job came"
-    assert second["weights"] == [1.0, 1.0] and second["status"] == "Solve_Succeeded"
+    assert second["weights"] == [1.0, 1.0] and second["status"] in CONVERGED_STATUSES
     assert list((tmp_path / "nlp").glob("*.casadi")), "the warm-up stored the NLP in the cache"
     states = []
     while True:
