@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Benchmark: how long a user waits for a gait, cold and warm, side by side (issue 16's figures).
+"""Benchmark: how long a user waits for a gait, cold and warm, side by side (the targets of docs/performance.md).
 
 In one run, on this machine (printed first, with its load):
 

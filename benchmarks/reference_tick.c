@@ -10,7 +10,7 @@
  * No footstrike relabelling and no output blend: those are branches taken once a step.
  *
  * Run beside the demo on the controller's CPU (bench_stack.py --reference-tick does), it answers the
- * question the Python tick cannot: how much of issue 17's 50 us compute target is the machine's.
+ * question the Python tick cannot: how much of the 50 us compute target is the machine's.
  * Prints one JSON line: tick compute p50/p99/max (us) and the period statistics.
  *
  *   gcc -O2 -o reference_tick reference_tick.c -lz -lm && ./reference_tick DURATION [SCHED_FIFO_PRIORITY [BUSY_WAIT_S]]

@@ -1,5 +1,5 @@
 """Checks of a recorded bag with an independent reader (mcap + mcap_ros2, the schemas embedded in the file):
-does it open as a 3D replay (issue 15)?
+does it open as a 3D replay?
 
 * ``robot_description`` parses as a URDF with visual geometry (Pinocchio);
 * ``/tf`` and ``/tf_static`` together cover every link of that URDF below its floating base, and REP 105's

@@ -12,7 +12,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 # The stale-state limit the system tests run the AMBER demo at. Not the demo's 5 ms default: this VM
 # pauses now and then (both CPUs, or one, 10-26 ms at load 2-3 in a noisy hour, when a C reference loop
-# at SCHED_FIFO saw the same gaps: README, issue 17), and a system test must check that the processes
+# at SCHED_FIFO saw the same gaps), and a system test must check that the processes
 # walk together, not this host's timing; the 5 ms walk is measured by benchmarks/bench_stack.py.
 # 50 ms is the board's own command watchdog and the simulated exoskeleton's limit.
 DEMO_STALE_TIMEOUT = "0.05"

@@ -1,5 +1,5 @@
 """Every command line tool answers bad input with one line and exit status 2, never a traceback
-(issue 12, part 6); a gait file copied to an empty folder still runs (issue 13)."""
+; a gait file copied to an empty folder still runs."""
 
 from __future__ import annotations
 

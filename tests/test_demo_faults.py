@@ -1,4 +1,4 @@
-"""The demo tells the truth when its processes die (issue 12, part 5).
+"""The demo tells the truth when its processes die.
 
 The demo walks; at step 3 the test kills -9 the planner and then the recorder. The demo must not call
 that a walk (the bag is incomplete), must say that the planner exited, must exit non-zero, and must

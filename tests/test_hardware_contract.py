@@ -1,4 +1,4 @@
-"""The hardware contract, the same for every robot and for the controller that drives it (issues 11, 12).
+"""The hardware contract, the same for every robot and for the controller that drives it.
 
 Each case runs against AMBER's motor boards and Atalante's motor-driver bridge through their real
 drivers (created by name, as the controller and the driver nodes create them), with the peer played by

@@ -2,7 +2,7 @@
 
 Each controller runs with the default 5 ms stale-state limit; their topics, diagnostics and hardware
 ids must stay apart (relative names under the namespace), and both robots must walk without a stale
-trip. This is issue 17's "two namespaced robots on this machine" check, shortened to WALK_STEPS steps
+trip. This is the "two namespaced robots on this machine" check, shortened to WALK_STEPS steps
 (set HZD_TWO_ROBOTS_STEPS=130 for a minute of walking, HZD_TWO_ROBOTS_STALE=0.005 for the default limit).
 """
 

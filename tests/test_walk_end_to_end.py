@@ -1,4 +1,4 @@
-"""Issue 4's end-to-end run: planner, recorder, simulated board and controller as real processes.
+"""The end-to-end run: planner, recorder, simulated board and controller as real processes.
 
 The (1, 1) gait is requested over the plan_gait service, the controller drives the MuJoCo robot
 through the AMBER UDP protocol on loopback, and the robot must walk at least 10 steps without

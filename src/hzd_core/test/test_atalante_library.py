@@ -1,4 +1,4 @@
-"""The Atalante gait library (issue 16): a warm start from it reaches the cold path's optimum, a missing or
+"""The Atalante gait library: a warm start from it reaches the cold path's optimum, a missing or
 damaged file falls back to the cold path with a clear message, and the loader survives arbitrary bytes."""
 
 from __future__ import annotations

@@ -204,7 +204,7 @@ def _as_solution(gait: Gait):
 
 
 def test_the_assembled_derivatives_are_those_of_automatic_differentiation():
-    """The NLP built from pieces (issue 16): its Jacobian, gradient and Lagrangian Hessian against CasADi's AD of
+    """The NLP built from pieces: its Jacobian, gradient and Lagrangian Hessian against CasADi's AD of
     the whole NLP's f and g (the torque-only NLP on 5 nodes: the surrogate's numeric Hessian has its own test)."""
     import casadi as ca
 
@@ -232,7 +232,7 @@ def test_the_assembled_derivatives_are_those_of_automatic_differentiation():
 
 
 def test_the_saltation_terms_hessian_is_the_derivative_of_the_objectives_gradient():
-    """The full NLP's objective (issue 16): its Lagrangian Hessian at lam_g = 0 (the torques' diagonal and the
+    """The full NLP's objective: its Lagrangian Hessian at lam_g = 0 (the torques' diagonal and the
     surrogate's numeric block, the impact Jacobian solved inside the saltation matrix, derivatives by the
     implicit-function theorem) against central differences of its gradient (CasADi's AD through the solve),
     over the 96 entries the saltation matrix depends on and the torques; zero elsewhere. (The constraints

@@ -1,4 +1,4 @@
-"""One-thread OpenBLAS blocks (issue 16): numpy's and CasADi's pools set to one thread and restored."""
+"""One-thread OpenBLAS blocks: numpy's and CasADi's pools set to one thread and restored."""
 
 import casadi as ca
 import numpy as np

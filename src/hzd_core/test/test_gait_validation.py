@@ -1,4 +1,4 @@
-"""A validated gait at every entry (issue 12, part 2): bad files are refused with a message, never executed.
+"""A validated gait at every entry: bad files are refused with a message, never executed.
 
 The planner's own gaits (AMBER and Atalante, from docs/results) load; each kind of corruption is
 refused with a ``ValueError`` that names it; and property-based fuzzing (hypothesis) of the loader,

@@ -1,5 +1,5 @@
 """Periodic deadlines (one meaning of overrun) and the phase aligner that keeps a tick just after its
-board's packet (issue 17)."""
+board's packet."""
 
 import pytest
 from hypothesis import given, settings

@@ -1,4 +1,4 @@
-"""The recorder keeps what it has when the disk fails (issue 12, part 4).
+"""The recorder keeps what it has when the disk fails.
 
 * a recorder writing onto a small real tmpfs that fills up stops cleanly: no traceback, exit status 1,
   it says how many messages it kept, and every message it kept reads back (after ``--reindex`` once

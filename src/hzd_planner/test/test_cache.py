@@ -1,4 +1,4 @@
-"""The planner's gait cache cannot be poisoned, and a failing disk does not take it down (issue 12, part 3).
+"""The planner's gait cache cannot be poisoned, and a failing disk does not take it down.
 
 The stored gait is a real one (the shipped AMBER (1, 1) gait): an entry must agree with itself on the
 planner's model, so an edited entry is refused also when its hash sidecar is recomputed."""

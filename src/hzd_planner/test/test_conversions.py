@@ -1,4 +1,4 @@
-"""Gait <-> hzd_interfaces/Gait: nothing is lost on the way (issue 13): the wearer, the contact forces,
+"""Gait <-> hzd_interfaces/Gait: nothing is lost on the way: the wearer, the contact forces,
 the planning model's content hash; a message from another machine names a model path that is not here."""
 
 from __future__ import annotations
