@@ -2,13 +2,10 @@
 
 Tick k is due at ``start + k * period`` (absolute deadlines: a late tick does not push the later ones
 back). The thread sleeps until ``busy_wait`` seconds before the deadline and spins for the rest: at
-SCHED_FIFO a sleep wakes 20-60 us late on this VM when it is busy and later when its virtual CPU had
-time to halt (idle: the C reference loop's period p99 was 1.070 ms at 50 us of spinning, 1.008 ms at
-200 us). The default 100 us: with the compiled tick (~30 us instead of ~200) the controller's CPU
-idles most of each period and its wake-ups from a 50 us margin came late (period p99 1.017-1.035 ms,
-idle, in three 130-step demos), 100 us gave 1.0019-1.0021 ms in three, and it still leaves the CPU to
-the simulated board that shares it (at 150 us its round trip p99 rose to 1.26 ms; with the Python tick
-150 us starved the board into a 16 ms silence; the 300 us of before cost a third of a core). At normal
+SCHED_FIFO a sleep wakes tens of microseconds late on a busy virtual machine, and later when its virtual
+CPU had time to halt. The default spin is the shortest that kept the period's p99 within a few
+microseconds of 1 ms with the compiled tick while leaving the CPU to the simulated board that shares it
+(the measurements are in docs/performance.md and CHANGELOG.md). At normal
 priority a sleep can overshoot by a few hundred microseconds. Overruns and skipped ticks are
 ``hzd_core.timing.PeriodicDeadlines``'s, the one definition every loop of the stack uses: a tick
 *overruns* when it finishes after the time the next tick was due; this loop then skips the ticks whose
