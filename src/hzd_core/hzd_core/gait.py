@@ -34,13 +34,13 @@ from __future__ import annotations
 
 import numbers
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import yaml
 
+from hzd_core.files import write_atomic
 from hzd_core.gait_consistency import check_self_consistency
 
 FORMAT_VERSION = 1
@@ -216,13 +216,7 @@ class Gait:
     def save(self, path) -> Path:
         """Write atomically: a reader never sees a half-written gait file."""
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        text = yaml.safe_dump(self.to_dict(relative_to=path.parent), sort_keys=False, width=120)
-        with tempfile.NamedTemporaryFile("w", dir=path.parent, prefix=f".{path.name}.", delete=False) as handle:
-            handle.write(text)
-            temporary = handle.name
-        os.replace(temporary, path)
-        return path
+        return write_atomic(path, yaml.safe_dump(self.to_dict(relative_to=path.parent), sort_keys=False, width=120))
 
     @classmethod
     def load(cls, path) -> Gait:

@@ -24,6 +24,7 @@ import os
 import threading
 from pathlib import Path
 
+from hzd_core.files import write_atomic
 from hzd_core.gait import Gait
 from hzd_core.gait_model_check import check_on_model
 from hzd_core.models import model_digest, model_file_for
@@ -125,9 +126,7 @@ class GaitCache:
         try:
             path = gait.save(self.path_for(key))
             digest = hashlib.sha256(path.read_bytes()).hexdigest()
-            temporary = self.digest_path_for(key).with_suffix(".sha256.tmp")
-            temporary.write_text(digest + "\n")
-            os.replace(temporary, self.digest_path_for(key))
+            write_atomic(self.digest_path_for(key), digest + "\n")
             return path
         except OSError as error:
             log.error("could not cache gait %s in %s: %s", key, self.cache_dir, error)

@@ -17,6 +17,10 @@
     hzd-evaluate sensitivity GAIT.yaml ... --tradeoff docs/results/tradeoff.json --gap docs/results/gap/gap.json \
         [--network docs/results/gap/network/gap.json] --out docs/results/gap   # GSN vs rho vs ||S_e||_2
 
+Every command that runs a study (study, sweep, atalante-gaits, atalante-study, gap, sensitivity,
+first-passage) reports its progress on stderr while it runs: done/total, elapsed, time left; a line
+at most every --progress-every seconds (default 1; 0: one per finished run).
+
 Exit status: 0 on success, 2 for bad arguments or unreadable gait files (with a message saying which), 3 when
 --ray-address is given but Ray is not installed.
 """
@@ -29,6 +33,8 @@ import math
 import shlex
 import sys
 from pathlib import Path
+
+from hzd_core.progress import Progress
 
 
 def _load_gaits(paths):
@@ -103,6 +109,7 @@ def cmd_first_passage(args) -> int:
     summaries = []
     for path, gait in _load_gaits(args.gaits):
         summary = first_passage(gait, engine=args.engine, workers=args.workers, safety=args.safety,
+                                progress=_progress(args),
                                 **_given(args, amplitudes="amplitudes", seeds="seeds", max_steps="max_steps")).summary()
         summary["gait"] = str(path)
         summaries.append(summary)
@@ -117,7 +124,7 @@ def cmd_study(args, argv) -> int:
     config = StudyConfig(steps=args.steps, workers=args.workers, replan=args.replan, num_nodes=args.num_nodes,
                          safety=args.safety, command=_command_line(argv),
                          **_given(args, first_passage_steps="max_steps"))
-    run_study(args.out, config)
+    run_study(args.out, config, progress=_progress(args))
     return 0
 
 
@@ -126,7 +133,7 @@ def cmd_sweep(args, argv) -> int:
 
     config = SweepConfig(workers=args.workers, replan=args.replan, num_nodes=args.num_nodes,
                          command=_command_line(argv), **_given(args, ratios="ratios", max_steps="max_steps"))
-    run_sweep(args.out, config)
+    run_sweep(args.out, config, progress=_progress(args))
     return 0
 
 
@@ -135,7 +142,7 @@ def cmd_atalante_study(args, argv) -> int:
 
     _load_gaits(args.gaits)          # clear message for unreadable files before any simulation
     rows = run_atalante_study(args.gaits, args.out, max_time=args.max_time, workers=args.workers,
-                              command=_command_line(argv))
+                              command=_command_line(argv), progress=_progress(args))
     for row in rows:
         print(json.dumps(row, default=str))
     return 0
@@ -146,7 +153,7 @@ def cmd_atalante_gaits(args) -> int:
 
     weights = [_weight_pair(text) for text in args.weights] if args.weights else STUDY_WEIGHTS
     records = plan_study_gaits(args.out, count=args.subjects, seed=args.seed, time_limit=args.time_limit,
-                               workers=args.workers, weights=weights)
+                               workers=args.workers, weights=weights, progress=_progress(args))
     for record in records:
         print(json.dumps(record, default=str))
     failed = [r for r in records if r["status"] == "failed"]
@@ -207,7 +214,7 @@ def cmd_gap(args, argv) -> int:
                        max_time=args.max_time if args.max_time is not None else defaults.get("max_time"),
                        stale_timeout=args.stale_timeout if args.stale_timeout is not None
                        else defaults.get("stale_timeout"), ray_address=args.ray_address)
-    run_gap_study(args.out, config)
+    run_gap_study(args.out, config, progress=_progress(args))
     return 0
 
 
@@ -219,8 +226,13 @@ def cmd_sensitivity(args, argv) -> int:
         if source is not None and not Path(source).is_file():
             raise ValueError(f"{source}: no such file")
     run_sensitivity_comparison(args.gaits, args.out, tradeoff=args.tradeoff, gap=args.gap, network=args.network,
-                               command=_command_line(argv))
+                               command=_command_line(argv), progress=_progress(args))
     return 0
+
+
+def _progress(args) -> Progress:
+    """The command's progress reporter on stderr (see hzd_core.progress)."""
+    return Progress(f"hzd-evaluate {args.command}", interval=args.progress_every)
 
 
 def _weight_pair(text: str) -> tuple[float, float]:
@@ -253,6 +265,13 @@ def _ratio(text: str) -> float:
     return value
 
 
+def _seconds(text: str) -> float:
+    value = float(text)
+    if not value >= 0 or math.isinf(value):
+        raise argparse.ArgumentTypeError(f"must be a number of seconds >= 0, got {text}")
+    return value
+
+
 def _positive_int(text: str) -> int:
     value = int(text)
     if value < 1:
@@ -263,6 +282,9 @@ def _positive_int(text: str) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hzd-evaluate", description=__doc__.split("\n\n")[0])
     commands = parser.add_subparsers(dest="command", required=True)
+    reported = argparse.ArgumentParser(add_help=False)      # the options of every command that runs a study
+    reported.add_argument("--progress-every", type=_seconds, default=1.0, metavar="SECONDS",
+                          help="at most one progress line on stderr per SECONDS (0: one per finished run)")
 
     run = commands.add_parser("run", help="closed-loop runs of gait files")
     run.add_argument("gaits", nargs="+")
@@ -281,7 +303,8 @@ def build_parser() -> argparse.ArgumentParser:
     poincare.add_argument("--epsilon", type=float, default=1e-6)
     poincare.add_argument("--json", default=None)
 
-    passage = commands.add_parser("first-passage", help="mean steps to failure on rough terrain")
+    passage = commands.add_parser("first-passage", help="mean steps to failure on rough terrain",
+                                  parents=[reported])
     passage.add_argument("gaits", nargs="+")
     passage.add_argument("--amplitudes", type=float, nargs="+", default=None, help="m (default 0.01 0.02 0.03 0.04)")
     passage.add_argument("--seeds", type=int, nargs="+", default=None, help="default 0 1 2 3 4")
@@ -291,7 +314,7 @@ def build_parser() -> argparse.ArgumentParser:
     passage.add_argument("--safety", action="store_true", help="apply the hardware safety clamps")
     passage.add_argument("--json", default=None)
 
-    study = commands.add_parser("study", help="the paper's AMBER-3M experiments: table + figures")
+    study = commands.add_parser("study", help="the paper's AMBER-3M experiments: table + figures", parents=[reported])
     study.add_argument("--out", default="docs/results")
     study.add_argument("--steps", type=_positive_int, default=20)
     study.add_argument("--max-steps", type=_positive_int, default=None, help="first-passage step cap (default 30)")
@@ -300,7 +323,7 @@ def build_parser() -> argparse.ArgumentParser:
     study.add_argument("--replan", action="store_true", help="plan again even if gait files are cached")
     study.add_argument("--safety", action="store_true", help="apply the hardware safety clamps in simulation")
 
-    sweep = commands.add_parser("sweep", help="w2/w1 trade-off sweep and Pareto front")
+    sweep = commands.add_parser("sweep", help="w2/w1 trade-off sweep and Pareto front", parents=[reported])
     sweep.add_argument("--out", default="docs/results")
     sweep.add_argument("--ratios", type=_ratio, nargs="+", default=None,
                        help="w2/w1 values, inf for (0, 1) (default 0 0.003 0.01 0.03 0.1 0.3 1 3 inf)")
@@ -309,7 +332,8 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--num-nodes", type=int, default=None)
     sweep.add_argument("--replan", action="store_true")
 
-    plan = commands.add_parser("atalante-gaits", help="Atalante: plan the study's gaits (wearers x 3 weightings)")
+    plan = commands.add_parser("atalante-gaits", help="Atalante: plan the study's gaits (wearers x 3 weightings)",
+                               parents=[reported])
     plan.add_argument("--out", default="docs/results/atalante/gaits")
     plan.add_argument("--subjects", type=_positive_int, default=6, help="number of random wearers")
     plan.add_argument("--seed", type=int, default=0, help="wearer generator seed")
@@ -317,13 +341,15 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--workers", type=_positive_int, default=1, help="processes (one wearer each)")
     plan.add_argument("--weights", nargs="+", help="W1:W2 pairs (default the paper's 1e-6:0 1e-6:1e6 0:1e6)")
 
-    exo = commands.add_parser("atalante-study", help="Atalante: time to failure vs torque squared per weighting")
+    exo = commands.add_parser("atalante-study", help="Atalante: time to failure vs torque squared per weighting",
+                              parents=[reported])
     exo.add_argument("gaits", nargs="+")
     exo.add_argument("--out", default="docs/results/atalante")
     exo.add_argument("--max-time", type=float, default=20.0)
     exo.add_argument("--workers", type=_positive_int, default=1)
 
-    gap = commands.add_parser("gap", help="the reality gap: survival when the simulated robot differs from the model")
+    gap = commands.add_parser("gap", help="the reality gap: survival when the simulated robot differs from the model",
+                              parents=[reported])
     gap.add_argument("gaits", nargs="+")
     gap.add_argument("--out", default="docs/results/gap")
     gap.add_argument("--seeds", type=_positive_int, default=12, help="seeds per random-axis level (default 12)")
@@ -351,7 +377,8 @@ def build_parser() -> argparse.ArgumentParser:
     gap.add_argument("--protocol", action="store_true",
                      help="with --mismatch: through the driver protocol even with no loss or jitter")
 
-    sens = commands.add_parser("sensitivity", help="gait sensitivity norm vs rho vs ||S_e||_2 against survival")
+    sens = commands.add_parser("sensitivity", help="gait sensitivity norm vs rho vs ||S_e||_2 against survival",
+                               parents=[reported])
     sens.add_argument("gaits", nargs="+")
     sens.add_argument("--out", default="docs/results/gap")
     sens.add_argument("--tradeoff", default=None, help="tradeoff.json of the sweep (rough-terrain survival)")

@@ -25,6 +25,7 @@ from hzd_core.evaluation import figures
 from hzd_core.evaluation.closed_loop import evaluate_gait
 from hzd_core.evaluation.parallel import run_jobs
 from hzd_core.gait import Gait
+from hzd_core.progress import Progress
 
 MAX_TIME = 20.0          # s, the paper's cap
 STUDY_WEIGHTS = ((1e-6, 0.0), (1e-6, 1e6), (0.0, 1e6))     # the paper's Atalante weightings (w1, w2)
@@ -65,7 +66,7 @@ def _plan_subject(index: int, subject: dict, out_dir: str, time_limit: float, we
 
 
 def plan_study_gaits(out_dir, *, count: int = 6, seed: int = 0, time_limit: float = 900.0, workers: int = 1,
-                     weights=STUDY_WEIGHTS) -> list[dict]:
+                     weights=STUDY_WEIGHTS, progress: Progress | None = None) -> list[dict]:
     """Gait files for ``count`` random wearers (``random_subjects(count, seed)``) x ``weights``."""
     from hzd_core.human import random_subjects
 
@@ -75,7 +76,10 @@ def plan_study_gaits(out_dir, *, count: int = 6, seed: int = 0, time_limit: floa
     jobs = [(_plan_subject, dict(index=i, subject=subject, out_dir=str(out_dir), time_limit=time_limit,
                                  weights=weights))
             for i, subject in enumerate(subjects)]
-    records = [record for subject_records in run_jobs(jobs, workers=workers) for record in subject_records]
+    progress = progress or Progress.quiet()
+    progress.start(f"wearers planned ({len(weights)} gaits each)", len(jobs))
+    records = [record for subject_records in run_jobs(jobs, workers=workers, progress=progress)
+               for record in subject_records]
     (Path(out_dir) / "planning.json").write_text(json.dumps(records, indent=1, default=str))
     return records
 
@@ -97,12 +101,14 @@ def _run(path: str, max_time: float) -> dict:
 
 
 def run_atalante_study(gait_files, out_dir, *, max_time: float = MAX_TIME, workers: int = 1,
-                       command: str = "") -> list[dict]:
+                       command: str = "", progress: Progress | None = None) -> list[dict]:
     paths = [str(p) for p in gait_files]
     for path in paths:
         if Gait.load(path).robot != "atalante":
             raise ValueError(f"{path} is not an Atalante gait")
-    rows = run_jobs([(_run, dict(path=p, max_time=max_time)) for p in paths], workers=workers)
+    progress = progress or Progress.quiet()
+    progress.start("runs", len(paths))
+    rows = run_jobs([(_run, dict(path=p, max_time=max_time)) for p in paths], workers=workers, progress=progress)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     groups = defaultdict(list)

@@ -16,6 +16,7 @@ import numpy as np
 
 from hzd_core.evaluation.closed_loop import evaluate_gait
 from hzd_core.evaluation.parallel import run_jobs
+from hzd_core.progress import Progress
 
 DEFAULT_AMPLITUDES = (0.01, 0.02, 0.03, 0.04)   # m
 DEFAULT_SEEDS = (0, 1, 2, 3, 4)
@@ -73,14 +74,19 @@ def _one_run(gait, amplitude, seed, max_steps, engine, controller, safety):
 
 def first_passage(gait, *, amplitudes=DEFAULT_AMPLITUDES, seeds=DEFAULT_SEEDS, max_steps: int = DEFAULT_MAX_STEPS,
                   engine: str = "mujoco", controller: str = "hzd", safety: bool = False,
-                  workers: int = 1) -> FirstPassageResult:
-    """Steps to failure on rough terrain for every amplitude x seed; see the module docstring."""
+                  workers: int = 1, progress: Progress | None = None) -> FirstPassageResult:
+    """Steps to failure on rough terrain for every amplitude x seed; see the module docstring.
+
+    ``progress``: reports the runs as they finish (a phase of its own); nothing by default.
+    """
     amplitudes, seeds = tuple(float(a) for a in amplitudes), tuple(int(s) for s in seeds)
     if not amplitudes or not seeds:
         raise ValueError("give at least one amplitude and one seed")
     jobs = [(_one_run, dict(gait=gait, amplitude=a, seed=s, max_steps=max_steps, engine=engine,
                             controller=controller, safety=safety)) for a in amplitudes for s in seeds]
-    outcomes = run_jobs(jobs, workers=workers)
+    progress = progress or Progress.quiet()
+    progress.start("first-passage runs", len(jobs))
+    outcomes = run_jobs(jobs, workers=workers, progress=progress)
     steps = np.array([o[0] for o in outcomes], dtype=float).reshape(len(amplitudes), len(seeds))
     walked = np.array([o[1] for o in outcomes], dtype=bool).reshape(len(amplitudes), len(seeds))
     cells = [(a, s) for a in amplitudes for s in seeds]

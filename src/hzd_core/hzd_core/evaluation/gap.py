@@ -58,6 +58,7 @@ import numpy as np
 
 from hzd_core.evaluation.closed_loop import evaluate_gait
 from hzd_core.evaluation.results import table_cell as _f  # the tables' number format, short
+from hzd_core.progress import Progress
 
 JOINT_QUANTUM = 2.0 * math.pi / (8192 * 91.4286)   # rad: motor-side encoder through the gear
 PITCH_QUANTUM = 2.0 * math.pi / (8192 * 3.0)       # rad: torso encoder through the 3:1 reduction
@@ -535,7 +536,7 @@ def _load_cache(path: Path) -> dict:
     return cache
 
 
-def _run_all(config: GapConfig, cache_path: Path, log) -> dict:
+def _run_all(config: GapConfig, cache_path: Path, log, progress: Progress) -> dict:
     """Every run of the study not yet in ``gap_runs.jsonl``, on the shared runner (:func:`.parallel.run_cells`:
     local processes or Ray); each run is appended to the file as it finishes, so a stopped study resumes."""
     from hzd_core.evaluation.parallel import run_cells
@@ -546,24 +547,19 @@ def _run_all(config: GapConfig, cache_path: Path, log) -> dict:
     log(f"{len(cache)} runs cached, {len(todo)} to run on {where}")
     cells = [(key, dict(gait_file=a[0], axis=a[1], level=a[2], seed=a[3], steps=config.steps, terrain=config.terrain,
                         max_time=config.max_time, stale_timeout=config.stale_timeout)) for key, a in todo]
-    started = time.perf_counter()
-    done = 0
+    progress.start("runs", len(cells))
     with cache_path.open("a") as handle:
         def report(key, record):
-            nonlocal done
             record["key"] = key
             cache[key] = record
             handle.write(json.dumps(record) + "\n")
             handle.flush()
-            done += 1
-            if done % 50 == 0 or done == len(todo):
-                log(f"  {done}/{len(todo)} runs, {time.perf_counter() - started:.0f} s")
 
-        run_cells(_gap_job, cells, report, workers=config.workers, ray_address=config.ray_address)
+        run_cells(_gap_job, cells, report, workers=config.workers, ray_address=config.ray_address, progress=progress)
     return cache
 
 
-def run_gap_study(out_dir, config: GapConfig, *, log=print) -> dict:
+def run_gap_study(out_dir, config: GapConfig, *, log=print, progress: Progress | None = None) -> dict:
     """Run (or resume) the study and write ``gap.json``, ``gap.md`` and the figures into ``out_dir``."""
     from hzd_core.gait import Gait
 
@@ -582,7 +578,7 @@ def run_gap_study(out_dir, config: GapConfig, *, log=print) -> dict:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
-    cache = _run_all(config, out_dir / "gap_runs.jsonl", log)
+    cache = _run_all(config, out_dir / "gap_runs.jsonl", log, progress or Progress.quiet())
     if robots == {"atalante"}:
         from hzd_core.evaluation.gap_groups import write_group_report
 

@@ -20,14 +20,13 @@ only then).
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import time
 import traceback
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from hzd_core.evaluation.parallel import run_cells
+from hzd_core.files import write_atomic
 
 FAILURES_FILE = "failures.json"
 INDEX_FILE = "library.json"
@@ -96,11 +95,7 @@ def _record(cell, status, started, **extra) -> dict:
 
 
 def _write_json_atomic(path: Path, data) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.NamedTemporaryFile("w", dir=path.parent, prefix=f".{path.name}.", delete=False) as handle:
-        json.dump(data, handle, indent=1, default=str)
-        temporary = handle.name
-    os.replace(temporary, path)
+    write_atomic(path, json.dumps(data, indent=1, default=str))
 
 
 def _read_json(path: Path, default):

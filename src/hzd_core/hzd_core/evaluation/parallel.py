@@ -13,6 +13,9 @@ pool, or on a Ray cluster.
   no state). A cell that raises -- or whose worker process or Ray task dies -- goes to
   ``failed(key, error)``; without that callback the error propagates.
 
+Both take an optional :class:`hzd_core.progress.Progress`, advanced once per finished job or cell
+(failed ones too), in the calling process: the caller starts its phase, the runner counts.
+
 ``ray_address``: ``"local"`` starts a private single-machine cluster on the loopback interface without
 the dashboard (tests, laptops); anything else (``"auto"``, ``"ray://host:10001"``) connects to an
 existing cluster. ``ray`` is imported only then (``ros2_ws/requirements.txt`` pins it; it is not
@@ -23,7 +26,9 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Iterable
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, as_completed, wait
+
+from hzd_core.progress import Progress
 
 RAY_MISSING = ("--ray-address needs the 'ray' package, which is not installed in this environment "
                "(pip install 'ray[default]'); without it, use --workers N for local processes")
@@ -38,32 +43,51 @@ def _call(job):
     return function(**kwargs)
 
 
-def run_jobs(jobs: list, *, workers: int = 1) -> list:
+def run_jobs(jobs: list, *, workers: int = 1, progress: Progress | None = None) -> list:
     """Results of ``function(**kwargs)`` for every job, in order."""
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
+    finished = progress.advance if progress is not None else _ignore
     if workers == 1 or len(jobs) <= 1:
-        return [_call(job) for job in jobs]
+        results = []
+        for job in jobs:
+            results.append(_call(job))
+            finished()
+        return results
     with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
-        return list(pool.map(_call, jobs, chunksize=1))
+        futures = [pool.submit(_call, job) for job in jobs]
+        for _ in as_completed(futures):
+            finished()
+        return [future.result() for future in futures]
+
+
+def _ignore(*_) -> None:
+    pass
 
 
 def run_cells(function: Callable, cells: Iterable[tuple], report: Callable, *, workers: int = 1,
-              ray_address: str | None = None, failed: Callable | None = None) -> int:
+              ray_address: str | None = None, failed: Callable | None = None,
+              progress: Progress | None = None) -> int:
     """``function(**kwargs)`` for every ``(key, kwargs)`` in ``cells``; see the module. Returns how many ran."""
     cells = list(cells)
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
+    finished = progress.advance if progress is not None else _ignore
+
+    def on_result(key, result):
+        report(key, result)
+        finished()
 
     def on_error(key, error):
         if failed is None:
             raise error
         failed(key, error)
+        finished()
 
     if not cells:
         return 0
     if ray_address:
-        _run_ray(function, cells, report, on_error, ray_address)
+        _run_ray(function, cells, on_result, on_error, ray_address)
     elif workers == 1 or len(cells) == 1:
         for key, kwargs in cells:
             try:
@@ -71,7 +95,7 @@ def run_cells(function: Callable, cells: Iterable[tuple], report: Callable, *, w
             except Exception as error:       # noqa: BLE001 -- the caller's callback decides
                 on_error(key, error)
                 continue
-            report(key, result)
+            on_result(key, result)
     else:
         with ProcessPoolExecutor(max_workers=min(workers, len(cells))) as pool:
             pending = {pool.submit(function, **kwargs): key for key, kwargs in cells}
@@ -84,7 +108,7 @@ def run_cells(function: Callable, cells: Iterable[tuple], report: Callable, *, w
                     except Exception as error:   # the cell raised or its worker process died  # noqa: BLE001
                         on_error(key, error)
                         continue
-                    report(key, result)
+                    on_result(key, result)
     return len(cells)
 
 
@@ -99,7 +123,7 @@ def ray_init(address: str):
     return ray
 
 
-def _run_ray(function, cells, report, on_error, address) -> None:
+def _run_ray(function, cells, on_result, on_error, address) -> None:
     ray = ray_init(address)
     try:
         remote = ray.remote(_call)
@@ -113,6 +137,6 @@ def _run_ray(function, cells, report, on_error, address) -> None:
                 except Exception as error:   # the cell raised, or its task or node died  # noqa: BLE001
                     on_error(key, error)
                     continue
-                report(key, result)
+                on_result(key, result)
     finally:
         ray.shutdown()

@@ -32,6 +32,7 @@ import numpy as np
 
 from hzd_core.evaluation.gap import wilson_interval
 from hzd_core.evaluation.results import table_cell as _f  # the tables' number format, short
+from hzd_core.progress import Progress
 
 MEASURES = ("saltation_norm", "spectral_radius", "gait_sensitivity_norm")
 LABELS = {"saltation_norm": r"planned $\|S_e\|_2$", "spectral_radius": r"Poincare $\rho$ (ideal loop)",
@@ -175,7 +176,8 @@ def _round(value, digits=3):
 
 # ---------------------------------------------------------------------- the comparison
 def run_sensitivity_comparison(gait_files, out_dir, *, tradeoff=None, gap=None, network=None, command: str = "",
-                               log=print) -> dict:
+                               log=print, progress: Progress | None = None) -> dict:
+    progress = progress or Progress.quiet()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "sensitivity.json"
@@ -183,7 +185,11 @@ def run_sensitivity_comparison(gait_files, out_dir, *, tradeoff=None, gap=None, 
     cache = previous.get("measures", {})
     started = time.perf_counter()
     log(f"gait sensitivity norms of {len(gait_files)} gait(s) ({len(cache)} cached)")
-    measures = {Path(f).name: gait_measures(f, cache, log) for f in gait_files}
+    progress.start("gaits measured", len(gait_files))
+    measures = {}
+    for gait_file in gait_files:
+        measures[Path(gait_file).name] = gait_measures(gait_file, cache, log)
+        progress.advance()
     sources = {name: json.loads(Path(p).read_text()) if p else None
                for name, p in (("tradeoff", tradeoff), ("gap", gap), ("network", network))}
     outcomes = {"terrain": terrain_outcomes(sources["tradeoff"] or {}),

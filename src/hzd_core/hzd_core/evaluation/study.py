@@ -32,6 +32,7 @@ from hzd_core.evaluation.first_passage import DEFAULT_AMPLITUDES, DEFAULT_MAX_ST
 from hzd_core.evaluation.parallel import run_jobs
 from hzd_core.evaluation.poincare import StepFailed, poincare_analysis
 from hzd_core.gait import Gait
+from hzd_core.progress import Progress
 
 AMBER_WEIGHTS = ((1.0, 0.0), (1.0, 1.0), (0.0, 1.0))
 TERRAINS = (
@@ -159,13 +160,15 @@ def _first_passage(gait, config):
     return result.summary()
 
 
-def run_study(out_dir, config: StudyConfig | None = None, *, log=print) -> dict:
+def run_study(out_dir, config: StudyConfig | None = None, *, log=print, progress: Progress | None = None) -> dict:
     """Run everything and write the report; returns the JSON-able results (also ``results.json``)."""
     config = config or StudyConfig()
+    progress = progress or Progress.quiet()
     out_dir = Path(out_dir)
     gait_dir = out_dir / "gaits"
     started = time.perf_counter()
     entries = []
+    progress.start("gaits planned or loaded", len(config.weights))
     for w1, w2 in config.weights:
         gait = plan_or_load(gait_dir, w1, w2, num_nodes=config.num_nodes, replan=config.replan)
         entry = GaitEntry(gait_label(w1, w2), w1, w2, gait_file_name("amber3m", w1, w2, config.num_nodes),
@@ -174,6 +177,7 @@ def run_study(out_dir, config: StudyConfig | None = None, *, log=print) -> dict:
         entries.append((entry, gait))
         log(f"gait {entry.label}: ||S_e||_2 = {gait.metrics.get('saltation_norm', float('nan')):.4g}, "
             f"torque cost = {gait.metrics.get('torque_cost', float('nan')):.4g}")
+        progress.advance()
     planned = time.perf_counter() - started
 
     terrain_runs = _terrain_runs(config)
@@ -192,7 +196,8 @@ def run_study(out_dir, config: StudyConfig | None = None, *, log=print) -> dict:
         jobs.append((_first_passage, dict(gait=gait, config=config)))
         keys.append((index, "first_passage", ""))
     log(f"running {len(jobs)} jobs on {config.workers} worker(s)")
-    outcomes = run_jobs(jobs, workers=config.workers)
+    progress.start("runs", len(jobs))
+    outcomes = run_jobs(jobs, workers=config.workers, progress=progress)
     simulated_steps, simulation_wall = 0, 0.0
     for (index, kind, label), outcome in zip(keys, outcomes, strict=True):
         entry = entries[index][0]

@@ -23,6 +23,7 @@ from hzd_core.evaluation.first_passage import DEFAULT_AMPLITUDES, DEFAULT_MAX_ST
 from hzd_core.evaluation.parallel import run_jobs
 from hzd_core.evaluation.poincare import StepFailed, poincare_analysis
 from hzd_core.evaluation.study import plan_or_load
+from hzd_core.progress import Progress
 
 DEFAULT_RATIOS = (0.0, 0.003, 0.01, 0.03, 0.1, 0.3, 1.0, 3.0, math.inf)
 
@@ -100,11 +101,13 @@ def recommend(points: list[dict], front: list[int]) -> tuple[int | None, str]:
     return choice, reason
 
 
-def run_sweep(out_dir, config: SweepConfig | None = None, *, log=print) -> dict:
+def run_sweep(out_dir, config: SweepConfig | None = None, *, log=print, progress: Progress | None = None) -> dict:
     config = config or SweepConfig()
+    progress = progress or Progress.quiet()
     out_dir = Path(out_dir)
     started = time.perf_counter()
     gaits, failed = [], []
+    progress.start("gaits planned or loaded", len(config.ratios))
     for ratio in config.ratios:
         w1, w2 = weights_of(ratio)
         try:
@@ -113,9 +116,11 @@ def run_sweep(out_dir, config: SweepConfig | None = None, *, log=print) -> dict:
         except RuntimeError as error:
             failed.append({"ratio": _label(ratio), "error": str(error)})
             log(f"ratio {_label(ratio)}: {error}")
+        progress.advance()
     # one weighting per job keeps every worker busy (a weighting's runs take about the same time)
     jobs = [(_evaluate_weighting, dict(gait=gait, ratio=ratio, config=config)) for ratio, gait in gaits]
-    points = run_jobs(jobs, workers=config.workers)
+    progress.start("weightings evaluated", len(jobs))
+    points = run_jobs(jobs, workers=config.workers, progress=progress)
     front = pareto_front(points)
     choice, reason = recommend(points, front)
     wall = time.perf_counter() - started

@@ -21,10 +21,10 @@ import fcntl
 import hashlib
 import os
 import subprocess
-import tempfile
 from functools import lru_cache
 from pathlib import Path
 
+from hzd_core.files import new_file_beside
 from hzd_core.native import layout
 
 SOURCE_DIR = Path(__file__).resolve().parent
@@ -76,8 +76,7 @@ def library_path() -> Path:
 
 def _compile(target: Path) -> None:
     c_files = [str(path) for path in sources() if path.suffix == ".c"]
-    handle, partial = tempfile.mkstemp(dir=target.parent, suffix=".so.partial")
-    os.close(handle)
+    partial = new_file_beside(target, ".so.partial")   # readable by whoever shares the cache, as the umask says
     try:
         result = subprocess.run([*COMPILE, "-o", partial, *c_files, *LINK], capture_output=True, text=True)
     except FileNotFoundError:

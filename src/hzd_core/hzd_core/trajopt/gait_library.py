@@ -35,6 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hzd_core.files import write_atomic
+
 FORMAT = "hzd-gait-library 1"
 LEGACY_FORMATS = {"hzd-atalante-gait-library 1": "atalante"}     # read (as that robot's), never written
 KINDS = ("full", "torque")
@@ -213,12 +215,7 @@ class GaitLibrary:
         return buffer.getvalue()
 
     def save(self, path) -> Path:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        temporary = path.with_name(f".{path.name}.tmp")
-        temporary.write_bytes(self.to_bytes())
-        os.replace(temporary, path)
-        return path
+        return write_atomic(path, self.to_bytes())
 
     # ------------------------------------------------------------------ lookup
     def candidates(self, problem, subject: dict | None, targets: dict):

@@ -31,12 +31,13 @@ import hashlib
 import json
 import logging
 import os
-import tempfile
 import time
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import casadi as ca
+
+from hzd_core.files import new_file_beside
 
 FORMAT = "hzd-nlp-cache 1"
 ENVIRONMENT_VARIABLE = "HZD_NLP_CACHE_DIR"
@@ -105,7 +106,7 @@ def store(key: str, functions: dict, metadata: dict, directory: Path | None = No
     try:
         directory.mkdir(parents=True, exist_ok=True)
         payload_file, header_file = directory / f"{key}.casadi", directory / f"{key}.json"
-        temporary = _temporary(directory, payload_file.name)
+        temporary = new_file_beside(payload_file)
         writer = ca.FileSerializer(str(temporary))
         for function in functions.values():
             writer.pack(function)
@@ -115,7 +116,7 @@ def store(key: str, functions: dict, metadata: dict, directory: Path | None = No
                   "payload_bytes": len(payload), "payload_sha256": hashlib.sha256(payload).hexdigest(),
                   "metadata": metadata}
         os.replace(temporary, payload_file)
-        temporary = _temporary(directory, header_file.name)
+        temporary = new_file_beside(header_file)
         temporary.write_text(json.dumps(header))
         os.replace(temporary, header_file)
         temporary = None
@@ -185,13 +186,6 @@ def _build_lock(directory: Path, key: str):
     finally:
         if handle is not None:
             handle.close()                             # releases the lock
-
-
-def _temporary(directory: Path, name: str) -> Path:
-    handle, path = tempfile.mkstemp(dir=directory, prefix=f".{name}.", suffix=".tmp")
-    os.fchmod(handle, 0o644)           # readable like any cache file (mkstemp makes it private)
-    os.close(handle)
-    return Path(path)
 
 
 def _prune(directory: Path) -> None:
