@@ -7,21 +7,23 @@
   <maintainer email="dev@hzd-stack.invalid">HZD stack developers</maintainer>
   <license>Apache-2.0</license>
 
+  <buildtool_depend>python3-setuptools</buildtool_depend>
+
   <exec_depend>hzd_core</exec_depend>
-  <exec_depend>rclpy</exec_depend>
+  <exec_depend>hzd_ros</exec_depend>
   <exec_depend>hzd_interfaces</exec_depend>
-  <exec_depend>sensor_msgs</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>hzd_logging</exec_depend>
   <exec_depend>hzd_planner</exec_depend>
   <exec_depend>hzd_controller</exec_depend>
-  <exec_depend>hzd_ros</exec_depend>
+  <exec_depend>hzd_logging</exec_depend>
   <exec_depend>amber_driver</exec_depend>
   <exec_depend>atalante_driver</exec_depend>
+  <exec_depend>rclpy</exec_depend>
   <exec_depend>action_msgs</exec_depend>
-  <test_depend>python3-pytest</test_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <!-- hzd-launch: finds the launch files in the package share and reads them -->
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
 
   <export>
     <build_type>ament_python</build_type>

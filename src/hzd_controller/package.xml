@@ -7,23 +7,29 @@
   <maintainer email="dev@hzd-stack.invalid">HZD stack developers</maintainer>
   <license>Apache-2.0</license>
 
+  <buildtool_depend>python3-setuptools</buildtool_depend>
+
   <exec_depend>hzd_core</exec_depend>
   <exec_depend>hzd_ros</exec_depend>
-  <exec_depend>rclpy</exec_depend>
   <exec_depend>hzd_interfaces</exec_depend>
   <!-- hzd_planner.conversions: hzd_interfaces/Gait -> hzd_core Gait for controller/gait -->
   <exec_depend>hzd_planner</exec_depend>
+  <!-- hardware:=amber_udp (the default) is amber_driver's plugin (hzd_hardware entry point), run in this process -->
+  <exec_depend>amber_driver</exec_depend>
+  <exec_depend>atalante_driver</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
-  <exec_depend>builtin_interfaces</exec_depend>
-  <!-- hardware:=amber_udp (the default) runs the AMBER driver in this process -->
-  <exec_depend>amber_driver</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>atalante_driver</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
+
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
+  <test_depend>python3-yaml</test_depend>
+  <test_depend>lifecycle_msgs</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

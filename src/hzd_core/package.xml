@@ -7,16 +7,21 @@
   <maintainer email="dev@hzd-stack.invalid">HZD stack developers</maintainer>
   <license>Apache-2.0</license>
 
+  <buildtool_depend>python3-setuptools</buildtool_depend>
+
   <exec_depend>python3-numpy</exec_depend>
-  <!-- casadi, mujoco, pinocchio (pip: pin), ray: from PyPI via ros2_ws/requirements.txt -->
+  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-scipy</exec_depend>
-  <exec_depend>casadi</exec_depend>
-  <exec_depend>mujoco</exec_depend>
+  <exec_depend>casadi-pip</exec_depend>
+  <exec_depend>python3-mujoco-pip</exec_depend>
   <exec_depend>pinocchio</exec_depend>
-  <exec_depend>python3-ray</exec_depend>
+  <!-- the compiled tick (native/) is built at first use and links zlib (crc32) -->
+  <exec_depend>zlib</exec_depend>
+  <!-- ray (hzd-library on a Ray cluster, optional) has no rosdep key: ros2_ws/requirements.txt installs it -->
+
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -7,24 +7,29 @@
   <maintainer email="dev@hzd-stack.invalid">HZD stack developers</maintainer>
   <license>Apache-2.0</license>
 
+  <buildtool_depend>python3-setuptools</buildtool_depend>
+
   <exec_depend>hzd_core</exec_depend>
-  <exec_depend>rclpy</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
-  <!-- foxglove-sdk from PyPI (ros2_ws/requirements.txt): the Foxglove WebSocket server -->
-  <exec_depend>python3-foxglove-sdk</exec_depend>
-  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>hzd_interfaces</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- mcap and mcap-ros2-support come from PyPI (ros2_ws/requirements.txt) -->
-  <exec_depend>python3-mcap</exec_depend>
-  <exec_depend>python3-mcap-ros2</exec_depend>
+  <!-- mcap_ros2; its pip package brings mcap and zstandard, which have no rosdep key of their own -->
+  <exec_depend>mcap-ros2-support</exec_depend>
+  <!-- foxglove-sdk (the Foxglove WebSocket server) has no rosdep key: ros2_ws/requirements.txt installs it -->
+
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
+  <!-- the bags are read back with rosbags, a reader that is not ours -->
+  <test_depend>python3-rosbags-pip</test_depend>
+  <test_depend>std_msgs</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
