@@ -27,10 +27,10 @@ from hzd_core.evaluation.gap import (  # noqa: E402
     evaluate_gap,
     plan_jobs,
     return_map_slope,
-    run_gap_study,
     run_key,
     wilson_interval,
 )
+from hzd_core.evaluation.gap_study import run_gap_study  # noqa: E402
 from hzd_core.gait import Gait  # noqa: E402
 from hzd_core.sim.terrain import Terrain  # noqa: E402
 

@@ -314,7 +314,8 @@ def test_the_driver_takes_the_controllers_stale_limit(gait):
 
 def test_the_study_runs_the_network_axes_and_reports_them(tmp_path):
     committed_file(TORQUE_GAIT)
-    from hzd_core.evaluation.gap import GapConfig, run_gap_study
+    from hzd_core.evaluation.gap import GapConfig
+    from hzd_core.evaluation.gap_study import run_gap_study
 
     config = GapConfig(gaits=(str(TORQUE_GAIT),), axes=("protocol", "loss"), seeds=1, steps=1, poincare=False)
     report = run_gap_study(tmp_path, config, log=lambda _: None)

@@ -171,8 +171,8 @@ def cmd_gap(args, argv) -> int:
         evaluate_gap,
         network_summary,
         return_map_slope,
-        run_gap_study,
     )
+    from hzd_core.evaluation.gap_study import run_gap_study
 
     gaits = _load_gaits(args.gaits)
     if args.mismatch is not None:

@@ -34,9 +34,9 @@ of the result come from the state the controller saw.
 
 Not built: mismatch in the exact hybrid engine.
 
-:func:`run_gap_study` is the study of ``hzd-evaluate gap``: per gait, a survival curve (runs that
-walked the step cap, Wilson 95 % intervals) against each axis and the combination (every axis at
-once, the network included), a first-order measure under mismatch (the fitted step-to-step slope of
+:func:`hzd_core.evaluation.gap_study.run_gap_study` is the study of ``hzd-evaluate gap``: per gait, a
+survival curve (runs that walked the step cap, Wilson 95 % intervals) against each axis and the
+combination (every axis at once, the network included), a first-order measure under mismatch (the fitted step-to-step slope of
 the post-impact hip velocity, see :func:`return_map_slope`), JSON, Markdown and figures; resumable
 through ``gap_runs.jsonl``. The runs go through :func:`.parallel.run_cells`: local processes
 (``workers``) or a Ray cluster (``ray_address``), each appended to the cache as it finishes. A study
@@ -48,7 +48,6 @@ from __future__ import annotations
 
 import json
 import math
-import platform
 import time
 from collections import deque
 from dataclasses import asdict, dataclass, fields, replace
@@ -557,55 +556,6 @@ def _run_all(config: GapConfig, cache_path: Path, log, progress: Progress) -> di
 
         run_cells(_gap_job, cells, report, workers=config.workers, ray_address=config.ray_address, progress=progress)
     return cache
-
-
-def run_gap_study(out_dir, config: GapConfig, *, log=print, progress: Progress | None = None) -> dict:
-    """Run (or resume) the study and write ``gap.json``, ``gap.md`` and the figures into ``out_dir``."""
-    from hzd_core.gait import Gait
-
-    if not config.gaits:
-        raise ValueError("no gait files given")
-    for axis in config.axes:
-        if axis not in AXES:
-            raise ValueError(f"unknown mismatch axis {axis!r}; expected one of {sorted(AXES)}")
-    gaits = {str(path): Gait.load(path) for path in config.gaits}
-    robots = {gait.robot for gait in gaits.values()}
-    if len(robots) > 1 or not robots <= {"amber3m", "atalante"}:
-        raise ValueError(f"the gap study runs AMBER-3M or Atalante gaits, one robot per study; got {sorted(robots)}")
-    for axis in config.axes:
-        for level in config.axis_levels(axis):
-            axis_mismatch(axis, level)          # a bad level (or severity) fails now, not in a worker
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    started = time.perf_counter()
-    cache = _run_all(config, out_dir / "gap_runs.jsonl", log, progress or Progress.quiet())
-    if robots == {"atalante"}:
-        from hzd_core.evaluation.gap_groups import write_group_report
-
-        return write_group_report(out_dir, cache, config, gaits, started=started, runs_wall=time.perf_counter()
-                                  - started, log=log)
-    runs_wall = time.perf_counter() - started
-    measures_path = out_dir / "gap_measures.json"
-    measures = json.loads(measures_path.read_text()) if measures_path.is_file() else {}
-    for path in config.gaits:
-        name = Path(path).name
-        entry = measures.setdefault(name, {})
-        if "push" not in entry:
-            entry["push"] = _push_job(path)
-        if config.poincare and "poincare" not in entry:
-            log(f"Poincare analysis of {name}")
-            entry["poincare"] = _poincare_job(path)
-        measures_path.write_text(json.dumps(measures, indent=1))
-    report = summarise(cache, config, gaits, measures)
-    report["timing"] = {"study_wall_s": round(time.perf_counter() - started, 1), "runs_wall_s": round(runs_wall, 1),
-                        "simulated_run_wall_s": round(sum(r["wall_time"] for r in _selected(cache, config)), 1)}
-    report["machine"] = (f"{platform.node()} ({platform.processor() or platform.machine()}, "
-                         f"{__import__('os').cpu_count()} cores), Python {platform.python_version()}")
-    (out_dir / "gap.json").write_text(json.dumps(report, indent=1))
-    write_figures(out_dir, report)
-    (out_dir / "gap.md").write_text(markdown(report))
-    log(f"gap study done in {report['timing']['study_wall_s']} s: {out_dir / 'gap.md'}")
-    return report
 
 
 def _selected(cache: dict, config: GapConfig) -> list[dict]:

@@ -6,7 +6,7 @@ wearers and seeds instead: per (axis, level) the survival (did not fail before t
 Wilson 95 % interval and the steps before failure (mean, standard error), per axis the levels pooled
 with Fisher's exact test between every two weightings, and the same restricted to the wearers for
 whom every weighting walks the nominal model (so that a gait's nominal margin is not counted as
-robustness to the gap). Written by :func:`hzd_core.evaluation.gap.run_gap_study` when every gait of
+robustness to the gap). Written by :func:`hzd_core.evaluation.gap_study.run_gap_study` when every gait of
 the study is an Atalante gait: ``gap.json``, ``gap.md``, ``gap_survival.png``, ``gap_steps.png``.
 """
 
