@@ -36,13 +36,12 @@ Not built: mismatch in the exact hybrid engine.
 
 :func:`hzd_core.evaluation.gap_study.run_gap_study` is the study of ``hzd-evaluate gap``: per gait, a
 survival curve (runs that walked the step cap, Wilson 95 % intervals) against each axis and the
-combination (every axis at once, the network included), a first-order measure under mismatch (the
-fitted step-to-step slope of the post-impact hip velocity, see :func:`return_map_slope`), JSON, Markdown and figures; resumable
-through ``gap_runs.jsonl``. The runs go through :func:`.parallel.run_cells`: local processes
-(``workers``) or a Ray cluster (``ray_address``), each appended to the cache as it finishes. A study
-of Atalante gaits (one file per wearer and weighting, time-capped) is reported per weighting, pooled
-over the wearers (:mod:`.gap_groups`).
-"""
+combination (every axis at once, the network included), a first-order measure under mismatch (the fitted
+step-to-step slope of the post-impact hip velocity, see :func:`return_map_slope`), JSON, Markdown and
+figures; resumable through ``gap_runs.jsonl``. The runs go through :func:`.parallel.run_cells`: local
+processes (``workers``) or a Ray cluster (``ray_address``), each appended to the cache as it finishes. A
+study of Atalante gaits (one file per wearer and weighting, time-capped) is reported per weighting,
+pooled over the wearers (:mod:`.gap_groups`). """
 
 from __future__ import annotations
 
