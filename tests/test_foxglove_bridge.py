@@ -20,16 +20,14 @@ import subprocess
 import time
 
 import pytest
-import rclpy
 from rcl_interfaces.srv import GetParameters, SetParameters
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter as RosParameter
 from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from std_msgs.msg import String, UInt32
 from std_srvs.srv import Trigger
-from support import DEMO_STALE_TIMEOUT, REPO, python_module, ros_environment
+from support import DEMO_STALE_TIMEOUT, REPO, python_module
 
 from hzd_controller.parameters import RUNTIME
 from hzd_core.udp import free_udp_port
@@ -276,18 +274,6 @@ class FoxgloveClient:
              "schemaEncoding": "ros2msg", "schema": "string data"}]}))
         self.ws.send(struct.pack("<BI", 0x01, channel_id) + serialize_message(message))
 
-
-@pytest.fixture
-def graph():
-    context = rclpy.context.Context()
-    rclpy.init(context=context, domain_id=int(ros_environment()["ROS_DOMAIN_ID"]))
-    node = rclpy.create_node("foxglove_steering_test", context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    yield node, executor
-    executor.remove_node(node)
-    node.destroy_node()
-    rclpy.shutdown(context=context)
 
 
 def ros_parameter(node, executor, name: str):

@@ -10,32 +10,18 @@ its loop never leaves ``walking``.
 from __future__ import annotations
 
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from lifecycle_clients import LifecycleClient
 from lifecycle_msgs.msg import State, Transition
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import UInt32
-from support import DEMO_STALE_TIMEOUT, REPO, python_module, ros_environment
+from support import DEMO_STALE_TIMEOUT, REPO, python_module
 
 from hzd_core.udp import free_udp_port
 
 GAIT = REPO / "docs" / "results" / "gaits" / "amber3m_w1_1_w2_1.yaml"
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-
-@pytest.fixture
-def graph():
-    context = rclpy.context.Context()
-    rclpy.init(context=context, domain_id=int(ros_environment()["ROS_DOMAIN_ID"]))
-    node = rclpy.create_node("lifecycle_abuser", context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    yield node, executor
-    executor.remove_node(node)
-    node.destroy_node()
-    rclpy.shutdown(context=context)
 
 
 NODES = {

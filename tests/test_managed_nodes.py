@@ -20,7 +20,6 @@ from lifecycle_msgs.msg import State, Transition  # noqa: E402
 from lifecycle_msgs.srv import ChangeState, GetState  # noqa: E402
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
 from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters, SetParameters  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 
 from hzd_core.udp import free_udp_port  # noqa: E402
 
@@ -28,15 +27,8 @@ GAIT = REPO / "docs" / "results" / "gaits" / "amber3m_w1_1_w2_1.yaml"
 
 
 @pytest.fixture
-def client():
-    context = rclpy.context.Context()
-    rclpy.init(context=context, domain_id=int(ros_environment()["ROS_DOMAIN_ID"]))
-    node = rclpy.create_node("managed_nodes_test", context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    yield node, executor
-    node.destroy_node()
-    rclpy.shutdown(context=context)
+def client(graph):
+    return graph
 
 
 def call(client, service_type, name: str, request, timeout: float = 30.0):
