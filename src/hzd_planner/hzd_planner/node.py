@@ -32,13 +32,11 @@ import sys
 import threading
 import time
 
-import rclpy
 from hzd_ros.parameters import check_changes, declare_parameters
-from hzd_ros.spinning import spin_until_shutdown
-from hzd_ros.startup import USAGE_ERROR, help_text, init_ros, wants_help
+from hzd_ros.startup import run_node
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
@@ -272,27 +270,9 @@ SUMMARY = ("plans robust HZD gaits on request: the plan_gait action and service 
 
 
 def main(args=None) -> int:
-    node = None
-    try:
-        if wants_help(args):
-            print(help_text("planner_node", SUMMARY, PARAMETERS), end="")
-            return 0
-        init_ros(args)
-        node = PlannerNode()
-        executor = MultiThreadedExecutor(num_threads=node.executor_threads)
-        executor.add_node(node)
-        spin_until_shutdown(node, executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as error:                 # a bad parameter or command line: say which, no traceback
-        print(f"planner_node: {error}", file=sys.stderr, flush=True)
-        return USAGE_ERROR
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node("planner_node", PlannerNode, summary=SUMMARY, specs=PARAMETERS, args=args,
+                    make_executor=lambda node: MultiThreadedExecutor(num_threads=node.executor_threads),
+                    stop=PlannerNode.close)
 
 
 if __name__ == "__main__":

@@ -62,10 +62,11 @@ def init_ros(args=None) -> None:
         raise ValueError(command_line_error(error)) from None
 
 
-def run_managed_node(program: str, make_node, *, summary: str, specs, args=None) -> int:
-    """A managed node's ``main``: ``--help``; the node made, configured and activated when its
-    ``autostart`` parameter says so (a failed transition: exit 2 with the reason); spin until SIGINT;
-    then :meth:`stop` (drives disabled, resources released)."""
+def run_node(program: str, make_node, *, summary: str, specs, args=None, start=None, make_executor=None,
+             stop=None) -> int:
+    """A node's ``main``: ``--help``; the node made, then ``start(node)``; spin (on ``make_executor(node)``
+    when given) until SIGINT; then ``stop(node)`` (default ``node.stop()``). Exit status 2 and one line for
+    a bad command line, parameter, file or socket."""
     node = None
     try:
         if wants_help(args):
@@ -73,9 +74,12 @@ def run_managed_node(program: str, make_node, *, summary: str, specs, args=None)
             return 0
         init_ros(args)
         node = make_node()
-        if node.parameters.get("autostart"):
-            autostart(node)
-        spin_until_shutdown(node)
+        if start is not None:
+            start(node)
+        executor = make_executor(node) if make_executor is not None else None
+        if executor is not None:
+            executor.add_node(node)
+        spin_until_shutdown(node, executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass                                     # stopped before the spin began
     except (ValueError, OSError) as error:       # bad parameters, files, sockets: say so, exit non-zero
@@ -83,10 +87,22 @@ def run_managed_node(program: str, make_node, *, summary: str, specs, args=None)
         return USAGE_ERROR
     finally:
         if node is not None:
-            node.stop()
+            (stop or type(node).stop)(node)
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def run_managed_node(program: str, make_node, *, summary: str, specs, args=None) -> int:
+    """A managed node's ``main``: :func:`run_node`, configured and activated at start when its
+    ``autostart`` parameter says so (a failed transition: exit 2 with the reason); :meth:`stop` at the
+    end disables the drives and releases what configure acquired."""
+    return run_node(program, make_node, summary=summary, specs=specs, args=args, start=autostart_if_asked)
+
+
+def autostart_if_asked(node) -> None:
+    if node.parameters.get("autostart"):
+        autostart(node)
 
 
 def autostart(node) -> None:
