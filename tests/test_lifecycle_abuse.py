@@ -65,12 +65,15 @@ def test_a_walking_controller_refuses_every_unavailable_transition_and_keeps_wal
         "amber_driver.sim_board", "--board-port", board_port, "--driver-port", driver_port, "--initial-gait", GAIT,
         "--summary", tmp_path / "sim.json"))
     node, executor = graph
-    steps, modes = [0], set()
+    steps, modes, reasons = [0], set(), set()
     node.create_subscription(UInt32, "/controller/step_count", lambda m: steps.__setitem__(0, m.data), LATCHED)
 
     def on_diagnostics(message):
-        modes.update(item.value for status in message.status if status.name == "/controller: control loop"
-                     for item in status.values if item.key == "mode")
+        for status in message.status:
+            if status.name == "/controller: control loop":
+                values = {item.key: item.value for item in status.values}
+                modes.add(values.get("mode", ""))
+                reasons.add(values.get("reason", ""))
 
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
 
@@ -80,7 +83,7 @@ def test_a_walking_controller_refuses_every_unavailable_transition_and_keeps_wal
             if steps[0] >= count or not controller.running or "damping" in modes:
                 break
         assert controller.running and board.running, controller.log()[-3000:] + board.log()[-2000:]
-        assert steps[0] >= count and "damping" not in modes, (steps[0], modes, controller.log()[-3000:])
+        assert steps[0] >= count and "damping" not in modes, (steps[0], modes, reasons, controller.log()[-3000:])
 
     lifecycle = LifecycleClient(node, executor, "/controller")
     walk_until(2)

@@ -125,7 +125,9 @@ class ManagedNode(LifecycleNode):
     def _refused(self, reason: str) -> TransitionRefused:
         self.refused_transitions += 1
         self.last_transition_error = reason
-        self.get_logger().warning(f"transition refused: {reason}")
+        # throttled: a client hammering change_state must not cost the robot's CPU a log line a request
+        self.get_logger().warning(f"transition refused ({self.refused_transitions} so far): {reason}",
+                                  throttle_duration_sec=1.0)
         return TransitionRefused(reason)
 
     def _LifecycleNodeMixin__execute_callback(self, current_state_id: int, previous_state: LifecycleState):
