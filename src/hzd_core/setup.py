@@ -25,5 +25,11 @@ setup(
     'Bezier outputs, gait NLP, simulation, control law',
     license='Apache-2.0',
     entry_points={
+        # robots by name for generic code (hzd_core.robots.robot): the descriptors of the packaged robots
+        'hzd_robots': [
+            'amber3m = hzd_core.models.packaged:AMBER3M',
+            'atalante = hzd_core.models.packaged:ATALANTE',
+            'rabbit = hzd_core.models.packaged:RABBIT',
+        ],
     },
 )

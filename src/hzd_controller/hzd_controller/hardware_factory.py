@@ -1,12 +1,14 @@
 """The hardware a controller drives, by name, and the controller settings that depend on the robot.
 
 Hardware is found through the ``hzd_hardware`` entry-point group (``hzd_core.hardware.create_hardware``):
-each driver package registers its own, so a new robot needs no change here. Used by the control process
-(``loop_process``), tests and benchmarks; ROS-free.
+each driver package registers its own, and what the controller must know of the robot (torque limits,
+foot order, robot_description) comes from its descriptor (``hzd_core.robots``), so a new robot needs no
+change here. Used by the control process (``loop_process``), tests and benchmarks; ROS-free.
 """
 
 from __future__ import annotations
 
+from hzd_core import robots
 from hzd_core.gait import Gait
 from hzd_core.hardware import HardwareSettings, create_hardware
 
@@ -29,17 +31,10 @@ def make_hardware(kind: str, gait: Gait, *, board_host: str, board_port: int, lo
 
 
 def robot_settings(gait: Gait) -> dict:
-    """Controller settings that depend on the robot rather than on the user's parameters.
-
-    AMBER's model file has one torque limit and its feet in the default order; the exoskeleton has
-    per-joint limits and sole contact frames.
-    """
-    if gait.robot != "atalante":
-        return {}
-    from atalante_driver.hardware import exoskeleton_model  # lazily: only for the exoskeleton
-
-    model = exoskeleton_model(gait)
-    return {"torque_limit": model.actuator_array("torque"), "foot_order": ("right_sole", "left_sole")}
+    """Controller settings that depend on the robot rather than on the user's parameters: what the gait's
+    robot descriptor imposes (the exoskeleton's per-joint torque limits and sole order; nothing for a robot
+    whose model file has one torque limit and its feet in the default order)."""
+    return robots.robot(gait.robot).controller_settings(gait)
 
 
 def check_names(hardware, gait: Gait) -> None:
@@ -53,10 +48,4 @@ def check_names(hardware, gait: Gait) -> None:
 
 def robot_description(gait: Gait, model_file: str | None = None) -> tuple[str, str]:
     """(URDF with visual geometry, floating-base link) of the robot a gait walks, with its wearer if any."""
-    if gait.robot == "atalante":
-        from atalante_driver.hardware import exoskeleton_model
-
-        return exoskeleton_model(gait).urdf, "pelvis"
-    from hzd_core.models.amber import amber_urdf, load_parameters
-
-    return amber_urdf(load_parameters(model_file or gait.model_file)), "torso"
+    return robots.robot(gait.robot).robot_description(gait, model_file)

@@ -11,26 +11,25 @@
 (periodicity through the reset map, collocation defects, guard, every bound; :mod:`hzd_core.plan_result`).
 A failed or unconverged solve is ``success=False`` with ``gait=None``: a half-solved gait is never returned.
 
-Each robot's planner is a module in the registry :data:`PLANNERS` (``DEFAULT_NUM_NODES``,
+Each robot's planner is the module its registry descriptor names (:mod:`hzd_core.robots`; ``DEFAULT_NUM_NODES``,
 ``request_problems(request)``, ``plan(request, progress)``, ``warm_up(robot)``); this module knows no robot.
 """
 
 from __future__ import annotations
 
-import importlib
 from dataclasses import dataclass
 
 import numpy as np
 
+from hzd_core import robots
 from hzd_core.gait import Gait
 from hzd_core.plan_result import CHECK_TOLERANCE, PlanResult, is_number
+from hzd_core.robots import DEFAULT_ROBOT
 
-# The planner of each robot, by the name its gait files carry. Imported on first use, so that a process
-# planning for one robot never loads another's NLP; a new robot is one line here.
-PLANNERS = {"amber3m": "hzd_core.trajopt.amber_planning", "atalante": "hzd_core.trajopt.atalante_planning",
-            "rabbit": "hzd_core.trajopt.amber_planning"}
-SUPPORTED_ROBOTS = tuple(PLANNERS)
-DEFAULT_ROBOT = "amber3m"
+# The planner module of each robot, by the name its gait files carry (a view of the robot registry).
+# Imported on first use, so that a process planning for one robot never loads another's NLP.
+PLANNERS = robots.RobotTable(lambda descriptor: descriptor.planner)
+SUPPORTED_ROBOTS = robots.robot_names()
 MAX_NODES = 61
 __all__ = ["CHECK_TOLERANCE", "PLANNERS", "SUPPORTED_ROBOTS", "PlanRequest", "PlanResult", "default_num_nodes",
            "plan_gait", "robot_planner", "warm_up"]
@@ -38,9 +37,9 @@ __all__ = ["CHECK_TOLERANCE", "PLANNERS", "SUPPORTED_ROBOTS", "PlanRequest", "Pl
 
 def robot_planner(robot: str):
     """The planner module of ``robot`` (ValueError for a robot no planner is registered for)."""
-    if robot not in PLANNERS:
-        raise ValueError(f"unknown robot {robot!r}; supported: {', '.join(SUPPORTED_ROBOTS)}")
-    return importlib.import_module(PLANNERS[robot])
+    if not robots.is_known(robot):
+        raise ValueError(f"unknown robot {robot!r}; supported: {', '.join(robots.robot_names())}")
+    return robots.robot(robot).planner_module()
 
 
 @dataclass
@@ -60,8 +59,9 @@ class PlanRequest:
 
     def validate(self) -> None:
         problems = []
-        if self.robot not in SUPPORTED_ROBOTS:
-            problems.append(f"unknown robot {self.robot!r}; supported: {', '.join(SUPPORTED_ROBOTS)}")
+        known = robots.is_known(self.robot)
+        if not known:
+            problems.append(f"unknown robot {self.robot!r}; supported: {', '.join(robots.robot_names())}")
         for name in ("w1", "w2"):
             value = getattr(self, name)
             if not is_number(value) or value < 0:
@@ -75,7 +75,7 @@ class PlanRequest:
                                            or self.num_nodes > MAX_NODES):
             problems.append(f"num_nodes must be an odd integer in 5..{MAX_NODES} (Hermite-Simpson knots and "
                             f"midpoints), got {self.num_nodes!r}")
-        if self.robot in PLANNERS:
+        if known:
             problems += robot_planner(self.robot).request_problems(self)
         if self.initial_guess is not None and not isinstance(self.initial_guess, Gait):
             problems.append("initial_guess must be a hzd_core.gait.Gait")
@@ -101,4 +101,4 @@ def warm_up(robot: str = DEFAULT_ROBOT) -> str:
 def default_num_nodes(robot: str) -> int:
     """Collocation nodes of a request that names none (one definition for solves, caches and preloads); a robot
     without a planner gets the default robot's (its request is refused later, by validation)."""
-    return robot_planner(robot if robot in PLANNERS else DEFAULT_ROBOT).DEFAULT_NUM_NODES
+    return robot_planner(robot if robots.is_known(robot) else DEFAULT_ROBOT).DEFAULT_NUM_NODES

@@ -106,12 +106,12 @@ def test_walking_amber_with_a_gait_switch_decides_as_the_python_controller(refer
 
 def test_walking_the_exoskeleton_decides_as_the_python_controller():
     pytest.importorskip("mujoco")
-    from hzd_core.evaluation.closed_loop import atalante_controller_defaults
     from hzd_core.evaluation.engines import make_engine
+    from hzd_core.robots import robot
 
     gait = shipped_gait("atalante/gaits/atalante_subject0_w1_1_w2_0.001.yaml")
     tracker = GaitTracker.from_gait(gait)
-    options = atalante_controller_defaults()
+    options = robot(gait.robot).evaluation_defaults(gait)
     options["foot_order"] = ("right_sole", "left_sole")
     twin = Twin(tracker, ControllerConfig.for_tracker(tracker, **options))
     infos = walk(twin, make_engine("mujoco", gait, "flat"), 2500)

@@ -34,6 +34,7 @@ import shlex
 import sys
 from pathlib import Path
 
+from hzd_core import robots
 from hzd_core.progress import Progress
 
 
@@ -164,7 +165,6 @@ def cmd_atalante_gaits(args) -> int:
 
 def cmd_gap(args, argv) -> int:
     from hzd_core.evaluation.gap import (
-        ATALANTE_STUDY,
         AXES,
         GapConfig,
         Mismatch,
@@ -192,9 +192,11 @@ def cmd_gap(args, argv) -> int:
             print(json.dumps(summary, default=str))
         _maybe_write_json(args.json, summaries)
         return 0
-    # a study of Atalante gaits takes its defaults (axes, levels, 20 s cap, 50 ms stale limit) from ATALANTE_STUDY
-    exo = all(gait.robot == "atalante" for _, gait in gaits)
-    defaults = ATALANTE_STUDY if exo else {}
+    # a robot's descriptor may give its gaits' study defaults (Atalante: axes, levels, 20 s cap, 50 ms stale limit);
+    # the Poincare measure needs the exact hybrid model, which not every robot has
+    descriptors = {robots.robot(gait.robot) for _, gait in gaits}
+    defaults = next(iter(descriptors)).gap_study_defaults() if len(descriptors) == 1 else {}
+    hybrid = all("hybrid" in descriptor.engines for descriptor in descriptors)
     axes = tuple(args.axes) if args.axes else tuple(defaults.get("axes", AXES))
     unknown = [a for a in axes if a not in AXES]
     if unknown:
@@ -209,7 +211,7 @@ def cmd_gap(args, argv) -> int:
         except ValueError:
             raise ValueError(f"bad --levels {text!r}: levels must be numbers") from None
     config = GapConfig(gaits=tuple(args.gaits), axes=axes, seeds=args.seeds, steps=args.steps, terrain=args.terrain,
-                       workers=args.workers, poincare=not args.no_poincare and not exo, command=_command_line(argv),
+                       workers=args.workers, poincare=not args.no_poincare and hybrid, command=_command_line(argv),
                        levels=levels or None,
                        max_time=args.max_time if args.max_time is not None else defaults.get("max_time"),
                        stale_timeout=args.stale_timeout if args.stale_timeout is not None

@@ -28,6 +28,7 @@ import time
 
 import numpy as np
 
+from hzd_core import robots
 from hzd_core.control import ControllerConfig, GaitTracker, HzdController, Mode, SafetyLimits
 from hzd_core.evaluation.engines import CONTROL_PERIOD, make_engine
 from hzd_core.evaluation.results import (
@@ -92,9 +93,8 @@ def make_controller(kind: str, gait: Gait, tracker: GaitTracker, *, engine: str,
     if kind == "hzd":
         if not safety:
             options["safety"] = SafetyLimits.none()
-        if gait.robot == "atalante":
-            for key, value in atalante_controller_defaults().items():
-                options.setdefault(key, value)
+        for key, value in robots.robot(gait.robot).evaluation_defaults(gait).items():
+            options.setdefault(key, value)
         return HzdController(tracker, ControllerConfig.for_tracker(tracker, **options))
     if kind == "ideal":
         if engine != "hybrid":
@@ -103,17 +103,6 @@ def make_controller(kind: str, gait: Gait, tracker: GaitTracker, *, engine: str,
 
         return IdealController(gait, **options)
     raise ValueError(f"unknown controller {kind!r}; expected one of {CONTROLLERS}")
-
-
-ATALANTE_GAINS = (3000.0, 60.0)   # joint PD for the 75-150 kg exoskeleton + wearer (atalante_driver's tests)
-
-
-def atalante_controller_defaults() -> dict:
-    """The exoskeleton's joint gains and its per-joint torque limits (atalante.yaml actuators)."""
-    from hzd_core.models.atalante import build_model
-
-    kp, kd = ATALANTE_GAINS
-    return {"kp": kp, "kd": kd, "kd_damping": 20.0, "torque_limit": build_model().actuator_array("torque")}
 
 
 class _Run:
@@ -133,9 +122,11 @@ class _Run:
         self.failure_time: float | None = None
 
     def zero_dynamics(self, q, dq) -> tuple[float, float]:
-        """(p_hip, dp_hip): linearised hip position over the stance foot and its rate, gait frame."""
-        if hasattr(self.sim, "zero_dynamics"):
-            return self.sim.zero_dynamics(q, dq, self.controller.data.mirrored)
+        """(p_hip, dp_hip): linearised hip position over the stance foot and its rate, gait frame (or the
+        engine's own zero-dynamics coordinate when it has one)."""
+        own = self.sim.zero_dynamics(q, dq, self.controller.data.mirrored)
+        if own is not None:
+            return own
         if self.controller.data.mirrored:
             q, dq = self.relabel @ q, self.relabel @ dq
         return float(self.coefficients @ q), float(self.coefficients @ dq)

@@ -26,8 +26,8 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
+from hzd_core import robots
 from hzd_core.impact import contact_kkt
-from hzd_core.models import is_planar_biped, model_file_for
 from hzd_core.models.amber import AmberModel, planar_model
 from hzd_core.sim.terrain import Terrain, parse_terrain
 
@@ -84,16 +84,23 @@ def amber_fallen(q: np.ndarray, profile: TerrainProfile) -> str | None:
 
 
 # ---------------------------------------------------------------------- MuJoCo
-class MujocoEngine:
+class PlanarZeroDynamics:
+    """A planar biped's zero-dynamics coordinate is its gait's own phase variable: ``zero_dynamics`` answers
+    None, and the evaluation reads the phase (an engine with its own coordinate returns ``(p, dp)``)."""
+
+    def zero_dynamics(self, q, dq, mirrored: bool) -> None:
+        return None
+
+
+class MujocoEngine(PlanarZeroDynamics):
     """A planar biped in MuJoCo (built from the gait's robot's parameter file), stepped in lockstep with the
     controller (as fast as possible)."""
 
     name = "mujoco"
 
     def __init__(self, gait, terrain: Terrain):
-        from hzd_core.sim.amber_mujoco import AmberMujocoSim
-
-        self.sim = AmberMujocoSim(terrain=terrain, model_file=model_file_for(gait.robot))
+        self.robot = robots.robot(gait.robot)
+        self.sim = self.robot.simulation_class()(terrain=terrain, model_file=self.robot.model_file)
         self.profile = TerrainProfile(self.sim.terrain)
         self.substeps = max(1, int(round(CONTROL_PERIOD / self.sim.timestep)))
         self.sim.reset(self.sim.place_on_ground(gait.post_impact_q), gait.post_impact_dq)
@@ -106,8 +113,17 @@ class MujocoEngine:
     def state(self):
         return self.sim.state()
 
+    @property
+    def mjmodel(self):
+        """The MuJoCo model being stepped (the reality-gap study edits it)."""
+        return self.sim.model
+
     def advance(self, torque: np.ndarray) -> None:
         self.sim.step(torque, n=self.substeps)
+
+    def physics_step(self, torque: np.ndarray) -> None:
+        """One MuJoCo step (not a control tick) with ``torque`` held."""
+        self.sim.step(torque, n=1)
 
     def push(self, base_velocity) -> None:
         self.sim.data.qvel[:3] += np.asarray(base_velocity, dtype=float)
@@ -146,7 +162,7 @@ def _stance_functions(model: AmberModel):
     return tick, swing
 
 
-class HybridEngine:
+class HybridEngine(PlanarZeroDynamics):
     """The exact hybrid model of a planar biped (see the module docstring)."""
 
     name = "hybrid"
@@ -155,6 +171,7 @@ class HybridEngine:
         from hzd_core.hybrid import swing_foot_impact
         from hzd_core.impact import PlasticImpact
 
+        self.robot = robots.robot(gait.robot)
         self.model = model or planar_model(gait.robot)
         self.profile = TerrainProfile(terrain)
         self.friction = friction
@@ -327,6 +344,7 @@ class AtalanteEngine:
 
         if terrain.kind != "flat":
             raise ValueError("the Atalante simulation has flat ground only (the paper's exoskeleton study)")
+        self.robot = robots.robot(gait.robot)
         subject = (gait.targets or {}).get("subject")
         if isinstance(subject, dict):
             from hzd_core.human import HumanSubject
@@ -346,8 +364,15 @@ class AtalanteEngine:
     def state(self):
         return self.sim.q, self.sim.dq, self.sim.foot_contacts()
 
+    @property
+    def mjmodel(self):
+        return self.sim.mjmodel
+
     def advance(self, torque: np.ndarray) -> None:
         self.sim.step(np.asarray(torque, dtype=float), steps=self.substeps)
+
+    def physics_step(self, torque: np.ndarray) -> None:
+        self.sim.step(np.asarray(torque, dtype=float), steps=1)
 
     def push(self, base_velocity) -> None:
         dx, dz, dpitch = base_velocity     # planar push: forward, up, pitch (qvel order x y z roll pitch yaw)
@@ -365,15 +390,6 @@ class AtalanteEngine:
 
 
 def make_engine(engine: str, gait, terrain):
+    """The evaluation engine ``engine`` of the gait's robot (its registry descriptor's engines)."""
     terrain = parse_terrain(terrain)
-    if gait.robot == "atalante":
-        if engine != "mujoco":
-            raise ValueError("Atalante gaits are evaluated in MuJoCo only (no exact hybrid model of the exoskeleton)")
-        return AtalanteEngine(gait, terrain)
-    if not is_planar_biped(gait.robot):
-        raise ValueError(f"no simulation of robot {gait.robot!r}; supported: atalante and the planar bipeds")
-    if engine == "mujoco":
-        return MujocoEngine(gait, terrain)
-    if engine == "hybrid":
-        return HybridEngine(gait, terrain)
-    raise ValueError(f"unknown engine {engine!r}; expected 'mujoco' or 'hybrid'")
+    return robots.robot(gait.robot).engine(engine)(gait, terrain)

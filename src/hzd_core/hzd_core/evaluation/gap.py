@@ -147,13 +147,12 @@ class GapEngine:
                  state_timeout: float | None = None):
         import mujoco
 
-        if getattr(inner, "name", None) != "mujoco" or not hasattr(inner, "sim"):
+        if getattr(inner, "name", None) != "mujoco":
             raise ValueError("the reality-gap wrapper needs a MuJoCo engine")
         self.inner, self.mismatch, self.seed = inner, mismatch, int(seed)
-        sim = inner.sim
         self._mujoco = mujoco
-        self.mjmodel = sim.mjmodel if hasattr(sim, "mjmodel") else sim.model
-        self.mjdata = sim.data
+        self.mjmodel = inner.mjmodel
+        self.mjdata = inner.sim.data
         self.applied: np.ndarray | None = None    # torque at the actuators after delay and lag
         self.realised = {}                        # what was drawn (JSON-able)
         self._apply_model_changes()
@@ -170,10 +169,9 @@ class GapEngine:
         if mismatch.network if protocol is None else protocol:
             from hzd_core.evaluation.network import ProtocolLink
 
-            robot = "amber3m" if hasattr(inner.sim, "place_on_ground") else "atalante"
             sensing = self._angles.size or self._noise is not None
-            self.link = ProtocolLink(self, robot=robot, loss=mismatch.loss, jitter=mismatch.jitter, seed=seed,
-                                     sensor=self._sense if sensing else None, state_timeout=state_timeout)
+            self.link = ProtocolLink(self, robot=inner.robot.protocol, loss=mismatch.loss, jitter=mismatch.jitter,
+                                     seed=seed, sensor=self._sense if sensing else None, state_timeout=state_timeout)
             self.read_state = self.link.read
 
     def __getattr__(self, name):            # only called for attributes not found on the wrapper
@@ -264,7 +262,7 @@ class GapEngine:
                     delayed + (self.applied - delayed) * self._lag_factor)
             else:
                 self.applied = delayed
-            _physics_step(self.inner, self.applied)
+            self.inner.physics_step(self.applied)
 
 
 def _rate_index(engine, size: int) -> list[int]:
@@ -272,14 +270,6 @@ def _rate_index(engine, size: int) -> list[int]:
     if names:
         return [i for i, name in enumerate(names) if name == "pitch" or name.startswith("q_")]
     return list(range(6, size))     # Atalante: everything but the floating base
-
-
-def _physics_step(engine, torque) -> None:
-    """One physics step with ``torque`` held (AMBER-3M's and Atalante's simulators name n differently)."""
-    if engine.name == "mujoco" and hasattr(engine.sim, "place_on_ground"):
-        engine.sim.step(torque, n=1)
-    else:
-        engine.sim.step(np.asarray(torque, dtype=float), steps=1)
 
 
 def evaluate_gap(gait, mismatch: Mismatch | str | None = None, *, seed: int = 0, steps: int = 30,

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hzd_core import robots
 from hzd_core.evaluation.gap import (
     AXES,
     COMBINED,
@@ -301,7 +302,8 @@ def group_markdown(report: dict, *, robot: str = "Atalante") -> str:
 
 def write_group_report(out_dir: Path, cache: dict, config, gaits: dict, *, started: float, runs_wall: float,
                        log=print) -> dict:
-    robot = {"atalante": "Atalante", "amber3m": "AMBER-3M"}.get(next(iter(gaits.values())).robot, "robot")
+    named = next(iter(gaits.values())).robot
+    robot = robots.robot(named).label if robots.is_known(named) else "robot"
     report = summarise_groups(cache, config, gaits)
     report["timing"] = {"study_wall_s": round(time.perf_counter() - started, 1), "runs_wall_s": round(runs_wall, 1),
                         "simulated_run_wall_s": round(sum(r["wall_time"] for r in _selected(cache, config)), 1)}

@@ -27,6 +27,7 @@ from pathlib import Path
 
 from hzd_core.evaluation.parallel import run_cells
 from hzd_core.files import write_atomic
+from hzd_core.robots import DEFAULT_ROBOT
 
 FAILURES_FILE = "failures.json"
 INDEX_FILE = "library.json"
@@ -58,7 +59,7 @@ class LibraryCell:
         return self.name + ".yaml"
 
 
-def grid(*, robot: str = "amber3m", speeds=(None,), weights=((1.0, 1.0),), subjects=(None,),
+def grid(*, robot: str = DEFAULT_ROBOT, speeds=(None,), weights=((1.0, 1.0),), subjects=(None,),
          num_nodes: int | None = None, time_limit: float = 60.0) -> list[LibraryCell]:
     """Every combination of speed x weighting x subject."""
     return [LibraryCell(robot, float(w1), float(w2), None if v is None else float(v), s, num_nodes, time_limit)

@@ -29,6 +29,7 @@ import casadi as ca
 import numpy as np
 
 from hzd_core.gait import Gait
+from hzd_core.robots import DEFAULT_ROBOT
 
 REDUCED = np.array([2, 3, 4, 5, 6])        # pitch and the four joints in q
 DEFAULT_EPSILON = 1e-6
@@ -63,7 +64,7 @@ def _finite(value):
 
 
 @lru_cache(maxsize=8)
-def _closed_loop_rk4(degree: int, kp: float, kd: float, robot: str = "amber3m") -> ca.Function:
+def _closed_loop_rk4(degree: int, kp: float, kd: float, robot: str = DEFAULT_ROBOT) -> ca.Function:
     """One RK4 step of the IO-linearised stance closed loop of ``robot``: (x, alpha, theta, h) -> x."""
     from hzd_core.hybrid import _closed_loop_function
     from hzd_core.models.amber import planar_model

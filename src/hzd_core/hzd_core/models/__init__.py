@@ -1,8 +1,8 @@
 """Robot descriptions (YAML parameter files) and the model builders generated from them.
 
-``MODEL_FILES`` is the registry of the robots this stack knows, by the name gait files carry in
-``robot.name``; ``model_digest`` names a model by its content (SHA-256 of the file), so that a gait
-planned on one model is never executed with the limits of another.
+``MODEL_FILES`` is every known robot's parameter file, by the name gait files carry in ``robot.name``
+(a view of the robot registry, :mod:`hzd_core.robots`); ``model_digest`` names a model by its content
+(SHA-256 of the file), so that a gait planned on one model is never executed with the limits of another.
 """
 
 from __future__ import annotations
@@ -10,17 +10,15 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
+from hzd_core import robots
+
 MODELS_DIR = Path(__file__).resolve().parent
-MODEL_FILES = {"amber3m": MODELS_DIR / "amber3m.yaml", "atalante": MODELS_DIR / "atalante.yaml",
-               "rabbit": MODELS_DIR / "rabbit.yaml"}
+MODEL_FILES = robots.RobotTable(lambda descriptor: descriptor.model_file)
 
 
 def model_file_for(robot: str) -> Path:
     """The packaged parameter file of ``robot``; a clear error for a robot this stack does not know."""
-    try:
-        return MODEL_FILES[robot]
-    except KeyError:
-        raise ValueError(f"unknown robot {robot!r}; known robots: {sorted(MODEL_FILES)}") from None
+    return robots.robot(robot).model_file
 
 
 def local_model_file(robot: str, named: str) -> str:
@@ -37,11 +35,5 @@ def model_digest(path) -> str:
 
 
 def is_planar_biped(robot: str) -> bool:
-    """Whether ``robot`` is a registered planar point-foot five-link biped (its parameter file has the planar
-    coordinates and a thigh and a shin): the robots :mod:`hzd_core.models.amber` builds."""
-    if robot not in MODEL_FILES:
-        return False
-    import yaml
-
-    params = yaml.safe_load(MODEL_FILES[robot].read_text())
-    return (params.get("coordinates", [])[:3] == ["x", "z", "pitch"] and "thigh" in params and "shin" in params)
+    """Whether ``robot`` is a registered planar point-foot biped (its descriptor's family)."""
+    return robots.is_known(robot) and robots.robot(robot).planar

@@ -1,0 +1,83 @@
+"""Generic code asks a robot's descriptor (hzd_core.robots) and never names a robot: no string literal equal
+to a registered robot's name in the generic packages' modules, outside the robots' own modules and the
+registry. The modules that still name one are listed with the reason, and each entry must still be true,
+so the list only shrinks."""
+
+from __future__ import annotations
+
+import ast
+from fnmatch import fnmatch
+from pathlib import Path
+
+from hzd_core.robots import robot_names
+
+SRC = Path(__file__).resolve().parents[1] / "src"
+GENERIC_PACKAGES = ("hzd_core/hzd_core", "hzd_controller/hzd_controller", "hzd_planner/hzd_planner",
+                    "hzd_logging/hzd_logging", "hzd_bringup/hzd_bringup", "hzd_ros/hzd_ros")
+
+# A robot's own modules and the registry: naming the robot is their job.
+ROBOT_HOMES = {
+    "hzd_core/hzd_core/robots.py": "the registry (the default robot of a request that names none)",
+    "hzd_core/hzd_core/models/*": "the robots' parameter files, model builders and descriptors",
+    "hzd_core/hzd_core/trajopt/amber_*": "AMBER-3M's (and the planar bipeds') NLP, planner and library",
+    "hzd_core/hzd_core/trajopt/atalante_*": "Atalante's NLP, planner and library",
+    "hzd_core/hzd_core/sim/amber_mujoco.py": "the planar bipeds' MuJoCo simulator (AMBER-3M by default)",
+    "hzd_core/hzd_core/sim/atalante_mujoco.py": "Atalante's MuJoCo simulator",
+    "hzd_core/hzd_core/evaluation/atalante_study.py": "the exoskeleton study of the paper",
+    "hzd_core/hzd_core/control/synthetic.py": "an AMBER-3M gait by construction (AMBER's step, lengths, joints)",
+}
+
+# Generic modules that still name a robot: each is work left, not a licence.
+STILL_NAMING = {
+    "hzd_core/hzd_core/evaluation/gap_study.py": "which robots the gap study accepts, and its per-wearer report",
+    "hzd_core/hzd_core/evaluation/study.py": "the AMBER-3M study's gait file names",
+    "hzd_core/hzd_core/trajopt/gait_library.py": "legacy library formats and rebuild commands by robot",
+    "hzd_core/hzd_core/trajopt/speed_library.py": "the speed library's robots",
+    "hzd_planner/hzd_planner/cli.py": "--robot default",
+    "hzd_planner/hzd_planner/client.py": "--robot default",
+    "hzd_planner/hzd_planner/flood.py": "the flood's robot",
+    "hzd_planner/hzd_planner/library_cli.py": "--robot default",
+    "hzd_planner/hzd_planner/worker.py": "the worker's warm-up robot",
+    "hzd_logging/hzd_logging/synthetic.py": "synthetic runs per robot and the exoskeleton's sign conventions",
+    "hzd_bringup/hzd_bringup/demo.py": "the demo's launch files, ports and weights per robot",
+}
+
+
+def generic_modules():
+    for package in GENERIC_PACKAGES:
+        for path in sorted((SRC / package).rglob("*.py")):
+            yield path.relative_to(SRC).as_posix(), path
+
+
+def robot_literals(path: Path, names) -> list[str]:
+    """``line: 'name'`` for every string constant of ``path`` that is a robot's name."""
+    tree = ast.parse(path.read_text(), filename=str(path))
+    return sorted(f"{node.lineno}: {node.value!r}" for node in ast.walk(tree)
+                  if isinstance(node, ast.Constant) and isinstance(node.value, str) and node.value in names)
+
+
+def is_home(module: str) -> bool:
+    return any(fnmatch(module, pattern) for pattern in ROBOT_HOMES)
+
+
+def test_no_generic_module_names_a_robot():
+    names = set(robot_names())
+    offenders = {module: hits for module, path in generic_modules()
+                 if not is_home(module) and module not in STILL_NAMING and (hits := robot_literals(path, names))}
+    assert not offenders, ("generic modules name a robot; ask its descriptor (hzd_core.robots.robot(gait.robot)) "
+                           f"instead: {offenders}")
+
+
+def test_the_list_of_modules_still_naming_a_robot_only_shrinks():
+    names = set(robot_names())
+    modules = dict(generic_modules())
+    stale = sorted(module for module in STILL_NAMING
+                   if module not in modules or is_home(module) or not robot_literals(modules[module], names))
+    assert not stale, f"these modules no longer name a robot: remove them from STILL_NAMING: {stale}"
+
+
+def test_the_scan_sees_a_robot_name_and_ignores_prose(tmp_path):
+    sample = tmp_path / "sample.py"
+    sample.write_text('"""Walks amber3m gaits."""\nif gait.robot == "atalante":\n    label = f"{gait.robot}"\n')
+    assert robot_literals(sample, {"amber3m", "atalante"}) == ["2: 'atalante'"]
+    assert is_home("hzd_core/hzd_core/models/atalante.py") and not is_home("hzd_core/hzd_core/evaluation/gap.py")
