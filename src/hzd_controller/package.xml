@@ -16,7 +16,6 @@
   <exec_depend>hzd_planner</exec_depend>
   <!-- hardware:=amber_udp (the default) is amber_driver's plugin (hzd_hardware entry point), run in this process -->
   <exec_depend>amber_driver</exec_depend>
-  <exec_depend>atalante_driver</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
@@ -24,6 +23,7 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

@@ -128,6 +128,10 @@ NODES = (
             *ROBOT_VIEW,
             sub("controller/gait_file", "std_msgs/msg/String", "a gait file to switch to at the next footstrike"),
             sub("controller/gait", "hzd_interfaces/msg/Gait", "a gait message to switch to, likewise"),
+            sub("cmd_vel", "geometry_msgs/msg/Twist",
+                "linear.x: forward speed (m/s) to walk from the next footstrike, the speed library's gait for it "
+                "(interpolated, rate-limited per step, clamped to the library's range; other components ignored, "
+                "non-finite refused, both counted)"),
             Endpoint("service", "controller/reset", "std_srvs/srv/Trigger",
                      "leave the damping mode, restart from the measured pose"),
         ),

@@ -27,6 +27,14 @@ Subscriptions
   ``controller/gait_file`` std_msgs/String: path of a gait file to switch to at the next footstrike
   ``controller/gait``     hzd_interfaces/Gait (the planner's message), likewise; offered when
                           hzd_interfaces and hzd_planner's conversions can be imported
+  ``cmd_vel``             geometry_msgs/Twist: linear.x, the forward speed (m/s) to walk. At each
+                          footstrike the next step takes the gait of the speed library
+                          (``speed_library``) for the commanded speed, interpolated between its two
+                          entries around it, at most ``max_speed_change_per_step`` from the speed of
+                          the step before; the speed is clamped to the library's range (zero: the
+                          slowest gait; standing still is not a gait). Other nonzero components are
+                          ignored, a non-finite command refused, both counted; the latest valid command
+                          wins. Reported on /diagnostics (``speed_*``, ``cmd_vel_*``)
 Services
   ``controller/reset``    std_srvs/Trigger: leave the damping mode, restart from the measured pose
 
@@ -40,20 +48,24 @@ filter_reference, initial_stance, contact_min_phase, phase_overshoot, diagnostic
 gil_switch_interval (s, Python's thread switch interval while running: how long the loop thread
 can wait for the GIL), realtime_priority (0: normal scheduling; 1-99: SCHED_FIFO for the loop
 thread, needs CAP_SYS_NICE), control_cpu (-1: not pinned; else the CPU the control process is
-pinned to).
+pinned to), speed_library (the gait library over speed that cmd_vel walks; empty: the packaged one of
+the gait's robot), max_speed_change_per_step (m/s).
 """
 
 from __future__ import annotations
 
+import json
 import os
 import sys
 import threading
 import time
 from array import array
+from collections import deque
 
 import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Twist
 from hzd_ros.managed_node import ManagedNode
 from hzd_ros.parameters import check_changes, declare_parameters
 from hzd_ros.robot_view import RobotView
@@ -72,7 +84,9 @@ from hzd_controller.parameters import BY_NAME, PARAMETERS
 from hzd_core.control import ControllerConfig, GaitTracker
 from hzd_core.control.config import controller_model
 from hzd_core.gait import Gait
+from hzd_core.gait_blend import SpeedCommand, SpeedGaitError, SpeedGaits, SpeedSchedule, gait_speed
 from hzd_core.gait_model_check import check_on_model
+from hzd_core.trajopt import speed_library
 
 __all__ = ["ControllerNode", "main", "make_hardware"]
 
@@ -83,6 +97,9 @@ VIEW_INTERVAL = 0.008        # s between tf / odometry messages (125 Hz: at leas
 # Telemetry yields the CPU to everything else (the loop is SCHED_FIFO in its own process; a simulator or
 # the robot's other software at normal priority should not wait for 2000 publishes a second).
 PUBLISHER_NICE = 5
+SPEED_INTERVAL = 0.02       # s between looks for a footstrike or a new speed command (a step is ~0.4 s)
+SPEED_HISTORY = 16          # steps of measured speed reported on /diagnostics
+WARNING_THROTTLE = 5.0      # s between two warnings about bad speed commands
 LEVELS = {"walking": DiagnosticStatus.OK, "waiting": DiagnosticStatus.WARN, "damping": DiagnosticStatus.ERROR}
 
 
@@ -103,6 +120,7 @@ class ControllerNode(ManagedNode):
         self.control: ControlProcess | None = None
         self.gait_file = p["gait_file"]
         self.robot = ""
+        self._gait: Gait | None = None       # the gait_file's gait (after configure)
         self.robot_model_file = None
         self.pending_gait_file = ""
         self.last_gait_error = ""
@@ -114,12 +132,16 @@ class ControllerNode(ManagedNode):
         self._diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(String, "controller/gait_file", self._on_gait_file, 10)
         self._subscribe_gait_messages()
+        self._speed = SpeedSteering()
+        self.create_subscription(Twist, "cmd_vel", self._on_cmd_vel, 10)
+        self.create_timer(SPEED_INTERVAL, self._steer_speed)
         self.create_service(Trigger, "controller/reset", self._on_reset)
         self.create_timer(1.0 / p["diagnostics_rate"], self._publish_diagnostics)
 
         self._state_message = JointState()
         self._command_message = JointState()
         self._published_steps = -1
+        self._last_strike = None        # (steps, hip x, stamp) at the latest footstrike
         self._published = 0
         self._view: RobotView | None = None          # robot_description, tf, odometry (after configure)
         self._view_stamp = -1.0
@@ -135,6 +157,7 @@ class ControllerNode(ManagedNode):
         try:
             self.control = self._control_process()
             self.control.start()
+            self._configure_speed(self._gait)
         except (ValueError, OSError) as error:      # a bad gait or model, a port in use: say so, stay unconfigured
             self.last_transition_error = f"{type(error).__name__}: {error}"
             self.get_logger().error(f"configure failed: {self.last_transition_error}")
@@ -186,7 +209,7 @@ class ControllerNode(ManagedNode):
             contact_min_phase=p["contact_min_phase"], phase_overshoot=p["phase_overshoot"],
             **robot_settings(gait),
         )
-        self.robot = gait.robot
+        self.robot, self._gait = gait.robot, gait
         if self._view is None:                       # the robot cannot change: gait_file is read-only
             urdf, base_link = robot_description(gait, str(self.robot_model_file))
             self._view = RobotView(self, urdf, gait.coordinates, base_link=base_link,
@@ -286,6 +309,8 @@ class ControllerNode(ManagedNode):
         self._command_publisher.publish(message)
         self._published += 1
         if info.steps != self._published_steps:
+            if info.q is not None:
+                self._note_footstrike(info)
             self._published_steps = info.steps
             self._step_publisher.publish(UInt32(data=info.steps))
 
@@ -322,7 +347,9 @@ class ControllerNode(ManagedNode):
         label = f"hzd_interfaces/Gait message ({message.robot}, w1={message.w1:g}, w2={message.w2:g})"
         self._request_gait(label, lambda: self._msg_to_gait(message))
 
-    def _request_gait(self, label: str, make_gait) -> None:
+    def _request_gait(self, label: str, make_gait, announce: bool = True) -> bool:
+        """Check the gait and hand it to the control process for the next footstrike; False if refused.
+        ``announce``: log the request (speed commands log the take-over instead: they may request 50 a second)."""
         try:
             gait = make_gait()
             GaitTracker.from_gait(gait)            # refuse a bad gait here, before it reaches the control process
@@ -336,9 +363,91 @@ class ControllerNode(ManagedNode):
         except Exception as error:  # noqa: BLE001 -- any bad gait is reported, the current gait goes on
             self.last_gait_error = f"{label}: {type(error).__name__}: {error}"
             self.get_logger().error(f"gait switch refused: {self.last_gait_error}")
-            return
+            return False
         self.pending_gait_file, self.last_gait_error = label, ""
-        self.get_logger().info(f"gait {label} will take over at the next footstrike")
+        if announce:
+            self.get_logger().info(f"gait {label} will take over at the next footstrike")
+        return True
+
+    # ------------------------------------------------------------------ speed commands
+    def _configure_speed(self, gait: Gait) -> None:
+        """The speed library's gaits, each checked as a requested gait is; cmd_vel disabled (said) without."""
+        speed = self._speed
+        speed.reset()
+        setting = self.parameters["speed_library"].strip()
+        path = speed_library.library_file(gait.robot) if not setting else setting
+        if setting.lower() == "off" or (not setting and not path.exists()):
+            speed.status = "off (speed_library)" if setting else f"none packaged for {gait.robot}"
+            self.get_logger().info(f"cmd_vel disabled: speed library {speed.status}")
+            return
+        try:
+            gaits = SpeedGaits.from_gaits(speed_library.load_speed_gaits(gait.robot, path))
+            for entry in gaits.gaits:
+                controller_model(entry, self.robot_model_file)
+                check_on_model(entry, self.robot_model_file)
+            running = gait_speed(gait)
+        except (ValueError, RuntimeError) as error:     # LibraryError, SpeedGaitError; IPOPT's RuntimeError
+            speed.status = f"refused: {error}"
+            self.get_logger().error(f"cmd_vel disabled: speed library {path}: {error}")
+            return
+        speed.enable(gaits, running, self.parameters["max_speed_change_per_step"])
+        speed.status = f"{path}: {len(gaits.speeds)} gaits, {gaits.low:g}-{gaits.high:g} m/s"
+        self.get_logger().info(f"cmd_vel: speed library {speed.status}")
+
+    def _on_cmd_vel(self, message: Twist) -> None:
+        command = self._speed.command
+        if command is None:
+            self._speed.disabled_commands += 1
+            self.get_logger().warning(f"cmd_vel ignored: speed library {self._speed.status}",
+                                      throttle_duration_sec=WARNING_THROTTLE)
+            return
+        linear, angular = message.linear, message.angular
+        before = command.speed
+        warning = command.offer(linear.x, (linear.y, linear.z, angular.x, angular.y, angular.z))
+        if warning is not None:
+            self.get_logger().warning(warning, throttle_duration_sec=WARNING_THROTTLE)
+        if command.speed != before:
+            self._speed.command_step = self._published_steps
+
+    def _steer_speed(self) -> None:
+        """After a footstrike or a new command: note a take-over, request the next step's gait if it changes."""
+        speed, control = self._speed, self.control
+        if speed.schedule is None or control is None or not control.active:
+            return
+        seen = (self._published_steps, speed.command.speed)
+        if seen == speed.seen:
+            return
+        try:
+            snapshot = control.snapshot()
+        except (ControlProcessGone, ControlProcessError, TimeoutError):
+            return              # the diagnostics report the control process
+        speed.seen = seen
+        schedule = speed.schedule
+        if schedule.observe(snapshot["steps"], snapshot["gait_switches"], snapshot["gait_pending"]):
+            self.get_logger().info(f"the {schedule.running:.3f} m/s gait took over at footstrike "
+                                   f"{schedule.took_over_step}")
+        wanted = schedule.wanted(speed.command.speed)
+        if wanted is None:
+            return
+        start = time.perf_counter()
+        try:
+            gait = speed.gaits.gait_for(wanted)
+        except SpeedGaitError as error:
+            speed.blend_errors += 1
+            speed.last_error = str(error)
+            self.get_logger().warning(f"{error}; walking the nearest library gait instead",
+                                      throttle_duration_sec=WARNING_THROTTLE)
+            gait = speed.gaits.nearest(wanted)
+            wanted = gait_speed(gait)
+        speed.blend_seconds = time.perf_counter() - start
+        if self._request_gait(f"speed {wanted:.3f} m/s", lambda: gait, announce=False):
+            schedule.requested(wanted, snapshot["gait_switches"])
+
+    def _note_footstrike(self, info) -> None:
+        """The hip's mean forward speed over the step that just ended (publisher thread)."""
+        previous, self._last_strike = self._last_strike, (info.steps, float(info.q[0]), info.stamp)
+        if previous is not None and info.steps == previous[0] + 1 and info.stamp > previous[2]:
+            self._speed.history.append((int(info.steps), (float(info.q[0]) - previous[1]) / (info.stamp - previous[2])))
 
     def _on_reset(self, request, response):
         try:
@@ -396,6 +505,7 @@ class ControllerNode(ManagedNode):
             **{key: str(value) for key, value in snapshot.get("collector", {}).items()},
             "publish_errors": self.publish_errors, "last_publish_error": self.last_publish_error,
             "samples_published": self._published, "samples_dropped": ring.lost if ring is not None else 0,
+            **self._speed.values(self.count_publishers("cmd_vel")),
         }
         for name, value in snapshot["driver"].items():
             values[f"driver.{name}"] = value
@@ -409,6 +519,51 @@ class ControllerNode(ManagedNode):
             values=[KeyValue(key=key, value=str(value)) for key, value in values.items()],
         )
         self._diagnostics_publisher.publish(DiagnosticArray(header=_header(self), status=[status]))
+
+
+class SpeedSteering:
+    """What the node keeps of speed commands: the library's gaits, the command, the schedule, what was done."""
+
+    def __init__(self):
+        self.status = "not configured"
+        self.disabled_commands = 0
+        self.history: deque = deque(maxlen=SPEED_HISTORY)     # (step count at its end, measured speed)
+        self.reset()
+
+    def reset(self) -> None:
+        self.gaits: SpeedGaits | None = None
+        self.command: SpeedCommand | None = None
+        self.schedule: SpeedSchedule | None = None
+        self.seen = None                # (steps, commanded speed) at the last look
+        self.command_step = None        # step count when the command in force arrived
+        self.blend_errors, self.last_error, self.blend_seconds = 0, "", float("nan")
+
+    def enable(self, gaits: SpeedGaits, running: float, max_change: float) -> None:
+        self.gaits, self.command = gaits, SpeedCommand(gaits.low, gaits.high)
+        self.schedule = SpeedSchedule(running=running, max_change=max_change)
+
+    def values(self, publishers: int) -> dict:
+        values = {"speed_library": self.status, "cmd_vel_publishers": publishers,
+                  "cmd_vel_ignored_disabled": self.disabled_commands,
+                  "speed_step_history": json.dumps([[step, round(v, 4)] for step, v in list(self.history)])}
+        if self.command is None:
+            return values
+        command, schedule = self.command, self.schedule
+        values.update({f"cmd_vel_{key}": count for key, count in command.counts.items()})
+        values.update({
+            "speed_commanded": _optional(command.speed), "speed_requested_raw": _optional(command.raw),
+            "speed_range_low": f"{self.gaits.low:.4f}", "speed_range_high": f"{self.gaits.high:.4f}",
+            "speed_command_step": _optional(self.command_step), "speed_gait": f"{schedule.running:.4f}",
+            "speed_gait_pending": _optional(schedule.pending), "speed_gait_step": _optional(schedule.took_over_step),
+            "speed_blend_ms": f"{self.blend_seconds * 1e3:.2f}", "speed_blend_errors": self.blend_errors,
+            "speed_last_error": self.last_error})
+        return values
+
+
+def _optional(value) -> str:
+    if value is None:
+        return ""
+    return f"{value:.4f}" if isinstance(value, float) else str(value)
 
 
 def frame_prefix(parameter: str, namespace: str) -> str:

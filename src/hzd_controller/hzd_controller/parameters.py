@@ -59,6 +59,13 @@ PARAMETERS = (
                   "/diagnostics 'tick' says if it fell back to python and why); python: the reference tick",
                   choices=("compiled", "python")),
     ParameterSpec("control_cpu", -1, "CPU to pin the control process to (-1: not pinned)", low=-1, high=1023),
+    ParameterSpec("speed_library", "", "gait library over forward speed that cmd_vel commands walk (a file "
+                  "of python -m hzd_core.trajopt.speed_library build); empty: the packaged one of the gait's robot "
+                  "if it has one, else cmd_vel is disabled (said in the log); off: disabled"),
+    ParameterSpec("max_speed_change_per_step", 0.1, "largest change of the walked speed from one step to the "
+                  "next, m/s: a larger cmd_vel change is spread over several steps. Speeds are clamped to the "
+                  "library's range; zero (standing still is not a gait) walks the slowest gait",
+                  low=0.01, high=1.0),
     ParameterSpec("frame_prefix", "auto", "prefix of every tf frame and of odometry's frames (as "
                   "robot_state_publisher's); auto: the node's namespace ('r1/' under /r1, none at the root)"),
 )
