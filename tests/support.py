@@ -8,6 +8,8 @@ from pathlib import Path
 import pytest
 from hzd_bringup.processes import ProcessGroup, python_module, ros_environment  # noqa: F401 (re-exported)
 
+from hzd_core.udp import free_udp_port
+
 REPO = Path(__file__).resolve().parents[1]
 
 # The stale-state limit the system tests run the AMBER demo at. Not the demo's 5 ms default: this VM
@@ -35,3 +37,22 @@ def wait_for(predicate, timeout: float, interval: float = 0.05) -> bool:
             return True
         time.sleep(interval)
     return predicate()
+
+
+AMBER_GAIT = REPO / "docs" / "results" / "gaits" / "amber3m_w1_1_w2_1.yaml"
+
+
+def start_walking_amber(processes, tmp_path: Path, *parameters: str, stale_timeout: str = DEMO_STALE_TIMEOUT,
+                        gait: Path = AMBER_GAIT):
+    """controller_node driving the MuJoCo AMBER-3M (amber_driver's sim_board) over UDP on loopback, started as
+    the demo starts them; ``parameters`` are more controller ``NAME:=VALUE``. (controller, board); the board
+    writes its summary to ``tmp_path / "sim.json"``."""
+    board_port, driver_port = free_udp_port(), free_udp_port()
+    controller = processes.start("controller", python_module(
+        "hzd_controller.node", "--ros-args", "-p", f"gait_file:={gait}", "-p", f"board_port:={board_port}",
+        "-p", f"local_port:={driver_port}", "-p", f"stale_timeout:={stale_timeout}",
+        *(argument for parameter in parameters for argument in ("-p", parameter))))
+    board = processes.start("sim_board", python_module(
+        "amber_driver.sim_board", "--board-port", board_port, "--driver-port", driver_port, "--initial-gait", gait,
+        "--summary", tmp_path / "sim.json"))
+    return controller, board

@@ -27,10 +27,9 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from std_msgs.msg import String, UInt32
 from std_srvs.srv import Trigger
-from support import DEMO_STALE_TIMEOUT, REPO, python_module
+from support import DEMO_STALE_TIMEOUT, REPO, python_module, start_walking_amber
 
 from hzd_controller.parameters import RUNTIME
-from hzd_core.udp import free_udp_port
 from hzd_logging.foxglove_steering import (
     PeerBook,
     WritePolicy,
@@ -312,13 +311,7 @@ def start_bridge(processes, host: str, *allow: str):
 
 
 def test_a_websocket_client_tunes_kp_calls_reset_and_publishes_while_the_controller_walks(processes, graph, tmp_path):
-    board_port, driver_port = free_udp_port(), free_udp_port()
-    controller = processes.start("controller", python_module(
-        "hzd_controller.node", "--ros-args", "-p", f"gait_file:={GAIT}", "-p", f"board_port:={board_port}",
-        "-p", f"local_port:={driver_port}", "-p", f"stale_timeout:={DEMO_STALE_TIMEOUT}"))
-    board = processes.start("sim_board", python_module(
-        "amber_driver.sim_board", "--board-port", board_port, "--driver-port", driver_port, "--initial-gait", GAIT,
-        "--summary", tmp_path / "sim.json"))
+    controller, board = start_walking_amber(processes, tmp_path)
     bridge, port = start_bridge(processes, "127.0.0.1")
     node, executor = graph
     steps, heard = [0], []

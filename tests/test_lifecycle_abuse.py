@@ -15,7 +15,7 @@ from lifecycle_clients import LifecycleClient
 from lifecycle_msgs.msg import State, Transition
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import UInt32
-from support import DEMO_STALE_TIMEOUT, REPO, python_module
+from support import REPO, python_module, start_walking_amber
 
 from hzd_core.udp import free_udp_port
 
@@ -57,13 +57,7 @@ def test_every_unavailable_transition_is_refused_in_every_state(processes, graph
 
 
 def test_a_walking_controller_refuses_every_unavailable_transition_and_keeps_walking(processes, graph, tmp_path):
-    board_port, driver_port = free_udp_port(), free_udp_port()
-    controller = processes.start("controller", python_module(
-        "hzd_controller.node", "--ros-args", "-p", f"gait_file:={GAIT}", "-p", f"board_port:={board_port}",
-        "-p", f"local_port:={driver_port}", "-p", f"stale_timeout:={DEMO_STALE_TIMEOUT}"))
-    board = processes.start("sim_board", python_module(
-        "amber_driver.sim_board", "--board-port", board_port, "--driver-port", driver_port, "--initial-gait", GAIT,
-        "--summary", tmp_path / "sim.json"))
+    controller, board = start_walking_amber(processes, tmp_path)
     node, executor = graph
     steps, modes, reasons = [0], set(), set()
     node.create_subscription(UInt32, "/controller/step_count", lambda m: steps.__setitem__(0, m.data), LATCHED)

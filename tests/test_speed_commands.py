@@ -21,9 +21,7 @@ from geometry_msgs.msg import Twist
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import UInt32
-from support import REPO, python_module
-
-from hzd_core.udp import free_udp_port
+from support import REPO, start_walking_amber
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 SAMPLES = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -58,15 +56,9 @@ class Rig:
     """controller_node and sim_board walking, and what the probe node sees of them."""
 
     def __init__(self, processes, graph, tmp_path, *parameters):
-        board_port, driver_port = free_udp_port(), free_udp_port()
-        self.controller = processes.start("controller", python_module(
-            "hzd_controller.node", "--ros-args", "-p", f"gait_file:={GAIT}", "-p", f"board_port:={board_port}",
-            "-p", f"local_port:={driver_port}", "-p", f"stale_timeout:={STALE_TIMEOUT}",
-            "-p", "diagnostics_rate:=10.0", "-p", f"max_speed_change_per_step:={MAX_CHANGE}",
-            *(argument for parameter in parameters for argument in ("-p", parameter))))
-        self.board = processes.start("sim_board", python_module(
-            "amber_driver.sim_board", "--board-port", board_port, "--driver-port", driver_port,
-            "--initial-gait", GAIT, "--summary", tmp_path / "sim.json"))
+        self.controller, self.board = start_walking_amber(
+            processes, tmp_path, "diagnostics_rate:=10.0", f"max_speed_change_per_step:={MAX_CHANGE}", *parameters,
+            stale_timeout=STALE_TIMEOUT, gait=GAIT)
         self.summary = tmp_path / "sim.json"
         self.node, self.executor = graph
         self.steps, self.values, self.modes, self.records = 0, {}, set(), []
