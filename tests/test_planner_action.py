@@ -84,10 +84,10 @@ def test_an_atalante_goal_is_cancelled_then_an_amber_goal_succeeds(processes, tm
     assert planner.running, planner.log()
 
 
-def start_planner(processes, tmp_path, *parameters: str):
+def start_planner(processes, tmp_path, *parameters: str, **environment):
     arguments = ["--ros-args", "-p", f"cache_dir:={tmp_path / 'cache'}"]
     arguments += [item for parameter in parameters for item in ("-p", parameter)]
-    planner = processes.start("planner", python_module("hzd_planner.node", *arguments))
+    planner = processes.start("planner", python_module("hzd_planner.node", *arguments), **environment)
     assert processes.wait_for_log(planner, "serving /plan_gait", timeout=60), planner.log()
     return planner
 
@@ -172,15 +172,16 @@ def test_request_gait_exit_codes_no_planner_invalid_request_and_ctrl_c(processes
     alone = processes.start("alone", python_module("hzd_planner.client", "--wait", "1", "--use-service"))
     assert alone.popen.wait(timeout=60) == 2 and "no plan_gait service" in alone.log(), alone.log()
 
-    planner = start_planner(processes, tmp_path)
+    # the exoskeleton's cold path (no gait library: hundreds of iterations) is still solving when Ctrl-C comes,
+    # however fast the machine: the cancel, not the solve, ends the goal
+    planner = start_planner(processes, tmp_path, HZD_ATALANTE_LIBRARY="off")
     for how in ((), ("--use-service",)):
         invalid = processes.start("invalid", python_module("hzd_planner.client", "--w1", "-1", *how))
         assert invalid.popen.wait(timeout=60) == 2, invalid.log()
         assert "invalid request" in invalid.log() and "w1" in invalid.log(), invalid.log()
     client = processes.start("client", python_module("hzd_planner.client", "--robot", "atalante", "--w1", "1e-6",
                                                      "--w2", "1e6"))
-    assert processes.wait_for_log(client, "Ctrl-C cancels", timeout=60), client.log()
-    time.sleep(3.0)
+    assert processes.wait_for_log(client, "iteration", timeout=120), client.log()     # the solve is running
     client.popen.send_signal(signal.SIGINT)
     assert client.popen.wait(timeout=30) == 3, client.log()
     assert "cancelled" in client.log()
