@@ -27,6 +27,9 @@ from hzd_core.sim.served import board_priority
 from hzd_core.udp import free_udp_port
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# /tf_static has one latched publisher per robot: a reader that keeps only the last sample can lose the
+# first robot's when both arrive before a spin (tf2's static listener keeps 100, as here)
+STATIC_TF = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 GAIT = REPO / "docs" / "results" / "gaits" / "amber3m_w1_1_w2_1.yaml"
 WALK_STEPS = int(os.environ.get("HZD_TWO_ROBOTS_STEPS", "10"))   # 130 steps: about 60 s of walking each
 # Four 1 kHz loops (two controllers, two simulated boards) on this 2-vCPU machine do not keep the
@@ -77,7 +80,7 @@ def test_two_namespaced_robots_walk_side_by_side(processes, tmp_path):
             parents.setdefault(transform.child_frame_id, set()).add(transform.header.frame_id)
 
     node.create_subscription(TFMessage, "/tf", on_tf, 100)
-    node.create_subscription(TFMessage, "/tf_static", on_tf, LATCHED)
+    node.create_subscription(TFMessage, "/tf_static", on_tf, STATIC_TF)
     for name in ROBOTS:
         node.create_subscription(String, f"/{name}/robot_description",
                                  lambda message, name=name: descriptions.__setitem__(name, message.data), LATCHED)
