@@ -23,7 +23,7 @@ from support import REPO
 README = REPO / "README.md"
 MAX_README_LINES = 200
 DOCS = ("docs/getting-started.md", "docs/method.md", "docs/architecture.md", "docs/ros-interfaces.md",
-        "docs/performance.md", "docs/hardware.md", "docs/evaluation.md", "CHANGELOG.md", "LICENSE")
+        "docs/performance.md", "docs/hardware.md", "docs/evaluation.md", "docs/robots.md", "CHANGELOG.md", "LICENSE")
 PACKAGES = sorted(path.parent for path in (REPO / "src").glob("*/package.xml"))
 
 UNITS = r"(?:ms|us|s|min|h|%|x|kB|MB|GB|GiB|m/s|N m|m|kg)"

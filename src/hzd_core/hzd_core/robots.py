@@ -143,6 +143,11 @@ def is_known(name) -> bool:
     return isinstance(name, str) and (name in _registered or name in _installed())
 
 
+def is_installed(name) -> bool:
+    """Whether an installed package (the entry-point group) registers ``name``: a packaged robot's name."""
+    return isinstance(name, str) and name in _installed()
+
+
 @lru_cache(maxsize=1)
 def _installed() -> dict[str, Robot]:
     """The robots installed packages register (read once per process: installing a package needs a restart)."""

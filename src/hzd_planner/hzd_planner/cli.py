@@ -1,6 +1,7 @@
 """hzd-plan: plan one HZD gait from the command line and write a self-describing gait file.
 
     hzd-plan --robot amber3m --w1 1 --w2 1 -o gait.yaml
+    hzd-plan --robot-file mybot.robot.yaml -o gait.yaml       # your planar biped from its URDF (docs/robots.md)
 
 Progress (one line per IPOPT iteration) goes to stderr, the summary to stdout. Exit status:
 0 gait written, 1 the solve failed or did not pass its checks (nothing written), 2 bad arguments.
@@ -13,13 +14,17 @@ import argparse
 import sys
 
 from hzd_core.gait import Gait
+from hzd_core.models.robot_file import RobotFileError, load_robot_file
 from hzd_core.planning import SUPPORTED_ROBOTS, PlanRequest, plan_gait
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hzd-plan", description="Plan a robust HZD walking gait "
                                      "(cost w1 ||U||^2 + w2 ||S_e||_2^2) and write it as a gait file.")
-    parser.add_argument("--robot", default="amber3m", help=f"one of {', '.join(SUPPORTED_ROBOTS)}")
+    robot = parser.add_mutually_exclusive_group()
+    robot.add_argument("--robot", default="amber3m", help=f"a packaged robot: one of {', '.join(SUPPORTED_ROBOTS)}")
+    robot.add_argument("--robot-file", metavar="FILE", help="a robot description file (YAML over a URDF, "
+                       "docs/robots.md): plans for the robot it describes, registered under its name")
     parser.add_argument("--w1", type=float, default=1.0, help="weight of the torque cost (default 1)")
     parser.add_argument("--w2", type=float, default=1.0, help="weight of ||S_e||_2^2 (default 1)")
     parser.add_argument("--speed", type=float, help="mean forward speed target, m/s (default free)")
@@ -43,6 +48,21 @@ def _progress(iteration: int, objective: float, inf_pr: float, elapsed: float) -
     print(f"{iteration:5d} {objective:14.6e} {inf_pr:10.2e} {elapsed:9.3f}", file=sys.stderr, flush=True)
 
 
+def _robot_name(parser, args) -> str:
+    """``--robot``, or the robot that ``--robot-file`` describes (read, checked and registered now)."""
+    if args.robot_file is None:
+        return args.robot
+    try:
+        loaded = load_robot_file(args.robot_file)
+    except RobotFileError as error:
+        parser.error(str(error))
+    source, dynamics = loaded.source, loaded.dynamics
+    print(f"hzd-plan: robot file {source.path} (sha256 {source.sha256[:12]}...): {loaded.robot.name} from "
+          f"{source.urdf_path} (sha256 {source.urdf_sha256[:12]}...); its planar model against Pinocchio on that "
+          f"URDF: max |dM| {dynamics['mass_matrix']:.1e}, max |dh| {dynamics['bias']:.1e}", file=sys.stderr)
+    return loaded.robot.name
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -55,14 +75,15 @@ def main(argv=None) -> int:
         if len(args.subject) not in (2, 4):
             parser.error(f"--subject takes H M or H M THIGH SHANK, got {len(args.subject)} numbers")
         subject = dict(zip(("height", "mass", "thigh_length", "shank_length"), args.subject, strict=False))
-    request = PlanRequest(robot=args.robot, w1=args.w1, w2=args.w2, speed=args.speed, step_length=args.step_length,
+    robot = _robot_name(parser, args)
+    request = PlanRequest(robot=robot, w1=args.w1, w2=args.w2, speed=args.speed, step_length=args.step_length,
                           step_duration=args.step_duration, num_nodes=args.num_nodes, time_limit=args.time_limit,
                           initial_guess=guess, subject=subject)
     try:
         request.validate()
     except ValueError as error:
         parser.error(str(error))
-    print(f"hzd-plan: {args.robot}, w1 = {args.w1:g}, w2 = {args.w2:g}: building the NLP and solving...",
+    print(f"hzd-plan: {robot}, w1 = {args.w1:g}, w2 = {args.w2:g}: building the NLP and solving...",
           file=sys.stderr, flush=True)
     result = plan_gait(request, progress=None if args.quiet else _progress)
     if not result.success:

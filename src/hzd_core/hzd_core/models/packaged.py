@@ -13,15 +13,16 @@ PLANAR_ENGINES = {"mujoco": "hzd_core.evaluation.engines:MujocoEngine",
                   "hybrid": "hzd_core.evaluation.engines:HybridEngine"}
 
 
-def planar_biped(name: str, label: str, model_file=None) -> Robot:
+def planar_biped(name: str, label: str, model_file=None, **options) -> Robot:
     """A five-link planar point-foot biped built from ``model_file`` (default ``models/NAME.yaml``) by
-    :mod:`hzd_core.models.amber`. Its hardware and driver protocol are AMBER-3M's motor boards (amber_driver)."""
+    :mod:`hzd_core.models.amber`. Its hardware and driver protocol are AMBER-3M's motor boards (amber_driver)
+    unless ``options`` (other :class:`Robot` fields) say otherwise."""
     model_file = MODELS_DIR / f"{name}.yaml" if model_file is None else model_file
-    return Robot(name=name, family=PLANAR_POINT_FOOT, label=label, model_file=model_file,
-                 planner="hzd_core.trajopt.amber_planning", model="hzd_core.models.amber:amber_model",
-                 simulation="hzd_core.sim.amber_mujoco:AmberMujocoSim", engines=PLANAR_ENGINES,
-                 description="hzd_core.models.planar_robot:description", base_link="torso",
-                 hardware="amber_udp", protocol="amber3m")
+    fields = dict(planner="hzd_core.trajopt.amber_planning", model="hzd_core.models.amber:amber_model",
+                  simulation="hzd_core.sim.amber_mujoco:AmberMujocoSim", engines=PLANAR_ENGINES,
+                  description="hzd_core.models.planar_robot:description", base_link="torso",
+                  hardware="amber_udp", protocol="amber3m")
+    return Robot(name=name, family=PLANAR_POINT_FOOT, label=label, model_file=model_file, **{**fields, **options})
 
 
 AMBER3M = planar_biped("amber3m", "AMBER-3M")

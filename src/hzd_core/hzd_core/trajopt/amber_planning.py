@@ -86,8 +86,16 @@ def plan(request, progress=None) -> PlanResult:
     wall = time.perf_counter() - start
     metrics = gait_metrics(problem, solution)
     metrics.update(wall_time=wall, build_time=build_time, solve_time=solution.wall_time, initial_point=source)
+    metrics.update(_robot_file(problem.model.params))
     return checked_result(solution, metrics, INDEPENDENT_CHECKS,
                           lambda: solution_to_gait(problem, solution, request, metrics), wall)
+
+
+def _robot_file(params: dict) -> dict:
+    """The robot file and URDF a model derived from them was planned on, by content (hzd_core.models.robot_file);
+    nothing for a packaged parameter file."""
+    source = params.get("robot_file")
+    return {"robot_file": {key: source[key] for key in ("file", "sha256", "urdf", "urdf_sha256")}} if source else {}
 
 
 def solve_from_library(problem, time_limit: float, solve: dict):

@@ -1,0 +1,434 @@
+"""Robot description files: a planar point-foot biped from its own URDF (the format: docs/robots.md).
+
+    from hzd_core.models.robot_file import load_robot_file
+    loaded = load_robot_file("mybot.robot.yaml")    # checked, derived, measured, registered as its ``name``
+    plan_gait(PlanRequest(robot=loaded.robot.name))
+
+:func:`read_robot_file` validates the file (a one-line :class:`RobotFileError` naming the key) and reads
+the URDF with :mod:`hzd_core.models.planar_urdf`, which derives the planar model's numbers from its
+inertials and joint origins. :func:`load_robot_file` writes them as a parameter file in the schema of the
+packaged robots' (``amber3m.yaml``), so that the planar model, its NLP, its MuJoCo simulation and the
+controller read it unchanged; checks the model built from it against Pinocchio on the URDF itself; and
+registers the robot for this process (:func:`hzd_core.robots.register`).
+
+The parameter file's model coordinates are the planar model's (``x, z, pitch, q_hipR, q_kneeR, q_hipL,
+q_kneeL``; R is the stance leg), its ``robot_file`` section maps them to the URDF's joints (with the sign
+of each joint's axis) and records the SHA-256 of the robot file and of the URDF: a gait's ``model_sha256``
+(the parameter file's hash) changes when either does, and the planner copies the two paths and hashes
+into the gait's ``metrics.robot_file``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from hzd_core import robots
+from hzd_core.files import write_atomic
+from hzd_core.models.amber import amber_model
+from hzd_core.models.packaged import planar_biped
+from hzd_core.models.planar_urdf import Leg, PlanarUrdf, PlaneFrame, UrdfError, dynamics_difference, read_planar_urdf
+
+FAMILY = "planar_point_foot"
+COORDINATES = ("x", "z", "pitch", "q_hipR", "q_kneeR", "q_hipL", "q_kneeL")
+LEG_COORDINATES = {"stance": ("q_hipR", "q_kneeR"), "swing": ("q_hipL", "q_kneeL")}
+FEET = ("right_foot", "left_foot")          # the model's stance and swing feet (the simulators' names)
+LEGS = ("right", "left")
+REQUIRED_KEYS = ("name", "family", "urdf", "base_link", "legs", "stance_leg")
+OPTIONAL_KEYS = ("label", "frame", "gravity", "transmission", "limits", "optimization_bounds", "reference_gait",
+                 "controller", "safety")
+MAX_FILE_BYTES = 1024 * 1024
+NAME_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_-]{0,63}")
+DYNAMICS_TOLERANCE = 1e-9                   # relative to the largest entry of M and h
+DYNAMICS_STATES = 8
+
+
+class RobotFileError(ValueError):
+    """A robot description file that cannot describe a robot; the one-line message names the file and the key."""
+
+
+@dataclass(frozen=True)
+class RobotFile:
+    """A validated robot file and what was derived from its URDF."""
+
+    path: Path
+    sha256: str
+    urdf_path: Path
+    urdf_sha256: str
+    name: str
+    label: str
+    parameters: dict                   # the planar model's parameter file (amber3m.yaml's schema)
+    urdf: PlanarUrdf
+    joints: dict                       # model coordinate -> URDF joint
+
+    def model_text(self) -> str:
+        return yaml.safe_dump(self.parameters, sort_keys=False)
+
+
+def read_robot_file(path) -> RobotFile:
+    """Validate the robot file at ``path`` and derive its planar model's parameters from its URDF."""
+    path = Path(path).resolve()
+    data, raw = _read_yaml(path)
+    try:
+        return _read(path, data, raw)
+    except UrdfError as error:
+        raise RobotFileError(f"{path}: urdf {data['urdf']}: {error}") from None
+
+
+@dataclass(frozen=True)
+class LoadedRobot:
+    """A registered robot file's robot, what it was read from, and how its model matched Pinocchio's."""
+
+    robot: robots.Robot
+    source: RobotFile
+    dynamics: dict                     # {mass_matrix, bias, scale} of :func:`measure_dynamics`
+
+
+def load_robot_file(path, directory=None) -> LoadedRobot:
+    """Read the robot file, write its parameter file (``directory``, default :func:`model_dir`), check the model
+    against Pinocchio on its URDF, and register the robot under its name for this process."""
+    robot_file = read_robot_file(path)
+    model_file = write_model_file(robot_file, directory)
+    dynamics = check_dynamics(robot_file, model_file)
+    try:
+        robot = robots.register(_descriptor(robot_file, model_file))
+    except ValueError as error:
+        raise RobotFileError(f"{robot_file.path}: name: {error}") from None
+    return LoadedRobot(robot=robot, source=robot_file, dynamics=dynamics)
+
+
+def model_dir() -> Path:
+    """Where derived parameter files live: ``$HZD_CACHE_DIR/robots``, else ``~/.cache/hzd/robots``."""
+    root = os.environ.get("HZD_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache", "hzd")
+    return Path(root) / "robots"
+
+
+def write_model_file(robot_file: RobotFile, directory=None) -> Path:
+    """The parameter file of ``robot_file``, named by its content (the same robot file and URDF: the same file)."""
+    text = robot_file.model_text()
+    digest = hashlib.sha256(text.encode()).hexdigest()[:16]
+    path = Path(directory or model_dir()) / f"{robot_file.name}-{digest}.yaml"
+    try:
+        if not path.is_file() or path.read_text() != text:
+            write_atomic(path, text)
+    except OSError as error:
+        raise RobotFileError(f"{robot_file.path}: cannot write its parameter file {path}: "
+                             f"{error.strerror or error} (HZD_CACHE_DIR chooses the folder)") from None
+    return path
+
+
+def check_dynamics(robot_file: RobotFile, model_file) -> dict:
+    """The largest mass-matrix and bias differences between the model built from ``model_file`` and Pinocchio
+    on the URDF, at random states; RobotFileError when they are not equal to rounding (a URDF feature the
+    derivation missed)."""
+    from_urdf = measure_dynamics(robot_file, model_file)
+    worst = max(from_urdf["mass_matrix"], from_urdf["bias"])
+    if worst > DYNAMICS_TOLERANCE * max(1.0, from_urdf["scale"]):
+        raise RobotFileError(f"{robot_file.path}: the planar model derived from {robot_file.urdf_path} differs from "
+                             f"Pinocchio's dynamics on it by {worst:.3g} (M {from_urdf['mass_matrix']:.3g}, "
+                             f"h {from_urdf['bias']:.3g}): the URDF has a feature the planar model does not represent")
+    return from_urdf
+
+
+def measure_dynamics(robot_file: RobotFile, model_file, count: int = DYNAMICS_STATES, seed: int = 0) -> dict:
+    """``{mass_matrix, bias, scale}``: the largest differences (and entries) over ``count`` random states."""
+    model = amber_model(str(model_file))
+    return dynamics_difference(robot_file.urdf, model, robot_file.joints, random_states(count, seed))
+
+
+def random_states(count: int, seed: int):
+    """(q, dq) pairs: base within 0.5 m, pitch within 0.3 rad, joints within 1 rad, rates up to 3 per second."""
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        q = np.concatenate([rng.uniform(-0.5, 0.5, 2), rng.uniform(-0.3, 0.3, 1), rng.uniform(-1.0, 1.0, 4)])
+        yield q, rng.uniform(-3.0, 3.0, len(COORDINATES))
+
+
+def evaluation_defaults(gait) -> dict:
+    """The robot file's controller gains for simulated runs of ``gait`` (its parameter file's ``controller``)."""
+    with open(gait.model_file) as handle:
+        return dict((yaml.safe_load(handle) or {}).get("controller") or {})
+
+
+# ---------------------------------------------------------------------- reading
+def _read_yaml(path: Path) -> tuple[dict, bytes]:
+    try:
+        if path.stat().st_size > MAX_FILE_BYTES:
+            raise RobotFileError(f"{path}: {path.stat().st_size} bytes; a robot file is a few kB")
+        raw = path.read_bytes()
+        data = yaml.safe_load(raw)
+    except OSError as error:
+        raise RobotFileError(f"{path}: cannot read the robot file: {error.strerror or error}") from None
+    except yaml.YAMLError as error:
+        raise RobotFileError(f"{path}: not YAML: {' '.join(str(error).split())}") from None
+    if not isinstance(data, dict):
+        raise RobotFileError(f"{path}: a robot file is a YAML mapping of keys, got {type(data).__name__}")
+    missing = [key for key in REQUIRED_KEYS if key not in data]
+    if missing:
+        raise RobotFileError(f"{path}: missing key {missing[0]!r} (a robot file needs {', '.join(REQUIRED_KEYS)})")
+    unknown = sorted(set(data) - set(REQUIRED_KEYS) - set(OPTIONAL_KEYS))
+    if unknown:
+        raise RobotFileError(f"{path}: unknown key {unknown[0]!r} (known: {', '.join(REQUIRED_KEYS + OPTIONAL_KEYS)})")
+    return data, raw
+
+
+def _read(path: Path, data: dict, raw: bytes) -> RobotFile:
+    keys = _Keys(path)
+    name = _name(keys, data["name"])
+    if data["family"] != FAMILY:
+        raise keys.error("family", f"{data['family']!r} is not a family robot files describe (only {FAMILY!r})")
+    urdf_path = _urdf_path(keys, path, data["urdf"])
+    urdf_bytes = _urdf_bytes(keys, urdf_path)
+    legs = _legs(keys, data["legs"], data["stance_leg"])
+    frame = _frame(keys, data.get("frame") or {})
+    gravity = keys.number("gravity", data.get("gravity", 9.81), positive=True)
+    base_link = keys.string("base_link", data["base_link"])
+    urdf = read_planar_urdf(urdf_bytes.decode("utf-8", errors="replace"), base_link, legs, frame, gravity)
+    joints = _coordinate_joints(legs)
+    source = {"file": str(path), "sha256": hashlib.sha256(raw).hexdigest(), "urdf": str(urdf_path),
+              "urdf_sha256": hashlib.sha256(urdf_bytes).hexdigest(), **_urdf_map(base_link, legs, urdf, joints)}
+    parameters = _parameters(keys, data, name, gravity, urdf, joints, source)
+    return RobotFile(path=path, sha256=source["sha256"], urdf_path=urdf_path, urdf_sha256=source["urdf_sha256"],
+                     name=name, label=str(data.get("label") or name), parameters=parameters, urdf=urdf, joints=joints)
+
+
+class _Keys:
+    """One-line errors that name the robot file and the key, and the checks of plain values."""
+
+    def __init__(self, path: Path):
+        self.path = path
+
+    def error(self, key: str, message: str) -> RobotFileError:
+        return RobotFileError(f"{self.path}: {key}: {message}")
+
+    def number(self, key: str, value, *, positive: bool = False, non_negative: bool = False) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise self.error(key, f"expected a finite number, got {value!r}")
+        if (positive and value <= 0) or (non_negative and value < 0):
+            raise self.error(key, f"must be {'positive' if positive else '>= 0'}, got {value!r}")
+        return float(value)
+
+    def pair(self, key: str, value) -> list[float]:
+        if not isinstance(value, (list, tuple)) or len(value) != 2:
+            raise self.error(key, f"expected [low, high], got {value!r}")
+        low, high = (self.number(key, v) for v in value)
+        if not low < high:
+            raise self.error(key, f"empty range [{low:g}, {high:g}]")
+        return [low, high]
+
+    def string(self, key: str, value) -> str:
+        if not isinstance(value, str) or not value:
+            raise self.error(key, f"expected a name, got {value!r}")
+        return value
+
+    def mapping(self, key: str, value, known) -> dict:
+        if not isinstance(value, dict):
+            raise self.error(key, f"expected a mapping, got {value!r}")
+        unknown = sorted(set(value) - set(known))
+        if unknown:
+            raise self.error(f"{key}.{unknown[0]}", f"unknown key (known: {', '.join(known)})")
+        return value
+
+
+def _name(keys: _Keys, value) -> str:
+    if not isinstance(value, str) or not NAME_PATTERN.fullmatch(value):
+        raise keys.error("name", f"{value!r} is not a robot name (a letter, then letters, digits, _ or -; 64 at most)")
+    if robots.is_installed(value):
+        raise keys.error("name", f"{value!r} is a packaged robot's name; give your robot another")
+    return value
+
+
+def _urdf_path(keys: _Keys, path: Path, value) -> Path:
+    urdf = (path.parent / keys.string("urdf", value)).resolve()
+    if not urdf.is_file():
+        raise keys.error("urdf", f"{value!r}: no such file ({urdf})")
+    return urdf
+
+
+def _urdf_bytes(keys: _Keys, urdf: Path) -> bytes:
+    try:
+        return urdf.read_bytes()
+    except OSError as error:
+        raise keys.error("urdf", f"cannot read {urdf}: {error.strerror or error}") from None
+
+
+def _urdf_map(base_link: str, legs: dict[str, Leg], urdf: PlanarUrdf, joints: dict) -> dict:
+    """Where the model's coordinates and feet are in the URDF (the joint's sign: URDF angle = sign * model's)."""
+    return {"base_link": base_link,
+            "joints": {coordinate: {"joint": joint, "sign": urdf.signs[joint]} for coordinate, joint in joints.items()},
+            "feet": dict(zip(FEET, (leg.foot for leg in legs.values()), strict=True))}
+
+
+def _legs(keys: _Keys, value, stance) -> dict[str, Leg]:
+    """The two legs, stance leg first (the model's R coordinates)."""
+    value = keys.mapping("legs", value, LEGS)
+    legs = {}
+    for side in LEGS:
+        if side not in value:
+            raise keys.error("legs", f"missing leg {side!r} (legs: right and left, each with hip, knee and foot)")
+        leg = keys.mapping(f"legs.{side}", value[side], ("hip", "knee", "foot"))
+        names = {part: keys.string(f"legs.{side}.{part}", leg.get(part)) for part in ("hip", "knee", "foot")}
+        legs[side] = Leg(**names)
+    if stance not in LEGS:
+        raise keys.error("stance_leg", f"{stance!r} is not one of {', '.join(LEGS)}")
+    swing = LEGS[1 - LEGS.index(stance)]
+    return {stance: legs[stance], swing: legs[swing]}
+
+
+def _frame(keys: _Keys, value) -> PlaneFrame:
+    value = keys.mapping("frame", value, ("forward", "up"))
+    try:
+        return PlaneFrame.from_names(str(value.get("forward", "+x")), str(value.get("up", "+z")))
+    except UrdfError as error:
+        raise keys.error("frame", str(error)) from None
+
+
+def _coordinate_joints(legs: dict[str, Leg]) -> dict[str, str]:
+    stance, swing = legs.values()
+    return {**dict(zip(LEG_COORDINATES["stance"], (stance.hip, stance.knee), strict=True)),
+            **dict(zip(LEG_COORDINATES["swing"], (swing.hip, swing.knee), strict=True))}
+
+
+# ---------------------------------------------------------------------- the parameter file
+def _parameters(keys: _Keys, data: dict, name: str, gravity: float, urdf: PlanarUrdf, joints: dict,
+                source: dict) -> dict:
+    limits = _limits(keys, data.get("limits") or {}, urdf, joints)
+    leg_length = urdf.links["thigh"]["length"] + urdf.links["shin"]["length"]
+    mass = urdf.links["torso"]["mass"] + 2 * (urdf.links["thigh"]["mass"] + urdf.links["shin"]["mass"])
+    parameters = {
+        "name": name, "coordinates": list(COORDINATES), "actuated": list(COORDINATES[3:]), "gravity": gravity,
+        **urdf.links,
+        "transmission": _transmission(keys, data.get("transmission") or {}),
+        "limits": limits,
+        "optimization_bounds": _bounds(keys, data.get("optimization_bounds") or {},
+                                       default_bounds(leg_length, mass, gravity, limits)),
+        "contact": {"type": "point", "stance_foot": FEET[0], "swing_foot": FEET[1]},
+        "reference_gait": _merged(keys, "reference_gait", data.get("reference_gait") or {},
+                                  default_reference_gait(leg_length)),
+        "robot_file": source,
+    }
+    if data.get("controller"):
+        parameters["controller"] = _controller(keys, data["controller"])
+    if data.get("safety"):
+        parameters["safety"] = _safety(keys, data["safety"])
+    return parameters
+
+
+def default_bounds(leg_length: float, mass: float, gravity: float, limits: dict) -> dict:
+    """The NLP bounds a robot file may leave out: amber3m.yaml's and rabbit.yaml's, scaled by the leg (speed by
+    Froude number, 0.1..0.4 of sqrt(g L) as both robots'), the weight (ground force) and the joint limits (the
+    knee's 10..80 degrees of flexion within its range; None where they do not meet)."""
+    froude_speed, velocity = math.sqrt(gravity * leg_length), limits["velocity"]
+    low, high = limits["position"][LEG_COORDINATES["stance"][1]]
+    knee = [max(low, math.radians(10.0)), min(high, math.radians(80.0))]
+    return {"knee": knee if knee[0] < knee[1] else None, "joint_velocity": [-velocity, velocity],
+            "stance_grf": [-4.0 * mass * gravity, 4.0 * mass * gravity], "friction_coefficient": 0.6,
+            "step_time": [0.3, 1.2], "hip_forward_velocity": [0.1 * froude_speed, 0.4 * froude_speed],
+            "pitch": [-0.05, 0.3], "swing_clearance": 0.0375 * leg_length, "swing_margin": 0.005,
+            "min_normal_force_fraction": 0.2}
+
+
+def default_reference_gait(leg_length: float) -> dict:
+    """The NLP's initial guess a robot file may leave out: a step of half the leg's length in 0.6 s."""
+    return {"step_duration": 0.6, "p_hip_range": [-0.25 * leg_length, 0.25 * leg_length], "bezier_degree": 5,
+            "pd_gains": {"kp": 400.0, "kd": 4.0}}
+
+
+def _bounds(keys: _Keys, given: dict, defaults: dict) -> dict:
+    bounds = _merged(keys, "optimization_bounds", given, defaults)
+    if bounds["knee"] is None:
+        raise keys.error("optimization_bounds.knee", "the knee's range holds no flexion of 10..80 degrees (a knee "
+                         "bending the other way?): give the knee's bounds in the model's angles")
+    return bounds
+
+
+def _merged(keys: _Keys, section: str, given: dict, defaults: dict) -> dict:
+    given = keys.mapping(section, given, tuple(defaults))
+    merged = dict(defaults)
+    for key, value in given.items():
+        default, where = defaults[key], f"{section}.{key}"
+        if isinstance(default, list) or default is None:
+            merged[key] = keys.pair(where, value)
+        elif isinstance(default, dict):
+            merged[key] = {k: keys.number(f"{where}.{k}", v, non_negative=True)
+                           for k, v in keys.mapping(where, value, tuple(default)).items()}
+        elif isinstance(default, int):
+            merged[key] = int(keys.number(where, value, positive=True))
+        else:
+            merged[key] = keys.number(where, value, non_negative=True)
+    return merged
+
+
+def _transmission(keys: _Keys, value) -> dict:
+    """Gear ratio and rotor inertia (URDF has no field for them): armature ng^2 Ir on every leg joint; none by
+    default."""
+    value = keys.mapping("transmission", value, ("gear_ratio", "rotor_inertia"))
+    return {"gear_ratio": keys.number("transmission.gear_ratio", value.get("gear_ratio", 1.0), positive=True),
+            "rotor_inertia": keys.number("transmission.rotor_inertia", value.get("rotor_inertia", 0.0),
+                                         non_negative=True)}
+
+
+def _limits(keys: _Keys, value, urdf: PlanarUrdf, joints: dict) -> dict:
+    """Position ranges per model coordinate (the URDF's, or the robot file's by URDF joint name, in the URDF's
+    sign), and one velocity and torque limit for every joint (the smallest of the URDF's unless given)."""
+    value = keys.mapping("limits", value, ("position", "velocity", "torque"))
+    overrides = keys.mapping("limits.position", value.get("position") or {}, tuple(joints.values()))
+    position = {}
+    for coordinate, joint in joints.items():
+        urdf_limits = urdf.limits[joint]
+        if joint in overrides:
+            low, high = keys.pair(f"limits.position.{joint}", overrides[joint])
+        elif urdf_limits["lower"] is None:
+            raise keys.error("limits.position", f"joint {joint!r} has no position limits in the URDF; give them here")
+        else:
+            low, high = urdf_limits["lower"], urdf_limits["upper"]
+        sign = urdf.signs[joint]
+        position[coordinate] = [low + 0.0, high + 0.0] if sign > 0 else [-high + 0.0, -low + 0.0]
+    _check_same_ranges(keys, position, joints)
+    return {"position": position,
+            "velocity": _scalar_limit(keys, value, "velocity", urdf, joints),
+            "torque": _scalar_limit(keys, value, "torque", urdf, joints)}
+
+
+def _check_same_ranges(keys: _Keys, position: dict, joints: dict) -> None:
+    """The reset map swaps the legs, so each joint's range must be the other leg's (in the model's sign)."""
+    for stance, swing in zip(LEG_COORDINATES["stance"], LEG_COORDINATES["swing"], strict=True):
+        if not np.allclose(position[stance], position[swing], rtol=0, atol=1e-9):
+            raise keys.error("limits.position", f"{joints[stance]} {position[stance]} and {joints[swing]} "
+                             f"{position[swing]} differ (as the model's angles, about the plane normal); the legs "
+                             "swap roles every step, so their ranges must be equal")
+
+
+def _scalar_limit(keys: _Keys, value: dict, key: str, urdf: PlanarUrdf, joints: dict) -> float:
+    if key in value:
+        return keys.number(f"limits.{key}", value[key], positive=True)
+    urdf_key = "effort" if key == "torque" else key
+    limits = {joint: urdf.limits[joint][urdf_key] for joint in joints.values()}
+    joint = min(limits, key=limits.get)
+    if not limits[joint] > 0 or not math.isfinite(limits[joint]):
+        raise keys.error(f"limits.{key}", f"joint {joint!r} has no {urdf_key} limit in the URDF; give limits.{key}")
+    return float(limits[joint])
+
+
+def _controller(keys: _Keys, value) -> dict:
+    value = keys.mapping("controller", value, ("kp", "kd"))
+    return {key: keys.number(f"controller.{key}", gain, non_negative=True) for key, gain in value.items()}
+
+
+def _safety(keys: _Keys, value) -> dict:
+    names = ("pitch", "q_hip", "q_knee", *COORDINATES[3:])
+    value = keys.mapping("safety", value, names)
+    return {key: keys.pair(f"safety.{key}", bounds) for key, bounds in value.items()}
+
+
+def _descriptor(robot_file: RobotFile, model_file: Path) -> robots.Robot:
+    """A planar biped like the packaged ones, without their motor boards (no hardware plugin: simulation only)."""
+    return planar_biped(robot_file.name, robot_file.label, model_file, hardware="", protocol="",
+                        evaluation_controller="hzd_core.models.robot_file:evaluation_defaults")
