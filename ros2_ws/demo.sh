@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# `make demo`: plan the robust (1, 1) gait, serve it, walk 20 steps in simulation, log and plot.
+# `make demo`: plan the robust (1, 1) gait, serve it, walk it on a speed profile in simulation, log and plot.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"

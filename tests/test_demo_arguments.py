@@ -9,7 +9,7 @@ from __future__ import annotations
 import os
 
 import pytest
-from hzd_bringup.demo import launch_stack, parse_args
+from hzd_bringup.demo import LEAD_IN_STEPS, STEPS_PER_SPEED, SpeedProfile, launch_stack, parse_args
 
 
 def stack(tmp_path, *argv):
@@ -54,3 +54,34 @@ def test_controller_parameters_are_passed_on(tmp_path):
     parameters = stack(tmp_path, "--controller-param", "busy_wait:=0.0001", "--controller-param", "phase_lead:=0")[
         "controller"].parameters
     assert parameters["busy_wait"] == "0.0001" and parameters["phase_lead"] == "0"
+
+
+def test_amber_walks_its_speed_profile_by_default_the_exoskeleton_its_gait():
+    amber = parse_args([]).profile
+    assert amber == SpeedProfile((0.35, 0.6, 0.45), STEPS_PER_SPEED)
+    assert amber.steps == LEAD_IN_STEPS + 3 * STEPS_PER_SPEED
+    assert parse_args(["--robot", "atalante"]).profile is None
+    assert parse_args(["--speed-profile", "none"]).profile is None
+    ranged = parse_args(["--robot", "atalante", "--speed-profile", "range", "--steps-per-speed", "4"]).profile
+    assert ranged.relative and ranged.within(0.2, 0.6) == SpeedProfile((0.3, 0.5, 0.4), 4)
+    assert parse_args(["--speed-profile", "0.5,0.7"]).profile == SpeedProfile((0.5, 0.7), STEPS_PER_SPEED)
+
+
+def test_each_speed_is_commanded_from_its_footstrike_on():
+    profile = SpeedProfile((0.5, 0.7), 3, lead_in=2)
+    assert [profile.speed_for(count) for count in range(10)] == [None, None, 0.5, 0.5, 0.5, 0.7, 0.7, 0.7, 0.7, 0.7]
+
+
+@pytest.mark.parametrize("setting", ["0.5,abc", "", "0.5,,0.6", "0.5,-0.1", "nan", "0.5,inf"])
+def test_a_bad_speed_profile_is_one_line_of_usage_error(setting, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        parse_args(["--speed-profile", setting])
+    error = capsys.readouterr().err.splitlines()[-1]
+    assert exit_info.value.code == 2 and "--speed-profile takes forward speeds in m/s" in error
+    assert error.endswith(repr(setting))
+
+
+def test_a_speed_held_for_no_footstrike_is_refused(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        parse_args(["--steps-per-speed", "0"])
+    assert exit_info.value.code == 2 and "--steps-per-speed takes a positive number" in capsys.readouterr().err

@@ -37,7 +37,9 @@ def run_demo(out, cache, *options, timeout: float) -> dict:
 
 def test_walks_ten_steps_through_real_processes(tmp_path):
     out = tmp_path / "demo"
-    summary = run_demo(out, tmp_path / "cache", "--stale-timeout", DEMO_STALE_TIMEOUT, timeout=600)
+    # the planned gait alone: the speed profile is test_demo_speed_profile.py's
+    summary = run_demo(out, tmp_path / "cache", "--stale-timeout", DEMO_STALE_TIMEOUT, "--speed-profile", "none",
+                       timeout=600)
     # the robot was still up when the controller last drove it (hip near the gait's 0.85 m; after the
     # controller stops, the unpowered robot sags before the simulator stops) and had moved forward
     sim = summary["sim"]

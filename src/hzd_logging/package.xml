@@ -27,6 +27,7 @@
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
+  <test_depend>geometry_msgs</test_depend>
   <!-- the bags are read back with rosbags, a reader that is not ours -->
   <test_depend>python3-rosbags-pip</test_depend>
   <test_depend>std_msgs</test_depend>

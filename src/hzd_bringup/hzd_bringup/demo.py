@@ -7,7 +7,17 @@ ros2_control style: no DDS hop per 1 kHz tick). Requests the gait over the ``pla
 walks until ``--steps`` footstrikes (or a fall, or the time cap), stops everything, runs the
 analysis and prints a summary.
 
+While it walks, the demo steers the robot with a speed profile on ``cmd_vel`` (geometry_msgs/Twist,
+linear.x in m/s): each speed held for ``--steps-per-speed`` footstrikes after a lead-in on the planned
+gait, the walk lengthened to cover the profile. The controller takes each speed's gait from its speed
+library at the next footstrike; where it reports cmd_vel disabled (no library for the robot), the demo
+says so and walks the planned gait. AMBER-3M walks 0.35 -> 0.6 -> 0.45 m/s by default, the exoskeleton its
+planned gait (``--speed-profile range``: fractions of its library's range); ``--speed-profile none`` walks the
+planned gait without commands.
+
     python -m hzd_bringup.demo --steps 20 --w1 1 --w2 1 --out out/demo
+    python -m hzd_bringup.demo --speed-profile 0.45,0.6,0.45 --steps-per-speed 8
+    python -m hzd_bringup.demo --robot atalante --speed-profile range --steps-per-speed 6
     python -m hzd_bringup.demo --robot atalante --steps 10 [--subject 1.75,70] --out out/demo_exo
 """
 
@@ -27,6 +37,7 @@ from pathlib import Path
 import rclpy
 from action_msgs.msg import GoalStatus
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Twist
 from rclpy.action import ActionClient
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -40,6 +51,7 @@ from hzd_core.sim.atalante_mujoco import FALL_COM_HEIGHT
 from hzd_core.sim.served import board_priority
 from hzd_core.udp import free_udp_port
 from hzd_interfaces.action import PlanGait as PlanGaitAction
+from hzd_logging import speed_steps
 from hzd_planner.conversions import msg_to_gait
 
 # Per robot: the default weights and the launch file of its simulation stack (the controller's hardware,
@@ -50,12 +62,22 @@ from hzd_planner.conversions import msg_to_gait
 # run in 3, 2000 / 45 walked 3 of 3. Its stale-state limit is the bridge's own watchdog, 50 ms.
 # Both simulators share the control process's CPU (--realtime-cpu) one SCHED_FIFO priority below the
 # controller, so a pause of that virtual CPU stops both instead of silencing the board alone.
+# The default speed profile: AMBER-3M's inside its library's 0.35-0.95 m/s, its planned (1, 1) gait walking
+# 0.377 m/s. The exoskeleton has none by default: with its speed library (0.075-0.4 m/s) it fell at the
+# 0.319 m/s command of "--speed-profile range" (its planned gait walks about 0.25 m/s).
 ROBOTS = {
     "amber3m": {"weights": (1.0, 1.0), "name": "AMBER-3M", "launch": "amber_sim.launch.yaml",
-                "port_argument": "board_port"},
+                "port_argument": "board_port", "speed_profile": (0.35, 0.6, 0.45)},
     "atalante": {"weights": (1.0, 1e-3), "name": "Atalante exoskeleton", "launch": "exo_sim.launch.yaml",
-                 "port_argument": "bridge_port"},
+                 "port_argument": "bridge_port", "speed_profile": None},
 }
+RANGE_PROFILE = (0.25, 0.75, 0.5)      # --speed-profile range: of the speed range the controller reports
+# Footstrikes on the planned gait before the first command: the walk has left its start-up transient.
+LEAD_IN_STEPS = 2
+# The controller's rate limit spreads a 0.25 m/s change over three steps and the robot then settles onto the
+# gait's orbit over about three more (tests/test_speed_commands.py measured 5-6 steps to within 5 %): 10
+# footstrikes per speed leave a few steps at speed.
+STEPS_PER_SPEED = 10
 STACK = ("planner", "recorder", "controller")       # the launch file's processes by label; the other is the simulator
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -67,6 +89,7 @@ class WalkMonitor:
 
     steps: int = 0
     diagnostics: dict = field(default_factory=dict)
+    records: list = field(default_factory=list)     # every diagnostics of the controller: take-overs, speeds
     lock: threading.Lock = field(default_factory=threading.Lock)
 
     def on_steps(self, message: UInt32) -> None:
@@ -78,15 +101,115 @@ class WalkMonitor:
             if "controller" in status.name:
                 with self.lock:
                     self.diagnostics = {item.key: item.value for item in status.values}
+                    self.records.append(self.diagnostics)
 
     def snapshot(self) -> tuple[int, dict]:
         with self.lock:
             return self.steps, dict(self.diagnostics)
 
+    def history(self) -> list[dict]:
+        with self.lock:
+            return list(self.records)
+
+
+@dataclass(frozen=True)
+class SpeedProfile:
+    """Forward speeds (m/s) to command on cmd_vel, each for ``steps_per_speed`` footstrikes after the lead-in;
+    ``relative``: the speeds are fractions of the range the controller's speed library covers."""
+
+    speeds: tuple[float, ...]
+    steps_per_speed: int = STEPS_PER_SPEED
+    relative: bool = False
+    lead_in: int = LEAD_IN_STEPS
+
+    @property
+    def steps(self) -> int:
+        """The footstrikes the profile needs."""
+        return self.lead_in + len(self.speeds) * self.steps_per_speed
+
+    def speed_for(self, count: int) -> float | None:
+        """The speed to command from footstrike ``count`` on (None during the lead-in)."""
+        if count < self.lead_in:
+            return None
+        return self.speeds[min((count - self.lead_in) // self.steps_per_speed, len(self.speeds) - 1)]
+
+    def within(self, low: float, high: float) -> SpeedProfile:
+        """The profile in m/s for a library covering ``low``-``high`` m/s."""
+        if not self.relative:
+            return self
+        speeds = tuple(round(low + fraction * (high - low), 3) for fraction in self.speeds)
+        return SpeedProfile(speeds, self.steps_per_speed, lead_in=self.lead_in)
+
+
+class SpeedSteering:
+    """Sends the speed profile on cmd_vel as the footstrikes come, once the controller's diagnostics say that
+    it follows cmd_vel (a speed range); says so and sends nothing where they say cmd_vel is disabled."""
+
+    def __init__(self, node: Node, profile: SpeedProfile):
+        self.publisher = node.create_publisher(Twist, "/cmd_vel", 10)
+        self.profile = profile
+        self.enabled: bool | None = None          # None: the controller has not said yet
+        self.disabled_reason = ""
+        self.sent: list[tuple[int, float]] = []   # (footstrike count, speed) of every command sent
+        self._shown: float | None = None     # the speed of the last take-over said
+
+    def steps(self, requested: int) -> int:
+        """The walk's length: long enough for the profile, unless cmd_vel turned out to be disabled."""
+        return requested if self.enabled is False else max(requested, self.profile.steps)
+
+    def on_step(self, count: int, diagnostics: dict) -> None:
+        """At each new footstrike count: find out whether cmd_vel is followed, then (re)send the profile's speed
+        (cmd_vel is a stream: a command lost on the way is sent again at the next footstrike)."""
+        if self.enabled is None and count >= self.profile.lead_in:
+            self._check_controller(diagnostics)
+        speed = self.profile.speed_for(count) if self.enabled else None
+        if speed is None:
+            return
+        if not self.sent or self.sent[-1][1] != speed:
+            print(f"  cmd_vel {speed:.3f} m/s at footstrike {count}", flush=True)
+        message = Twist()
+        message.linear.x = speed
+        self.publisher.publish(message)
+        self.sent.append((count, speed))
+
+    def on_diagnostics(self, diagnostics: dict) -> None:
+        """Say when a gait for another speed takes over (not the step-to-step corrections of one speed)."""
+        step, speed = diagnostics.get("speed_gait_step"), diagnostics.get("speed_gait")
+        if step and speed and (self._shown is None or abs(float(speed) - self._shown) > speed_steps.SAME_SPEED):
+            print(f"  the {float(speed):.3f} m/s gait took over at footstrike {step}", flush=True)
+            self._shown = float(speed)
+
+    def _check_controller(self, diagnostics: dict) -> None:
+        limits = speed_steps.speed_range([diagnostics])
+        if limits is not None:
+            self.enabled, self.profile = True, self.profile.within(*limits)
+            outside = [speed for speed in self.profile.speeds if not limits[0] <= speed <= limits[1]]
+            note = (f"; {', '.join(f'{v:g}' for v in outside)} m/s outside it: the controller clamps them"
+                    if outside else "")
+            print(f"  speed profile {' -> '.join(f'{v:g}' for v in self.profile.speeds)} m/s, "
+                  f"{self.profile.steps_per_speed} footstrikes each (library {limits[0]:g}-{limits[1]:g} m/s{note})",
+                  flush=True)
+        elif "speed_library" in diagnostics:
+            self.enabled = False
+            self.disabled_reason = f"cmd_vel disabled: speed library {diagnostics['speed_library']}"
+            print(f"  the controller reports {self.disabled_reason}: walking the planned gait", flush=True)
+
+    def summary(self, records: list[dict]) -> dict:
+        """What the profile did, by the controller's own per-step speeds and take-overs."""
+        if not self.enabled:
+            return {"cmd_vel": self.disabled_reason or "never checked (the walk ended before the lead-in)"}
+        changes, measured = speed_steps.command_changes(self.sent), speed_steps.controller_history(records)
+        rows = speed_steps.segments(changes, measured, speed_steps.take_overs(records),
+                                    limits=speed_steps.speed_range(records))
+        return {"cmd_vel": "followed", "speeds": list(self.profile.speeds),
+                "steps_per_speed": self.profile.steps_per_speed, "commands": changes, "segments": rows,
+                "controller_speeds": {str(step): speed for step, speed in sorted(measured.items())}}
+
 
 def parse_args(argv):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=20, help="footstrikes to walk (default 20)")
+    parser.add_argument("--steps", type=int, default=20,
+                        help="footstrikes to walk (default 20; more where the speed profile needs them)")
     parser.add_argument("--robot", choices=sorted(ROBOTS), default="amber3m")
     parser.add_argument("--w1", type=float, help="torque weight (default 1)")
     parser.add_argument("--w2", type=float, help="saltation weight (default 1 for AMBER-3M, 1e-3 for Atalante)")
@@ -111,10 +234,18 @@ def parse_args(argv):
     parser.add_argument("--controller-param", action="append", default=[], metavar="NAME:=VALUE",
                         help="any other controller_node parameter, e.g. --controller-param busy_wait:=0.0001 "
                              "(repeatable; the node checks names and ranges)")
+    parser.add_argument("--speed-profile", metavar="V1,V2,...|range|none",
+                        help="forward speeds (m/s) to command on cmd_vel in turn while walking; range: 1/4, 3/4 "
+                             "and 1/2 of the speed range the controller's library covers; none: walk the planned gait. "
+                             "Default: 0.35,0.6,0.45 for AMBER-3M, none for the exoskeleton")
+    parser.add_argument("--steps-per-speed", type=int, default=STEPS_PER_SPEED,
+                        help=f"footstrikes each speed of the profile is held (default {STEPS_PER_SPEED}); the walk "
+                             f"starts with {LEAD_IN_STEPS} on the planned gait")
     parser.add_argument("--no-record", action="store_true", help="skip the MCAP recording and the analysis")
     parser.add_argument("--foxglove", type=int, nargs="?", const=8765, metavar="PORT",
                         help="also serve the run live to Foxglove on ws://127.0.0.1:PORT (default 8765)")
     args = parser.parse_args(argv)
+    args.profile = speed_profile(parser, args)
     default_w1, default_w2 = ROBOTS[args.robot]["weights"]
     args.w1 = default_w1 if args.w1 is None else args.w1
     args.w2 = default_w2 if args.w2 is None else args.w2
@@ -134,6 +265,28 @@ def parse_args(argv):
         if len(args.subject_values) != 2:
             parser.error(f"--subject takes HEIGHT,MASS in m and kg, e.g. 1.75,70; got {args.subject!r}")
     return args
+
+
+def speed_profile(parser: argparse.ArgumentParser, args) -> SpeedProfile | None:
+    """The --speed-profile and --steps-per-speed options as a profile (None: none); a bad one is a usage error."""
+    if args.steps_per_speed < 1:
+        parser.error(f"--steps-per-speed takes a positive number of footstrikes, got {args.steps_per_speed}")
+    text = args.speed_profile
+    if text is None:
+        own = ROBOTS[args.robot]["speed_profile"]
+        return SpeedProfile(own, args.steps_per_speed) if own else None
+    if text.strip().lower() == "none":
+        return None
+    if text.strip().lower() == "range":
+        return SpeedProfile(RANGE_PROFILE, args.steps_per_speed, relative=True)
+    try:
+        speeds = tuple(float(value) for value in text.split(","))
+    except ValueError:
+        speeds = ()
+    if not speeds or not all(math.isfinite(speed) and speed > 0 for speed in speeds):
+        parser.error(f"--speed-profile takes forward speeds in m/s separated by commas, e.g. 0.35,0.6,0.45, "
+                     f"or range, or none; got {text!r}")
+    return SpeedProfile(speeds, args.steps_per_speed)
 
 
 def default_realtime_cpu() -> int:
@@ -206,17 +359,25 @@ def launch_stack(args, out: Path, board_port: int, driver_port: int) -> dict[str
     return stack
 
 
-def walk(node: Node, monitor: WalkMonitor, group: ProcessGroup, watched, *, steps: int, max_time: float) -> str:
-    """Wait until the robot has walked ``steps`` steps; returns why the walk ended."""
+def walk(node: Node, monitor: WalkMonitor, group: ProcessGroup, watched, *, steps: int, max_time: float,
+         steering: SpeedSteering | None = None) -> str:
+    """Wait until the robot has walked ``steps`` steps (or the steps the speed profile needs, while ``steering``
+    sends it); returns why the walk ended."""
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     started = time.monotonic()
     last_report = -1
+    requested = steps
     try:
         while time.monotonic() - started < max_time:
             executor.spin_once(timeout_sec=0.1)
             done, diagnostics = monitor.snapshot()
+            if steering is not None:
+                steering.on_diagnostics(diagnostics)
             if done != last_report and done > 0:
+                if steering is not None:
+                    steering.on_step(done, diagnostics)
+                    steps = steering.steps(requested)
                 mode = diagnostics.get("mode", "?")
                 print(f"  step {done}/{steps}  phase {diagnostics.get('phase', '?')}  mode {mode}")
                 last_report = done
@@ -244,6 +405,8 @@ def main(argv=None) -> int:
     monitor = WalkMonitor()
     node.create_subscription(UInt32, "/controller/step_count", monitor.on_steps, LATCHED)
     node.create_subscription(DiagnosticArray, "/diagnostics", monitor.on_diagnostics, 10)
+    # before the recorder starts: it finds /cmd_vel with its publisher and records every command
+    steering = SpeedSteering(node, args.profile) if args.profile is not None else None
     group = ProcessGroup(out / "logs")
     outcome, steps, diagnostics, start_x = "not started", 0, {}, 0.0
     try:
@@ -283,14 +446,20 @@ def main(argv=None) -> int:
         controller = group.start("controller", stack["controller"].argv())
         if not args.no_record and not group.wait_for_log(recorder, "recording /controller/state", timeout=30):
             raise RuntimeError(f"the recorder did not see the controller's topics:\n{recorder.log()}")
+        if steering is not None and not args.no_record and not group.wait_for_log(
+                recorder, "recording /cmd_vel", timeout=30):
+            raise RuntimeError(f"the recorder did not see the demo's cmd_vel:\n{recorder.log()}")
         print(f"== demo: starting the simulated {robot['name']} (MuJoCo, {args.terrain} ground), "
               f"udp 127.0.0.1:{board_port}")
         board = group.start("sim", stack["sim"].argv())
 
-        print(f"== demo: walking {args.steps} steps")
+        total = args.steps if steering is None else steering.steps(args.steps)
+        profile = "" if steering is None else f" (a speed profile on cmd_vel from footstrike {LEAD_IN_STEPS})"
+        print(f"== demo: walking {total} steps{profile}")
         # every child is watched: a walk without its recorder (an incomplete bag) is not a walk
         watched = [board, controller] + ([] if args.no_record else [recorder])
-        outcome = walk(node, monitor, group, watched, steps=args.steps, max_time=args.max_walk_time)
+        outcome = walk(node, monitor, group, watched, steps=args.steps, max_time=args.max_walk_time,
+                       steering=steering)
         steps, diagnostics = monitor.snapshot()
         if not planner.running:
             print(f"   warning: the planner exited during the walk (code {planner.popen.returncode}, "
@@ -306,6 +475,8 @@ def main(argv=None) -> int:
 
     outcome = check_exits(outcome, codes, recording=not args.no_record)
     summary = {"outcome": outcome, "steps": steps, "exit_codes": codes, "controller": diagnostics}
+    if steering is not None:
+        summary["speed_profile"] = steering.summary(monitor.history())
     sim_summary_path = out / "sim_summary.json"
     if sim_summary_path.exists():
         summary["sim"] = sim = json.loads(sim_summary_path.read_text())
@@ -382,11 +553,25 @@ def print_summary(summary: dict, out: Path) -> None:
               if key.startswith("driver.") and (key.startswith("driver.dropped") or key.endswith("timeouts"))}
     print(f"dropped packets at the board: {dropped}; at the driver: {driver}")
     print(f"gait: {out / 'gait.yaml'}")
+    print_speed_profile(summary.get("speed_profile"))
     report = out / "analysis" / "report.html"
     plots = f"   plots: {out / 'analysis'}" if (out / "analysis").is_dir() else ""
     print(f"log: {out / 'bag'}{plots}   process logs: {out / 'logs'}")
     if report.is_file():
         print(f"report: {report}")
+
+
+def print_speed_profile(profile: dict | None) -> None:
+    """Per commanded speed: where its gait took over and the speed of its last steps (the controller's own
+    per-step speeds; the analysis measures them again from the bag)."""
+    if profile is None:
+        return
+    if profile["cmd_vel"] != "followed":
+        print(f"speed profile: not walked, {profile['cmd_vel']}")
+        return
+    print("speed profile (by the controller's diagnostics; the analysis measures the bag's state):")
+    for row in profile["segments"]:
+        print(f"  {speed_steps.describe(row)}")
 
 
 if __name__ == "__main__":

@@ -17,6 +17,11 @@ file names its coordinates: AMBER-3M and the Atalante exoskeleton. It produces:
 * ``torques.png``: joint torques, and the integral of their squared sum over each step;
 * ``steps.png``: step durations against the planned one; impact times are marked on the time plots;
 * ``loop_period.png``: histogram of the state topic's stamp period;
+* ``speed_per_step.png``, where the bag has speed commands (``/cmd_vel``): the commanded forward speed
+  against the measured mean forward speed of every step (the state's ``x`` at each footstrike, not the
+  controller's own figure, which the summary compares it with) and the footstrikes at which a gait for
+  another speed took over (the controller's ``/diagnostics``); the summary gets a row per commanded
+  speed (steps to settle within 5 %, the speed of its last steps) and the report a table per step;
 * ``report.html``: all of the above in one file (figures embedded as PNG) with the summary tables;
 * ``summary.txt`` and ``summary.json`` with the numbers behind the plots.
 
@@ -48,10 +53,11 @@ from mcap.records import Schema
 from mcap_ros2.decoder import DecoderFactory
 
 from hzd_logging import bag as bagfmt
-from hzd_logging import report
+from hzd_logging import report, speed_steps
 from hzd_logging.walk import DEFAULT_OPTIONS, IMPACTS_FROM_DATA, AnalysisOptions, phase_band
 
 GAIT_TYPE = "hzd_interfaces/msg/Gait"
+FORWARD = "x"       # the base's forward position, the coordinate a step's mean speed is measured on
 RIGHT, LEFT = 0, 1
 
 
@@ -189,6 +195,10 @@ class RecordedRun:
     origin_ns: int = 0
     bag: str = ""
     step_count_times: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))   # s, counter increments
+    # (time, count) per message, in publishing order (:func:`_sent`)
+    step_counter: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 2)))
+    # (time, cmd_vel linear.x) per message
+    speed_commands: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 2)))
     recovery: list[str] = dataclasses.field(default_factory=list)   # what was read of files not finalised
 
 
@@ -239,8 +249,9 @@ def load_run(bag_path, options: AnalysisOptions = DEFAULT_OPTIONS) -> RecordedRu
         return message.topic == options.gait_topic if options.gait_topic else message.type == GAIT_TYPE
 
     topics = {options.state_topic, options.command_topic, options.diagnostics_topic, options.events_topic,
-              options.steps_topic}
-    state_rows, command_rows, diagnostics, events, counts, gait = [], [], [], [], [], None
+              options.steps_topic, options.cmd_vel_topic}
+    state_rows, command_rows, diagnostics, events, counts, speeds, gait = [], [], [], [], [], [], None
+    published = []      # (publish time, stamp) of every state message: when each sample left its publisher
     scans: list[bagfmt.FileScan] = []
     for message in bagfmt.read_messages(bag_path, scans=scans):
         if message.topic not in topics and not is_gait(message):
@@ -249,6 +260,7 @@ def load_run(bag_path, options: AnalysisOptions = DEFAULT_OPTIONS) -> RecordedRu
         stamp = _stamp_ns(decoded, message.log_time)
         if message.topic == options.state_topic:
             state_rows.append((decoded, stamp, message.log_time))
+            published.append((message.publish_time, stamp))
         elif message.topic == options.command_topic:
             command_rows.append((decoded, stamp, message.log_time))
         elif message.topic == options.diagnostics_topic:
@@ -256,7 +268,10 @@ def load_run(bag_path, options: AnalysisOptions = DEFAULT_OPTIONS) -> RecordedRu
         elif message.topic == options.events_topic:
             events.append(stamp)
         elif message.topic == options.steps_topic:
-            counts.append((message.log_time, getattr(decoded, "data", 0)))
+            counts.append((message.publish_time, getattr(decoded, "data", 0)))
+        elif message.topic == options.cmd_vel_topic:         # a Twist, or a TwistStamped's twist
+            linear = getattr(getattr(decoded, "twist", decoded), "linear", None)
+            speeds.append((message.publish_time, float(getattr(linear, "x", np.nan))))
         else:
             gait = PlannedGait.from_message(decoded, f"{message.topic} topic")   # the last gait recorded
     recovery = bagfmt.recovery_notes(scans)
@@ -273,22 +288,34 @@ def load_run(bag_path, options: AnalysisOptions = DEFAULT_OPTIONS) -> RecordedRu
         state, _to_series(command_rows, origin),
         [((stamp - origin) * 1e-9, values) for stamp, values in diagnostics],
         np.array(sorted((stamp - origin) * 1e-9 for stamp in events)), gait, origin, str(bag_path),
-        _step_count_times(counts, state, origin), recovery)
+        _step_count_times(counts, published, origin), recovery=recovery, step_counter=_sent(counts, published, origin),
+        speed_commands=_sent(speeds, published, origin))
 
 
-def _step_count_times(counts: list[tuple[int, int]], state: Series, origin_ns: int) -> np.ndarray:
-    """When the controller's step counter went up, as state stamps: the counter (std_msgs/UInt32, no
-    stamp) is published right after the state sample of the tick that detected the impact, so its
-    receive time is mapped onto the stamps of the state samples received at the same time."""
-    increments, previous = [], None
-    for log_time, value in sorted(counts):
-        if previous is not None and value > previous:      # the first value (latched) is the baseline
-            increments.append((log_time - origin_ns) * 1e-9)
-        previous = value
-    if not increments:
-        return np.zeros(0)
-    order = np.argsort(state.log_time, kind="stable")
-    return np.interp(increments, state.log_time[order], state.stamp[order])
+def _step_count_times(counts: list[tuple[int, int]], published: list[tuple[int, int]], origin_ns: int) -> np.ndarray:
+    """When the controller's step counter went up, as state stamps (:func:`_sent`)."""
+    counter = _sent(counts, published, origin_ns)
+    increments = np.flatnonzero(np.diff(counter[:, 1]) > 0) + 1      # the first value (latched) is the baseline
+    return counter[increments, 0]
+
+
+def _sent(rows: list[tuple[int, float]], published: list[tuple[int, int]], origin_ns: int) -> np.ndarray:
+    """(time, value) of unstamped messages (the step counter, cmd_vel), s since the origin, in publishing
+    order; rows are (publish time, value). The time is the stamp of the newest state sample published by
+    then: the counter is published right after the state sample of the tick that detected the impact, so
+    that sample is its time, and a command published after it gets a time no earlier. Publish times (the
+    middleware's source timestamps, one clock for the processes of one machine) order messages of
+    different publishers as they were sent; receive times do not (the recorder takes its subscriptions in
+    turn, and on a loaded machine in bursts)."""
+    if not rows:
+        return np.zeros((0, 2))
+    rows, published = sorted(rows), sorted(published)
+    publish = np.array([publish_time for publish_time, _ in published], dtype=np.int64)
+    newest = np.maximum.accumulate(np.array([(stamp - origin_ns) * 1e-9 for _, stamp in published]))
+    index = np.searchsorted(publish, np.array([publish_time for publish_time, _ in rows], dtype=np.int64),
+                            side="right") - 1
+    times = np.where(index >= 0, newest[np.maximum(index, 0)], newest.min())
+    return np.column_stack([times, [value for _, value in rows]])
 
 
 def _diagnostic_values(message) -> dict:
@@ -673,12 +700,91 @@ def analyse(run: RecordedRun, options: AnalysisOptions = DEFAULT_OPTIONS) -> dic
     if run.command is not None:
         summary["tracking"], arrays["errors"] = _tracking(state, run.command)
         summary["torque"], arrays["torque"] = _torques(run.command, steps)
+    if len(run.speed_commands):
+        summary["speed"] = speed_per_step(run, impacts)
     summary.update(_diagnostics_at_walk_end(run, options.walk_end))
     if options.notes:
         summary["notes"] = [[str(name), str(text)] for name, text in options.notes]
     summary["_arrays"] = arrays
     summary["_steps"] = steps
     return summary
+
+
+def speed_per_step(run: RecordedRun, impacts: np.ndarray) -> dict:
+    """The commanded speed (cmd_vel) against the measured mean forward speed of every step, and where the
+    controller's speed gaits took over. The measured speed is the recorded state's forward position at each
+    footstrike (the controller's step count, else the impacts found), not the controller's own figure,
+    which it is compared with (``controller_agreement``)."""
+    state = run.state
+    if FORWARD not in state.names:
+        return {"unavailable": f"the state has no {FORWARD!r} coordinate (the forward position)"}
+    counts, times, baseline, footstrikes_from = _footstrikes(run, impacts)
+    measured = speed_steps.step_speeds(state.stamp, state.column("position", FORWARD), counts, times)
+    commands = run.speed_commands[np.isfinite(run.speed_commands[:, 1])]     # the controller refuses the others
+    changes = speed_steps.command_changes([(_count_at(t, counts, times, baseline), v) for t, v in commands])
+    positions = _positions(commands, counts, times, baseline)
+    controller = _controller_values(run.diagnostics)
+    overs = speed_steps.take_overs(controller)
+    limits = speed_steps.speed_range(controller)
+    return {
+        "forward_coordinate": FORWARD, "footstrikes_from": footstrikes_from, "tolerance": speed_steps.SETTLE_TOLERANCE,
+        "cmd_vel_messages": int(len(run.speed_commands)),
+        "cmd_vel_non_finite": int(len(run.speed_commands) - len(commands)), "limits": list(limits) if limits else None,
+        "commands": [{"step": count, "speed": speed, "position": position}
+                     for (count, speed), position in zip(changes, positions, strict=True)],
+        "steps": _step_rows(measured, changes, limits),
+        "take_overs": [{"step": step, "speed": speed} for step, speed in overs],
+        "segments": speed_steps.segments(changes, measured, overs, limits=limits),
+        "last_footstrike": int(counts[-1]) if len(counts) else 0,
+        "controller_agreement": speed_steps.agreement(measured, speed_steps.controller_history(controller)),
+    }
+
+
+def _footstrikes(run: RecordedRun, impacts: np.ndarray) -> tuple[np.ndarray, np.ndarray, int, str]:
+    """(count, time) of every footstrike, the count before the first, and where they came from: the
+    controller's step counter, else the impacts found, numbered from 1."""
+    if not len(run.step_counter):
+        return np.arange(1, len(impacts) + 1), np.asarray(impacts, dtype=float), 0, "impacts (numbered from 1)"
+    counts, times = run.step_counter[:, 1].astype(int), run.step_counter[:, 0]
+    strikes = np.flatnonzero(np.diff(counts) > 0) + 1     # the first value is the latched count, not a footstrike
+    return counts[strikes], times[strikes], int(counts[0]), "the controller's step count"
+
+
+def _step_rows(measured: dict[int, float], changes, limits) -> list[dict]:
+    """Each step's measured speed, the speed commanded when it began, and its error against that speed
+    as the controller clamps it."""
+    rows = []
+    for step in sorted(measured):
+        commanded = speed_steps.commanded_for(step, changes)
+        target = float(np.clip(commanded, *limits)) if commanded is not None and limits else commanded
+        rows.append({"step": step, "measured": measured[step], "commanded": commanded,
+                     "error": measured[step] / target - 1.0 if target else None})
+    return rows
+
+
+def _count_at(time_: float, counts: np.ndarray, times: np.ndarray, baseline: int) -> int:
+    """The footstrike count in force at ``time_`` (``baseline`` before the first footstrike)."""
+    index = int(np.searchsorted(times, time_, side="right")) - 1
+    return int(counts[index]) if index >= 0 else baseline
+
+
+def _positions(commands: np.ndarray, counts: np.ndarray, times: np.ndarray, baseline: int) -> list[float]:
+    """Where each command that changed the speed arrived, in footstrikes: the count in force plus the part
+    of the step walked by then."""
+    positions = []
+    for index in speed_steps.change_indices(commands[:, 1]):
+        time_ = commands[index, 0]
+        following = int(np.searchsorted(times, time_, side="right"))
+        fraction = 0.0
+        if 0 < following < len(times):
+            fraction = (time_ - times[following - 1]) / (times[following] - times[following - 1])
+        positions.append(_count_at(time_, counts, times, baseline) + float(fraction))
+    return positions
+
+
+def _controller_values(diagnostics: list[tuple[float, dict]]) -> list[dict]:
+    """The values of the controller's status (the one reporting ``speed_library``) in every diagnostics message."""
+    return [values for _, statuses in diagnostics for values in statuses.values() if "speed_library" in values]
 
 
 def _diagnostics_at_walk_end(run: RecordedRun, walk_end: float | None) -> dict:
@@ -797,6 +903,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--events-topic", default=defaults.events_topic)
     parser.add_argument("--steps-topic", default=defaults.steps_topic,
                         help="the controller's step counter (std_msgs/UInt32): impacts when there is no events topic")
+    parser.add_argument("--cmd-vel-topic", default=defaults.cmd_vel_topic,
+                        help="speed commands (geometry_msgs/Twist): with any, the speed per step figure and table")
     parser.add_argument("--gait-topic", help="topic of the gait (default: any hzd_interfaces/msg/Gait topic)")
     parser.add_argument("--gait-file", help="gait YAML file to use instead of the gait recorded in the bag")
     parser.add_argument("--model", help="robot model YAML with the leg lengths (default: the gait's robot model, "
@@ -819,7 +927,8 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     options = AnalysisOptions(
         state_topic=args.state_topic, command_topic=args.command_topic, diagnostics_topic=args.diagnostics_topic,
-        events_topic=args.events_topic, steps_topic=args.steps_topic, gait_topic=args.gait_topic,
+        events_topic=args.events_topic, steps_topic=args.steps_topic, cmd_vel_topic=args.cmd_vel_topic,
+        gait_topic=args.gait_topic,
         gait_file=args.gait_file, model_file=args.model,
         pitch=args.pitch, legs=args.legs, stance_margin=args.stance_margin, min_step_duration=args.min_step_duration,
         walk_end=args.walk_end, notes=tuple(args.note),

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hzd_logging import speed_steps
 from hzd_logging.walk import IMPACTS_FROM_DATA, AnalysisOptions, phase_band
 
 FIGURES = {   # file -> (report heading, what it shows)
@@ -23,6 +24,9 @@ FIGURES = {   # file -> (report heading, what it shows)
     "tracking_errors.png": ("Tracking errors", "Measured minus commanded joint position; vertical lines are impacts."),
     "torques.png": ("Torques", "Commanded joint torques, and the integral of their squared sum over each step."),
     "loop_period.png": ("Loop period", "Period between consecutive state stamps (log scale)."),
+    "speed_per_step.png": ("Speed per step", "Commanded forward speed (cmd_vel, step line), the measured mean "
+                                             "forward speed of every step from the recorded state (markers), and "
+                                             "the footstrikes at which a speed gait took over (dashed)."),
 }
 
 
@@ -39,7 +43,7 @@ def write_outputs(summary: dict, output_dir, options: AnalysisOptions | None = N
     files = {}
     figures = [("phase_portrait.png", phase_portrait_figure), ("steps.png", steps_figure),
                ("tracking_errors.png", tracking_figure), ("torques.png", torques_figure),
-               ("loop_period.png", loop_period_figure)]
+               ("loop_period.png", loop_period_figure), ("speed_per_step.png", speed_figure)]
     for name, draw in figures:
         fig = draw(plt, summary, options)
         if fig is None:          # nothing to draw (no command topic: no tracking errors, no torques)
@@ -176,6 +180,65 @@ def loop_period_figure(plt, summary: dict, options: AnalysisOptions):
     return fig
 
 
+def speed_figure(plt, summary: dict, options: AnalysisOptions):
+    """Commanded speed (step line) and measured speed per step (markers, at the middle of each step) over
+    footstrikes, with the footstrikes at which a speed gait took over; None without cmd_vel messages."""
+    speed = summary.get("speed")
+    if not speed or not speed.get("steps"):
+        return None
+    fig, ax = plt.subplots(figsize=(8, 4.2))
+    commands, end = speed["commands"], max(speed["last_footstrike"], speed["steps"][-1]["step"])
+    if commands:
+        x = [command["position"] for command in commands] + [end]
+        y = [command["speed"] for command in commands]
+        ax.step(x, y + y[-1:], where="post", color="C3", lw=1.8, label="commanded (cmd_vel)")
+    if speed.get("limits"):
+        ax.axhspan(*speed["limits"], color="C2", alpha=0.07, label="speed library's range (commands clamped to it)")
+    steps = speed["steps"]
+    ax.plot([step["step"] - 0.5 for step in steps], [step["measured"] for step in steps], color="C0", lw=0.6,
+            alpha=0.6)
+    for style, color, label in (("o", "C0", f"measured, within {speed['tolerance']:.0%}"),
+                                ("x", "C0", "measured, off by more"), (".", "0.5", "measured, before any command")):
+        chosen = [(step["step"] - 0.5, step["measured"]) for step in steps if _speed_class(step, speed) == label]
+        if chosen:
+            ax.plot(*zip(*chosen, strict=True), style, color=color, ms=5, label=label)
+    for k, over in enumerate(speed["take_overs"]):
+        ax.axvline(over["step"], color="0.4", ls="--", lw=0.8, label="speed gait took over" if k == 0 else None)
+        ax.annotate(f"{over['speed']:.2f}", (over["step"], 1.0 + 0.045 * (k % 2)), xycoords=("data", "axes fraction"),
+                    fontsize=7, ha="center", va="bottom", color="0.3")     # alternate heights: switches a step apart
+    shown = [step["measured"] for step in steps] + [command["speed"] for command in commands]
+    ax.set_ylim(min(shown) - 0.05, max(shown) + 0.05)     # the data, not all of the library's range
+    _integer_steps(ax)
+    ax.set_xlabel("footstrike (controller step count); step k ends at footstrike k")
+    ax.set_ylabel("forward speed [m/s]")
+    ax.set_title(f"{summary.get('robot', '')}: speed per step (measured from the recorded state)", fontsize=10,
+                 pad=22)
+    ax.legend(fontsize=7, loc="best")
+    return fig
+
+
+def _speed_class(step: dict, speed: dict) -> str:
+    """Which of the figure's markers a step gets (its legend label)."""
+    if step["error"] is None:
+        return "measured, before any command"
+    return f"measured, within {speed['tolerance']:.0%}" if abs(step["error"]) <= speed["tolerance"] else \
+        "measured, off by more"
+
+
+def speed_lines(speed: dict) -> list[str]:
+    """The speed profile in a few lines: one per commanded speed, and the cross-check with the controller."""
+    if "unavailable" in speed:
+        return [f"speed per step: {speed['unavailable']}"]
+    lines = [f"speed per step ({len(speed['steps'])} steps, footstrikes from {speed['footstrikes_from']}, "
+             f"{speed['cmd_vel_messages']} cmd_vel messages):"]
+    lines += [f"  {speed_steps.describe(row)}" for row in speed["segments"]]
+    agreement = speed["controller_agreement"]
+    if agreement.get("steps"):
+        lines.append(f"  against the controller's own speed_step_history: {agreement['steps']} steps, "
+                     f"max |difference| {agreement['max_abs_diff'] * 1e3:.2f} mm/s")
+    return lines
+
+
 def summary_text(summary: dict) -> str:
     lines = []
     if summary.get("robot"):
@@ -210,6 +273,8 @@ def summary_text(summary: dict) -> str:
         lines.append("torque max |u|: " + ", ".join(f"{k} {v:.2f}" for k, v in torque["max_abs"].items()) + " N m")
         per_step = [f"{x:.2f}" for x in torque["squared_sum_integral_per_step"]]
         lines.append(f"integral of sum u^2 per step [N^2 m^2 s]: {', '.join(per_step)}")
+    if "speed" in summary:
+        lines += speed_lines(summary["speed"])
     when = "at the end of the walk" if "walk_end_from_start" in summary else "last"
     for name, values in summary.get("diagnostics_last", {}).items():
         lines.append(f"diagnostics {when}, {name}: {_diagnostics_brief(values)}")
@@ -251,6 +316,7 @@ def write_report(summary: dict, figures: dict[str, Path], path) -> Path:
     if joints:
         headings = ["joint", "tracking rms [mrad]", "tracking max [mrad]", "torque rms [N m]", "torque max |u| [N m]"]
         parts += ["<h2>Joints</h2>", _html_table(headings, joints)]
+    parts += _speed_tables(summary.get("speed"))
     for name in [name for name in FIGURES if name in figures]:
         heading, caption = FIGURES[name]
         file = figures[name]
@@ -306,6 +372,37 @@ def _summary_rows(summary: dict) -> list[tuple[str, str]]:
         rows.append(("diagnostics during shutdown", "; ".join(
             ", ".join(f"{name}: {message}" for name, message in change.items()) for change in shutdown)))
     return rows
+
+
+def _speed_tables(speed: dict | None) -> list[str]:
+    """The speed profile's tables: one row per commanded speed, one per step."""
+    if not speed:
+        return []
+    if "unavailable" in speed:
+        return ["<h2>Speed per step</h2>", f"<p>{html.escape(speed['unavailable'])}</p>"]
+
+    def number(value, form=".3f"):
+        return "" if value is None else format(value, form)
+
+    commands = [(number(row["speed"]), number(row["target"]), row["command_step"], number(row["first_take_over"], "d"),
+                 number(row["reached_step"], "d"), len(row["steps"]), number(row["settle_steps"], "d"),
+                 number(row["last_mean"]), number(row["last_error"] and row["last_error"] * 100, "+.1f"))
+                for row in speed["segments"]]
+    steps = [(step["step"], number(step["commanded"]), number(step["measured"]),
+              number(step["error"] and step["error"] * 100, "+.1f")) for step in speed["steps"]]
+    tolerance = f"{speed['tolerance']:.0%}"
+    agreement = speed["controller_agreement"]
+    source = html.escape(speed["footstrikes_from"])
+    cross_check = (f"<p>Measured from the recorded state at the footstrikes of {source}; "
+                   f"against the controller's own figure (speed_step_history): {agreement['steps']} steps, max "
+                   f"|difference| {agreement['max_abs_diff'] * 1e3:.2f} mm/s.</p>" if agreement.get("steps") else "")
+    return ["<h2>Speed per commanded speed</h2>", cross_check, _html_table(
+                ["commanded [m/s]", "clamped to [m/s]", "arrived at footstrike", "first gait towards it at",
+                 "its gait at", "steps begun under it", f"steps to settle within {tolerance}",
+                 f"last {speed_steps.LAST_STEPS} steps [m/s]", "their error [%]"], commands),
+            "<h2>Speed per step</h2>",
+            _html_table(["step (footstrike at its end)", "commanded at its start [m/s]", "measured [m/s]", "error [%]"],
+                        steps)]
 
 
 def _joint_rows(summary: dict) -> list[tuple]:

@@ -18,6 +18,7 @@ class AnalysisOptions:
     diagnostics_topic: str = "/diagnostics"
     events_topic: str = "/controller/events"
     steps_topic: str = "/controller/step_count"   # the controller's step counter: an impact per increment
+    cmd_vel_topic: str = "/cmd_vel"               # geometry_msgs/Twist speed commands (linear.x, m/s)
     gait_topic: str | None = None        # None: any topic of type hzd_interfaces/msg/Gait
     gait_file: str | None = None         # a gait YAML file, used instead of a gait recorded in the bag
     model_file: str | None = None        # robot YAML (default: the gait's model, else the one named like the state)
