@@ -13,6 +13,10 @@ arrived in and the footstrike at which the first gait towards it took over (the 
 /diagnostics), the time from the publish to that footstrike (the step_count message), and the measured mean
 hip speed of every step after it (the controller's ``speed_step_history``) against the command.
 
+Part 3, with the planner node running beside them: speeds between the library's entries (``--exact``); the
+controller walks the blend at once and asks the planner for the exact gait, which becomes a library entry:
+the time from the goal to its adoption, and the footstrike it was first walked at.
+
     source ros2_ws/env.sh && python benchmarks/bench_speed_commands.py [--profile 0.45 0.6 0.45] [--json PATH]
 """
 
@@ -70,7 +74,13 @@ def _spread(values, scale) -> dict:
             "max": ordered[-1], "count": len(ordered)}
 
 
-def walk(profile, steps_each: int, seed: int, folder: Path) -> dict:
+def start_planner(folder: Path, log):
+    """planner_node (its NLP cache in ``folder``), for the exact solves that replace blends."""
+    return subprocess.Popen([sys.executable, "-m", "hzd_planner.node", "--ros-args", "-p",
+                             f"cache_dir:={folder / 'cache'}"], stdout=log, stderr=subprocess.STDOUT)
+
+
+def walk(profile, steps_each: int, seed: int, folder: Path, exact_speeds=()) -> dict:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import Twist
@@ -81,7 +91,8 @@ def walk(profile, steps_each: int, seed: int, folder: Path) -> dict:
 
     board_port, driver_port = free_udp_port(), free_udp_port()
     python = [sys.executable, "-m"]
-    logs = {name: open(folder / f"{name}.log", "w") for name in ("controller", "sim_board")}      # noqa: SIM115
+    logs = {name: open(folder / f"{name}.log", "w") for name in ("controller", "sim_board", "planner")}  # noqa: SIM115
+    planner = start_planner(folder, logs["planner"]) if exact_speeds else None
     controller = subprocess.Popen(python + [
         "hzd_controller.node", "--ros-args", "-p", f"gait_file:={GAIT}", "-p", f"board_port:={board_port}",
         "-p", f"local_port:={driver_port}", "-p", "stale_timeout:=0.1", "-p", "diagnostics_rate:=20.0"],
@@ -123,7 +134,7 @@ def walk(profile, steps_each: int, seed: int, folder: Path) -> dict:
             raise RuntimeError(f"timed out (logs in {folder})")
 
     rng = random.Random(seed)
-    commands = []
+    commands, exact = [], []
     try:
         spin_until(lambda: seen["steps"] >= 4 and "speed_library" in seen["values"])
         for speed in profile:
@@ -142,13 +153,39 @@ def walk(profile, steps_each: int, seed: int, folder: Path) -> dict:
                              "reached_step": reached, "publish_to_take_over_s": seen["strikes"][first] - sent,
                              "step_speeds": {step: seen["history"][step] for step in sorted(seen["history"])
                                              if command_step < step <= reached + steps_each}})
+        for speed in exact_speeds:
+            exact.append(_exact_solve(node, publisher, seen, spin_until, speed))
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-        for process in (controller, board):
+        for process in (controller, board, planner):
+            if process is None:
+                continue
             process.terminate()
             process.wait(10)
-    return {"commands": commands, "blend_errors": seen["values"].get("speed_blend_errors")}
+    return {"commands": commands, "exact": exact, "blend_errors": seen["values"].get("speed_blend_errors")}
+
+
+def _exact_solve(node, publisher, seen, spin_until, speed: float) -> dict:
+    """Command a speed between library entries; the controller asks the planner for its exact gait: the
+    time from the command to the gait adopted as an entry (the controller's figure, from its goal's send,
+    which follows the command at once) and the footstrike it was first walked at."""
+    from geometry_msgs.msg import Twist
+    adopted = int(seen["values"].get("speed_exact_adopted") or 0)
+    message = Twist()
+    message.linear.x = float(speed)
+    sent = time.monotonic()
+    publisher.publish(message)
+    spin_until(lambda: int(seen["values"].get("speed_exact_adopted") or 0) > adopted or
+               int(seen["values"].get("speed_exact_failed") or 0) + int(seen["values"].get("speed_exact_refused")
+                                                                        or 0) > 0, timeout=120.0)
+    values = dict(seen["values"])
+    arrived = time.monotonic() - sent
+    spin_until(lambda: seen["values"].get("speed_gait_source") == "entry" and
+               seen["values"].get("speed_gait_walked") == f"{speed:.4f}", timeout=60.0)
+    return {"speed": speed, "adopted": int(values.get("speed_exact_adopted") or 0) > adopted,
+            "controller_s": float(values.get("speed_exact_last_s") or "nan"), "seen_by_probe_s": arrived,
+            "walked_at_step": int(seen["values"]["speed_gait_step"]), "error": values.get("speed_exact_last_error")}
 
 
 def report(figures: dict, walked: dict) -> None:
@@ -165,10 +202,16 @@ def report(figures: dict, walked: dict) -> None:
         within = [step - command["command_step"] for step, v in steps.items() if abs(v - speed) <= 0.05 * speed]
         settled = next((n for n in within if all(abs(steps[s] - speed) <= 0.05 * speed for s in steps
                                                  if s - command["command_step"] >= n)), None)
+        first = command["first_take_over_step"] - command["command_step"]
         print(f"{speed:.3f} m/s: arrived in step {command['command_step']}, first gait at footstrike "
-              f"{command['first_take_over_step']} ({command['first_take_over_step'] - command['command_step']} step, "
+              f"{command['first_take_over_step']} ({first} step, "
               f"{command['publish_to_take_over_s']:.3f} s after the publish), commanded gait at "
-              f"{command['reached_step']}; within 5 % from step +{settled}; per step: {line}")
+              f"{command['reached_step']}; within 5 % from step +{settled} after the command "
+              f"(+{None if settled is None else settled - first} under the new gaits); per step: {line}")
+    for solve in walked["exact"]:
+        print(f"exact {solve['speed']:.3f} m/s gait: adopted {solve['adopted']} {solve['controller_s']:.3f} s after "
+              f"the goal ({solve['seen_by_probe_s']:.3f} s after the command, as /diagnostics saw it), walked from "
+              f"footstrike {solve['walked_at_step']} {solve['error'] or ''}")
     print(f"blend errors: {walked['blend_errors']}")
 
 
@@ -178,13 +221,16 @@ def main() -> int:
     parser.add_argument("--steps", type=int, default=10, help="steps walked after each command's gait is in force")
     parser.add_argument("--blends", type=int, default=200)
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--exact", type=float, nargs="*", default=[0.57, 0.72],
+                        help="speeds between library entries commanded after the profile, with the planner node "
+                             "running: the time its exact gait takes to replace the blend (none: no planner)")
     parser.add_argument("--json", type=Path, default=None)
     args = parser.parse_args()
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     print(describe_machine())
     figures = library_figures(args.blends, args.seed)
     with tempfile.TemporaryDirectory(prefix="bench_speed_") as folder:
-        walked = walk(args.profile, args.steps, args.seed, Path(folder))
+        walked = walk(args.profile, args.steps, args.seed, Path(folder), args.exact)
     report(figures, walked)
     if args.json:
         args.json.write_text(json.dumps({"library": figures, "walk": walked}, indent=1))

@@ -43,9 +43,10 @@ AMBER_GAIT = REPO / "docs" / "results" / "gaits" / "amber3m_w1_1_w2_1.yaml"
 
 
 def start_walking_amber(processes, tmp_path: Path, *parameters: str, stale_timeout: str = DEMO_STALE_TIMEOUT,
-                        gait: Path = AMBER_GAIT):
+                        gait: Path = AMBER_GAIT, board_arguments: tuple = ()):
     """controller_node driving the MuJoCo AMBER-3M (amber_driver's sim_board) over UDP on loopback, started as
-    the demo starts them; ``parameters`` are more controller ``NAME:=VALUE``. (controller, board); the board
+    the demo starts them; ``parameters`` are more controller ``NAME:=VALUE``, ``board_arguments`` more sim_board
+    options (``--robot-file FILE``: another planar biped behind the same board). (controller, board); the board
     writes its summary to ``tmp_path / "sim.json"``."""
     board_port, driver_port = free_udp_port(), free_udp_port()
     controller = processes.start("controller", python_module(
@@ -54,5 +55,42 @@ def start_walking_amber(processes, tmp_path: Path, *parameters: str, stale_timeo
         *(argument for parameter in parameters for argument in ("-p", parameter))))
     board = processes.start("sim_board", python_module(
         "amber_driver.sim_board", "--board-port", board_port, "--driver-port", driver_port, "--initial-gait", gait,
-        "--summary", tmp_path / "sim.json"))
+        "--summary", tmp_path / "sim.json", *board_arguments))
     return controller, board
+
+
+EXOSKELETON_GAINS = ("kp:=2000.0", "kd:=45.0")      # the exoskeleton stack's launch file's
+
+
+def start_exoskeleton_controller(processes, gait: Path, *parameters: str, bridge_port=None, driver_port=None,
+                                 stale_timeout: str = DEMO_STALE_TIMEOUT):
+    """controller_node for the exoskeleton's bridge on loopback (``bridge_port``; default a free port, nobody
+    there), as the exoskeleton stack starts it, at its gains; ``parameters`` are more ``NAME:=VALUE``."""
+    return processes.start("controller", python_module(
+        "hzd_controller.node", "--ros-args", "-p", f"gait_file:={gait}", "-p", "hardware:=atalante_udp",
+        "-p", f"board_port:={bridge_port or free_udp_port()}", "-p", f"local_port:={driver_port or free_udp_port()}",
+        "-p", f"stale_timeout:={stale_timeout}",
+        *(argument for parameter in (*EXOSKELETON_GAINS, *parameters) for argument in ("-p", parameter))))
+
+
+def start_walking_atalante(processes, tmp_path: Path, gait: Path, *parameters: str,
+                           stale_timeout: str = DEMO_STALE_TIMEOUT):
+    """controller_node driving the MuJoCo exoskeleton (atalante_driver's sim_exo, held on its stand until the
+    first command) over UDP on loopback, as the exoskeleton stack starts them (:func:`start_exoskeleton_controller`).
+    (controller, exo); sim_exo writes its summary to ``tmp_path / "sim_exo.json"``."""
+    bridge_port, driver_port = free_udp_port(), free_udp_port()
+    controller = start_exoskeleton_controller(processes, gait, *parameters, bridge_port=bridge_port,
+                                              driver_port=driver_port, stale_timeout=stale_timeout)
+    exo = processes.start("sim_exo", python_module(
+        "atalante_driver.sim_exo", "--bridge-port", bridge_port, "--driver-port", driver_port, "--initial-gait", gait,
+        "--hold-until-command", "--summary", tmp_path / "sim_exo.json"))
+    return controller, exo
+
+
+def start_planner(processes, tmp_path: Path, *parameters: str, **environment):
+    """planner_node serving /plan_gait, its NLP cache in ``tmp_path``."""
+    arguments = ["--ros-args", "-p", f"cache_dir:={tmp_path / 'cache'}"]
+    arguments += [item for parameter in parameters for item in ("-p", parameter)]
+    planner = processes.start("planner", python_module("hzd_planner.node", *arguments), **environment)
+    assert processes.wait_for_log(planner, "serving /plan_gait", timeout=60), planner.log()
+    return planner

@@ -15,7 +15,7 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.action import ActionClient
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from support import python_module
+from support import python_module, start_planner
 
 from hzd_core.gait import Gait
 from hzd_interfaces.action import PlanGait
@@ -82,14 +82,6 @@ def test_an_atalante_goal_is_cancelled_then_an_amber_goal_succeeds(processes, tm
         node.destroy_node()
         rclpy.try_shutdown()
     assert planner.running, planner.log()
-
-
-def start_planner(processes, tmp_path, *parameters: str, **environment):
-    arguments = ["--ros-args", "-p", f"cache_dir:={tmp_path / 'cache'}"]
-    arguments += [item for parameter in parameters for item in ("-p", parameter)]
-    planner = processes.start("planner", python_module("hzd_planner.node", *arguments), **environment)
-    assert processes.wait_for_log(planner, "serving /plan_gait", timeout=60), planner.log()
-    return planner
 
 
 def set_parameter(node, name: str, value):

@@ -9,40 +9,39 @@ refused or clamped and counted, and the joint reference (``controller/command``)
 
 from __future__ import annotations
 
-import json
 import math
-import statistics
 import threading
 import time
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-from std_msgs.msg import UInt32
-from support import REPO, start_walking_amber
+from speed_rig import SpeedRig, check_profile, walk_profile
+from std_msgs.msg import Float64
+from support import REPO, start_planner, start_walking_amber
 
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+from hzd_core.trajopt import speed_library
+
 SAMPLES = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
 GAIT = REPO / "docs" / "results" / "gaits" / "amber3m_w1_1_w2_1.yaml"      # walks 0.377 m/s
-STATUS = "/controller: control loop"
 # The demo's 50 ms limit tripped in 3 of 8 runs here with the machine's two cores shared (load 5): stalls of
 # 51-105 ms, before and during the flood alike. These tests measure speed commands, not the host's timing
 # (as test_two_robots), so they allow 100 ms.
 STALE_TIMEOUT = "0.1"
+EXACT_SPEED = 0.57                  # m/s: between the library's 0.55 and 0.6 m/s entries
 PROFILE = (0.45, 0.6, 0.45)         # m/s; 0.6 - 0.45 is more than one step's change: two steps to reach it
 MAX_CHANGE = 0.1                    # m/s per step (the default)
 WALK_STEPS = 10                     # steps walked at each commanded speed once its gait is in force
 # The hip's mean speed over a step, against the command. A gait switch leaves the robot on the old gait's
-# orbit; the new one attracts it at the zero dynamics' rate (about 0.6 of the speed error left after each
-# step), so the measured speed is within 5 % 5-6 steps after the command (three steps after its gait took
-# over, two more for the rate limit on a 0.15 m/s change), not three: measured over the profile, steps
-# 5, 6 and 6. The test allows 8, and 3.5 % for the median of the steps from there (measured 1.3-2.5 % slow,
-# still closing in). One step in the window may miss: with the host's two cores loaded (load 6-7) a late tick
-# makes the robot stumble now and then, one step at 0.357 m/s of 0.45 in 1 run of 6.
+# orbit, and the new one attracts it at the zero dynamics' rate (about 0.65 of the speed error left after
+# each step): the gait of the command alone was within 5 % only 5-6 steps after the command. The controller's
+# step-to-step regulator (gait_blend.SpeedRegulator) walks a corrected gait instead, so that the third step
+# under the new gaits (the first takes over at the footstrike after the command's step) and every later one
+# is within 5 %. One step in the window may miss: with the host's two cores loaded (load 6-7) a late tick
+# makes the robot stumble now and then (one step at 0.357 m/s of 0.45 in 1 run of 6 before the regulator).
 SPEED_TOLERANCE = 0.05
-SETTLE_STEPS = 8
+SETTLE_STEPS = 3                # steps walked under the new gaits, the first from first_step + 1
 STEADY_TOLERANCE = 0.035
 # The largest change of a commanded joint position from one tick to the next that the commanded velocity does
 # not account for (rad), with the post-impact blend starting from the last command (filter_reference
@@ -52,109 +51,30 @@ STEADY_TOLERANCE = 0.035
 MAX_REFERENCE_JUMP = 0.015
 
 
-class Rig:
+def amber_rig(processes, graph, tmp_path, *parameters) -> SpeedRig:
     """controller_node and sim_board walking, and what the probe node sees of them."""
-
-    def __init__(self, processes, graph, tmp_path, *parameters):
-        self.controller, self.board = start_walking_amber(
-            processes, tmp_path, "diagnostics_rate:=10.0", f"max_speed_change_per_step:={MAX_CHANGE}", *parameters,
-            stale_timeout=STALE_TIMEOUT, gait=GAIT)
-        self.summary = tmp_path / "sim.json"
-        self.node, self.executor = graph
-        self.steps, self.values, self.modes, self.records = 0, {}, set(), []
-        self.publisher = self.node.create_publisher(Twist, "/cmd_vel", 10)
-        self.node.create_subscription(UInt32, "/controller/step_count", self._on_steps, LATCHED)
-        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
-
-    def _on_steps(self, message):
-        self.steps = message.data
-
-    def _on_diagnostics(self, message):
-        for status in message.status:
-            if status.name == STATUS:
-                self.values = {item.key: item.value for item in status.values}
-                self.modes.add(self.values.get("mode"))
-                self.records.append(dict(self.values))
-
-    def command(self, speed: float, publisher=None) -> None:
-        message = Twist()
-        message.linear.x = speed
-        (publisher or self.publisher).publish(message)
-
-    def spin_until(self, predicate, timeout: float = 120.0, what: str = "") -> None:
-        for _ in range(int(timeout / 0.05)):
-            self.executor.spin_once(timeout_sec=0.05)
-            if predicate() or not self.controller.running or "damping" in self.modes:
-                break
-        self.check_walking()
-        assert predicate(), (what, self.values, self.controller.log()[-3000:])
-
-    def walk_to(self, steps: int) -> None:
-        self.spin_until(lambda: self.steps >= steps and "speed_library" in self.values, what=f"{steps} steps")
-
-    def check_walking(self) -> None:
-        assert self.controller.running and self.board.running, self.controller.log()[-3000:] + self.board.log()[-2000:]
-        assert "damping" not in self.modes, (self.values, self.controller.log()[-3000:])
-
-    def history(self) -> dict:
-        """Measured speed by step count at the step's end, over every diagnostics message seen."""
-        speeds = {}
-        for record in self.records:
-            for step, speed in json.loads(record.get("speed_step_history") or "[]"):
-                speeds[int(step)] = float(speed)
-        return speeds
-
-    def take_overs(self) -> list[tuple[int, float]]:
-        """(footstrike, speed) of every speed gait that took over, in order."""
-        seen = []
-        for record in self.records:
-            step, speed = record.get("speed_gait_step"), record.get("speed_gait")
-            if step and (not seen or seen[-1][0] != int(step)):
-                seen.append((int(step), float(speed)))
-        return seen
-
-    def stop(self) -> None:
-        assert self.controller.stop() == 0, self.controller.log()[-3000:]
-        assert self.board.stop() == 0, self.board.log()[-3000:]
-        driven = json.loads(self.summary.read_text())["driven_pose"]["q"]
-        assert driven[1] > 0.75, driven          # the hip stayed up: nothing fell
-        assert "Traceback" not in self.controller.log(), self.controller.log()[-3000:]
+    controller, board = start_walking_amber(
+        processes, tmp_path, "diagnostics_rate:=10.0", f"max_speed_change_per_step:={MAX_CHANGE}", *parameters,
+        stale_timeout=STALE_TIMEOUT, gait=GAIT)
+    # the hip stayed up: nothing fell
+    return SpeedRig(controller, board, tmp_path / "sim.json", graph,
+                    upright=lambda summary: summary["driven_pose"]["q"][1] > 0.75)
 
 
 def test_speed_commands_take_over_at_the_next_footstrike_and_the_robot_walks_them(processes, graph, tmp_path):
-    rig = Rig(processes, graph, tmp_path)
+    rig = amber_rig(processes, graph, tmp_path)
     rig.walk_to(3)
     assert rig.values["speed_library"].startswith(str(REPO)), rig.values["speed_library"]
-    results = []
-    for speed in PROFILE:
-        before = len(rig.take_overs())
-        rig.command(speed)
-        rig.spin_until(lambda speed=speed: rig.values.get("speed_commanded") == f"{speed:.4f}", what="command")
-        command_step = int(rig.values["speed_command_step"])
-        rig.spin_until(lambda speed=speed: rig.values.get("speed_gait") == f"{speed:.4f}", what="gait")
-        reached = int(rig.values["speed_gait_step"])
-        rig.walk_to(reached + WALK_STEPS)
-        first = rig.take_overs()[before]
-        results.append((speed, command_step, first, reached, rig.history()))
+    assert rig.values["speed_step_carry"] == "0.65", rig.values          # AMBER-3M's measured carry-over
+    results = walk_profile(rig, PROFILE, WALK_STEPS)
     rig.stop()
-    for speed, command_step, (first_step, first_speed), reached, history in results:
-        # the first gait towards the command walks the step after the one the command arrived in
-        assert first_step <= command_step + 1, (speed, command_step, first_step, rig.take_overs())
-        steps_needed = math.ceil(abs(speed - first_speed) / MAX_CHANGE - 1e-9) + 1 if first_speed != speed else 1
-        assert reached - command_step <= steps_needed + 1, (speed, command_step, reached, rig.take_overs())
-        # per-step speed by the step count at the step's end: the step ending at reached + 1 walked the gait first
-        settled = [history[k] for k in range(command_step + SETTLE_STEPS, reached + WALK_STEPS + 1) if k in history]
-        assert len(settled) >= 3, (speed, command_step, reached, history)
-        errors = [abs(v - speed) / speed for v in settled]
-        within = sum(error <= SPEED_TOLERANCE for error in errors)
-        assert within >= len(errors) - 1, (speed, command_step, [round(v, 3) for v in settled])
-        assert statistics.median(errors) <= STEADY_TOLERANCE, (speed, command_step, [round(v, 3) for v in settled])
-    assert int(rig.values["speed_blend_errors"]) == 0, rig.values
+    check_profile(rig, results, max_change=MAX_CHANGE, walk_steps=WALK_STEPS, settle_steps=SETTLE_STEPS,
+                  tolerance=SPEED_TOLERANCE, steady_tolerance=STEADY_TOLERANCE)
 
 
 def test_bad_speed_commands_are_refused_or_clamped_counted_and_the_reference_stays_continuous(
         processes, graph, tmp_path):
-    rig = Rig(processes, graph, tmp_path, "filter_reference:=command")
+    rig = amber_rig(processes, graph, tmp_path, "filter_reference:=command")
     second = rig.node.create_publisher(Twist, "/cmd_vel", 10)
     reference = []          # (stamp, positions, velocities) of controller/command
     rig.node.create_subscription(JointState, "/controller/command", lambda m: reference.append(
@@ -176,12 +96,17 @@ def test_bad_speed_commands_are_refused_or_clamped_counted_and_the_reference_sta
     flood.start()
     rig.walk_to(rig.steps + 4)
     flood.stop()
-    rig.command(0.55)                              # the latest finite command wins
+    steps = rig.node.create_publisher(Float64, "/cmd_step_length", 10)
+    library = speed_library.load_speed_gaits("amber3m")
+    step_0_55 = next(gait.metrics["step_length"] for gait in library if gait.targets["speed"] == 0.55)
+    steps.publish(Float64(data=math.nan))          # refused, counted
+    steps.publish(Float64(data=step_0_55))  # the latest finite command wins: the 0.55 m/s gait's step
     rig.spin_until(lambda: rig.values.get("speed_gait") == "0.5500", what="the last command's gait")
+    assert rig.values["step_length_commanded"] == f"{step_0_55:.4f}", rig.values
     rig.walk_to(int(rig.values["speed_gait_step"]) + 3)
     values = dict(rig.values)
     rig.stop()
-    sent = 4 + 1 + flood.sent + 1
+    sent = 4 + 1 + flood.sent + 2
     # The node takes what its subscription queue (depth 10) holds when its executor runs: in a 1 kHz flood
     # DDS drops the older ones (here, with the publisher thread's 2000 publishes a second beside it, most
     # of them), never adds any; every one taken is counted once.
@@ -189,7 +114,7 @@ def test_bad_speed_commands_are_refused_or_clamped_counted_and_the_reference_sta
                                                              "superseded", "clamped")}
     assert 6 + 10 <= counts["received"] <= sent, (sent, values)
     assert counts["accepted"] + counts["refused_non_finite"] == counts["received"], values
-    assert 3 <= counts["refused_non_finite"] <= 3 + flood.non_finite, values
+    assert 4 <= counts["refused_non_finite"] <= 4 + flood.non_finite, values
     assert counts["superseded"] >= 5, values
     assert int(values["cmd_vel_publishers"]) == 2, values
     assert int(values["speed_blend_errors"]) == 0, values
@@ -197,6 +122,31 @@ def test_bad_speed_commands_are_refused_or_clamped_counted_and_the_reference_sta
     before = _reference_jump([sample for sample in reference if sample[0] < first_command])
     after = _reference_jump([sample for sample in reference if sample[0] >= first_command])
     assert 0 < before <= MAX_REFERENCE_JUMP and 0 < after <= MAX_REFERENCE_JUMP, (before, after)
+
+
+def test_a_speed_between_entries_walks_the_planners_exact_gait_once_it_arrives(processes, graph, tmp_path):
+    """The blend at once, the planner's solve for the speed as a library entry when it comes, walked from
+    the next footstrike; a speed that is an entry already is not asked for."""
+    start_planner(processes, tmp_path)
+    rig = amber_rig(processes, graph, tmp_path)
+    rig.walk_to(3)
+    assert rig.values["speed_exact"] == "idle", rig.values
+    rig.command(0.6)                                    # an entry: nothing to solve
+    rig.spin_until(lambda: rig.values.get("speed_gait") == "0.6000", what="the 0.6 m/s entry")
+    assert rig.values["speed_exact_sent"] == "0", rig.values
+    rig.command(EXACT_SPEED)
+    rig.spin_until(lambda: rig.values.get("speed_gait") == f"{EXACT_SPEED:.4f}", what="the blend")
+    assert rig.values["speed_gait_source"] == "blend" or rig.values["speed_exact_adopted"] == "1", rig.values
+    rig.spin_until(lambda: rig.values.get("speed_exact_adopted") == "1", what="the exact gait")
+    adopted_at = rig.steps
+    rig.spin_until(lambda: rig.steps >= adopted_at + 2 and rig.values.get("speed_gait_source") == "entry" and
+                   rig.values.get("speed_gait_walked") == f"{EXACT_SPEED:.4f}", what="the exact gait walked")
+    rig.walk_to(rig.steps + 3)
+    values = dict(rig.values)
+    rig.stop()
+    assert values["speed_exact_sent"] == "1" and values["speed_exact_refused"] == "0", values
+    assert values["speed_exact_failed"] == "0" and values["speed_exact_unreachable"] == "0", values
+    print(f"exact {EXACT_SPEED} m/s gait adopted {values['speed_exact_last_s']} s after the command")
 
 
 class _Flood:

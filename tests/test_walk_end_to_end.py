@@ -69,6 +69,8 @@ def test_exoskeleton_demo_walks_ten_steps_forward_and_stays_up(tmp_path):
     assert com > 0.6, f"COM {com:.3f} m at the last driven tick: the exoskeleton fell"
     # about one 0.2 m step per footstrike, forward, not sideways
     assert summary["distance"] > 0.5 * STEPS * 0.2, summary["distance"]
-    assert abs(sim["q"][1]) < 0.5
+    # sideways at the last driven tick: after the stop the unpowered exoskeleton may topple any way (0.55 and 0.60 m
+    # to the side in two runs, from 0.03 m when last driven)
+    assert abs(sim["driven_pose"]["q"][1]) < 0.5, sim["driven_pose"]
     assert all(code in (0, -2, 130) for code in summary["exit_codes"].values()), summary["exit_codes"]
     check_robot_view(out / "bag", base_link="pelvis")

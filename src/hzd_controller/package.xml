@@ -11,6 +11,7 @@
 
   <exec_depend>hzd_core</exec_depend>
   <exec_depend>hzd_ros</exec_depend>
+  <exec_depend>action_msgs</exec_depend>
   <exec_depend>hzd_interfaces</exec_depend>
   <!-- hzd_planner.conversions: hzd_interfaces/Gait -> hzd_core Gait for controller/gait -->
   <exec_depend>hzd_planner</exec_depend>

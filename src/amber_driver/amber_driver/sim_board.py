@@ -1,5 +1,9 @@
 """The simulated AMBER-3M motor board: MuJoCo behind the real UDP protocol.
 
+``--robot-file FILE`` simulates another planar point-foot biped behind the same board: the one a robot
+description file describes (docs/robots.md), built from the parameter file derived from its URDF, its
+board numbers (currents, encoder counts) from that file's ``transmission``.
+
 Every tick (1 kHz) the board
 
 1. sends a STATE packet of the simulated robot (encoders in counts, boom, contact, status),
@@ -32,7 +36,8 @@ from pathlib import Path
 import numpy as np
 
 from amber_driver import protocol
-from amber_driver.transmission import Transmission
+from amber_driver.transmission import Transmission, default_model_file
+from hzd_core.models.robot_file import load_robot_file
 from hzd_core.sim.served import (
     TICK,
     ServedSimulator,
@@ -130,6 +135,7 @@ class SimBoard(ServedSimulator):
     def summary(self) -> dict:
         return {
             **super().summary(),
+            "robot": self.sim.parameters["name"],
             "held_ticks": self.held_ticks,
             "sim_time": self.sim.time,
             "applied_torque": self.applied_torque.tolist(),
@@ -145,6 +151,9 @@ def parse_arguments(argv=None) -> argparse.Namespace:
     parser.add_argument("--friction", type=float, default=0.8, help="foot-ground friction coefficient")
     parser.add_argument("--hold-until-enabled", action=argparse.BooleanOptionalAction, default=True,
                         help="hold the robot in its initial pose until the first enabled command (default on)")
+    parser.add_argument("--robot-file", type=Path, metavar="FILE",
+                        help="simulate the planar biped of this robot description file (YAML over a URDF, "
+                        "docs/robots.md) from its derived parameter file, motor board included (default: AMBER-3M)")
     return check_served_arguments(parser, parser.parse_args(argv))
 
 
@@ -160,12 +169,21 @@ def initial_state(sim, gait_file: Path | None):
     return sim.place_on_ground(gait.post_impact_q), gait.post_impact_dq
 
 
+def model_file(robot_file: Path | None) -> Path:
+    """The parameter file the simulated robot is built from: AMBER-3M's, or the one derived from ``robot_file``
+    (loaded, checked against Pinocchio on its URDF and registered, so that its gaits load as a packaged robot's)."""
+    if robot_file is None:
+        return default_model_file()
+    return load_robot_file(robot_file).robot.model_file
+
+
 def main(argv=None) -> int:
     arguments = parse_arguments(argv)
     from hzd_core.sim.amber_mujoco import AmberMujocoSim
 
     try:
-        sim = AmberMujocoSim(terrain=arguments.terrain, timestep=arguments.timestep, friction=arguments.friction)
+        sim = AmberMujocoSim(terrain=arguments.terrain, timestep=arguments.timestep, friction=arguments.friction,
+                             model_file=model_file(arguments.robot_file))
         q, dq = initial_state(sim, arguments.initial_gait)
     except (ValueError, OSError) as error:
         print(f"sim_board: {error}", file=sys.stderr)

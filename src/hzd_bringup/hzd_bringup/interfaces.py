@@ -132,6 +132,8 @@ NODES = (
                 "linear.x: forward speed (m/s) to walk from the next footstrike, the speed library's gait for it "
                 "(interpolated, rate-limited per step, clamped to the library's range; other components ignored, "
                 "non-finite refused, both counted)"),
+            sub("cmd_step_length", "std_msgs/msg/Float64",
+                "a step length (m) to walk: the speed of the speed library's gait with that step, then as cmd_vel"),
             Endpoint("service", "controller/reset", "std_srvs/srv/Trigger",
                      "leave the damping mode, restart from the measured pose"),
         ),

@@ -3,7 +3,8 @@
 Hardware is found through the ``hzd_hardware`` entry-point group (``hzd_core.hardware.create_hardware``):
 each driver package registers its own, and what the controller must know of the robot (torque limits,
 foot order, robot_description) comes from its descriptor (``hzd_core.robots``), so a new robot needs no
-change here. Used by the control process (``loop_process``), tests and benchmarks; ROS-free.
+change here: a packaged one is installed, a robot file's is registered by :func:`load_robot`. Used by the
+control process (``loop_process``), tests and benchmarks; ROS-free.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from __future__ import annotations
 from hzd_core import robots
 from hzd_core.gait import Gait
 from hzd_core.hardware import HardwareSettings, create_hardware
+from hzd_core.models.robot_file import LoadedRobot, check_planned_on, load_robot_file
 
 
 def make_hardware(kind: str, gait: Gait, *, board_host: str, board_port: int, local_port: int,
@@ -49,3 +51,24 @@ def check_names(hardware, gait: Gait) -> None:
 def robot_description(gait: Gait, model_file: str | None = None) -> tuple[str, str]:
     """(URDF with visual geometry, floating-base link) of the robot a gait walks, with its wearer if any."""
     return robots.robot(gait.robot).robot_description(gait, model_file)
+
+
+def load_robot(robot_file: str, robot_model: str) -> LoadedRobot | None:
+    """The robot that the ``robot_file`` parameter describes, loaded and registered for this process (before its
+    gait is read, so that the gait's robot is known); None for a packaged robot (no robot file)."""
+    if not robot_file:
+        return None
+    if robot_model:
+        raise ValueError(f"robot_file {robot_file} and robot_model {robot_model}: give one (a robot file's model is "
+                         "the parameter file derived from it)")
+    return load_robot_file(robot_file)
+
+
+def controller_model_file(loaded: LoadedRobot | None, gait: Gait, robot_model: str) -> str | None:
+    """The model file the controller drives ``gait`` with: the robot file's derived parameter file (the gait
+    must have been planned on that robot file and URDF as they read now), else ``robot_model``, else None (the
+    packaged model of the gait's robot)."""
+    if loaded is None:
+        return robot_model or None
+    check_planned_on(loaded.source, gait)
+    return str(loaded.robot.model_file)

@@ -31,14 +31,20 @@ Subscriptions
                           footstrike the next step takes the gait of the speed library
                           (``speed_library``) for the commanded speed, interpolated between its two
                           entries around it, at most ``max_speed_change_per_step`` from the speed of
-                          the step before; the speed is clamped to the library's range (zero: the
-                          slowest gait; standing still is not a gait). Other nonzero components are
-                          ignored, a non-finite command refused, both counted; the latest valid command
-                          wins. Reported on /diagnostics (``speed_*``, ``cmd_vel_*``)
+                          the step before, corrected step to step from the measured speed
+                          (``speed_step_carry``, ``max_speed_correction``: gait_blend.SpeedRegulator)
+                          so that the next step walks the command; the speed is clamped to the
+                          library's range (zero: the slowest gait; standing still is not a gait).
+                          Other nonzero components are ignored, a non-finite command refused, both
+                          counted; the latest valid command wins. Reported on /diagnostics (``speed_*``, ``cmd_vel_*``)
+  ``cmd_step_length``     std_msgs/Float64: a step length (m) to walk, the speed of the library's gait
+                          with that step (the slowest, where two speeds share it), then as cmd_vel;
+                          the exoskeleton's wearer picks a step length rather than a speed
 Services
   ``controller/reset``    std_srvs/Trigger: leave the damping mode, restart from the measured pose
 
-Parameters: gait_file (required), hardware ("amber_udp" | "atalante_udp" | "steady"; for the
+Parameters: gait_file (required), robot_file (a robot description file over a URDF, docs/robots.md;
+empty: a packaged robot), hardware ("amber_udp" | "atalante_udp" | "steady"; for the
 exoskeleton, board_host/board_port name the motor-driver bridge, and its gaits want stiffer gains,
 e.g. kp 1000, kd 30), board_host, board_port,
 local_port, period, busy_wait (s spun before each deadline), state_wait (s a tick waits for a late
@@ -49,12 +55,14 @@ gil_switch_interval (s, Python's thread switch interval while running: how long 
 can wait for the GIL), realtime_priority (0: normal scheduling; 1-99: SCHED_FIFO for the loop
 thread, needs CAP_SYS_NICE), control_cpu (-1: not pinned; else the CPU the control process is
 pinned to), speed_library (the gait library over speed that cmd_vel walks; empty: the packaged one of
-the gait's robot), max_speed_change_per_step (m/s).
+the gait's robot), max_speed_change_per_step (m/s), speed_step_carry (the step-to-step speed model's
+carry-over; negative: the robot's, 0: no regulation), max_speed_correction (m/s).
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 import threading
@@ -75,16 +83,31 @@ from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Header, String, UInt32
+from std_msgs.msg import Float64, Header, String, UInt32
 from std_srvs.srv import Trigger
 
-from hzd_controller.hardware_factory import make_hardware, robot_description, robot_settings
+from hzd_controller.exact_gaits import ExactSpeedGaits
+from hzd_controller.hardware_factory import (
+    controller_model_file,
+    load_robot,
+    make_hardware,
+    robot_description,
+    robot_settings,
+)
 from hzd_controller.loop_process import ControlProcess, ControlProcessError, ControlProcessGone, LoopSpec
 from hzd_controller.parameters import BY_NAME, PARAMETERS
 from hzd_core.control import ControllerConfig, GaitTracker
 from hzd_core.control.config import controller_model
 from hzd_core.gait import Gait
-from hzd_core.gait_blend import SpeedCommand, SpeedGaitError, SpeedGaits, SpeedSchedule, gait_speed
+from hzd_core.gait_blend import (
+    SpeedCommand,
+    SpeedGaitError,
+    SpeedGaits,
+    SpeedRegulator,
+    SpeedSchedule,
+    gait_speed,
+    next_step,
+)
 from hzd_core.gait_model_check import check_on_model
 from hzd_core.trajopt import speed_library
 
@@ -133,7 +156,9 @@ class ControllerNode(ManagedNode):
         self.create_subscription(String, "controller/gait_file", self._on_gait_file, 10)
         self._subscribe_gait_messages()
         self._speed = SpeedSteering()
+        self._exact = ExactSpeedGaits(self, p["planner_action"], lambda: self._speed.gaits, self._adopt_exact_gait)
         self.create_subscription(Twist, "cmd_vel", self._on_cmd_vel, 10)
+        self.create_subscription(Float64, "cmd_step_length", self._on_step_length, 10)
         self.create_timer(SPEED_INTERVAL, self._steer_speed)
         self.create_service(Trigger, "controller/reset", self._on_reset)
         self.create_timer(1.0 / p["diagnostics_rate"], self._publish_diagnostics)
@@ -197,10 +222,11 @@ class ControllerNode(ManagedNode):
         p = self.parameters
         if not p["gait_file"]:
             raise ValueError("parameter gait_file is required (a gait YAML file)")
+        robot_file = load_robot(p["robot_file"], p["robot_model"])    # registered before its gait is read
         gait = Gait.load(p["gait_file"])
         tracker = GaitTracker.from_gait(gait)
         # Safety ranges and torque limits: from this controller's robot model, never from the gait's file.
-        model, self.robot_model_file = controller_model(gait, p["robot_model"] or None)
+        model, self.robot_model_file = controller_model(gait, controller_model_file(robot_file, gait, p["robot_model"]))
         check_on_model(gait, self.robot_model_file)      # the gait agrees with itself on this controller's model
         config = ControllerConfig.for_tracker(
             tracker, model=model, kp=p["kp"], kd=p["kd"], kd_damping=p["kd_damping"], feedforward=p["feedforward"],
@@ -381,33 +407,64 @@ class ControllerNode(ManagedNode):
             self.get_logger().info(f"cmd_vel disabled: speed library {speed.status}")
             return
         try:
-            gaits = SpeedGaits.from_gaits(speed_library.load_speed_gaits(gait.robot, path))
+            running = gait_speed(gait)          # first: a gait without a speed needs no library built
+            # the wearer's gaits: the exoskeleton's model is the exoskeleton plus the gait's wearer
+            wearer = speed_library.gait_wearer(gait)
+            gaits = SpeedGaits.from_gaits(speed_library.load_speed_gaits(gait.robot, path, wearer=wearer))
             for entry in gaits.gaits:
                 controller_model(entry, self.robot_model_file)
                 check_on_model(entry, self.robot_model_file)
-            running = gait_speed(gait)
         except (ValueError, RuntimeError) as error:     # LibraryError, SpeedGaitError; IPOPT's RuntimeError
             speed.status = f"refused: {error}"
             self.get_logger().error(f"cmd_vel disabled: speed library {path}: {error}")
             return
-        speed.enable(gaits, running, self.parameters["max_speed_change_per_step"])
+        carry = self.parameters["speed_step_carry"]
+        carry = speed_library.step_carry(gait.robot) if carry < 0 else carry
+        speed.enable(gaits, running, self.parameters["max_speed_change_per_step"], carry,
+                     self.parameters["max_speed_correction"])
         speed.status = f"{path}: {len(gaits.speeds)} gaits, {gaits.low:g}-{gaits.high:g} m/s"
         self.get_logger().info(f"cmd_vel: speed library {speed.status}")
 
     def _on_cmd_vel(self, message: Twist) -> None:
+        linear, angular = message.linear, message.angular
+        self._offer_speed("cmd_vel", lambda command: command.offer(
+            linear.x, (linear.y, linear.z, angular.x, angular.y, angular.z)))
+
+    def _on_step_length(self, message: Float64) -> None:
+        """A step length (m) is the speed of the library's gait with that step (SpeedGaits.speed_for_step_length)."""
+        length, speed = float(message.data), self._speed
+        if speed.command is not None and math.isfinite(length):
+            speed.step_length_raw = length
+            try:
+                shortest, longest = speed.gaits.step_length_range()
+                speed.command.counts["clamped"] += not shortest <= length <= longest
+                length = speed.gaits.speed_for_step_length(length)
+            except SpeedGaitError as error:
+                speed.last_error = str(error)
+                self.get_logger().warning(f"cmd_step_length ignored: {error}", throttle_duration_sec=WARNING_THROTTLE)
+                return
+        self._offer_speed("cmd_step_length", lambda command: command.offer(length))
+
+    def _offer_speed(self, topic: str, offer) -> None:
         command = self._speed.command
         if command is None:
             self._speed.disabled_commands += 1
-            self.get_logger().warning(f"cmd_vel ignored: speed library {self._speed.status}",
+            self.get_logger().warning(f"{topic} ignored: speed library {self._speed.status}",
                                       throttle_duration_sec=WARNING_THROTTLE)
             return
-        linear, angular = message.linear, message.angular
         before = command.speed
-        warning = command.offer(linear.x, (linear.y, linear.z, angular.x, angular.y, angular.z))
+        warning = offer(command)
         if warning is not None:
-            self.get_logger().warning(warning, throttle_duration_sec=WARNING_THROTTLE)
+            self.get_logger().warning(f"{topic}: {warning}", throttle_duration_sec=WARNING_THROTTLE)
         if command.speed != before:
             self._speed.command_step = self._published_steps
+            self._exact.want(command.speed)
+
+    def _adopt_exact_gait(self, gait: Gait) -> None:
+        """The planner's gait for a commanded speed, checked as a requested gait is, as a library entry."""
+        controller_model(gait, self.robot_model_file)
+        check_on_model(gait, self.robot_model_file)
+        self._speed.gaits = self._speed.gaits.with_gait(gait)
 
     def _steer_speed(self) -> None:
         """After a footstrike or a new command: note a take-over, request the next step's gait if it changes."""
@@ -423,28 +480,31 @@ class ControllerNode(ManagedNode):
             return              # the diagnostics report the control process
         speed.seen = seen
         schedule = speed.schedule
+        reference = schedule.running
         if schedule.observe(snapshot["steps"], snapshot["gait_switches"], snapshot["gait_pending"]):
-            self.get_logger().info(f"the {schedule.running:.3f} m/s gait took over at footstrike "
-                                   f"{schedule.took_over_step}")
-        wanted = schedule.wanted(speed.command.speed)
-        if wanted is None:
-            return
+            speed.source = speed.pending_source
+            if schedule.running != reference:       # not a regulator's correction: those come every step
+                self.get_logger().info(f"the {schedule.running:.3f} m/s gait took over at footstrike "
+                                       f"{schedule.took_over_step}")
         start = time.perf_counter()
-        try:
-            gait = speed.gaits.gait_for(wanted)
-        except SpeedGaitError as error:
-            speed.blend_errors += 1
-            speed.last_error = str(error)
-            self.get_logger().warning(f"{error}; walking the nearest library gait instead",
-                                      throttle_duration_sec=WARNING_THROTTLE)
-            gait = speed.gaits.nearest(wanted)
-            wanted = gait_speed(gait)
+        chosen = next_step(schedule, speed.gaits, speed.command.speed, speed.measured(snapshot["steps"]))
+        if chosen is None:
+            return
         speed.blend_seconds = time.perf_counter() - start
-        if self._request_gait(f"speed {wanted:.3f} m/s", lambda: gait, announce=False):
-            schedule.requested(wanted, snapshot["gait_switches"])
+        if chosen.refused:
+            speed.blend_errors += 1
+            speed.last_error = chosen.refused
+            self.get_logger().warning(f"{chosen.refused}; walking the nearest library gait instead",
+                                      throttle_duration_sec=WARNING_THROTTLE)
+        gait = chosen.gait
+        if self._request_gait(f"speed {chosen.step.gait:.3f} m/s", lambda: gait, announce=False):
+            schedule.requested(chosen.step, snapshot["gait_switches"])
+            speed.pending_source = "entry" if any(gait is entry for entry in speed.gaits.gaits) else "blend"
 
     def _note_footstrike(self, info) -> None:
-        """The hip's mean forward speed over the step that just ended (publisher thread)."""
+        """The mean forward speed over the step that just ended (publisher thread): of ``q[0]``, the measured
+        state's first coordinate, the floating base's world x (AMBER's hip on the boom, the exoskeleton's
+        pelvis from its bridge), before any relabelling, so it grows step after step on either stance leg."""
         previous, self._last_strike = self._last_strike, (info.steps, float(info.q[0]), info.stamp)
         if previous is not None and info.steps == previous[0] + 1 and info.stamp > previous[2]:
             self._speed.history.append((int(info.steps), (float(info.q[0]) - previous[1]) / (info.stamp - previous[2])))
@@ -505,7 +565,7 @@ class ControllerNode(ManagedNode):
             **{key: str(value) for key, value in snapshot.get("collector", {}).items()},
             "publish_errors": self.publish_errors, "last_publish_error": self.last_publish_error,
             "samples_published": self._published, "samples_dropped": ring.lost if ring is not None else 0,
-            **self._speed.values(self.count_publishers("cmd_vel")),
+            **self._speed.values(self.count_publishers("cmd_vel")), **self._exact.values(),
         }
         for name, value in snapshot["driver"].items():
             values[f"driver.{name}"] = value
@@ -536,11 +596,20 @@ class SpeedSteering:
         self.schedule: SpeedSchedule | None = None
         self.seen = None                # (steps, commanded speed) at the last look
         self.command_step = None        # step count when the command in force arrived
+        self.step_length_raw = None     # the latest finite cmd_step_length (m)
+        self.pending_source = self.source = ""      # "entry" or "blend": what the requested / walked gait is
         self.blend_errors, self.last_error, self.blend_seconds = 0, "", float("nan")
 
-    def enable(self, gaits: SpeedGaits, running: float, max_change: float) -> None:
+    def enable(self, gaits: SpeedGaits, running: float, max_change: float, carry: float,
+               max_correction: float) -> None:
         self.gaits, self.command = gaits, SpeedCommand(gaits.low, gaits.high)
-        self.schedule = SpeedSchedule(running=running, max_change=max_change)
+        regulator = SpeedRegulator(carry, max_correction, gaits.low, gaits.high) if carry > 0 else None
+        self.schedule = SpeedSchedule(running=running, max_change=max_change, regulator=regulator)
+
+    def measured(self, steps: int) -> tuple[int, float] | None:
+        """(steps, mean speed) of the step that ended at footstrike ``steps``, if it was measured."""
+        latest = self.history[-1] if self.history else None
+        return latest if latest is not None and latest[0] == steps else None
 
     def values(self, publishers: int) -> dict:
         values = {"speed_library": self.status, "cmd_vel_publishers": publishers,
@@ -553,8 +622,13 @@ class SpeedSteering:
         values.update({
             "speed_commanded": _optional(command.speed), "speed_requested_raw": _optional(command.raw),
             "speed_range_low": f"{self.gaits.low:.4f}", "speed_range_high": f"{self.gaits.high:.4f}",
-            "speed_command_step": _optional(self.command_step), "speed_gait": f"{schedule.running:.4f}",
-            "speed_gait_pending": _optional(schedule.pending), "speed_gait_step": _optional(schedule.took_over_step),
+            "speed_command_step": _optional(self.command_step),
+            "step_length_commanded": _optional(self.step_length_raw), "speed_gait": f"{schedule.running:.4f}",
+            "speed_gait_walked": f"{schedule.running_gait:.4f}", "speed_gait_source": self.source,
+            "speed_step_carry": f"{schedule.regulator.carry:.2f}" if schedule.regulator else "off",
+            "speed_gait_pending": _optional(schedule.pending and schedule.pending.reference),
+            "speed_gait_pending_walked": _optional(schedule.pending and schedule.pending.gait),
+            "speed_gait_step": _optional(schedule.took_over_step),
             "speed_blend_ms": f"{self.blend_seconds * 1e3:.2f}", "speed_blend_errors": self.blend_errors,
             "speed_last_error": self.last_error})
         return values

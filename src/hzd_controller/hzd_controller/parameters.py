@@ -19,6 +19,10 @@ PARAMETERS = (
     ParameterSpec("robot_model", "", "robot model file this controller drives with (safety ranges, torque "
                   "limits); empty: the packaged model of the gait's robot. Gaits planned on another model "
                   "(content hash) are refused"),
+    ParameterSpec("robot_file", "", "robot description file (YAML over a URDF, docs/robots.md) of the robot "
+                  "the gait walks: loaded, checked against Pinocchio and registered before the gait is read; its "
+                  "derived parameter file is the robot model. Gaits planned before the robot file or its URDF "
+                  "changed are refused. Empty: a packaged robot; not with robot_model"),
     ParameterSpec("hardware", "amber_udp", "hardware interface", choices=hardware_names()),
     ParameterSpec("board_host", "127.0.0.1", "address of the motor board (AMBER) or motor-driver bridge (Atalante)"),
     ParameterSpec("board_port", 25000, "UDP port of the board or bridge", low=1, high=65535),
@@ -66,6 +70,17 @@ PARAMETERS = (
                   "next, m/s: a larger cmd_vel change is spread over several steps. Speeds are clamped to the "
                   "library's range; zero (standing still is not a gait) walks the slowest gait",
                   low=0.01, high=1.0),
+    ParameterSpec("speed_step_carry", -1.0, "fraction of a step's speed error that the next step keeps on a "
+                  "fixed gait; the step-to-step speed regulator walks the gait that brings the next step to the "
+                  "commanded speed under that model. Negative: the robot's measured figure (AMBER-3M 0.65, the "
+                  "exoskeleton 0: it overshoots rather than lags); 0: no regulation (the gait of the commanded "
+                  "speed, reached at the zero dynamics' own rate)", low=-1.0, high=0.95),
+    ParameterSpec("max_speed_correction", 0.1, "largest difference, m/s, between the speed of the gait the "
+                  "regulator walks and the (rate-limited) commanded speed", low=0.0, high=1.0),
+    ParameterSpec("planner_action", "plan_gait", "the planner node's PlanGait action (relative: in this node's "
+                  "namespace): for a commanded speed between the speed library's entries the controller walks "
+                  "the blend at once and asks this action for the exact gait, which replaces the blend when it "
+                  "arrives and passes the checks; empty: blends only"),
     ParameterSpec("frame_prefix", "auto", "prefix of every tf frame and of odometry's frames (as "
                   "robot_state_publisher's); auto: the node's namespace ('r1/' under /r1, none at the root)"),
 )

@@ -15,12 +15,16 @@ from hzd_core.gait_blend import (
     SpeedCommand,
     SpeedGaitError,
     SpeedGaits,
+    SpeedRegulator,
     SpeedSchedule,
+    SpeedStep,
     gait_speed,
     interpolate_gaits,
     next_speed,
+    next_step,
 )
 from hzd_core.gait_model_check import check_on_model
+from hzd_core.planning import PlanRequest, plan_gait
 from hzd_core.trajopt import speed_library
 
 
@@ -74,6 +78,68 @@ def test_speeds_outside_the_library_are_clamped_zero_walks_the_slowest_gait(tabl
     assert table.gait_for(-5.0) is table.gaits[0]
     assert table.gait_for(7.0) is table.gaits[-1]
     assert table.nearest(0.52) is table.gaits[int(np.argmin(np.abs(np.array(table.speeds) - 0.52)))]
+
+
+def test_a_step_length_command_is_the_slowest_speed_whose_gait_takes_that_step(table):
+    lengths = [gait.metrics["step_length"] for gait in table.gaits]
+    for speed, length in zip(table.speeds, lengths, strict=True):
+        if length == max(lengths[: table.speeds.index(speed) + 1]):     # on the rising part
+            assert table.speed_for_step_length(length) == pytest.approx(speed)
+    middle = (lengths[3] + lengths[4]) / 2
+    speed = table.speed_for_step_length(middle)
+    assert table.speeds[3] < speed < table.speeds[4]
+    assert table.gait_for(speed).metrics["step_length"] == pytest.approx(middle, rel=1e-3)
+    assert table.speed_for_step_length(0.0) == table.low and table.speed_for_step_length(-1.0) == table.low
+    assert table.speed_for_step_length(10.0) == table.speeds[int(np.argmax(lengths))]
+    assert table.step_length_range() == (lengths[0], max(lengths))
+    # where the step stops growing with speed, the first speed that reaches a length is taken
+    falling = [i for i in range(1, len(lengths)) if lengths[i] < lengths[i - 1]]
+    if falling:
+        i = falling[0]
+        assert table.speed_for_step_length(lengths[i]) < table.speeds[i]
+
+
+def test_a_library_without_step_lengths_refuses_step_length_commands(table):
+    stripped = [replace(gait, metrics={k: v for k, v in gait.metrics.items() if k != "step_length"})
+                for gait in table.gaits]
+    with pytest.raises(SpeedGaitError, match="step length"):
+        SpeedGaits.from_gaits(stripped).speed_for_step_length(0.2)
+
+
+def test_an_exact_solve_becomes_an_entry_and_the_blends_around_it_use_it(table):
+    result = plan_gait(PlanRequest(robot="amber3m", w1=1.0, w2=1.0, speed=0.575))
+    assert result.success, result.message
+    exact = result.gait
+    grown = table.with_gait(exact)
+    assert len(grown.speeds) == len(table.speeds) + 1 and 0.575 in grown.speeds
+    assert grown.gait_for(0.575) is exact
+    blend = grown.gait_for(0.56)
+    assert blend.metrics["interpolated_from"] == [0.55, 0.575]
+    assert grown.snap(0.579, 0.01) == 0.575 and grown.snap(0.59, 0.01) == 0.59
+    assert table.with_gait(table.gait_for(0.55)).speeds == table.speeds          # an entry replaced by itself
+
+
+def test_a_gait_of_another_kind_or_outside_the_range_is_not_made_an_entry(table):
+    with pytest.raises(SpeedGaitError, match="outside"):
+        table.with_gait(replace(table.gaits[-1], targets={**table.gaits[-1].targets, "speed": 1.2}))
+    other = replace(table.gait_for(0.575), relabel=table.gaits[0].relabel[::-1].copy())
+    with pytest.raises(SpeedGaitError, match="relabel"):
+        table.with_gait(other)
+
+
+def test_the_next_step_is_the_blend_an_entry_within_the_deadband_or_the_nearest_entry_when_refused(table):
+    chosen = next_step(SpeedSchedule(0.5, 0.1), table, 0.58)
+    assert chosen.step == SpeedStep(pytest.approx(0.58), pytest.approx(0.58)) and not chosen.refused
+    assert chosen.gait.metrics["interpolated_from"] == [0.55, 0.6]
+    snapped = next_step(SpeedSchedule(0.5, 0.1), table, 0.595)
+    assert snapped.step.reference == pytest.approx(0.595) and snapped.gait is table.gaits[table.speeds.index(0.6)]
+    assert next_step(SpeedSchedule(0.5, 0.1), table, None) is None
+    broken = list(table.gaits)
+    i = table.speeds.index(0.6)
+    broken[i] = replace(broken[i], alpha=broken[i].alpha + 0.05)           # its outputs miss its joints
+    refused = next_step(SpeedSchedule(0.5, 0.1), SpeedGaits.from_gaits(broken), 0.58)
+    assert "refused" in refused.refused and refused.gait is broken[i]
+    assert refused.step == SpeedStep(pytest.approx(0.58), 0.6)
 
 
 def test_a_blend_whose_outputs_miss_the_joints_is_refused(table):
@@ -131,18 +197,91 @@ def test_bad_commands_are_refused_or_clamped_and_counted_the_latest_valid_one_wi
 def test_the_schedule_requests_one_step_at_a_time_and_notes_each_take_over():
     schedule = SpeedSchedule(running=0.4, max_change=0.1)
     assert schedule.wanted(None) is None and schedule.wanted(0.4) is None
-    assert schedule.wanted(0.65) == pytest.approx(0.5)
-    schedule.requested(0.5, gait_switches=2)
+    assert schedule.wanted(0.65) == SpeedStep(pytest.approx(0.5), pytest.approx(0.5))
+    schedule.requested(schedule.wanted(0.65), gait_switches=2)
     assert schedule.wanted(0.65) is None                     # requested already
     assert not schedule.observe(steps=7, gait_switches=2, gait_pending=True)
     assert schedule.observe(steps=8, gait_switches=3, gait_pending=False)
     assert (schedule.running, schedule.pending, schedule.took_over_step) == (0.5, None, 8)
-    assert schedule.wanted(0.65) == pytest.approx(0.6)
-    schedule.requested(0.6, gait_switches=3)
-    assert schedule.wanted(0.45) == pytest.approx(0.45)      # a newer command replaces the pending request
-    schedule.requested(0.45, gait_switches=3)
+    assert schedule.wanted(0.65).reference == pytest.approx(0.6)
+    schedule.requested(schedule.wanted(0.65), gait_switches=3)
+    assert schedule.wanted(0.45).reference == pytest.approx(0.45)      # a newer command replaces the pending one
+    schedule.requested(schedule.wanted(0.45), gait_switches=3)
     assert schedule.observe(steps=9, gait_switches=4, gait_pending=False)
     assert schedule.running == 0.45 and schedule.wanted(0.45) is None
+
+
+class StepToStepRobot:
+    """The regulator's own model with other numbers: carry-over ``carry``, the gait of a step acting on the
+    next, walking ``lag`` m/s slower than its gaits (MuJoCo's AMBER: 1-2 %)."""
+
+    def __init__(self, speed: float, carry: float, lag: float):
+        self.speed, self.carry, self.lag, self.gait = speed, carry, lag, speed
+
+    def step(self, gait: float) -> float:
+        self.speed = self.carry * self.speed + (1 - self.carry) * (self.gait - self.lag)
+        self.gait = gait
+        return self.speed
+
+
+def walk_profile(schedule: SpeedSchedule, robot: StepToStepRobot, profile, steps_each: int):
+    """Measured speed of every step while the commands of ``profile`` arrive every ``steps_each`` steps.
+    As the controller: after footstrike k the gait for step k + 2 is requested; it takes over at k + 1."""
+    measured, walking, pending, switches = [], schedule.running_gait, None, 0
+    for k, command in enumerate(c for c in profile for _ in range(steps_each)):
+        measured.append(robot.step(walking))
+        if pending is not None:
+            walking, pending, switches = pending.gait, None, switches + 1
+        schedule.observe(k, switches, gait_pending=False)
+        pending = schedule.wanted(command, (k, measured[-1]))
+        if pending is not None:
+            schedule.requested(pending, switches)
+    return measured
+
+
+def steps_to_settle(measured, command, start, end, tolerance=0.05):
+    """Steps from ``start`` until every later measured speed before ``end`` is within ``tolerance`` of
+    ``command``."""
+    late = [i for i in range(start, end) if abs(measured[i] - command) > tolerance * command]
+    return (max(late) + 1 - start) if late else 0
+
+
+@pytest.mark.parametrize("carry, lag", [(0.65, 0.0), (0.65, 0.01), (0.5, 0.005), (0.8, 0.0), (0.4, 0.01)])
+def test_the_regulator_settles_a_speed_change_sooner_than_the_gait_of_the_command(carry, lag):
+    """The regulator's model says 0.65; the robots keep 0.4-0.8 of a step's error and walk up to 10 mm/s
+    slower than their gaits."""
+    profile, each = (0.45, 0.6, 0.4), 12
+    plain = walk_profile(SpeedSchedule(0.45, 0.1), StepToStepRobot(0.45, carry, lag), profile, each)
+    regulator = SpeedRegulator(carry=0.65, max_correction=0.15, low=0.35, high=0.95)
+    regulated = walk_profile(SpeedSchedule(0.45, 0.1, regulator), StepToStepRobot(0.45, carry, lag), profile, each)
+    for i, command in enumerate(profile[1:], start=1):
+        window = (i * each, (i + 1) * each)
+        # the step of the command and the two after it cannot change yet: the gait for the command walks the
+        # second step after it, and a gait acts on the step after its own
+        settle, settle_plain = steps_to_settle(regulated, command, *window), steps_to_settle(plain, command, *window)
+        assert settle <= (5 if carry == 0.65 else 9), (carry, lag, regulated)
+        # a robot that forgets faster than the model says needs no help: the regulator overshoots a little
+        assert settle < settle_plain if carry >= 0.65 else settle <= settle_plain + 1, (carry, regulated, plain)
+    if carry == 0.65:
+        assert abs(regulated[-1] - 0.4) <= lag + 1e-6
+def test_the_regulator_bounds_its_correction_and_the_library_range_and_ignores_what_it_cannot_use():
+    regulator = SpeedRegulator(carry=0.65, max_correction=0.1, low=0.35, high=0.95)
+    assert regulator.gait_for(0.6, (3, 0.45), walking=0.45) == pytest.approx(0.7)      # wants 0.879
+    assert regulator.gait_for(0.36, (4, 0.9), walking=0.9) == pytest.approx(0.35)      # the library's low end
+    assert regulator.gait_for(0.5, None, walking=0.5) == 0.5                           # nothing measured
+    assert regulator.gait_for(0.5, (5, math.nan), walking=0.5) == 0.5
+    assert SpeedRegulator(carry=0.0, max_correction=0.1).gait_for(0.5, (6, 0.3), walking=0.3) == 0.5
+    for carry, correction in ((1.0, 0.1), (-0.1, 0.1), (0.5, -1.0)):
+        with pytest.raises(ValueError):
+            SpeedRegulator(carry=carry, max_correction=correction)
+
+
+def test_a_regulated_schedule_does_not_request_a_gait_for_a_correction_within_the_deadband():
+    schedule = SpeedSchedule(0.5, 0.1, SpeedRegulator(carry=0.65, max_correction=0.1))
+    assert schedule.wanted(0.5, (1, 0.5)) is None                   # on the command: nothing to change
+    assert schedule.wanted(0.5, (2, 0.49)) is None                  # 10 mm/s slow: 8 mm/s of correction
+    wanted = schedule.wanted(0.5, (3, 0.48))                        # 20 mm/s slow: a correction
+    assert wanted.reference == 0.5 and wanted.gait > 0.5
 
 
 def test_a_built_library_keeps_one_family_of_gaits_and_loads_back_checked(tmp_path, capsys):

@@ -12,7 +12,22 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import yaml
+from walker_robot import (
+    HIP,
+    LEFT_KNEE,
+    NAME,
+    RIGHT_KNEE,
+    SHIN,
+    THIGH,
+    TOE_MASS,
+    TORSO,
+    inertial,
+    robot_file_data,
+    walker_urdf,
+    write_robot,
+)
 
+from amber_driver.hardware import AmberUdpHardware
 from hzd_core import robots
 from hzd_core.control.config import controller_model
 from hzd_core.evaluation.closed_loop import evaluate_gait
@@ -21,7 +36,10 @@ from hzd_core.gait import Gait
 from hzd_core.models import MODEL_FILES, model_digest
 from hzd_core.models.amber import amber_model, amber_urdf, load_parameters
 from hzd_core.models.robot_file import (
+    BOARD_KEYS,
     RobotFileError,
+    check_planned_on,
+    default_board,
     load_robot_file,
     measure_dynamics,
     read_robot_file,
@@ -35,66 +53,6 @@ try:
 except ImportError:   # the planner package is a sibling source folder
     sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "hzd_planner"))
     from hzd_planner import cli
-
-NAME = "tmpwalker"
-HIP = (0.02, -0.05)                  # hips in the base frame (forward, up): not at its origin
-TORSO = {"mass": 8.0, "com": (0.02, 0.0, 0.18), "inertia": (0.3, 0.25, 0.1)}
-THIGH = {"mass": 2.5, "length": 0.35, "com": (0.0, 0.01, -0.13), "inertia": (0.05, 0.04, 0.01)}
-SHIN = {"mass": 1.2, "length": 0.38, "com": (0.0, 0.0, -0.16), "inertia": (0.02, 0.015, 0.005)}
-TOE_MASS = 0.1
-RIGHT_KNEE, LEFT_KNEE = 'lower="-1.5" upper="0.0"', 'lower="0.0" upper="1.5"'   # both flex the foot backward
-
-
-def _inertial(mass, com, inertia, ixy=0.0):
-    (x, y, z), (ixx, iyy, izz) = com, inertia
-    return (f'<inertial><origin xyz="{x} {y} {z}" rpy="0 0 0"/><mass value="{mass}"/>'
-            f'<inertia ixx="{ixx}" ixy="{ixy}" ixz="0" iyy="{iyy}" iyz="0" izz="{izz}"/></inertial>')
-
-
-def _leg(prefix, side, yaw, knee_range, thigh, knee_axis, forward=1.0):
-    return f"""
-  <link name="{prefix}_thigh">{_inertial(thigh["mass"], thigh["com"], thigh["inertia"], ixy=0.002)}</link>
-  <joint name="{prefix}_hip" type="revolute"><parent link="body"/><child link="{prefix}_thigh"/>
-    <origin xyz="{forward * HIP[0]} {forward * side} {HIP[1]}" rpy="0 0 {yaw}"/><axis xyz="0 1 0"/>
-    <limit lower="-1.5" upper="1.5" effort="120" velocity="9"/></joint>
-  <link name="{prefix}_shin">{_inertial(SHIN["mass"], SHIN["com"], SHIN["inertia"])}</link>
-  <joint name="{prefix}_knee" type="revolute"><parent link="{prefix}_thigh"/><child link="{prefix}_shin"/>
-    <origin xyz="0 0 {-thigh['length']}" rpy="0 0 0"/><axis xyz="{knee_axis}"/>
-    <limit {knee_range} effort="100" velocity="9"/></joint>
-  <link name="{prefix}_toe">{_inertial(TOE_MASS, (0, 0, 0), (1e-5, 1e-5, 1e-5))}</link>
-  <joint name="{prefix}_toe_fixed" type="fixed"><parent link="{prefix}_shin"/><child link="{prefix}_toe"/>
-    <origin xyz="0 0 {-SHIN['length']}" rpy="0 0 0"/></joint>"""
-
-
-def walker_urdf(*, left_thigh=None, left_knee_axis="0 -1 0", knees=(RIGHT_KNEE, LEFT_KNEE), extra="", turned=False):
-    """A five-link planar biped's URDF text; the keywords change one thing for the refusal tests. ``turned``: the
-    same robot facing -x of its base frame (everything on the base turned half a turn about z)."""
-    forward, yaw = (-1.0, np.pi) if turned else (1.0, 0.0)
-    right = _leg("r", -0.1, yaw, knees[0], THIGH, "0 -1 0", forward)
-    left = _leg("l", 0.1, yaw + np.pi, knees[1], left_thigh or THIGH, left_knee_axis, forward)
-    x, y, z = TORSO["com"]
-    torso = _inertial(TORSO["mass"], (forward * x, forward * y, z), TORSO["inertia"])
-    return (f'<?xml version="1.0"?>\n<robot name="walker">\n  <link name="body">{torso}</link>{right}{left}{extra}'
-            '\n</robot>\n')
-
-
-def robot_file_data(name=NAME):
-    return {"name": name, "label": "A walker of this test", "family": "planar_point_foot", "urdf": "walker.urdf",
-            "base_link": "body", "stance_leg": "right",
-            "legs": {"right": {"hip": "r_hip", "knee": "r_knee", "foot": "r_toe"},
-                     "left": {"hip": "l_hip", "knee": "l_knee", "foot": "l_toe"}},
-            "transmission": {"gear_ratio": 30.0, "rotor_inertia": 2.0e-4},
-            "controller": {"kp": 200.0, "kd": 20.0}}
-
-
-def write_robot(folder: Path, data=None, urdf_text=None) -> Path:
-    folder.mkdir(parents=True, exist_ok=True)
-    data = robot_file_data() if data is None else data
-    (folder / "walker.urdf").write_text(walker_urdf() if urdf_text is None else urdf_text)
-    path = folder / "walker.robot.yaml"
-    path.write_text(yaml.safe_dump(data))
-    return path
-
 
 @pytest.fixture(scope="module")
 def loaded(tmp_path_factory):
@@ -218,6 +176,33 @@ def test_a_gait_of_one_urdf_is_refused_by_a_controller_of_another(loaded, gait, 
         controller_model(gait, write_model_file(other, tmp_path / "derived"))
 
 
+def test_a_gait_is_refused_by_a_robot_file_it_was_not_planned_on(loaded, gait, tmp_path):
+    """What controller_node -p robot_file:= checks first: the gait's robot, and the SHA-256 of both files."""
+    check_planned_on(loaded.source, gait)                                        # as planned: accepted
+    relabelled = {**robot_file_data(), "label": "the same walker, renamed"}
+    heavier = walker_urdf().replace('<mass value="8.0"/>', '<mass value="8.2"/>')
+    cases = {"label": (relabelled, None, "the robot file: .* is not the one the gait was planned on"),
+             "urdf": (robot_file_data(), heavier, "urdf: .*walker.urdf .* is not the one the gait was planned on"),
+             "other": (robot_file_data(name="tmpwalker_other"), None, "name: the gait is for robot 'tmpwalker'")}
+    for folder, (data, urdf_text, message) in cases.items():
+        robot_file = read_robot_file(write_robot(tmp_path / folder, data, urdf_text))
+        with pytest.raises(RobotFileError, match=message) as error:
+            check_planned_on(robot_file, gait)
+        assert "\n" not in str(error.value) and str(robot_file.path) in str(error.value)
+
+
+def test_its_motor_board_is_amber_udp_from_the_derived_parameter_file(loaded):
+    """The loader gives a planar robot AMBER-3M's board protocol; the driver reads the robot's numbers (four
+    joints, the URDF's smallest effort as the torque limit, the default board's encoders)."""
+    assert loaded.robot.hardware == "amber_udp"
+    hardware = AmberUdpHardware(model_file=loaded.robot.model_file)
+    assert hardware.joint_names == ["q_hipR", "q_kneeR", "q_hipL", "q_kneeL"]
+    transmission = hardware.transmission
+    assert transmission.torque_clamp == pytest.approx(100.0) and transmission.gear_ratio == 30.0
+    assert transmission.joint_counts_per_radian == pytest.approx(8192 * 30.0 / (2 * np.pi))
+    hardware.close()
+
+
 def test_it_walks_in_mujoco_with_the_closed_loop(loaded, gait):
     engine = make_engine("mujoco", gait, "flat")
     assert float(np.sum(engine.sim.model.body_mass)) == pytest.approx(8.0 + 2 * (2.5 + 1.2 + TOE_MASS))
@@ -248,7 +233,8 @@ def packaged_robot_file(robot, folder, **keys) -> Path:
     data = {**robot_file_data(name=f"{robot}_from_urdf"), "base_link": "torso",
             "legs": {"right": {"hip": "q_hipR", "knee": "q_kneeR", "foot": "right_foot"},
                      "left": {"hip": "q_hipL", "knee": "q_kneeL", "foot": "left_foot"}},
-            "transmission": {key: parameters["transmission"][key] for key in ("gear_ratio", "rotor_inertia")}, **keys}
+            "transmission": {key: value for key, value in parameters["transmission"].items()
+                             if key in ("gear_ratio", "rotor_inertia", *BOARD_KEYS)}, **keys}
     return write_robot(folder, data, amber_urdf(parameters))
 
 
@@ -263,7 +249,8 @@ def test_a_packaged_robots_generated_urdf_reads_back_to_its_parameter_file(robot
         assert derived[link] == pytest.approx(dynamic, rel=1e-12, abs=1e-12), link      # torso length: drawing only
     for key in ("coordinates", "actuated", "gravity", "limits", "contact"):
         assert derived[key] == parameters[key], key
-    assert derived["transmission"] == data["transmission"]
+    # AMBER-3M's motor-board numbers come through the robot file; RABBIT, which gives none, gets the default board
+    assert derived["transmission"] == {**default_board(parameters["limits"]["torque"]), **data["transmission"]}
 
 
 @pytest.mark.parametrize("robot", ["amber3m", "rabbit"])
@@ -301,10 +288,10 @@ def _setting(path, value):
     return change
 
 
-ARM = (f'<link name="arm">{_inertial(1.0, (0, 0, 0), (0.01, 0.01, 0.01))}</link><joint name="shoulder" '
+ARM = (f'<link name="arm">{inertial(1.0, (0, 0, 0), (0.01, 0.01, 0.01))}</link><joint name="shoulder" '
        'type="revolute"><parent link="body"/><child link="arm"/><axis xyz="0 1 0"/>'
        '<limit lower="-1" upper="1" effort="1" velocity="1"/></joint>')
-BOOM = (f'<link name="boom">{_inertial(1.5, (0, 0, 0), (0.01, 0.01, 0.01))}</link><joint name="boom_fixed" '
+BOOM = (f'<link name="boom">{inertial(1.5, (0, 0, 0), (0.01, 0.01, 0.01))}</link><joint name="boom_fixed" '
         'type="fixed"><parent link="boom"/><child link="body"/></joint>')
 LOOP = '<joint name="loop" type="fixed"><parent link="r_toe"/><child link="body"/></joint>'
 BAD_FILES = {
@@ -319,6 +306,8 @@ BAD_FILES = {
     "no URDF": (_setting("urdf", "missing.urdf"), None, "urdf: 'missing.urdf': no such file"),
     "stance leg": (_setting("stance_leg", "middle"), None, "stance_leg: 'middle' is not one of"),
     "bad number": (_setting("transmission.gear_ratio", -3), None, "transmission.gear_ratio: must be positive"),
+    "fractional counts": (_setting("transmission.encoder_counts_per_rev", 8192.5), None,
+                          "transmission.encoder_counts_per_rev: expected a positive whole number"),
     "knee ranges differ": (_setting("limits", {"position": {"l_knee": [0.0, 1.2]}}), None, "ranges must be equal"),
     "non-planar axis": (None, walker_urdf(left_knee_axis="1 0 0"), "'l_knee' turns about .* not about the plane"),
     "not XML": (None, "<robot><link name='body'>", "the URDF does not parse as XML"),

@@ -109,11 +109,11 @@ class Waiting:
 class SpareSolver:
     """A solver process started before its goal: it warms up, then waits for one job (worker.serve_one)."""
 
-    def __init__(self, context, progress_queue):
+    def __init__(self, context, progress_queue, robot_files=()):
         job_receiver, self._jobs = context.Pipe(duplex=False)
         self.answers, answer_sender = context.Pipe(duplex=False)
         self.process = context.Process(target=serve_one, name="hzd-solver", daemon=True,
-                                       args=(job_receiver, answer_sender, progress_queue))
+                                       args=(job_receiver, answer_sender, progress_queue, tuple(robot_files)))
         self.process.start()
         job_receiver.close()        # the child's ends: closed here so that EOF is seen when the other side dies
         answer_sender.close()
@@ -139,7 +139,8 @@ class PlanGaitActionServer:
     a result and publishes the gait, ``budget`` is shared with the service, solver progress goes to
     ``progress_queue``."""
 
-    def __init__(self, node, *, cache, answer, budget: SolveBudget, progress_queue, parallel: int):
+    def __init__(self, node, *, cache, answer, budget: SolveBudget, progress_queue, parallel: int,
+                 robot_files=()):
         self.node, self._cache, self._answer, self._budget = node, cache, answer, budget
         self._progress_queue = progress_queue
         self._parallel = max(1, parallel)
@@ -150,7 +151,8 @@ class PlanGaitActionServer:
         self._processes: dict[str, multiprocessing.Process] = {}
         self._ids = itertools.count(1)
         self._context = multiprocessing.get_context("spawn")
-        self._spares = [SpareSolver(self._context, progress_queue) for _ in range(self._parallel)]
+        self._robot_files = tuple(robot_files)
+        self._spares = [self._new_spare() for _ in range(self._parallel)]
         self._closed = False
         self.server = ActionServer(
             node, PlanGaitAction, "plan_gait", execute_callback=self._unplanned, goal_callback=self._on_goal,
@@ -311,19 +313,22 @@ class PlanGaitActionServer:
         goal_handle.succeed()
         return result
 
+    def _new_spare(self) -> SpareSolver:
+        return SpareSolver(self._context, self._progress_queue, self._robot_files)
+
     def _take_spare(self) -> SpareSolver:
         """A spare (warm, or still warming up), or a new process when there is none."""
         with self._changed:
             spare = self._spares.pop(0) if self._spares else None
         if spare is None:
-            spare = SpareSolver(self._context, self._progress_queue)
+            spare = self._new_spare()
         return spare
 
     def _add_spare(self) -> None:
         with self._changed:
             if self._closed or len(self._spares) >= self._parallel:
                 return
-        spare = SpareSolver(self._context, self._progress_queue)
+        spare = self._new_spare()
         with self._changed:
             if not self._closed and len(self._spares) < self._parallel:
                 self._spares.append(spare)
@@ -336,7 +341,7 @@ class PlanGaitActionServer:
         solver = self._take_spare()
         if not solver.give(fields, request_id):        # it died while it waited: start one for this goal
             solver.stop()
-            solver = SpareSolver(self._context, self._progress_queue)
+            solver = self._new_spare()
             solver.give(fields, request_id)
         process, receiving = solver.process, solver.answers
         with self._changed:

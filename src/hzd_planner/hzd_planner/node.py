@@ -8,7 +8,8 @@ served is latched on ``~/gait``. The worker processes start with the node and wa
 first request (hzd_planner.worker.prewarm: the AMBER NLP from its disk cache, the first stage of the
 continuation), so a request pays only for the part of the solve that depends on it.
 
-Parameters: ``hzd_planner.parameters`` (``planner_node --help`` lists them). ``max_queued_solves`` counts
+Parameters: ``hzd_planner.parameters`` (``planner_node --help`` lists them); ``robot_files`` adds robots
+from robot description files (docs/robots.md), loaded here and in every solver process. ``max_queued_solves`` counts
 the distinct solves running or waiting, goals and service requests together (one :class:`SolveBudget`); a
 goal beyond it is rejected and a request answered "planner busy", both at once.
 
@@ -41,6 +42,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from hzd_core.gait import Gait
+from hzd_core.models.robot_file import RobotFileError, load_robot_files
 from hzd_interfaces.msg import Gait as GaitMsg
 from hzd_interfaces.msg import PlanProgress
 from hzd_interfaces.srv import PlanGait
@@ -65,6 +67,7 @@ class PlannerNode(Node):
     def __init__(self):
         super().__init__("hzd_planner")
         self.parameters = declare_parameters(self, PARAMETERS)
+        self.robot_files = self._load_robot_files(self.parameters["robot_files"])
         self._cache = GaitCache(usable_cache_dir(self.parameters["cache_dir"]))
         self._preload(self.parameters["preload_gaits"])
         self._budget = SolveBudget(self.parameters["max_queued_solves"])
@@ -85,7 +88,8 @@ class PlannerNode(Node):
         # the same solve as a goal, with feedback and cancel (hzd_planner.action_server)
         self._action = PlanGaitActionServer(self, cache=self._cache, answer=self._answer, budget=self._budget,
                                             progress_queue=self._progress_queue,
-                                            parallel=self.parameters["max_parallel_solves"])
+                                            parallel=self.parameters["max_parallel_solves"],
+                                            robot_files=self.robot_files)
         self._stop = threading.Event()
         self._progress_thread = threading.Thread(target=self._relay_progress, name="progress", daemon=True)
         self._progress_thread.start()
@@ -110,6 +114,18 @@ class PlannerNode(Node):
         return SetParametersResult(successful=True)
 
     # ------------------------------------------------------------------ start-up
+    def _load_robot_files(self, paths: list[str]) -> tuple[str, ...]:
+        """Load and register each robot file here (requests are validated here) and return their paths for the
+        solver processes, which register them too. A request names a robot in lowercase: so must the file."""
+        loaded = load_robot_files(paths)
+        for robot in loaded:
+            name = robot.robot.name
+            if name != name.lower():
+                raise RobotFileError(f"{robot.source.path}: name: {name!r}: plan requests name robots in lowercase; "
+                                     f"name it {name.lower()!r}")
+            self.get_logger().info(f"robot {name} from robot file {robot.source.path} (URDF {robot.source.urdf_path})")
+        return tuple(str(robot.source.path) for robot in loaded)
+
     def _preload(self, paths: list[str]) -> None:
         for path in (p for p in paths if p):
             try:
@@ -193,7 +209,7 @@ class PlannerNode(Node):
         stage of its continuation); one is started now, with a no-op job, so the first request finds it warm."""
         pool = concurrent.futures.ProcessPoolExecutor(
             max_workers=self.parameters["max_parallel_solves"],
-            mp_context=multiprocessing.get_context("spawn"), initializer=prewarm,
+            mp_context=multiprocessing.get_context("spawn"), initializer=prewarm, initargs=(self.robot_files,),
         )
         pool.submit(ready)
         return pool

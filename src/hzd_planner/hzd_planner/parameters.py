@@ -20,6 +20,9 @@ for its solve, so the limit also bounds the threads."""
 
 PARAMETERS = (
     ParameterSpec("cache_dir", str(default_cache_dir()), "folder of the solved gaits (created if missing)"),
+    ParameterSpec("robot_files", [""], "robot description files (YAML over a URDF, docs/robots.md) loaded at "
+                  "start: requests may name the robots they describe (their lowercase names), as a packaged "
+                  "robot; a file that does not load stops the node with a line naming it and the key"),
     ParameterSpec("preload_gaits", [""], "gait files served for the requests they answer, loaded at start"),
     ParameterSpec("max_parallel_solves", 1, "solver processes at once (the solves share the CPUs)", low=1, high=16),
     ParameterSpec("max_queued_solves", 4, "distinct solves running or waiting at once, goals and service "

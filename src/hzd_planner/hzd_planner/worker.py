@@ -19,12 +19,15 @@ import traceback
 WARM_UP_NICE = 10
 
 
-def prewarm() -> None:
-    """Ready this process for requests (see :func:`hzd_core.planning.warm_up`); never raises.
+def prewarm(robot_files=()) -> None:
+    """Ready this process for requests (see :func:`hzd_core.planning.warm_up`); never raises. ``robot_files``:
+    the robots the node loaded from robot description files, registered here too (their requests name them).
 
     The initializer of the pool's workers and the first thing a spare solver process does. A failure
-    here only costs the first request its speed (it builds what it needs itself), so it is reported on
-    stderr and otherwise ignored: an initializer that raised would break the whole pool.
+    here only costs the first request its speed (it builds what it needs itself), or, for a robot file
+    that no longer loads (edited since the node loaded it), its robot's requests (answered as for an
+    unknown robot), so it is reported on stderr and otherwise ignored: an initializer that raised would
+    break the whole pool.
     """
     # Ctrl-C on the node's terminal reaches every process of its group: the node stops its solver processes
     # itself (and they end when it is gone), so they ignore it instead of printing a KeyboardInterrupt each.
@@ -36,8 +39,10 @@ def prewarm() -> None:
     priority = os.getpriority(os.PRIO_PROCESS, 0)
     os.setpriority(os.PRIO_PROCESS, 0, min(priority + WARM_UP_NICE, 19))
     try:
+        from hzd_core.models.robot_file import load_robot_files
         from hzd_core.planning import warm_up
 
+        load_robot_files(robot_files)
         status = warm_up("amber3m")
         print(f"hzd planner worker {os.getpid()}: warmed up in {time.monotonic() - started:.2f} s ({status})",
               file=sys.stderr, flush=True)
@@ -56,9 +61,9 @@ def ready() -> bool:
     return True
 
 
-def serve_one(jobs, answers, progress_queue) -> None:
+def serve_one(jobs, answers, progress_queue, robot_files=()) -> None:
     """Body of a spare solver process: warm up, wait for one ``(fields, request_id)`` job, send its answer."""
-    prewarm()
+    prewarm(robot_files)
     try:
         fields, request_id = jobs.recv()
     except (EOFError, OSError):          # the node went away (or never needed this process)

@@ -9,7 +9,10 @@ the URDF with :mod:`hzd_core.models.planar_urdf`, which derives the planar model
 inertials and joint origins. :func:`load_robot_file` writes them as a parameter file in the schema of the
 packaged robots' (``amber3m.yaml``), so that the planar model, its NLP, its MuJoCo simulation and the
 controller read it unchanged; checks the model built from it against Pinocchio on the URDF itself; and
-registers the robot for this process (:func:`hzd_core.robots.register`).
+registers the robot for this process (:func:`hzd_core.robots.register`), on AMBER-3M's motor-board protocol
+(``amber_udp``; the board's numbers in ``transmission``, :func:`default_board`). Every process that uses its
+gaits loads the file (hzd-plan, planner_node's ``robot_files``, controller_node's ``robot_file``, sim_board's
+``--robot-file``); :func:`check_planned_on` refuses a gait planned before the robot file or its URDF changed.
 
 The parameter file's model coordinates are the planar model's (``x, z, pitch, q_hipR, q_kneeR, q_hipL,
 q_kneeL``; R is the stance leg), its ``robot_file`` section maps them to the URDF's joints (with the sign
@@ -44,8 +47,12 @@ LEGS = ("right", "left")
 REQUIRED_KEYS = ("name", "family", "urdf", "base_link", "legs", "stance_leg")
 OPTIONAL_KEYS = ("label", "frame", "gravity", "transmission", "limits", "optimization_bounds", "reference_gait",
                  "controller", "safety")
+HARDWARE = "amber_udp"                      # every planar robot file's: the board for four joints and a boom
 MAX_FILE_BYTES = 1024 * 1024
 NAME_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_-]{0,63}")
+BOARD_KEYS = ("joint_torque_per_amp", "max_current", "encoder_counts_per_rev", "torso_encoder_counts_per_rev",
+              "torso_encoder_reduction")          # the motor board's (amber_udp) numbers, amber3m.yaml's keys
+COUNT_KEYS = ("encoder_counts_per_rev", "torso_encoder_counts_per_rev")
 DYNAMICS_TOLERANCE = 1e-9                   # relative to the largest entry of M and h
 DYNAMICS_STATES = 8
 
@@ -102,6 +109,28 @@ def load_robot_file(path, directory=None) -> LoadedRobot:
     except ValueError as error:
         raise RobotFileError(f"{robot_file.path}: name: {error}") from None
     return LoadedRobot(robot=robot, source=robot_file, dynamics=dynamics)
+
+
+def load_robot_files(paths, directory=None) -> list[LoadedRobot]:
+    """:func:`load_robot_file` of each path (empty entries skipped: a ROS list parameter's default is [""])."""
+    return [load_robot_file(path, directory) for path in paths if path]
+
+
+def check_planned_on(robot_file: RobotFile, gait) -> None:
+    """Refuse, in one line naming the file and the key, a gait not planned on ``robot_file``'s robot as it reads
+    now: a gait of another robot, or one planned before the robot file or its URDF was edited (the SHA-256 of
+    both, which the planner copies into the gait's ``metrics.robot_file``)."""
+    if gait.robot != robot_file.name:
+        raise RobotFileError(f"{robot_file.path}: name: the gait is for robot {gait.robot!r}, this robot file "
+                             f"describes {robot_file.name!r}")
+    planned = gait.metrics.get("robot_file") or {}
+    for key, where, path, now in (("sha256", "file", robot_file.path, robot_file.sha256),
+                                  ("urdf_sha256", "urdf", robot_file.urdf_path, robot_file.urdf_sha256)):
+        if planned.get(key) != now:
+            was = f"{planned.get(where, 'not recorded')}, sha256 {str(planned.get(key) or 'not recorded')[:12]}..."
+            raise RobotFileError(f"{robot_file.path}: {'urdf' if where == 'urdf' else 'the robot file'}: {path} "
+                                 f"(sha256 {now[:12]}...) is not the one the gait was planned on ({was}): plan the "
+                                 "gait again for the robot as it is")
 
 
 def model_dir() -> Path:
@@ -305,7 +334,7 @@ def _parameters(keys: _Keys, data: dict, name: str, gravity: float, urdf: Planar
     parameters = {
         "name": name, "coordinates": list(COORDINATES), "actuated": list(COORDINATES[3:]), "gravity": gravity,
         **urdf.links,
-        "transmission": _transmission(keys, data.get("transmission") or {}),
+        "transmission": _transmission(keys, data.get("transmission") or {}, limits["torque"]),
         "limits": limits,
         "optimization_bounds": _bounds(keys, data.get("optimization_bounds") or {},
                                        default_bounds(leg_length, mass, gravity, limits)),
@@ -366,13 +395,34 @@ def _merged(keys: _Keys, section: str, given: dict, defaults: dict) -> dict:
     return merged
 
 
-def _transmission(keys: _Keys, value) -> dict:
+def _transmission(keys: _Keys, value, torque_limit: float) -> dict:
     """Gear ratio and rotor inertia (URDF has no field for them): armature ng^2 Ir on every leg joint; none by
-    default."""
-    value = keys.mapping("transmission", value, ("gear_ratio", "rotor_inertia"))
+    default. Then the motor board's numbers (its protocol carries currents and encoder counts, see
+    :func:`default_board`)."""
+    value = keys.mapping("transmission", value, ("gear_ratio", "rotor_inertia", *BOARD_KEYS))
+    board = {**default_board(torque_limit), **{key: value[key] for key in BOARD_KEYS if key in value}}
     return {"gear_ratio": keys.number("transmission.gear_ratio", value.get("gear_ratio", 1.0), positive=True),
             "rotor_inertia": keys.number("transmission.rotor_inertia", value.get("rotor_inertia", 0.0),
-                                         non_negative=True)}
+                                         non_negative=True),
+            **{key: _board_number(keys, key, board[key]) for key in BOARD_KEYS}}
+
+
+def default_board(torque_limit: float) -> dict:
+    """The motor board a robot file may leave out: one that takes the joint torque itself as its current setpoint
+    (1 N m per A, the current limit at the torque limit) and reads AMBER-3M's encoders (8192 counts per motor
+    revolution through the gear, the torso's through 3:1). A simulated board needs nothing else; a real one needs
+    its own numbers."""
+    return {"joint_torque_per_amp": 1.0, "max_current": torque_limit, "encoder_counts_per_rev": 8192,
+            "torso_encoder_counts_per_rev": 8192, "torso_encoder_reduction": 3.0}
+
+
+def _board_number(keys: _Keys, key: str, value):
+    where = f"transmission.{key}"
+    if key not in COUNT_KEYS:
+        return keys.number(where, value, positive=True)
+    if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
+        raise keys.error(where, f"expected a positive whole number of counts, got {value!r}")
+    return value
 
 
 def _limits(keys: _Keys, value, urdf: PlanarUrdf, joints: dict) -> dict:
@@ -429,6 +479,8 @@ def _safety(keys: _Keys, value) -> dict:
 
 
 def _descriptor(robot_file: RobotFile, model_file: Path) -> robots.Robot:
-    """A planar biped like the packaged ones, without their motor boards (no hardware plugin: simulation only)."""
-    return planar_biped(robot_file.name, robot_file.label, model_file, hardware="", protocol="",
+    """A planar biped like the packaged ones, on AMBER-3M's motor-board protocol (``amber_udp``: the board's
+    numbers are the parameter file's ``transmission``). No lockstep protocol pair: AMBER's builds its driver
+    from amber3m.yaml, not from this robot's parameter file."""
+    return planar_biped(robot_file.name, robot_file.label, model_file, hardware=HARDWARE, protocol="",
                         evaluation_controller="hzd_core.models.robot_file:evaluation_defaults")

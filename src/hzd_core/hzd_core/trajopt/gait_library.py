@@ -19,8 +19,11 @@ File: an uncompressed-member-size-checked ``.npz`` (a zip of ``.npy`` arrays, re
 ``header`` (UTF-8 JSON as uint8: format, robot, per NLP kind its layout signature, the entries' wearer,
 weights, targets, figures and saltation scale) and per kind ``<kind>_x``, ``<kind>_lam_x`` (the decision
 vector and its bound multipliers) and ``<kind>_lam_g``, float32 (a robot's NLP recomputes its lifted
-variables from the trajectory). Anything wrong with the file raises :class:`LibraryError` with the reason;
-the planners log it and solve cold.
+variables from the trajectory). ``<kind>_x`` may be float64 instead: a library written with ``exact=True``
+(the speed libraries, whose entries are walked as they are stored, not re-solved) keeps its decision
+vectors at full precision, and reads back as ``exact``; the multipliers stay float32 (a warm start's
+hint). Anything wrong with the file raises :class:`LibraryError` with the reason; the planners log it and
+solve cold.
 """
 
 from __future__ import annotations
@@ -135,11 +138,15 @@ def same_targets(a: dict, b: dict) -> bool:
 
 # ---------------------------------------------------------------------- the file
 class GaitLibrary:
-    def __init__(self, signatures: dict, entries: list[LibraryEntry], built: dict | None = None, *, robot: str):
+    """``exact``: the decision vectors are (to be) stored in float64, the solver's own numbers."""
+
+    def __init__(self, signatures: dict, entries: list[LibraryEntry], built: dict | None = None, *, robot: str,
+                 exact: bool = False):
         self.signatures = signatures
         self.entries = entries
         self.built = built or {}
         self.robot = robot
+        self.exact = exact
 
     # ------------------------------------------------------------------ reading
     @classmethod
@@ -192,7 +199,9 @@ class GaitLibrary:
                 if rows != count:
                     raise LibraryError(f"{kind}_{name}: {rows} rows for {count} entries")
         built = header.get("built")
-        return cls(signatures, entries, built if isinstance(built, dict) else {}, robot=robot)
+        stored = [arrays[f"{kind}_x"].dtype for kind, count in counts.items() if count]
+        exact = bool(stored) and all(dtype == np.float64 for dtype in stored)
+        return cls(signatures, entries, built if isinstance(built, dict) else {}, robot=robot, exact=exact)
 
     # ------------------------------------------------------------------ writing
     def to_bytes(self) -> bytes:
@@ -202,7 +211,8 @@ class GaitLibrary:
             if not chosen:
                 continue
             for name in ("x", "lam_x", "lam_g"):
-                arrays[f"{kind}_{name}"] = np.array([getattr(entry, name) for entry in chosen], dtype=np.float32)
+                dtype = np.float64 if self.exact and name == "x" else np.float32
+                arrays[f"{kind}_{name}"] = np.array([getattr(entry, name) for entry in chosen], dtype=dtype)
             for row, entry in enumerate(chosen):
                 records.append({"kind": kind, "row": row, "subject": entry.subject, "w1": entry.w1, "w2": entry.w2,
                                 "targets": entry.targets, "objective": entry.objective,
@@ -339,8 +349,10 @@ def _entry(raw, signatures, arrays, counts) -> LibraryEntry:
     vectors = {}
     for name, size in (("x", sizes["variables"]), ("lam_x", sizes["variables"]), ("lam_g", sizes["constraints"])):
         array = arrays.get(f"{kind}_{name}")
-        if array is None or array.dtype != np.float32 or array.ndim != 2 or array.shape[1] != size:
-            raise LibraryError(f"{kind}_{name} missing or not float32 (entries x {size})")
+        dtypes = (np.float32, np.float64) if name == "x" else (np.float32,)
+        if array is None or array.dtype not in dtypes or array.ndim != 2 or array.shape[1] != size:
+            kinds = " or ".join(np.dtype(dtype).name for dtype in dtypes)
+            raise LibraryError(f"{kind}_{name} missing or not {kinds} (entries x {size})")
         if row >= array.shape[0]:
             raise LibraryError(f"{kind}_{name} has no row {row}")
         vector = array[row].astype(float)
