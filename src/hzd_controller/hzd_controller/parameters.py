@@ -12,6 +12,7 @@ from __future__ import annotations
 from hzd_ros.parameters import ParameterSpec
 
 from hzd_core.control import DEFAULT_KD, DEFAULT_KD_DAMPING, DEFAULT_KP
+from hzd_core.gait_blend import DEFAULT_MAX_CHANGE, DEFAULT_MAX_CORRECTION
 from hzd_core.hardware import hardware_names
 
 PARAMETERS = (
@@ -66,17 +67,17 @@ PARAMETERS = (
     ParameterSpec("speed_library", "", "gait library over forward speed that cmd_vel commands walk (a file "
                   "of python -m hzd_core.trajopt.speed_library build); empty: the packaged one of the gait's robot "
                   "if it has one, else cmd_vel is disabled (said in the log); off: disabled"),
-    ParameterSpec("max_speed_change_per_step", 0.1, "largest change of the walked speed from one step to the "
-                  "next, m/s: a larger cmd_vel change is spread over several steps. Speeds are clamped to the "
-                  "library's range; zero (standing still is not a gait) walks the slowest gait",
+    ParameterSpec("max_speed_change_per_step", DEFAULT_MAX_CHANGE, "largest change of the walked speed from one "
+                  "step to the next, m/s: a larger cmd_vel change is spread over several steps. Speeds are "
+                  "clamped to the library's range; zero (standing still is not a gait) walks the slowest gait",
                   low=0.01, high=1.0),
     ParameterSpec("speed_step_carry", -1.0, "fraction of a step's speed error that the next step keeps on a "
                   "fixed gait; the step-to-step speed regulator walks the gait that brings the next step to the "
                   "commanded speed under that model. Negative: the robot's measured figure (AMBER-3M 0.65, the "
                   "exoskeleton 0: it overshoots rather than lags); 0: no regulation (the gait of the commanded "
                   "speed, reached at the zero dynamics' own rate)", low=-1.0, high=0.95),
-    ParameterSpec("max_speed_correction", 0.1, "largest difference, m/s, between the speed of the gait the "
-                  "regulator walks and the (rate-limited) commanded speed", low=0.0, high=1.0),
+    ParameterSpec("max_speed_correction", DEFAULT_MAX_CORRECTION, "largest difference, m/s, between the speed "
+                  "of the gait the regulator walks and the (rate-limited) commanded speed", low=0.0, high=1.0),
     ParameterSpec("planner_action", "plan_gait", "the planner node's PlanGait action (relative: in this node's "
                   "namespace): for a commanded speed between the speed library's entries the controller walks "
                   "the blend at once and asks this action for the exact gait, which replaces the blend when it "

@@ -38,6 +38,8 @@ from hzd_core.gait import Gait
 from hzd_core.gait_consistency import check_self_consistency
 
 SAME_SPEED = 1e-9                   # m/s: a speed at an entry's is that entry
+DEFAULT_MAX_CHANGE = 0.1            # m/s a step: the rate limit's default (the controller's and the studies')
+DEFAULT_MAX_CORRECTION = 0.1        # m/s: the regulator's largest correction by default (likewise)
 BLENDED_ARRAYS = ("t", "q", "dq", "ddq", "u")
 REQUIRED_FIGURES = ("post_impact", "step_duration", "output_error")
 DROPPED_METRICS = ("output_gains", "saltation_norm")       # would be checked against figures a blend lacks

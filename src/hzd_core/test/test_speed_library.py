@@ -3,6 +3,7 @@ library per wearer, and the older float32 files (polished at load)."""
 
 from __future__ import annotations
 
+import shutil
 from dataclasses import replace
 
 import numpy as np
@@ -145,6 +146,25 @@ def test_a_small_exoskeleton_library_for_a_wearer_builds_from_the_packaged_libra
     assert speed_library.gait_wearer(gaits[0]) == speed_library.wearer_mapping(WEARER)
     with pytest.raises(LibraryError, match="no gaits for no wearer"):
         speed_library.load_speed_gaits("atalante", path)
+    # merged into a copy of the packaged library: the other wearers' gaits are kept beside the new ones
+    merged = tmp_path / "merged.npz"
+    shutil.copyfile(speed_library.library_file("atalante"), merged)
+    before = {speed_library._wearer_label(entry.subject) for entry in GaitLibrary.load(merged).entries}
+    speed_library.build_library(merged, robot="atalante", subject=speed_library.HumanSubject(**WEARER),
+                                speeds=[0.25], verbose=False, merge=True)
+    assert [gait_speed(gait) for gait in speed_library.load_speed_gaits("atalante", merged, wearer=WEARER)] == [0.25]
+    assert len(speed_library.load_speed_gaits("atalante", merged)) == len(speed_library.load_speed_gaits("atalante"))
+    after = {speed_library._wearer_label(entry.subject) for entry in GaitLibrary.load(merged).entries}
+    assert after == before | {"the 1.75 m, 70 kg wearer"}
+    with pytest.raises(LibraryError, match="a library of amber3m gaits, not of atalante's"):
+        speed_library.build_library(shutil.copyfile(speed_library.library_file("amber3m"), tmp_path / "a.npz"),
+                                    robot="atalante", subject=speed_library.HumanSubject(**WEARER), speeds=[0.25],
+                                    verbose=False, merge=True)
+    rounded = GaitLibrary.load(merged)
+    GaitLibrary(rounded.signatures, rounded.entries, robot="atalante").save(tmp_path / "float32.npz")
+    with pytest.raises(LibraryError, match="not an exact library of this NLP"):
+        speed_library.build_library(tmp_path / "float32.npz", robot="atalante", speeds=[0.25], verbose=False,
+                                    merge=True)
 
 
 @pytest.mark.parametrize("arguments, message", [

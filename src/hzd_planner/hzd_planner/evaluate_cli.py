@@ -16,9 +16,11 @@
     hzd-evaluate gap EXO_GAIT.yaml ... --seeds 5 --out docs/results/gap/atalante   # Atalante: pooled per weighting
     hzd-evaluate sensitivity GAIT.yaml ... --tradeoff docs/results/tradeoff.json --gap docs/results/gap/gap.json \
         [--network docs/results/gap/network/gap.json] --out docs/results/gap   # GSN vs rho vs ||S_e||_2
+    hzd-evaluate speed-study --libraries 1:0 1:1 1:10 --seeds 30 --workers 2 --out docs/results/speed
+        [--profiles mild=0.45,0.7,0.4@8 harsh=0.35,0.9,0.4,0.85@8/0.25] [--conditions flat rough:0.015 ...]
 
 Every command that runs a study (study, sweep, atalante-gaits, atalante-study, gap, sensitivity,
-first-passage) reports its progress on stderr while it runs: done/total, elapsed, time left; a line
+first-passage, speed-study) reports its progress on stderr while it runs: done/total, elapsed, time left; a line
 at most every --progress-every seconds (default 1; 0: one per finished run).
 
 Exit status: 0 on success, 2 for bad arguments or unreadable gait files (with a message saying which), 3 when
@@ -232,16 +234,58 @@ def cmd_sensitivity(args, argv) -> int:
     return 0
 
 
+def cmd_speed_study(args, argv) -> int:
+    from hzd_core.evaluation import speed_study
+    from hzd_core.trajopt import speed_library
+
+    speed_library.robot_speeds(args.robot)      # a robot without speed libraries: a one-line error
+    profiles = tuple(speed_study.SpeedProfile.parse(text) for text in args.profiles) if args.profiles \
+        else speed_study.PROFILES
+    conditions = tuple(speed_study.Condition.parse(text) for text in args.conditions) if args.conditions \
+        else speed_study.CONDITIONS
+    _unique("--profiles", [p.name for p in profiles])
+    _unique("--conditions", [c.spec for c in conditions])
+    folder = Path(args.library_dir) if args.library_dir else Path(args.out) / "libraries"
+    libraries = []
+    for text in args.libraries:
+        if text.endswith(".npz"):
+            if not Path(text).is_file():
+                raise ValueError(f"--libraries {text}: no such file")
+            libraries.append((speed_study.weights_label(speed_study.library_weights(text)), text))
+        else:
+            weights = _weight_pair(text, option="--libraries")
+            libraries.append((speed_study.weights_label(weights),
+                              str(speed_study.library_for(weights, args.robot, folder))))
+    _unique("--libraries", [label for label, _ in libraries])
+    config = speed_study.SpeedStudyConfig(
+        libraries=tuple(libraries), profiles=profiles, conditions=conditions, seeds=args.seeds,
+        workers=args.workers, window=args.window, command=_command_line(argv), ray_address=args.ray_address,
+        rules=speed_study.SteeringRules(**_given(args, carry="carry", max_correction="max_correction")))
+    report = speed_study.run_speed_study(args.out, config, progress=_progress(args))
+    for library in report["libraries"]:
+        print(f"{library['label']}: {library['overall']}")
+    print(f"wrote {Path(args.out) / 'speed.md'} and speed.json")
+    return 0
+
+
+def _unique(option: str, names: list[str]) -> None:
+    repeated = sorted({name for name in names if names.count(name) > 1})
+    if repeated:
+        raise ValueError(f"{option}: given more than once: {', '.join(repeated)}")
+
+
 def _progress(args) -> Progress:
     """The command's progress reporter on stderr (see hzd_core.progress)."""
     return Progress(f"hzd-evaluate {args.command}", interval=args.progress_every)
 
 
-def _weight_pair(text: str) -> tuple[float, float]:
+def _weight_pair(text: str, option: str = "--weights") -> tuple[float, float]:
     try:
         w1, w2 = (float(part) for part in text.split(":"))
     except ValueError:
-        raise ValueError(f"--weights takes W1:W2 pairs such as 1e-6:1e6, got {text!r}") from None
+        raise ValueError(f"{option} takes W1:W2 pairs such as 1e-6:1e6, got {text!r}") from None
+    if not (math.isfinite(w1) and math.isfinite(w2)):
+        raise ValueError(f"weights must be finite, got {text!r}")
     if w1 < 0 or w2 < 0 or w1 + w2 <= 0:
         raise ValueError(f"weights must be >= 0 and not both zero, got {text!r}")
     return w1, w2
@@ -386,6 +430,31 @@ def build_parser() -> argparse.ArgumentParser:
     sens.add_argument("--tradeoff", default=None, help="tradeoff.json of the sweep (rough-terrain survival)")
     sens.add_argument("--gap", default=None, help="gap.json of the reality-gap study")
     sens.add_argument("--network", default=None, help="gap.json of the network axes")
+
+    speed = commands.add_parser("speed-study", parents=[reported],
+                                help="speed profiles walked with speed libraries of different weightings")
+    speed.add_argument("--libraries", nargs="+", default=["1:0", "1:1", "1:10"], metavar="W1:W2|FILE.npz",
+                       help="weightings (built into --library-dir when missing; the packaged library when it has "
+                            "those weights) or library files (default 1:0 1:1 1:10)")
+    speed.add_argument("--robot", default=robots.DEFAULT_ROBOT, help="robot of the libraries built for W1:W2")
+    speed.add_argument("--library-dir", default=None, help="where built libraries are cached (default OUT/libraries)")
+    speed.add_argument("--profiles", nargs="+", default=None, metavar="NAME=V1,V2@HOLD[/RATE]",
+                       help="speeds [m/s] commanded in turn, each held HOLD steps, at most RATE m/s per step "
+                            "(default mild=0.45,0.7,0.4@8/0.1 harsh=0.35,0.9,0.4,0.85@8/0.25 steady=0.55@24)")
+    speed.add_argument("--conditions", nargs="+", default=None, metavar="TERRAIN[+AXIS=LEVEL]",
+                       help="ground and reality-gap axis (default flat rough:0.015 flat+inertial=0.3 "
+                            "flat+combined=2 rough:0.01+combined=1)")
+    speed.add_argument("--seeds", type=_positive_int, default=20, help="seeds per random condition (default 20)")
+    speed.add_argument("--window", type=_positive_int, default=3,
+                       help="steps after a change of the speed reference that count as near the switch (default 3)")
+    speed.add_argument("--carry", type=float, default=None,
+                       help="the speed regulator's carry-over (default: the robot's, as the node's speed_step_carry; "
+                            "0: no regulation)")
+    speed.add_argument("--max-correction", type=float, default=None,
+                       help="the regulator's largest correction [m/s] (default: the node's max_speed_correction)")
+    speed.add_argument("--out", default="docs/results/speed")
+    speed.add_argument("--workers", type=_positive_int, default=1)
+    speed.add_argument("--ray-address", default=None, help="run the runs on this Ray cluster ('auto', 'local')")
     return parser
 
 
@@ -409,6 +478,8 @@ def main(argv=None) -> int:
             return cmd_gap(args, argv)
         if args.command == "sensitivity":
             return cmd_sensitivity(args, argv)
+        if args.command == "speed-study":
+            return cmd_speed_study(args, argv)
         return cmd_sweep(args, argv)
     except ValueError as error:
         print(f"hzd-evaluate: {error}", file=sys.stderr)

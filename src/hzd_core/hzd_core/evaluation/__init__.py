@@ -13,6 +13,8 @@
 * :mod:`.library`: gait libraries over a grid, in parallel (processes or Ray), resumable;
 * :mod:`.gap`: the reality gap -- runs on a robot that differs from the model (``hzd-evaluate gap``);
   :mod:`.gap_groups` pools a study's runs per weighting over the wearers (Atalante);
+* :mod:`.speed_study`: speed profiles walked with speed libraries of different weightings
+  (``hzd-evaluate speed-study``);
 * :mod:`.parallel`: the job runners (serial, processes, Ray) of the studies and the library.
 """
 

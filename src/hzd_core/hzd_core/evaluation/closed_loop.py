@@ -51,7 +51,8 @@ def evaluate_gait(gait: Gait, *, terrain="flat", steps: int = 20, engine: str = 
                   perturbation: Perturbation | str | None = None, seed: int | None = None,
                   safety: bool = True, max_time: float | None = None, record_every: int = 2,
                   name: str | None = None, controller: str = "hzd",
-                  controller_options: dict | None = None, engine_wrapper=None) -> EvaluationResult:
+                  controller_options: dict | None = None, engine_wrapper=None,
+                  on_footstrike=None) -> EvaluationResult:
     """Walk ``gait`` for ``steps`` steps on ``terrain`` in ``engine``; see the module docstring.
 
     ``terrain``: a :class:`Terrain` or spec (``flat``, ``slope:1``, ``step:0.02@1``, ``rough:0.01:3``);
@@ -61,6 +62,9 @@ def evaluate_gait(gait: Gait, *, terrain="flat", steps: int = 20, engine: str = 
     closed loop, :mod:`.ideal`; hybrid engine only).
     ``engine_wrapper``: optional ``callable(engine) -> engine`` applied to the engine before the run
     (the reality-gap study, :mod:`.gap`, wraps it to change the simulated robot); None: the engine as is.
+    ``on_footstrike``: optional ``callable(controller, state, now)`` called on the first walking tick and after
+    every footstrike, with the state the controller saw: where a caller requests the next step's gait (the
+    speed study, :mod:`.speed_study`, steers it as the controller node does).
     """
     if engine not in ENGINES:
         raise ValueError(f"unknown engine {engine!r}; expected one of {ENGINES}")
@@ -75,7 +79,7 @@ def evaluate_gait(gait: Gait, *, terrain="flat", steps: int = 20, engine: str = 
     if engine_wrapper is not None:
         sim = engine_wrapper(sim)
     max_time = max_time if max_time is not None else steps * gait.step_duration * 3.0 + 2.0
-    run = _Run(gait, tracker, control, sim, perturbation, record_every)
+    run = _Run(gait, tracker, control, sim, perturbation, record_every, on_footstrike)
     started = time.perf_counter()
     failure = run.walk(steps, max_time)
     result = run.result(name or _gait_name(gait), engine, terrain.spec, failure, steps)
@@ -108,8 +112,9 @@ def make_controller(kind: str, gait: Gait, tracker: GaitTracker, *, engine: str,
 class _Run:
     """The mutable bookkeeping of one run (kept apart from the immutable gait/tracker)."""
 
-    def __init__(self, gait, tracker, controller, sim, perturbation, record_every):
+    def __init__(self, gait, tracker, controller, sim, perturbation, record_every, on_footstrike=None):
         self.gait, self.tracker, self.controller, self.sim = gait, tracker, controller, sim
+        self.on_footstrike = on_footstrike
         self.perturbation = perturbation
         self.record_every = max(1, int(record_every))
         self.coefficients = np.asarray(tracker.phase_coefficients)
@@ -152,11 +157,14 @@ class _Run:
                 sim.advance(torque)          # no state has reached the controller yet (a lost first packet)
                 self.ticks += 1
                 continue
-            started = True
             if info.mode is not Mode.WALKING:
                 return self._fail(f"controller {info.mode.value}: {info.reason}", now)
             if info.impact:
                 self._close_step(now)
+            if self.on_footstrike is not None and (info.impact or not started):
+                self.on_footstrike(controller, state, now)
+            started = True
+            if info.impact:
                 if len(self.records) >= steps:
                     return ""
                 self._schedule_push(now)

@@ -83,12 +83,16 @@ def fisher(a: dict | None, b: dict | None) -> float | None:
     return float(f"{fisher_exact(table)[1]:.3g}")
 
 
-def paired(a_runs: list[dict], b_runs: list[dict]) -> dict | None:
-    """McNemar's exact test on the runs of two weightings matched by (wearer, axis, level, seed): the same
-    wearer's model with the same random draws. Counts of the discordant pairs and the two-sided p."""
+def _same_draw(run: dict) -> tuple:
+    return run["wearer"], run["axis"], run["level"], run["seed"]
+
+
+def paired(a_runs: list[dict], b_runs: list[dict], key=_same_draw) -> dict | None:
+    """McNemar's exact test on the runs of two weightings matched by ``key`` (default (wearer, axis, level,
+    seed): the same wearer's model with the same random draws). Counts of the discordant pairs and the
+    two-sided p."""
     from scipy.stats import binomtest
 
-    key = lambda r: (r["wearer"], r["axis"], r["level"], r["seed"])     # noqa: E731
     b_by_key = {key(r): r for r in b_runs}
     pairs = [(r, b_by_key[key(r)]) for r in a_runs if key(r) in b_by_key]
     if not pairs:

@@ -249,9 +249,10 @@ def _checked(spec, problem, solution) -> tuple[dict, list[str]]:
 
 # ---------------------------------------------------------------------- build
 def build_library(out, *, robot: str = "amber3m", weights=None, speeds=None, subject=None,
-                  verbose: bool = True) -> GaitLibrary:
+                  verbose: bool = True, merge: bool = False) -> GaitLibrary:
     """Solve every speed at ``weights`` (default: the robot's) for ``subject`` (the exoskeleton's wearer: a
-    HumanSubject or None) and write the library, ``exact``, to ``out``."""
+    HumanSubject or None) and write the library, ``exact``, to ``out``; with ``merge``, the other wearers'
+    entries of the library already at ``out`` are kept (it must be this robot's exact library of this NLP)."""
     spec = robot_speeds(robot)
     if subject is not None and not spec.wearers:
         raise LibraryError(f"{robot} takes no wearer")
@@ -285,8 +286,18 @@ def build_library(out, *, robot: str = "amber3m", weights=None, speeds=None, sub
     library.built["seconds"] = round(time.perf_counter() - start, 1)
     if not library.entries:
         raise LibraryError(f"no speed of {robot} gave a gait that passes the checks")
+    if merge and Path(out).exists():
+        library.entries[:0] = _other_wearers(Path(out), library, wearer)
     library.save(out)
     return library
+
+
+def _other_wearers(path: Path, library: GaitLibrary, wearer) -> list[LibraryEntry]:
+    """The entries of the library at ``path`` for wearers other than ``wearer``, to keep beside the new ones."""
+    old = shared.load_robot_library(path, library.robot, ENVIRONMENT_VARIABLE)
+    if old.signatures != library.signatures or not old.exact:
+        raise LibraryError(f"{path} is not an exact library of this NLP: cannot merge into it (build a new one)")
+    return [entry for entry in old.entries if not _same_wearer(entry.subject, wearer)]
 
 
 def _outward(speeds, first: float) -> list[float]:
@@ -416,6 +427,8 @@ def main(argv=None) -> int:
                        help="exoskeleton wearer (atalante only): height m, mass kg[, thigh and shank lengths m]; "
                             "default: the empty exoskeleton")
     build.add_argument("--out", type=Path, default=None, help="default: models/<robot>_speed_library.npz")
+    build.add_argument("--merge", action="store_true",
+                       help="keep the other wearers' gaits of the library at --out (one file for several wearers)")
     show = commands.add_parser("show", help="list a speed library's entries")
     show.add_argument("path", type=Path, nargs="?", default=library_file("amber3m"))
     args = parser.parse_args(argv)
@@ -430,7 +443,7 @@ def main(argv=None) -> int:
                    spec.default_weights[1] if args.w2 is None else args.w2)
         out = args.out or library_file(args.robot)
         library = build_library(out, robot=args.robot, weights=weights, subject=subject,
-                                speeds=default_speeds(args.robot, args.spacing))
+                                speeds=default_speeds(args.robot, args.spacing), merge=args.merge)
     except LibraryError as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
