@@ -74,17 +74,25 @@ def start_exoskeleton_controller(processes, gait: Path, *parameters: str, bridge
 
 
 def start_walking_atalante(processes, tmp_path: Path, gait: Path, *parameters: str,
-                           stale_timeout: str = DEMO_STALE_TIMEOUT):
+                           stale_timeout: str = DEMO_STALE_TIMEOUT, wearer: dict | None = None):
     """controller_node driving the MuJoCo exoskeleton (atalante_driver's sim_exo, held on its stand until the
     first command) over UDP on loopback, as the exoskeleton stack starts them (:func:`start_exoskeleton_controller`).
+    ``wearer``: the human inside the simulated exoskeleton (a gait file's ``subject`` mapping); None: empty.
     (controller, exo); sim_exo writes its summary to ``tmp_path / "sim_exo.json"``."""
     bridge_port, driver_port = free_udp_port(), free_udp_port()
     controller = start_exoskeleton_controller(processes, gait, *parameters, bridge_port=bridge_port,
                                               driver_port=driver_port, stale_timeout=stale_timeout)
+    subject = () if wearer is None else ("--subject", subject_text(wearer))
     exo = processes.start("sim_exo", python_module(
         "atalante_driver.sim_exo", "--bridge-port", bridge_port, "--driver-port", driver_port, "--initial-gait", gait,
-        "--hold-until-command", "--summary", tmp_path / "sim_exo.json"))
+        "--hold-until-command", "--summary", tmp_path / "sim_exo.json", *subject))
     return controller, exo
+
+
+def subject_text(wearer: dict) -> str:
+    """sim_exo's ``--subject HEIGHT,MASS,THIGH,SHANK`` of a wearer mapping, at full precision (the simulated
+    wearer is the one the gaits were planned for, not a rounded one)."""
+    return ",".join(repr(float(wearer[key])) for key in ("height", "mass", "thigh_length", "shank_length"))
 
 
 def start_planner(processes, tmp_path: Path, *parameters: str, **environment):

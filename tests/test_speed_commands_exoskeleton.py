@@ -1,6 +1,7 @@
-"""Walking on command: the empty Atalante exoskeleton in MuJoCo (controller_node + atalante_driver sim_exo),
-steered by cmd_vel through the packaged exoskeleton speed library (0.8 s steps: a speed is a step length; it
-holds the empty exoskeleton's gaits and one wearer's, whose gaits a wearer's controller takes).
+"""Walking on command: the Atalante exoskeleton in MuJoCo (controller_node + atalante_driver sim_exo), empty and
+with a wearer inside, steered by cmd_vel through the packaged exoskeleton speed library (0.8 s steps: a speed
+is a step length; it holds the empty exoskeleton's gaits and one wearer's, whose gaits a wearer's controller
+takes).
 
 A probe node publishes forward speed commands while the exoskeleton walks; the controller's /diagnostics say
 when each command arrived, at which footstrike its gaits took over and the measured mean pelvis speed of
@@ -9,10 +10,13 @@ every step (:mod:`speed_rig`). Nothing may fall: the simulator's pose when the d
 
 from __future__ import annotations
 
+import pytest
 from speed_rig import SpeedRig, check_profile, walk_profile
 from support import REPO, committed_file, start_exoskeleton_controller, start_walking_atalante
 
+from hzd_core.gait import Gait
 from hzd_core.gait_blend import gait_speed
+from hzd_core.models import atalante_robot
 from hzd_core.sim.atalante_mujoco import FALL_COM_HEIGHT
 from hzd_core.trajopt import speed_library
 
@@ -29,12 +33,14 @@ MAX_CHANGE = 0.1                    # m/s per step (the default)
 WALK_STEPS = 6                      # steps walked at each commanded speed once its gait is in force
 # The pelvis's mean speed over a step against the command, from the third step walked under the new gaits
 # (the first takes over at the footstrike after the command's step) to the end of the walk. On the library's
-# gaits alone the exoskeleton is there (measured through the graph: 0.35 m/s 0.346-0.364 from the third step,
-# 0.2 m/s 0.203-0.210; in a lockstep MuJoCo loop without the graph, 0.345-0.362 and 0.200-0.206), so the
-# controller's step-to-step regulator is off for it (its measured carry-over, speed_library's step_carry,
-# is 0): with AMBER's (0.65) it walked the 0.4 m/s gait for a 0.35 m/s command and the 0.1 m/s one for
-# 0.2 m/s, and the exoskeleton fell in each of three runs (one without any host stall). One step may miss:
-# a host stall (two shared cores) makes the exoskeleton stumble now and then.
+# gaits alone the empty exoskeleton is there (measured through the graph: 0.35 m/s 0.346-0.364 from the third
+# step, 0.2 m/s 0.203-0.210; in a lockstep MuJoCo loop without the graph, 0.345-0.362 and 0.200-0.206), and so
+# is the one with the wearer at the wearer's settings (below; its error after a change overshoots, -0.4 to
+# -0.65 of it carried into the next step, rather than lags), so the controller's step-to-step regulator is off
+# for it (its measured carry-over, speed_library's step_carry, is 0): with AMBER's (0.65) it walked the 0.4 m/s
+# gait for a 0.35 m/s command and the 0.1 m/s one for 0.2 m/s, and the empty exoskeleton fell in each of three
+# runs (one without any host stall). One step may miss: a host stall (two shared cores) makes the exoskeleton
+# stumble now and then.
 SPEED_TOLERANCE = 0.05
 SETTLE_STEPS = 3
 STEADY_TOLERANCE = 0.035
@@ -47,40 +53,43 @@ def upright(summary) -> bool:
     return summary["driven_pose"]["com_height"] > FALL_COM_HEIGHT
 
 
-def start_gait(folder):
-    """The library's own gait of START_SPEED: the gait file the controller and the simulator start from."""
-    gait = next(gait for gait in speed_library.load_speed_gaits("atalante") if gait_speed(gait) == START_SPEED)
+def start_gait(folder, wearer):
+    """The library's own gait of START_SPEED for ``wearer``: the gait file the controller and the simulator
+    start from (it names the wearer, whose gaits the controller then takes from the library)."""
+    gait = next(gait for gait in speed_library.load_speed_gaits("atalante", wearer=wearer)
+                if gait_speed(gait) == START_SPEED)
     return gait.save(folder / f"atalante_speed_{START_SPEED}.yaml")
 
 
-def test_speed_commands_take_over_at_the_next_footstrike_and_the_exoskeleton_walks_them(processes, graph, tmp_path):
-    gait = start_gait(tmp_path)
+def wearer_parameters(gait) -> tuple[str, ...]:
+    """The controller's parameters for the gait's wearer, as the robot's settings give them (none when empty)."""
+    return tuple(f"{name}:={value}" for name, value in atalante_robot.wearer_control(gait).items())
+
+
+# The empty exoskeleton walks at the stack's gains (2000 / 45) and post-impact blend (0.25). With the 1.75 m,
+# 66 kg wearer those let every gait's per-step speed swing by up to 15 % and fall sideways within 5 steps; at
+# the wearer's settings (atalante_robot.WEARER_CONTROL: 5000 / 150, a 0.1 blend) the walk through the graph
+# settles as the empty one does (measured in three runs: 0.35 m/s 0.341-0.356 from the third step, 0.2 m/s
+# 0.198-0.203). Both are needed (one run each): at 3000 / 60 with the 0.1 blend the 0.35 and 0.2 m/s gaits ring
+# (0.319-0.384, 0.179-0.251); at 5000 / 150 with the 0.25 blend the 0.35 m/s gait walked 0.288-0.497 and fell.
+@pytest.mark.parametrize("wearer_gait", [None, WEARER_GAIT], ids=["empty", "wearer"])
+def test_speed_commands_take_over_at_the_next_footstrike_and_the_exoskeleton_walks_them(processes, graph, tmp_path,
+                                                                                        wearer_gait):
+    wearer = None if wearer_gait is None else Gait.load(committed_file(wearer_gait)).targets["subject"]
+    gait = start_gait(tmp_path, wearer)
     controller, exo = start_walking_atalante(processes, tmp_path, gait, "diagnostics_rate:=10.0",
-                                             f"max_speed_change_per_step:={MAX_CHANGE}", stale_timeout=STALE_TIMEOUT)
+                                             f"max_speed_change_per_step:={MAX_CHANGE}",
+                                             *wearer_parameters(Gait.load(gait)), stale_timeout=STALE_TIMEOUT,
+                                             wearer=wearer)
     rig = SpeedRig(controller, exo, tmp_path / "sim_exo.json", graph, upright=upright)
     rig.walk_to(3)
-    assert rig.values["speed_library"].startswith(str(speed_library.library_file("atalante"))), rig.values
+    assert rig.values["speed_library"].startswith(f"{speed_library.library_file('atalante')}: 14 gaits, "
+                                                  "0.075-0.4 m/s"), rig.values["speed_library"]
     assert rig.values["speed_step_carry"] == "off", rig.values         # the exoskeleton's measured carry-over
     results = walk_profile(rig, PROFILE, WALK_STEPS)
     rig.stop()
     check_profile(rig, results, max_change=MAX_CHANGE, walk_steps=WALK_STEPS, settle_steps=SETTLE_STEPS,
                   tolerance=SPEED_TOLERANCE, steady_tolerance=STEADY_TOLERANCE)
-
-
-# With a wearer inside, the walk through the graph is not asserted: at the stack's gains (2000 / 45) the 1.75 m,
-# 66 kg wearer's gaits, planned or from the library, fell sideways at the 4th step (2 of 2 runs); at the
-# evaluation's 3000 / 60 they walk, but a step's speed is off its gait's by up to 15 % (0.21-0.29 m/s at
-# 0.25) and the 0.25 -> 0.35 m/s change walked 0.356, 0.383, 0.276; at 4000 / 80 the fixed gait walks within
-# 4 % after 10 steps but the profile fell. What is asserted: the controller takes the wearer's own gaits.
-def test_a_wearer_in_the_library_is_steered_with_the_wearers_gaits(processes, graph):
-    controller = start_exoskeleton_controller(processes, committed_file(WEARER_GAIT), "diagnostics_rate:=10.0")
-    rig = SpeedRig(controller, None, None, graph, upright=None)
-    rig.spin_until(lambda: "speed_library" in rig.values, what="diagnostics")
-    assert rig.values["speed_library"].startswith(f"{speed_library.library_file('atalante')}: 14 gaits, "
-                                                  "0.075-0.4 m/s"), rig.values["speed_library"]
-    rig.command(0.3)
-    rig.spin_until(lambda: rig.values.get("speed_commanded") == "0.3000", what="the command")
-    rig.stop()
 
 
 def test_a_library_without_the_gaits_wearer_disables_cmd_vel_and_says_so(processes, graph):

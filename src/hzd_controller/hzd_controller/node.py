@@ -25,8 +25,7 @@ Publications
                           driver's counters; level OK walking, WARN waiting, ERROR damping
 Subscriptions
   ``controller/gait_file`` std_msgs/String: path of a gait file to switch to at the next footstrike
-  ``controller/gait``     hzd_interfaces/Gait (the planner's message), likewise; offered when
-                          hzd_interfaces and hzd_planner's conversions can be imported
+  ``controller/gait``     hzd_interfaces/Gait (the planner's message), likewise
   ``cmd_vel``             geometry_msgs/Twist: linear.x, the forward speed (m/s) to walk. At each
                           footstrike the next step takes the gait of the speed library
                           (``speed_library``) for the commanded speed, interpolated between its two
@@ -110,6 +109,8 @@ from hzd_core.gait_blend import (
 )
 from hzd_core.gait_model_check import check_on_model
 from hzd_core.trajopt import speed_library
+from hzd_interfaces.msg import Gait as GaitMessage
+from hzd_planner.conversions import msg_to_gait
 
 __all__ = ["ControllerNode", "main", "make_hardware"]
 
@@ -154,7 +155,7 @@ class ControllerNode(ManagedNode):
         self._step_publisher = self.create_publisher(UInt32, "controller/step_count", STEP_QOS)
         self._diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(String, "controller/gait_file", self._on_gait_file, 10)
-        self._subscribe_gait_messages()
+        self.create_subscription(GaitMessage, "controller/gait", self._on_gait_message, 10)
         self._speed = SpeedSteering()
         self._exact = ExactSpeedGaits(self, p["planner_action"], lambda: self._speed.gaits, self._adopt_exact_gait)
         self.create_subscription(Twist, "cmd_vel", self._on_cmd_vel, 10)
@@ -356,22 +357,12 @@ class ControllerNode(ManagedNode):
         return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
 
     # ------------------------------------------------------------------ steering
-    def _subscribe_gait_messages(self) -> None:
-        try:
-            from hzd_interfaces.msg import Gait as GaitMessage
-            from hzd_planner.conversions import msg_to_gait
-        except ImportError as error:
-            self.get_logger().info(f"controller/gait (hzd_interfaces/Gait) not offered: {error}")
-            return
-        self._msg_to_gait = msg_to_gait
-        self.create_subscription(GaitMessage, "controller/gait", self._on_gait_message, 10)
-
     def _on_gait_file(self, message: String) -> None:
         self._request_gait(message.data, lambda: Gait.load(message.data))
 
     def _on_gait_message(self, message) -> None:
         label = f"hzd_interfaces/Gait message ({message.robot}, w1={message.w1:g}, w2={message.w2:g})"
-        self._request_gait(label, lambda: self._msg_to_gait(message))
+        self._request_gait(label, lambda: msg_to_gait(message))
 
     def _request_gait(self, label: str, make_gait, announce: bool = True) -> bool:
         """Check the gait and hand it to the control process for the next footstrike; False if refused.
