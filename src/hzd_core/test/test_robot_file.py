@@ -5,6 +5,8 @@ loaded, checked against Pinocchio on that URDF, planned, and walked in MuJoCo; t
 URDFs read back to their parameter files; bad files refused in one line."""
 
 import hashlib
+import os
+import subprocess
 import sys
 from pathlib import Path
 
@@ -210,6 +212,20 @@ def test_it_walks_in_mujoco_with_the_closed_loop(loaded, gait):
     result = evaluate_gait(gait, terrain="flat", steps=12, engine="mujoco")
     assert result.walked, result.failure
     assert result.steps == 12
+
+
+def test_hzd_evaluate_walks_its_gait_in_a_new_process_given_the_robot_file(loaded, gait, tmp_path):
+    """A saved gait of a robot file's robot is evaluated in a process that has not loaded the robot file: with
+    ``--robot-file`` it walks; without, one line says which robot is unknown (exit 2)."""
+    gait_file = gait.save(tmp_path / "gait.yaml")
+    environment = {**os.environ, "HZD_CACHE_DIR": str(tmp_path / "cache")}
+    command = [sys.executable, "-m", "hzd_planner.evaluate_cli", "run", str(gait_file), "--steps", "4"]
+    walked = subprocess.run([*command, "--robot-file", str(loaded.source.path)], capture_output=True, text=True,
+                            env=environment, timeout=300)
+    assert walked.returncode == 0 and "| walked | steps 4 |" in walked.stdout, walked.stdout + walked.stderr
+    unknown = subprocess.run(command, capture_output=True, text=True, env=environment, timeout=300)
+    assert unknown.returncode == 2 and NAME in unknown.stderr, unknown.stdout + unknown.stderr
+    assert "Traceback" not in unknown.stderr and len(unknown.stderr.strip().splitlines()) == 1, unknown.stderr
 
 
 def test_hzd_plan_robot_file_plans_it_cold_with_progress(tmp_path, capsys, monkeypatch):

@@ -37,6 +37,7 @@ import sys
 from pathlib import Path
 
 from hzd_core import robots
+from hzd_core.models.robot_file import load_robot_files
 from hzd_core.progress import Progress
 
 
@@ -73,6 +74,7 @@ def _globbed(argv) -> list[str]:
 def cmd_run(args) -> int:
     from hzd_core.evaluation import evaluate_gait
 
+    load_robot_files(args.robot_file)         # registered before the gaits that name them are read
     summaries = []
     for path, gait in _load_gaits(args.gaits):
         for terrain in args.terrain or ["flat"]:
@@ -334,6 +336,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = commands.add_parser("run", help="closed-loop runs of gait files")
     run.add_argument("gaits", nargs="+")
+    run.add_argument("--robot-file", action="append", default=[], metavar="FILE",
+                     help="a robot description file (docs/robots.md) whose robot the gaits are for (repeatable)")
     run.add_argument("--terrain", action="append",
                      help="flat | slope:DEG | step:HEIGHT@X | rough:AMP:SEED (repeatable; default flat)")
     run.add_argument("--engine", choices=("mujoco", "hybrid"), default="mujoco")
