@@ -61,17 +61,17 @@ def start_gait(folder, wearer):
     return gait.save(folder / f"atalante_speed_{START_SPEED}.yaml")
 
 
-def wearer_parameters(gait) -> tuple[str, ...]:
-    """The controller's parameters for the gait's wearer, as the robot's settings give them (none when empty)."""
-    return tuple(f"{name}:={value}" for name, value in atalante_robot.wearer_control(gait).items())
+STEERING = tuple(f"{name}:={value}" for name, value in atalante_robot.STEERING_CONTROL.items())
 
 
-# The empty exoskeleton walks at the stack's gains (2000 / 45) and post-impact blend (0.25). With the 1.75 m,
-# 66 kg wearer those let every gait's per-step speed swing by up to 15 % and fall sideways within 5 steps; at
-# the wearer's settings (atalante_robot.WEARER_CONTROL: 5000 / 150, a 0.1 blend) the walk through the graph
-# settles as the empty one does (measured in three runs: 0.35 m/s 0.341-0.356 from the third step, 0.2 m/s
-# 0.198-0.203). Both are needed (one run each): at 3000 / 60 with the 0.1 blend the 0.35 and 0.2 m/s gaits ring
-# (0.319-0.384, 0.179-0.251); at 5000 / 150 with the 0.25 blend the 0.35 m/s gait walked 0.288-0.497 and fell.
+# The exoskeleton walks speed commands at atalante_robot.STEERING_CONTROL (5000 / 150, a 0.1 post-impact
+# blend), not at the stack's gains (2000 / 45) and blend (0.25), which walk one gait: with the 1.75 m, 66 kg
+# wearer those let every gait's per-step speed swing by up to 15 % and fall sideways within 5 steps, and the
+# empty exoskeleton fell 1 m to the side in 1 of 3 CI runs of this profile. At the steering settings the
+# wearer's walk through the graph settles (three runs: 0.35 m/s 0.341-0.356 from the third step, 0.2 m/s
+# 0.198-0.203). Both changes are needed (one run each): at 3000 / 60 with the 0.1 blend the 0.35 and 0.2 m/s
+# gaits ring (0.319-0.384, 0.179-0.251); at 5000 / 150 with the 0.25 blend the 0.35 m/s gait walked
+# 0.288-0.497 and fell.
 @pytest.mark.parametrize("wearer_gait", [None, WEARER_GAIT], ids=["empty", "wearer"])
 def test_speed_commands_take_over_at_the_next_footstrike_and_the_exoskeleton_walks_them(processes, graph, tmp_path,
                                                                                         wearer_gait):
@@ -79,7 +79,7 @@ def test_speed_commands_take_over_at_the_next_footstrike_and_the_exoskeleton_wal
     gait = start_gait(tmp_path, wearer)
     controller, exo = start_walking_atalante(processes, tmp_path, gait, "diagnostics_rate:=10.0",
                                              f"max_speed_change_per_step:={MAX_CHANGE}",
-                                             *wearer_parameters(Gait.load(gait)), stale_timeout=STALE_TIMEOUT,
+                                             *STEERING, stale_timeout=STALE_TIMEOUT,
                                              wearer=wearer)
     rig = SpeedRig(controller, exo, tmp_path / "sim_exo.json", graph, upright=upright)
     rig.walk_to(3)

@@ -9,15 +9,17 @@ from hzd_core.models.atalante import build_model, load_parameters
 
 GAINS = (3000.0, 60.0)     # joint PD for the 75-150 kg exoskeleton + wearer (atalante_driver's tests)
 KD_DAMPING = 20.0          # N m s/rad of the controller's damping mode
-# The controller node's parameters for the exoskeleton with a wearer inside (its launch file's 2000 / 45 and the
-# node's 0.25 post-impact blend are the empty exoskeleton's). Measured in a lockstep MuJoCo loop with the
-# packaged speed library's 1.75 m, 66 kg wearer: at the 0.25 blend a fixed gait's per-step speed swings by up
-# to 15 % (2000 / 45 falls sideways at the 5th step, 6000 / 100 and 8000 / 150 within 7); the 0.1 blend
-# brings a fixed gait within 7 % at 3000 / 60 and 2.4 % at 4000 / 80, but the profile 0.25 -> 0.35 -> 0.2 m/s
-# rings (a period of 2-3 steps, up to 24 % off) at kp 4000 and below (kd 60-160); at 5000 / 130-170 and
-# 5500 / 150 (blend 0.08-0.12) every step from the third of each new gait is within 4.2 %. The 1.83 m, 91 kg
-# wearer's planned gait walks within 1.6 % at these settings too (0.200-0.282 m/s for 0.25 at 3000 / 60).
-WEARER_CONTROL = {"kp": 5000.0, "kd": 150.0, "blend_fraction": 0.1}
+# The controller node's parameters for the exoskeleton walking on speed commands, with or without a wearer
+# (its launch file's 2000 / 45 and the node's 0.25 post-impact blend are the empty exoskeleton's walking one
+# gait). Measured in a lockstep MuJoCo loop with the packaged speed library's 1.75 m, 66 kg wearer: at the 0.25
+# blend a fixed gait's per-step speed swings by up to 15 % (2000 / 45 falls sideways at the 5th step, 6000 /
+# 100 and 8000 / 150 within 7); the 0.1 blend brings a fixed gait within 7 % at 3000 / 60 and 2.4 % at 4000 /
+# 80, but the profile 0.25 -> 0.35 -> 0.2 m/s rings (a period of 2-3 steps, up to 24 % off) at kp 4000 and
+# below (kd 60-160); at 5000 / 130-170 and 5500 / 150 (blend 0.08-0.12) every step from the third of each new
+# gait is within 4.2 %. The 1.83 m, 91 kg wearer's planned gait walks within 1.6 % at these settings too. The
+# empty exoskeleton through the graph: its 0.25 m/s gait walks 0.2494 m/s a step (0.255 at 2000 / 45, blend
+# 0.25), and the speed profile passed 6 of 6 runs (at 2000 / 45 it fell 1 m to the side in 1 of 3 CI runs).
+STEERING_CONTROL = {"kp": 5000.0, "kd": 150.0, "blend_fraction": 0.1}
 FOOT_ORDER = ("right_sole", "left_sole")
 
 
@@ -37,11 +39,6 @@ def description(gait, model_file=None) -> str:
 
 def controller_settings(gait) -> dict:
     return {"torque_limit": gait_model(gait).actuator_array("torque"), "foot_order": FOOT_ORDER}
-
-
-def wearer_control(gait) -> dict:
-    """The controller node's parameters for the gait's wearer (none for the empty exoskeleton)."""
-    return dict(WEARER_CONTROL) if (gait.targets or {}).get("subject") else {}
 
 
 def evaluation_defaults(gait) -> dict:
