@@ -109,6 +109,10 @@ def walk_profile(rig: SpeedRig, profile, walk_steps: int) -> list[ProfileStep]:
     results = []
     for speed in profile:
         before = len(rig.take_overs())
+        # just after a footstrike: a command that arrives in a step's last few ms (the controller looks every
+        # 20 ms) can only take effect a footstrike later, which the check below would take for a late take-over
+        steps = rig.steps
+        rig.spin_until(lambda steps=steps: rig.steps > steps, what="a footstrike")
         rig.command(speed)
         rig.spin_until(lambda speed=speed: rig.values.get("speed_commanded") == f"{speed:.4f}", what="command")
         command_step = int(rig.values["speed_command_step"])

@@ -76,6 +76,7 @@ def test_bad_speed_commands_are_refused_or_clamped_counted_and_the_reference_sta
         processes, graph, tmp_path):
     rig = amber_rig(processes, graph, tmp_path, "filter_reference:=command")
     second = rig.node.create_publisher(Twist, "/cmd_vel", 10)
+    steps = rig.node.create_publisher(Float64, "/cmd_step_length", 10)     # matched long before it publishes
     reference = []          # (stamp, positions, velocities) of controller/command
     rig.node.create_subscription(JointState, "/controller/command", lambda m: reference.append(
         (m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, np.array(m.position), np.array(m.velocity))), SAMPLES)
@@ -96,7 +97,7 @@ def test_bad_speed_commands_are_refused_or_clamped_counted_and_the_reference_sta
     flood.start()
     rig.walk_to(rig.steps + 4)
     flood.stop()
-    steps = rig.node.create_publisher(Float64, "/cmd_step_length", 10)
+    rig.spin_until(lambda: steps.get_subscription_count() > 0, what="cmd_step_length matched")
     library = speed_library.load_speed_gaits("amber3m")
     step_0_55 = next(gait.metrics["step_length"] for gait in library if gait.targets["speed"] == 0.55)
     steps.publish(Float64(data=math.nan))          # refused, counted
