@@ -350,7 +350,8 @@ class AtalanteEngine:
             from hzd_core.human import HumanSubject
 
             subject = HumanSubject.from_mapping(subject)
-        self.sim = AtalanteMujocoSim(build_model(subject) if subject else None)
+        # a wearer is the exoskeleton's; any other flat-foot robot is its registered model
+        self.sim = AtalanteMujocoSim(build_model(subject) if subject else self.robot.build_model())
         self.profile = TerrainProfile(terrain)
         self.substeps = max(1, int(round(CONTROL_PERIOD / self.sim.timestep)))
         self.sim.reset(np.asarray(gait.post_impact_q, dtype=float), np.asarray(gait.post_impact_dq, dtype=float))

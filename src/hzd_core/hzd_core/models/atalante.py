@@ -31,6 +31,7 @@ LATERAL_BASE_COORDINATES = ("y", "roll", "yaw")
 MIRRORED_JOINT_TYPES = ("hip_frontal", "hip_transverse", "ankle_frontal")
 SOLE_POINTS = ("centre", "front_left", "front_right", "back_left", "back_right")
 AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
+NO_INERTIA = ((0.0,) * 3,) * 3
 JOINT_AXES = {"hip_sagittal": "y", "hip_frontal": "x", "hip_transverse": "z",
               "knee": "y", "ankle_sagittal": "y", "ankle_frontal": "x"}
 # The exoskeleton segment that each joint moves (its child body).
@@ -98,8 +99,14 @@ class AtalanteModel:
     sole: MappingProxyType                    # length, width, centre (in the foot frame), thickness
     segment_lengths: MappingProxyType         # thigh, shank, ankle_height
     human_segments: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
+    model_file: str = str(MODEL_FILE)           # the parameter file the model was built from (gaits name it)
 
     # ---------------------------------------------------------------- sizes
+    @property
+    def name(self) -> str:
+        """The robot's name (the registry's, which its gaits carry)."""
+        return str(self.parameters.get("name", "atalante"))
+
     @property
     def nq(self) -> int:
         return len(self.coordinates)
@@ -147,7 +154,9 @@ class AtalanteModel:
         """Pelvis height with soles on the ground for a planar (sagittal) posture."""
         hip, knee = posture.get("hip_sagittal", 0.0), posture.get("knee", 0.0)
         thigh, shank = self.segment_lengths["thigh"], self.segment_lengths["shank"]
-        return thigh * np.cos(hip) + shank * np.cos(hip + knee) + self.segment_lengths["ankle_height"]
+        # a humanoid's hips sit below its base frame; the exoskeleton's pelvis frame is at the hips
+        below = self.segment_lengths.get("hip_below_base", 0.0)
+        return thigh * np.cos(hip) + shank * np.cos(hip + knee) + self.segment_lengths["ankle_height"] + below
 
     # ---------------------------------------------------------------- descriptions
     @functools.cached_property
@@ -215,7 +224,7 @@ def build_model(subject: human.HumanSubject | None = None, *, parameters: dict |
     joint_names = tuple(body.joint for body in bodies if body.joint_type in ("prismatic", "revolute"))
     if joint_names != coordinates:
         raise ValueError(f"the tree's joints {joint_names} do not follow the yaml coordinates {coordinates}")
-    sole = _sole(parameters)
+    sole = sole_geometry(parameters)
     return AtalanteModel(
         parameters=MappingProxyType(parameters),
         subject=subject,
@@ -223,15 +232,18 @@ def build_model(subject: human.HumanSubject | None = None, *, parameters: dict |
         actuated=coordinates[len(BASE_COORDINATES):],
         bodies=tuple(bodies),
         actuators=tuple(_actuators(parameters)),
-        relabel=_read_only(relabel_matrix(coordinates)),
-        contact_frames=MappingProxyType({
-            leg: MappingProxyType({point: sole_frame_name(leg, point) for point in SOLE_POINTS})
-            for leg in parameters["legs"]
-        }),
+        relabel=read_only(relabel_matrix(coordinates)),
+        contact_frames=contact_frame_map(parameters["legs"]),
         sole=MappingProxyType(sole),
         segment_lengths=MappingProxyType(lengths),
         human_segments=MappingProxyType(human_parts),
     )
+
+
+def contact_frame_map(legs) -> MappingProxyType:
+    """leg -> {sole point -> contact frame name}, read-only."""
+    return MappingProxyType({leg: MappingProxyType({point: sole_frame_name(leg, point) for point in SOLE_POINTS})
+                             for leg in legs})
 
 
 def sole_frame_name(leg: str, point: str) -> str:
@@ -275,7 +287,8 @@ def _segment_lengths(parameters: dict, subject: human.HumanSubject | None) -> di
     return lengths
 
 
-def _sole(parameters: dict) -> dict:
+def sole_geometry(parameters: dict) -> dict:
+    """The sole rectangle (length, width, thickness) and its centre in the foot's frame."""
     sole = parameters["geometry"]["sole"]
     centre = (float(sole["centre_forward"]), 0.0, -float(parameters["geometry"]["ankle_height"]))
     return {"length": float(sole["length"]), "width": float(sole["width"]),
@@ -302,20 +315,32 @@ def _mirrored_range(right_range, leg: str, joint_type: str) -> tuple[float, floa
     return (low, high)
 
 
-def _base_bodies(parameters: dict, human_parts: dict) -> list[Body]:
-    """world -> x -> y -> z -> roll -> pitch -> pelvis (yaw joint). Intermediate links are massless."""
+def base_chain() -> tuple[list[Body], str]:
+    """world -> x -> y -> z -> roll -> pitch: the massless links below the base body (its joint is yaw), and
+    the last one's name."""
     zero = (0.0, 0.0, 0.0)
-    no_inertia = ((0.0,) * 3,) * 3
-    bodies = [Body("world", None, None, "root", AXES["x"], zero, 0.0, zero, no_inertia)]
+    bodies = [Body("world", None, None, "root", AXES["x"], zero, 0.0, zero, NO_INERTIA)]
     chain = [("x", "prismatic", "x"), ("y", "prismatic", "y"), ("z", "prismatic", "z"),
              ("roll", "revolute", "x"), ("pitch", "revolute", "y")]
     parent = "world"
     for joint, kind, axis in chain:
         link = f"base_{joint}_link"
-        bodies.append(Body(link, parent, joint, kind, AXES[axis], zero, 0.0, zero, no_inertia))
+        bodies.append(Body(link, parent, joint, kind, AXES[axis], zero, 0.0, zero, NO_INERTIA))
         parent = link
+    return bodies, parent
+
+
+def sole_bodies(leg: str, foot: str, sole: dict) -> list[Body]:
+    """The contact frames of a sole (its centre and corners) as frames of the foot body."""
+    return [Body(sole_frame_name(leg, point), foot, None, "fixed", AXES["x"], sole_point(sole, point), 0.0,
+                 (0.0, 0.0, 0.0), NO_INERTIA) for point in SOLE_POINTS]
+
+
+def _base_bodies(parameters: dict, human_parts: dict) -> list[Body]:
+    """world -> x -> y -> z -> roll -> pitch -> pelvis (yaw joint). Intermediate links are massless."""
+    bodies, parent = base_chain()
     mass, com, inertia = _combine(_exo_segment(parameters, "pelvis", "left", None), _human_part(human_parts, "pelvis"))
-    bodies.append(Body("pelvis", parent, "yaw", "revolute", AXES["z"], zero, mass, com, inertia))
+    bodies.append(Body("pelvis", parent, "yaw", "revolute", AXES["z"], (0.0, 0.0, 0.0), mass, com, inertia))
     return bodies
 
 
@@ -340,14 +365,10 @@ def _leg_bodies(parameters: dict, leg: str, lengths: dict, human_parts: dict) ->
         bodies.append(Body(name, parent, f"{leg}_{joint_type}", "revolute", AXES[JOINT_AXES[joint_type]],
                            origins[joint_type], mass, com, inertia, limits=actuator_range))
         parent = name
-    sole = _sole(parameters)
-    for point in SOLE_POINTS:
-        bodies.append(Body(sole_frame_name(leg, point), parent, None, "fixed", AXES["x"],
-                           _sole_point(sole, point), 0.0, (0.0, 0.0, 0.0), ((0.0,) * 3,) * 3))
-    return bodies
+    return bodies + sole_bodies(leg, parent, sole_geometry(parameters))
 
 
-def _sole_point(sole: dict, point: str) -> tuple[float, float, float]:
+def sole_point(sole: dict, point: str) -> tuple[float, float, float]:
     x, y, z = sole["centre"]
     if point == "centre":
         return (x, y, z)
@@ -386,7 +407,7 @@ def _combine(first, second):
     return float(mass), tuple(float(value) for value in com), tuple(tuple(float(v) for v in row) for row in inertia)
 
 
-def _read_only(array: np.ndarray) -> np.ndarray:
+def read_only(array: np.ndarray) -> np.ndarray:
     array = np.array(array, dtype=float)
     array.setflags(write=False)
     return array
@@ -433,7 +454,7 @@ def _urdf_visuals(model: AtalanteModel) -> dict[str, str]:
         if body.parent in (None, "world") or body.joint_type == "fixed" or body.parent == "pelvis":
             continue
         add(body.parent, urdf_visuals.cylinder_between((0, 0, 0), body.joint_origin, TUBE_RADIUS))
-    sole = _sole(model.parameters)
+    sole = sole_geometry(model.parameters)
     for leg in model.parameters["legs"]:
         add(f"{leg}_foot", urdf_visuals.box(sole["centre"], (sole["length"], sole["width"], sole["thickness"]),
                                             "joint"))

@@ -23,10 +23,7 @@ into the gait's ``metrics.robot_file``.
 
 from __future__ import annotations
 
-import hashlib
 import math
-import os
-import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,10 +31,30 @@ import numpy as np
 import yaml
 
 from hzd_core import robots
-from hzd_core.files import write_atomic
+from hzd_core.models import flat_foot_robot_file
 from hzd_core.models.amber import amber_model
 from hzd_core.models.packaged import planar_biped
 from hzd_core.models.planar_urdf import Leg, PlanarUrdf, PlaneFrame, UrdfError, dynamics_difference, read_planar_urdf
+from hzd_core.models.robot_file_common import (
+    Keys,
+    RobotFileError,
+    check_keys,
+    check_planned_on,
+    checked_dynamics,
+    controller_gains,
+    merged,
+    model_dir,
+    read_yaml,
+    robot_name,
+    source_record,
+    urdf_bytes,
+    urdf_path,
+    write_model_file,
+)
+
+# the shared layer's names that callers of a robot file import from here
+__all__ = ["LoadedRobot", "RobotFile", "RobotFileError", "check_planned_on", "load_robot_file", "load_robot_files",
+           "measure_dynamics", "model_dir", "read_robot_file", "write_model_file"]
 
 FAMILY = "planar_point_foot"
 COORDINATES = ("x", "z", "pitch", "q_hipR", "q_kneeR", "q_hipL", "q_kneeL")
@@ -48,17 +65,10 @@ REQUIRED_KEYS = ("name", "family", "urdf", "base_link", "legs", "stance_leg")
 OPTIONAL_KEYS = ("label", "frame", "gravity", "transmission", "limits", "optimization_bounds", "reference_gait",
                  "controller", "safety")
 HARDWARE = "amber_udp"                      # every planar robot file's: the board for four joints and a boom
-MAX_FILE_BYTES = 1024 * 1024
-NAME_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_-]{0,63}")
 BOARD_KEYS = ("joint_torque_per_amp", "max_current", "encoder_counts_per_rev", "torso_encoder_counts_per_rev",
               "torso_encoder_reduction")          # the motor board's (amber_udp) numbers, amber3m.yaml's keys
 COUNT_KEYS = ("encoder_counts_per_rev", "torso_encoder_counts_per_rev")
-DYNAMICS_TOLERANCE = 1e-9                   # relative to the largest entry of M and h
 DYNAMICS_STATES = 8
-
-
-class RobotFileError(ValueError):
-    """A robot description file that cannot describe a robot; the one-line message names the file and the key."""
 
 
 @dataclass(frozen=True)
@@ -94,14 +104,18 @@ class LoadedRobot:
     """A registered robot file's robot, what it was read from, and how its model matched Pinocchio's."""
 
     robot: robots.Robot
-    source: RobotFile
+    source: RobotFile | flat_foot_robot_file.FlatFootRobotFile
     dynamics: dict                     # {mass_matrix, bias, scale} of :func:`measure_dynamics`
 
 
 def load_robot_file(path, directory=None) -> LoadedRobot:
     """Read the robot file, write its parameter file (``directory``, default :func:`model_dir`), check the model
-    against Pinocchio on its URDF, and register the robot under its name for this process."""
-    robot_file = read_robot_file(path)
+    against Pinocchio on its URDF, and register the robot under its name for this process. A flat-foot 3D robot
+    file (``family: flat_foot_3d``) is read by :mod:`hzd_core.models.flat_foot_robot_file`."""
+    resolved = Path(path).resolve()
+    if flat_foot_robot_file.is_flat_foot(read_yaml(resolved)[0]):
+        return _load_flat_foot(resolved, directory)
+    robot_file = read_robot_file(resolved)
     model_file = write_model_file(robot_file, directory)
     dynamics = check_dynamics(robot_file, model_file)
     try:
@@ -111,59 +125,24 @@ def load_robot_file(path, directory=None) -> LoadedRobot:
     return LoadedRobot(robot=robot, source=robot_file, dynamics=dynamics)
 
 
+def _load_flat_foot(path: Path, directory) -> LoadedRobot:
+    robot_file = flat_foot_robot_file.read_flat_foot_robot_file(path)
+    model_file = write_model_file(robot_file, directory)
+    dynamics = flat_foot_robot_file.check_dynamics(robot_file, model_file)
+    return LoadedRobot(robot=flat_foot_robot_file.register(robot_file, model_file), source=robot_file,
+                       dynamics=dynamics)
+
+
 def load_robot_files(paths, directory=None) -> list[LoadedRobot]:
     """:func:`load_robot_file` of each path (empty entries skipped: a ROS list parameter's default is [""])."""
     return [load_robot_file(path, directory) for path in paths if path]
-
-
-def check_planned_on(robot_file: RobotFile, gait) -> None:
-    """Refuse, in one line naming the file and the key, a gait not planned on ``robot_file``'s robot as it reads
-    now: a gait of another robot, or one planned before the robot file or its URDF was edited (the SHA-256 of
-    both, which the planner copies into the gait's ``metrics.robot_file``)."""
-    if gait.robot != robot_file.name:
-        raise RobotFileError(f"{robot_file.path}: name: the gait is for robot {gait.robot!r}, this robot file "
-                             f"describes {robot_file.name!r}")
-    planned = gait.metrics.get("robot_file") or {}
-    for key, where, path, now in (("sha256", "file", robot_file.path, robot_file.sha256),
-                                  ("urdf_sha256", "urdf", robot_file.urdf_path, robot_file.urdf_sha256)):
-        if planned.get(key) != now:
-            was = f"{planned.get(where, 'not recorded')}, sha256 {str(planned.get(key) or 'not recorded')[:12]}..."
-            raise RobotFileError(f"{robot_file.path}: {'urdf' if where == 'urdf' else 'the robot file'}: {path} "
-                                 f"(sha256 {now[:12]}...) is not the one the gait was planned on ({was}): plan the "
-                                 "gait again for the robot as it is")
-
-
-def model_dir() -> Path:
-    """Where derived parameter files live: ``$HZD_CACHE_DIR/robots``, else ``~/.cache/hzd/robots``."""
-    root = os.environ.get("HZD_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache", "hzd")
-    return Path(root) / "robots"
-
-
-def write_model_file(robot_file: RobotFile, directory=None) -> Path:
-    """The parameter file of ``robot_file``, named by its content (the same robot file and URDF: the same file)."""
-    text = robot_file.model_text()
-    digest = hashlib.sha256(text.encode()).hexdigest()[:16]
-    path = Path(directory or model_dir()) / f"{robot_file.name}-{digest}.yaml"
-    try:
-        if not path.is_file() or path.read_text() != text:
-            write_atomic(path, text)
-    except OSError as error:
-        raise RobotFileError(f"{robot_file.path}: cannot write its parameter file {path}: "
-                             f"{error.strerror or error} (HZD_CACHE_DIR chooses the folder)") from None
-    return path
 
 
 def check_dynamics(robot_file: RobotFile, model_file) -> dict:
     """The largest mass-matrix and bias differences between the model built from ``model_file`` and Pinocchio
     on the URDF, at random states; RobotFileError when they are not equal to rounding (a URDF feature the
     derivation missed)."""
-    from_urdf = measure_dynamics(robot_file, model_file)
-    worst = max(from_urdf["mass_matrix"], from_urdf["bias"])
-    if worst > DYNAMICS_TOLERANCE * max(1.0, from_urdf["scale"]):
-        raise RobotFileError(f"{robot_file.path}: the planar model derived from {robot_file.urdf_path} differs from "
-                             f"Pinocchio's dynamics on it by {worst:.3g} (M {from_urdf['mass_matrix']:.3g}, "
-                             f"h {from_urdf['bias']:.3g}): the URDF has a feature the planar model does not represent")
-    return from_urdf
+    return checked_dynamics(robot_file, measure_dynamics(robot_file, model_file), "planar model")
 
 
 def measure_dynamics(robot_file: RobotFile, model_file, count: int = DYNAMICS_STATES, seed: int = 0) -> dict:
@@ -188,104 +167,28 @@ def evaluation_defaults(gait) -> dict:
 
 # ---------------------------------------------------------------------- reading
 def _read_yaml(path: Path) -> tuple[dict, bytes]:
-    try:
-        if path.stat().st_size > MAX_FILE_BYTES:
-            raise RobotFileError(f"{path}: {path.stat().st_size} bytes; a robot file is a few kB")
-        raw = path.read_bytes()
-        data = yaml.safe_load(raw)
-    except OSError as error:
-        raise RobotFileError(f"{path}: cannot read the robot file: {error.strerror or error}") from None
-    except yaml.YAMLError as error:
-        raise RobotFileError(f"{path}: not YAML: {' '.join(str(error).split())}") from None
-    if not isinstance(data, dict):
-        raise RobotFileError(f"{path}: a robot file is a YAML mapping of keys, got {type(data).__name__}")
-    missing = [key for key in REQUIRED_KEYS if key not in data]
-    if missing:
-        raise RobotFileError(f"{path}: missing key {missing[0]!r} (a robot file needs {', '.join(REQUIRED_KEYS)})")
-    unknown = sorted(set(data) - set(REQUIRED_KEYS) - set(OPTIONAL_KEYS))
-    if unknown:
-        raise RobotFileError(f"{path}: unknown key {unknown[0]!r} (known: {', '.join(REQUIRED_KEYS + OPTIONAL_KEYS)})")
+    data, raw = read_yaml(path)
+    check_keys(path, data, REQUIRED_KEYS, OPTIONAL_KEYS)
     return data, raw
 
 
 def _read(path: Path, data: dict, raw: bytes) -> RobotFile:
-    keys = _Keys(path)
-    name = _name(keys, data["name"])
+    keys = Keys(path)
+    name = robot_name(keys, data["name"])
     if data["family"] != FAMILY:
         raise keys.error("family", f"{data['family']!r} is not a family robot files describe (only {FAMILY!r})")
-    urdf_path = _urdf_path(keys, path, data["urdf"])
-    urdf_bytes = _urdf_bytes(keys, urdf_path)
+    urdf_file = urdf_path(keys, path, data["urdf"])
+    urdf_raw = urdf_bytes(keys, urdf_file)
     legs = _legs(keys, data["legs"], data["stance_leg"])
     frame = _frame(keys, data.get("frame") or {})
     gravity = keys.number("gravity", data.get("gravity", 9.81), positive=True)
     base_link = keys.string("base_link", data["base_link"])
-    urdf = read_planar_urdf(urdf_bytes.decode("utf-8", errors="replace"), base_link, legs, frame, gravity)
+    urdf = read_planar_urdf(urdf_raw.decode("utf-8", errors="replace"), base_link, legs, frame, gravity)
     joints = _coordinate_joints(legs)
-    source = {"file": str(path), "sha256": hashlib.sha256(raw).hexdigest(), "urdf": str(urdf_path),
-              "urdf_sha256": hashlib.sha256(urdf_bytes).hexdigest(), **_urdf_map(base_link, legs, urdf, joints)}
+    source = {**source_record(path, raw, urdf_file, urdf_raw), **_urdf_map(base_link, legs, urdf, joints)}
     parameters = _parameters(keys, data, name, gravity, urdf, joints, source)
-    return RobotFile(path=path, sha256=source["sha256"], urdf_path=urdf_path, urdf_sha256=source["urdf_sha256"],
+    return RobotFile(path=path, sha256=source["sha256"], urdf_path=urdf_file, urdf_sha256=source["urdf_sha256"],
                      name=name, label=str(data.get("label") or name), parameters=parameters, urdf=urdf, joints=joints)
-
-
-class _Keys:
-    """One-line errors that name the robot file and the key, and the checks of plain values."""
-
-    def __init__(self, path: Path):
-        self.path = path
-
-    def error(self, key: str, message: str) -> RobotFileError:
-        return RobotFileError(f"{self.path}: {key}: {message}")
-
-    def number(self, key: str, value, *, positive: bool = False, non_negative: bool = False) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise self.error(key, f"expected a finite number, got {value!r}")
-        if (positive and value <= 0) or (non_negative and value < 0):
-            raise self.error(key, f"must be {'positive' if positive else '>= 0'}, got {value!r}")
-        return float(value)
-
-    def pair(self, key: str, value) -> list[float]:
-        if not isinstance(value, (list, tuple)) or len(value) != 2:
-            raise self.error(key, f"expected [low, high], got {value!r}")
-        low, high = (self.number(key, v) for v in value)
-        if not low < high:
-            raise self.error(key, f"empty range [{low:g}, {high:g}]")
-        return [low, high]
-
-    def string(self, key: str, value) -> str:
-        if not isinstance(value, str) or not value:
-            raise self.error(key, f"expected a name, got {value!r}")
-        return value
-
-    def mapping(self, key: str, value, known) -> dict:
-        if not isinstance(value, dict):
-            raise self.error(key, f"expected a mapping, got {value!r}")
-        unknown = sorted(set(value) - set(known))
-        if unknown:
-            raise self.error(f"{key}.{unknown[0]}", f"unknown key (known: {', '.join(known)})")
-        return value
-
-
-def _name(keys: _Keys, value) -> str:
-    if not isinstance(value, str) or not NAME_PATTERN.fullmatch(value):
-        raise keys.error("name", f"{value!r} is not a robot name (a letter, then letters, digits, _ or -; 64 at most)")
-    if robots.is_installed(value):
-        raise keys.error("name", f"{value!r} is a packaged robot's name; give your robot another")
-    return value
-
-
-def _urdf_path(keys: _Keys, path: Path, value) -> Path:
-    urdf = (path.parent / keys.string("urdf", value)).resolve()
-    if not urdf.is_file():
-        raise keys.error("urdf", f"{value!r}: no such file ({urdf})")
-    return urdf
-
-
-def _urdf_bytes(keys: _Keys, urdf: Path) -> bytes:
-    try:
-        return urdf.read_bytes()
-    except OSError as error:
-        raise keys.error("urdf", f"cannot read {urdf}: {error.strerror or error}") from None
 
 
 def _urdf_map(base_link: str, legs: dict[str, Leg], urdf: PlanarUrdf, joints: dict) -> dict:
@@ -295,7 +198,7 @@ def _urdf_map(base_link: str, legs: dict[str, Leg], urdf: PlanarUrdf, joints: di
             "feet": dict(zip(FEET, (leg.foot for leg in legs.values()), strict=True))}
 
 
-def _legs(keys: _Keys, value, stance) -> dict[str, Leg]:
+def _legs(keys: Keys, value, stance) -> dict[str, Leg]:
     """The two legs, stance leg first (the model's R coordinates)."""
     value = keys.mapping("legs", value, LEGS)
     legs = {}
@@ -311,7 +214,7 @@ def _legs(keys: _Keys, value, stance) -> dict[str, Leg]:
     return {stance: legs[stance], swing: legs[swing]}
 
 
-def _frame(keys: _Keys, value) -> PlaneFrame:
+def _frame(keys: Keys, value) -> PlaneFrame:
     value = keys.mapping("frame", value, ("forward", "up"))
     try:
         return PlaneFrame.from_names(str(value.get("forward", "+x")), str(value.get("up", "+z")))
@@ -326,7 +229,7 @@ def _coordinate_joints(legs: dict[str, Leg]) -> dict[str, str]:
 
 
 # ---------------------------------------------------------------------- the parameter file
-def _parameters(keys: _Keys, data: dict, name: str, gravity: float, urdf: PlanarUrdf, joints: dict,
+def _parameters(keys: Keys, data: dict, name: str, gravity: float, urdf: PlanarUrdf, joints: dict,
                 source: dict) -> dict:
     limits = _limits(keys, data.get("limits") or {}, urdf, joints)
     leg_length = urdf.links["thigh"]["length"] + urdf.links["shin"]["length"]
@@ -339,12 +242,12 @@ def _parameters(keys: _Keys, data: dict, name: str, gravity: float, urdf: Planar
         "optimization_bounds": _bounds(keys, data.get("optimization_bounds") or {},
                                        default_bounds(leg_length, mass, gravity, limits)),
         "contact": {"type": "point", "stance_foot": FEET[0], "swing_foot": FEET[1]},
-        "reference_gait": _merged(keys, "reference_gait", data.get("reference_gait") or {},
+        "reference_gait": merged(keys, "reference_gait", data.get("reference_gait") or {},
                                   default_reference_gait(leg_length)),
         "robot_file": source,
     }
     if data.get("controller"):
-        parameters["controller"] = _controller(keys, data["controller"])
+        parameters["controller"] = controller_gains(keys, data["controller"])
     if data.get("safety"):
         parameters["safety"] = _safety(keys, data["safety"])
     return parameters
@@ -370,32 +273,15 @@ def default_reference_gait(leg_length: float) -> dict:
             "pd_gains": {"kp": 400.0, "kd": 4.0}}
 
 
-def _bounds(keys: _Keys, given: dict, defaults: dict) -> dict:
-    bounds = _merged(keys, "optimization_bounds", given, defaults)
+def _bounds(keys: Keys, given: dict, defaults: dict) -> dict:
+    bounds = merged(keys, "optimization_bounds", given, defaults)
     if bounds["knee"] is None:
         raise keys.error("optimization_bounds.knee", "the knee's range holds no flexion of 10..80 degrees (a knee "
                          "bending the other way?): give the knee's bounds in the model's angles")
     return bounds
 
 
-def _merged(keys: _Keys, section: str, given: dict, defaults: dict) -> dict:
-    given = keys.mapping(section, given, tuple(defaults))
-    merged = dict(defaults)
-    for key, value in given.items():
-        default, where = defaults[key], f"{section}.{key}"
-        if isinstance(default, list) or default is None:
-            merged[key] = keys.pair(where, value)
-        elif isinstance(default, dict):
-            merged[key] = {k: keys.number(f"{where}.{k}", v, non_negative=True)
-                           for k, v in keys.mapping(where, value, tuple(default)).items()}
-        elif isinstance(default, int):
-            merged[key] = int(keys.number(where, value, positive=True))
-        else:
-            merged[key] = keys.number(where, value, non_negative=True)
-    return merged
-
-
-def _transmission(keys: _Keys, value, torque_limit: float) -> dict:
+def _transmission(keys: Keys, value, torque_limit: float) -> dict:
     """Gear ratio and rotor inertia (URDF has no field for them): armature ng^2 Ir on every leg joint; none by
     default. Then the motor board's numbers (its protocol carries currents and encoder counts, see
     :func:`default_board`)."""
@@ -416,7 +302,7 @@ def default_board(torque_limit: float) -> dict:
             "torso_encoder_counts_per_rev": 8192, "torso_encoder_reduction": 3.0}
 
 
-def _board_number(keys: _Keys, key: str, value):
+def _board_number(keys: Keys, key: str, value):
     where = f"transmission.{key}"
     if key not in COUNT_KEYS:
         return keys.number(where, value, positive=True)
@@ -425,7 +311,7 @@ def _board_number(keys: _Keys, key: str, value):
     return value
 
 
-def _limits(keys: _Keys, value, urdf: PlanarUrdf, joints: dict) -> dict:
+def _limits(keys: Keys, value, urdf: PlanarUrdf, joints: dict) -> dict:
     """Position ranges per model coordinate (the URDF's, or the robot file's by URDF joint name, in the URDF's
     sign), and one velocity and torque limit for every joint (the smallest of the URDF's unless given)."""
     value = keys.mapping("limits", value, ("position", "velocity", "torque"))
@@ -447,7 +333,7 @@ def _limits(keys: _Keys, value, urdf: PlanarUrdf, joints: dict) -> dict:
             "torque": _scalar_limit(keys, value, "torque", urdf, joints)}
 
 
-def _check_same_ranges(keys: _Keys, position: dict, joints: dict) -> None:
+def _check_same_ranges(keys: Keys, position: dict, joints: dict) -> None:
     """The reset map swaps the legs, so each joint's range must be the other leg's (in the model's sign)."""
     for stance, swing in zip(LEG_COORDINATES["stance"], LEG_COORDINATES["swing"], strict=True):
         if not np.allclose(position[stance], position[swing], rtol=0, atol=1e-9):
@@ -456,7 +342,7 @@ def _check_same_ranges(keys: _Keys, position: dict, joints: dict) -> None:
                              "swap roles every step, so their ranges must be equal")
 
 
-def _scalar_limit(keys: _Keys, value: dict, key: str, urdf: PlanarUrdf, joints: dict) -> float:
+def _scalar_limit(keys: Keys, value: dict, key: str, urdf: PlanarUrdf, joints: dict) -> float:
     if key in value:
         return keys.number(f"limits.{key}", value[key], positive=True)
     urdf_key = "effort" if key == "torque" else key
@@ -467,12 +353,7 @@ def _scalar_limit(keys: _Keys, value: dict, key: str, urdf: PlanarUrdf, joints: 
     return float(limits[joint])
 
 
-def _controller(keys: _Keys, value) -> dict:
-    value = keys.mapping("controller", value, ("kp", "kd"))
-    return {key: keys.number(f"controller.{key}", gain, non_negative=True) for key, gain in value.items()}
-
-
-def _safety(keys: _Keys, value) -> dict:
+def _safety(keys: Keys, value) -> dict:
     names = ("pitch", "q_hip", "q_knee", *COORDINATES[3:])
     value = keys.mapping("safety", value, names)
     return {key: keys.pair(f"safety.{key}", bounds) for key, bounds in value.items()}

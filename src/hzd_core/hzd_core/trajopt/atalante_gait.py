@@ -101,6 +101,19 @@ STANCE, SWING = "right_sole", "left_sole"
 WIDE = 1e3
 NEIGHBOUR_BOUND_PUSH = 1e-3           # IPOPT's warm-start bound pushes from a gait library entry (see __init__)
 BALANCED_RATIO = 1e-3                 # w2 / w1 of the balanced gait, the cold path's middle stage above it
+# The exoskeleton's bounds by name; a robot file's robot gives its own (its parameter file's
+# ``optimization_bounds``, hzd_core.models.flat_foot_robot_file.default_bounds)
+EXOSKELETON_BOUNDS = {
+    "step_time": STEP_TIME_RANGE, "speed": SPEED_RANGE, "step_length": STEP_LENGTH_RANGE,
+    "default_step_length": DEFAULT_STEP_LENGTH, "default_step_duration": DEFAULT_STEP_DURATION,
+    "swing_clearance": SWING_CLEARANCE, "min_foot_separation": MIN_FOOT_SEPARATION, "base_height": BASE_BOUNDS["z"],
+    "base_tilt": BASE_BOUNDS["roll"][1], "min_impact_speed": MIN_IMPACT_SPEED, "cop_margin": COP_MARGIN,
+    "torsion_coefficient": TORSION_COEFFICIENT, "min_normal_force_fraction": MIN_NORMAL_FORCE_FRACTION}
+
+
+def gait_bounds(model: AtalanteModel) -> dict:
+    """The NLP's bounds for ``model``: its parameter file's ``optimization_bounds`` over the exoskeleton's."""
+    return {**EXOSKELETON_BOUNDS, **(model.parameters.get("optimization_bounds") or {})}
 
 
 AtalanteGaitSolution = GaitSolution      # the one solution type of every gait NLP
@@ -144,6 +157,13 @@ class AtalanteKinematics:
         point = np.array(self.sole_position[STANCE](q)).ravel()
         return np.array([0.0, point[1], 0.0])
 
+    def stance_error(self, q):
+        """The stance sole's pose error from where it stands (its position from the reference point; its rotation
+        from the identity, as the small-angle rotation vector whose rate is the sole's angular velocity)."""
+        rotation = self.rotation[STANCE](q)
+        return ca.vertcat(self.sole_position[STANCE](q) - ca.DM(self.stance_reference),
+                          rotation[2, 1], -rotation[2, 0], rotation[1, 0])
+
     @staticmethod
     def flatness(rotation):
         """(roll, pitch, yaw)-like residuals of a sole rotation: zero iff it is the identity (near it)."""
@@ -154,19 +174,27 @@ class AtalanteGaitProblem(GaitNlp):
     """The 3D gait NLP, built once per (model, intervals, p, gains); solve it for any weights/targets."""
 
     def __init__(self, model: AtalanteModel, *, num_intervals: int = DEFAULT_INTERVALS, schatten_p: int = SCHATTEN_P,
-                 gains=DEFAULT_GAINS, with_saltation: bool = True):
+                 gains=DEFAULT_GAINS, with_saltation: bool = True, torque_factory=None, stance_gains=None):
+        """``torque_factory``: a callable giving the torque-only NLP of the same model and size (a cached one),
+        built when the cold continuation first needs it; None: built here then. ``stance_gains`` ``(kp, kd)``: the
+        stance sole's acceleration row becomes ``a + kd v + kp e = 0`` (``e`` its pose error from where it stands,
+        ``v`` its velocity), which holds the sole at the position level against the transcription's drift; None:
+        the model's ``optimization_bounds.stance_gains``, else ``a = 0``."""
         if schatten_p < 1:
             raise ValueError(f"schatten_p must be a positive integer, got {schatten_p}")
         start = time.perf_counter()
         self.model = model
+        self.bounds = gait_bounds(model)
         self.with_saltation = bool(with_saltation)
         self._torque_problem = None
-        self._torque_factory = None       # builds (or fetches) the torque-only NLP when first needed
+        self._torque_factory = torque_factory
         self.kin = AtalanteKinematics(model)
         self.num_intervals = int(num_intervals)
         self.num_nodes = 2 * self.num_intervals + 1
         self.schatten_p = int(schatten_p)
         self.kp, self.kd = (float(g) for g in gains)
+        stance_gains = self.bounds.get("stance_gains") if stance_gains is None else stance_gains
+        self.stance_gains = None if stance_gains is None else tuple(float(g) for g in stance_gains)
         self._build()
         self._lock = threading.Lock()
         self._reporter = IterationReporter(self.layout.size, self.lbg.size, 3, self.lbg, self.ubg)
@@ -225,15 +253,16 @@ class AtalanteGaitProblem(GaitNlp):
 
         # every node: dynamics, stance, [outputs: own piece], wrench, foot separation, swing corners, clearance
         node_rows, output_rows = [], []
-        minimum_normal = MIN_NORMAL_FORCE_FRACTION * self.model.total_mass * self.model.gravity
+        bounds = self.bounds
+        minimum_normal = bounds["min_normal_force_fraction"] * self.model.total_mass * self.model.gravity
         for k in range(K):
             block = [rows.add("dynamics", n), rows.add("stance_acceleration", 6)]
             output_rows.append(rows.add("output_dynamics", m))
             block += [rows.add("wrench_normal", 1, minimum_normal, ca.inf), rows.add("wrench_cone", 10, -ca.inf, 0.0),
-                      rows.add("foot_separation", 1, MIN_FOOT_SEPARATION, ca.inf)]
+                      rows.add("foot_separation", 1, bounds["min_foot_separation"], ca.inf)]
             block.append(rows.add("swing_corners", 4, 0.0, ca.inf) if 0 < k < K - 1
                          else np.full(4, NOT_A_CONSTRAINT))
-            block.append(rows.add("swing_clearance", 1, SWING_CLEARANCE, ca.inf) if k == K // 2
+            block.append(rows.add("swing_clearance", 1, bounds["swing_clearance"], ca.inf) if k == K // 2
                          else np.full(1, NOT_A_CONSTRAINT))
             node_rows.append(np.concatenate(block))
         node_columns = [np.concatenate([index[name][:, k] for name in ("q", "dq", "ddq", "u", "lambda")])
@@ -328,8 +357,12 @@ class AtalanteGaitProblem(GaitNlp):
         swing, stance = kin.sole_position[SWING](q), kin.sole_position[STANCE](q)
         corners = [kin.sole_position[f"{SWING}_{corner}"](q)[2]
                    for corner in ("front_left", "front_right", "back_left", "back_right")]
+        stance_acceleration = J @ ddq + kin.drift[STANCE](q, dq)
+        if self.stance_gains is not None:
+            kp, kd = self.stance_gains
+            stance_acceleration = stance_acceleration + kd * (J @ dq) + kp * kin.stance_error(q)
         constraints = ca.vertcat(kin.sym.rnea(q, dq, ddq) - (ca.vertcat(ca.SX.zeros(6), u) + J.T @ lam),
-                                 J @ ddq + kin.drift[STANCE](q, dq), normal, cone, swing[1] - stance[1],
+                                 stance_acceleration, normal, cone, swing[1] - stance[1],
                                  *corners, swing[2])
         return ca.Function("node_constraints", [w, parameters], [constraints])
 
@@ -364,7 +397,7 @@ class AtalanteGaitProblem(GaitNlp):
         # guard: the swing sole lands flat, moving down
         add("guard", kin.sole_position[SWING](qN)[2])
         add("guard_flat", kin.flatness(kin.rotation[SWING](qN)))
-        add("guard_crossing", (kin.jacobian[SWING](qN) @ dqN)[2], -ca.inf, -MIN_IMPACT_SPEED)
+        add("guard_crossing", (kin.jacobian[SWING](qN) @ dqN)[2], -ca.inf, -self.bounds["min_impact_speed"])
         # reset and periodicity x_0 = Delta(x_N), without an inverse
         add("periodicity_q", q0 - kin.position_reset(qN))
         residual, _ = kin.impact.residual(qN, dqN, ca.DM(kin.relabel) @ dq0, impulse)
@@ -374,20 +407,21 @@ class AtalanteGaitProblem(GaitNlp):
         add("impulse_cone", cone, -ca.inf, 0.0)
         add("lift_off", (kin.jacobian[SWING](q0) @ dq0)[2], 0.0, ca.inf)
         step_length = kin.sole_position[SWING](qN)[0] - kin.sole_position[STANCE](qN)[0]
-        add("step_length", step_length, *STEP_LENGTH_RANGE)
-        add("mean_speed", step_length / T, *SPEED_RANGE)
+        add("step_length", step_length, *self.bounds["step_length"])
+        add("mean_speed", step_length / T, *self.bounds["speed"])
         return ca.Function("boundary_constraints", [w, parameters], [ca.vertcat(*outputs)]), groups
 
     def _wrench_rows(self, wrench):
         """(normal force, the friction pyramid / centre of pressure / torsion rows, each <= 0) of a wrench
         (force, moment at the sole centre)."""
         mu = float(self.model.parameters["contact"]["friction_coefficient"])
-        half_length = COP_MARGIN * self.model.sole["length"] / 2
-        half_width = COP_MARGIN * self.model.sole["width"] / 2
+        margin = self.bounds["cop_margin"]
+        half_length = margin * self.model.sole["length"] / 2
+        half_width = margin * self.model.sole["width"] / 2
         fx, fy, fz, nx, ny, nz = (wrench[i] for i in range(6))
         rows = []
         for value, bound in ((fx, mu * fz), (fy, mu * fz), (nx, half_width * fz), (ny, half_length * fz),
-                             (nz, TORSION_COEFFICIENT * fz)):
+                             (nz, self.bounds["torsion_coefficient"] * fz)):
             rows += [value - bound, -value - bound]
         return fz, ca.vertcat(*rows)
 
@@ -419,7 +453,9 @@ class AtalanteGaitProblem(GaitNlp):
         model, layout, K = self.model, self.layout, self.num_nodes
         lower, upper = np.full(layout.size, -WIDE), np.full(layout.size, WIDE)
         q_low, q_high = np.full(model.nq, -WIDE), np.full(model.nq, WIDE)
-        for name, (low, high) in BASE_BOUNDS.items():
+        tilt = self.bounds["base_tilt"]
+        for name, (low, high) in (("z", self.bounds["base_height"]), ("roll", (-tilt, tilt)), ("pitch", (-tilt, tilt)),
+                                  ("yaw", (-tilt, tilt))):
             i = model.coordinates.index(name)
             q_low[i], q_high[i] = low, high
         limits = {body.joint: body.limits for body in model.bodies if body.limits is not None}
@@ -434,8 +470,8 @@ class AtalanteGaitProblem(GaitNlp):
         torque = model.actuator_array("torque")
         layout.set(lower, "u", np.tile(-torque[:, None], (1, K)))
         layout.set(upper, "u", np.tile(torque[:, None], (1, K)))
-        layout.set(lower, "T", STEP_TIME_RANGE[0])
-        layout.set(upper, "T", STEP_TIME_RANGE[1])
+        layout.set(lower, "T", self.bounds["step_time"][0])
+        layout.set(upper, "T", self.bounds["step_time"][1])
         for name in ("impulse", "impact_jacobian", "lambda"):
             if name not in layout.names():
                 continue
@@ -444,10 +480,12 @@ class AtalanteGaitProblem(GaitNlp):
         self.lbx, self.ubx = lower, upper
 
     # ------------------------------------------------------------------ guess
-    def stepping_guess(self, *, step_length: float = DEFAULT_STEP_LENGTH,
-                       step_duration: float = DEFAULT_STEP_DURATION, lift: float = 0.06) -> np.ndarray:
+    def stepping_guess(self, *, step_length: float | None = None, step_duration: float | None = None,
+                       lift: float = 0.06) -> np.ndarray:
         """The standing posture plus a sinusoidal step: planar leg IK, soles flat, base from the stance sole."""
         layout, K = self.layout, self.num_nodes
+        step_length = self.bounds["default_step_length"] if step_length is None else step_length
+        step_duration = self.bounds["default_step_duration"] if step_duration is None else step_duration
         tau_fine = np.linspace(0.0, 1.0, 401)
         q_fine = np.array([self._guess_configuration(tau, step_length, lift) for tau in tau_fine])
         t_fine = tau_fine * step_duration
@@ -519,6 +557,7 @@ class AtalanteGaitProblem(GaitNlp):
         if self._torque_problem is None:
             self._torque_problem = AtalanteGaitProblem(self.model, num_intervals=self.num_intervals,
                                                        schatten_p=self.schatten_p, gains=(self.kp, self.kd),
+                                                       stance_gains=self.stance_gains,
                                                        with_saltation=False)
         return self._torque_problem
 
@@ -531,15 +570,15 @@ class AtalanteGaitProblem(GaitNlp):
         return flat, multipliers, kappa
 
     # ------------------------------------------------------------------ solve
-    @staticmethod
-    def default_targets(*, step_duration=None, step_length=None, speed=None):
+    def default_targets(self, *, step_duration=None, step_length=None, speed=None):
         """Fill in the slow-walking defaults: at most two of the three are kept (they determine the third)."""
         given = sum(value is not None for value in (step_duration, step_length, speed))
+        default_duration, default_length = self.bounds["default_step_duration"], self.bounds["default_step_length"]
         if given >= 2:
             return step_duration, step_length, speed
         if speed is not None:
-            return step_duration or DEFAULT_STEP_DURATION, None, speed
-        return step_duration or DEFAULT_STEP_DURATION, step_length or DEFAULT_STEP_LENGTH, None
+            return step_duration or default_duration, None, speed
+        return step_duration or default_duration, step_length or default_length, None
 
     def solve(self, *, w1: float, w2: float, guess=None, step_duration=None, step_length=None, speed=None,
               time_limit: float = 120.0, progress=None, multipliers=None,
@@ -710,25 +749,24 @@ def atalante_gait_problem(subject=None, *, num_intervals: int = DEFAULT_INTERVAL
     model = build_model(subject)
     if not with_saltation:
         return AtalanteGaitProblem(model, num_intervals=num_intervals, schatten_p=schatten_p, with_saltation=False)
-    problem = AtalanteGaitProblem(model, num_intervals=num_intervals, schatten_p=schatten_p)
-    # built on first use (the cold continuation's first stage), not for a warm start from a gait library
-    problem._torque_factory = lambda: atalante_gait_problem(subject, num_intervals=num_intervals,
-                                                            schatten_p=schatten_p, with_saltation=False)
-    return problem
+    # the torque-only NLP is built on first use (the cold continuation's first stage), not for a warm start
+    return AtalanteGaitProblem(model, num_intervals=num_intervals, schatten_p=schatten_p,
+                               torque_factory=lambda: atalante_gait_problem(subject, num_intervals=num_intervals,
+                                                                            schatten_p=schatten_p,
+                                                                            with_saltation=False))
 
 
 def solution_to_gait(problem: AtalanteGaitProblem, solution: AtalanteGaitSolution, *, weights: dict,
                      metrics: dict, targets: dict | None = None):
     """The solved orbit as a Gait (time phase, degree 7, 12 x 8), in the same file format as AMBER's."""
     from hzd_core.gait import Gait
-    from hzd_core.models.atalante import MODEL_FILE
 
     model = problem.model
     targets = dict(targets or {})
     if model.subject is not None:
         targets["subject"] = asdict(model.subject)
     return Gait(
-        robot="atalante", model_file=str(MODEL_FILE), coordinates=list(model.coordinates),
+        robot=model.name, model_file=model.model_file, coordinates=list(model.coordinates),
         actuated=list(model.actuated), relabel=np.array(model.relabel),
         contact={"stance_foot": STANCE, "swing_foot": SWING, "type": "flat_foot"},
         weights={"w1": float(weights["w1"]), "w2": float(weights["w2"])}, bezier_degree=DEGREE,

@@ -38,23 +38,30 @@ def subject_from_request(subject: dict | None):
 
 def request_problems(request) -> list[str]:
     """What is wrong with an Atalante request (targets within the slow-walking ranges, subject)."""
-    problems = []
-    checks = (("speed", request.speed, nlp.SPEED_RANGE, "m/s"),
-              ("step_duration", request.step_duration, nlp.STEP_TIME_RANGE, "s"),
-              ("step_length", request.step_length, nlp.STEP_LENGTH_RANGE, "m"))
-    for name, value, (low, high), unit in checks:
-        if value is None:
-            continue
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not low <= value <= high:
-            problems.append(f"{name} = {value!r} is outside [{low:g}, {high:g}] {unit} (Atalante slow walking)")
-    if None not in (request.speed, request.step_length, request.step_duration) and not problems:
-        if abs(request.speed * request.step_duration - request.step_length) > 1e-6:
-            problems.append("speed, step_length and step_duration disagree (speed x duration != length); "
-                            "give at most two of them")
+    problems = target_problems(request, nlp.EXOSKELETON_BOUNDS, "Atalante slow walking")
     try:
         subject_from_request(request.subject)
     except ValueError as error:
         problems.append(str(error))
+    return problems
+
+
+def target_problems(request, bounds: dict, label: str) -> list[str]:
+    """The request's speed, step duration and step length outside ``bounds`` (the NLP's, by name), or
+    disagreeing with each other."""
+    problems = []
+    checks = (("speed", request.speed, bounds["speed"], "m/s"),
+              ("step_duration", request.step_duration, bounds["step_time"], "s"),
+              ("step_length", request.step_length, bounds["step_length"], "m"))
+    for name, value, (low, high), unit in checks:
+        if value is None:
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not low <= value <= high:
+            problems.append(f"{name} = {value!r} is outside [{low:g}, {high:g}] {unit} ({label})")
+    if None not in (request.speed, request.step_length, request.step_duration) and not problems:
+        if abs(request.speed * request.step_duration - request.step_length) > 1e-6:
+            problems.append("speed, step_length and step_duration disagree (speed x duration != length); "
+                            "give at most two of them")
     return problems
 
 
@@ -69,6 +76,13 @@ def plan_atalante(request, progress=None) -> PlanResult:
     subject = subject_from_request(request.subject)
     num_intervals = ((request.num_nodes or DEFAULT_NUM_NODES) - 1) // 2
     problem = nlp.atalante_gait_problem(subject, num_intervals=num_intervals, with_saltation=request.w2 > 0)
+    return plan_on(problem, request, progress, start,
+                   lambda solve: solve_from_library(problem, subject, request.time_limit, solve))
+
+
+def plan_on(problem, request, progress, start: float, solve_without_guess, metrics_extra=None) -> PlanResult:
+    """The request solved on ``problem`` (from its ``initial_guess``, else ``solve_without_guess(solve
+    arguments) -> (solution, where it started)``), measured and checked: a PlanResult."""
     build_time = time.perf_counter() - start
     targets_given = dict(step_duration=request.step_duration, step_length=request.step_length, speed=request.speed)
     solve = dict(w1=request.w1, w2=request.w2, **targets_given, progress=progress)
@@ -76,11 +90,11 @@ def plan_atalante(request, progress=None) -> PlanResult:
         guess = guess_from_gait(problem, request.initial_guess)
         solution, source = problem.solve(guess=guess, time_limit=request.time_limit, **solve), "initial_guess"
     else:
-        solution, source = solve_from_library(problem, subject, request.time_limit, solve)
+        solution, source = solve_without_guess(solve)
     wall = time.perf_counter() - start
     metrics = nlp.atalante_gait_metrics(problem, solution)
     metrics.update(wall_time=wall, build_time=build_time, solve_time=solution.wall_time,
-                   solver_status=solution.status, initial_point=source)
+                   solver_status=solution.status, initial_point=source, **(metrics_extra or {}))
     targets = request_targets(request)
     return checked_result(solution, metrics, nlp.independent_checks(metrics), lambda: nlp.solution_to_gait(
         problem, solution, weights={"w1": request.w1, "w2": request.w2}, metrics=metrics, targets=targets), wall)
@@ -117,9 +131,9 @@ def warm_up(robot: str = "atalante") -> str:
 
 
 def guess_from_gait(problem, gait) -> np.ndarray:
-    """Decision vector initialised from a previous Atalante gait with the same number of nodes."""
-    if gait.robot != "atalante":
-        raise ValueError(f"initial_guess must be an Atalante gait with {problem.num_nodes} nodes")
+    """Decision vector initialised from a previous gait of the same robot with the same number of nodes."""
+    if gait.robot != problem.model.name:
+        raise ValueError(f"initial_guess must be a gait of {problem.model.name!r} with {problem.num_nodes} nodes")
     flat = guess_from_nodes(problem, gait)
     problem.fill_lifted(flat)
     return flat

@@ -1,0 +1,102 @@
+"""A flat-foot biped of a robot file (:mod:`hzd_core.models.flat_foot_robot_file`) as the 3D model every part reads.
+
+Its derived parameter file holds the body tree :mod:`hzd_core.models.flat_foot_urdf` measured on the URDF, the
+actuators, the sole, the NLP's bounds and the controller's gains; :func:`flat_foot_model` builds the same
+:class:`~hzd_core.models.atalante.AtalanteModel` the packaged exoskeleton is (its CasADi dynamics, its MuJoCo
+simulation, the gait NLP and the controller read nothing else). The other functions are what the registry's
+descriptor of such a robot names.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+from types import MappingProxyType
+
+import yaml
+
+from hzd_core import robots
+from hzd_core.models.atalante import (
+    AXES,
+    Actuator,
+    AtalanteModel,
+    Body,
+    base_chain,
+    contact_frame_map,
+    read_only,
+    relabel_matrix,
+    sole_bodies,
+    sole_geometry,
+)
+
+FOOT_ORDER = ("right_sole", "left_sole")
+KD_DAMPING = 20.0          # N m s/rad of the controller's damping mode
+
+
+def flat_foot_model(model_file: str) -> AtalanteModel:
+    """The model of a derived parameter file (built once per file and content)."""
+    path = Path(model_file).resolve()
+    return _model(str(path), path.read_text())
+
+
+@lru_cache(maxsize=8)
+def _model(model_file: str, text: str) -> AtalanteModel:
+    parameters = yaml.safe_load(text)
+    actuators = {joint: _actuator(joint, spec) for joint, spec in parameters["actuators"].items()}
+    sole = sole_geometry(parameters)
+    bodies, parent = base_chain()
+    bodies.append(_body(parameters["bodies"][0], parent, "yaw", AXES["z"], None))
+    for leg in parameters["legs"]:
+        leg_bodies = [spec for spec in parameters["bodies"][1:] if spec["name"].startswith(f"{leg}_")]
+        for spec in leg_bodies:
+            bodies.append(_body(spec, spec["parent"], spec["joint"], AXES[spec["axis"]],
+                                actuators[spec["joint"]].position))
+        bodies += sole_bodies(leg, leg_bodies[-1]["name"], sole)
+    coordinates = tuple(parameters["coordinates"])
+    return AtalanteModel(
+        parameters=MappingProxyType(parameters), subject=None, coordinates=coordinates, actuated=coordinates[6:],
+        bodies=tuple(bodies), actuators=tuple(actuators[joint] for joint in coordinates[6:]),
+        relabel=read_only(relabel_matrix(coordinates)), contact_frames=contact_frame_map(parameters["legs"]),
+        sole=MappingProxyType(sole), segment_lengths=MappingProxyType(dict(parameters["segment_lengths"])),
+        model_file=model_file)
+
+
+def _body(spec: dict, parent: str, joint: str, axis, limits) -> Body:
+    return Body(spec["name"], parent, joint, "revolute", axis, tuple(spec["origin"]), float(spec["mass"]),
+                tuple(spec["com"]), tuple(tuple(row) for row in spec["inertia"]),
+                limits=None if limits is None else tuple(limits))
+
+
+def _actuator(joint: str, spec: dict) -> Actuator:
+    """A joint's actuator: the URDF's limits; gear ratio and rotor inertia from the robot file's transmission.
+    The current limit is the torque limit at one N m per A (no motor model: the simulated robot takes torques)."""
+    gear = float(spec["gear_ratio"])
+    return Actuator(joint=joint, position=tuple(spec["position"]), velocity=float(spec["velocity"]),
+                    torque=float(spec["torque"]), gear_ratio=gear, torque_constant=1.0 / gear,
+                    max_current=float(spec["torque"]), rotor_inertia=float(spec["rotor_inertia"]))
+
+
+# ---------------------------------------------------------------------- what the descriptor names
+def model(model_file: str) -> AtalanteModel:
+    return flat_foot_model(model_file)
+
+
+def gait_model(gait) -> AtalanteModel:
+    """The model of the robot a gait was planned for (its registered parameter file)."""
+    return flat_foot_model(str(robots.robot(gait.robot).model_file))
+
+
+def description(gait, model_file=None) -> str:
+    return (flat_foot_model(str(model_file)) if model_file else gait_model(gait)).urdf
+
+
+def controller_settings(gait) -> dict:
+    return {"torque_limit": gait_model(gait).actuator_array("torque"), "foot_order": FOOT_ORDER}
+
+
+def evaluation_defaults(gait) -> dict:
+    """The robot file's controller gains (``controller``), its damping and its per-joint torque limits."""
+    robot_model = gait_model(gait)
+    gains = dict(robot_model.parameters.get("controller") or {})
+    return {**gains, "kd_damping": gains.get("kd_damping", KD_DAMPING),
+            "torque_limit": robot_model.actuator_array("torque")}

@@ -1,0 +1,279 @@
+"""Robot files of the flat-foot 3D family: a floating-base biped on flat soles from its own URDF (docs/robots.md).
+
+    name: talos_legs
+    family: flat_foot_3d
+    urdf: talos_reduced.urdf              # relative to this file
+    base_link: base_link                  # the URDF's root link: the floating base
+    legs:                                 # each role's URDF joint, and the sole frame (on the last joint)
+      right: {hip_transverse: leg_right_1_joint, ..., sole_frame: right_sole_link}
+      left: {...}
+    sole: {length: 0.21, width: 0.138}    # the flat sole around the sole frame (forward: its centre's offset)
+
+Every joint outside the legs is locked (at 0, or at ``locked``'s angle): a humanoid's upper body becomes part of
+the base. :func:`read_flat_foot_robot_file` validates the file (a one-line
+:class:`~hzd_core.models.robot_file_common.RobotFileError` naming the key), derives the body tree with
+:mod:`hzd_core.models.flat_foot_urdf`, and returns the parameter file :mod:`hzd_core.models.flat_foot_robot`
+builds the model from; :func:`load_flat_foot_robot_file` writes it (named by its content), checks the model's
+CasADi dynamics against Pinocchio on the original URDF, and registers the robot for this process.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import yaml
+
+from hzd_core import robots
+from hzd_core.models.atalante import JOINT_AXES
+from hzd_core.models.atalante_symbolic import AtalanteSymbolic
+from hzd_core.models.flat_foot_robot import flat_foot_model
+from hzd_core.models.flat_foot_urdf import LEGS, FlatFootLegs, FlatFootUrdf, UrdfError, read_flat_foot_urdf
+from hzd_core.models.robot_file_common import (
+    Keys,
+    RobotFileError,
+    check_keys,
+    checked_dynamics,
+    controller_gains,
+    merged,
+    read_yaml,
+    robot_name,
+    source_record,
+    urdf_bytes,
+    urdf_path,
+    write_model_file,
+)
+from hzd_core.models.urdf_gait_check import floating_model
+from hzd_core.robots import FLAT_FOOT_3D, Robot
+
+FAMILY = "flat_foot_3d"
+REQUIRED_KEYS = ("name", "family", "urdf", "base_link", "legs", "sole")
+OPTIONAL_KEYS = ("label", "gravity", "locked", "transmission", "limits", "standing", "friction_coefficient",
+                 "optimization_bounds", "controller")
+LEG_KEYS = (*JOINT_AXES, "sole_frame")
+DEFAULT_STANDING = {"hip_sagittal": -0.15, "knee": 0.3, "ankle_sagittal": -0.15}
+DEFAULT_FRICTION = 0.8
+DEFAULT_SOLE_THICKNESS = 0.02
+
+
+@dataclass(frozen=True)
+class FlatFootRobotFile:
+    """A validated flat-foot robot file and what was derived from its URDF."""
+
+    path: Path
+    sha256: str
+    urdf_path: Path
+    urdf_sha256: str
+    name: str
+    label: str
+    parameters: dict                   # the derived parameter file (:mod:`hzd_core.models.flat_foot_robot`)
+    urdf: FlatFootUrdf
+
+    def model_text(self) -> str:
+        return yaml.safe_dump(self.parameters, sort_keys=False)
+
+
+def is_flat_foot(data: dict) -> bool:
+    """Whether a robot file's mapping names this family."""
+    return data.get("family") == FAMILY
+
+
+def read_flat_foot_robot_file(path) -> FlatFootRobotFile:
+    """Validate the robot file at ``path`` and derive its model's parameter file from its URDF."""
+    path = Path(path).resolve()
+    data, raw = read_yaml(path)
+    check_keys(path, data, REQUIRED_KEYS, OPTIONAL_KEYS)
+    keys = Keys(path)
+    name = robot_name(keys, data["name"])
+    urdf_file = urdf_path(keys, path, data["urdf"])
+    urdf_raw = urdf_bytes(keys, urdf_file)
+    legs = _legs(keys, data["legs"])
+    base_link = keys.string("base_link", data["base_link"])
+    locked = _locked(keys, data.get("locked") or {})
+    try:
+        urdf = read_flat_foot_urdf(urdf_file, base_link, legs, locked)
+    except UrdfError as error:
+        raise RobotFileError(f"{path}: urdf {data['urdf']}: {error}") from None
+    source = {**source_record(path, raw, urdf_file, urdf_raw), "base_link": base_link, "joints": urdf.joints,
+              "locked": urdf.locked, "sole_frames": legs.sole_frames}
+    parameters = _parameters(keys, data, name, urdf, source)
+    return FlatFootRobotFile(path=path, sha256=source["sha256"], urdf_path=urdf_file,
+                             urdf_sha256=source["urdf_sha256"], name=name, label=str(data.get("label") or name),
+                             parameters=parameters, urdf=urdf)
+
+
+def write_flat_foot_model(robot_file: FlatFootRobotFile, directory=None) -> Path:
+    return write_model_file(robot_file, directory)
+
+
+def descriptor(robot_file: FlatFootRobotFile, model_file: Path) -> Robot:
+    """A flat-foot biped like the packaged exoskeleton: its NLP, its MuJoCo simulation and evaluation engine, no
+    hardware plugin of its own (the exoskeleton's drivers carry the exoskeleton's motors)."""
+    return Robot(
+        name=robot_file.name, family=FLAT_FOOT_3D, label=robot_file.label, model_file=model_file,
+        planner="hzd_core.trajopt.flat_foot_planning", model="hzd_core.models.flat_foot_robot:model",
+        simulation="hzd_core.sim.atalante_mujoco:AtalanteMujocoSim",
+        engines={"mujoco": "hzd_core.evaluation.engines:AtalanteEngine"},
+        description="hzd_core.models.flat_foot_robot:description", base_link="pelvis", hardware="", protocol="",
+        controller="hzd_core.models.flat_foot_robot:controller_settings",
+        evaluation_controller="hzd_core.models.flat_foot_robot:evaluation_defaults")
+
+
+def register(robot_file: FlatFootRobotFile, model_file: Path) -> Robot:
+    try:
+        return robots.register(descriptor(robot_file, model_file))
+    except ValueError as error:
+        raise RobotFileError(f"{robot_file.path}: name: {error}") from None
+
+
+# ---------------------------------------------------------------------- reading
+def _legs(keys: Keys, value) -> FlatFootLegs:
+    value = keys.mapping("legs", value, LEGS)
+    joints, soles = {}, {}
+    for leg in LEGS:
+        if leg not in value:
+            raise keys.error("legs", f"missing leg {leg!r} (legs: right and left, each with {', '.join(LEG_KEYS)})")
+        spec = keys.mapping(f"legs.{leg}", value[leg], LEG_KEYS)
+        missing = [key for key in LEG_KEYS if key not in spec]
+        if missing:
+            raise keys.error(f"legs.{leg}", f"missing {missing[0]!r} (a leg names {', '.join(LEG_KEYS)})")
+        joints[leg] = {joint_type: keys.string(f"legs.{leg}.{joint_type}", spec[joint_type])
+                       for joint_type in JOINT_AXES}
+        soles[leg] = keys.string(f"legs.{leg}.sole_frame", spec["sole_frame"])
+    names = [name for leg in LEGS for name in joints[leg].values()]
+    repeated = sorted({name for name in names if names.count(name) > 1})
+    if repeated:
+        raise keys.error("legs", f"joint {repeated[0]!r} is named for two roles")
+    return FlatFootLegs(joints=joints, sole_frames=soles)
+
+
+def _locked(keys: Keys, value) -> dict:
+    if not isinstance(value, dict):
+        raise keys.error("locked", f"expected a mapping of URDF joint -> angle, got {value!r}")
+    return {keys.string("locked", joint): keys.number(f"locked.{joint}", angle) for joint, angle in value.items()}
+
+
+def _parameters(keys: Keys, data: dict, name: str, urdf: FlatFootUrdf, source: dict) -> dict:
+    gravity = keys.number("gravity", data.get("gravity", 9.81), positive=True)
+    sole = _sole(keys, data["sole"], urdf)
+    lengths = urdf.segment_lengths
+    parameters = {
+        "name": name, "family": FAMILY, "gravity": gravity, "coordinates": urdf.coordinates, "legs": list(LEGS),
+        "joint_types": urdf.joint_types, "bodies": urdf.bodies,
+        "actuators": _actuators(keys, data, urdf),
+        "geometry": {"sole": sole, "ankle_height": lengths["ankle_height"],
+                     "hip_half_width": lengths["hip_half_width"]},
+        "segment_lengths": {key: lengths[key] for key in ("thigh", "shank", "ankle_height", "hip_below_base")},
+        "standing": _standing(keys, data.get("standing") or {}),
+        "contact": {"type": "flat_foot", "stance_foot": "right_sole", "swing_foot": "left_sole",
+                    "friction_coefficient": keys.number("friction_coefficient",
+                                                        data.get("friction_coefficient", DEFAULT_FRICTION),
+                                                        positive=True)},
+        "optimization_bounds": merged(keys, "optimization_bounds", data.get("optimization_bounds") or {},
+                                      default_bounds(lengths, sole)),
+        "mirror_asymmetry": urdf.asymmetry, "total_mass": urdf.total_mass,
+        "robot_file": source,
+    }
+    if data.get("controller"):
+        parameters["controller"] = controller_gains(keys, data["controller"])
+    return parameters
+
+
+def _sole(keys: Keys, value, urdf: FlatFootUrdf) -> dict:
+    value = keys.mapping("sole", value, ("length", "width", "thickness", "forward"))
+    for key in ("length", "width"):
+        if key not in value:
+            raise keys.error("sole", f"missing {key!r} (the flat sole: length, width; thickness, forward optional)")
+    if abs(urdf.sole_origin[1]) > 1e-9:
+        raise keys.error("legs", f"the sole frame sits {urdf.sole_origin[1]:.3g} m to the side of the ankle; give a "
+                         "frame under it")
+    return {"length": keys.number("sole.length", value["length"], positive=True),
+            "width": keys.number("sole.width", value["width"], positive=True),
+            "thickness": keys.number("sole.thickness", value.get("thickness", DEFAULT_SOLE_THICKNESS), positive=True),
+            "centre_forward": urdf.sole_origin[0] + keys.number("sole.forward", value.get("forward", 0.0))}
+
+
+def _actuators(keys: Keys, data: dict, urdf: FlatFootUrdf) -> dict:
+    """Per model joint: the URDF's limits (overridden by ``limits`` per URDF joint), gear ratio and rotor inertia
+    (``transmission``: the URDF has no field for them; armature = gear^2 rotor inertia)."""
+    transmission = keys.mapping("transmission", data.get("transmission") or {}, ("gear_ratio", "rotor_inertia"))
+    gear = keys.number("transmission.gear_ratio", transmission.get("gear_ratio", 1.0), positive=True)
+    rotor = keys.number("transmission.rotor_inertia", transmission.get("rotor_inertia", 0.0), non_negative=True)
+    overrides = keys.mapping("limits", data.get("limits") or {}, tuple(urdf.joints.values()))
+    actuators = {}
+    for coordinate, joint in urdf.joints.items():
+        limits = dict(urdf.limits[coordinate])
+        given = keys.mapping(f"limits.{joint}", overrides.get(joint) or {}, ("position", "velocity", "torque"))
+        if "position" in given:
+            limits["position"] = keys.pair(f"limits.{joint}.position", given["position"])
+        for key in ("velocity", "torque"):
+            if key in given:
+                limits[key] = keys.number(f"limits.{joint}.{key}", given[key], positive=True)
+            if not np.isfinite(limits[key]) or limits[key] <= 0:
+                raise keys.error(f"limits.{joint}", f"the URDF gives joint {joint!r} no {key} limit; give one here")
+        actuators[coordinate] = {**limits, "gear_ratio": gear, "rotor_inertia": rotor}
+    return actuators
+
+
+def _standing(keys: Keys, value) -> dict:
+    value = keys.mapping("standing", value, tuple(DEFAULT_STANDING))
+    return {key: keys.number(f"standing.{key}", value.get(key, default)) for key, default in DEFAULT_STANDING.items()}
+
+
+def default_bounds(lengths: dict, sole: dict) -> dict:
+    """The NLP bounds a robot file may leave out: the packaged exoskeleton's, scaled by the leg's length L
+    (0.83 m for the exoskeleton) -- steps of 0.06-0.42 L at 0.05-0.4 m/s x L / 0.83, 0.5-1.2 s, 4.8 % of L of
+    clearance -- and the feet at least 1.75 hip half-widths apart (and a sole's width plus 1 cm)."""
+    leg = lengths["thigh"] + lengths["shank"]
+    scale = leg / 0.83
+    hip_to_sole = lengths["hip_below_base"] + lengths["ankle_height"]
+    return {"step_time": [0.5, 1.2], "speed": [0.05 * scale, 0.4 * scale], "step_length": [0.06 * leg, 0.42 * leg],
+            "default_step_length": 0.24 * leg, "default_step_duration": 0.8, "swing_clearance": 0.048 * leg,
+            "min_foot_separation": max(1.75 * lengths["hip_half_width"], sole["width"] + 0.01),
+            "base_height": [hip_to_sole + 0.7 * leg, hip_to_sole + leg + 0.02],
+            "base_tilt": 0.1, "min_impact_speed": 0.05, "cop_margin": 0.8, "torsion_coefficient": 0.05,
+            "min_normal_force_fraction": 0.1}
+
+
+
+
+# ---------------------------------------------------------------------- the model against Pinocchio
+def check_dynamics(robot_file: FlatFootRobotFile, model_file) -> dict:
+    """The largest mass-matrix and bias differences between the CasADi model built from ``model_file`` and
+    Pinocchio on the ORIGINAL URDF (its root on the six base joints, the same joints locked), at random states;
+    RobotFileError when they are not equal to rounding (a URDF feature the body tree missed)."""
+    return checked_dynamics(robot_file, measure_dynamics(robot_file, model_file), "model")
+
+
+def measure_dynamics(robot_file: FlatFootRobotFile, model_file, count: int = 6, seed: int = 0) -> dict:
+    """``{mass_matrix, bias, scale}``: the largest differences (and entries) over ``count`` random states."""
+    model = flat_foot_model(str(model_file))
+    symbolic = AtalanteSymbolic(model)
+    source = robot_file.parameters["robot_file"]
+    armature = {source["joints"][actuator.joint]: actuator.armature for actuator in model.actuators}
+    reference = floating_model(robot_file.urdf_path, locked=source["locked"], gravity=model.gravity,
+                               armature=armature)
+    data = reference.createData()
+    order = [reference.joints[reference.getJointId(_urdf_joint(source, name))].idx_v for name in model.coordinates]
+    rng = np.random.default_rng(seed)
+    worst = {"mass_matrix": 0.0, "bias": 0.0, "scale": 0.0}
+    for _ in range(count):
+        q = np.concatenate([rng.uniform(-0.5, 0.5, 3), rng.uniform(-0.3, 0.3, 3), rng.uniform(-0.5, 0.5, 12)])
+        dq = rng.uniform(-2.0, 2.0, model.nq)
+        q_pin, dq_pin = np.zeros(model.nq), np.zeros(model.nq)
+        q_pin[order], dq_pin[order] = q, dq
+        mass = pin.crba(reference, data, q_pin)
+        mass = np.triu(mass) + np.triu(mass, 1).T
+        bias = pin.rnea(reference, data, q_pin, dq_pin, np.zeros(model.nq))
+        mass_ours = np.array(symbolic.mass_matrix(q))
+        bias_ours = np.array(symbolic.bias(q, dq)).ravel()
+        worst["mass_matrix"] = max(worst["mass_matrix"], float(np.abs(mass[np.ix_(order, order)] - mass_ours).max()))
+        worst["bias"] = max(worst["bias"], float(np.abs(bias[order] - bias_ours).max()))
+        worst["scale"] = max(worst["scale"], float(np.abs(mass).max()), float(np.abs(bias).max()))
+    return worst
+
+
+def _urdf_joint(source: dict, coordinate: str) -> str:
+    return source["joints"].get(coordinate, coordinate)

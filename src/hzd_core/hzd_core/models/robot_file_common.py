@@ -1,0 +1,200 @@
+"""What every robot description file shares, whatever its family: reading it, one-line errors that name the file
+and the key, the checks of plain values, the derived parameter file named by its content, and the refusal of a
+gait planned on another version of the file or of its URDF (docs/robots.md).
+
+:mod:`hzd_core.models.robot_file` reads planar point-foot bipeds and :mod:`hzd_core.models.flat_foot_robot_file`
+floating-base bipeds on flat feet; both build on this module.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import re
+from pathlib import Path
+
+import yaml
+
+from hzd_core import robots
+from hzd_core.files import write_atomic
+
+MAX_FILE_BYTES = 1024 * 1024
+DYNAMICS_TOLERANCE = 1e-9                   # relative to the largest entry of M and h
+NAME_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_-]{0,63}")
+
+
+class RobotFileError(ValueError):
+    """A robot description file that cannot describe a robot; the one-line message names the file and the key."""
+
+
+class Keys:
+    """One-line errors that name the robot file and the key, and the checks of plain values."""
+
+    def __init__(self, path: Path):
+        self.path = path
+
+    def error(self, key: str, message: str) -> RobotFileError:
+        return RobotFileError(f"{self.path}: {key}: {message}")
+
+    def number(self, key: str, value, *, positive: bool = False, non_negative: bool = False) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise self.error(key, f"expected a finite number, got {value!r}")
+        if (positive and value <= 0) or (non_negative and value < 0):
+            raise self.error(key, f"must be {'positive' if positive else '>= 0'}, got {value!r}")
+        return float(value)
+
+    def pair(self, key: str, value) -> list[float]:
+        if not isinstance(value, (list, tuple)) or len(value) != 2:
+            raise self.error(key, f"expected [low, high], got {value!r}")
+        low, high = (self.number(key, v) for v in value)
+        if not low < high:
+            raise self.error(key, f"empty range [{low:g}, {high:g}]")
+        return [low, high]
+
+    def string(self, key: str, value) -> str:
+        if not isinstance(value, str) or not value:
+            raise self.error(key, f"expected a name, got {value!r}")
+        return value
+
+    def mapping(self, key: str, value, known) -> dict:
+        if not isinstance(value, dict):
+            raise self.error(key, f"expected a mapping, got {value!r}")
+        unknown = sorted(set(value) - set(known))
+        if unknown:
+            raise self.error(f"{key}.{unknown[0]}", f"unknown key (known: {', '.join(known)})")
+        return value
+
+
+def robot_name(keys: Keys, value) -> str:
+    if not isinstance(value, str) or not NAME_PATTERN.fullmatch(value):
+        raise keys.error("name", f"{value!r} is not a robot name (a letter, then letters, digits, _ or -; 64 at most)")
+    if robots.is_installed(value):
+        raise keys.error("name", f"{value!r} is a packaged robot's name; give your robot another")
+    return value
+
+
+def urdf_path(keys: Keys, path: Path, value) -> Path:
+    urdf = (path.parent / keys.string("urdf", value)).resolve()
+    if not urdf.is_file():
+        raise keys.error("urdf", f"{value!r}: no such file ({urdf})")
+    return urdf
+
+
+def urdf_bytes(keys: Keys, urdf: Path) -> bytes:
+    try:
+        return urdf.read_bytes()
+    except OSError as error:
+        raise keys.error("urdf", f"cannot read {urdf}: {error.strerror or error}") from None
+
+
+def merged(keys: Keys, section: str, given: dict, defaults: dict) -> dict:
+    given = keys.mapping(section, given, tuple(defaults))
+    result = dict(defaults)
+    for key, value in given.items():
+        default, where = defaults[key], f"{section}.{key}"
+        if isinstance(default, list) or default is None:
+            result[key] = keys.pair(where, value)
+        elif isinstance(default, dict):
+            result[key] = {k: keys.number(f"{where}.{k}", v, non_negative=True)
+                           for k, v in keys.mapping(where, value, tuple(default)).items()}
+        elif isinstance(default, int):
+            result[key] = int(keys.number(where, value, positive=True))
+        else:
+            result[key] = keys.number(where, value, non_negative=True)
+    return result
+
+
+def controller_gains(keys: Keys, value) -> dict:
+    """The controller settings of simulated runs: joint gains, and the post-impact blend's span (a fraction of the
+    step's phase)."""
+    value = keys.mapping("controller", value, ("kp", "kd", "blend_fraction"))
+    settings = {key: keys.number(f"controller.{key}", value[key], non_negative=True)
+                for key in ("kp", "kd") if key in value}
+    if "blend_fraction" in value:
+        blend = keys.number("controller.blend_fraction", value["blend_fraction"], positive=True)
+        if blend >= 1.0:
+            raise keys.error("controller.blend_fraction", f"must be below 1 (a fraction of the step), got {blend!r}")
+        settings["blend_fraction"] = blend
+    return settings
+
+
+def check_planned_on(robot_file, gait) -> None:
+    """Refuse, in one line naming the file and the key, a gait not planned on ``robot_file``'s robot as it reads
+    now: a gait of another robot, or one planned before the robot file or its URDF was edited (the SHA-256 of
+    both, which the planner copies into the gait's ``metrics.robot_file``)."""
+    if gait.robot != robot_file.name:
+        raise RobotFileError(f"{robot_file.path}: name: the gait is for robot {gait.robot!r}, this robot file "
+                             f"describes {robot_file.name!r}")
+    planned = gait.metrics.get("robot_file") or {}
+    for key, where, path, now in (("sha256", "file", robot_file.path, robot_file.sha256),
+                                  ("urdf_sha256", "urdf", robot_file.urdf_path, robot_file.urdf_sha256)):
+        if planned.get(key) != now:
+            was = f"{planned.get(where, 'not recorded')}, sha256 {str(planned.get(key) or 'not recorded')[:12]}..."
+            raise RobotFileError(f"{robot_file.path}: {'urdf' if where == 'urdf' else 'the robot file'}: {path} "
+                                 f"(sha256 {now[:12]}...) is not the one the gait was planned on ({was}): plan the "
+                                 "gait again for the robot as it is")
+
+
+def model_dir() -> Path:
+    """Where derived parameter files live: ``$HZD_CACHE_DIR/robots``, else ``~/.cache/hzd/robots``."""
+    root = os.environ.get("HZD_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache", "hzd")
+    return Path(root) / "robots"
+
+
+def write_model_file(robot_file, directory=None) -> Path:
+    """The parameter file of ``robot_file``, named by its content (the same robot file and URDF: the same file)."""
+    text = robot_file.model_text()
+    digest = hashlib.sha256(text.encode()).hexdigest()[:16]
+    path = Path(directory or model_dir()) / f"{robot_file.name}-{digest}.yaml"
+    try:
+        if not path.is_file() or path.read_text() != text:
+            write_atomic(path, text)
+    except OSError as error:
+        raise RobotFileError(f"{robot_file.path}: cannot write its parameter file {path}: "
+                             f"{error.strerror or error} (HZD_CACHE_DIR chooses the folder)") from None
+    return path
+
+
+def read_yaml(path: Path) -> tuple[dict, bytes]:
+    """The robot file's mapping and its bytes (one-line errors: unreadable, too large, not YAML, not a mapping)."""
+    try:
+        if path.stat().st_size > MAX_FILE_BYTES:
+            raise RobotFileError(f"{path}: {path.stat().st_size} bytes; a robot file is a few kB")
+        raw = path.read_bytes()
+        data = yaml.safe_load(raw)
+    except OSError as error:
+        raise RobotFileError(f"{path}: cannot read the robot file: {error.strerror or error}") from None
+    except yaml.YAMLError as error:
+        raise RobotFileError(f"{path}: not YAML: {' '.join(str(error).split())}") from None
+    if not isinstance(data, dict):
+        raise RobotFileError(f"{path}: a robot file is a YAML mapping of keys, got {type(data).__name__}")
+    return data, raw
+
+
+def check_keys(path: Path, data: dict, required, optional) -> None:
+    """Every required key present, no unknown key."""
+    missing = [key for key in required if key not in data]
+    if missing:
+        raise RobotFileError(f"{path}: missing key {missing[0]!r} (a robot file needs {', '.join(required)})")
+    unknown = sorted(set(data) - set(required) - set(optional))
+    if unknown:
+        raise RobotFileError(f"{path}: unknown key {unknown[0]!r} (known: {', '.join((*required, *optional))})")
+
+
+def source_record(path: Path, raw: bytes, urdf: Path, urdf_raw: bytes) -> dict:
+    """Where a model was derived from, by content: the robot file and its URDF, with their SHA-256."""
+    return {"file": str(path), "sha256": hashlib.sha256(raw).hexdigest(), "urdf": str(urdf),
+            "urdf_sha256": hashlib.sha256(urdf_raw).hexdigest()}
+
+
+def checked_dynamics(robot_file, measured: dict, model: str) -> dict:
+    """``measured`` (``{mass_matrix, bias, scale}``: the largest differences between the ``model`` built from the
+    robot file and Pinocchio on its URDF); RobotFileError when they are not equal to rounding (a URDF feature the
+    derivation missed)."""
+    worst = max(measured["mass_matrix"], measured["bias"])
+    if worst > DYNAMICS_TOLERANCE * max(1.0, measured["scale"]):
+        raise RobotFileError(f"{robot_file.path}: the {model} derived from {robot_file.urdf_path} differs from "
+                             f"Pinocchio's dynamics on it by {worst:.3g} (M {measured['mass_matrix']:.3g}, "
+                             f"h {measured['bias']:.3g}): the URDF has a feature the {model} does not represent")
+    return measured

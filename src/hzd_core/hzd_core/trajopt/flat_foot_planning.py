@@ -1,0 +1,72 @@
+"""``plan_gait`` for a flat-foot biped of a robot file (:mod:`hzd_core.models.flat_foot_robot_file`): the exoskeleton's
+3D NLP (:mod:`hzd_core.trajopt.atalante_gait`) on the robot's own model and bounds.
+
+    load_robot_file("talos_legs.robot.yaml")
+    plan_gait(PlanRequest(robot="talos_legs", w1=1.0, w2=1.0))
+
+Cold (no gait library yet): the torque-only gait from a kinematic stepping guess, then the requested weights
+warm-started from it, through the balanced gait for saltation-heavy weightings. The same success rule as every
+robot's: IPOPT converged AND every constraint, bound and independent check passes. The gait's
+``metrics.robot_file`` records the robot file and URDF it was planned on (by SHA-256), which the controller
+checks.
+"""
+
+from __future__ import annotations
+
+import time
+from functools import lru_cache
+from pathlib import Path
+
+from hzd_core import robots
+from hzd_core.models.flat_foot_robot import flat_foot_model
+from hzd_core.plan_result import PlanResult
+from hzd_core.trajopt import atalante_gait as nlp
+from hzd_core.trajopt.atalante_planning import DEFAULT_NUM_NODES, plan_on, target_problems
+
+__all__ = ["DEFAULT_NUM_NODES", "plan", "request_problems", "warm_up"]
+
+
+def request_problems(request) -> list[str]:
+    """What is wrong with a request for this robot: targets outside its NLP's bounds, a wearer."""
+    model = _model(request.robot)
+    problems = target_problems(request, nlp.gait_bounds(model), f"{request.robot}'s optimization_bounds")
+    if request.subject is not None:
+        problems.append(f"subject: robot {request.robot!r} carries no wearer (only the exoskeleton does)")
+    return problems
+
+
+def plan(request, progress=None) -> PlanResult:
+    """Solve the 3D NLP for a validated request on the robot's model; a PlanResult."""
+    start = time.perf_counter()
+    problem = gait_problem(request.robot, ((request.num_nodes or DEFAULT_NUM_NODES) - 1) // 2, request.w2 > 0)
+    source = problem.model.parameters["robot_file"]
+    planned_on = {"robot_file": {key: source[key] for key in ("file", "sha256", "urdf", "urdf_sha256")}}
+    return plan_on(problem, request, progress, start,
+                   lambda solve: (problem.solve(time_limit=request.time_limit, **solve),
+                                  "torque-only gait (cold: no gait library)"),
+                   metrics_extra=planned_on)
+
+
+def warm_up(robot: str) -> str:
+    """Build the torque-only NLP of ``robot`` (the cold solve's first stage)."""
+    problem = gait_problem(robot, (DEFAULT_NUM_NODES - 1) // 2, False)
+    return f"the torque-only NLP of {robot} ({problem.build_time:.1f} s)"
+
+
+def gait_problem(robot: str, num_intervals: int, with_saltation: bool) -> nlp.AtalanteGaitProblem:
+    """The robot's NLP, built once per parameter file content and size."""
+    model_file = Path(robots.robot(robot).model_file)
+    return _problem(str(model_file), model_file.read_text(), num_intervals, with_saltation)
+
+
+@lru_cache(maxsize=4)
+def _problem(model_file: str, text: str, num_intervals: int, with_saltation: bool) -> nlp.AtalanteGaitProblem:
+    model = flat_foot_model(model_file)
+    if not with_saltation:
+        return nlp.AtalanteGaitProblem(model, num_intervals=num_intervals, with_saltation=False)
+    return nlp.AtalanteGaitProblem(model, num_intervals=num_intervals,
+                                   torque_factory=lambda: _problem(model_file, text, num_intervals, False))
+
+
+def _model(robot: str):
+    return flat_foot_model(str(robots.robot(robot).model_file))

@@ -1,0 +1,86 @@
+"""TALOS's legs from the published talos_reduced.urdf (example-robot-data), through a flat-foot robot file: the model
+matches Pinocchio on the original URDF, a cold solve plans the paper's cost, the gait passes Pinocchio's check on the
+original URDF, and it walks 20 steps in MuJoCo through the controller code every robot uses."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hzd_core import robots
+from hzd_core.evaluation.closed_loop import evaluate_gait
+from hzd_core.models.flat_foot_robot import flat_foot_model
+from hzd_core.models.robot_file import load_robot_file
+from hzd_core.models.urdf_gait_check import verify_flat_foot_gait
+from hzd_core.planning import PlanRequest, plan_gait
+
+PUBLISHED = Path(__file__).resolve().parents[1] / "hzd_core" / "models" / "published"
+ROBOT_FILE = PUBLISHED / "talos_legs.robot.yaml"
+NAME = "talos_legs"
+
+
+@pytest.fixture(scope="module")
+def loaded(tmp_path_factory):
+    loaded = load_robot_file(ROBOT_FILE, directory=tmp_path_factory.mktemp("derived"))
+    yield loaded
+    robots.unregister(NAME)
+
+
+@pytest.fixture(scope="module")
+def torque_gait(loaded):
+    result = plan_gait(PlanRequest(robot=NAME, w1=1.0, w2=0.0))
+    assert result.success, result.message
+    return result.gait
+
+
+def urdf_check(loaded, gait) -> dict:
+    """Pinocchio's figures of ``gait`` on the original URDF (the robot file's joint map, locks and soles)."""
+    source = loaded.source.parameters["robot_file"]
+    forward = loaded.source.parameters["geometry"]["sole"]["centre_forward"]
+    model = flat_foot_model(str(loaded.robot.model_file))
+    armature = {source["joints"][actuator.joint]: actuator.armature for actuator in model.actuators}
+    soles = {f"{leg}_sole": (source["sole_frames"][leg], (forward, 0.0, 0.0)) for leg in ("right", "left")}
+    return verify_flat_foot_gait(gait, loaded.source.urdf_path, joints=source["joints"], locked=source["locked"],
+                                 soles=soles, armature=armature)
+
+
+def test_the_legs_are_the_urdfs_with_the_upper_body_locked(loaded):
+    parameters = loaded.source.parameters
+    model = flat_foot_model(str(loaded.robot.model_file))
+    # every joint of the published URDF outside the legs is locked, the upper body part of the base
+    assert len(parameters["robot_file"]["locked"]) == 20 and model.nq == 18
+    assert model.total_mass == pytest.approx(90.272192, abs=1e-9) == pytest.approx(parameters["total_mass"])
+    assert parameters["robot_file"]["joints"]["right_hip_sagittal"] == "leg_right_3_joint"
+    assert model.actuated[:3] == ("right_hip_transverse", "right_hip_frontal", "right_hip_sagittal")
+    assert parameters["segment_lengths"] == pytest.approx(
+        {"thigh": 0.38, "shank": 0.325, "ankle_height": 0.107, "hip_below_base": 0.27105})
+    # the URDF's legs are mirror images but for unmirrored products of inertia on the hips and ankles
+    asymmetry = parameters["mirror_asymmetry"]
+    assert asymmetry["mass"] == 0.0 and 0.0 < asymmetry["inertia"] < 0.01 and asymmetry["com"] < 1e-3
+    # the transmission of talos.srdf: 1e-5 kg m^2 rotors through 100:1
+    assert model.actuator_array("armature") == pytest.approx(np.full(12, 0.1))
+
+
+def test_the_model_is_pinocchios_on_the_original_urdf(loaded):
+    dynamics = loaded.dynamics
+    assert dynamics["scale"] > 100.0
+    assert dynamics["mass_matrix"] < 1e-9 * dynamics["scale"] and dynamics["bias"] < 1e-9 * dynamics["scale"]
+
+
+def test_a_cold_solve_plans_a_gait_that_pinocchio_verifies_on_the_original_urdf(loaded, torque_gait):
+    assert torque_gait.robot == NAME and torque_gait.metrics["initial_point"].startswith("torque-only gait (cold")
+    assert torque_gait.metrics["robot_file"]["urdf_sha256"] == loaded.source.urdf_sha256
+    figures = urdf_check(loaded, torque_gait)
+    assert figures["locked_at_zero"] == []
+    assert figures["dynamics_residual"] < 1e-6
+    assert figures["stance_acceleration"] < 1e-6
+    assert figures["guard_height"] < 1e-9 and figures["guard_flatness"] < 1e-9
+    assert figures["periodicity"] < 1e-6
+    assert figures["saltation_difference"] < 1e-6
+
+
+def test_the_gait_walks_twenty_steps_in_mujoco(loaded, torque_gait):
+    result = evaluate_gait(torque_gait, steps=20)
+    assert result.walked, result.failure
+    durations = [record.duration for record in result.records[1:]]
+    assert np.allclose(durations, torque_gait.step_duration, rtol=0.1)
