@@ -12,6 +12,9 @@ scaled, one node moved) shows as a disagreement with the others, whatever hash s
                      (``metrics.output_gains``): a constraint of the NLP at every node, so it holds to
                      the solver's tolerance, and any edit of alpha, q, dq or ddq breaks it;
 ``output_start``     max(|y|, |dy|) at the first node: the orbit starts on the output surface;
+                     a gait whose planner imposed the outputs (``metrics.output_constraint``: "position")
+                     is checked on that instead: ``output_error`` to the solver's tolerance (y = 0 at every
+                     node) and ``output_start`` max(|dy|, |ddy|) at the first node;
 ``post_impact``      max |(q+, dq+) - (q, dq) of the first node|: the state the controller starts from
                      is the trajectory's;
 ``step_duration``    |T - (t_last - t_first)|: the step the controller times is the trajectory's.
@@ -92,6 +95,13 @@ def self_consistency_figures(gait) -> list[Figure]:
         return _figures(gait, NodeOutputs(gait))
 
 
+def output_error(gait) -> float:
+    """max |q_a - b(tau)| over the nodes (rad): how far the Bezier outputs the controller tracks are from the
+    node trajectory whose dynamics, periodicity and ``||S_e||_2`` were verified. The planners report it in
+    the gait's ``metrics.output_error``."""
+    return float(np.abs(NodeOutputs(gait).y).max())
+
+
 def output_error_tolerance(family: str, nodes: int) -> float:
     """The bound on max |q_a - b(tau)| at the nodes for a gait of ``family`` with ``nodes`` nodes."""
     base, reference_nodes = OUTPUT_ERROR_TOLERANCE.get(family, max(OUTPUT_ERROR_TOLERANCE.values()))
@@ -106,6 +116,12 @@ def _figures(gait, outputs: NodeOutputs) -> list[Figure]:
                Figure("step_duration", abs(float(gait.step_duration) - (t[-1] - t[0])), POST_IMPACT_TOLERANCE, "s")]
     # a family not in the table gets the loosest tolerance: an edit of the size that matters still fails
     family = str(gait.contact.get("type"))
+    if outputs_imposed(gait):
+        # the NLP's rows: y = 0 at every node, dy = ddy = 0 at the first
+        figures.append(Figure("output_error", float(np.abs(outputs.y).max()), OUTPUT_START_TOLERANCE, "rad"))
+        start = max(float(np.abs(outputs.dy[0]).max()), float(np.abs(outputs.ddy[0]).max()))
+        figures.append(Figure("output_start", start, OUTPUT_START_TOLERANCE))
+        return figures
     tolerance = output_error_tolerance(family, len(t))
     figures.append(Figure("output_error", float(np.abs(outputs.y).max()), tolerance, "rad"))
     gains = output_gains(gait)
@@ -116,6 +132,16 @@ def _figures(gait, outputs: NodeOutputs) -> list[Figure]:
         start = max(float(np.abs(outputs.y[0]).max()), float(np.abs(outputs.dy[0]).max()))
         figures.append(Figure("output_start", start, OUTPUT_START_TOLERANCE))
     return figures
+
+
+def outputs_imposed(gait) -> bool:
+    """Whether the planner imposed the outputs at every node (``metrics.output_constraint``: "position")."""
+    return isinstance(gait.metrics, dict) and gait.metrics.get("output_constraint") == "position"
+
+
+def planned(gait) -> bool:
+    """Whether the gait records how the NLP held its outputs (a planner's gait, not a synthetic one)."""
+    return outputs_imposed(gait) or output_gains(gait) is not None
 
 
 def output_gains(gait) -> tuple[float, float] | None:

@@ -35,7 +35,8 @@ from hzd_core.gait_consistency import (
     Figure,
     GaitConsistencyError,
     node_rows,
-    output_gains,
+    outputs_imposed,
+    planned,
     refuse_failures,
     self_consistency_figures,
 )
@@ -67,8 +68,14 @@ def check_on_model(gait, model_file=None, *, complete: bool = False) -> list[Fig
     naming the figures that failed (and, with ``complete``, those the gait cannot be checked on)."""
     figures = self_consistency_figures(gait)
     figures += model_figures(gait, model_file)
-    refuse_failures(figures, ALL_FIGURES if complete else ())
+    refuse_failures(figures, required_figures(gait) if complete else ())
     return figures
+
+
+def required_figures(gait) -> tuple[str, ...]:
+    """Every figure a planner's gait carries: all of them, but the output dynamics when the outputs were imposed
+    instead (``metrics.output_constraint``)."""
+    return tuple(name for name in ALL_FIGURES if not (name == "output_dynamics" and outputs_imposed(gait)))
 
 
 def model_figures(gait, model_file=None) -> list[Figure]:
@@ -76,7 +83,7 @@ def model_figures(gait, model_file=None) -> list[Figure]:
     trajectory = gait.trajectory
     if not {"t", "q", "dq", "ddq"} <= set(trajectory):
         return []
-    figures = [] if output_gains(gait) is None else collocation_figures(gait)
+    figures = collocation_figures(gait) if planned(gait) else []
     orbit = {"u", "contact_force"} <= set(trajectory)
     reported = _reported_norm(gait)
     if not orbit and reported is None:

@@ -24,17 +24,17 @@ import casadi as ca
 import numpy as np
 
 from hzd_core.impact import Guard, ImpactEvent, PlasticImpact, ResetMap
-from hzd_core.models.amber import AmberModel
+from hzd_core.models.amber import PlanarBipedModel
 from hzd_core.saltation import SaltationTerms
 
 
 @lru_cache(maxsize=4)
-def swing_foot_impact(model: AmberModel) -> PlasticImpact:
+def swing_foot_impact(model: PlanarBipedModel) -> PlasticImpact:
     """The plastic impact of the swing foot (point contact, 2 impulse components), before relabelling."""
     return PlasticImpact(model.mass_matrix, model.swing_jacobian, name="impact")
 
 
-def reset_configuration(model: AmberModel, q):
+def reset_configuration(model: PlanarBipedModel, q):
     """q+ = R q- with the horizontal shift that puts the new stance foot at the origin."""
     shift = ca.SX.zeros(model.n)
     shift[0] = model.swing_foot(q)[0]
@@ -42,7 +42,7 @@ def reset_configuration(model: AmberModel, q):
 
 
 @lru_cache(maxsize=4)
-def impact_event(model: AmberModel) -> ImpactEvent:
+def impact_event(model: PlanarBipedModel) -> ImpactEvent:
     """The guard (swing-foot height), the reset map (impact, relabelling, x-shift) and the impact of AMBER."""
     n = model.n
     x = ca.SX.sym("x", 2 * n)
@@ -54,7 +54,7 @@ def impact_event(model: AmberModel) -> ImpactEvent:
                        reset=ResetMap.from_expression(x, x_plus), impact=impact)
 
 
-def reset_map(model: AmberModel, x_minus) -> np.ndarray:
+def reset_map(model: PlanarBipedModel, x_minus) -> np.ndarray:
     return impact_event(model).reset.apply(x_minus)
 
 
@@ -76,7 +76,7 @@ def amber_saltation(model, x_minus, *, closed_loop=None, F_minus=None, F_plus=No
 
 
 # ---------------------------------------------------------------------- outputs
-def output_derivatives(model: AmberModel, alpha, theta_plus, theta_minus, q, dq, ddq=None):
+def output_derivatives(model: PlanarBipedModel, alpha, theta_plus, theta_minus, q, dq, ddq=None):
     """Virtual-constraint outputs ``y = q_a - b(tau(q))`` and their time derivatives.
 
     Phase ``tau = (c.q - theta_plus) / (theta_minus - theta_plus)`` with ``c`` the linearised
@@ -100,7 +100,7 @@ def output_derivatives(model: AmberModel, alpha, theta_plus, theta_minus, q, dq,
 
 
 @lru_cache(maxsize=8)
-def _closed_loop_function(model: AmberModel, degree: int, kp: float, kd: float) -> ca.Function:
+def _closed_loop_function(model: PlanarBipedModel, degree: int, kp: float, kd: float) -> ca.Function:
     n, m = model.n, model.m
     x = ca.SX.sym("x", 2 * n)
     alpha = ca.SX.sym("alpha", m, degree + 1)
@@ -127,7 +127,7 @@ class ClosedLoopField:
     ``field(x) -> dx``; ``field.solve(x) -> (ddq, u, lambda)``.
     """
 
-    def __init__(self, model: AmberModel, alpha, theta_range, *, kp: float, kd: float):
+    def __init__(self, model: PlanarBipedModel, alpha, theta_range, *, kp: float, kd: float):
         self.model = model
         self.alpha = np.asarray(alpha, dtype=float)
         self.theta_range = np.asarray(theta_range, dtype=float)

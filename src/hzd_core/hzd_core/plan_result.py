@@ -16,6 +16,10 @@ import numpy as np
 
 CHECK_TOLERANCE = 1e-6          # feasibility of every constraint / bound of the solved gait
 
+# How a gait NLP holds its outputs at the nodes (:mod:`hzd_core.trajopt.atalante_gait`): their dynamics
+# ddy + kd dy + kp y = 0, or y = 0 itself ("position")
+OUTPUT_CONSTRAINTS = ("dynamics", "position")
+
 
 @dataclass
 class PlanResult:
@@ -98,8 +102,11 @@ def common_metrics(problem, solution, *, saltation_norm, consistency, periodicit
         "max_torque": float(np.abs(solution.u).max()),
         "periodicity_error": periodicity,
         "max_constraint_violation": float(max(solution.residuals.values())),
-        "output_gains": {"kp": problem.kp, "kd": problem.kd},
         "stages": solution.stages,
+        # how the NLP held the outputs (gait_consistency checks the gait by it): their dynamics and its gains,
+        # or the outputs themselves at every node
+        **({"output_constraint": "position"} if getattr(problem, "output_constraint", "dynamics") == "position"
+           else {"output_gains": {"kp": problem.kp, "kd": problem.kd}}),
     }
 
 

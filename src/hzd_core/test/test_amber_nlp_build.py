@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import yaml
 
-from hzd_core.models.amber import MODEL_FILE, AmberModel, amber_model
+from hzd_core.models.amber import MODEL_FILE, PlanarBipedModel, amber_model
 from hzd_core.trajopt.amber_gait import AmberGaitProblem
 from hzd_core.trajopt.solve import CONVERGED_STATUSES
 
@@ -65,7 +65,7 @@ def test_another_model_file_is_another_entry(nlp_cache_dir, tmp_path):
     parameters["optimization_bounds"]["step_time"] = [0.3, 1.0]      # another robot description
     other_file = tmp_path / "amber_variant.yaml"
     other_file.write_text(yaml.safe_dump(parameters))
-    other = AmberGaitProblem(AmberModel(other_file))
+    other = AmberGaitProblem(PlanarBipedModel(other_file))
     assert other.cache_status == "miss", "an NLP built for another model must not be served"
     assert len(list(nlp_cache_dir.glob("*.casadi"))) == 2
     assert other.ubx[other.layout.slice("T")][0] == 1.0

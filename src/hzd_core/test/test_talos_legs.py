@@ -6,12 +6,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from flat_foot_checks import assert_cold_gait_verified_on_urdf, assert_walks_twenty_steps
 
 from hzd_core import robots
-from hzd_core.evaluation.closed_loop import evaluate_gait
 from hzd_core.models.flat_foot_robot import flat_foot_model
 from hzd_core.models.robot_file import load_robot_file
-from hzd_core.models.urdf_gait_check import verify_flat_foot_gait
 from hzd_core.planning import PlanRequest, plan_gait
 
 PUBLISHED = Path(__file__).resolve().parents[1] / "hzd_core" / "models" / "published"
@@ -31,17 +30,6 @@ def torque_gait(loaded):
     result = plan_gait(PlanRequest(robot=NAME, w1=1.0, w2=0.0))
     assert result.success, result.message
     return result.gait
-
-
-def urdf_check(loaded, gait) -> dict:
-    """Pinocchio's figures of ``gait`` on the original URDF (the robot file's joint map, locks and soles)."""
-    source = loaded.source.parameters["robot_file"]
-    forward = loaded.source.parameters["geometry"]["sole"]["centre_forward"]
-    model = flat_foot_model(str(loaded.robot.model_file))
-    armature = {source["joints"][actuator.joint]: actuator.armature for actuator in model.actuators}
-    soles = {f"{leg}_sole": (source["sole_frames"][leg], (forward, 0.0, 0.0)) for leg in ("right", "left")}
-    return verify_flat_foot_gait(gait, loaded.source.urdf_path, joints=source["joints"], locked=source["locked"],
-                                 soles=soles, armature=armature)
 
 
 def test_the_legs_are_the_urdfs_with_the_upper_body_locked(loaded):
@@ -68,19 +56,8 @@ def test_the_model_is_pinocchios_on_the_original_urdf(loaded):
 
 
 def test_a_cold_solve_plans_a_gait_that_pinocchio_verifies_on_the_original_urdf(loaded, torque_gait):
-    assert torque_gait.robot == NAME and torque_gait.metrics["initial_point"].startswith("torque-only gait (cold")
-    assert torque_gait.metrics["robot_file"]["urdf_sha256"] == loaded.source.urdf_sha256
-    figures = urdf_check(loaded, torque_gait)
-    assert figures["locked_at_zero"] == []
-    assert figures["dynamics_residual"] < 1e-6
-    assert figures["stance_acceleration"] < 1e-6
-    assert figures["guard_height"] < 1e-9 and figures["guard_flatness"] < 1e-9
-    assert figures["periodicity"] < 1e-6
-    assert figures["saltation_difference"] < 1e-6
+    assert_cold_gait_verified_on_urdf(loaded, torque_gait)
 
 
 def test_the_gait_walks_twenty_steps_in_mujoco(loaded, torque_gait):
-    result = evaluate_gait(torque_gait, steps=20)
-    assert result.walked, result.failure
-    durations = [record.duration for record in result.records[1:]]
-    assert np.allclose(durations, torque_gait.step_duration, rtol=0.1)
+    assert_walks_twenty_steps(torque_gait)

@@ -28,7 +28,7 @@ import numpy as np
 
 from hzd_core import robots
 from hzd_core.impact import contact_kkt
-from hzd_core.models.amber import AmberModel, planar_model
+from hzd_core.models.amber import PlanarBipedModel, planar_model
 from hzd_core.sim.terrain import Terrain, parse_terrain
 
 CONTROL_PERIOD = 0.001      # s: the controller's tick
@@ -73,7 +73,7 @@ FALL_PITCH = 1.0            # rad of torso pitch
 ATALANTE_FALL_COM_HEIGHT = 0.4   # m: the paper's failure criterion for the exoskeleton
 
 
-def amber_fallen(q: np.ndarray, profile: TerrainProfile) -> str | None:
+def planar_fallen(q: np.ndarray, profile: TerrainProfile) -> str | None:
     """Fallen: hip below ``FALL_HIP_HEIGHT`` above the ground under it, or torso pitch past ``FALL_PITCH``."""
     clearance = q[1] - profile.height(float(q[0]))
     if clearance < FALL_HIP_HEIGHT:
@@ -129,12 +129,12 @@ class MujocoEngine(PlanarZeroDynamics):
         self.sim.data.qvel[:3] += np.asarray(base_velocity, dtype=float)
 
     def failure(self) -> str | None:
-        return amber_fallen(self.sim.data.qpos, self.profile)
+        return planar_fallen(self.sim.data.qpos, self.profile)
 
 
 # ---------------------------------------------------------------------- exact hybrid model
 @lru_cache(maxsize=4)
-def _stance_functions(model: AmberModel):
+def _stance_functions(model: PlanarBipedModel):
     """CasADi Functions of the right-stance domain, built once per model.
 
     ``tick(x, u, h) -> (x_next, lambda(x), stance_foot(x), swing_foot(x_next))``: one RK4 step and what
@@ -167,7 +167,7 @@ class HybridEngine(PlanarZeroDynamics):
 
     name = "hybrid"
 
-    def __init__(self, gait, terrain: Terrain, *, model: AmberModel | None = None, friction: float = FRICTION):
+    def __init__(self, gait, terrain: Terrain, *, model: PlanarBipedModel | None = None, friction: float = FRICTION):
         from hzd_core.hybrid import swing_foot_impact
         from hzd_core.impact import PlasticImpact
 
@@ -324,7 +324,7 @@ class HybridEngine(PlanarZeroDynamics):
         return np.array(self._stance_projection(q_frame, dq_frame)[0]).ravel()
 
     def failure(self) -> str | None:
-        return self._failure or amber_fallen(self.x[:self.n], self.profile)
+        return self._failure or planar_fallen(self.x[:self.n], self.profile)
 
 
 # ---------------------------------------------------------------------- Atalante (MuJoCo)

@@ -4,7 +4,7 @@ from the robot's parameter file (``amber3m.yaml``, ``rabbit.yaml``).
 Everything numeric comes from the parameter file (the single source of the robot's numbers; amber3m.yaml's
 header states the coordinate conventions, which every planar biped's file shares). This module provides
 
-* :class:`PlanarBipedModel` (``AmberModel`` is the same class): names, actuation matrix ``B``,
+* :class:`PlanarBipedModel`: names, actuation matrix ``B``,
   relabelling ``R``, phase coefficients, limits, and CasADi SX Functions of the planar 7-DOF dynamics
   (built once, never in a loop):
   ``mass_matrix(q)``, ``bias(q, dq)`` (Coriolis + gravity), stance / swing foot positions,
@@ -164,8 +164,6 @@ class PlanarBipedModel:
         return self.phase_coefficients @ np.asarray(q, dtype=float)
 
 
-AmberModel = PlanarBipedModel
-
 
 @lru_cache(maxsize=4)
 def amber_model(model_file: str = str(MODEL_FILE)) -> PlanarBipedModel:
@@ -261,7 +259,7 @@ def _joint(name, kind, parent, child, *, axis, limit, origin_z=0.0):
             f'<limit lower="{lower!r}" upper="{upper!r}" effort="{effort!r}" velocity="{velocity!r}"/></joint>')
 
 
-def pinocchio_model(model: AmberModel | None = None):
+def pinocchio_model(model: PlanarBipedModel | None = None):
     """Pinocchio model of the URDF with armature, and ``index``: our coordinate i is Pinocchio's index[i]."""
     import pinocchio as pin
 

@@ -45,7 +45,8 @@ from hzd_core.models.robot_file_common import (
     urdf_path,
     write_model_file,
 )
-from hzd_core.models.urdf_gait_check import floating_model
+from hzd_core.models.urdf_gait_check import floating_model, verify_flat_foot_gait
+from hzd_core.plan_result import OUTPUT_CONSTRAINTS
 from hzd_core.robots import FLAT_FOOT_3D, Robot
 
 FAMILY = "flat_foot_3d"
@@ -171,14 +172,21 @@ def _parameters(keys: Keys, data: dict, name: str, urdf: FlatFootUrdf, source: d
                     "friction_coefficient": keys.number("friction_coefficient",
                                                         data.get("friction_coefficient", DEFAULT_FRICTION),
                                                         positive=True)},
-        "optimization_bounds": merged(keys, "optimization_bounds", data.get("optimization_bounds") or {},
-                                      default_bounds(lengths, sole)),
+        "optimization_bounds": _bounds(keys, data.get("optimization_bounds") or {}, default_bounds(lengths, sole)),
         "mirror_asymmetry": urdf.asymmetry, "total_mass": urdf.total_mass,
         "robot_file": source,
     }
     if data.get("controller"):
         parameters["controller"] = controller_gains(keys, data["controller"])
     return parameters
+
+
+def _bounds(keys: Keys, given: dict, defaults: dict) -> dict:
+    bounds = merged(keys, "optimization_bounds", given, defaults)
+    if bounds["output_constraint"] not in OUTPUT_CONSTRAINTS:
+        raise keys.error("optimization_bounds.output_constraint", f"{bounds['output_constraint']!r} is not one of "
+                         f"{', '.join(OUTPUT_CONSTRAINTS)}")
+    return bounds
 
 
 def _sole(keys: Keys, value, urdf: FlatFootUrdf) -> dict:
@@ -234,7 +242,7 @@ def default_bounds(lengths: dict, sole: dict) -> dict:
             "min_foot_separation": max(1.75 * lengths["hip_half_width"], sole["width"] + 0.01),
             "base_height": [hip_to_sole + 0.7 * leg, hip_to_sole + leg + 0.02],
             "base_tilt": 0.1, "min_impact_speed": 0.05, "cop_margin": 0.8, "torsion_coefficient": 0.05,
-            "min_normal_force_fraction": 0.1}
+            "min_normal_force_fraction": 0.1, "output_constraint": "dynamics"}
 
 
 
@@ -277,3 +285,17 @@ def measure_dynamics(robot_file: FlatFootRobotFile, model_file, count: int = 6, 
 
 def _urdf_joint(source: dict, coordinate: str) -> str:
     return source["joints"].get(coordinate, coordinate)
+
+
+def verify_gait(robot_file: FlatFootRobotFile, gait) -> dict:
+    """Pinocchio's figures of ``gait`` on the robot file's ORIGINAL URDF (:func:`hzd_core.models.urdf_gait_check.
+    verify_flat_foot_gait`): the file's joint map, locked joints, sole frames and centre, and the armature its
+    transmission adds."""
+    parameters = robot_file.parameters
+    source = parameters["robot_file"]
+    forward = parameters["geometry"]["sole"]["centre_forward"] - robot_file.urdf.sole_origin[0]
+    armature = {source["joints"][joint]: spec["gear_ratio"] ** 2 * spec["rotor_inertia"]
+                for joint, spec in parameters["actuators"].items()}
+    soles = {f"{leg}_sole": (frame, (forward, 0.0, 0.0)) for leg, frame in source["sole_frames"].items()}
+    return verify_flat_foot_gait(gait, robot_file.urdf_path, joints=source["joints"], locked=source["locked"],
+                                 soles=soles, gravity=parameters["gravity"], armature=armature)

@@ -105,7 +105,7 @@ def read_flat_foot_urdf(urdf_path, base_link: str, legs: FlatFootLegs, locked: d
         bodies=bodies, coordinates=coordinates, joint_types=joint_types, joints=joints, limits=limits,
         sole_origin=sole_origin["right"], segment_lengths=lengths,
         total_mass=float(sum(inertia.mass for inertia in full.inertias)), locked=postures,
-        asymmetry=_checked_mirror(bodies, limits, sole_origin))
+        asymmetry=_checked_mirror(bodies, limits, sole_origin, joints))
 
 
 # ---------------------------------------------------------------------- reading the URDF
@@ -138,7 +138,18 @@ def _lock_postures(full: pin.Model, leg_joints: set, locked: dict) -> dict:
             raise UrdfError(f"joint {name!r} has {full.joints[joint_id].nq} coordinates; only one-DoF joints can "
                             "be locked at an angle")
         postures[name] = float(locked.get(name, 0.0))
+        if name in locked:
+            _check_lock_angle(full, joint_id, postures[name])
     return postures
+
+
+def _check_lock_angle(full: pin.Model, joint_id: int, angle: float) -> None:
+    """A joint locked by the robot file holds an angle the URDF's joint can reach."""
+    index = full.joints[joint_id].idx_q
+    low, high = full.lowerPositionLimit[index], full.upperPositionLimit[index]
+    if not low <= angle <= high:
+        raise UrdfError(f"locked joint {full.names[joint_id]!r} at {angle:g} is outside its range "
+                        f"[{low:g}, {high:g}]")
 
 
 def _reference_configuration(full: pin.Model, postures: dict) -> np.ndarray:
@@ -253,20 +264,9 @@ def mirror_asymmetry(bodies: list, limits: dict, sole_origin: dict) -> dict:
     """How far the left leg is from the right leg's mirror image (y -> -y): the largest mass difference (relative
     to the leg's mass), inertia difference (relative to the leg's largest entry), COM and joint-origin differences
     (m), the base COM's lateral offset (m) and the largest difference of mirrored position limits (rad)."""
-    by_name = {body["name"]: body for body in bodies}
     worst = {"mass": 0.0, "com": 0.0, "inertia": 0.0, "origin": 0.0, "limits": 0.0}
-    right_bodies = [body for name, body in by_name.items() if name.startswith("right_")]
-    # relative to the leg's largest entry: a light hip link's unmirrored products of inertia (TALOS's, 1e-4 kg m^2)
-    # do not make a leg another leg
-    inertia_scale = max(max(np.abs(body["inertia"]).max() for body in right_bodies), 1e-12)
-    mass_scale = max(sum(body["mass"] for body in right_bodies), 1e-9)
-    for right in right_bodies:
-        left = by_name["left_" + right["name"].split("_", 1)[1]]
-        worst["mass"] = max(worst["mass"], abs(right["mass"] - left["mass"]) / mass_scale)
-        worst["com"] = max(worst["com"], _difference(right["com"], MIRRORED @ left["com"]))
-        worst["inertia"] = max(worst["inertia"], _difference(
-            right["inertia"], MIRRORED @ np.array(left["inertia"]) @ MIRRORED) / inertia_scale)
-        worst["origin"] = max(worst["origin"], _difference(right["origin"], MIRRORED @ left["origin"]))
+    for _, differences in _body_differences(bodies):
+        worst = {key: max(value, differences.get(key, 0.0)) for key, value in worst.items()}
     worst["origin"] = max(worst["origin"], _difference(sole_origin["right"], MIRRORED @ sole_origin["left"]))
     for coordinate, right in limits.items():
         if coordinate.startswith("right_"):
@@ -274,16 +274,39 @@ def mirror_asymmetry(bodies: list, limits: dict, sole_origin: dict) -> dict:
             low, high = limits[f"left_{joint_type}"]["position"]
             mirrored = (-high, -low) if joint_type in MIRRORED_JOINT_TYPES else (low, high)
             worst["limits"] = max(worst["limits"], _difference(right["position"], mirrored))
-    worst["base_com_lateral"] = abs(by_name["pelvis"]["com"][1])
+    worst["base_com_lateral"] = abs(next(body for body in bodies if body["name"] == "pelvis")["com"][1])
     return {key: float(value) for key, value in worst.items()}
 
 
-def _checked_mirror(bodies: list, limits: dict, sole_origin: dict) -> dict:
+def _body_differences(bodies: list) -> list[tuple[dict, dict]]:
+    """Per left-leg body, how far it is from its right-leg body's mirror image (:func:`mirror_asymmetry`'s
+    measures)."""
+    by_name = {body["name"]: body for body in bodies}
+    right_bodies = [body for name, body in by_name.items() if name.startswith("right_")]
+    # relative to the leg's largest entry: a light hip link's unmirrored products of inertia (TALOS's, 1e-4 kg m^2)
+    # do not make a leg another leg
+    inertia_scale = max(max(np.abs(body["inertia"]).max() for body in right_bodies), 1e-12)
+    mass_scale = max(sum(body["mass"] for body in right_bodies), 1e-9)
+    pairs = []
+    for right in right_bodies:
+        left = by_name["left_" + right["name"].split("_", 1)[1]]
+        pairs.append((left, {
+            "mass": abs(right["mass"] - left["mass"]) / mass_scale,
+            "com": _difference(right["com"], MIRRORED @ left["com"]),
+            "inertia": _difference(right["inertia"], MIRRORED @ np.array(left["inertia"]) @ MIRRORED) / inertia_scale,
+            "origin": _difference(right["origin"], MIRRORED @ left["origin"])}))
+    return pairs
+
+
+def _checked_mirror(bodies: list, limits: dict, sole_origin: dict, joints: dict) -> dict:
     asymmetry = mirror_asymmetry(bodies, limits, sole_origin)
     for key, tolerance in MIRROR_TOLERANCE.items():
         if asymmetry[key] > tolerance:
+            where = next((f"the link joint {joints[left['joint']]!r} moves" for left, differences
+                          in _body_differences(bodies) if differences[key] > tolerance), "the sole frames")
             raise UrdfError(f"the left leg is not the right leg's mirror image: {key} differs by "
-                            f"{asymmetry[key]:.3g} (at most {tolerance:g}); the gait swaps the legs every step")
+                            f"{asymmetry[key]:.3g} (at most {tolerance:g}) at {where}; the gait swaps the legs every "
+                            "step")
     if asymmetry["limits"] > 1e-6:
         raise UrdfError(f"the legs' joint ranges are not mirror images (by {asymmetry['limits']:.3g} rad); give "
                         "equal ranges in the robot file's limits")

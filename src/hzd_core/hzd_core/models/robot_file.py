@@ -168,6 +168,10 @@ def evaluation_defaults(gait) -> dict:
 # ---------------------------------------------------------------------- reading
 def _read_yaml(path: Path) -> tuple[dict, bytes]:
     data, raw = read_yaml(path)
+    families = (FAMILY, flat_foot_robot_file.FAMILY)
+    if "family" in data and data["family"] not in families:
+        raise RobotFileError(f"{path}: family: {data['family']!r} is not a family robot files describe (one of "
+                             f"{', '.join(families)})")
     check_keys(path, data, REQUIRED_KEYS, OPTIONAL_KEYS)
     return data, raw
 

@@ -93,7 +93,9 @@ def merged(keys: Keys, section: str, given: dict, defaults: dict) -> dict:
     result = dict(defaults)
     for key, value in given.items():
         default, where = defaults[key], f"{section}.{key}"
-        if isinstance(default, list) or default is None:
+        if isinstance(default, str):
+            result[key] = keys.string(where, value)
+        elif isinstance(default, list) or default is None:
             result[key] = keys.pair(where, value)
         elif isinstance(default, dict):
             result[key] = {k: keys.number(f"{where}.{k}", v, non_negative=True)

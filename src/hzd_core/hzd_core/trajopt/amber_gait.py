@@ -67,7 +67,7 @@ import numpy as np
 
 from hzd_core.hybrid import output_derivatives, reset_configuration, swing_foot_impact
 from hzd_core.impact import lifted_saltation_top
-from hzd_core.models.amber import AmberModel, amber_model
+from hzd_core.models.amber import PlanarBipedModel, amber_model
 from hzd_core.trajopt.assembly import NOT_A_CONSTRAINT, ConstraintRows, PieceAssembly, add_collocation_intervals, split
 from hzd_core.trajopt.layout import VariableLayout
 from hzd_core.trajopt.schatten import schatten_squared
@@ -102,7 +102,7 @@ class AmberGaitProblem(GaitNlp):
     else they are built (about 0.25 s) and stored there (as long again).
     """
 
-    def __init__(self, model: AmberModel, *, num_intervals: int = DEFAULT_INTERVALS, schatten_p: int = 8,
+    def __init__(self, model: PlanarBipedModel, *, num_intervals: int = DEFAULT_INTERVALS, schatten_p: int = 8,
                  gains=DEFAULT_GAINS, cache: bool = True):
         if schatten_p < 1:
             raise ValueError(f"schatten_p must be a positive integer, got {schatten_p}")
@@ -554,7 +554,7 @@ class AmberGaitProblem(GaitNlp):
 
 
 @lru_cache(maxsize=4)
-def _lifted_values_function(model: AmberModel, schatten_p: int) -> ca.Function:
+def _lifted_values_function(model: PlanarBipedModel, schatten_p: int) -> ca.Function:
     """Numeric values of the lifted saltation variables for a given pre/post-impact node."""
     n = model.n
     qN, dqN, ddqN = ca.SX.sym("qN", n), ca.SX.sym("dqN", n), ca.SX.sym("ddqN", n)
@@ -569,7 +569,7 @@ def _lifted_values_function(model: AmberModel, schatten_p: int) -> ca.Function:
                        [impulse, sensitivity[:, impact_columns(n)], s_top])
 
 
-def _saltation_top(model: AmberModel, qN, dqN, ddqN, dq0, ddq0, impact_jacobian, *, rate_floor=None):
+def _saltation_top(model: PlanarBipedModel, qN, dqN, ddqN, dq0, ddq0, impact_jacobian, *, rate_floor=None):
     """[S, S_g] of the extended saltation matrix from the impact Jacobian ``d(dq+, dF)/d(q-, dq-)``."""
     return lifted_saltation_top(position_reset=lambda q: reset_configuration(model, q),
                                 guard_height=lambda q: model.swing_foot(q)[1], relabel=model.relabel, q_minus=qN,
@@ -584,12 +584,12 @@ def impact_columns(n: int) -> list[int]:
     return [i for i in range(2 * n) if i not in (0, 1)]
 
 
-def gait_problem(model: AmberModel | None = None, *, num_intervals: int = DEFAULT_INTERVALS,
+def gait_problem(model: PlanarBipedModel | None = None, *, num_intervals: int = DEFAULT_INTERVALS,
                  schatten_p: int = 8) -> AmberGaitProblem:
     """The gait NLP for ``model`` (default AMBER-3M), once per process and size (from the NLP cache if it holds it)."""
     return _cached_problem(model or amber_model(), int(num_intervals), int(schatten_p))
 
 
 @lru_cache(maxsize=4)
-def _cached_problem(model: AmberModel, num_intervals: int, schatten_p: int) -> AmberGaitProblem:
+def _cached_problem(model: PlanarBipedModel, num_intervals: int, schatten_p: int) -> AmberGaitProblem:
     return AmberGaitProblem(model, num_intervals=num_intervals, schatten_p=schatten_p)

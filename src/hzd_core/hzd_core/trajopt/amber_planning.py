@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hzd_core.gait import Gait
+from hzd_core.gait_consistency import output_error
 from hzd_core.plan_result import (
     PlanResult,
     checked_result,
@@ -197,7 +198,7 @@ def warm_up(robot: str = "amber3m") -> str:
 def solution_to_gait(problem, solution, request, metrics) -> Gait:
     model = problem.model
     targets = request_targets(request)
-    return Gait(
+    gait = Gait(
         robot=model.name, model_file=model.model_file, coordinates=model.coordinates, actuated=model.actuated,
         relabel=model.relabel, contact=model.contact, weights={"w1": float(request.w1), "w2": float(request.w2)},
         bezier_degree=solution.alpha.shape[1] - 1, outputs=model.actuated, alpha=solution.alpha,
@@ -207,6 +208,8 @@ def solution_to_gait(problem, solution, request, metrics) -> Gait:
         trajectory={"t": solution.time, "q": solution.q.T, "dq": solution.dq.T, "ddq": solution.ddq.T,
                     "u": solution.u.T, "contact_force": solution.contact_force.T},
         metrics=metrics, targets=targets)
+    gait.metrics["output_error"] = output_error(gait)
+    return gait
 
 
 def guess_from_gait(problem, gait: Gait) -> np.ndarray:

@@ -172,7 +172,7 @@ class PieceAssembly:
             lam = ca.reshape(padded[multipliers.ravel().tolist()], size_out, copies)
             block = piece["hessian"](self._inputs(piece), self.p, lam)
             nonzeros.append(ca.sparsity_cast(block, ca.Sparsity.dense(block.nnz(), 1)))
-            local_rows, local_cols = (np.array(index) for index in piece["hessian_pattern"].get_triplet())
+            local_rows, local_cols = (np.array(index, dtype=int) for index in piece["hessian_pattern"].get_triplet())
             nnz = local_rows.size
             for k, copy_columns in enumerate(piece["columns"]):
                 a, b = copy_columns[local_rows], copy_columns[local_cols]

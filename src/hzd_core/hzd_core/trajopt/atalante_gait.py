@@ -65,11 +65,12 @@ import casadi as ca
 import numpy as np
 
 from hzd_core.bezier import bezier_derivatives
+from hzd_core.gait_consistency import output_error
 from hzd_core.impact import Guard, ImpactEvent, PlasticImpact, ResetMap, lifted_saltation_top
 from hzd_core.models.atalante import AtalanteModel, build_model
 from hzd_core.models.atalante_gaits import standing_posture
 from hzd_core.models.atalante_symbolic import AtalanteSymbolic
-from hzd_core.plan_result import common_metrics
+from hzd_core.plan_result import OUTPUT_CONSTRAINTS, common_metrics
 from hzd_core.saltation import SaltationTerms, largest_singular_value, schatten_norm
 from hzd_core.trajopt.assembly import NOT_A_CONSTRAINT, ConstraintRows, PieceAssembly, add_collocation_intervals, split
 from hzd_core.trajopt.atalante_surrogate import ImplicitSaltation, SaltationSurrogateHessian, schatten_value
@@ -101,6 +102,10 @@ STANCE, SWING = "right_sole", "left_sole"
 WIDE = 1e3
 NEIGHBOUR_BOUND_PUSH = 1e-3           # IPOPT's warm-start bound pushes from a gait library entry (see __init__)
 BALANCED_RATIO = 1e-3                 # w2 / w1 of the balanced gait, the cold path's middle stage above it
+# How the NLP holds the outputs y = q_joints - b_alpha(t / T) at the nodes (plan_result.OUTPUT_CONSTRAINTS):
+# "dynamics", ddy + kd dy + kp y = 0 from y = dy = 0 at the first node, so y drifts by the transcription's error
+# (the exoskeleton's shipped gaits: up to 5.8e-2 rad at 11 nodes); "position", y = 0 at every node (dy = ddy = 0
+# at the first), so the Bezier outputs the controller tracks pass through every node of the verified orbit
 # The exoskeleton's bounds by name; a robot file's robot gives its own (its parameter file's
 # ``optimization_bounds``, hzd_core.models.flat_foot_robot_file.default_bounds)
 EXOSKELETON_BOUNDS = {
@@ -194,12 +199,15 @@ class AtalanteGaitProblem(GaitNlp):
         self.schatten_p = int(schatten_p)
         self.kp, self.kd = (float(g) for g in gains)
         stance_gains = self.bounds.get("stance_gains") if stance_gains is None else stance_gains
+        self.output_constraint = str(self.bounds.get("output_constraint", "dynamics"))
+        if self.output_constraint not in OUTPUT_CONSTRAINTS:
+            raise ValueError(f"output_constraint must be one of {OUTPUT_CONSTRAINTS}, got {self.output_constraint!r}")
         self.stance_gains = None if stance_gains is None else tuple(float(g) for g in stance_gains)
         self._build()
         self._lock = threading.Lock()
         self._reporter = IterationReporter(self.layout.size, self.lbg.size, 3, self.lbg, self.ubg)
         ipopt = {"print_level": 0, "sb": "yes", "linear_solver": "mumps", "tol": 1e-8, "constr_viol_tol": 1e-9,
-                 "max_iter": 3000 if with_saltation else 500, "mu_strategy": "adaptive",
+                 "max_iter": 3000, "mu_strategy": "adaptive",
                  "hessian_approximation": "exact",
                  # METIS (5) orders the KKT matrix with its dense ~730 saltation block twice as well as
                  # AMD (0: 0.22 s against 0.5 s an iteration); AMD stays for the torque-only NLP
@@ -257,7 +265,8 @@ class AtalanteGaitProblem(GaitNlp):
         minimum_normal = bounds["min_normal_force_fraction"] * self.model.total_mass * self.model.gravity
         for k in range(K):
             block = [rows.add("dynamics", n), rows.add("stance_acceleration", 6)]
-            output_rows.append(rows.add("output_dynamics", m))
+            output_rows.append(rows.add("output_dynamics", m) if self.output_constraint == "dynamics"
+                               else rows.add("output_position", 2 * m if k == 0 else m))
             block += [rows.add("wrench_normal", 1, minimum_normal, ca.inf), rows.add("wrench_cone", 10, -ca.inf, 0.0),
                       rows.add("foot_separation", 1, bounds["min_foot_separation"], ca.inf)]
             block.append(rows.add("swing_corners", 4, 0.0, ca.inf) if 0 < k < K - 1
@@ -367,14 +376,20 @@ class AtalanteGaitProblem(GaitNlp):
         return ca.Function("node_constraints", [w, parameters], [constraints])
 
     def _output_piece(self, k: int) -> ca.Function:
-        """Node k's outputs: w = (q, dq, ddq of the joints, vec(alpha), T) -> ddy + kd dy + kp y."""
+        """Node k's outputs: w = (q, dq, ddq of the joints, vec(alpha), T) -> ``ddy + kd dy + kp y`` (the output
+        dynamics), or ``y`` (the outputs imposed; and ``ddy`` at the first node, which with ``dy = 0`` there fixes
+        the joints' velocities and accelerations that the collocation leaves to the first node)."""
         m = self.kin.n - 6
         w, parameters = ca.SX.sym("w", 3 * m + m * (DEGREE + 1) + 1), ca.SX.sym("p", 3)
         qa, dqa, ddqa, alpha, T = split(w, [m, m, m, m * (DEGREE + 1), 1])
         alpha = ca.reshape(alpha, m, DEGREE + 1)
         b0, b1, b2 = _basis(k / (self.num_nodes - 1))
         y, dy, ddy = qa - alpha @ b0, dqa - alpha @ b1 / T, ddqa - alpha @ b2 / T**2
-        return ca.Function(f"output_constraints_{k}", [w, parameters], [ddy + self.kd * dy + self.kp * y])
+        if self.output_constraint == "position":
+            rows = ca.vertcat(y, ddy) if k == 0 else y
+        else:
+            rows = ddy + self.kd * dy + self.kp * y
+        return ca.Function(f"output_constraints_{k}", [w, parameters], [rows])
 
     def _boundary_piece(self) -> tuple[ca.Function, list]:
         """The step's ends -> (Function, [(group, size, lower, upper)] in output order)."""
@@ -393,7 +408,9 @@ class AtalanteGaitProblem(GaitNlp):
             outputs.append(expression)
 
         b0, b1, _ = _basis(0.0)
-        add("zero_dynamics_start", ca.vertcat(q0[6:] - alpha @ b0, dq0[6:] - alpha @ b1 / T))
+        start = dq0[6:] - alpha @ b1 / T                   # y = 0 there is every node's output row when imposed
+        add("zero_dynamics_start", start if self.output_constraint == "position"
+            else ca.vertcat(q0[6:] - alpha @ b0, start))
         # guard: the swing sole lands flat, moving down
         add("guard", kin.sole_position[SWING](qN)[2])
         add("guard_flat", kin.flatness(kin.rotation[SWING](qN)))
@@ -765,7 +782,7 @@ def solution_to_gait(problem: AtalanteGaitProblem, solution: AtalanteGaitSolutio
     targets = dict(targets or {})
     if model.subject is not None:
         targets["subject"] = asdict(model.subject)
-    return Gait(
+    gait = Gait(
         robot=model.name, model_file=model.model_file, coordinates=list(model.coordinates),
         actuated=list(model.actuated), relabel=np.array(model.relabel),
         contact={"stance_foot": STANCE, "swing_foot": SWING, "type": "flat_foot"},
@@ -775,6 +792,8 @@ def solution_to_gait(problem: AtalanteGaitProblem, solution: AtalanteGaitSolutio
         trajectory={"t": solution.time, "q": solution.q.T, "dq": solution.dq.T, "ddq": solution.ddq.T,
                     "u": solution.u.T, "contact_force": solution.contact_force.T},
         metrics=metrics, targets=targets)
+    gait.metrics["output_error"] = output_error(gait)
+    return gait
 
 
 def independent_checks(metrics: dict) -> list[str]:

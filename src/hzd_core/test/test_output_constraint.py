@@ -1,0 +1,66 @@
+"""The 3D NLP's two ways of holding the outputs at the nodes: their dynamics (ddy + kd dy + kp y = 0, the outputs
+drift by the transcription's error) or the outputs themselves (y = 0 at every node): the exoskeleton's torque-only
+gait planned both ways, checked by the figures each way promises, and a bad choice refused."""
+
+import copy
+
+import numpy as np
+import pytest
+
+from hzd_core.gait_consistency import GaitConsistencyError, check_self_consistency
+from hzd_core.gait_model_check import check_on_model
+from hzd_core.models.atalante import build_model, load_parameters
+from hzd_core.trajopt import atalante_gait as nlp
+
+
+def exoskeleton(output_constraint: str):
+    parameters = load_parameters()
+    parameters["optimization_bounds"] = {"output_constraint": output_constraint}
+    return build_model(parameters=parameters)
+
+
+def planned_gait(output_constraint: str):
+    problem = nlp.AtalanteGaitProblem(exoskeleton(output_constraint), with_saltation=False)
+    solution = problem.solve(w1=1.0, w2=0.0)
+    assert not nlp.solution_failures(problem, solution)
+    metrics = nlp.atalante_gait_metrics(problem, solution)
+    return nlp.solution_to_gait(problem, solution, weights={"w1": 1.0, "w2": 0.0}, metrics=metrics)
+
+
+@pytest.fixture(scope="module")
+def gaits():
+    return {mode: planned_gait(mode) for mode in ("dynamics", "position")}
+
+
+def test_imposed_outputs_pass_through_every_node(gaits):
+    gait = gaits["position"]
+    figures = {figure.name: figure for figure in check_self_consistency(gait)}
+    assert gait.metrics["output_constraint"] == "position" and "output_gains" not in gait.metrics
+    assert gait.metrics["output_error"] < 1e-9
+    assert figures["output_error"].tolerance <= 1e-6 and "output_dynamics" not in figures
+    assert {figure.name for figure in check_on_model(gait, complete=True)} >= {"collocation", "dynamics_residual",
+                                                                               "periodicity", "output_start"}
+
+
+def test_output_dynamics_leave_the_transcriptions_drift(gaits):
+    gait = gaits["dynamics"]
+    figures = {figure.name: figure for figure in check_self_consistency(gait)}
+    # 1.0e-2 rad on this 11-node gait, within the family's tolerance
+    assert gait.metrics["output_gains"] == {"kp": nlp.DEFAULT_GAINS[0], "kd": nlp.DEFAULT_GAINS[1]}
+    assert 1e-3 < gait.metrics["output_error"] < figures["output_error"].tolerance
+    assert figures["output_dynamics"].value < 1e-6
+    assert {figure.name for figure in check_on_model(gait, complete=True)} >= {"output_dynamics", "collocation"}
+
+
+def test_an_edited_coefficient_fails_the_imposed_outputs(gaits):
+    edited = copy.deepcopy(gaits["position"])
+    alpha = np.array(edited.alpha, dtype=float)
+    alpha[3, 4] += 1e-4
+    edited.alpha = alpha
+    with pytest.raises(GaitConsistencyError, match="output_error"):
+        check_self_consistency(edited)
+
+
+def test_an_unknown_way_is_refused():
+    with pytest.raises(ValueError, match="output_constraint must be one of"):
+        nlp.AtalanteGaitProblem(exoskeleton("sideways"), with_saltation=False)
