@@ -15,8 +15,6 @@
   <exec_depend>hzd_interfaces</exec_depend>
   <!-- hzd_planner.conversions: hzd_interfaces/Gait -> hzd_core Gait for controller/gait -->
   <exec_depend>hzd_planner</exec_depend>
-  <!-- hardware:=amber_udp (the default) is amber_driver's plugin (hzd_hardware entry point), run in this process -->
-  <exec_depend>amber_driver</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
@@ -27,6 +25,9 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
 
+  <!-- the tests drive AMBER-3M's simulated board; the node itself loads hardware by name (hzd_hardware entry
+       points: the gait's robot's own plugin unless hardware:= names one), from whichever driver is installed -->
+  <test_depend>amber_driver</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-yaml</test_depend>

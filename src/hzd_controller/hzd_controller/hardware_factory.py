@@ -15,13 +15,28 @@ from hzd_core.hardware import HardwareSettings, create_hardware
 from hzd_core.models.robot_file import LoadedRobot, check_planned_on, load_robot_file
 
 
+def hardware_for(kind: str, gait: Gait) -> str:
+    """The hardware plugin to drive ``gait``'s robot with: ``kind``, or when it is empty the robot's own (its
+    registry descriptor's), so that no driver package is the controller's default. ValueError when the robot
+    has none (a simulation-only robot) and none was given."""
+    if kind:
+        return kind
+    own = robots.robot(gait.robot).hardware
+    if not own:
+        raise ValueError(f"robot {gait.robot!r} has no hardware plugin of its own (a simulation-only robot); give "
+                         "hardware:= one of the installed plugins, or walk its gaits with hzd-evaluate")
+    return own
+
+
 def make_hardware(kind: str, gait: Gait, *, board_host: str, board_port: int, local_port: int,
                   state_timeout: float | None = None, model_file: str | None = None):
-    """The robot to drive: the hardware registered as ``kind`` (entry-point group ``hzd_hardware``).
+    """The robot to drive: the hardware registered as ``kind`` (entry-point group ``hzd_hardware``; empty: the
+    gait's robot's own, :func:`hardware_for`).
     ``state_timeout``: the driver's stale-state limit (give the controller's own, so that driver and
     controller agree on when a state is too old to drive from); ``model_file``: the controller's robot
     model (AMBER's transmission and limits), default the gait's. ValueError naming the hardware and the
     gait's robot when the plugin cannot read that robot's model (a gait for another robot)."""
+    kind = hardware_for(kind, gait)
     settings = HardwareSettings(peer_host=board_host, peer_port=board_port, local_port=local_port,
                                 state_timeout=state_timeout, model_file=model_file, gait=gait)
     try:

@@ -43,7 +43,7 @@ Services
   ``controller/reset``    std_srvs/Trigger: leave the damping mode, restart from the measured pose
 
 Parameters: gait_file (required), robot_file (a robot description file over a URDF, docs/robots.md;
-empty: a packaged robot), hardware ("amber_udp" | "atalante_udp" | "steady"; for the
+empty: a packaged robot), hardware ("amber_udp" | "atalante_udp" | "steady"; empty: the gait's robot's own; for the
 exoskeleton, board_host/board_port name the motor-driver bridge, and its gaits want stiffer gains,
 e.g. kp 1000, kd 30), board_host, board_port,
 local_port, period, busy_wait (s spun before each deadline), state_wait (s a tick waits for a late
@@ -88,6 +88,7 @@ from std_srvs.srv import Trigger
 from hzd_controller.exact_gaits import ExactSpeedGaits
 from hzd_controller.hardware_factory import (
     controller_model_file,
+    hardware_for,
     load_robot,
     make_hardware,
     robot_description,
@@ -237,6 +238,8 @@ class ControllerNode(ManagedNode):
             **robot_settings(gait),
         )
         self.robot, self._gait = gait.robot, gait
+        self.hardware_kind = hardware_for(p["hardware"], gait)
+        self.hardware_id = f"{self.hardware_kind}@{p['board_host']}:{p['board_port']}"
         if self._view is None:                       # the robot cannot change: gait_file is read-only
             urdf, base_link = robot_description(gait, str(self.robot_model_file))
             self._view = RobotView(self, urdf, gait.coordinates, base_link=base_link,
@@ -248,7 +251,7 @@ class ControllerNode(ManagedNode):
         # The loop, the controller and the hardware interface run in a process of their own (see
         # hzd_controller.loop_process): nothing this process does with the GIL can delay a tick.
         return ControlProcess(LoopSpec(
-            gait=gait, config=config, hardware=p["hardware"],
+            gait=gait, config=config, hardware=self.hardware_kind,
             hardware_options={"board_host": p["board_host"], "board_port": p["board_port"],
                               "local_port": p["local_port"], "model_file": str(self.robot_model_file)},
             period=p["period"], busy_wait=p["busy_wait"], state_wait=p["state_wait"],

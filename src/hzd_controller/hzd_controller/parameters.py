@@ -24,7 +24,9 @@ PARAMETERS = (
                   "the gait walks: loaded, checked against Pinocchio and registered before the gait is read; its "
                   "derived parameter file is the robot model. Gaits planned before the robot file or its URDF "
                   "changed are refused. Empty: a packaged robot; not with robot_model"),
-    ParameterSpec("hardware", "amber_udp", "hardware interface", choices=hardware_names()),
+    ParameterSpec("hardware", "", "hardware interface (entry-point group hzd_hardware); empty: the gait's robot's "
+                  "own (its registry descriptor's: amber_udp for the planar bipeds, atalante_udp for the exoskeleton)",
+                  choices=("", *hardware_names())),
     ParameterSpec("board_host", "127.0.0.1", "address of the motor board (AMBER) or motor-driver bridge (Atalante)"),
     ParameterSpec("board_port", 25000, "UDP port of the board or bridge", low=1, high=65535),
     ParameterSpec("local_port", 25001, "UDP port the STATE packets come to (0: any free port)", low=0, high=65535),
