@@ -91,20 +91,8 @@ def warm_start(problem, subject, w1: float, w2: float, targets: dict, path=None)
 
     ``subject``: a HumanSubject or None; ``targets``: ``problem.default_targets(...)`` as a dict.
     """
-    try:
-        library = load_library(path)
-    except LibraryError as error:
-        # a missing or damaged file is worth a warning (the solve takes minutes instead of seconds); off is not
-        log.log(logging.INFO if isinstance(error, shared.LibraryOff) else logging.WARNING,
-                "Atalante gait library not used, solving cold: %s", error)
-        return None, str(error)
-    mapping = None if subject is None else subject.as_mapping()
-    entry, distance = library.nearest(problem, mapping, w1, w2, targets)
-    if entry is None:
-        log.info("Atalante gait library not used, solving cold: %s", distance)
-        return None, f"gait library: {distance}"
-    guess, multipliers = _entry_guess(problem, entry)
-    return WarmStart(guess, multipliers, entry, distance), f"library entry {entry.label(EMPTY)}"
+    return shared.nearest_start(lambda: load_library(path), problem, None if subject is None else subject.as_mapping(),
+                                w1, w2, targets, what="Atalante gait library", log=log, without_wearer=EMPTY)
 
 
 # ---------------------------------------------------------------------- build
@@ -151,7 +139,7 @@ def build_library(out, *, subjects=None, weights=DEFAULT_WEIGHTS, time_limit: fl
                 entry, distance = _nearest_any_wearer(candidates, problem, w1, w2, targets)
             solution, source = None, "cold"
             if entry is not None:
-                guess, multipliers = _entry_guess(problem, entry)
+                guess, multipliers = shared.entry_guess(problem, entry)
                 solution = problem.solve(w1=w1, w2=w2, guess=guess, multipliers=multipliers, from_neighbour=True,
                                          time_limit=time_limit)
                 source = f"from {entry.label(EMPTY)} (distance {distance:.2f})"
@@ -167,11 +155,7 @@ def build_library(out, *, subjects=None, weights=DEFAULT_WEIGHTS, time_limit: fl
             if failures:
                 print(f"SKIPPED {label}: {'; '.join(failures)}", flush=True)
                 continue
-            library.entries.append(LibraryEntry(
-                kind=kind, subject=mapping, w1=float(w1), w2=float(w2), targets=targets,
-                objective=float(solution.objective), iterations=int(solution.iterations),
-                x=solution.variables.copy(), lam_x=solution.multipliers[0].copy(),
-                lam_g=solution.multipliers[1].copy()))
+            library.entries.append(shared.solved_entry(problem, mapping, w1, w2, targets, solution))
             if verbose:
                 print(f"{label}: {solution.iterations} it, {solution.wall_time:.1f} s, objective "
                       f"{solution.objective:.10g}, {source}; {time.perf_counter() - start:.0f} s so far", flush=True)
@@ -192,12 +176,6 @@ def _nearest_any_wearer(library, problem, w1, w2, targets):
             if distance < best_distance:
                 best, best_distance = entry, distance
     return best, best_distance
-
-
-def _entry_guess(problem, entry):
-    guess = np.clip(entry.x, problem.lbx, problem.ubx)
-    problem.fill_lifted(guess)          # the impulse of the (float32-rounded) trajectory
-    return guess, (entry.lam_x.copy(), entry.lam_g.copy())
 
 
 def main(argv=None) -> int:

@@ -17,6 +17,7 @@ import numpy as np
 
 from hzd_core.plan_result import PlanResult, checked_result, guess_from_nodes, request_targets
 from hzd_core.trajopt import atalante_gait as nlp
+from hzd_core.trajopt import atalante_library
 
 DEFAULT_NUM_NODES = 2 * nlp.DEFAULT_INTERVALS + 1
 SUBJECT_KEYS = ("height", "mass", "thigh_length", "shank_length")
@@ -76,8 +77,9 @@ def plan_atalante(request, progress=None) -> PlanResult:
     subject = subject_from_request(request.subject)
     num_intervals = ((request.num_nodes or DEFAULT_NUM_NODES) - 1) // 2
     problem = nlp.atalante_gait_problem(subject, num_intervals=num_intervals, with_saltation=request.w2 > 0)
-    return plan_on(problem, request, progress, start,
-                   lambda solve: solve_from_library(problem, subject, request.time_limit, solve))
+    return plan_on(problem, request, progress, start, lambda solve: solve_from_library(
+        problem, request.time_limit, solve,
+        lambda w1, w2, targets: atalante_library.warm_start(problem, subject, w1, w2, targets)))
 
 
 def plan_on(problem, request, progress, start: float, solve_without_guess, metrics_extra=None) -> PlanResult:
@@ -100,14 +102,13 @@ def plan_on(problem, request, progress, start: float, solve_without_guess, metri
         problem, solution, weights={"w1": request.w1, "w2": request.w2}, metrics=metrics, targets=targets), wall)
 
 
-def solve_from_library(problem, subject, time_limit: float, solve: dict):
-    """(solution, where it started): from the library's nearest entry, else (none fits, or that solve
-    fails a check) cold from the torque-only gait."""
-    from hzd_core.trajopt import atalante_library
-
+def solve_from_library(problem, time_limit: float, solve: dict, find_start, robot_label: str = "Atalante"):
+    """(solution, where it started): from ``find_start(w1, w2, targets) -> (WarmStart or None, where or why
+    not)``, a library's nearest entry, else (none fits, or that solve fails a check) cold from the torque-only
+    gait."""
     targets = dict(zip(("step_duration", "step_length", "speed"), problem.default_targets(
         step_duration=solve["step_duration"], step_length=solve["step_length"], speed=solve["speed"]), strict=True))
-    warm, source = atalante_library.warm_start(problem, subject, solve["w1"], solve["w2"], targets)
+    warm, source = find_start(solve["w1"], solve["w2"], targets)
     if warm is None:
         return problem.solve(time_limit=time_limit, **solve), f"torque-only gait (cold; {source})"
     solution = problem.solve(guess=warm.guess, multipliers=warm.multipliers, from_neighbour=True,
@@ -115,7 +116,7 @@ def solve_from_library(problem, subject, time_limit: float, solve: dict):
     failures = nlp.solution_failures(problem, solution)
     if not failures:
         return solution, source
-    log.warning("Atalante gait from the %s did not pass (%s); solving it cold", source, "; ".join(failures))
+    log.warning("%s gait from the %s did not pass (%s); solving it cold", robot_label, source, "; ".join(failures))
     warm_wall = solution.wall_time
     solution = problem.solve(time_limit=max(time_limit - warm_wall, 1e-3), **solve)
     solution.wall_time += warm_wall

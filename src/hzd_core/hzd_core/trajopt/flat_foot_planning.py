@@ -4,8 +4,10 @@
     load_robot_file("talos_legs.robot.yaml")
     plan_gait(PlanRequest(robot="talos_legs", w1=1.0, w2=1.0))
 
-Cold (no gait library yet): the torque-only gait from a kinematic stepping guess, then the requested weights
-warm-started from it, through the balanced gait for saltation-heavy weightings. The same success rule as every
+From the nearest entry of the robot's gait library when one was built for its model as it reads now
+(:mod:`hzd_core.trajopt.flat_foot_library`); cold when none fits, there is none, or that solve fails a check: the
+torque-only gait from a kinematic stepping guess, then the requested weights warm-started from it, through the
+balanced gait for saltation-heavy weightings. ``metrics.initial_point`` says which. The same success rule as every
 robot's: IPOPT converged AND every constraint, bound and independent check passes. The gait's
 ``metrics.robot_file`` records the robot file and URDF it was planned on (by SHA-256), which the controller
 checks.
@@ -14,16 +16,16 @@ checks.
 from __future__ import annotations
 
 import time
-from functools import lru_cache
-from pathlib import Path
 
 from hzd_core import robots
 from hzd_core.models.flat_foot_robot import flat_foot_model
 from hzd_core.plan_result import PlanResult
 from hzd_core.trajopt import atalante_gait as nlp
-from hzd_core.trajopt.atalante_planning import DEFAULT_NUM_NODES, plan_on, target_problems
+from hzd_core.trajopt import flat_foot_library
+from hzd_core.trajopt.atalante_planning import plan_on, solve_from_library, target_problems
+from hzd_core.trajopt.flat_foot_library import DEFAULT_NUM_NODES, gait_problem
 
-__all__ = ["DEFAULT_NUM_NODES", "plan", "request_problems", "warm_up"]
+__all__ = ["DEFAULT_NUM_NODES", "gait_problem", "plan", "request_problems", "warm_up"]
 
 
 def request_problems(request) -> list[str]:
@@ -41,31 +43,17 @@ def plan(request, progress=None) -> PlanResult:
     problem = gait_problem(request.robot, ((request.num_nodes or DEFAULT_NUM_NODES) - 1) // 2, request.w2 > 0)
     source = problem.model.parameters["robot_file"]
     planned_on = {"robot_file": {key: source[key] for key in ("file", "sha256", "urdf", "urdf_sha256")}}
-    return plan_on(problem, request, progress, start,
-                   lambda solve: (problem.solve(time_limit=request.time_limit, **solve),
-                                  "torque-only gait (cold: no gait library)"),
-                   metrics_extra=planned_on)
+    robot = request.robot
+    return plan_on(problem, request, progress, start, lambda solve: solve_from_library(
+        problem, request.time_limit, solve,
+        lambda w1, w2, targets: flat_foot_library.warm_start(problem, robot, w1, w2, targets), robot_label=robot),
+        metrics_extra=planned_on)
 
 
 def warm_up(robot: str) -> str:
     """Build the torque-only NLP of ``robot`` (the cold solve's first stage)."""
     problem = gait_problem(robot, (DEFAULT_NUM_NODES - 1) // 2, False)
     return f"the torque-only NLP of {robot} ({problem.build_time:.1f} s)"
-
-
-def gait_problem(robot: str, num_intervals: int, with_saltation: bool) -> nlp.AtalanteGaitProblem:
-    """The robot's NLP, built once per parameter file content and size."""
-    model_file = Path(robots.robot(robot).model_file)
-    return _problem(str(model_file), model_file.read_text(), num_intervals, with_saltation)
-
-
-@lru_cache(maxsize=4)
-def _problem(model_file: str, text: str, num_intervals: int, with_saltation: bool) -> nlp.AtalanteGaitProblem:
-    model = flat_foot_model(model_file)
-    if not with_saltation:
-        return nlp.AtalanteGaitProblem(model, num_intervals=num_intervals, with_saltation=False)
-    return nlp.AtalanteGaitProblem(model, num_intervals=num_intervals,
-                                   torque_factory=lambda: _problem(model_file, text, num_intervals, False))
 
 
 def _model(robot: str):

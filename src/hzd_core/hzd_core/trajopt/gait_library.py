@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import io
 import json
+import logging
 import math
 import os
 import zipfile
@@ -60,6 +61,10 @@ class LibraryError(ValueError):
 
 class LibraryOff(LibraryError):
     """The library is switched off (its environment variable says ``off``): nothing to warn about."""
+
+
+class LibraryMissing(LibraryError):
+    """There is no library file (for a robot whose library is optional: nothing to warn about)."""
 
 
 @dataclass(frozen=True)
@@ -155,6 +160,8 @@ class GaitLibrary:
         path = Path(path)
         try:
             size = path.stat().st_size
+        except FileNotFoundError as error:
+            raise LibraryMissing(f"gait library {path} cannot be read: {error.strerror or error}") from None
         except OSError as error:
             raise LibraryError(f"gait library {path} cannot be read: {error.strerror or error}") from None
         if size > MAX_FILE_BYTES:
@@ -403,3 +410,41 @@ def load_library(path) -> GaitLibrary:
             del _loaded[stale]
         _loaded[key] = library
     return library
+
+
+# ---------------------------------------------------------------------- warm starts
+def entry_guess(problem, entry: LibraryEntry) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """``(guess, multipliers)``: the entry inside ``problem``'s bounds, its lifted variables refilled from the
+    (float32-rounded) trajectory."""
+    guess = np.clip(entry.x, problem.lbx, problem.ubx)
+    problem.fill_lifted(guess)
+    return guess, (entry.lam_x.copy(), entry.lam_g.copy())
+
+
+def nearest_start(load, problem, subject: dict | None, w1: float, w2: float, targets: dict, *, what: str,
+                  log: logging.Logger, without_wearer: str | None = None,
+                  quiet=(LibraryOff,)) -> tuple[WarmStart | None, str]:
+    """The nearest entry of the library ``load()`` reads as a WarmStart of ``problem``, or ``(None, why not)``.
+
+    ``what`` names the library in ``log`` (the robot module's logger); a LibraryError of a ``quiet`` class is
+    logged at INFO (nothing to fix), any other at WARNING (the solve takes far longer than it would)."""
+    try:
+        library = load()
+    except LibraryError as error:
+        log.log(logging.INFO if isinstance(error, quiet) else logging.WARNING,
+                "%s not used, solving cold: %s", what, error)
+        return None, str(error)
+    entry, distance = library.nearest(problem, subject, w1, w2, targets)
+    if entry is None:
+        log.info("%s not used, solving cold: %s", what, distance)
+        return None, f"gait library: {distance}"
+    guess, multipliers = entry_guess(problem, entry)
+    return WarmStart(guess, multipliers, entry, distance), f"library entry {entry.label(without_wearer)}"
+
+
+def solved_entry(problem, subject: dict | None, w1: float, w2: float, targets: dict, solution) -> LibraryEntry:
+    """The library entry of a solved (and checked) gait of ``problem``."""
+    return LibraryEntry(kind=problem_kind(problem), subject=subject, w1=float(w1), w2=float(w2), targets=targets,
+                        objective=float(solution.objective), iterations=int(solution.iterations),
+                        x=solution.variables.copy(), lam_x=solution.multipliers[0].copy(),
+                        lam_g=solution.multipliers[1].copy())
