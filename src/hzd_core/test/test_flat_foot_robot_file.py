@@ -171,6 +171,13 @@ BAD_FILES = {
     "sole length a word": (_setting("sole.length", "long"), {}, "sole.length: expected a finite number"),
     "blend of a whole step": (_setting("controller.blend_fraction", 1.0), {}, "controller.blend_fraction: must be "
                               "below 1"),
+    "upper body locked askew": (_setting("locked", {"waist_yaw": 0.8}), {},
+                                "the base .* is not its own mirror image: its COM is 0.0082 m to the side"),
+    "one knee's range overridden": (_setting("limits", {"r_knee_pitch": {"position": [0.0, 2.5]}}), {},
+                                    r"limits: the legs' joint ranges .* are not mirror images \(by 0.3 rad\)"),
+    "default step outside its range": (_setting("optimization_bounds", {"step_length": [0.2, 0.25]}), {},
+                                       "optimization_bounds.default_step_length: 0.1536 is outside its range"),
+    "gravity too large for a float": (_setting("gravity", 10 ** 400), {}, "gravity: expected a finite number"),
 }
 
 

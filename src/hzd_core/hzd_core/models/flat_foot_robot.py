@@ -42,7 +42,7 @@ def flat_foot_model(model_file: str) -> AtalanteModel:
 @lru_cache(maxsize=8)
 def _model(model_file: str, text: str) -> AtalanteModel:
     parameters = yaml.safe_load(text)
-    actuators = {joint: _actuator(joint, spec) for joint, spec in parameters["actuators"].items()}
+    actuators = {joint: actuator(joint, spec) for joint, spec in parameters["actuators"].items()}
     sole = sole_geometry(parameters)
     bodies, parent = base_chain()
     bodies.append(_body(parameters["bodies"][0], parent, "yaw", AXES["z"], None))
@@ -67,7 +67,7 @@ def _body(spec: dict, parent: str, joint: str, axis, limits) -> Body:
                 limits=None if limits is None else tuple(limits))
 
 
-def _actuator(joint: str, spec: dict) -> Actuator:
+def actuator(joint: str, spec: dict) -> Actuator:
     """A joint's actuator: the URDF's limits; gear ratio and rotor inertia from the robot file's transmission.
     The current limit is the torque limit at one N m per A (no motor model: the simulated robot takes torques)."""
     gear = float(spec["gear_ratio"])

@@ -29,8 +29,15 @@ import yaml
 from hzd_core import robots
 from hzd_core.models.atalante import JOINT_AXES
 from hzd_core.models.atalante_symbolic import AtalanteSymbolic
-from hzd_core.models.flat_foot_robot import flat_foot_model
-from hzd_core.models.flat_foot_urdf import LEGS, FlatFootLegs, FlatFootUrdf, UrdfError, read_flat_foot_urdf
+from hzd_core.models.flat_foot_robot import actuator, flat_foot_model
+from hzd_core.models.flat_foot_urdf import (
+    LEGS,
+    FlatFootLegs,
+    FlatFootUrdf,
+    UrdfError,
+    limits_asymmetry,
+    read_flat_foot_urdf,
+)
 from hzd_core.models.robot_file_common import (
     Keys,
     RobotFileError,
@@ -43,7 +50,6 @@ from hzd_core.models.robot_file_common import (
     source_record,
     urdf_bytes,
     urdf_path,
-    write_model_file,
 )
 from hzd_core.models.urdf_gait_check import floating_model, verify_flat_foot_gait
 from hzd_core.plan_result import OUTPUT_CONSTRAINTS
@@ -103,10 +109,6 @@ def read_flat_foot_robot_file(path) -> FlatFootRobotFile:
     return FlatFootRobotFile(path=path, sha256=source["sha256"], urdf_path=urdf_file,
                              urdf_sha256=source["urdf_sha256"], name=name, label=str(data.get("label") or name),
                              parameters=parameters, urdf=urdf)
-
-
-def write_flat_foot_model(robot_file: FlatFootRobotFile, directory=None) -> Path:
-    return write_model_file(robot_file, directory)
 
 
 def descriptor(robot_file: FlatFootRobotFile, model_file: Path) -> Robot:
@@ -173,7 +175,7 @@ def _parameters(keys: Keys, data: dict, name: str, urdf: FlatFootUrdf, source: d
                                                         data.get("friction_coefficient", DEFAULT_FRICTION),
                                                         positive=True)},
         "optimization_bounds": _bounds(keys, data.get("optimization_bounds") or {}, default_bounds(lengths, sole)),
-        "mirror_asymmetry": urdf.asymmetry, "total_mass": urdf.total_mass,
+        "mirror_asymmetry": urdf.asymmetry, "total_mass": urdf.total_mass,  # ranges: checked in _actuators
         "robot_file": source,
     }
     if data.get("controller"):
@@ -183,6 +185,14 @@ def _parameters(keys: Keys, data: dict, name: str, urdf: FlatFootUrdf, source: d
 
 def _bounds(keys: Keys, given: dict, defaults: dict) -> dict:
     bounds = merged(keys, "optimization_bounds", given, defaults)
+    length, duration = bounds["default_step_length"], bounds["default_step_duration"]
+    for key, value, (low, high) in (("default_step_length", length, bounds["step_length"]),
+                                    ("default_step_duration", duration, bounds["step_time"]),
+                                    ("default speed (default_step_length / default_step_duration)", length / duration,
+                                     bounds["speed"])):
+        if not low <= value <= high:
+            raise keys.error(f"optimization_bounds.{key}", f"{value:g} is outside its range [{low:g}, {high:g}] (a "
+                             "request without targets plans the default step)")
     if bounds["output_constraint"] not in OUTPUT_CONSTRAINTS:
         raise keys.error("optimization_bounds.output_constraint", f"{bounds['output_constraint']!r} is not one of "
                          f"{', '.join(OUTPUT_CONSTRAINTS)}")
@@ -222,6 +232,11 @@ def _actuators(keys: Keys, data: dict, urdf: FlatFootUrdf) -> dict:
             if not np.isfinite(limits[key]) or limits[key] <= 0:
                 raise keys.error(f"limits.{joint}", f"the URDF gives joint {joint!r} no {key} limit; give one here")
         actuators[coordinate] = {**limits, "gear_ratio": gear, "rotor_inertia": rotor}
+    asymmetry = limits_asymmetry({coordinate: spec["position"] for coordinate, spec in actuators.items()})
+    if asymmetry > 1e-6:
+        raise keys.error("limits", f"the legs' joint ranges (the URDF's, with this file's overrides) are not mirror "
+                         f"images (by {asymmetry:.3g} rad); the gait swaps the legs every step: give both legs' "
+                         "joints mirrored ranges")
     return actuators
 
 
@@ -294,7 +309,7 @@ def verify_gait(robot_file: FlatFootRobotFile, gait) -> dict:
     parameters = robot_file.parameters
     source = parameters["robot_file"]
     forward = parameters["geometry"]["sole"]["centre_forward"] - robot_file.urdf.sole_origin[0]
-    armature = {source["joints"][joint]: spec["gear_ratio"] ** 2 * spec["rotor_inertia"]
+    armature = {source["joints"][joint]: actuator(joint, spec).armature
                 for joint, spec in parameters["actuators"].items()}
     soles = {f"{leg}_sole": (frame, (forward, 0.0, 0.0)) for leg, frame in source["sole_frames"].items()}
     return verify_flat_foot_gait(gait, robot_file.urdf_path, joints=source["joints"], locked=source["locked"],

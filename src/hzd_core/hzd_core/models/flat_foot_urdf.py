@@ -261,21 +261,33 @@ def _segment_lengths(model: pin.Model, chain: list, sole_origin: list) -> dict:
 
 # ---------------------------------------------------------------------- mirror symmetry
 def mirror_asymmetry(bodies: list, limits: dict, sole_origin: dict) -> dict:
-    """How far the left leg is from the right leg's mirror image (y -> -y): the largest mass difference (relative
-    to the leg's mass), inertia difference (relative to the leg's largest entry), COM and joint-origin differences
-    (m), the base COM's lateral offset (m) and the largest difference of mirrored position limits (rad)."""
-    worst = {"mass": 0.0, "com": 0.0, "inertia": 0.0, "origin": 0.0, "limits": 0.0}
+    """How far the robot is from its own mirror image (y -> -y), which the gait's relabelling assumes: the left
+    leg's largest mass difference (relative to the leg's mass), inertia difference (relative to the leg's largest
+    entry), COM and joint-origin differences (m) from the right leg's mirror image; the base's COM lateral offset
+    (m) and products of inertia Ixy, Iyz (relative to its largest entry); the largest difference of mirrored
+    position limits (rad)."""
+    worst = {"mass": 0.0, "com": 0.0, "inertia": 0.0, "origin": 0.0}
     for _, differences in _body_differences(bodies):
         worst = {key: max(value, differences.get(key, 0.0)) for key, value in worst.items()}
     worst["origin"] = max(worst["origin"], _difference(sole_origin["right"], MIRRORED @ sole_origin["left"]))
-    for coordinate, right in limits.items():
+    worst["limits"] = limits_asymmetry({coordinate: spec["position"] for coordinate, spec in limits.items()})
+    base = next(body for body in bodies if body["name"] == "pelvis")
+    inertia = np.asarray(base["inertia"], dtype=float)
+    worst["base_com_lateral"] = abs(base["com"][1])
+    worst["base_inertia"] = max(abs(inertia[0, 1]), abs(inertia[1, 2])) / max(np.abs(inertia).max(), 1e-12)
+    return {key: float(value) for key, value in worst.items()}
+
+
+def limits_asymmetry(ranges: dict) -> float:
+    """The largest difference (rad) between a right-leg joint's range and its left twin's mirrored range."""
+    worst = 0.0
+    for coordinate, right in ranges.items():
         if coordinate.startswith("right_"):
             joint_type = coordinate.split("_", 1)[1]
-            low, high = limits[f"left_{joint_type}"]["position"]
+            low, high = ranges[f"left_{joint_type}"]
             mirrored = (-high, -low) if joint_type in MIRRORED_JOINT_TYPES else (low, high)
-            worst["limits"] = max(worst["limits"], _difference(right["position"], mirrored))
-    worst["base_com_lateral"] = abs(next(body for body in bodies if body["name"] == "pelvis")["com"][1])
-    return {key: float(value) for key, value in worst.items()}
+            worst = max(worst, _difference(right, mirrored))
+    return float(worst)
 
 
 def _body_differences(bodies: list) -> list[tuple[dict, dict]]:
@@ -299,6 +311,8 @@ def _body_differences(bodies: list) -> list[tuple[dict, dict]]:
 
 
 def _checked_mirror(bodies: list, limits: dict, sole_origin: dict, joints: dict) -> dict:
+    """:func:`mirror_asymmetry`, refused beyond MIRROR_TOLERANCE (the joint ranges are checked on the robot file's
+    final ranges, :mod:`hzd_core.models.flat_foot_robot_file`)."""
     asymmetry = mirror_asymmetry(bodies, limits, sole_origin)
     for key, tolerance in MIRROR_TOLERANCE.items():
         if asymmetry[key] > tolerance:
@@ -307,9 +321,13 @@ def _checked_mirror(bodies: list, limits: dict, sole_origin: dict, joints: dict)
             raise UrdfError(f"the left leg is not the right leg's mirror image: {key} differs by "
                             f"{asymmetry[key]:.3g} (at most {tolerance:g}) at {where}; the gait swaps the legs every "
                             "step")
-    if asymmetry["limits"] > 1e-6:
-        raise UrdfError(f"the legs' joint ranges are not mirror images (by {asymmetry['limits']:.3g} rad); give "
-                        "equal ranges in the robot file's limits")
+    for key, tolerance, what in (("base_com_lateral", MIRROR_TOLERANCE["com"], "its COM is {:.3g} m to the side"),
+                                 ("base_inertia", MIRROR_TOLERANCE["inertia"],
+                                  "its products of inertia Ixy, Iyz are {:.3g} of its largest entry")):
+        if asymmetry[key] > tolerance:
+            raise UrdfError(f"the base (with the locked joints, at their angles) is not its own mirror image: "
+                            f"{what.format(asymmetry[key])} (at most {tolerance:g}); the gait swaps the legs every "
+                            "step, so lock the upper body in a symmetric posture")
     return asymmetry
 
 

@@ -38,8 +38,12 @@ class Keys:
         return RobotFileError(f"{self.path}: {key}: {message}")
 
     def number(self, key: str, value, *, positive: bool = False, non_negative: bool = False) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise self.error(key, f"expected a finite number, got {value!r}")
+        try:
+            finite = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
+        except OverflowError:            # an integer too large for a float
+            finite = False
+        if not finite:
+            raise self.error(key, f"expected a finite number, got {str(value)[:40]!r}")
         if (positive and value <= 0) or (non_negative and value < 0):
             raise self.error(key, f"must be {'positive' if positive else '>= 0'}, got {value!r}")
         return float(value)
@@ -60,7 +64,7 @@ class Keys:
     def mapping(self, key: str, value, known) -> dict:
         if not isinstance(value, dict):
             raise self.error(key, f"expected a mapping, got {value!r}")
-        unknown = sorted(set(value) - set(known))
+        unknown = sorted(set(value) - set(known), key=str)
         if unknown:
             raise self.error(f"{key}.{unknown[0]}", f"unknown key (known: {', '.join(known)})")
         return value
@@ -179,7 +183,7 @@ def check_keys(path: Path, data: dict, required, optional) -> None:
     missing = [key for key in required if key not in data]
     if missing:
         raise RobotFileError(f"{path}: missing key {missing[0]!r} (a robot file needs {', '.join(required)})")
-    unknown = sorted(set(data) - set(required) - set(optional))
+    unknown = sorted(set(data) - set(required) - set(optional), key=str)
     if unknown:
         raise RobotFileError(f"{path}: unknown key {unknown[0]!r} (known: {', '.join((*required, *optional))})")
 

@@ -184,7 +184,8 @@ class AtalanteGaitProblem(GaitNlp):
         built when the cold continuation first needs it; None: built here then. ``stance_gains`` ``(kp, kd)``: the
         stance sole's acceleration row becomes ``a + kd v + kp e = 0`` (``e`` its pose error from where it stands,
         ``v`` its velocity), which holds the sole at the position level against the transcription's drift; None:
-        the model's ``optimization_bounds.stance_gains``, else ``a = 0``."""
+        ``a = 0`` (an option for experiments: a robot file does not set it; a ``torque_factory`` builds its own
+        NLP, so give it the same gains)."""
         if schatten_p < 1:
             raise ValueError(f"schatten_p must be a positive integer, got {schatten_p}")
         start = time.perf_counter()
@@ -198,7 +199,6 @@ class AtalanteGaitProblem(GaitNlp):
         self.num_nodes = 2 * self.num_intervals + 1
         self.schatten_p = int(schatten_p)
         self.kp, self.kd = (float(g) for g in gains)
-        stance_gains = self.bounds.get("stance_gains") if stance_gains is None else stance_gains
         self.output_constraint = str(self.bounds.get("output_constraint", "dynamics"))
         if self.output_constraint not in OUTPUT_CONSTRAINTS:
             raise ValueError(f"output_constraint must be one of {OUTPUT_CONSTRAINTS}, got {self.output_constraint!r}")
