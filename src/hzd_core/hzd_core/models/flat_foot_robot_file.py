@@ -24,7 +24,6 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-import yaml
 
 from hzd_core import robots
 from hzd_core.models.atalante import JOINT_AXES
@@ -40,6 +39,7 @@ from hzd_core.models.flat_foot_urdf import (
 )
 from hzd_core.models.robot_file_common import (
     Keys,
+    ReadRobotFile,
     RobotFileError,
     check_keys,
     checked_dynamics,
@@ -66,20 +66,11 @@ DEFAULT_SOLE_THICKNESS = 0.02
 
 
 @dataclass(frozen=True)
-class FlatFootRobotFile:
-    """A validated flat-foot robot file and what was derived from its URDF."""
+class FlatFootRobotFile(ReadRobotFile):
+    """A validated flat-foot robot file and what was derived from its URDF (``parameters``: the derived parameter
+    file of :mod:`hzd_core.models.flat_foot_robot`)."""
 
-    path: Path
-    sha256: str
-    urdf_path: Path
-    urdf_sha256: str
-    name: str
-    label: str
-    parameters: dict                   # the derived parameter file (:mod:`hzd_core.models.flat_foot_robot`)
     urdf: FlatFootUrdf
-
-    def model_text(self) -> str:
-        return yaml.safe_dump(self.parameters, sort_keys=False)
 
 
 def is_flat_foot(data: dict) -> bool:

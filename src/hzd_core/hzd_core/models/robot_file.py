@@ -37,6 +37,7 @@ from hzd_core.models.packaged import planar_biped
 from hzd_core.models.planar_urdf import Leg, PlanarUrdf, PlaneFrame, UrdfError, dynamics_difference, read_planar_urdf
 from hzd_core.models.robot_file_common import (
     Keys,
+    ReadRobotFile,
     RobotFileError,
     check_keys,
     check_planned_on,
@@ -72,21 +73,12 @@ DYNAMICS_STATES = 8
 
 
 @dataclass(frozen=True)
-class RobotFile:
-    """A validated robot file and what was derived from its URDF."""
+class RobotFile(ReadRobotFile):
+    """A validated planar robot file and what was derived from its URDF (``parameters``: the planar model's parameter
+    file, amber3m.yaml's schema)."""
 
-    path: Path
-    sha256: str
-    urdf_path: Path
-    urdf_sha256: str
-    name: str
-    label: str
-    parameters: dict                   # the planar model's parameter file (amber3m.yaml's schema)
     urdf: PlanarUrdf
     joints: dict                       # model coordinate -> URDF joint
-
-    def model_text(self) -> str:
-        return yaml.safe_dump(self.parameters, sort_keys=False)
 
 
 def read_robot_file(path) -> RobotFile:

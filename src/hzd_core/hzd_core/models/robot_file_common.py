@@ -12,6 +12,7 @@ import hashlib
 import math
 import os
 import re
+from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
@@ -26,6 +27,23 @@ NAME_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_-]{0,63}")
 
 class RobotFileError(ValueError):
     """A robot description file that cannot describe a robot; the one-line message names the file and the key."""
+
+
+@dataclass(frozen=True)
+class ReadRobotFile:
+    """What every family's validated robot file carries: where it and its URDF are, by content, and the derived
+    parameter file its model is built from (each family adds what it read from the URDF)."""
+
+    path: Path
+    sha256: str
+    urdf_path: Path
+    urdf_sha256: str
+    name: str
+    label: str
+    parameters: dict                   # the derived parameter file
+
+    def model_text(self) -> str:
+        return yaml.safe_dump(self.parameters, sort_keys=False)
 
 
 class Keys:
