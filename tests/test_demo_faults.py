@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -22,6 +23,12 @@ def pids_matching(pattern: str) -> list[int]:
     """Processes whose command line matches, leaders of their own session only (not forked helpers)."""
     result = subprocess.run(["pgrep", "-f", pattern], capture_output=True, text=True)
     return [int(pid) for pid in result.stdout.split() if os.getsid(int(pid)) == int(pid)]
+
+
+def reached_step(line: str, step: int) -> bool:
+    """Whether a demo progress line ("  step 4/32  phase ...") reports ``step`` steps or more."""
+    match = re.match(r"\s*step (\d+)/", line)
+    return match is not None and int(match.group(1)) >= step
 
 
 def group_alive(group: int) -> bool:
@@ -45,7 +52,8 @@ def test_killed_recorder_and_planner_are_reported_and_leave_no_orphans(tmp_path)
     try:
         for line in demo.stdout:
             lines.append(line)
-            if "step 3/" in line and not killed:
+            # the demo reports the step count as it polls, so a loaded machine may print step 4 first
+            if reached_step(line, 3) and not killed:
                 for name, pattern in targets:
                     matches = pids_matching(pattern)
                     assert len(matches) == 1, [open(f"/proc/{p}/cmdline").read() for p in matches]
