@@ -7,10 +7,12 @@ the key."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import subprocess
 
 import pytest
+import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import UInt32
@@ -20,6 +22,9 @@ from walker_robot import NAME, robot_file_data, walker_urdf, write_robot
 from hzd_core.evaluation.engines import FALL_PITCH
 from hzd_core.gait import Gait
 from hzd_core.udp import free_udp_port
+from hzd_interfaces.srv import PlanGait
+from hzd_planner.client import call
+from hzd_planner.conversions import msg_to_gait
 
 STEPS = 10
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -132,3 +137,54 @@ def test_a_bad_robot_file_stops_each_program_with_one_line_naming_it(processes, 
     [line] = refusal_lines(process, program)
     assert f"{path}: " in line and "'l_kne'" in line, line
     assert "Traceback" not in process.log(), process.log()[-3000:]
+
+
+@pytest.fixture
+def client_node():
+    rclpy.init()
+    node = rclpy.create_node("test_robot_file_client")
+    yield node
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def by_file(robot_file, **fields) -> PlanGait.Request:
+    return PlanGait.Request(robot_file=str(robot_file), w1=1.0, w2=1.0, time_limit=300.0, **fields)
+
+
+def sha256_of(path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def test_a_plan_request_that_names_the_robot_file_plans_its_robot(processes, tmp_path, client_node):
+    """No robot_files parameter: the action goal and the service request bring the robot file themselves, the
+    gait message carries its hashes, and a bad robot file in a request is answered, not fatal."""
+    robot_file = write_robot(tmp_path / "robot")
+    urdf = robot_file.parent / "walker.urdf"
+    planner = start_planner(processes, tmp_path)
+    client = processes.start("request_gait", python_module(
+        "hzd_planner.client", "--robot-file", robot_file, "--wait", "60", "-o", tmp_path / "gait.yaml"))
+    assert client.popen.wait(timeout=600) == 0, client.log()[-3000:]
+    gait = Gait.load(tmp_path / "gait.yaml")
+    assert gait.robot == NAME and gait.metrics["robot_file"] == {
+        "file": str(robot_file), "sha256": sha256_of(robot_file), "urdf": str(urdf), "urdf_sha256": sha256_of(urdf)}
+
+    served = call(client_node, "plan_gait", by_file(robot_file), wait=30, timeout=60)
+    assert served.success and served.from_cache, served.message       # the same gait: the same key
+    message = served.gait
+    assert (message.robot, message.robot_file, message.robot_file_sha256, message.urdf, message.urdf_sha256) == (
+        NAME, str(robot_file), sha256_of(robot_file), str(urdf), sha256_of(urdf))
+    assert msg_to_gait(message).metrics["robot_file"] == gait.metrics["robot_file"]
+
+    malformed = write_robot(tmp_path / "malformed", {**robot_file_data("otherwalker"), "legs": "both"})
+    refusals = {
+        "a relative path": (by_file("robot/tmpwalker.robot.yaml"), "not an absolute path"),
+        "no such file": (by_file(tmp_path / "missing.robot.yaml"), "missing.robot.yaml"),
+        "a malformed file": (by_file(malformed), f"{malformed}: legs"),
+        "another robot's name": (by_file(robot_file, robot="amber3m"), "disagree"),
+    }
+    for case, (request, words) in refusals.items():
+        answer = call(client_node, "plan_gait", request, wait=30, timeout=60)
+        assert not answer.success and answer.message.startswith("invalid request: ") and words in answer.message, (
+            case, answer.message)
+    assert planner.running and call(client_node, "plan_gait", by_file(robot_file), wait=30, timeout=60).success

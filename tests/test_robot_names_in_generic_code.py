@@ -34,10 +34,8 @@ STILL_NAMING = {
     "hzd_core/hzd_core/trajopt/gait_library.py": "legacy library formats and rebuild commands by robot",
     "hzd_core/hzd_core/trajopt/speed_library.py": "the speed library's robots",
     "hzd_planner/hzd_planner/cli.py": "--robot default",
-    "hzd_planner/hzd_planner/client.py": "--robot default",
     "hzd_planner/hzd_planner/flood.py": "the flood's robot",
     "hzd_planner/hzd_planner/library_cli.py": "--robot default",
-    "hzd_planner/hzd_planner/worker.py": "the worker's warm-up robot",
     "hzd_logging/hzd_logging/synthetic.py": "synthetic runs per robot and the exoskeleton's sign conventions",
     "hzd_bringup/hzd_bringup/demo.py": "the demo's launch files, ports and weights per robot",
 }

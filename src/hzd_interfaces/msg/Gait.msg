@@ -52,3 +52,8 @@ string model_sha256               # SHA-256 of the robot model file it was plann
 string targets_yaml               # what was asked for (speed, step length, the wearer, ...), as YAML
 uint32 contact_force_width        # columns of contact_force (0: none)
 float64[] contact_force           # N x contact_force_width stance-foot forces at the nodes
+# The robot description file (docs/robots.md) of a robot that came from one; all "" for a packaged robot
+string robot_file                 # its path on the planner's machine (a hint, like model_file)
+string robot_file_sha256          # SHA-256 of its content (a controller given another robot file refuses the gait)
+string urdf                       # the URDF it names, a path on the planner's machine
+string urdf_sha256                # SHA-256 of that URDF's content

@@ -39,7 +39,7 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 
 from hzd_core.gait import Gait
 from hzd_interfaces.action import PlanGait as PlanGaitAction
-from hzd_planner.plan_requests import PLANNER_BUSY, SERVICE_QOS, cache_key_of, invalid_reason, request_fields
+from hzd_planner.plan_requests import PLANNER_BUSY, SERVICE_QOS, cache_key_of, checked_request
 from hzd_planner.worker import serve_one
 
 POLL = 0.1                  # s between looks at a running goal's process, result and cancel request
@@ -164,8 +164,7 @@ class PlanGaitActionServer:
 
     # ------------------------------------------------------------------ accept or reject, at once
     def _plan(self, goal) -> Plan:
-        fields = request_fields(goal)
-        refusal = invalid_reason(fields)
+        fields, refusal = checked_request(goal)
         if refusal:
             return Plan(fields, refusal=refusal)
         key = cache_key_of(fields)

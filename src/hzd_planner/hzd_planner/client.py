@@ -3,6 +3,10 @@
 There is no `ros2 action send_goal` on a PyPI install of ROS 2; this is the equivalent for gaits:
 
     request_gait --robot amber3m --w1 1 --w2 1 -o gait.yaml [--ros-args -r __ns:=/r1]
+    request_gait --robot-file mybot.robot.yaml --w1 1 --w2 0.01 -o gait.yaml
+
+``--robot-file`` sends the file's absolute path (the planner reads it: the same machine, or the same path on
+the planner's) and loads it here too, to check and write the gait it answers.
 
 Shows the solve's progress on one line (queue position, IPOPT iteration, objective), cancels the goal
 on Ctrl-C, prints the planner's answer and writes the gait file. Exit status, the same by action and by
@@ -15,6 +19,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from pathlib import Path
 
 import rclpy
 from action_msgs.msg import GoalStatus
@@ -23,6 +28,8 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
+from hzd_core.models.robot_file import RobotFileError, load_robot_file
+from hzd_core.robots import DEFAULT_ROBOT
 from hzd_interfaces.action import PlanGait as PlanGaitAction
 from hzd_interfaces.srv import PlanGait
 from hzd_planner.conversions import msg_to_gait
@@ -31,7 +38,9 @@ from hzd_planner.plan_requests import INVALID_REQUEST, PLANNER_BUSY
 
 def parse_args(argv):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0], formatter_class=argparse.RawTextHelpFormatter)
-    parser.add_argument("--robot", default="amber3m")
+    parser.add_argument("--robot", help=f"a packaged robot, or one the planner loaded (default {DEFAULT_ROBOT}; "
+                                         "with --robot-file, that file's robot)")
+    parser.add_argument("--robot-file", help="a robot description file (docs/robots.md): plan for its robot")
     parser.add_argument("--w1", type=float, default=1.0, help="torque-cost weight (default 1)")
     parser.add_argument("--w2", type=float, default=1.0, help="saltation-cost weight (default 1)")
     parser.add_argument("--speed", type=float, default=0.0, help="m/s; 0 = free")
@@ -45,12 +54,18 @@ def parse_args(argv):
     parser.add_argument("--use-service", action="store_true", help="one service call instead of the action")
     parser.add_argument("--wait", type=float, default=30.0, help="s to wait for the service to appear")
     parser.add_argument("-o", "--output", help="write the gait file here")
-    return parser.parse_args(argv)
+    args = parser.parse_args(argv)
+    if args.robot_file:
+        args.robot_file = str(Path(args.robot_file).resolve())
+    elif args.robot is None:
+        args.robot = DEFAULT_ROBOT
+    return args
 
 
 def build_request(args) -> PlanGait.Request:
     request = PlanGait.Request()
-    request.robot = args.robot
+    request.robot = args.robot or ""
+    request.robot_file = args.robot_file or ""
     request.w1, request.w2 = args.w1, args.w2
     request.speed, request.step_length, request.step_duration = args.speed, args.step_length, args.step_duration
     (request.subject_height, request.subject_mass,
@@ -106,6 +121,12 @@ def main(argv=None) -> int:
     argv = list(sys.argv if argv is None else ["request_gait", *argv])
     # --ros-args (remappings, a namespace) go to rclpy; the rest are this tool's options
     args = parse_args(remove_ros_args(argv)[1:])
+    if args.robot_file:
+        try:
+            args.robot = args.robot or load_robot_file(args.robot_file).robot.name
+        except RobotFileError as error:
+            print(f"error: {error}", file=sys.stderr)
+            return EXIT_REFUSED
     # our own Ctrl-C handling: the goal is cancelled before the context goes
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = Node("request_gait")

@@ -17,7 +17,11 @@ from hzd_core.models import local_model_file
 from hzd_interfaces.msg import Gait as GaitMsg
 
 # metrics that have their own message fields; every other metric goes to extra_metrics
-_METRIC_FIELDS = ("saltation_norm", "torque_cost", "solver_status", "iterations", "wall_time")
+_METRIC_FIELDS = ("saltation_norm", "torque_cost", "solver_status", "iterations", "wall_time", "robot_file")
+
+# metrics.robot_file (hzd_core.models.robot_file_common.source_record) key -> its Gait message field
+_ROBOT_FILE_FIELDS = {"file": "robot_file", "sha256": "robot_file_sha256", "urdf": "urdf",
+                      "urdf_sha256": "urdf_sha256"}
 
 
 def _flat(values) -> array.array:
@@ -63,6 +67,9 @@ def gait_to_msg(gait: Gait, *, stamp=None) -> GaitMsg:
         KeyValue(key=str(key), value=_metric_text(value)) for key, value in metrics.items() if key not in _METRIC_FIELDS
     ]
     msg.model_sha256 = gait.planned_model_digest()
+    source = metrics.get("robot_file") or {}
+    for key, name in _ROBOT_FILE_FIELDS.items():
+        setattr(msg, name, str(source.get(key, "")) if isinstance(source, dict) else "")
     msg.targets_yaml = yaml.safe_dump(plain(gait.targets), sort_keys=True) if gait.targets else ""
     if "contact_force" in trajectory and np.size(trajectory["contact_force"]):
         forces = np.atleast_2d(np.asarray(trajectory["contact_force"], dtype=float))
@@ -93,6 +100,8 @@ def msg_to_gait(msg: GaitMsg) -> Gait:
         "wall_time": msg.wall_time,
     }
     metrics.update({item.key: _parse_value(item.value) for item in msg.extra_metrics})
+    if msg.robot_file_sha256:
+        metrics["robot_file"] = {key: getattr(msg, name) for key, name in _ROBOT_FILE_FIELDS.items()}
     gait = Gait(
         robot=msg.robot,
         model_file=local_model_file(msg.robot, msg.model_file),   # another machine's path: ours

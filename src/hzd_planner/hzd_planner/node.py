@@ -54,9 +54,8 @@ from hzd_planner.plan_requests import (
     PLANNER_BUSY,
     SERVICE_QOS,
     cache_key_of,
+    checked_request,
     gait_request_fields,
-    invalid_reason,
-    request_fields,
 )
 from hzd_planner.worker import prewarm, ready, solve_request
 
@@ -140,8 +139,7 @@ class PlannerNode(Node):
     # ------------------------------------------------------------------ service
     def _handle_plan_gait(self, request: PlanGait.Request, response: PlanGait.Response) -> PlanGait.Response:
         started = time.monotonic()
-        fields = request_fields(request)
-        refusal = invalid_reason(fields)
+        fields, refusal = checked_request(request)
         if refusal:
             response.success, response.message = False, refusal
             self.get_logger().warning(response.message)

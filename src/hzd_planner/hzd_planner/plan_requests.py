@@ -4,10 +4,15 @@ node, the action server and the clients all import it (and not each other)."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
+from hzd_core import robots
 from hzd_core.gait import Gait
 from hzd_core.human import HumanSubject
+from hzd_core.models import model_digest
+from hzd_core.models.robot_file import load_robot_file
 from hzd_core.planning import PlanRequest, default_num_nodes
 from hzd_planner.cache import request_key
 
@@ -44,6 +49,7 @@ def request_fields(request) -> dict:
         }
     return {
         "robot": request.robot.strip().lower(),
+        "robot_file": request.robot_file.strip(),
         "w1": float(request.w1),
         "w2": float(request.w2),
         "speed": optional(request.speed),
@@ -53,6 +59,40 @@ def request_fields(request) -> dict:
         "time_limit": float(request.time_limit),
         "subject": subject,
     }
+
+
+def checked_request(request) -> tuple[dict, str]:
+    """(fields, why the request cannot be planned or "") of a service request or an action goal. A request that
+    names a robot file loads it first (and registers its robot in this process), so that its robot's name
+    is the request's robot."""
+    fields = request_fields(request)
+    refusal = robot_file_refusal(fields)
+    return fields, refusal or invalid_reason(fields)
+
+
+def robot_file_refusal(fields: dict) -> str:
+    """Load the request's robot file, if it names one, and name its robot in ``fields``; why not, or ""."""
+    path = fields.get("robot_file") or ""
+    if not path:
+        return ""
+    if not Path(path).is_absolute():
+        return (f"{INVALID_REQUEST}: robot_file {path!r} is not an absolute path (the planner reads it on its own "
+                f"machine, whatever its working directory)")
+    try:
+        loaded = load_robot_file(path)
+    except (ValueError, OSError) as error:            # RobotFileError is a ValueError naming the file and key
+        return f"{INVALID_REQUEST}: {error}"
+    name = loaded.robot.name
+    if fields["robot"] and fields["robot"] != name:
+        return (f"{INVALID_REQUEST}: robot {fields['robot']!r} and robot_file {path} (robot {name!r}) disagree; "
+                f"leave robot empty or name the file's robot")
+    fields["robot"] = name
+    return ""
+
+
+def plan_request_arguments(fields: dict) -> dict:
+    """PlanRequest keyword arguments of ``fields`` (whose robot file, if any, is already loaded)."""
+    return {key: value for key, value in fields.items() if key != "robot_file"}
 
 
 def gait_request_fields(gait: Gait) -> dict:
@@ -76,9 +116,15 @@ def cache_key_of(fields: dict) -> str:
 
 def normalised_request(fields: dict) -> dict:
     """What determines the gait, in one form for service requests and preloaded gait files alike: no time
-    limit (a gait solved with more time is the same gait), the default node count filled in, and a
-    wearer's segment lengths filled in from the height as the planner does (Winter's proportions)."""
-    normal = {key: value for key, value in fields.items() if key != "time_limit"}
+    limit (a gait solved with more time is the same gait), the default node count filled in, a
+    wearer's segment lengths filled in from the height as the planner does (Winter's proportions), and
+    for a robot from a robot file, the hash of the model it is planned on."""
+    normal = {key: value for key, value in fields.items() if key not in ("time_limit", "robot_file")}
+    robot = normal.get("robot", "")
+    if robots.is_known(robot) and not robots.is_installed(robot):
+        # a robot from a robot file: its parameter file records the robot file's and its URDF's paths and
+        # hashes, so an edited robot file or URDF is another key, as it is another model to the cache
+        normal["model_sha256"] = model_digest(robots.robot(robot).model_file)
     normal["num_nodes"] = int(normal.get("num_nodes") or default_num_nodes(normal.get("robot", "")))
     subject = normal.get("subject")
     if isinstance(subject, dict):
@@ -93,7 +139,7 @@ def normalised_request(fields: dict) -> dict:
 def invalid_reason(fields: dict) -> str:
     """Why the request cannot be planned (the answer's message), or "" when it is valid."""
     try:
-        PlanRequest(**fields).validate()
+        PlanRequest(**plan_request_arguments(fields)).validate()
     except ValueError as error:
         return f"{INVALID_REQUEST}: {error}"
     return ""

@@ -41,9 +41,10 @@ def prewarm(robot_files=()) -> None:
     try:
         from hzd_core.models.robot_file import load_robot_files
         from hzd_core.planning import warm_up
+        from hzd_core.robots import DEFAULT_ROBOT
 
         load_robot_files(robot_files)
-        status = warm_up("amber3m")
+        status = warm_up(DEFAULT_ROBOT)
         print(f"hzd planner worker {os.getpid()}: warmed up in {time.monotonic() - started:.2f} s ({status})",
               file=sys.stderr, flush=True)
     except Exception:  # noqa: BLE001 -- see above
@@ -75,9 +76,11 @@ def serve_one(jobs, answers, progress_queue, robot_files=()) -> None:
 def solve_request(fields: dict, request_id: str, progress_queue) -> dict:
     """Solve one plan request in a worker process; returns a plain dict (picklable).
 
-    ``fields`` are PlanRequest keyword arguments. The answer holds ``success``, ``status``,
+    ``fields`` are PlanRequest keyword arguments and the request's ``robot_file`` (loaded here first: the node
+    loaded it too, but this process may have started before). The answer holds ``success``, ``status``,
     ``message`` and, on success, ``gait`` (the gait file's dict).
     """
+    from hzd_core.models.robot_file import load_robot_files
     from hzd_core.planning import PlanRequest, plan_gait
 
     started = time.monotonic()
@@ -86,7 +89,8 @@ def solve_request(fields: dict, request_id: str, progress_queue) -> dict:
         progress_queue.put((request_id, "solving", int(iteration), float(objective), float(inf_pr), float(elapsed)))
 
     try:
-        request = PlanRequest(**fields)
+        load_robot_files([fields.get("robot_file") or ""])
+        request = PlanRequest(**{key: value for key, value in fields.items() if key != "robot_file"})
         request.validate()
         progress_queue.put((request_id, "solving", 0, float("nan"), float("nan"), 0.0))
         result = plan_gait(request, progress=progress)

@@ -48,3 +48,20 @@ def test_a_truncated_message_is_refused_with_a_message():
     message.u = message.u[:-3]
     with pytest.raises(ValueError, match="u has"):
         msg_to_gait(message)
+
+
+def test_the_robot_file_a_gait_was_planned_on_travels_in_the_messages_own_fields():
+    gait = Gait.load(GAITS[0])
+    gait.metrics["robot_file"] = {"file": "/lab/mybot.robot.yaml", "sha256": "ab" * 32,
+                                  "urdf": "/lab/mybot.urdf", "urdf_sha256": "cd" * 32}
+    message = gait_to_msg(gait)
+    assert (message.robot_file, message.robot_file_sha256, message.urdf, message.urdf_sha256) == (
+        "/lab/mybot.robot.yaml", "ab" * 32, "/lab/mybot.urdf", "cd" * 32)
+    assert "robot_file" not in {item.key for item in message.extra_metrics}
+    assert msg_to_gait(message).metrics["robot_file"] == gait.metrics["robot_file"]
+
+
+def test_a_packaged_robots_gait_has_no_robot_file():
+    message = gait_to_msg(Gait.load(GAITS[0]))
+    assert (message.robot_file, message.robot_file_sha256, message.urdf, message.urdf_sha256) == ("",) * 4
+    assert "robot_file" not in msg_to_gait(message).metrics

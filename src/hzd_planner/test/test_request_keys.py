@@ -4,9 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+from walker_robot import NAME, robot_file_data, write_robot
+
+from hzd_core import robots
 from hzd_core.gait import Gait
 from hzd_interfaces.srv import PlanGait
-from hzd_planner.plan_requests import cache_key_of, gait_request_fields, request_fields
+from hzd_planner.plan_requests import cache_key_of, checked_request, gait_request_fields, request_fields
 
 DOCS = Path(__file__).resolve().parents[3] / "docs" / "results"
 
@@ -54,3 +58,32 @@ def test_segment_lengths_left_to_the_planner_match_the_lengths_it_filled_in():
     request = PlanGait.Request(robot="atalante", w1=1.0, w2=0.001, time_limit=60.0, subject_height=1.75,
                                subject_mass=70.0)
     assert cache_key_of(filled) == cache_key_of(request_fields(request))
+
+
+@pytest.fixture
+def walker_key(tmp_path, monkeypatch):
+    """The cache key of a request for a robot file's robot (the file written with ``data``), as the planner
+    computes it (the file loaded and its robot registered, then unregistered)."""
+    monkeypatch.setenv("HZD_CACHE_DIR", str(tmp_path / "cache"))
+
+    def key(data=None, **fields):
+        robot_file = write_robot(tmp_path / "robot", data)
+        request = PlanGait.Request(**{"robot_file": str(robot_file), "w1": 1.0, "w2": 1.0, "time_limit": 60.0,
+                                      **fields})
+        try:
+            checked, refusal = checked_request(request)
+            assert not refusal and checked["robot"] == NAME, refusal
+            return cache_key_of(checked)
+        finally:
+            robots.unregister(NAME)
+
+    return key
+
+
+def test_a_robot_files_key_changes_when_the_file_does(walker_key):
+    unchanged = walker_key()
+    assert walker_key(time_limit=600.0) == unchanged and walker_key(robot=NAME) == unchanged
+    stiffer = robot_file_data()
+    stiffer["controller"]["kp"] = 250.0          # not the gait's dynamics, but a gait records the file's hash
+    assert walker_key(stiffer) != unchanged
+    assert walker_key(w2=0.5) != unchanged
