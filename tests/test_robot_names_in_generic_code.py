@@ -28,17 +28,7 @@ ROBOT_HOMES = {
 }
 
 # Generic modules that still name a robot: each is work left, not a licence.
-STILL_NAMING = {
-    "hzd_core/hzd_core/evaluation/gap_study.py": "which robots the gap study accepts, and its per-wearer report",
-    "hzd_core/hzd_core/evaluation/study.py": "the AMBER-3M study's gait file names",
-    "hzd_core/hzd_core/trajopt/gait_library.py": "legacy library formats and rebuild commands by robot",
-    "hzd_core/hzd_core/trajopt/speed_library.py": "the speed library's robots",
-    "hzd_planner/hzd_planner/cli.py": "--robot default",
-    "hzd_planner/hzd_planner/flood.py": "the flood's robot",
-    "hzd_planner/hzd_planner/library_cli.py": "--robot default",
-    "hzd_logging/hzd_logging/synthetic.py": "synthetic runs per robot and the exoskeleton's sign conventions",
-    "hzd_bringup/hzd_bringup/demo.py": "the demo's launch files, ports and weights per robot",
-}
+STILL_NAMING: dict[str, str] = {}
 
 
 def generic_modules():

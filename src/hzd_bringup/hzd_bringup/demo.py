@@ -47,6 +47,7 @@ from std_msgs.msg import UInt32
 from hzd_bringup.launch_cli import launch_file
 from hzd_bringup.launch_files import LaunchedProcess, load
 from hzd_bringup.processes import ProcessGroup, python_module
+from hzd_core import robots
 from hzd_core.sim.atalante_mujoco import FALL_COM_HEIGHT
 from hzd_core.sim.served import board_priority
 from hzd_core.udp import free_udp_port
@@ -54,23 +55,6 @@ from hzd_interfaces.action import PlanGait as PlanGaitAction
 from hzd_logging import speed_steps
 from hzd_planner.conversions import msg_to_gait
 
-# Per robot: the default weights and the launch file of its simulation stack (the controller's hardware,
-# gains and stale-state limit, and the simulator, are the launch file's). Atalante's (1, 1e-3) balances its
-# two normalised cost terms (the paper's (1e-6, 1e6) saturates the actuators and falls in this model:
-# docs/evaluation.md). Its gains in exo_sim.launch.yaml: 3000 / 60 walk in the evaluation's direct MuJoCo
-# loop but fell in this real-time demo (UDP round trip p99 2.4 ms on two shared cores); 1000 / 30 walked 1
-# run in 3, 2000 / 45 walked 3 of 3. Its stale-state limit is the bridge's own watchdog, 50 ms.
-# Both simulators share the control process's CPU (--realtime-cpu) one SCHED_FIFO priority below the
-# controller, so a pause of that virtual CPU stops both instead of silencing the board alone.
-# The default speed profile: AMBER-3M's inside its library's 0.35-0.95 m/s, its planned (1, 1) gait walking
-# 0.377 m/s. The exoskeleton has none by default: with its speed library (0.075-0.4 m/s) it fell at the
-# 0.319 m/s command of "--speed-profile range" (its planned gait walks about 0.25 m/s).
-ROBOTS = {
-    "amber3m": {"weights": (1.0, 1.0), "name": "AMBER-3M", "launch": "amber_sim.launch.yaml",
-                "port_argument": "board_port", "speed_profile": (0.35, 0.6, 0.45)},
-    "atalante": {"weights": (1.0, 1e-3), "name": "Atalante exoskeleton", "launch": "exo_sim.launch.yaml",
-                 "port_argument": "bridge_port", "speed_profile": None},
-}
 RANGE_PROFILE = (0.25, 0.75, 0.5)      # --speed-profile range: of the speed range the controller reports
 # Footstrikes on the planned gait before the first command: the walk has left its start-up transient.
 LEAD_IN_STEPS = 2
@@ -79,6 +63,26 @@ LEAD_IN_STEPS = 2
 # footstrikes per speed leave a few steps at speed.
 STEPS_PER_SPEED = 10
 STACK = ("planner", "recorder", "controller")       # the launch file's processes by label; the other is the simulator
+
+
+def demo_robots() -> tuple[str, ...]:
+    """The robots whose descriptor gives the demo's settings, sorted."""
+    return tuple(name for name in robots.robot_names() if robots.robot(name).demo)
+
+
+def demo_settings(robot: str) -> dict:
+    """The demo's settings for ``robot``, as its descriptor gives them: the default ``weights``, the ``launch``
+    file of its simulation stack (the controller's hardware, gains and stale-state limit, and the simulator, are
+    the launch file's), its simulator's ``port_argument``, its ``name``, its default ``speed_profile`` (None:
+    none), whether its simulator takes a terrain (``terrains``) and whether a fall is told by the simulator's COM
+    height (``fall_by_com_height``)."""
+    return dict(robots.load_reference(robots.robot(robot).demo))
+
+
+def wearer_robots() -> tuple[str, ...]:
+    """The demo's robots whose gaits carry a wearer (``--subject``)."""
+    return tuple(name for name in demo_robots() if robots.robot(name).wearers)
+
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -210,7 +214,7 @@ def parse_args(argv):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=20,
                         help="footstrikes to walk (default 20; more where the speed profile needs them)")
-    parser.add_argument("--robot", choices=sorted(ROBOTS), default="amber3m")
+    parser.add_argument("--robot", choices=demo_robots(), default=robots.DEFAULT_ROBOT)
     parser.add_argument("--w1", type=float, help="torque weight (default 1)")
     parser.add_argument("--w2", type=float, help="saltation weight (default 1 for AMBER-3M, 1e-3 for Atalante)")
     parser.add_argument("--kp", type=float, help="joint P gain override (default: the launch file's)")
@@ -246,18 +250,19 @@ def parse_args(argv):
                         help="also serve the run live to Foxglove on ws://127.0.0.1:PORT (default 8765)")
     args = parser.parse_args(argv)
     args.profile = speed_profile(parser, args)
-    default_w1, default_w2 = ROBOTS[args.robot]["weights"]
+    settings = demo_settings(args.robot)
+    default_w1, default_w2 = settings["weights"]
     args.w1 = default_w1 if args.w1 is None else args.w1
     args.w2 = default_w2 if args.w2 is None else args.w2
     for setting in args.controller_param:
         if ":=" not in setting or not setting.split(":=", 1)[0]:
             parser.error(f"--controller-param takes NAME:=VALUE, got {setting!r}")
-    if args.robot == "atalante" and args.terrain != "flat":
-        parser.error("the simulated exoskeleton walks on flat ground only (--terrain flat)")
+    if not settings["terrains"] and args.terrain != "flat":
+        parser.error(f"the simulated {settings['name']} walks on flat ground only (--terrain flat)")
     args.subject_values = ()
     if args.subject:
-        if args.robot != "atalante":
-            parser.error("--subject is for --robot atalante")
+        if args.robot not in wearer_robots():
+            parser.error(f"--subject is for --robot {' or '.join(wearer_robots())}")
         try:
             args.subject_values = tuple(float(v) for v in args.subject.split(","))
         except ValueError:
@@ -273,7 +278,7 @@ def speed_profile(parser: argparse.ArgumentParser, args) -> SpeedProfile | None:
         parser.error(f"--steps-per-speed takes a positive number of footstrikes, got {args.steps_per_speed}")
     text = args.speed_profile
     if text is None:
-        own = ROBOTS[args.robot]["speed_profile"]
+        own = demo_settings(args.robot)["speed_profile"]
         return SpeedProfile(own, args.steps_per_speed) if own else None
     if text.strip().lower() == "none":
         return None
@@ -334,10 +339,10 @@ def request_gait(node: Node, args):
 
 def launch_stack(args, out: Path, board_port: int, driver_port: int) -> dict[str, LaunchedProcess]:
     """The robot's simulation launch file with this run's ports, files and overrides, by process label."""
-    robot = ROBOTS[args.robot]
+    robot = demo_settings(args.robot)
     arguments = {"gait_file": out / "gait.yaml", robot["port_argument"]: board_port, "local_port": driver_port,
                  "bag": out / "bag"}
-    if args.robot == "amber3m":
+    if robot["terrains"]:
         arguments["terrain"] = args.terrain
     stack = {process.label: process for process in load(launch_file(robot["launch"]), arguments)}
     simulators = [label for label in stack if label not in STACK]
@@ -352,6 +357,8 @@ def launch_stack(args, out: Path, board_port: int, driver_port: int) -> dict[str
     controller.update({name: str(float(value) if name in ("kp", "kd") else value)
                        for name, value in overrides.items() if value is not None})
     controller.update(dict(setting.split(":=", 1) for setting in args.controller_param))
+    # Both simulators share the control process's CPU (--realtime-cpu) one SCHED_FIFO priority below the
+    # controller, so a pause of that virtual CPU stops both instead of silencing the board alone.
     stack["sim"].arguments += ["--summary", str(out / "sim_summary.json"), "--cpu", str(args.realtime_cpu),
                                "--realtime-priority", str(board_priority(args.realtime_priority))]
     if args.subject:
@@ -411,7 +418,7 @@ def main(argv=None) -> int:
     outcome, steps, diagnostics, start_x = "not started", 0, {}, 0.0
     try:
         stack = launch_stack(args, out, board_port, driver_port)
-        print(f"== demo: starting the planner node ({ROBOTS[args.robot]['launch']})")
+        print(f"== demo: starting the planner node ({demo_settings(args.robot)['launch']})")
         planner = group.start("planner", stack["planner"].argv())
         if not group.wait_for_log(planner, "serving /plan_gait", timeout=60):
             raise RuntimeError(f"the planner did not start:\n{planner.log()}")
@@ -440,7 +447,7 @@ def main(argv=None) -> int:
         # The controller first: it waits (zero torque) until the board's state arrives, and the board
         # holds the robot until the first enabled command, so nothing moves before both are up and
         # the recorder has subscribed to the controller's topics.
-        robot = ROBOTS[args.robot]
+        robot = demo_settings(args.robot)
         print(f"== demo: starting the controller (1 kHz loop and the {stack['controller'].parameters['hardware']} "
               "driver in its control process)")
         controller = group.start("controller", stack["controller"].argv())
@@ -486,7 +493,8 @@ def main(argv=None) -> int:
         # the exoskeleton's time phase keeps switching legs after a fall: the simulator's COM tells
         # (its pose when the controller last drove it: after the stop the unpowered robot sags, not falls)
         driven = sim.get("driven_pose") or sim
-        if outcome == "walked" and args.robot == "atalante" and driven.get("com_height", math.inf) < FALL_COM_HEIGHT:
+        by_com = demo_settings(args.robot)["fall_by_com_height"]
+        if outcome == "walked" and by_com and driven.get("com_height", math.inf) < FALL_COM_HEIGHT:
             outcome = summary["outcome"] = f"fell: COM {driven['com_height']:.2f} m, below {FALL_COM_HEIGHT} m"
     if not args.no_record:
         summary["analysis"] = analyse(out, walk_end=walk_ended, notes=run_notes(summary))

@@ -58,13 +58,21 @@ class Robot:
     protocol: str                   # its (driver, simulated board) pair of the hzd_protocol_pairs group
     controller: str | None = None   # callable(gait) -> ControllerConfig settings the robot imposes (limits, feet)
     evaluation_controller: str | None = None   # callable(gait) -> ControllerConfig defaults of simulated runs
-    gap_study: str | None = None    # a dict of the reality-gap study's defaults for its gaits (axes, levels, caps)
+    # a dict of the reality-gap study's defaults for its gaits (axes, levels, caps); None: the study refuses them
+    gap_study: str | None = None
+    wearers: bool = False           # its gaits may carry a human wearer (an exoskeleton's: targets.subject)
+    library_build: str | None = None    # the command that rebuilds its packaged gait library
+    library_formats: tuple[str, ...] = ()   # older gait-library formats read as its library (never written)
+    speed_library: str | None = None    # callable(name) -> its speed library's recipe (trajopt.speed_library)
+    synthetic_run: str | None = None    # a dict of its synthetic walking run's leg lengths (hzd_logging.synthetic)
+    demo: str | None = None             # a dict of the demo's settings for it (hzd_bringup.demo: launch file, ...)
 
     def __post_init__(self):
         if self.family not in FAMILIES:
             raise ValueError(f"robot {self.name!r}: unknown family {self.family!r}; expected one of {FAMILIES}")
         object.__setattr__(self, "model_file", Path(self.model_file))
         object.__setattr__(self, "engines", MappingProxyType(dict(self.engines)))
+        object.__setattr__(self, "library_formats", tuple(self.library_formats))
 
     @property
     def planar(self) -> bool:

@@ -6,9 +6,10 @@ the physical labelling), the swing foot clears the ground, configuration is cont
 impact, and tracking errors and torques are known functions. The analysis must recover impact
 times, step durations, tracking errors and torque costs from the recorded messages.
 
-Two robots: AMBER-3M (planar, 7 coordinates) and an exoskeleton-like 3D robot with Atalante's 18
-coordinate names, whose sagittal joints walk the same way (flat stance foot, small frontal and
-transverse motions on top).
+Two robots, those whose descriptor gives a synthetic run's leg lengths (:func:`synthetic_robots`):
+AMBER-3M (planar, 7 coordinates) and an exoskeleton-like 3D robot with Atalante's 18 coordinate names,
+whose sagittal joints walk the same way (flat stance foot, small frontal and transverse motions on top).
+Which of the two a robot walks is its descriptor's family.
 """
 
 from __future__ import annotations
@@ -18,13 +19,21 @@ from array import array
 
 import numpy as np
 
+from hzd_core import robots
+
 COORDINATES = ("x", "z", "pitch", "q_hipR", "q_kneeR", "q_hipL", "q_kneeL")
 ACTUATED = ("q_hipR", "q_kneeR", "q_hipL", "q_kneeL")
 EXO_JOINT_TYPES = ("hip_sagittal", "hip_frontal", "hip_transverse", "knee", "ankle_sagittal", "ankle_frontal")
 EXO_ACTUATED = tuple(f"{leg}_{joint}" for leg in ("right", "left") for joint in EXO_JOINT_TYPES)
 EXO_COORDINATES = ("x", "y", "z", "roll", "pitch", "yaw") + EXO_ACTUATED
-EXO_THIGH, EXO_SHANK = 0.415, 0.415        # atalante.yaml's empty-exoskeleton segment lengths
-ROBOTS = ("amber3m", "atalante")
+
+
+def synthetic_robots() -> tuple[str, ...]:
+    """The robots whose descriptor gives a synthetic run's leg lengths, sorted."""
+    return tuple(name for name in robots.robot_names() if robots.robot(name).synthetic_run)
+
+
+ROBOTS = synthetic_robots()     # the installed robots' (one registered later in the process has a run too)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -40,7 +49,7 @@ class SyntheticRun:
     step_durations: np.ndarray    # s, of each step between two impacts
     error_amplitude: np.ndarray   # (m,) amplitude of the sinusoidal tracking error per joint
     period: float                 # s, sample period
-    robot: str = "amber3m"
+    robot: str = robots.DEFAULT_ROBOT
     coordinates: tuple = COORDINATES
     actuated: tuple = ACTUATED
     thigh: float = 0.4064
@@ -59,14 +68,16 @@ def make_run(
     p_plus: float = -0.19,
     p_minus: float = 0.19,
     seed: int = 0,
-    robot: str = "amber3m",
+    robot: str = robots.DEFAULT_ROBOT,
 ) -> SyntheticRun:
-    """``robot`` "amber3m" (AMBER-3M's coordinates and leg lengths) or "atalante" (the exoskeleton's)."""
-    if robot not in ROBOTS:
-        raise ValueError(f"unknown synthetic robot {robot!r}; choose one of {ROBOTS}")
-    exo = robot == "atalante"
-    thigh = (EXO_THIGH if exo else 0.4064) if thigh is None else thigh
-    shin = (EXO_SHANK if exo else 0.4667) if shin is None else shin
+    """A run of ``robot``, one of :func:`synthetic_robots`: AMBER-3M's coordinates, or the exoskeleton's for a
+    flat-foot 3D robot; ``thigh`` and ``shin`` default to the robot's (its descriptor's ``synthetic_run``)."""
+    if robot not in synthetic_robots():
+        raise ValueError(f"unknown synthetic robot {robot!r}; choose one of {synthetic_robots()}")
+    exo = flat_foot(robot)
+    legs = robots.load_reference(robots.robot(robot).synthetic_run)
+    thigh = legs["thigh"] if thigh is None else thigh
+    shin = legs["shin"] if shin is None else shin
     rng = np.random.default_rng(seed)
     n = int(round(duration / period))
     t = np.arange(n) * period
@@ -124,6 +135,11 @@ def make_run(
         error_amplitude=error_amplitude, period=period, robot=robot, coordinates=coordinates, actuated=actuated,
         thigh=thigh, shin=shin, first_step_duration=float(step_lengths[0]),
     )
+
+
+def flat_foot(robot: str) -> bool:
+    """Whether ``robot``'s synthetic run is the exoskeleton's (3D, flat feet) rather than AMBER-3M's."""
+    return robots.robot(robot).family == robots.FLAT_FOOT_3D
 
 
 def _exo_configuration(sagittal: dict, tau: np.ndarray, stance_right: np.ndarray) -> np.ndarray:
@@ -200,8 +216,9 @@ def gait_message(*, step_duration: float = 0.6, thigh: float = 0.4064, shin: flo
     phase = np.zeros(n)
     phase[2], phase[3], phase[4] = thigh + shin, thigh + shin, shin   # p = L_t (pitch+hip) + L_s (pitch+hip+knee)
     message = Gait(
-        robot="amber3m", model_file="amber3m.yaml", coordinates=list(COORDINATES), actuated=list(ACTUATED),
-        relabel=array("d", relabel.ravel()), stance_foot="right_foot", swing_foot="left_foot", contact_type="point",
+        robot=robots.DEFAULT_ROBOT, model_file=f"{robots.DEFAULT_ROBOT}.yaml", coordinates=list(COORDINATES),
+        actuated=list(ACTUATED), relabel=array("d", relabel.ravel()), stance_foot="right_foot",
+        swing_foot="left_foot", contact_type="point",
         w1=1.0, w2=1.0, bezier_degree=degree, outputs=list(ACTUATED),
         alpha=array("d", np.linspace(-0.3, 0.9, m * (degree + 1))), phase_type=Gait.PHASE_STATE_LINEAR,
         phase_coefficients=array("d", phase), phase_theta_plus=-0.19, phase_theta_minus=0.19,
@@ -219,10 +236,10 @@ def gait_message(*, step_duration: float = 0.6, thigh: float = 0.4064, shin: flo
 def relabel_matrix(run: SyntheticRun) -> np.ndarray:
     """R of the reset map: swap the legs (and, for the exoskeleton, negate the lateral coordinates
     and the frontal/transverse joints, as atalante.yaml's mirror symmetry does)."""
-    names = list(run.coordinates)
+    names, exo = list(run.coordinates), flat_foot(run.robot)
     matrix = np.zeros((len(names), len(names)))
     for row, name in enumerate(names):
-        negate = run.robot == "atalante" and (name in ("y", "roll", "yaw") or name.endswith(("frontal", "transverse")))
+        negate = exo and (name in ("y", "roll", "yaw") or name.endswith(("frontal", "transverse")))
         matrix[row, names.index(_mirrored(name))] = -1.0 if negate else 1.0
     return matrix
 
@@ -247,7 +264,7 @@ def planned_gait_message(run: SyntheticRun, *, nodes: int = 21):
     rows = np.linspace(0, np.flatnonzero(first)[-1], nodes).round().astype(int)
     ddq = np.gradient(run.dq[first], run.period, axis=0)[rows]
     n, m = len(run.coordinates), len(run.actuated)
-    exo = run.robot == "atalante"
+    exo = flat_foot(run.robot)
     phase = np.zeros(n)
     if not exo:
         phase[run.coordinates.index("pitch")] = phase[run.coordinates.index("q_hipR")] = run.thigh + run.shin

@@ -16,13 +16,14 @@ import sys
 from hzd_core.gait import Gait
 from hzd_core.models.robot_file import RobotFileError, load_robot_file
 from hzd_core.planning import SUPPORTED_ROBOTS, PlanRequest, plan_gait
+from hzd_core.robots import DEFAULT_ROBOT
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hzd-plan", description="Plan a robust HZD walking gait "
                                      "(cost w1 ||U||^2 + w2 ||S_e||_2^2) and write it as a gait file.")
     robot = parser.add_mutually_exclusive_group()
-    robot.add_argument("--robot", default="amber3m", help=f"a packaged robot: one of {', '.join(SUPPORTED_ROBOTS)}")
+    robot.add_argument("--robot", default=DEFAULT_ROBOT, help=f"a packaged robot: one of {', '.join(SUPPORTED_ROBOTS)}")
     robot.add_argument("--robot-file", metavar="FILE", help="a robot description file (YAML over a URDF, "
                        "docs/robots.md): plans for the robot it describes, registered under its name")
     parser.add_argument("--w1", type=float, default=1.0, help="weight of the torque cost (default 1)")

@@ -20,6 +20,7 @@ from action_msgs.msg import GoalStatus
 from rclpy.action import ActionClient
 from rclpy.node import Node
 
+from hzd_core.robots import DEFAULT_ROBOT
 from hzd_interfaces.action import PlanGait as PlanGaitAction
 from hzd_interfaces.srv import PlanGait
 from hzd_planner.plan_requests import SERVICE_QOS
@@ -54,7 +55,7 @@ class ClientRecord:
 
 def flood_goal(number: int, time_limit: float) -> PlanGaitAction.Goal:
     """The ``number``-th goal of a flood: AMBER, each weighting its own (no two share a cache entry)."""
-    return PlanGaitAction.Goal(robot="amber3m", w1=1.0, w2=0.05 + 0.0137 * number, time_limit=time_limit)
+    return PlanGaitAction.Goal(robot=DEFAULT_ROBOT, w1=1.0, w2=0.05 + 0.0137 * number, time_limit=time_limit)
 
 
 def flood(clients: int, settings: FloodSettings) -> list[ClientRecord]:

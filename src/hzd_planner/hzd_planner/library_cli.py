@@ -14,6 +14,8 @@ import argparse
 import json
 import sys
 
+from hzd_core.robots import DEFAULT_ROBOT
+
 
 def _weights(text: str) -> tuple[float, float]:
     try:
@@ -28,7 +30,7 @@ def _weights(text: str) -> tuple[float, float]:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hzd-library", description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", required=True, help="library folder (gait files, library.json, failures.json)")
-    parser.add_argument("--robot", default="amber3m")
+    parser.add_argument("--robot", default=DEFAULT_ROBOT)
     parser.add_argument("--speeds", type=float, nargs="+", default=None, help="m/s (default: free speed)")
     parser.add_argument("--weights", type=_weights, nargs="+", default=[(1.0, 1.0)], help="W1:W2 pairs")
     parser.add_argument("--subjects", type=int, default=0,

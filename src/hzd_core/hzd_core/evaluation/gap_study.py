@@ -1,5 +1,5 @@
-"""The study of ``hzd-evaluate gap``: run (or resume) every cell, then report per gait or, for the
-exoskeleton's wearers, per weighting pooled over them.
+"""The study of ``hzd-evaluate gap``: run (or resume) every cell, then report per gait or, for a robot
+with wearers (the exoskeleton's: its descriptor says), per weighting pooled over them.
 
 Above both :mod:`hzd_core.evaluation.gap` (the engine, the cells, the per-gait summary) and
 :mod:`hzd_core.evaluation.gap_groups` (the pooled report), which it chooses between.
@@ -13,6 +13,7 @@ import platform
 import time
 from pathlib import Path
 
+from hzd_core import robots
 from hzd_core.evaluation.gap import (
     AXES,
     GapConfig,
@@ -30,6 +31,11 @@ from hzd_core.gait import Gait
 from hzd_core.progress import Progress
 
 
+def gap_study_robots() -> tuple[str, ...]:
+    """The robots whose descriptor gives the gap study's defaults for its gaits (the study takes theirs only)."""
+    return tuple(name for name in robots.robot_names() if robots.robot(name).gap_study is not None)
+
+
 def run_gap_study(out_dir, config: GapConfig, *, log=print, progress: Progress | None = None) -> dict:
     """Run (or resume) the study and write ``gap.json``, ``gap.md`` and the figures into ``out_dir``."""
     if not config.gaits:
@@ -38,9 +44,11 @@ def run_gap_study(out_dir, config: GapConfig, *, log=print, progress: Progress |
         if axis not in AXES:
             raise ValueError(f"unknown mismatch axis {axis!r}; expected one of {sorted(AXES)}")
     gaits = {str(path): Gait.load(path) for path in config.gaits}
-    robots = {gait.robot for gait in gaits.values()}
-    if len(robots) > 1 or not robots <= {"amber3m", "atalante"}:
-        raise ValueError(f"the gap study runs AMBER-3M or Atalante gaits, one robot per study; got {sorted(robots)}")
+    names = {gait.robot for gait in gaits.values()}
+    studied = gap_study_robots()
+    if len(names) > 1 or not names <= set(studied):
+        offered = " or ".join(robots.robot(name).label for name in studied)
+        raise ValueError(f"the gap study runs {offered} gaits, one robot per study; got {sorted(names)}")
     for axis in config.axes:
         for level in config.axis_levels(axis):
             axis_mismatch(axis, level)          # a bad level (or severity) fails now, not in a worker
@@ -48,7 +56,7 @@ def run_gap_study(out_dir, config: GapConfig, *, log=print, progress: Progress |
     out_dir.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     cache = _run_all(config, out_dir / "gap_runs.jsonl", log, progress or Progress.quiet())
-    if robots == {"atalante"}:
+    if robots.robot(next(iter(names))).wearers:       # the exoskeleton's: a gait per wearer and weighting
         return write_group_report(out_dir, cache, config, gaits, started=started, runs_wall=time.perf_counter()
                                   - started, log=log)
     runs_wall = time.perf_counter() - started

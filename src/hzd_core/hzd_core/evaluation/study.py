@@ -93,13 +93,15 @@ def gait_file_name(robot: str, w1: float, w2: float, num_nodes: int | None = Non
 
 def plan_or_load(directory: Path, w1: float, w2: float, *, num_nodes=None, speed=None, replan=False,
                  time_limit: float = 120.0) -> Gait:
-    """The cached gait file if there is one (and not ``replan``), else plan it and save it atomically."""
+    """The gait of a request that names no robot (the paper's AMBER-3M): its cached gait file, named for the
+    request's robot, if there is one (and not ``replan``), else planned and saved atomically."""
     from hzd_core.planning import PlanRequest, plan_gait
 
-    path = Path(directory) / gait_file_name("amber3m", w1, w2, num_nodes, speed)
+    request = PlanRequest(w1=w1, w2=w2, num_nodes=num_nodes, speed=speed, time_limit=time_limit)
+    path = Path(directory) / gait_file_name(request.robot, w1, w2, num_nodes, speed)
     if path.is_file() and not replan:
         return Gait.load(path)
-    result = plan_gait(PlanRequest(w1=w1, w2=w2, num_nodes=num_nodes, speed=speed, time_limit=time_limit))
+    result = plan_gait(request)
     if not result.success:
         raise RuntimeError(f"planning {gait_label(w1, w2)} failed: {result.message}")
     result.gait.save(path)
@@ -171,7 +173,7 @@ def run_study(out_dir, config: StudyConfig | None = None, *, log=print, progress
     progress.start("gaits planned or loaded", len(config.weights))
     for w1, w2 in config.weights:
         gait = plan_or_load(gait_dir, w1, w2, num_nodes=config.num_nodes, replan=config.replan)
-        entry = GaitEntry(gait_label(w1, w2), w1, w2, gait_file_name("amber3m", w1, w2, config.num_nodes),
+        entry = GaitEntry(gait_label(w1, w2), w1, w2, gait_file_name(gait.robot, w1, w2, config.num_nodes),
                           dict(gait.metrics), safety_violation=_nominal_safety_violation(gait),
                           diagnostics=planned_diagnostics(gait))
         entries.append((entry, gait))

@@ -21,6 +21,18 @@ KD_DAMPING = 20.0          # N m s/rad of the controller's damping mode
 # 0.25), and the speed profile passed 6 of 6 runs (at 2000 / 45 it fell 1 m to the side in 1 of 3 CI runs).
 STEERING_CONTROL = {"kp": 5000.0, "kd": 150.0, "blend_fraction": 0.1}
 FOOT_ORDER = ("right_sole", "left_sole")
+# atalante.yaml's empty-exoskeleton segment lengths (hip to knee, knee to ankle): hzd_logging's synthetic run
+SYNTHETIC_RUN = {"thigh": 0.415, "shin": 0.415}
+# The demo's (hzd_bringup.demo) exoskeleton. (1, 1e-3) balances its two normalised cost terms (the paper's
+# (1e-6, 1e6) saturates the actuators and falls in this model: docs/evaluation.md). Its gains in
+# exo_sim.launch.yaml: 3000 / 60 walk in the evaluation's direct MuJoCo loop but fell in the real-time demo (UDP
+# round trip p99 2.4 ms on two shared cores); 1000 / 30 walked 1 run in 3, 2000 / 45 walked 3 of 3. Its
+# stale-state limit is the bridge's own watchdog, 50 ms. No speed profile by default: with its speed library
+# (0.075-0.4 m/s) it fell at the 0.319 m/s command of "--speed-profile range" (its planned gait walks about
+# 0.25 m/s). Flat ground only; its time phase keeps switching legs after a fall, so the simulator's COM height
+# tells a fall.
+DEMO = {"weights": (1.0, 1e-3), "name": "Atalante exoskeleton", "launch": "exo_sim.launch.yaml",
+        "port_argument": "bridge_port", "speed_profile": None, "terrains": False, "fall_by_com_height": True}
 
 
 def model(model_file: str):

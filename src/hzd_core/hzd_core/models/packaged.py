@@ -25,8 +25,12 @@ def planar_biped(name: str, label: str, model_file=None, **options) -> Robot:
     return Robot(name=name, family=PLANAR_POINT_FOOT, label=label, model_file=model_file, **{**fields, **options})
 
 
-AMBER3M = planar_biped("amber3m", "AMBER-3M")
-RABBIT = planar_biped("rabbit", "RABBIT")
+PLANAR_SPEEDS = "hzd_core.trajopt.speed_library:PlanarSpeeds"
+
+AMBER3M = planar_biped("amber3m", "AMBER-3M", library_build="python -m hzd_core.trajopt.amber_library build",
+                       speed_library=PLANAR_SPEEDS, gap_study="hzd_core.models.amber:GAP_STUDY",
+                       synthetic_run="hzd_core.models.amber:SYNTHETIC_RUN", demo="hzd_core.models.amber:DEMO")
+RABBIT = planar_biped("rabbit", "RABBIT", speed_library=PLANAR_SPEEDS)
 ATALANTE = Robot(
     name="atalante", family=FLAT_FOOT_3D, label="Atalante", model_file=MODELS_DIR / "atalante.yaml",
     planner="hzd_core.trajopt.atalante_planning", model="hzd_core.models.atalante_robot:model",
@@ -36,5 +40,9 @@ ATALANTE = Robot(
     hardware="atalante_udp", protocol="atalante",
     controller="hzd_core.models.atalante_robot:controller_settings",
     evaluation_controller="hzd_core.models.atalante_robot:evaluation_defaults",
-    gap_study="hzd_core.evaluation.gap:ATALANTE_STUDY",
+    gap_study="hzd_core.evaluation.gap:ATALANTE_STUDY", wearers=True,
+    library_build="python -m hzd_core.trajopt.atalante_library build",
+    library_formats=("hzd-atalante-gait-library 1",),
+    speed_library="hzd_core.trajopt.speed_library:ExoskeletonSpeeds",
+    synthetic_run="hzd_core.models.atalante_robot:SYNTHETIC_RUN", demo="hzd_core.models.atalante_robot:DEMO",
 )

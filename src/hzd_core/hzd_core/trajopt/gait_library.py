@@ -39,10 +39,10 @@ from pathlib import Path
 
 import numpy as np
 
+from hzd_core import robots
 from hzd_core.files import write_atomic
 
 FORMAT = "hzd-gait-library 1"
-LEGACY_FORMATS = {"hzd-atalante-gait-library 1": "atalante"}     # read (as that robot's), never written
 KINDS = ("full", "torque")
 WEIGHT_DECADES = 3.0
 MIN_RATIO = 1e-12           # w1 / w2 below this: the same problem (see the docstring)
@@ -51,8 +51,6 @@ MAX_MEMBER_BYTES = 8 << 20
 TARGET_TOLERANCE = 1e-9
 SAME_WEIGHTING = 1e-9       # decades of w1 / w2: round-off, e.g. log10(3 / 0.3) = 1.0000000000000002
 OFF_WORDS = ("", "off", "0", "no", "none")
-REBUILD_COMMANDS = {"atalante": "python -m hzd_core.trajopt.atalante_library build",
-                    "amber3m": "python -m hzd_core.trajopt.amber_library build"}
 
 
 class LibraryError(ValueError):
@@ -95,6 +93,17 @@ class WarmStart:
     multipliers: tuple[np.ndarray, np.ndarray]
     entry: LibraryEntry
     distance: float
+
+
+def legacy_formats() -> dict[str, str]:
+    """Older library formats (read as the library of the robot whose descriptor names them) -> that robot."""
+    return {format_: name for name in robots.robot_names() for format_ in robots.robot(name).library_formats}
+
+
+def rebuild_command(robot: str) -> str:
+    """The command that rebuilds ``robot``'s library, as its descriptor names it."""
+    command = robots.robot(robot).library_build if robots.is_known(robot) else None
+    return command or "its robot's library build command"
 
 
 # ---------------------------------------------------------------------- keys and distances
@@ -188,9 +197,10 @@ class GaitLibrary:
         if header_bytes is None or header_bytes.dtype != np.uint8 or header_bytes.ndim != 1:
             raise LibraryError("no header")
         header = json.loads(header_bytes.tobytes().decode("utf-8"))
-        if not isinstance(header, dict) or header.get("format") not in (FORMAT, *LEGACY_FORMATS):
+        legacy = legacy_formats()
+        if not isinstance(header, dict) or header.get("format") not in (FORMAT, *legacy):
             raise LibraryError(f"not a {FORMAT!r} file")
-        robot = LEGACY_FORMATS.get(header["format"], header.get("robot"))
+        robot = legacy.get(header["format"], header.get("robot"))
         if not isinstance(robot, str) or not robot:
             raise LibraryError("header without the robot's name")
         signatures, raw_entries = header.get("signatures"), header.get("entries")
@@ -240,7 +250,7 @@ class GaitLibrary:
         ``([], reason)``."""
         kind = problem_kind(problem)
         if self.signatures.get(kind) != signature(problem):
-            command = REBUILD_COMMANDS.get(self.robot, "its robot's library build command")
+            command = rebuild_command(self.robot)
             return [], f"its {kind} entries are for another NLP layout (rebuild it: {command})"
         with_targets = [entry for entry in self.entries if entry.kind == kind and same_targets(entry.targets, targets)]
         if not with_targets:

@@ -6,8 +6,9 @@ other one from its solved neighbour's gait (warm-started; the planner's cold pat
 that neighbours are one family of gaits; an entry is kept only when it converged and passed the planner's
 checks (constraint groups, bounds, the independent periodicity and saltation checks), and the library ends
 where the blend of an entry with its inner neighbour fails the interpolation's checks
-(:mod:`hzd_core.gait_blend`). Each left-out speed is said. The robots differ only in what :data:`ROBOTS`
-holds for them (the NLP, its speed range and targets, its first start, its checks and its gait files):
+(:mod:`hzd_core.gait_blend`). Each left-out speed is said. The robots differ only in the recipe their
+descriptor's ``speed_library`` names (:class:`PlanarSpeeds`, :class:`ExoskeletonSpeeds`: the NLP, its speed
+range and targets, its first start, its checks and its gait files):
 
 * AMBER-3M / RABBIT (planar, point feet): free step duration, speeds within the parameter file's
   ``hip_forward_velocity`` bounds, 0.05 m/s apart, weighting (1, 1), the middle speed first by the
@@ -43,6 +44,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hzd_core import robots
 from hzd_core.gait import Gait
 from hzd_core.gait_blend import SpeedGaitError, interpolate_gaits
 from hzd_core.human import HumanSubject
@@ -131,7 +133,6 @@ class PlanarSpeeds:
 class ExoskeletonSpeeds:
     """Atalante per wearer: the 3D NLP at the default step duration, from the packaged exoskeleton library."""
 
-    robot = "atalante"
     default_weights = (1.0, 1e-3)
     default_spacing = 0.025         # m/s between entries: 0.02 m of step length at 0.8 s
     wearers = True
@@ -139,6 +140,9 @@ class ExoskeletonSpeeds:
     # switch from 0.25 to 0.35): no carry-over to correct, and AMBER's 0.65 made it fall in 3 of 3 runs
     step_carry = 0.0
     step_duration = exo.DEFAULT_STEP_DURATION
+
+    def __init__(self, robot: str):
+        self.robot = robot
 
     def speed_bounds(self) -> tuple[float, float]:
         (v_low, v_high), (l_low, l_high) = exo.SPEED_RANGE, exo.STEP_LENGTH_RANGE
@@ -182,14 +186,17 @@ class ExoskeletonSpeeds:
         return exo.solution_to_gait(problem, solution, weights={"w1": w1, "w2": w2}, metrics=metrics, targets=given)
 
 
-ROBOTS = {"amber3m": PlanarSpeeds("amber3m"), "rabbit": PlanarSpeeds("rabbit"), "atalante": ExoskeletonSpeeds()}
+def speed_robots() -> tuple[str, ...]:
+    """The robots whose descriptor names a speed library's recipe (PlanarSpeeds, ExoskeletonSpeeds), sorted."""
+    return tuple(name for name in robots.robot_names() if robots.robot(name).speed_library)
 
 
 def robot_speeds(robot: str):
-    try:
-        return ROBOTS[robot]
-    except KeyError:
-        raise LibraryError(f"no speed library for {robot!r}: only {', '.join(ROBOTS)} have speed targets") from None
+    """The speed library's recipe for ``robot``, as its descriptor names it."""
+    if robot not in speed_robots():
+        raise LibraryError(f"no speed library for {robot!r}: only {', '.join(speed_robots())} have speed targets")
+    descriptor = robots.robot(robot)
+    return robots.load_reference(descriptor.speed_library)(descriptor.name)
 
 
 def step_carry(robot: str) -> float:
@@ -248,7 +255,7 @@ def _checked(spec, problem, solution) -> tuple[dict, list[str]]:
 
 
 # ---------------------------------------------------------------------- build
-def build_library(out, *, robot: str = "amber3m", weights=None, speeds=None, subject=None,
+def build_library(out, *, robot: str = robots.DEFAULT_ROBOT, weights=None, speeds=None, subject=None,
                   verbose: bool = True, merge: bool = False) -> GaitLibrary:
     """Solve every speed at ``weights`` (default: the robot's) for ``subject`` (the exoskeleton's wearer: a
     HumanSubject or None) and write the library, ``exact``, to ``out``; with ``merge``, the other wearers'
@@ -418,7 +425,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog=f"python -m {MODULE}", description=__doc__.split("\n\n")[0])
     commands = parser.add_subparsers(dest="command", required=True)
     build = commands.add_parser("build", help="solve the speeds and write the library (a minute or so)")
-    build.add_argument("--robot", default="amber3m", choices=sorted(ROBOTS))
+    build.add_argument("--robot", default=robots.DEFAULT_ROBOT, choices=speed_robots())
     build.add_argument("--w1", type=float, default=None, help="default: the robot's (1 for all)")
     build.add_argument("--w2", type=float, default=None, help="default: the robot's (1; 1e-3 for atalante)")
     build.add_argument("--spacing", type=float, default=None,
@@ -430,12 +437,12 @@ def main(argv=None) -> int:
     build.add_argument("--merge", action="store_true",
                        help="keep the other wearers' gaits of the library at --out (one file for several wearers)")
     show = commands.add_parser("show", help="list a speed library's entries")
-    show.add_argument("path", type=Path, nargs="?", default=library_file("amber3m"))
+    show.add_argument("path", type=Path, nargs="?", default=library_file(robots.DEFAULT_ROBOT))
     args = parser.parse_args(argv)
     try:
         if args.command == "show":
             return _show(args.path)
-        spec = ROBOTS[args.robot]
+        spec = robot_speeds(args.robot)
         if args.spacing is not None and not args.spacing > 0:
             parser.error(f"--spacing must be positive, got {args.spacing}")
         subject = _subject(parser, args, spec)
