@@ -5,14 +5,8 @@ datagram carries exactly one packet. All fields are little-endian, no padding
 (``struct`` format ``<``). A packet is a header, a type-specific body and a CRC-32
 (``zlib.crc32``) of every byte before the CRC.
 
-Header (18 bytes, ``<4sBBIQ``)::
-
-    offset size type  field
-    0      4    char  magic         b"AMB3"
-    4      1    u8    version       2
-    5      1    u8    packet type   1 = STATE (board -> driver), 2 = COMMAND (driver -> board)
-    6      4    u32   sequence      +1 per packet from this sender, wraps at 2**32
-    10     8    u64   timestamp_us  sender clock, microseconds (board: time since boot / sim time)
+Header (18 bytes, ``<4sBBIQ``): ``hzd_core.framing``'s, with magic ``b"AMB3"`` and version 2; STATE packets
+go board -> driver, COMMAND packets driver -> board; the board's clock is its time since boot (sim time).
 
 STATE body (71 bytes, ``<4i4i2fi3fBHIII``), packet = 93 bytes::
 
@@ -87,9 +81,7 @@ class Status(enum.IntFlag):
 
 
 @dataclass(frozen=True)
-class StatePacket(framing.StateEchoes):
-    sequence: int
-    timestamp_us: int
+class StatePacket(framing.StateEchoes, framing.FootContacts):      # framing.Packet's sequence, timestamp_us, then
     encoder_counts: tuple[int, int, int, int]
     encoder_velocity: tuple[int, int, int, int]      # counts per second
     boom_x: float
@@ -104,16 +96,9 @@ class StatePacket(framing.StateEchoes):
     session_echo: int = 0
     command_echo: int = 0
 
-    @property
-    def contact(self) -> tuple[bool, bool]:
-        """(right_foot, left_foot)."""
-        return bool(self.contact_bits & framing.CONTACT_RIGHT), bool(self.contact_bits & framing.CONTACT_LEFT)
-
 
 @dataclass(frozen=True)
-class CommandPacket(framing.CommandEchoes):
-    sequence: int
-    timestamp_us: int
+class CommandPacket(framing.CommandEchoes):                         # framing.Packet's sequence, timestamp_us, then
     mode: CommandMode
     enable: bool
     state_sequence: int

@@ -30,6 +30,7 @@ first line printed is ``sim_board listening on HOST:PORT``.
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 from pathlib import Path
 
@@ -42,7 +43,7 @@ from hzd_core.sim.served import (
     TICK,
     ServedSimulator,
     check_served_arguments,
-    serve_from_arguments,
+    serve_main,
     served_argument_parser,
 )
 from hzd_core.udp import UdpEndpoint, random_nonce
@@ -157,6 +158,16 @@ def parse_arguments(argv=None) -> argparse.Namespace:
     return check_served_arguments(parser, parser.parse_args(argv))
 
 
+def build_sim(arguments: argparse.Namespace):
+    """The simulated robot of the command line, in its initial state."""
+    from hzd_core.sim.amber_mujoco import AmberMujocoSim
+
+    sim = AmberMujocoSim(terrain=arguments.terrain, timestep=arguments.timestep, friction=arguments.friction,
+                         model_file=model_file(arguments.robot_file))
+    sim.reset(*initial_state(sim, arguments.initial_gait))
+    return sim
+
+
 def initial_state(sim, gait_file: Path | None):
     """The gait's post-impact state with the lower foot put on the ground, or standing."""
     if gait_file is None:
@@ -179,21 +190,8 @@ def model_file(robot_file: Path | None) -> Path:
 
 def main(argv=None) -> int:
     arguments = parse_arguments(argv)
-    from hzd_core.sim.amber_mujoco import AmberMujocoSim
-
-    try:
-        sim = AmberMujocoSim(terrain=arguments.terrain, timestep=arguments.timestep, friction=arguments.friction,
-                             model_file=model_file(arguments.robot_file))
-        q, dq = initial_state(sim, arguments.initial_gait)
-    except (ValueError, OSError) as error:
-        print(f"sim_board: {error}", file=sys.stderr)
-        return 2
-    sim.reset(q, dq)
-    board = SimBoard(sim, board_host=arguments.board_host, board_port=arguments.board_port,
-                     driver_host=arguments.driver_host, driver_port=arguments.driver_port,
-                     hold_until_enabled=arguments.hold_until_enabled, link_key=arguments.link_key)
-    serve_from_arguments(board, "sim_board", arguments)
-    return 0
+    return serve_main("sim_board", "board", arguments, build_sim,
+                      functools.partial(SimBoard, hold_until_enabled=arguments.hold_until_enabled))
 
 
 if __name__ == "__main__":

@@ -1,12 +1,12 @@
 """AmberUdpHardware against a hand-played board (a real socket on 127.0.0.1)."""
 
-import socket
 import time
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from played_peer import assert_nothing_received, read_state, receive_command
 
 from amber_driver import protocol
 from amber_driver.hardware import AmberUdpHardware
@@ -55,25 +55,9 @@ def live_rig(udp_socket):
     hardware.close()
 
 
-def read_new(hardware, *, after_sequence=None, timeout=1.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        state = hardware.read()
-        if state is not None and (after_sequence is None or state.sequence != after_sequence):
-            return state
-        time.sleep(0.001)
-    raise AssertionError("no new state arrived")
-
-
-def receive_command(board) -> protocol.CommandPacket:
-    data, _ = board.recvfrom(2048)
-    return protocol.decode_command(data)
-
-
-def assert_nothing_received(board):
-    board.settimeout(0.05)
-    with pytest.raises(socket.timeout):
-        board.recvfrom(2048)
+def read_new(hardware, *, after_sequence=None):
+    """The hardware's next state (one numbered other than ``after_sequence``)."""
+    return read_state(hardware, lambda state: state.sequence != after_sequence)
 
 
 # ---------------------------------------------------------------- transmission
@@ -167,7 +151,7 @@ def test_a_silent_board_leaves_the_old_state_and_counts_timeouts(rig):
 def activate_and_answer(hardware, board, sequence=2):
     """activate(): its disabling command comes first (the session's first); then a STATE answering it."""
     hardware.activate()
-    opening = receive_command(board)
+    opening = receive_command(board, protocol)
     assert not opening.enable and opening.session == hardware.session
     board.sendto(state_packet(sequence, answering=hardware), hardware.local_address)
     read_new(hardware, after_sequence=1)
@@ -181,12 +165,12 @@ def test_commands_flow_only_while_active(live_rig):
 
     activate_and_answer(hardware, board)
     hardware.write(np.array([23.13, -11.565, 0.0, 4.0]))
-    command = receive_command(board)
+    command = receive_command(board, protocol)
     assert command.enable and command.mode is protocol.CommandMode.CURRENT
     np.testing.assert_allclose(command.setpoints, [1.0, -0.5, 0.0, 4.0 / 23.13], rtol=1e-6)
 
     hardware.deactivate()
-    stop = receive_command(board)
+    stop = receive_command(board, protocol)
     assert not stop.enable and stop.setpoints == (0.0, 0.0, 0.0, 0.0)
     assert stop.sequence == command.sequence + 1
     hardware.write(np.array([1.0, 2.0, 3.0, 4.0]))
@@ -197,7 +181,7 @@ def test_write_clamps_torques_to_the_current_limit(live_rig):
     hardware, board = live_rig
     activate_and_answer(hardware, board)
     hardware.write(np.array([100.0, -1000.0, 10.0, 0.0]))
-    command = receive_command(board)
+    command = receive_command(board, protocol)
     limit = TRANSMISSION.current_limit
     assert command.enable
     np.testing.assert_allclose(command.setpoints, [limit, -limit, 10.0 / 23.13, 0.0], rtol=1e-6)
@@ -212,11 +196,11 @@ def test_command_echoes_the_state_it_answers_and_torque_mode(udp_socket):
     hardware.configure()
     try:
         hardware.activate()
-        receive_command(board)                               # the opening command
+        receive_command(board, protocol)                               # the opening command
         board.sendto(state_packet(77, answering=hardware), hardware.local_address)
         read_new(hardware)
         hardware.write(np.array([70.0, -5.0, 0.0, 1.0]))
-        command = receive_command(board)
+        command = receive_command(board, protocol)
         assert command.state_sequence == 77 and command.boot_echo == 7 and command.session == hardware.session
         assert command.mode is protocol.CommandMode.TORQUE
         np.testing.assert_allclose(command.setpoints, [TRANSMISSION.current_limit * 23.13, -5.0, 0.0, 1.0],

@@ -9,14 +9,9 @@ A packet is a header, a type-specific body and a CRC-32 (``zlib.crc32``) of ever
 Joint order everywhere: right leg then left leg, each hip_sagittal, hip_frontal,
 hip_transverse, knee, ankle_sagittal, ankle_frontal (``atalante.yaml``).
 
-Header (18 bytes, ``<4sBBIQ``)::
-
-    offset size type  field
-    0      4    char  magic         b"ATL1"
-    4      1    u8    version       2
-    5      1    u8    packet type   1 = STATE (bridge -> controller), 2 = COMMAND (controller -> bridge)
-    6      4    u32   sequence      +1 per packet from this sender, wraps at 2**32
-    10     8    u64   timestamp_us  sender clock, microseconds (bridge: time since boot / sim time)
+Header (18 bytes, ``<4sBBIQ``): ``hzd_core.framing``'s, with magic ``b"ATL1"`` and version 2; STATE packets
+go bridge -> controller, COMMAND packets controller -> bridge; the bridge's clock is its time since boot
+(sim time).
 
 COMMAND body (62 bytes, ``<BBI12fII``), packet = 84 bytes::
 
@@ -92,9 +87,7 @@ class DriveStatus(enum.IntFlag):
 
 
 @dataclass(frozen=True)
-class CommandPacket(framing.CommandEchoes):
-    sequence: int
-    timestamp_us: int
+class CommandPacket(framing.CommandEchoes):                         # framing.Packet's sequence, timestamp_us, then
     enable: bool
     state_sequence: int
     currents: tuple[float, ...]              # 12, A
@@ -103,9 +96,7 @@ class CommandPacket(framing.CommandEchoes):
 
 
 @dataclass(frozen=True)
-class StatePacket(framing.StateEchoes):
-    sequence: int
-    timestamp_us: int
+class StatePacket(framing.StateEchoes, framing.FootContacts):      # framing.Packet's sequence, timestamp_us, then
     encoder_counts: tuple[int, ...]          # 12
     joint_velocity: tuple[float, ...]        # 12, rad/s
     measured_current: tuple[float, ...]      # 12, A
@@ -117,11 +108,6 @@ class StatePacket(framing.StateEchoes):
     boot_nonce: int = 0
     session_echo: int = 0
     command_echo: int = 0
-
-    @property
-    def contact(self) -> tuple[bool, bool]:
-        """(right foot, left foot)."""
-        return bool(self.contact_bits & framing.CONTACT_RIGHT), bool(self.contact_bits & framing.CONTACT_LEFT)
 
 
 # ---------------------------------------------------------------- encoding

@@ -29,6 +29,7 @@ prints one line ``SUMMARY {json}`` and writes it to ``--summary PATH`` if given.
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 from pathlib import Path
 
@@ -40,7 +41,7 @@ from hzd_core.sim.served import (
     TICK,
     ServedSimulator,
     check_served_arguments,
-    serve_from_arguments,
+    serve_main,
     served_argument_parser,
 )
 from hzd_core.udp import UdpEndpoint, random_nonce
@@ -168,6 +169,17 @@ def parse_arguments(argv=None) -> argparse.Namespace:
     return check_served_arguments(parser, parser.parse_args(argv))
 
 
+def build_sim(arguments: argparse.Namespace):
+    """The simulated exoskeleton (with its wearer) of the command line, in its initial state."""
+    from hzd_core.models.atalante import build_model
+    from hzd_core.sim.atalante_mujoco import AtalanteMujocoSim
+
+    model = build_model(parse_subject(arguments.subject, arguments.random_subject))
+    sim = AtalanteMujocoSim(model)
+    sim.reset(*initial_state(model, arguments.initial_gait))
+    return sim
+
+
 def initial_state(model, gait_file: Path | None):
     """The gait's post-impact state, or the standing posture."""
     if gait_file is None:
@@ -180,28 +192,10 @@ def initial_state(model, gait_file: Path | None):
     return gait.post_impact_q, gait.post_impact_dq
 
 
-def build_sim(arguments: argparse.Namespace):
-    from hzd_core.models.atalante import build_model
-    from hzd_core.sim.atalante_mujoco import AtalanteMujocoSim
-
-    model = build_model(parse_subject(arguments.subject, arguments.random_subject))
-    sim = AtalanteMujocoSim(model)
-    sim.reset(*initial_state(model, arguments.initial_gait))
-    return sim
-
-
 def main(argv=None) -> int:
     arguments = parse_arguments(argv)
-    try:
-        sim = build_sim(arguments)
-    except (ValueError, OSError) as error:
-        print(f"sim_exo: {error}", file=sys.stderr)
-        return 2
-    exo = SimExo(sim, bridge_host=arguments.bridge_host, bridge_port=arguments.bridge_port,
-                 driver_host=arguments.driver_host, driver_port=arguments.driver_port,
-                 hold_until_command=arguments.hold_until_command, link_key=arguments.link_key)
-    serve_from_arguments(exo, "sim_exo", arguments)
-    return 0
+    return serve_main("sim_exo", "bridge", arguments, build_sim,
+                      functools.partial(SimExo, hold_until_command=arguments.hold_until_command))
 
 
 if __name__ == "__main__":

@@ -1,11 +1,10 @@
 """AtalanteHardware against a bridge played by hand over real UDP sockets on 127.0.0.1."""
 
 import math
-import socket
-import time
 
 import numpy as np
 import pytest
+from played_peer import assert_nothing_received, read_state, receive_command
 
 from atalante_driver import protocol
 from atalante_driver.hardware import AtalanteHardware
@@ -53,31 +52,15 @@ def rig(udp_socket):
 def give_state(hardware, bridge, sequence: int, *, answering=False, **fields):
     """The bridge's STATE ``sequence`` (answering the hardware's newest command, or nothing), read."""
     bridge.sendto(state_bytes(sequence, answering=hardware if answering else None, **fields), hardware.local_address)
-    for _ in range(400):
-        state = hardware.read()
-        if state is not None and state.sequence == sequence:
-            return state
-        time.sleep(0.002)
-    raise AssertionError("the state packet never arrived")
-
-
-def next_command(bridge) -> protocol.CommandPacket:
-    data, _ = bridge.recvfrom(2048)
-    return protocol.decode_command(data)
+    return read_state(hardware, lambda state: state.sequence == sequence)
 
 
 def activate(hardware, bridge, sequence: int = 1):
     """activate(): its disabling command (the session's first) comes at once; then a STATE answering it."""
     hardware.activate()
-    opening = next_command(bridge)
+    opening = receive_command(bridge, protocol)
     assert not opening.enable and opening.currents == (0.0,) * 12 and opening.session == hardware.session
     give_state(hardware, bridge, sequence, answering=True)
-
-
-def assert_nothing_sent(bridge):
-    bridge.settimeout(0.1)
-    with pytest.raises(socket.timeout):
-        bridge.recvfrom(2048)
 
 
 def test_read_converts_the_state_to_model_coordinates(rig):
@@ -110,16 +93,16 @@ def test_commands_flow_only_while_active(rig):
     give_state(hardware, bridge, 1)
     hardware.write(np.ones(12))
     assert hardware.dropped_commands_inactive == 1
-    assert_nothing_sent(bridge)
+    assert_nothing_received(bridge)
     activate(hardware, bridge, 2)
     hardware.write(np.ones(12))
-    assert next_command(bridge).enable
+    assert receive_command(bridge, protocol).enable
     hardware.deactivate()
-    stop = next_command(bridge)                     # deactivating sends a disabling zero at once
+    stop = receive_command(bridge, protocol)                     # deactivating sends a disabling zero at once
     assert not stop.enable and stop.currents == (0.0,) * 12
     hardware.write(np.ones(12))
     assert hardware.dropped_commands_inactive == 2
-    assert_nothing_sent(bridge)
+    assert_nothing_received(bridge)
 
 
 def test_torque_becomes_motor_current_through_gear_and_torque_constant(rig):
@@ -127,7 +110,7 @@ def test_torque_becomes_motor_current_through_gear_and_torque_constant(rig):
     activate(hardware, bridge)
     torque = np.linspace(-15.0, 15.0, 12)            # small: below every clamp and the rate limit
     hardware.write(torque)
-    sent = next_command(bridge)
+    sent = receive_command(bridge, protocol)
     expected = torque / (MODEL.actuator_array("gear_ratio") * MODEL.actuator_array("torque_constant"))
     assert np.max(np.abs(expected)) < 2.0
     np.testing.assert_allclose(sent.currents, expected, rtol=1e-6)
@@ -142,7 +125,7 @@ def test_current_ramps_at_the_rate_limit_and_stops_at_the_clamps(rig):
     sent = []
     for _ in range(12):
         hardware.write(huge)
-        sent.append(np.array(next_command(bridge).currents))
+        sent.append(np.array(receive_command(bridge, protocol).currents))
     # +2 A per tick from zero...
     np.testing.assert_allclose(sent[0], 2.0)
     np.testing.assert_allclose(sent[3], 8.0)
@@ -153,31 +136,31 @@ def test_current_ramps_at_the_rate_limit_and_stops_at_the_clamps(rig):
     assert np.all(np.abs(hardware.last_command_torque) <= MODEL.actuator_array("torque") + 1e-9)
     # and back down at the same rate
     hardware.write(-huge)
-    np.testing.assert_allclose(next_command(bridge).currents, final_current - 2.0, rtol=1e-6)
+    np.testing.assert_allclose(receive_command(bridge, protocol).currents, final_current - 2.0, rtol=1e-6)
 
 
 def test_stale_state_trips_the_watchdog_to_zero_current(rig):
     hardware, bridge, clock = rig
     hardware.activate()
-    assert not next_command(bridge).enable              # the opening command
+    assert not receive_command(bridge, protocol).enable              # the opening command
     hardware.write(np.full(12, 10.0))                   # no state ever received
-    first = next_command(bridge)
+    first = receive_command(bridge, protocol)
     assert not first.enable and first.currents == (0.0,) * 12
     give_state(hardware, bridge, 1, answering=True)
     for _ in range(3):
         hardware.write(np.full(12, 1e4))
-        next_command(bridge)
+        receive_command(bridge, protocol)
     assert hardware.last_command_current[0] == pytest.approx(6.0)
     clock.now += hardware.state_timeout + 0.001         # the bridge went silent
     assert hardware.read().sequence == 1                 # the old state, counted as a timeout
     assert hardware.counters().timeouts == 1
     hardware.write(np.full(12, 1e4))
-    tripped = next_command(bridge)
+    tripped = receive_command(bridge, protocol)
     assert not tripped.enable and tripped.currents == (0.0,) * 12
     assert hardware.watchdog_commands == 2
     give_state(hardware, bridge, 2, answering=True)      # state is back: ramp again from zero
     hardware.write(np.full(12, 1e4))
-    resumed = next_command(bridge)
+    resumed = receive_command(bridge, protocol)
     assert resumed.enable
     np.testing.assert_allclose(resumed.currents, 2.0)
 
@@ -191,7 +174,7 @@ def test_bad_torque_vectors(rig):
     torque[[2, 7]] = [np.nan, np.inf]
     with pytest.raises(NonFiniteCommand):          # a fault, not a silently zeroed joint
         hardware.write(torque)
-    sent = next_command(bridge)
+    sent = receive_command(bridge, protocol)
     assert not sent.enable and sent.currents == (0.0,) * 12
     assert hardware.nonfinite_commands == 1
 

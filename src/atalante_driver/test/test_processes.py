@@ -25,6 +25,20 @@ ENVIRONMENT = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, (SOURCE_P
                    ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID="51")
 
 
+@pytest.mark.parametrize(("options", "says"), [
+    (["--subject", "1.75"], "a subject is HEIGHT,MASS[,THIGH,SHANK], got 1 numbers in '1.75'"),
+    (["--subject", "3.5,66"], "height = 3.5 is outside 1.5..1.9 m (the exoskeleton's fit range)"),
+    (["--initial-gait", "/nonexistent/gait.yaml"], "No such file or directory: '/nonexistent/gait.yaml'"),
+])
+def test_an_exoskeleton_it_cannot_build_is_refused_in_one_line(options, says):
+    result = subprocess.run([sys.executable, "-m", "atalante_driver.sim_exo", "--bridge-port", "0", *options],
+                            capture_output=True, text=True, env=ENVIRONMENT, timeout=120)
+    assert result.returncode == 2, result.stderr
+    assert result.stdout == ""                               # refused before it listens
+    (line,) = result.stderr.strip().splitlines()
+    assert line.startswith("sim_exo: ") and line.endswith(says), line
+
+
 def test_sim_exo_process_serves_states_and_reports_a_summary(tmp_path):
     driver_port = free_udp_port()
     summary_file = tmp_path / "summary.json"

@@ -1,10 +1,18 @@
 """The packet framing both robot protocols share: header, length, CRC-32, finite values.
 
-A packet is a header ``<4sBBIQ`` (magic, version, packet type, sequence, timestamp_us), a body whose
-layout is the protocol's business, and a CRC-32 (``zlib.crc32``, little-endian u32) of every byte
-before it. ``Framing`` builds and checks that frame for one protocol (its magic, version and packet
-types); decoding never trusts the input and raises the ``hzd_core.udp`` packet errors, which the
-endpoint counts and drops.
+A packet is a header, a body whose layout is the protocol's business, and a CRC-32 (``zlib.crc32``,
+little-endian u32) of every byte before it. ``Framing`` builds and checks that frame for one protocol
+(its magic, version and packet types); decoding never trusts the input and raises the ``hzd_core.udp``
+packet errors, which the endpoint counts and drops.
+
+Header (18 bytes, ``<4sBBIQ``), the same in every protocol::
+
+    offset size type  field
+    0      4    char  magic         the protocol's
+    4      1    u8    version       the protocol's
+    5      1    u8    packet type   1 = STATE (robot -> controller), 2 = COMMAND (controller -> robot)
+    6      4    u32   sequence      +1 per packet from this sender, wraps at 2**32
+    10     8    u64   timestamp_us  sender clock, microseconds (robot: time since boot / sim time)
 """
 
 from __future__ import annotations
@@ -14,6 +22,7 @@ import math
 import re
 import struct
 import zlib
+from dataclasses import dataclass
 
 from hzd_core.udp import (
     SEQUENCE_MODULUS,
@@ -28,8 +37,8 @@ from hzd_core.udp import (
 # errors the endpoint counts, sequence order, and the bits both protocols define the same way.
 __all__ = [
     "CONTACT_LEFT", "CONTACT_RIGHT", "CRC", "FAULT_MASK", "FLAG_ENABLE", "HEADER", "SEQUENCE_MODULUS",
-    "ChecksumError", "CommandEchoes", "Framing", "MalformedPacket", "PacketType", "ProtocolError", "StateEchoes",
-    "TruncatedPacket",
+    "ChecksumError", "CommandEchoes", "FootContacts", "Framing", "MalformedPacket", "Packet", "PacketType",
+    "ProtocolError", "StateEchoes", "TruncatedPacket",
     "check_contact_bits", "contact_bits", "field_offsets", "require_finite", "sequence_newer",
 ]
 
@@ -49,10 +58,20 @@ CONTACT_RIGHT = 1 << 0
 CONTACT_LEFT = 1 << 1
 
 
-class StateEchoes:
+@dataclass(frozen=True)
+class Packet:
+    """The header's fields every packet carries, first in each protocol's StatePacket and CommandPacket:
+    the sender's ``sequence`` and its clock ``timestamp_us``."""
+
+    sequence: int
+    timestamp_us: int
+
+
+@dataclass(frozen=True)
+class StateEchoes(Packet):
     """A STATE's answering fields as ``hzd_core.udp.Answering`` reads them: the board's ``boot_nonce``
     (random, chosen at boot), and the ``session_echo`` and ``command_echo`` (session and sequence) of the
-    newest COMMAND the board applied. Mixed into each protocol's StatePacket."""
+    newest COMMAND the board applied. The base of each protocol's StatePacket."""
 
     @property
     def nonce(self) -> int:
@@ -67,10 +86,11 @@ class StateEchoes:
         return self.command_echo
 
 
-class CommandEchoes:
+@dataclass(frozen=True)
+class CommandEchoes(Packet):
     """A COMMAND's answering fields as ``hzd_core.udp.Answering`` reads them: the driver's ``session``
     (random, chosen when its endpoint opens), the ``boot_echo`` of the board it answers and the
-    ``state_sequence`` of the STATE it was computed from. Mixed into each protocol's CommandPacket."""
+    ``state_sequence`` of the STATE it was computed from. The base of each protocol's CommandPacket."""
 
     @property
     def nonce(self) -> int:
@@ -83,6 +103,15 @@ class CommandEchoes:
     @property
     def echo_sequence(self) -> int:
         return self.state_sequence
+
+
+class FootContacts:
+    """The feet on the ground that a STATE's ``contact_bits`` say. Mixed into each protocol's StatePacket."""
+
+    @property
+    def contact(self) -> tuple[bool, bool]:
+        """(right foot, left foot)."""
+        return bool(self.contact_bits & CONTACT_RIGHT), bool(self.contact_bits & CONTACT_LEFT)
 
 
 def contact_bits(right: bool, left: bool) -> int:

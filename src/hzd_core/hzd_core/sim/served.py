@@ -29,6 +29,7 @@ import json
 import os
 import select
 import signal
+import sys
 import time
 from collections import OrderedDict
 from pathlib import Path
@@ -308,6 +309,23 @@ def check_served_arguments(parser: argparse.ArgumentParser, arguments: argparse.
         except (OSError, ValueError) as error:
             parser.error(f"--link-key-file {arguments.link_key_file}: {error}")
     return arguments
+
+
+def serve_main(name: str, peer: str, arguments: argparse.Namespace, build_sim, simulator) -> int:
+    """A simulator's command line from its checked ``arguments``: the physics ``build_sim(arguments)`` in its
+    initial state (a model, robot or gait file it cannot use: one line on stderr, exit status 2), then
+    ``simulator(sim, **endpoint)``, the ServedSimulator around it on the addresses and link key of
+    ``served_argument_parser``'s options (``peer`` as there), served as they ask; exit status 0."""
+    try:
+        sim = build_sim(arguments)
+    except (ValueError, OSError) as error:
+        print(f"{name}: {error}", file=sys.stderr)
+        return 2
+    endpoint = {f"{peer}_host": getattr(arguments, f"{peer}_host"), f"{peer}_port": getattr(arguments, f"{peer}_port"),
+                "driver_host": arguments.driver_host, "driver_port": arguments.driver_port,
+                "link_key": arguments.link_key}
+    serve_from_arguments(simulator(sim, **endpoint), name, arguments)
+    return 0
 
 
 def serve_from_arguments(simulator: ServedSimulator, name: str, arguments: argparse.Namespace) -> dict:

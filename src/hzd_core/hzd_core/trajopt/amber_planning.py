@@ -12,7 +12,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hzd_core.gait import Gait
-from hzd_core.gait_consistency import output_error
 from hzd_core.plan_result import (
     PlanResult,
     checked_result,
@@ -21,6 +20,7 @@ from hzd_core.plan_result import (
     request_targets,
 )
 from hzd_core.trajopt.amber_metrics import DEFAULT_NUM_NODES, INDEPENDENT_CHECKS, gait_metrics
+from hzd_core.trajopt.planner_steps import orbit_gait, solve_request
 
 MAX_STEP_LENGTH = 0.8          # m: the leg's reach
 
@@ -76,20 +76,13 @@ def plan(request, progress=None) -> PlanResult:
     start = time.perf_counter()
     problem = gait_problem(planar_model(request.robot),
                            num_intervals=((request.num_nodes or DEFAULT_NUM_NODES) - 1) // 2)
-    build_time = time.perf_counter() - start
-    targets = dict(step_duration=request.step_duration, step_length=request.step_length, speed=request.speed)
-    solve = dict(w1=request.w1, w2=request.w2, **targets, progress=progress)
-    if request.initial_guess is not None:
-        guess = guess_from_gait(problem, request.initial_guess)
-        solution, source = problem.solve(guess=guess, time_limit=request.time_limit, **solve), "initial_guess"
-    else:
-        solution, source = solve_from_library(problem, request.time_limit, solve)
-    wall = time.perf_counter() - start
+    solution, source, times = solve_request(problem, request, progress, start, guess_from_gait,
+                                            lambda solve: solve_from_library(problem, request.time_limit, solve))
     metrics = gait_metrics(problem, solution)
-    metrics.update(wall_time=wall, build_time=build_time, solve_time=solution.wall_time, initial_point=source)
+    metrics.update(**times, initial_point=source)
     metrics.update(_robot_file(problem.model.params))
     return checked_result(solution, metrics, INDEPENDENT_CHECKS,
-                          lambda: solution_to_gait(problem, solution, request, metrics), wall)
+                          lambda: solution_to_gait(problem, solution, request, metrics), times["wall_time"])
 
 
 def _robot_file(params: dict) -> dict:
@@ -196,20 +189,12 @@ def warm_up(robot: str = "amber3m") -> str:
 
 
 def solution_to_gait(problem, solution, request, metrics) -> Gait:
+    """The solved orbit as a Gait, its phase the linearised hip position between the solution's bounds."""
     model = problem.model
-    targets = request_targets(request)
-    gait = Gait(
-        robot=model.name, model_file=model.model_file, coordinates=model.coordinates, actuated=model.actuated,
-        relabel=model.relabel, contact=model.contact, weights={"w1": float(request.w1), "w2": float(request.w2)},
-        bezier_degree=solution.alpha.shape[1] - 1, outputs=model.actuated, alpha=solution.alpha,
-        phase={"type": "state_linear", "variable": "linearised hip position relative to the stance foot",
-               "coefficients": model.phase_coefficients.tolist(), "range": list(solution.theta_range)},
-        step_duration=solution.step_duration, post_impact_q=solution.q[:, 0], post_impact_dq=solution.dq[:, 0],
-        trajectory={"t": solution.time, "q": solution.q.T, "dq": solution.dq.T, "ddq": solution.ddq.T,
-                    "u": solution.u.T, "contact_force": solution.contact_force.T},
-        metrics=metrics, targets=targets)
-    gait.metrics["output_error"] = output_error(gait)
-    return gait
+    phase = {"type": "state_linear", "variable": "linearised hip position relative to the stance foot",
+             "coefficients": model.phase_coefficients.tolist(), "range": list(solution.theta_range)}
+    return orbit_gait(model, solution, contact=model.contact, weights={"w1": request.w1, "w2": request.w2},
+                      phase=phase, metrics=metrics, targets=request_targets(request))
 
 
 def guess_from_gait(problem, gait: Gait) -> np.ndarray:

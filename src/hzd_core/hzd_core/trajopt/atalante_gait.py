@@ -65,7 +65,6 @@ import casadi as ca
 import numpy as np
 
 from hzd_core.bezier import bezier_derivatives
-from hzd_core.gait_consistency import output_error
 from hzd_core.impact import Guard, ImpactEvent, PlasticImpact, ResetMap, lifted_saltation_top
 from hzd_core.models.atalante import AtalanteModel, build_model
 from hzd_core.models.atalante_gaits import standing_posture
@@ -75,6 +74,7 @@ from hzd_core.saltation import SaltationTerms, largest_singular_value, schatten_
 from hzd_core.trajopt.assembly import NOT_A_CONSTRAINT, ConstraintRows, PieceAssembly, add_collocation_intervals, split
 from hzd_core.trajopt.atalante_surrogate import ImplicitSaltation, SaltationSurrogateHessian, schatten_value
 from hzd_core.trajopt.layout import VariableLayout
+from hzd_core.trajopt.planner_steps import orbit_gait
 from hzd_core.trajopt.solve import GaitNlp, GaitSolution, IterationReporter, gait_solution, run_ipopt
 
 DEGREE = 7
@@ -776,24 +776,12 @@ def atalante_gait_problem(subject=None, *, num_intervals: int = DEFAULT_INTERVAL
 def solution_to_gait(problem: AtalanteGaitProblem, solution: AtalanteGaitSolution, *, weights: dict,
                      metrics: dict, targets: dict | None = None):
     """The solved orbit as a Gait (time phase, degree 7, 12 x 8), in the same file format as AMBER's."""
-    from hzd_core.gait import Gait
-
     model = problem.model
     targets = dict(targets or {})
     if model.subject is not None:
         targets["subject"] = asdict(model.subject)
-    gait = Gait(
-        robot=model.name, model_file=model.model_file, coordinates=list(model.coordinates),
-        actuated=list(model.actuated), relabel=np.array(model.relabel),
-        contact={"stance_foot": STANCE, "swing_foot": SWING, "type": "flat_foot"},
-        weights={"w1": float(weights["w1"]), "w2": float(weights["w2"])}, bezier_degree=DEGREE,
-        outputs=list(model.actuated), alpha=solution.alpha, phase={"type": "time"},
-        step_duration=solution.step_duration, post_impact_q=solution.q[:, 0], post_impact_dq=solution.dq[:, 0],
-        trajectory={"t": solution.time, "q": solution.q.T, "dq": solution.dq.T, "ddq": solution.ddq.T,
-                    "u": solution.u.T, "contact_force": solution.contact_force.T},
-        metrics=metrics, targets=targets)
-    gait.metrics["output_error"] = output_error(gait)
-    return gait
+    return orbit_gait(model, solution, contact={"stance_foot": STANCE, "swing_foot": SWING, "type": "flat_foot"},
+                      weights=weights, phase={"type": "time"}, metrics=metrics, targets=targets)
 
 
 def independent_checks(metrics: dict) -> list[str]:

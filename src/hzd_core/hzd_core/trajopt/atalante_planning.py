@@ -18,6 +18,7 @@ import numpy as np
 from hzd_core.plan_result import PlanResult, checked_result, guess_from_nodes, request_targets
 from hzd_core.trajopt import atalante_gait as nlp
 from hzd_core.trajopt import atalante_library
+from hzd_core.trajopt.planner_steps import solve_request
 
 DEFAULT_NUM_NODES = 2 * nlp.DEFAULT_INTERVALS + 1
 SUBJECT_KEYS = ("height", "mass", "thigh_length", "shank_length")
@@ -85,21 +86,13 @@ def plan_atalante(request, progress=None) -> PlanResult:
 def plan_on(problem, request, progress, start: float, solve_without_guess, metrics_extra=None) -> PlanResult:
     """The request solved on ``problem`` (from its ``initial_guess``, else ``solve_without_guess(solve
     arguments) -> (solution, where it started)``), measured and checked: a PlanResult."""
-    build_time = time.perf_counter() - start
-    targets_given = dict(step_duration=request.step_duration, step_length=request.step_length, speed=request.speed)
-    solve = dict(w1=request.w1, w2=request.w2, **targets_given, progress=progress)
-    if request.initial_guess is not None:
-        guess = guess_from_gait(problem, request.initial_guess)
-        solution, source = problem.solve(guess=guess, time_limit=request.time_limit, **solve), "initial_guess"
-    else:
-        solution, source = solve_without_guess(solve)
-    wall = time.perf_counter() - start
+    solution, source, times = solve_request(problem, request, progress, start, guess_from_gait, solve_without_guess)
     metrics = nlp.atalante_gait_metrics(problem, solution)
-    metrics.update(wall_time=wall, build_time=build_time, solve_time=solution.wall_time,
-                   solver_status=solution.status, initial_point=source, **(metrics_extra or {}))
+    metrics.update(**times, solver_status=solution.status, initial_point=source, **(metrics_extra or {}))
     targets = request_targets(request)
     return checked_result(solution, metrics, nlp.independent_checks(metrics), lambda: nlp.solution_to_gait(
-        problem, solution, weights={"w1": request.w1, "w2": request.w2}, metrics=metrics, targets=targets), wall)
+        problem, solution, weights={"w1": request.w1, "w2": request.w2}, metrics=metrics, targets=targets),
+        times["wall_time"])
 
 
 def solve_from_library(problem, time_limit: float, solve: dict, find_start, robot_label: str = "Atalante"):
