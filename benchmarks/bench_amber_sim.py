@@ -35,11 +35,11 @@ for package in ("hzd_core", "amber_driver"):
 from machine import describe_machine  # noqa: E402 (benchmarks/machine.py, next to this script)
 
 from amber_driver.hardware import AmberUdpHardware  # noqa: E402
-from hzd_core.sim.amber_mujoco import AmberMujocoSim  # noqa: E402
+from hzd_core.sim.planar_mujoco import PlanarMujocoSim  # noqa: E402
 
 
 def real_time_factor(terrain: str, *, simulated_seconds: float) -> dict:
-    sim = AmberMujocoSim(terrain=terrain)
+    sim = PlanarMujocoSim(terrain=terrain)
     steps = int(simulated_seconds / sim.timestep)
     sim.reset()
     start = time.perf_counter()

@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 from hzd_core.models.atalante import build_model
-from hzd_core.trajopt.atalante_gait import AtalanteGaitProblem, atalante_gait_metrics, solution_to_gait
+from hzd_core.trajopt.flat_foot_gait import FlatFootGaitProblem, flat_foot_gait_metrics, solution_to_gait
 
 PAPER_WEIGHTS = [(1e-6, 0.0), (1e-6, 1e6), (0.0, 1e6)]
 
@@ -32,7 +32,7 @@ def timing(solver, total: float) -> dict:
 
 
 def report(label, problem, solution, solver, save_dir=None, weights=None):
-    metrics = atalante_gait_metrics(problem, solution)
+    metrics = flat_foot_gait_metrics(problem, solution)
     if save_dir is not None and solution.converged:
         gait = solution_to_gait(problem, solution, weights={"w1": weights[0], "w2": weights[1]}, metrics=metrics)
         print(f"   saved {gait.save(Path(save_dir) / f'atalante_w1_{weights[0]:g}_w2_{weights[1]:g}.yaml')}")
@@ -53,7 +53,7 @@ def main() -> None:
     args = parser.parse_args()
     model = build_model()
     start = time.perf_counter()
-    torque_problem = AtalanteGaitProblem(model, with_saltation=False)
+    torque_problem = FlatFootGaitProblem(model, with_saltation=False)
     print(f"build torque-only NLP: {time.perf_counter() - start:.1f} s "
           f"({torque_problem.layout.size} variables, {torque_problem.lbg.size} constraints)")
     solution = torque_problem.solve(w1=PAPER_WEIGHTS[0][0], w2=0.0, time_limit=args.time_limit)
@@ -62,7 +62,7 @@ def main() -> None:
     if not args.robust:
         return
     start = time.perf_counter()
-    problem = AtalanteGaitProblem(model)
+    problem = FlatFootGaitProblem(model)
     problem._torque_problem = torque_problem
     print(f"build full NLP (lifted impact Jacobian, S_e an expression of it): {time.perf_counter() - start:.1f} s "
           f"({problem.layout.size} variables, {problem.lbg.size} constraints)")

@@ -28,7 +28,7 @@ from machine import describe_machine  # noqa: E402 (benchmarks/machine.py, next 
 from hzd_core.human import random_subjects  # noqa: E402
 from hzd_core.models.atalante import build_model  # noqa: E402
 from hzd_core.models.atalante_symbolic import AtalanteSymbolic  # noqa: E402
-from hzd_core.sim.atalante_mujoco import AtalanteMujocoSim  # noqa: E402
+from hzd_core.sim.flat_foot_mujoco import FlatFootMujocoSim  # noqa: E402
 
 
 def per_call_us(function, calls: int) -> float:
@@ -79,7 +79,7 @@ def bench(calls: int) -> dict:
     }
     results["mujoco"] = {}
     for name, subject in (("empty", None), ("subject", random_subjects(1, seed=3)[0])):
-        sim = AtalanteMujocoSim(build_model(subject))
+        sim = FlatFootMujocoSim(build_model(subject))
         target = sim.model.standing_configuration()[6:]
         steps = 2000
         started = time.perf_counter()

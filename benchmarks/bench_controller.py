@@ -186,10 +186,10 @@ def walk_gait(gait_file: Path, seconds: float, kp: float, kd: float) -> dict:
     from amber_driver.sim_board import SimBoard, initial_state
     from hzd_controller.hardware_factory import make_hardware
     from hzd_core.gait import Gait
-    from hzd_core.sim.amber_mujoco import AmberMujocoSim
+    from hzd_core.sim.planar_mujoco import PlanarMujocoSim
 
     gait = Gait.load(gait_file)
-    sim = AmberMujocoSim()
+    sim = PlanarMujocoSim()
     sim.reset(*initial_state(sim, gait_file))
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
         probe.bind(("127.0.0.1", 0))

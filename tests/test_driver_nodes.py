@@ -34,9 +34,9 @@ def wait_until(condition, timeout=15.0, what="condition"):
 def amber_robot(driver_port):
     from amber_driver.node import AmberDriverNode
     from amber_driver.sim_board import SimBoard
-    from hzd_core.sim.amber_mujoco import AmberMujocoSim
+    from hzd_core.sim.planar_mujoco import PlanarMujocoSim
 
-    sim = AmberMujocoSim()
+    sim = PlanarMujocoSim()
     board = SimBoard(sim, driver_port=driver_port, hold_until_enabled=True).open()
     sim.reset(sim.standing_configuration(), [0.0] * sim.model.nv)
     return AmberDriverNode, board, "board", ["x", "z", "pitch"]
@@ -46,9 +46,9 @@ def atalante_robot(driver_port):
     from atalante_driver.node import AtalanteDriverNode
     from atalante_driver.sim_exo import SimExo
     from hzd_core.models.atalante import build_model
-    from hzd_core.sim.atalante_mujoco import AtalanteMujocoSim
+    from hzd_core.sim.flat_foot_mujoco import FlatFootMujocoSim
 
-    exo = SimExo(AtalanteMujocoSim(build_model()), driver_port=driver_port, hold_until_command=True).open()
+    exo = SimExo(FlatFootMujocoSim(build_model()), driver_port=driver_port, hold_until_command=True).open()
     return AtalanteDriverNode, exo, "bridge", ["x", "y", "z", "roll", "pitch", "yaw"]
 
 

@@ -19,10 +19,9 @@ GENERIC_PACKAGES = ("hzd_core/hzd_core", "hzd_controller/hzd_controller", "hzd_p
 ROBOT_HOMES = {
     "hzd_core/hzd_core/robots.py": "the registry (the default robot of a request that names none)",
     "hzd_core/hzd_core/models/*": "the robots' parameter files, model builders and descriptors",
-    "hzd_core/hzd_core/trajopt/amber_*": "AMBER-3M's (and the planar bipeds') NLP, planner and library",
-    "hzd_core/hzd_core/trajopt/atalante_*": "Atalante's NLP, planner and library",
-    "hzd_core/hzd_core/sim/amber_mujoco.py": "the planar bipeds' MuJoCo simulator (AMBER-3M by default)",
-    "hzd_core/hzd_core/sim/atalante_mujoco.py": "Atalante's MuJoCo simulator",
+    "hzd_core/hzd_core/trajopt/amber_*": "AMBER-3M's gait library",
+    "hzd_core/hzd_core/trajopt/atalante_*": "Atalante's planner (its wearer) and gait library",
+    "hzd_core/hzd_core/sim/planar_mujoco.py": "the planar bipeds' MuJoCo simulator (AMBER-3M by default)",
     "hzd_core/hzd_core/evaluation/atalante_study.py": "the exoskeleton study of the paper",
     "hzd_core/hzd_core/control/synthetic.py": "an AMBER-3M gait by construction (AMBER's step, lengths, joints)",
 }

@@ -53,7 +53,7 @@ INT32 = (-(2**31), 2**31 - 1)
 
 
 class SimBoard(ServedSimulator):
-    """One simulated board around an ``AmberMujocoSim``; drive it with ``run()`` or ``tick()``."""
+    """One simulated board around an ``PlanarMujocoSim``; drive it with ``run()`` or ``tick()``."""
 
     def __init__(self, sim, *, board_host: str = "127.0.0.1", board_port: int = 0,
                  driver_host: str = "127.0.0.1", driver_port: int, transmission: Transmission | None = None,
@@ -160,9 +160,9 @@ def parse_arguments(argv=None) -> argparse.Namespace:
 
 def build_sim(arguments: argparse.Namespace):
     """The simulated robot of the command line, in its initial state."""
-    from hzd_core.sim.amber_mujoco import AmberMujocoSim
+    from hzd_core.sim.planar_mujoco import PlanarMujocoSim
 
-    sim = AmberMujocoSim(terrain=arguments.terrain, timestep=arguments.timestep, friction=arguments.friction,
+    sim = PlanarMujocoSim(terrain=arguments.terrain, timestep=arguments.timestep, friction=arguments.friction,
                          model_file=model_file(arguments.robot_file))
     sim.reset(*initial_state(sim, arguments.initial_gait))
     return sim

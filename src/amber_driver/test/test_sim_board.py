@@ -98,7 +98,7 @@ def test_realtime_board_and_hardware_for_one_second(hardware, start_board, tmp_p
 
 def test_lockstep_board_applies_exactly_the_commanded_torque(hardware, start_board, tmp_path):
     """--no-realtime: the board waits for the answer to each state, so the run is reproducible in-process."""
-    from hzd_core.sim.amber_mujoco import AmberMujocoSim
+    from hzd_core.sim.planar_mujoco import PlanarMujocoSim
 
     summary_file = tmp_path / "summary.json"
     process = start_board("--duration", "0.3", "--no-realtime", "--lockstep-timeout", "1.0",
@@ -112,13 +112,13 @@ def test_lockstep_board_applies_exactly_the_commanded_torque(hardware, start_boa
     # listened): the driver disables, the board holds the robot that one tick, then the torque flows
     assert summary["held_ticks"] == 1
 
-    reference = AmberMujocoSim()
+    reference = PlanarMujocoSim()
     applied = hardware.transmission.current_to_torque(np.float32(torque / 23.13))
     for _ in range(299):
         reference.step(applied, n=2)
     np.testing.assert_allclose(summary["q"], reference.state()[0], atol=1e-9)
     # ... and the torque really moved the robot (the same run without torque ends elsewhere).
-    unforced = AmberMujocoSim()
+    unforced = PlanarMujocoSim()
     unforced.step(np.zeros(4), n=600)
     assert np.abs(np.array(summary["q"]) - unforced.state()[0]).max() > 0.01
 

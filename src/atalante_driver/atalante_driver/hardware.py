@@ -27,7 +27,7 @@ import numpy as np
 from atalante_driver import protocol
 from atalante_driver.transmission import Transmission
 from hzd_core.hardware import HardwareSettings, PacketHardware, RobotState
-from hzd_core.models.atalante import AtalanteModel, build_model
+from hzd_core.models.atalante import FlatFootModel, build_model
 from hzd_core.udp import UdpEndpoint
 
 DEFAULT_BRIDGE_PORT = 26000
@@ -39,7 +39,7 @@ class AtalanteHardware(PacketHardware):
     status_name = "bridge"
 
     def __init__(self, *, bridge_host: str = "127.0.0.1", bridge_port: int = DEFAULT_BRIDGE_PORT,
-                 local_host: str = "127.0.0.1", local_port: int = 0, model: AtalanteModel | None = None,
+                 local_host: str = "127.0.0.1", local_port: int = 0, model: FlatFootModel | None = None,
                  state_timeout: float | None = None, clock=time.monotonic, link_key: bytes | None = None):
         self.model = build_model() if model is None else model
         drivers = self.model.parameters["drivers"]
@@ -134,7 +134,7 @@ def create(settings: HardwareSettings) -> AtalanteHardware:
         link_key=settings.link_key)
 
 
-def exoskeleton_model(gait=None, subject: str = "") -> AtalanteModel:
+def exoskeleton_model(gait=None, subject: str = "") -> FlatFootModel:
     """The Atalante model with the gait's wearer (if the gait has one), else with ``subject``."""
     from hzd_core.human import HumanSubject
 

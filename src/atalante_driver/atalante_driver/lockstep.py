@@ -19,14 +19,14 @@ from contextlib import contextmanager
 
 from atalante_driver.hardware import DEFAULT_BRIDGE_PORT, AtalanteHardware
 from atalante_driver.sim_exo import SimExo
-from hzd_core.sim.atalante_mujoco import AtalanteMujocoSim
+from hzd_core.sim.flat_foot_mujoco import FlatFootMujocoSim
 from hzd_core.udp import free_udp_port
 
 
 @contextmanager
 def lockstep_exoskeleton(model, q, dq=None):
     """(sim, bridge, active hardware) on 127.0.0.1, the robot at ``q``, ``dq``; everything closed after."""
-    sim = AtalanteMujocoSim(model)
+    sim = FlatFootMujocoSim(model)
     sim.reset(q, dq)
     driver_port = free_udp_port()
     exo = SimExo(sim, driver_port=driver_port).open()

@@ -50,7 +50,7 @@ INT32 = (-(2**31), 2**31 - 1)
 
 
 class SimExo(ServedSimulator):
-    """The bridge around an ``AtalanteMujocoSim``; drive it with ``run()`` or ``tick()``."""
+    """The bridge around an ``FlatFootMujocoSim``; drive it with ``run()`` or ``tick()``."""
 
     def __init__(self, sim, *, bridge_host: str = "127.0.0.1", bridge_port: int = 0,
                  driver_host: str = "127.0.0.1", driver_port: int, hold_until_command: bool = False,
@@ -172,10 +172,10 @@ def parse_arguments(argv=None) -> argparse.Namespace:
 def build_sim(arguments: argparse.Namespace):
     """The simulated exoskeleton (with its wearer) of the command line, in its initial state."""
     from hzd_core.models.atalante import build_model
-    from hzd_core.sim.atalante_mujoco import AtalanteMujocoSim
+    from hzd_core.sim.flat_foot_mujoco import FlatFootMujocoSim
 
     model = build_model(parse_subject(arguments.subject, arguments.random_subject))
-    sim = AtalanteMujocoSim(model)
+    sim = FlatFootMujocoSim(model)
     sim.reset(*initial_state(model, arguments.initial_gait))
     return sim
 

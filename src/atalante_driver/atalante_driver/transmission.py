@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hzd_core.models.atalante import AtalanteModel, build_model
+from hzd_core.models.atalante import FlatFootModel, build_model
 
 
 @dataclass(frozen=True)
@@ -28,7 +28,7 @@ class Transmission:
     current_rate_limit: float        # A per tick
 
     @classmethod
-    def from_model(cls, model: AtalanteModel | None = None) -> Transmission:
+    def from_model(cls, model: FlatFootModel | None = None) -> Transmission:
         model = build_model() if model is None else model
         drivers = model.parameters["drivers"]
         return cls(

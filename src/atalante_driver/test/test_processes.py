@@ -15,7 +15,7 @@ from atalante_driver import protocol
 from atalante_driver.hardware import AtalanteHardware
 from atalante_driver.sim_exo import SimExo
 from hzd_core.models.atalante import build_model
-from hzd_core.sim.atalante_mujoco import AtalanteMujocoSim
+from hzd_core.sim.flat_foot_mujoco import FlatFootMujocoSim
 from hzd_core.udp import free_udp_port
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -77,7 +77,7 @@ def test_driver_node_process_autostarts_publishes_and_stops_on_sigint():
 
     model = build_model()
     driver_port = free_udp_port()
-    exo = SimExo(AtalanteMujocoSim(model), driver_port=driver_port, hold_until_command=True).open()
+    exo = SimExo(FlatFootMujocoSim(model), driver_port=driver_port, hold_until_command=True).open()
     stop = threading.Event()
     exo_thread = threading.Thread(target=exo.run, kwargs={"realtime": True, "should_stop": stop.is_set})
     exo_thread.start()

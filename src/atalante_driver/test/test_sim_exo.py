@@ -12,7 +12,7 @@ from atalante_driver.hardware import AtalanteHardware
 from atalante_driver.sim_exo import SimExo, main, parse_subject
 from hzd_core.human import random_subjects
 from hzd_core.models.atalante import build_model
-from hzd_core.sim.atalante_mujoco import AtalanteMujocoSim
+from hzd_core.sim.flat_foot_mujoco import FlatFootMujocoSim
 from hzd_core.udp import free_udp_port
 
 MODEL = build_model()
@@ -23,7 +23,7 @@ def bench(udp_socket):
     """(SimExo ticked by hand, the driver's socket, an intruder's socket)."""
     driver = udp_socket()
     intruder = udp_socket()
-    exo = SimExo(AtalanteMujocoSim(MODEL), driver_port=driver.getsockname()[1]).open()
+    exo = SimExo(FlatFootMujocoSim(MODEL), driver_port=driver.getsockname()[1]).open()
     yield exo, driver, intruder
     exo.close()
 
@@ -156,7 +156,7 @@ def test_driver_and_simulated_exoskeleton_stand_for_a_second_over_loopback(subje
     """Real sockets both ways, lockstep: 1000 ticks of state -> PD -> current -> MuJoCo."""
     model = build_model(subject)
     driver_port = free_udp_port()
-    exo = SimExo(AtalanteMujocoSim(model), driver_port=driver_port).open()
+    exo = SimExo(FlatFootMujocoSim(model), driver_port=driver_port).open()
     hardware = AtalanteHardware(bridge_port=exo.endpoint.local_address[1], local_port=driver_port, model=model)
     hardware.configure()
     hardware.activate()
@@ -199,7 +199,7 @@ def test_command_line_refuses_a_bad_subject(capsys):
 
 def test_hold_until_command_keeps_the_exoskeleton_on_its_stand(udp_socket):
     driver = udp_socket()
-    exo = SimExo(AtalanteMujocoSim(MODEL), driver_port=driver.getsockname()[1], hold_until_command=True).open()
+    exo = SimExo(FlatFootMujocoSim(MODEL), driver_port=driver.getsockname()[1], hold_until_command=True).open()
     try:
         start = exo.sim.q
         send_command(exo, driver, 1, np.zeros(12), enable=False)       # a disabling command does not release it

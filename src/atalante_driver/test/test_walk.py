@@ -28,8 +28,8 @@ from hzd_core.control.config import ControllerConfig
 from hzd_core.control.controller import HzdController, Mode
 from hzd_core.control.tracker import GaitTracker
 from hzd_core.models.atalante import build_model
-from hzd_core.sim.atalante_mujoco import FALL_COM_HEIGHT
-from hzd_core.trajopt.atalante_gait import atalante_gait_metrics, atalante_gait_problem, solution_to_gait
+from hzd_core.sim.flat_foot_mujoco import FALL_COM_HEIGHT
+from hzd_core.trajopt.flat_foot_gait import atalante_gait_problem, flat_foot_gait_metrics, solution_to_gait
 
 KP, KD = 1000.0, 30.0
 REQUIRED_STEPS = 10
@@ -40,7 +40,7 @@ def torque_gait():
     problem = atalante_gait_problem(with_saltation=False)
     solution = problem.solve(w1=1.0, w2=0.0)
     assert solution.converged, solution.status
-    metrics = atalante_gait_metrics(problem, solution)
+    metrics = flat_foot_gait_metrics(problem, solution)
     return solution_to_gait(problem, solution, weights={"w1": 1.0, "w2": 0.0}, metrics=metrics)
 
 

@@ -17,13 +17,13 @@ from amber_driver.sim_board import SimBoard  # noqa: E402
 from hzd_controller.hardware_factory import make_hardware  # noqa: E402
 from hzd_core.control import ControllerConfig, GaitTracker, HzdController, Mode  # noqa: E402
 from hzd_core.control.synthetic import make_synthetic_amber_gait, synthetic_state  # noqa: E402
-from hzd_core.sim.amber_mujoco import AmberMujocoSim  # noqa: E402
+from hzd_core.sim.planar_mujoco import PlanarMujocoSim  # noqa: E402
 from hzd_core.udp import free_udp_port
 
 
 def test_controller_drives_the_simulated_board_through_the_protocol():
     gait = make_synthetic_amber_gait()
-    sim = AmberMujocoSim()
+    sim = PlanarMujocoSim()
     q, _ = synthetic_state(gait, 0.3)
     sim.reset(sim.place_on_ground(q))
 

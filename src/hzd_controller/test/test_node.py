@@ -141,7 +141,7 @@ def test_node_damps_and_says_so_when_the_board_goes_quiet(ros, tmp_path):
 
     from amber_driver.sim_board import SimBoard
     from hzd_core.control.synthetic import synthetic_state
-    from hzd_core.sim.amber_mujoco import AmberMujocoSim
+    from hzd_core.sim.planar_mujoco import PlanarMujocoSim
 
     node, executor = ros
     gait = make_synthetic_amber_gait()
@@ -153,7 +153,7 @@ def test_node_damps_and_says_so_when_the_board_goes_quiet(ros, tmp_path):
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
         probe.bind(("127.0.0.1", 0))
         driver_port = probe.getsockname()[1]
-    sim = AmberMujocoSim()
+    sim = PlanarMujocoSim()
     sim.reset(sim.place_on_ground(synthetic_state(gait, 0.3)[0]))
     board = SimBoard(sim, board_port=0, driver_port=driver_port).open()
     # 50 ms: a busy test machine may pause the sending thread for a few ms

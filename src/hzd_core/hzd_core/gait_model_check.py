@@ -48,7 +48,7 @@ from hzd_core.models.atalante import build_model, load_parameters
 from hzd_core.plan_result import CHECK_TOLERANCE
 from hzd_core.saltation import GrazingImpactError
 from hzd_core.trajopt.assembly import hermite_simpson_interval
-from hzd_core.trajopt.atalante_gait import AtalanteKinematics, _impact_event
+from hzd_core.trajopt.flat_foot_gait import FlatFootKinematics, _impact_event
 
 # Each an NLP constraint (or the planner's own recomputation) held to CHECK_TOLERANCE; on the shipped
 # and planned RABBIT gaits: dynamics <= 2.3e-10 N m (Pinocchio for the exoskeleton), periodicity
@@ -201,7 +201,7 @@ class _ExoskeletonModel(_Model):
     def __init__(self, model, stance_frame: str = "right_sole"):
         self.pinocchio = model.pinocchio_model()
         self.stance = self.pinocchio.getFrameId(stance_frame)
-        super().__init__(_impact_event(AtalanteKinematics(model)), self._sole_jacobian)
+        super().__init__(_impact_event(FlatFootKinematics(model)), self._sole_jacobian)
 
     def _sole_jacobian(self, q) -> np.ndarray:
         data = self.pinocchio.createData()

@@ -3,8 +3,8 @@
 import pytest
 
 from hzd_core.models.amber import planar_model
-from hzd_core.trajopt.amber_gait import gait_problem
-from hzd_core.trajopt.amber_planning import DEFAULT_NUM_NODES
+from hzd_core.trajopt.planar_gait import gait_problem
+from hzd_core.trajopt.planar_planning import DEFAULT_NUM_NODES
 
 
 class SteppingClock:

@@ -17,8 +17,8 @@ from hzd_core.models.amber import planar_model
 from hzd_core.planning import PlanRequest, plan_gait
 from hzd_core.trajopt import amber_library, atalante_library
 from hzd_core.trajopt import gait_library as shared
-from hzd_core.trajopt.amber_gait import gait_problem
-from hzd_core.trajopt.amber_planning import DEFAULT_NUM_NODES
+from hzd_core.trajopt.planar_gait import gait_problem
+from hzd_core.trajopt.planar_planning import DEFAULT_NUM_NODES
 from hzd_core.trajopt.solve import CONVERGED_STATUSES
 
 DEFAULTS = dict(amber_library.DEFAULT_TARGETS)

@@ -9,7 +9,7 @@ import pytest
 import yaml
 
 from hzd_core.models.amber import MODEL_FILE, PlanarBipedModel, amber_model
-from hzd_core.trajopt.amber_gait import AmberGaitProblem
+from hzd_core.trajopt.planar_gait import PlanarGaitProblem
 from hzd_core.trajopt.solve import CONVERGED_STATUSES
 
 
@@ -20,7 +20,7 @@ def nlp_cache_dir(tmp_path, monkeypatch):
     return directory
 
 
-def evaluate(problem: AmberGaitProblem, seed: int = 0):
+def evaluate(problem: PlanarGaitProblem, seed: int = 0):
     """The NLP's functions at a perturbed reference guess, as IPOPT calls them."""
     rng = np.random.default_rng(seed)
     z = problem.reference_guess() + 0.01 * rng.normal(size=problem.layout.size)
@@ -35,9 +35,9 @@ def evaluate(problem: AmberGaitProblem, seed: int = 0):
 
 def test_cached_nlp_is_the_built_nlp(nlp_cache_dir):
     model = amber_model()
-    built = AmberGaitProblem(model)
+    built = PlanarGaitProblem(model)
     assert built.cache_status == "miss" and list(nlp_cache_dir.glob("*.casadi"))
-    loaded = AmberGaitProblem(model)
+    loaded = PlanarGaitProblem(model)
     assert loaded.cache_status == "hit"
     for a, b in zip(evaluate(built), evaluate(loaded), strict=True):
         np.testing.assert_array_equal(a, b)
@@ -48,24 +48,24 @@ def test_cached_nlp_is_the_built_nlp(nlp_cache_dir):
 
 def test_a_damaged_amber_entry_is_rebuilt(nlp_cache_dir):
     model = amber_model()
-    reference = AmberGaitProblem(model, cache=False)
-    AmberGaitProblem(model)
+    reference = PlanarGaitProblem(model, cache=False)
+    PlanarGaitProblem(model)
     (payload,) = nlp_cache_dir.glob("*.casadi")
     payload.write_bytes(payload.read_bytes()[:1000])              # a torn write, a full disk, ...
-    rebuilt = AmberGaitProblem(model)
+    rebuilt = PlanarGaitProblem(model)
     assert rebuilt.cache_status == "miss"
     for a, b in zip(evaluate(reference), evaluate(rebuilt), strict=True):
         np.testing.assert_array_equal(a, b)
-    assert AmberGaitProblem(model).cache_status == "hit"
+    assert PlanarGaitProblem(model).cache_status == "hit"
 
 
 def test_another_model_file_is_another_entry(nlp_cache_dir, tmp_path):
-    AmberGaitProblem(amber_model())
+    PlanarGaitProblem(amber_model())
     parameters = yaml.safe_load(MODEL_FILE.read_text())
     parameters["optimization_bounds"]["step_time"] = [0.3, 1.0]      # another robot description
     other_file = tmp_path / "amber_variant.yaml"
     other_file.write_text(yaml.safe_dump(parameters))
-    other = AmberGaitProblem(PlanarBipedModel(other_file))
+    other = PlanarGaitProblem(PlanarBipedModel(other_file))
     assert other.cache_status == "miss", "an NLP built for another model must not be served"
     assert len(list(nlp_cache_dir.glob("*.casadi"))) == 2
     assert other.ubx[other.layout.slice("T")][0] == 1.0
@@ -74,7 +74,7 @@ def test_another_model_file_is_another_entry(nlp_cache_dir, tmp_path):
 def test_assembled_derivatives_are_those_of_automatic_differentiation(nlp_cache_dir):
     """The piecewise Jacobian and Hessian (assembly, closed-form surrogate Hessian) against CasADi's AD of
     the whole NLP's f and g."""
-    problem = AmberGaitProblem(amber_model())
+    problem = PlanarGaitProblem(amber_model())
     x, p = ca.MX.sym("x", problem.layout.size), ca.MX.sym("p", 3)
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", problem.lbg.size)
     f, g = problem.nlp_function(x, p)
@@ -90,7 +90,7 @@ def test_assembled_derivatives_are_those_of_automatic_differentiation(nlp_cache_
 
 
 def test_the_torque_stage_is_kept_and_gives_the_same_optimum(nlp_cache_dir):
-    problem = AmberGaitProblem(amber_model())
+    problem = PlanarGaitProblem(amber_model())
     first = problem.solve(w1=1.0, w2=1.0)
     again = problem.solve(w1=1.0, w2=1.0)
     assert first.converged and again.converged
@@ -103,11 +103,11 @@ def test_the_torque_stage_is_kept_and_gives_the_same_optimum(nlp_cache_dir):
 
 
 def test_warm_up_solves_the_first_stage_and_changes_no_result(nlp_cache_dir):
-    warm = AmberGaitProblem(amber_model())
+    warm = PlanarGaitProblem(amber_model())
     assert warm.warm_up() in CONVERGED_STATUSES
     solution = warm.solve(w1=0.0, w2=1.0)
     assert solution.converged and solution.stages[0]["reused"]
-    cold = AmberGaitProblem(amber_model()).solve(w1=0.0, w2=1.0)      # the same request in a fresh problem
+    cold = PlanarGaitProblem(amber_model()).solve(w1=0.0, w2=1.0)      # the same request in a fresh problem
     assert not cold.stages[0]["reused"]
     assert solution.objective == cold.objective and solution.iterations == cold.iterations
     np.testing.assert_array_equal(solution.variables, cold.variables)

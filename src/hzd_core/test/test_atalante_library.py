@@ -15,8 +15,8 @@ from hypothesis import strategies as st
 
 from hzd_core.human import HumanSubject
 from hzd_core.planning import PlanRequest, plan_gait
-from hzd_core.trajopt import atalante_gait as nlp
 from hzd_core.trajopt import atalante_library as library
+from hzd_core.trajopt import flat_foot_gait as nlp
 from hzd_core.trajopt import gait_library
 
 # The cheap case: the torque-only NLP on 7 nodes (seconds to build and solve). The library mechanism is the

@@ -7,7 +7,7 @@ import pytest
 
 from hzd_core.human import random_subjects
 from hzd_core.models.atalante import build_model
-from hzd_core.sim.atalante_mujoco import AtalanteMujocoSim, build_atalante_mjcf
+from hzd_core.sim.flat_foot_mujoco import FlatFootMujocoSim, build_flat_foot_mjcf
 
 CASES = [None] + random_subjects(2, seed=11)
 
@@ -23,7 +23,7 @@ def random_configurations(model, count, seed):
 @pytest.fixture(scope="module", params=range(len(CASES)), ids=["empty", "subject0", "subject1"])
 def pair(request):
     model = build_model(CASES[request.param])
-    return model, AtalanteMujocoSim(model), model.pinocchio_model()
+    return model, FlatFootMujocoSim(model), model.pinocchio_model()
 
 
 def test_total_mass_and_com_agree(pair):
@@ -65,7 +65,7 @@ def test_qpos_is_the_model_configuration_and_sole_sites_match_the_frames(pair):
 
 def test_actuators_follow_the_model_torque_limits():
     model = build_model()
-    sim = AtalanteMujocoSim(model)
+    sim = FlatFootMujocoSim(model)
     assert [sim.mjmodel.actuator(i).name for i in range(sim.mjmodel.nu)] == list(model.actuated)
     np.testing.assert_allclose(sim.mjmodel.actuator_ctrlrange[:, 1], model.actuator_array("torque"))
     np.testing.assert_allclose(sim.mjmodel.dof_armature[6:], model.actuator_array("armature"))
@@ -74,7 +74,7 @@ def test_actuators_follow_the_model_torque_limits():
 def test_standing_under_joint_pd_the_feet_carry_the_weight():
     """Flat feet on the floor: under PD to the standing posture it stays up and the soles carry m g."""
     model = build_model(random_subjects(1, seed=5)[0])
-    sim = AtalanteMujocoSim(model)
+    sim = FlatFootMujocoSim(model)
     target = model.standing_configuration()[6:]
     for _ in range(1500):
         torque = 3000.0 * (target - sim.q[6:]) - 60.0 * sim.dq[6:]
@@ -86,7 +86,7 @@ def test_standing_under_joint_pd_the_feet_carry_the_weight():
 
 def test_zero_torque_exoskeleton_collapses():
     """Without torque the exoskeleton cannot stand: the passive model has no hidden stiffness."""
-    sim = AtalanteMujocoSim(build_model())
+    sim = FlatFootMujocoSim(build_model())
     start = sim.center_of_mass()[2]
     assert not sim.has_fallen()
     sim.step(np.zeros(12), steps=1500)
@@ -98,4 +98,4 @@ def test_zero_torque_exoskeleton_collapses():
 
 def test_bad_timestep_is_refused():
     with pytest.raises(ValueError, match="timestep"):
-        build_atalante_mjcf(build_model(), timestep=0.01)
+        build_flat_foot_mjcf(build_model(), timestep=0.01)

@@ -20,7 +20,7 @@ from hzd_core.human import random_subjects
 from hzd_core.models.atalante import build_model
 from hzd_core.plan_result import CHECK_TOLERANCE
 from hzd_core.planning import PlanRequest, plan_gait
-from hzd_core.trajopt import atalante_gait as nlp
+from hzd_core.trajopt import flat_foot_gait as nlp
 from hzd_core.trajopt.atalante_planning import subject_from_request
 from hzd_core.trajopt.solve import CONVERGED_STATUSES
 
@@ -196,7 +196,7 @@ def _as_solution(gait: Gait):
     """The numbers of a gait in the shape the NLP's check functions take."""
     trajectory = gait.trajectory
     fields = {key: np.asarray(trajectory[key]).T for key in ("q", "dq", "ddq", "u", "contact_force")}
-    return nlp.AtalanteGaitSolution(
+    return nlp.GaitSolution(
         converged=True, status="", iterations=0, wall_time=0.0, objective=0.0, variables=np.zeros(0),
         time=np.asarray(trajectory["t"]), impulse=np.zeros(6), alpha=gait.alpha, step_duration=gait.step_duration,
         step_length=gait.metrics["step_length"], torque_cost=gait.metrics["torque_cost"],
@@ -208,7 +208,7 @@ def test_the_assembled_derivatives_are_those_of_automatic_differentiation():
     the whole NLP's f and g (the torque-only NLP on 5 nodes: the surrogate's numeric Hessian has its own test)."""
     import casadi as ca
 
-    problem = nlp.AtalanteGaitProblem(build_model(), num_intervals=2, with_saltation=False)
+    problem = nlp.FlatFootGaitProblem(build_model(), num_intervals=2, with_saltation=False)
     x, p = ca.MX.sym("x", problem.layout.size), ca.MX.sym("p", 3)
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", problem.lbg.size)
     f, g = problem.nlp_function(x, p)
@@ -239,7 +239,7 @@ def test_the_saltation_terms_hessian_is_the_derivative_of_the_objectives_gradien
     are the torque-only NLP's, checked above; CasADi's own MX Hessian through the solve takes 30 s.)"""
     import casadi as ca
 
-    problem = nlp.AtalanteGaitProblem(build_model(), num_intervals=2, with_saltation=True)
+    problem = nlp.FlatFootGaitProblem(build_model(), num_intervals=2, with_saltation=True)
     rng = np.random.default_rng(1)
     z = problem.stepping_guess() + 0.01 * rng.normal(size=problem.layout.size)
     problem.fill_lifted(z)
@@ -273,7 +273,7 @@ def test_the_cold_path_of_a_saltation_heavy_weighting_goes_through_the_balanced_
     """Without a start, (0, 1) is solved torque-only -> balanced (w2 / w1 = 1e-3) -> (0, 1), each stage from the
     one before (the direct path reached worse local optima; 5 nodes, ~35 s). Each stage converged, to either
     IPOPT status: which one is the iteration path's, and the path the host's BLAS kernels'."""
-    problem = nlp.AtalanteGaitProblem(build_model(), num_intervals=2, with_saltation=True)
+    problem = nlp.FlatFootGaitProblem(build_model(), num_intervals=2, with_saltation=True)
     heavy = problem.solve(w1=0.0, w2=1.0, time_limit=600.0)        # bounds a hang, never the solve
     assert [stage["weights"] for stage in heavy.stages] == [[1.0, 0.0], [1.0 / nlp.BALANCED_RATIO, 1.0], [0.0, 1.0]]
     assert heavy.converged and all(stage["status"] in CONVERGED_STATUSES for stage in heavy.stages), heavy.stages

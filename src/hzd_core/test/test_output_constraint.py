@@ -10,7 +10,7 @@ import pytest
 from hzd_core.gait_consistency import GaitConsistencyError, check_self_consistency
 from hzd_core.gait_model_check import check_on_model
 from hzd_core.models.atalante import build_model, load_parameters
-from hzd_core.trajopt import atalante_gait as nlp
+from hzd_core.trajopt import flat_foot_gait as nlp
 
 
 def exoskeleton(output_constraint: str):
@@ -20,10 +20,10 @@ def exoskeleton(output_constraint: str):
 
 
 def planned_gait(output_constraint: str):
-    problem = nlp.AtalanteGaitProblem(exoskeleton(output_constraint), with_saltation=False)
+    problem = nlp.FlatFootGaitProblem(exoskeleton(output_constraint), with_saltation=False)
     solution = problem.solve(w1=1.0, w2=0.0)
     assert not nlp.solution_failures(problem, solution)
-    metrics = nlp.atalante_gait_metrics(problem, solution)
+    metrics = nlp.flat_foot_gait_metrics(problem, solution)
     return nlp.solution_to_gait(problem, solution, weights={"w1": 1.0, "w2": 0.0}, metrics=metrics)
 
 
@@ -63,4 +63,4 @@ def test_an_edited_coefficient_fails_the_imposed_outputs(gaits):
 
 def test_an_unknown_way_is_refused():
     with pytest.raises(ValueError, match="output_constraint must be one of"):
-        nlp.AtalanteGaitProblem(exoskeleton("sideways"), with_saltation=False)
+        nlp.FlatFootGaitProblem(exoskeleton("sideways"), with_saltation=False)

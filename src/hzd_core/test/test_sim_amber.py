@@ -4,16 +4,16 @@ import mujoco
 import numpy as np
 import pytest
 
-from hzd_core.sim.amber_mujoco import AmberMujocoSim, build_amber_mjcf, load_amber_parameters
+from hzd_core.sim.planar_mujoco import PlanarMujocoSim, build_planar_mjcf, load_planar_parameters
 from hzd_core.sim.terrain import Terrain, parse_terrain
 
-PARAMETERS = load_amber_parameters()
+PARAMETERS = load_planar_parameters()
 LEG_LENGTH = PARAMETERS["thigh"]["length"] + PARAMETERS["shin"]["length"]
 
 
 @pytest.fixture(scope="module")
 def sim():
-    return AmberMujocoSim()
+    return PlanarMujocoSim()
 
 
 def random_configurations(count=6, seed=7):
@@ -89,7 +89,7 @@ def two_foot_stance(sim) -> np.ndarray:
 
 
 def test_robot_stands_on_both_feet_under_joint_pd():
-    sim = AmberMujocoSim()
+    sim = PlanarMujocoSim()
     target = two_foot_stance(sim)
     start = target.copy()
     start[1] += 0.01                     # dropped from 1 cm
@@ -107,7 +107,7 @@ def test_robot_stands_on_both_feet_under_joint_pd():
 
 
 def test_free_fall_and_torque_limit():
-    sim = AmberMujocoSim()
+    sim = PlanarMujocoSim()
     q = sim.standing_configuration()
     q[1] += 1.0
     sim.reset(q)
@@ -126,7 +126,7 @@ def test_free_fall_and_torque_limit():
 @pytest.mark.parametrize("terrain", ["flat", "rough:0.02:2@-1"])
 def test_a_fallen_robot_lies_on_the_ground_not_under_it(terrain):
     """Upside down, the torso 5 cm above the ground: it must land on the torso, not fall through."""
-    sim = AmberMujocoSim(terrain=terrain)
+    sim = PlanarMujocoSim(terrain=terrain)
     sim.reset([0.0, 0.415 + 0.05, np.pi, 0.0, 0.1, 0.0, 0.1])
     for _ in range(1000):
         sim.step(np.zeros(4), n=2)                    # limp for 1 s
@@ -143,7 +143,7 @@ def test_bad_inputs_are_refused(sim):
     with pytest.raises(ValueError, match="4 entries"):
         sim.step([0, 0, 0])
     with pytest.raises(ValueError):
-        AmberMujocoSim(timestep=0.01)
+        PlanarMujocoSim(timestep=0.01)
 
 
 # ---------------------------------------------------------------- terrain
@@ -159,7 +159,7 @@ def ground_height_by_ray(model, data, x: float) -> float:
 @pytest.mark.parametrize("spec", ["flat", "slope:1", "slope:-3@1.0", "step:0.02@0.8", "step:-0.05@0.8",
                                   "rough:0.02:3", "rough:0.03:4@0.2"])
 def test_mujoco_ground_is_the_terrain_profile(spec):
-    sim = AmberMujocoSim(terrain=spec)
+    sim = PlanarMujocoSim(terrain=spec)
     terrain = sim.terrain
     # Random x (not a grid, which would land on the knots) plus points right beside every joint.
     knots = np.array([segment.x0 for segment in terrain.segments[1:]])
@@ -197,6 +197,6 @@ def test_terrain_outside_its_extent_is_an_error():
 
 
 def test_mjcf_is_generated_from_the_yaml():
-    text = build_amber_mjcf(PARAMETERS, terrain="step:0.02@1.0")
+    text = build_planar_mjcf(PARAMETERS, terrain="step:0.02@1.0")
     assert 'joint name="q_kneeL"' in text and 'mass="13.0"' in text
     assert text.count('name="ground_') == 2

@@ -11,10 +11,10 @@ import pytest
 
 from hzd_core.gait_blend import SpeedGaitError, SpeedGaits, gait_speed, interpolate_gaits
 from hzd_core.gait_model_check import check_on_model
-from hzd_core.trajopt import atalante_gait, speed_library
-from hzd_core.trajopt.amber_gait import AmberGaitProblem
-from hzd_core.trajopt.atalante_gait import AtalanteGaitProblem
+from hzd_core.trajopt import flat_foot_gait, speed_library
+from hzd_core.trajopt.flat_foot_gait import FlatFootGaitProblem
 from hzd_core.trajopt.gait_library import GaitLibrary, LibraryEntry, LibraryError
+from hzd_core.trajopt.planar_gait import PlanarGaitProblem
 
 WEARER = {"height": 1.75, "mass": 70.0}
 
@@ -57,7 +57,7 @@ def test_a_float32_library_reads_back_as_not_exact_and_float64_multipliers_are_r
 
 def test_the_packaged_amber_library_is_exact_and_loads_without_a_solve(monkeypatch):
     assert GaitLibrary.load(speed_library.library_file("amber3m")).exact
-    gaits = _without_ipopt(monkeypatch, AmberGaitProblem, lambda: speed_library.load_speed_gaits("amber3m"))
+    gaits = _without_ipopt(monkeypatch, PlanarGaitProblem, lambda: speed_library.load_speed_gaits("amber3m"))
     assert [round(gait_speed(gait), 3) for gait in gaits] == [round(0.35 + 0.05 * k, 3) for k in range(13)]
     for gait in gaits:
         assert gait.metrics["solver_status"] == speed_library.STORED_STATUS
@@ -66,7 +66,7 @@ def test_the_packaged_amber_library_is_exact_and_loads_without_a_solve(monkeypat
 
 def test_the_packaged_rabbit_library_is_one_family_of_checked_gaits_without_a_solve(monkeypatch):
     assert GaitLibrary.load(speed_library.library_file("rabbit")).exact
-    gaits = _without_ipopt(monkeypatch, AmberGaitProblem, lambda: speed_library.load_speed_gaits("rabbit"))
+    gaits = _without_ipopt(monkeypatch, PlanarGaitProblem, lambda: speed_library.load_speed_gaits("rabbit"))
     table = SpeedGaits.from_gaits(gaits)
     assert table.low <= 0.4 and table.high >= 1.1 and len(table.speeds) >= 15, table.speeds
     for gait in gaits:
@@ -103,21 +103,21 @@ def test_the_exoskeleton_library_is_a_speed_grid_at_the_default_step_duration():
     speeds = speed_library.default_speeds("atalante")
     assert speeds == [round(0.075 + 0.025 * k, 6) for k in range(14)]
     for speed in speeds:                 # a speed is a step length over 0.8 s, within the NLP's ranges
-        length = speed * atalante_gait.DEFAULT_STEP_DURATION
-        assert atalante_gait.STEP_LENGTH_RANGE[0] <= length <= atalante_gait.STEP_LENGTH_RANGE[1]
-        assert atalante_gait.SPEED_RANGE[0] <= speed <= atalante_gait.SPEED_RANGE[1]
+        length = speed * flat_foot_gait.DEFAULT_STEP_DURATION
+        assert flat_foot_gait.STEP_LENGTH_RANGE[0] <= length <= flat_foot_gait.STEP_LENGTH_RANGE[1]
+        assert flat_foot_gait.SPEED_RANGE[0] <= speed <= flat_foot_gait.SPEED_RANGE[1]
 
 
 def test_the_packaged_exoskeleton_library_gives_checked_gaits_of_the_empty_exoskeleton_without_a_solve(monkeypatch):
-    gaits = _without_ipopt(monkeypatch, AtalanteGaitProblem, lambda: speed_library.load_speed_gaits("atalante"))
+    gaits = _without_ipopt(monkeypatch, FlatFootGaitProblem, lambda: speed_library.load_speed_gaits("atalante"))
     table = SpeedGaits.from_gaits(gaits)
     assert table.speeds == tuple(speed_library.default_speeds("atalante"))
     for gait in gaits:
-        assert "subject" not in gait.targets and gait.step_duration == atalante_gait.DEFAULT_STEP_DURATION
+        assert "subject" not in gait.targets and gait.step_duration == flat_foot_gait.DEFAULT_STEP_DURATION
         assert gait.metrics["step_length"] == pytest.approx(gait_speed(gait) * gait.step_duration, abs=1e-8)
         check_on_model(gait, complete=True)
     blend = table.gait_for(0.26)         # a time-phase blend: step duration and targets kept
-    assert blend.step_duration == atalante_gait.DEFAULT_STEP_DURATION and blend.targets["speed"] == 0.26
+    assert blend.step_duration == flat_foot_gait.DEFAULT_STEP_DURATION and blend.targets["speed"] == 0.26
 
 
 def test_a_library_without_the_gaits_wearer_is_refused_naming_the_wearers_it_has():

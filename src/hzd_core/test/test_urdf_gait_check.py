@@ -22,7 +22,7 @@ import pytest
 from hzd_core.gait import Gait
 from hzd_core.models.atalante import BASE_COORDINATES, build_model
 from hzd_core.models.urdf_gait_check import floating_model, verify_flat_foot_gait
-from hzd_core.trajopt.atalante_gait import atalante_gait_metrics, atalante_gait_problem, solution_to_gait
+from hzd_core.trajopt.flat_foot_gait import atalante_gait_problem, flat_foot_gait_metrics, solution_to_gait
 
 TALOS_URDF = Path(__file__).resolve().parents[1] / "hzd_core" / "models" / "published" / "talos_reduced.urdf"
 TALOS_LEGS = [f"leg_{side}_{i}_joint" for side in ("left", "right") for i in range(1, 7)]
@@ -74,7 +74,7 @@ def gait(tmp_path_factory) -> Gait:
     solution = problem.solve(w1=1.0, w2=0.0)
     assert solution.converged, solution.status
     planned = solution_to_gait(problem, solution, weights={"w1": 1.0, "w2": 0.0},
-                               metrics=atalante_gait_metrics(problem, solution))
+                               metrics=flat_foot_gait_metrics(problem, solution))
     return Gait.load(planned.save(tmp_path_factory.mktemp("gait") / "torque_gait.yaml"))
 
 

@@ -5,7 +5,7 @@ An engine advances the robot by one control tick (1 ms, torque held: zero-order 
 exactly what the driver gives the 1 kHz controller. It also says when the robot has left what
 the engine can represent (``failure()``), e.g. the stance foot lifting off in the hybrid model.
 
-* :class:`MujocoEngine`: :class:`hzd_core.sim.amber_mujoco.AmberMujocoSim` (soft contacts,
+* :class:`MujocoEngine`: :class:`hzd_core.sim.planar_mujoco.PlanarMujocoSim` (soft contacts,
   friction, the torso and knees collide with the ground), two physics steps per tick.
 * :class:`HybridEngine`: the model the planner optimises: one stance domain with the stance foot
   pinned (``D ddq + H = B u + J^T lambda``, ``J ddq + dJ dq = 0``), integrated by one classical RK4
@@ -340,7 +340,7 @@ class AtalanteEngine:
 
     def __init__(self, gait, terrain: Terrain):
         from hzd_core.models.atalante import build_model
-        from hzd_core.sim.atalante_mujoco import AtalanteMujocoSim
+        from hzd_core.sim.flat_foot_mujoco import FlatFootMujocoSim
 
         if terrain.kind != "flat":
             raise ValueError("the Atalante simulation has flat ground only (the paper's exoskeleton study)")
@@ -351,7 +351,7 @@ class AtalanteEngine:
 
             subject = HumanSubject.from_mapping(subject)
         # a wearer is the exoskeleton's; any other flat-foot robot is its registered model
-        self.sim = AtalanteMujocoSim(build_model(subject) if subject else self.robot.build_model())
+        self.sim = FlatFootMujocoSim(build_model(subject) if subject else self.robot.build_model())
         self.profile = TerrainProfile(terrain)
         self.substeps = max(1, int(round(CONTROL_PERIOD / self.sim.timestep)))
         self.sim.reset(np.asarray(gait.post_impact_q, dtype=float), np.asarray(gait.post_impact_dq, dtype=float))

@@ -2,9 +2,9 @@
 
 ``build_model(subject)`` reads every number from ``atalante.yaml`` (conventions documented
 there), attaches the human subject's segments (``hzd_core.human``) rigidly to the
-exoskeleton's, and returns an :class:`AtalanteModel`: the rigid bodies as one neutral
+exoskeleton's, and returns an :class:`FlatFootModel`: the rigid bodies as one neutral
 kinematic tree, from which both the URDF (Pinocchio) and the MJCF (MuJoCo,
-``hzd_core.sim.atalante_mujoco``) are written, so the two simulators see the same numbers.
+``hzd_core.sim.flat_foot_mujoco``) are written, so the two simulators see the same numbers.
 
 Floating base: six joints in a chain (prismatic x, y, z, then revolute roll, pitch, yaw,
 intrinsic X-Y'-Z''), so nq = nv = 18 and q, dq are the same vectors in Pinocchio and MuJoCo.
@@ -85,7 +85,7 @@ class Actuator:
 
 
 @dataclass(frozen=True)
-class AtalanteModel:
+class FlatFootModel:
     """Immutable: build once, share freely. Pinocchio/MuJoCo data are created by the user."""
 
     parameters: MappingProxyType
@@ -211,7 +211,7 @@ def load_parameters(path: str | Path = MODEL_FILE) -> dict:
         return yaml.safe_load(handle)
 
 
-def build_model(subject: human.HumanSubject | None = None, *, parameters: dict | None = None) -> AtalanteModel:
+def build_model(subject: human.HumanSubject | None = None, *, parameters: dict | None = None) -> FlatFootModel:
     """The exoskeleton with ``subject`` strapped in (None: the empty exoskeleton)."""
     # A private copy: later changes to the caller's dict cannot reach the built model.
     parameters = load_parameters() if parameters is None else copy.deepcopy(parameters)
@@ -225,7 +225,7 @@ def build_model(subject: human.HumanSubject | None = None, *, parameters: dict |
     if joint_names != coordinates:
         raise ValueError(f"the tree's joints {joint_names} do not follow the yaml coordinates {coordinates}")
     sole = sole_geometry(parameters)
-    return AtalanteModel(
+    return FlatFootModel(
         parameters=MappingProxyType(parameters),
         subject=subject,
         coordinates=coordinates,
@@ -414,7 +414,7 @@ def read_only(array: np.ndarray) -> np.ndarray:
 
 
 # ====================================================================== URDF
-def _urdf(model: AtalanteModel) -> str:
+def _urdf(model: FlatFootModel) -> str:
     lines = ['<?xml version="1.0"?>', '<robot name="atalante">', *urdf_visuals.materials()]
     visuals = _urdf_visuals(model)
     for body in model.bodies:
@@ -440,7 +440,7 @@ WEARER_RADIUS = {"thigh": 0.07, "shank": 0.05}
 PELVIS_DEPTH, PELVIS_HEIGHT = 0.12, 0.15
 
 
-def _urdf_visuals(model: AtalanteModel) -> dict[str, str]:
+def _urdf_visuals(model: FlatFootModel) -> dict[str, str]:
     """Per link: a tube from its origin to each child joint (thighs, shanks, the pelvis to the hips), the
     pelvis as a box, each sole as a plate, and the wearer's trunk, thighs and shanks inside."""
     visuals: dict[str, str] = {}
@@ -477,7 +477,7 @@ def _urdf_inertial(body: Body) -> str:
             f'</inertial>')
 
 
-def _urdf_limit(model: AtalanteModel, body: Body) -> str:
+def _urdf_limit(model: FlatFootModel, body: Body) -> str:
     if body.limits is None:     # floating-base joints: unlimited
         return '    <limit lower="-1e3" upper="1e3" effort="0" velocity="1e3"/>'
     actuator = next(actuator for actuator in model.actuators if actuator.joint == body.joint)

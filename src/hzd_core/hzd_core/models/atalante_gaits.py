@@ -14,12 +14,12 @@ from __future__ import annotations
 import numpy as np
 
 from hzd_core.gait import Gait
-from hzd_core.models.atalante import MODEL_FILE, AtalanteModel, build_model
+from hzd_core.models.atalante import MODEL_FILE, FlatFootModel, build_model
 
 DEGREE = 7          # the paper's Atalante gaits: 7th-order Bezier polynomials
 
 
-def standing_posture(model: AtalanteModel, *, hip_abduction: float = 0.04) -> np.ndarray:
+def standing_posture(model: FlatFootModel, *, hip_abduction: float = 0.04) -> np.ndarray:
     """The yaml's sagittal posture plus a symmetric hip abduction, the lowest sole corner at z = 0.
 
     The ankle's frontal joint undoes the abduction; with the hip flexed the sole normal is then
@@ -35,7 +35,7 @@ def standing_posture(model: AtalanteModel, *, hip_abduction: float = 0.04) -> np
     return model.place_on_ground(q)
 
 
-def standing_gait(model: AtalanteModel | None = None, *, step_duration: float = 0.6, hip_abduction: float = 0.04,
+def standing_gait(model: FlatFootModel | None = None, *, step_duration: float = 0.6, hip_abduction: float = 0.04,
                   nodes: int = 8) -> Gait:
     model = build_model() if model is None else model
     q = standing_posture(model, hip_abduction=hip_abduction)

@@ -2,7 +2,7 @@
 
 Its derived parameter file holds the body tree :mod:`hzd_core.models.flat_foot_urdf` measured on the URDF, the
 actuators, the sole, the NLP's bounds and the controller's gains; :func:`flat_foot_model` builds the same
-:class:`~hzd_core.models.atalante.AtalanteModel` the packaged exoskeleton is (its CasADi dynamics, its MuJoCo
+:class:`~hzd_core.models.atalante.FlatFootModel` the packaged exoskeleton is (its CasADi dynamics, its MuJoCo
 simulation, the gait NLP and the controller read nothing else). The other functions are what the registry's
 descriptor of such a robot names.
 """
@@ -19,8 +19,8 @@ from hzd_core import robots
 from hzd_core.models.atalante import (
     AXES,
     Actuator,
-    AtalanteModel,
     Body,
+    FlatFootModel,
     base_chain,
     contact_frame_map,
     read_only,
@@ -33,14 +33,14 @@ FOOT_ORDER = ("right_sole", "left_sole")
 KD_DAMPING = 20.0          # N m s/rad of the controller's damping mode
 
 
-def flat_foot_model(model_file: str) -> AtalanteModel:
+def flat_foot_model(model_file: str) -> FlatFootModel:
     """The model of a derived parameter file (built once per file and content)."""
     path = Path(model_file).resolve()
     return _model(str(path), path.read_text())
 
 
 @lru_cache(maxsize=8)
-def _model(model_file: str, text: str) -> AtalanteModel:
+def _model(model_file: str, text: str) -> FlatFootModel:
     parameters = yaml.safe_load(text)
     actuators = {joint: actuator(joint, spec) for joint, spec in parameters["actuators"].items()}
     sole = sole_geometry(parameters)
@@ -53,7 +53,7 @@ def _model(model_file: str, text: str) -> AtalanteModel:
                                 actuators[spec["joint"]].position))
         bodies += sole_bodies(leg, leg_bodies[-1]["name"], sole)
     coordinates = tuple(parameters["coordinates"])
-    return AtalanteModel(
+    return FlatFootModel(
         parameters=MappingProxyType(parameters), subject=None, coordinates=coordinates, actuated=coordinates[6:],
         bodies=tuple(bodies), actuators=tuple(actuators[joint] for joint in coordinates[6:]),
         relabel=read_only(relabel_matrix(coordinates)), contact_frames=contact_frame_map(parameters["legs"]),
@@ -77,11 +77,11 @@ def actuator(joint: str, spec: dict) -> Actuator:
 
 
 # ---------------------------------------------------------------------- what the descriptor names
-def model(model_file: str) -> AtalanteModel:
+def model(model_file: str) -> FlatFootModel:
     return flat_foot_model(model_file)
 
 
-def gait_model(gait) -> AtalanteModel:
+def gait_model(gait) -> FlatFootModel:
     """The model of the robot a gait was planned for (its registered parameter file)."""
     return flat_foot_model(str(robots.robot(gait.robot).model_file))
 

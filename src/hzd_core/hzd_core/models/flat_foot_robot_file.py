@@ -108,7 +108,7 @@ def descriptor(robot_file: FlatFootRobotFile, model_file: Path) -> Robot:
     return Robot(
         name=robot_file.name, family=FLAT_FOOT_3D, label=robot_file.label, model_file=model_file,
         planner="hzd_core.trajopt.flat_foot_planning", model="hzd_core.models.flat_foot_robot:model",
-        simulation="hzd_core.sim.atalante_mujoco:AtalanteMujocoSim",
+        simulation="hzd_core.sim.flat_foot_mujoco:FlatFootMujocoSim",
         engines={"mujoco": "hzd_core.evaluation.engines:AtalanteEngine"},
         description="hzd_core.models.flat_foot_robot:description", base_link="pelvis", hardware="", protocol="",
         controller="hzd_core.models.flat_foot_robot:controller_settings",

@@ -1,6 +1,6 @@
 """A floating-base biped on flat feet from its own URDF, read with Pinocchio: the legs are checked, then measured.
 
-The 3D flat-foot model (:class:`hzd_core.models.atalante.AtalanteModel`: the body tree the gait NLP, the
+The 3D flat-foot model (:class:`hzd_core.models.atalante.FlatFootModel`: the body tree the gait NLP, the
 MuJoCo simulation and the controller read) is a base body on six single-DoF joints and two legs of six
 revolute joints each -- a hip's sagittal, frontal and transverse joints, a knee, an ankle's sagittal and
 frontal joints, in any order along the leg -- ending in a flat sole. :func:`read_flat_foot_urdf` takes a URDF

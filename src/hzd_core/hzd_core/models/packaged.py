@@ -18,8 +18,8 @@ def planar_biped(name: str, label: str, model_file=None, **options) -> Robot:
     :mod:`hzd_core.models.amber`. Its hardware and driver protocol are AMBER-3M's motor boards (amber_driver)
     unless ``options`` (other :class:`Robot` fields) say otherwise."""
     model_file = MODELS_DIR / f"{name}.yaml" if model_file is None else model_file
-    fields = dict(planner="hzd_core.trajopt.amber_planning", model="hzd_core.models.amber:amber_model",
-                  simulation="hzd_core.sim.amber_mujoco:AmberMujocoSim", engines=PLANAR_ENGINES,
+    fields = dict(planner="hzd_core.trajopt.planar_planning", model="hzd_core.models.amber:amber_model",
+                  simulation="hzd_core.sim.planar_mujoco:PlanarMujocoSim", engines=PLANAR_ENGINES,
                   description="hzd_core.models.planar_robot:description", base_link="torso",
                   hardware="amber_udp", protocol="amber3m")
     return Robot(name=name, family=PLANAR_POINT_FOOT, label=label, model_file=model_file, **{**fields, **options})
@@ -34,7 +34,7 @@ RABBIT = planar_biped("rabbit", "RABBIT", speed_library=PLANAR_SPEEDS)
 ATALANTE = Robot(
     name="atalante", family=FLAT_FOOT_3D, label="Atalante", model_file=MODELS_DIR / "atalante.yaml",
     planner="hzd_core.trajopt.atalante_planning", model="hzd_core.models.atalante_robot:model",
-    simulation="hzd_core.sim.atalante_mujoco:AtalanteMujocoSim",
+    simulation="hzd_core.sim.flat_foot_mujoco:FlatFootMujocoSim",
     engines={"mujoco": "hzd_core.evaluation.engines:AtalanteEngine"},
     description="hzd_core.models.atalante_robot:description", base_link="pelvis",
     hardware="atalante_udp", protocol="atalante",

@@ -1,7 +1,7 @@
 """A shipped library of solved planar-biped gaits over the weighting, the start of a new solve.
 
 Why: a new weighting solved from the torque-only gait (the continuation of
-:meth:`hzd_core.trajopt.amber_gait.AmberGaitProblem.solve`) takes 14-57 IPOPT iterations (0.2-0.9 s) and
+:meth:`hzd_core.trajopt.planar_gait.PlanarGaitProblem.solve`) takes 14-57 IPOPT iterations (0.2-0.9 s) and
 the longest ones are near w2 / w1 = 0.3, where the optimum moves from a low-torque gait (torque cost ~3)
 to a low-saltation one (~5.5) and IPOPT wanders between the two. From the solved gait of a nearby
 weighting the same optimum takes 4-11 iterations (0.06-0.15 s).
@@ -126,8 +126,8 @@ def build_library(out, *, robot: str = AMBER, weights=None, verbose: bool = True
     Every entry converged and passed the planner's checks; a weighting that does not is left out (said)."""
     from hzd_core.models.amber import planar_model
     from hzd_core.plan_result import check_failures
-    from hzd_core.trajopt.amber_gait import gait_problem
-    from hzd_core.trajopt.amber_metrics import DEFAULT_NUM_NODES, INDEPENDENT_CHECKS, gait_metrics
+    from hzd_core.trajopt.planar_gait import gait_problem
+    from hzd_core.trajopt.planar_metrics import DEFAULT_NUM_NODES, INDEPENDENT_CHECKS, gait_metrics
 
     problem = gait_problem(planar_model(robot), num_intervals=(DEFAULT_NUM_NODES - 1) // 2)
     library = GaitLibrary({"full": shared.signature(problem)}, [],

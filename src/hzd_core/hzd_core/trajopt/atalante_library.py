@@ -116,7 +116,7 @@ def build_library(out, *, subjects=None, weights=DEFAULT_WEIGHTS, time_limit: fl
     periodicity and saltation checks within CHECK_TOLERANCE).
     """
     from hzd_core.human import HumanSubject
-    from hzd_core.trajopt import atalante_gait as nlp
+    from hzd_core.trajopt import flat_foot_gait as nlp
 
     subjects = grid_subjects() if subjects is None else subjects
     library = GaitLibrary({}, [], {"command": " ".join(sys.argv), "time": time.strftime("%Y-%m-%d %H:%M:%S")},

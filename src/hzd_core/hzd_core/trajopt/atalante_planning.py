@@ -16,8 +16,8 @@ import time
 import numpy as np
 
 from hzd_core.plan_result import PlanResult, checked_result, guess_from_nodes, request_targets
-from hzd_core.trajopt import atalante_gait as nlp
 from hzd_core.trajopt import atalante_library
+from hzd_core.trajopt import flat_foot_gait as nlp
 from hzd_core.trajopt.planner_steps import solve_request
 
 DEFAULT_NUM_NODES = 2 * nlp.DEFAULT_INTERVALS + 1
@@ -87,7 +87,7 @@ def plan_on(problem, request, progress, start: float, solve_without_guess, metri
     """The request solved on ``problem`` (from its ``initial_guess``, else ``solve_without_guess(solve
     arguments) -> (solution, where it started)``), measured and checked: a PlanResult."""
     solution, source, times = solve_request(problem, request, progress, start, guess_from_gait, solve_without_guess)
-    metrics = nlp.atalante_gait_metrics(problem, solution)
+    metrics = nlp.flat_foot_gait_metrics(problem, solution)
     metrics.update(**times, solver_status=solution.status, initial_point=source, **(metrics_extra or {}))
     targets = request_targets(request)
     return checked_result(solution, metrics, nlp.independent_checks(metrics), lambda: nlp.solution_to_gait(

@@ -30,7 +30,7 @@ from pathlib import Path
 from hzd_core import robots
 from hzd_core.models.flat_foot_robot import flat_foot_model
 from hzd_core.models.robot_file import load_robot_file
-from hzd_core.trajopt import atalante_gait as nlp
+from hzd_core.trajopt import flat_foot_gait as nlp
 from hzd_core.trajopt import gait_library as shared
 from hzd_core.trajopt.atalante_planning import solve_from_library
 from hzd_core.trajopt.gait_library import GaitLibrary, LibraryError, LibraryMissing, LibraryOff, WarmStart
@@ -50,18 +50,18 @@ log = logging.getLogger(__name__)
 
 
 # ---------------------------------------------------------------------- the robot's NLPs
-def gait_problem(robot: str, num_intervals: int, with_saltation: bool) -> nlp.AtalanteGaitProblem:
+def gait_problem(robot: str, num_intervals: int, with_saltation: bool) -> nlp.FlatFootGaitProblem:
     """The robot's NLP, built once per parameter file content and size."""
     model_file = Path(robots.robot(robot).model_file)
     return _problem(str(model_file), model_file.read_text(), num_intervals, with_saltation)
 
 
 @lru_cache(maxsize=4)
-def _problem(model_file: str, text: str, num_intervals: int, with_saltation: bool) -> nlp.AtalanteGaitProblem:
+def _problem(model_file: str, text: str, num_intervals: int, with_saltation: bool) -> nlp.FlatFootGaitProblem:
     model = flat_foot_model(model_file)
     if not with_saltation:
-        return nlp.AtalanteGaitProblem(model, num_intervals=num_intervals, with_saltation=False)
-    return nlp.AtalanteGaitProblem(model, num_intervals=num_intervals,
+        return nlp.FlatFootGaitProblem(model, num_intervals=num_intervals, with_saltation=False)
+    return nlp.FlatFootGaitProblem(model, num_intervals=num_intervals,
                                    torque_factory=lambda: _problem(model_file, text, num_intervals, False))
 
 
@@ -141,7 +141,7 @@ def build_library(robot: str, *, weights=DEFAULT_WEIGHTS, num_nodes: int = DEFAU
         library.signatures[shared.problem_kind(problem)] = shared.signature(problem)
         library.entries.append(shared.solved_entry(problem, None, w1, w2, targets, solution))
         library.save(out)             # a partial library survives an interrupted build
-        saltation = nlp.atalante_gait_metrics(problem, solution)["saltation_norm"]
+        saltation = nlp.flat_foot_gait_metrics(problem, solution)["saltation_norm"]
         report(f"({w1:g}, {w2:g}): {solution.iterations} it, {solution.wall_time:.1f} s, ||S_e||_2 {saltation:.4g}, "
                f"from the {source}")
     library.built["seconds"] = round(time.perf_counter() - start, 1)

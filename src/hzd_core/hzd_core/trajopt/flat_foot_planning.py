@@ -1,5 +1,5 @@
 """``plan_gait`` for a flat-foot biped of a robot file (:mod:`hzd_core.models.flat_foot_robot_file`): the exoskeleton's
-3D NLP (:mod:`hzd_core.trajopt.atalante_gait`) on the robot's own model and bounds.
+3D NLP (:mod:`hzd_core.trajopt.flat_foot_gait`) on the robot's own model and bounds.
 
     load_robot_file("talos_legs.robot.yaml")
     plan_gait(PlanRequest(robot="talos_legs", w1=1.0, w2=1.0))
@@ -20,7 +20,7 @@ import time
 from hzd_core import robots
 from hzd_core.models.flat_foot_robot import flat_foot_model
 from hzd_core.plan_result import PlanResult
-from hzd_core.trajopt import atalante_gait as nlp
+from hzd_core.trajopt import flat_foot_gait as nlp
 from hzd_core.trajopt import flat_foot_library
 from hzd_core.trajopt.atalante_planning import plan_on, solve_from_library, target_problems
 from hzd_core.trajopt.flat_foot_library import DEFAULT_NUM_NODES, gait_problem

@@ -51,12 +51,12 @@ from hzd_core.human import HumanSubject
 from hzd_core.models.amber import planar_model
 from hzd_core.plan_result import check_failures
 from hzd_core.planning import PlanRequest
-from hzd_core.trajopt import amber_planning, atalante_library
-from hzd_core.trajopt import atalante_gait as exo
+from hzd_core.trajopt import atalante_library, planar_planning
+from hzd_core.trajopt import flat_foot_gait as exo
 from hzd_core.trajopt import gait_library as shared
-from hzd_core.trajopt.amber_gait import gait_problem
-from hzd_core.trajopt.amber_metrics import DEFAULT_NUM_NODES, INDEPENDENT_CHECKS, gait_metrics
 from hzd_core.trajopt.gait_library import GaitLibrary, LibraryEntry, LibraryError
+from hzd_core.trajopt.planar_gait import gait_problem
+from hzd_core.trajopt.planar_metrics import DEFAULT_NUM_NODES, INDEPENDENT_CHECKS, gait_metrics
 from hzd_core.trajopt.solve import GaitSolution, IpoptRun, gait_solution
 
 MODULE = "hzd_core.trajopt.speed_library"       # how to run it (``__name__`` is __main__ then)
@@ -127,7 +127,7 @@ class PlanarSpeeds:
 
     def gait(self, problem, solution, w1: float, w2: float, targets: dict, metrics: dict) -> Gait:
         request = PlanRequest(robot=self.robot, w1=w1, w2=w2, **targets)
-        return amber_planning.solution_to_gait(problem, solution, request, metrics)
+        return planar_planning.solution_to_gait(problem, solution, request, metrics)
 
 
 class ExoskeletonSpeeds:
@@ -173,7 +173,7 @@ class ExoskeletonSpeeds:
                              from_neighbour=True)
 
     def metrics(self, problem, solution) -> dict:
-        return exo.atalante_gait_metrics(problem, solution)
+        return exo.flat_foot_gait_metrics(problem, solution)
 
     def independent_checks(self, metrics: dict):
         return exo.independent_checks(metrics)

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hzd_core import robots
 from hzd_core.gait import Gait
 from hzd_core.plan_result import (
     PlanResult,
@@ -19,7 +20,8 @@ from hzd_core.plan_result import (
     is_number,
     request_targets,
 )
-from hzd_core.trajopt.amber_metrics import DEFAULT_NUM_NODES, INDEPENDENT_CHECKS, gait_metrics
+from hzd_core.robots import DEFAULT_ROBOT
+from hzd_core.trajopt.planar_metrics import DEFAULT_NUM_NODES, INDEPENDENT_CHECKS, gait_metrics
 from hzd_core.trajopt.planner_steps import orbit_gait, solve_request
 
 MAX_STEP_LENGTH = 0.8          # m: the leg's reach
@@ -71,7 +73,7 @@ def plan(request, progress=None) -> PlanResult:
     gait that passes the checks, by the continuation from the torque-only gait.
     """
     from hzd_core.models.amber import planar_model
-    from hzd_core.trajopt.amber_gait import gait_problem
+    from hzd_core.trajopt.planar_gait import gait_problem
 
     start = time.perf_counter()
     problem = gait_problem(planar_model(request.robot),
@@ -170,13 +172,13 @@ class _Runs:
         return solution
 
 
-def warm_up(robot: str = "amber3m") -> str:
+def warm_up(robot: str = DEFAULT_ROBOT) -> str:
     """Load (or build) the default NLP, read the gait library, and solve the first continuation stage (the
     torque-only gait from the reference guess, which requests with step targets start from)."""
     from hzd_core.models.amber import planar_model
     from hzd_core.trajopt import amber_library
-    from hzd_core.trajopt.amber_gait import gait_problem
     from hzd_core.trajopt.gait_library import LibraryError
+    from hzd_core.trajopt.planar_gait import gait_problem
 
     problem = gait_problem(planar_model(robot), num_intervals=(DEFAULT_NUM_NODES - 1) // 2)
     status = problem.warm_up()
@@ -184,8 +186,7 @@ def warm_up(robot: str = "amber3m") -> str:
         library = f"gait library of {len(amber_library.load_library(robot).entries)} gaits"
     except LibraryError as error:
         library = f"no gait library ({error})"
-    label = "AMBER" if robot == "amber3m" else robot
-    return f"{label} NLP cache {problem.cache_status}, {library}, torque-only stage {status}"
+    return f"{robots.robot(robot).label} NLP cache {problem.cache_status}, {library}, torque-only stage {status}"
 
 
 def solution_to_gait(problem, solution, request, metrics) -> Gait:

@@ -1,6 +1,6 @@
 """The Atalante-like exoskeleton (human inside or empty) in MuJoCo, from the same numbers.
 
-The MJCF is written from :class:`hzd_core.models.atalante.AtalanteModel`'s body tree, the
+The MJCF is written from :class:`hzd_core.models.atalante.FlatFootModel`'s body tree, the
 same one the Pinocchio model is built from:
 
 * the floating base is six joints of the pelvis body, in order slide x, y, z, hinge x, y, z,
@@ -17,7 +17,7 @@ same one the Pinocchio model is built from:
   joint's torque limit. The drivers' current -> torque conversion lives in the driver
   (``atalante_driver``), not here.
 
-``build_atalante_mjcf`` returns the text; :class:`AtalanteMujocoSim` owns a compiled model
+``build_flat_foot_mjcf`` returns the text; :class:`FlatFootMujocoSim` owns a compiled model
 (immutable) and its ``MjData`` (the mutable state).
 """
 
@@ -26,7 +26,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from hzd_core.models.atalante import AtalanteModel, build_model
+from hzd_core.models.atalante import FlatFootModel, build_model
 
 DEFAULT_TIMESTEP = 0.001     # s: one physics step per 1 kHz control tick
 # Contact softness (MuJoCo solref: time constant, damping ratio). ASSUMPTION: a stiff rubber sole.
@@ -36,7 +36,7 @@ FALL_COM_HEIGHT = 0.4            # m: the paper's failure criterion (COM height 
 VISUAL_RADIUS = {"thigh": 0.04, "shank": 0.035}    # m: thigh/shank capsules (visual and floor collision)
 
 
-def build_atalante_mjcf(model: AtalanteModel, *, timestep: float = DEFAULT_TIMESTEP, floor: bool = True) -> str:
+def build_flat_foot_mjcf(model: FlatFootModel, *, timestep: float = DEFAULT_TIMESTEP, floor: bool = True) -> str:
     """MJCF text of ``model`` (exoskeleton with its subject), standing on a flat floor if ``floor``."""
     if not 0.0 < timestep <= 0.002:
         raise ValueError(f"timestep must be in (0, 2 ms], got {timestep}")
@@ -51,7 +51,7 @@ def build_atalante_mjcf(model: AtalanteModel, *, timestep: float = DEFAULT_TIMES
         f'<motor name="{actuator.joint}" joint="{actuator.joint}" gear="1" ctrllimited="true" '
         f'ctrlrange="{-actuator.torque!r} {actuator.torque!r}"/>' for actuator in model.actuators
     )
-    return f"""<mujoco model="atalante">
+    return f"""<mujoco model="{model.name}">
   <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
   <option timestep="{timestep!r}" gravity="0 0 {-model.gravity!r}" integrator="implicitfast"/>
   <default>
@@ -81,7 +81,7 @@ def build_atalante_mjcf(model: AtalanteModel, *, timestep: float = DEFAULT_TIMES
 """
 
 
-def _body_xml(model: AtalanteModel, body, children: dict, *, depth: int) -> str:
+def _body_xml(model: FlatFootModel, body, children: dict, *, depth: int) -> str:
     pad = "  " * depth
     if body.joint_type == "fixed":
         return f'{pad}<site name="{body.name}" pos="{_vector(body.joint_origin)}" size="0.01"/>\n'
@@ -100,7 +100,7 @@ def _body_xml(model: AtalanteModel, body, children: dict, *, depth: int) -> str:
     return text + f"{pad}</body>\n"
 
 
-def _geoms(model: AtalanteModel, body) -> list[str]:
+def _geoms(model: FlatFootModel, body) -> list[str]:
     segment = body.name.split("_", 1)[1]
     if segment in VISUAL_RADIUS:
         length = model.segment_lengths[segment]
@@ -125,16 +125,16 @@ def _vector(values) -> str:
     return " ".join(repr(float(value)) for value in values)
 
 
-class AtalanteMujocoSim:
+class FlatFootMujocoSim:
     """A compiled exoskeleton (``mjmodel``, immutable) and its state (``data``).
 
     ``q``/``dq`` are the model's coordinates (qpos/qvel directly); ``torque`` is the 12 joint
     torques in the model's actuated order.
     """
 
-    def __init__(self, model: AtalanteModel | None = None, *, timestep: float = DEFAULT_TIMESTEP):
+    def __init__(self, model: FlatFootModel | None = None, *, timestep: float = DEFAULT_TIMESTEP):
         self.model = build_model() if model is None else model
-        self.mjmodel = mujoco.MjModel.from_xml_string(build_atalante_mjcf(self.model, timestep=timestep))
+        self.mjmodel = mujoco.MjModel.from_xml_string(build_flat_foot_mjcf(self.model, timestep=timestep))
         self.data = mujoco.MjData(self.mjmodel)
         self._foot_bodies = [self.mjmodel.body(f"{leg}_foot").id for leg in self.model.parameters["legs"]]
         self._floor = self.mjmodel.geom("floor").id

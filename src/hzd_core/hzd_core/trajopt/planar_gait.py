@@ -31,7 +31,7 @@ implicit-function equations ``K(q_N) M = -dG/dx`` (no inverse, no finite differe
 minimises the squared Schatten-2p norm ``trace((S_e^T S_e)^p)^(1/p) >= sigma_max^2`` (p = 8), whose
 exact Hessian is supplied in closed form (:mod:`hzd_core.trajopt.schatten`); everything else is
 differentiated by CasADi. The true largest singular value of the result is reported
-(:func:`hzd_core.trajopt.amber_planning.gait_metrics`); the benchmark shows p = 16 moves the optimum by < 1 %.
+(:func:`hzd_core.trajopt.planar_planning.gait_metrics`); the benchmark shows p = 16 moves the optimum by < 1 %.
 
 Accuracy. As in FROST, ``y = dy = 0`` and the stance-foot position/velocity are imposed at the first
 node and their second derivatives at every node, so between nodes they drift by the collocation error
@@ -50,7 +50,7 @@ loads them in ~0.15 s). The weights are NLP parameters, so one built problem ser
 
 Solving. IPOPT with the exact Hessian and MUMPS (AMD ordering). Without an initial guess the solve is
 a continuation: the torque-only gait from a guess shaped like the lab's published gait, then the
-requested weights warm-started from it (primal and dual), see :meth:`AmberGaitProblem.solve`. The
+requested weights warm-started from it (primal and dual), see :meth:`PlanarGaitProblem.solve`. The
 first stage does not depend on the weights; a problem keeps it, so a warm planner process solves
 only the second.
 """
@@ -93,7 +93,7 @@ MAX_KEPT_STAGES = 8          # torque-only continuation stages kept per problem 
 FUNCTION_NAMES = ("nlp", "jac_g", "grad_f", "hess_lag", "torque_cost", "surrogate", "constraints", "lifted_values")
 
 
-class AmberGaitProblem(GaitNlp):
+class PlanarGaitProblem(GaitNlp):
     """The gait NLP, built once per (model, intervals, p, gains); solve it for any weights/targets.
 
     The weights are parameters of the NLP (``p = (w1, w2, kappa)``), so one built problem serves every
@@ -135,7 +135,7 @@ class AmberGaitProblem(GaitNlp):
         common = {"iteration_callback": self._reporter, "print_time": False, "calc_lam_p": False,
                   "no_nlp_grad": True, "hess_lag": functions["hess_lag"], "jac_g": functions["jac_g"],
                   "grad_f": functions["grad_f"]}
-        self.solver = ca.nlpsol("amber_gait", "ipopt", self.nlp_function, {**common, "ipopt": ipopt})
+        self.solver = ca.nlpsol("planar_gait", "ipopt", self.nlp_function, {**common, "ipopt": ipopt})
         # Continuation stages start from a converged neighbour: reuse its multipliers, small barrier.
         self.warm_solver = ca.nlpsol("amber_gait_warm", "ipopt", self.nlp_function, {**common, "ipopt": {
             **ipopt, "warm_start_init_point": "yes", "mu_init": 1e-3, "warm_start_bound_push": 1e-6,
@@ -164,7 +164,7 @@ class AmberGaitProblem(GaitNlp):
         from hzd_core.trajopt import nlp_cache
 
         key = nlp_cache.cache_key(
-            "amber_gait", model_file=self.model.model_file, sources=_FORMULATION_SOURCES,
+            "planar_gait", model_file=self.model.model_file, sources=_FORMULATION_SOURCES,
             options={"num_intervals": self.num_intervals, "schatten_p": self.schatten_p, "gains": [self.kp, self.kd],
                      "version": FORMULATION_VERSION})
 
@@ -585,11 +585,11 @@ def impact_columns(n: int) -> list[int]:
 
 
 def gait_problem(model: PlanarBipedModel | None = None, *, num_intervals: int = DEFAULT_INTERVALS,
-                 schatten_p: int = 8) -> AmberGaitProblem:
+                 schatten_p: int = 8) -> PlanarGaitProblem:
     """The gait NLP for ``model`` (default AMBER-3M), once per process and size (from the NLP cache if it holds it)."""
     return _cached_problem(model or amber_model(), int(num_intervals), int(schatten_p))
 
 
 @lru_cache(maxsize=4)
-def _cached_problem(model: PlanarBipedModel, num_intervals: int, schatten_p: int) -> AmberGaitProblem:
-    return AmberGaitProblem(model, num_intervals=num_intervals, schatten_p=schatten_p)
+def _cached_problem(model: PlanarBipedModel, num_intervals: int, schatten_p: int) -> PlanarGaitProblem:
+    return PlanarGaitProblem(model, num_intervals=num_intervals, schatten_p=schatten_p)

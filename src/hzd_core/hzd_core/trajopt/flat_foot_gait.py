@@ -4,7 +4,7 @@ One domain: the right sole flat on the ground (6 holonomic constraints), the lef
 then a flat-foot plastic impact of the left sole and the mirror relabelling R (swap the legs,
 negate the lateral coordinates), so a periodic orbit is a two-step gait with mirrored legs.
 
-Transcription: as AMBER's (:mod:`hzd_core.trajopt.amber_gait`), Hermite-Simpson in separated form
+Transcription: as AMBER's (:mod:`hzd_core.trajopt.planar_gait`), Hermite-Simpson in separated form
 with ``N`` intervals (``2N + 1`` nodes), decision variables ``q, dq, ddq`` (18 each), ``u`` (12)
 and the stance wrench ``lambda`` (force and moment at the sole centre, world axes) at every node,
 the step time ``T`` and ``alpha`` (12 x 8, degree 7). At every node
@@ -37,7 +37,7 @@ evaluated numerically by :class:`hzd_core.trajopt.atalante_surrogate.SaltationSu
 variables with 864 constraints (as AMBER's is), ``X`` made ``S_e`` depend on ~740 variables, MUMPS
 factorised a dense front of ~1140 rows twice an iteration (0.17 s) and a paper-weight gait took 30-44 s;
 solved inside, the factorisations take 25 ms an iteration, a paper-weight process 6-16 s from the gait
-library, and from the same start IPOPT reaches the same optimum. :func:`atalante_gait_metrics`
+library, and from the same start IPOPT reaches the same optimum. :func:`flat_foot_gait_metrics`
 reports the true ``sigma_max`` with ``J_Delta`` obtained independently, by AD of the reset map.
 
 Building: as AMBER's, from small SX pieces (:mod:`hzd_core.trajopt.assembly`) -- a node, a
@@ -66,7 +66,7 @@ import numpy as np
 
 from hzd_core.bezier import bezier_derivatives
 from hzd_core.impact import Guard, ImpactEvent, PlasticImpact, ResetMap, lifted_saltation_top
-from hzd_core.models.atalante import AtalanteModel, build_model
+from hzd_core.models.atalante import FlatFootModel, build_model
 from hzd_core.models.atalante_gaits import standing_posture
 from hzd_core.models.atalante_symbolic import AtalanteSymbolic
 from hzd_core.plan_result import OUTPUT_CONSTRAINTS, common_metrics
@@ -116,12 +116,11 @@ EXOSKELETON_BOUNDS = {
     "torsion_coefficient": TORSION_COEFFICIENT, "min_normal_force_fraction": MIN_NORMAL_FORCE_FRACTION}
 
 
-def gait_bounds(model: AtalanteModel) -> dict:
+def gait_bounds(model: FlatFootModel) -> dict:
     """The NLP's bounds for ``model``: its parameter file's ``optimization_bounds`` over the exoskeleton's."""
     return {**EXOSKELETON_BOUNDS, **(model.parameters.get("optimization_bounds") or {})}
 
 
-AtalanteGaitSolution = GaitSolution      # the one solution type of every gait NLP
 
 
 def _basis(tau: float, degree: int = DEGREE) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -130,10 +129,10 @@ def _basis(tau: float, degree: int = DEGREE) -> tuple[np.ndarray, np.ndarray, np
     return tuple(np.asarray(v, dtype=float) for v in values)
 
 
-class AtalanteKinematics:
+class FlatFootKinematics:
     """The SX functions the NLP and its checks share (one model, built once)."""
 
-    def __init__(self, model: AtalanteModel):
+    def __init__(self, model: FlatFootModel):
         self.model = model
         self.sym = AtalanteSymbolic(model)
         n = self.n = model.nq
@@ -175,10 +174,10 @@ class AtalanteKinematics:
         return ca.vertcat(rotation[2, 1], rotation[2, 0], rotation[1, 0])
 
 
-class AtalanteGaitProblem(GaitNlp):
+class FlatFootGaitProblem(GaitNlp):
     """The 3D gait NLP, built once per (model, intervals, p, gains); solve it for any weights/targets."""
 
-    def __init__(self, model: AtalanteModel, *, num_intervals: int = DEFAULT_INTERVALS, schatten_p: int = SCHATTEN_P,
+    def __init__(self, model: FlatFootModel, *, num_intervals: int = DEFAULT_INTERVALS, schatten_p: int = SCHATTEN_P,
                  gains=DEFAULT_GAINS, with_saltation: bool = True, torque_factory=None, stance_gains=None):
         """``torque_factory``: a callable giving the torque-only NLP of the same model and size (a cached one),
         built when the cold continuation first needs it; None: built here then. ``stance_gains`` ``(kp, kd)``: the
@@ -194,7 +193,7 @@ class AtalanteGaitProblem(GaitNlp):
         self.with_saltation = bool(with_saltation)
         self._torque_problem = None
         self._torque_factory = torque_factory
-        self.kin = AtalanteKinematics(model)
+        self.kin = FlatFootKinematics(model)
         self.num_intervals = int(num_intervals)
         self.num_nodes = 2 * self.num_intervals + 1
         self.schatten_p = int(schatten_p)
@@ -221,7 +220,7 @@ class AtalanteGaitProblem(GaitNlp):
         common = {"iteration_callback": self._reporter, "print_time": False, "calc_lam_p": False,
                   "no_nlp_grad": True, **self._derivatives}
         nlp_function = self.nlp_function
-        self.solver = ca.nlpsol("atalante_gait", "ipopt", nlp_function, {**common, "ipopt": ipopt})
+        self.solver = ca.nlpsol("flat_foot_gait", "ipopt", nlp_function, {**common, "ipopt": ipopt})
         warm = {**ipopt, "warm_start_init_point": "yes", "mu_init": 1e-3, "warm_start_bound_push": 1e-6,
                 "warm_start_mult_bound_push": 1e-6}
         self.warm_solver = ca.nlpsol("atalante_gait_warm", "ipopt", nlp_function, {**common, "ipopt": warm})
@@ -565,14 +564,14 @@ class AtalanteGaitProblem(GaitNlp):
         self.layout.set(flat, "impulse", self._impulse(flat))
 
     @property
-    def torque_problem(self) -> AtalanteGaitProblem:
+    def torque_problem(self) -> FlatFootGaitProblem:
         """The same NLP without the saltation term (the same variables and constraints): the (w1, 0) stage, fast."""
         if not self.with_saltation:
             return self
         if self._torque_problem is None and self._torque_factory is not None:
             self._torque_problem = self._torque_factory()
         if self._torque_problem is None:
-            self._torque_problem = AtalanteGaitProblem(self.model, num_intervals=self.num_intervals,
+            self._torque_problem = FlatFootGaitProblem(self.model, num_intervals=self.num_intervals,
                                                        schatten_p=self.schatten_p, gains=(self.kp, self.kd),
                                                        stance_gains=self.stance_gains,
                                                        with_saltation=False)
@@ -599,7 +598,7 @@ class AtalanteGaitProblem(GaitNlp):
 
     def solve(self, *, w1: float, w2: float, guess=None, step_duration=None, step_length=None, speed=None,
               time_limit: float = 120.0, progress=None, multipliers=None,
-              from_neighbour: bool = False) -> AtalanteGaitSolution:
+              from_neighbour: bool = False) -> GaitSolution:
         """Solve for (w1, w2) and the targets (defaults: 0.2 m steps of 0.8 s).
 
         Without a ``guess``: the torque-only gait (1, 0) from :meth:`stepping_guess`, then the
@@ -673,7 +672,7 @@ class AtalanteGaitProblem(GaitNlp):
         return lambda i, f, inf, seconds: progress(i + offset, f, inf, seconds + elapsed)
 
     def _run(self, w1, w2, guess, lbx, ubx, lbg, ubg, time_limit, progress, multipliers=None,
-             kappa=None, from_neighbour=False) -> AtalanteGaitSolution:
+             kappa=None, from_neighbour=False) -> GaitSolution:
         guess = np.array(guess, dtype=float)
         self.fill_lifted(guess)
         kappa = self.saltation_scale(guess) if kappa is None else kappa
@@ -703,14 +702,14 @@ def _planar_leg_ik(dx: float, dz: float, thigh: float, shank: float) -> tuple[fl
 
 
 # ====================================================================== independent checks
-def impact_event(problem: AtalanteGaitProblem) -> ImpactEvent:
+def impact_event(problem: FlatFootGaitProblem) -> ImpactEvent:
     """The guard (swing sole height), the reset map (flat-foot impact, mirror, translation) and the impact,
     with ``J_Delta`` by AD of the reset map: independent of the NLP's lifted impact Jacobian."""
     return _impact_event(problem.kin)
 
 
 @lru_cache(maxsize=8)
-def _impact_event(kin: AtalanteKinematics) -> ImpactEvent:
+def _impact_event(kin: FlatFootKinematics) -> ImpactEvent:
     n = kin.n
     x = ca.MX.sym("x", 2 * n)          # MX: the 24 x 24 impact solve stays one node (SX would expand it)
     q, dq = x[:n], x[n:]
@@ -720,7 +719,7 @@ def _impact_event(kin: AtalanteKinematics) -> ImpactEvent:
                        reset=ResetMap.from_expression(x, x_plus), impact=kin.impact)
 
 
-def saltation_terms(problem: AtalanteGaitProblem, solution: AtalanteGaitSolution) -> SaltationTerms:
+def saltation_terms(problem: FlatFootGaitProblem, solution: GaitSolution) -> SaltationTerms:
     """The saltation terms at the solution's impact, J_Delta by AD of the reset map (not the NLP's lifted block)."""
     K = problem.num_nodes
     x_minus = np.concatenate([solution.q[:, K - 1], solution.dq[:, K - 1]])
@@ -729,7 +728,7 @@ def saltation_terms(problem: AtalanteGaitProblem, solution: AtalanteGaitSolution
     return impact_event(problem).saltation(x_minus, F_minus, F_plus)
 
 
-def atalante_gait_metrics(problem: AtalanteGaitProblem, solution: AtalanteGaitSolution) -> dict:
+def flat_foot_gait_metrics(problem: FlatFootGaitProblem, solution: GaitSolution) -> dict:
     """Metrics computed independently of the NLP's lifted variables where possible."""
     K = problem.num_nodes
     x_minus = np.concatenate([solution.q[:, K - 1], solution.dq[:, K - 1]])
@@ -757,7 +756,7 @@ def atalante_gait_metrics(problem: AtalanteGaitProblem, solution: AtalanteGaitSo
 
 @lru_cache(maxsize=8)
 def atalante_gait_problem(subject=None, *, num_intervals: int = DEFAULT_INTERVALS, schatten_p: int = SCHATTEN_P,
-                          with_saltation: bool = True) -> AtalanteGaitProblem:
+                          with_saltation: bool = True) -> FlatFootGaitProblem:
     """The gait NLP for the exoskeleton with ``subject`` (a HumanSubject; None: empty), built once per process.
 
     ``with_saltation=False``: the torque-only NLP (seconds to build; enough for w2 = 0). The full NLP
@@ -765,15 +764,15 @@ def atalante_gait_problem(subject=None, *, num_intervals: int = DEFAULT_INTERVAL
     """
     model = build_model(subject)
     if not with_saltation:
-        return AtalanteGaitProblem(model, num_intervals=num_intervals, schatten_p=schatten_p, with_saltation=False)
+        return FlatFootGaitProblem(model, num_intervals=num_intervals, schatten_p=schatten_p, with_saltation=False)
     # the torque-only NLP is built on first use (the cold continuation's first stage), not for a warm start
-    return AtalanteGaitProblem(model, num_intervals=num_intervals, schatten_p=schatten_p,
+    return FlatFootGaitProblem(model, num_intervals=num_intervals, schatten_p=schatten_p,
                                torque_factory=lambda: atalante_gait_problem(subject, num_intervals=num_intervals,
                                                                             schatten_p=schatten_p,
                                                                             with_saltation=False))
 
 
-def solution_to_gait(problem: AtalanteGaitProblem, solution: AtalanteGaitSolution, *, weights: dict,
+def solution_to_gait(problem: FlatFootGaitProblem, solution: GaitSolution, *, weights: dict,
                      metrics: dict, targets: dict | None = None):
     """The solved orbit as a Gait (time phase, degree 7, 12 x 8), in the same file format as AMBER's."""
     model = problem.model
@@ -793,7 +792,7 @@ def independent_checks(metrics: dict) -> list[str]:
 
 def solution_failures(problem, solution) -> list[str]:
     """Why a solve is not a gait (empty when it is): not converged, a constraint or an independent check off."""
-    metrics = atalante_gait_metrics(problem, solution)
+    metrics = flat_foot_gait_metrics(problem, solution)
     failures = [] if solution.converged else [f"IPOPT did not converge: {solution.status}"]
     from hzd_core.plan_result import check_failures
 

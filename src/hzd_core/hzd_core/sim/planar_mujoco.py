@@ -15,7 +15,7 @@ The simulated robot is the same planar model the planner and controller use:
 * torque actuators on the four joints, clamped to +-``limits.torque`` (60 N m);
 * the boom itself adds no mass (ASSUMPTION: the yaml gives none).
 
-``build_amber_mjcf`` returns the MJCF text; :class:`AmberMujocoSim` owns a compiled model
+``build_planar_mjcf`` returns the MJCF text; :class:`PlanarMujocoSim` owns a compiled model
 (immutable) and its ``MjData`` (the mutable state).
 """
 
@@ -42,15 +42,15 @@ LEGS = ("R", "L")           # right leg first: the model's coordinate order
 FOOT_NAMES = ("right_foot", "left_foot")
 
 
-def load_amber_parameters(model_file: str | Path = DEFAULT_MODEL_FILE) -> dict:
+def load_planar_parameters(model_file: str | Path = DEFAULT_MODEL_FILE) -> dict:
     with open(model_file) as handle:
         return yaml.safe_load(handle)
 
 
-def build_amber_mjcf(parameters: dict | None = None, *, terrain: Terrain | str | None = None,
+def build_planar_mjcf(parameters: dict | None = None, *, terrain: Terrain | str | None = None,
                      timestep: float = DEFAULT_TIMESTEP, friction: float = DEFAULT_FRICTION) -> str:
     """The MJCF text of AMBER-3M on ``terrain``."""
-    p = load_amber_parameters() if parameters is None else parameters
+    p = load_planar_parameters() if parameters is None else parameters
     terrain = parse_terrain(terrain)
     if not 0.0 < timestep <= 0.002:
         raise ValueError(f"timestep must be in (0, 2 ms], got {timestep}")
@@ -136,7 +136,7 @@ def _inertia(link: dict) -> str:
     return f"{value} {value} {value}"
 
 
-class AmberMujocoSim:
+class PlanarMujocoSim:
     """AMBER-3M simulated in MuJoCo. ``q``/``dq`` in the model's coordinate order.
 
     ``model`` is the compiled (treat as immutable) ``MjModel``; ``data`` holds the state.
@@ -144,9 +144,9 @@ class AmberMujocoSim:
 
     def __init__(self, *, terrain: Terrain | str | None = None, timestep: float = DEFAULT_TIMESTEP,
                  friction: float = DEFAULT_FRICTION, model_file: str | Path = DEFAULT_MODEL_FILE):
-        self.parameters = load_amber_parameters(model_file)
+        self.parameters = load_planar_parameters(model_file)
         self.terrain = parse_terrain(terrain)
-        self.mjcf = build_amber_mjcf(self.parameters, terrain=self.terrain, timestep=timestep, friction=friction)
+        self.mjcf = build_planar_mjcf(self.parameters, terrain=self.terrain, timestep=timestep, friction=friction)
         self.model = mujoco.MjModel.from_xml_string(self.mjcf)
         self.data = mujoco.MjData(self.model)
         self.coordinate_names = list(self.parameters["coordinates"])
