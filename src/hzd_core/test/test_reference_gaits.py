@@ -4,7 +4,9 @@ The references (``data/reference_gait_*.json``, written by ``data/make_reference
 solver's result, not its path: converged (either converged IPOPT status), the objective within 1e-5
 relative and every node state (q, dq) and the step duration within 1e-4, i.e. the same local optimum.
 The status and the iteration count are reported on failure but not compared: another CPU's BLAS
-kernels may take another path to the same optimum.
+kernels may take another path to the same optimum. The gait's Bezier outputs must pass through its node
+trajectory within 1e-3 rad (``metrics.output_error``), except where a reference is listed with the
+drift measured on it: those are bounded by it (10 % margin), so the drift can shrink but not grow.
 """
 
 from __future__ import annotations
@@ -22,6 +24,10 @@ DATA = Path(__file__).resolve().parent / "data"
 OBJECTIVE_RTOL = 1e-5
 STATE_ATOL = 1e-4
 SLOW = {"atalante_1_1e-3_7_nodes"}       # ~25 s idle, up to 100 s on a loaded 2-core machine
+OUTPUT_TOLERANCE = 1e-3                  # rad: Bezier outputs against the actuated joints at every node
+# Outputs that drift further, measured (rad): the exoskeleton's NLP holds their dynamics at 11 (7) nodes only
+# (imposing them costs 12x the solve time, docs/performance.md); RABBIT (1, 1) is at 1.003e-3.
+OUTPUT_DRIFT = {"atalante_1_0": 1.05e-2, "atalante_1_1e-3_7_nodes": 1.21e-1, "rabbit_1_1": 1.003e-3}
 
 
 def _generator():
@@ -58,3 +64,6 @@ def test_replanned_gait_matches_its_reference(name):
     for field in ("q", "dq"):
         deviation = np.abs(np.array(replanned[field]) - np.array(reference[field])).max()
         assert deviation <= STATE_ATOL, f"{field} differs by {deviation:.2e} at the nodes; {path}"
+    bound = 1.1 * OUTPUT_DRIFT[name] if name in OUTPUT_DRIFT else OUTPUT_TOLERANCE
+    assert result.gait.metrics["output_error"] <= bound, (
+        f"the outputs are {result.gait.metrics['output_error']:.3e} rad off the nodes (bound {bound:.3e})")
