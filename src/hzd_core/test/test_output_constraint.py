@@ -36,6 +36,8 @@ def test_imposed_outputs_pass_through_every_node(gaits):
     gait = gaits["position"]
     figures = {figure.name: figure for figure in check_self_consistency(gait)}
     assert gait.metrics["output_constraint"] == "position" and "output_gains" not in gait.metrics
+    # cold, it starts from the gait whose output dynamics hold at the nodes
+    assert [stage["output_constraint"] for stage in gait.metrics["stages"]] == ["dynamics", "position"]
     assert gait.metrics["output_error"] < 1e-9
     assert figures["output_error"].tolerance <= 1e-6 and "output_dynamics" not in figures
     assert {figure.name for figure in check_on_model(gait, complete=True)} >= {"collocation", "dynamics_residual",

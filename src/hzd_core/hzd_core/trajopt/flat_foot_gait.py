@@ -178,8 +178,11 @@ class FlatFootGaitProblem(GaitNlp):
     """The 3D gait NLP, built once per (model, intervals, p, gains); solve it for any weights/targets."""
 
     def __init__(self, model: FlatFootModel, *, num_intervals: int = DEFAULT_INTERVALS, schatten_p: int = SCHATTEN_P,
-                 gains=DEFAULT_GAINS, with_saltation: bool = True, torque_factory=None, stance_gains=None):
-        """``torque_factory``: a callable giving the torque-only NLP of the same model and size (a cached one),
+                 gains=DEFAULT_GAINS, with_saltation: bool = True, torque_factory=None, stance_gains=None,
+                 output_constraint: str | None = None):
+        """``output_constraint``: how the outputs are held at the nodes (``OUTPUT_CONSTRAINTS``); None: as the
+        model's ``optimization_bounds`` say (default ``dynamics``). ``torque_factory``: a callable giving the
+        torque-only NLP of the same model and size (a cached one),
         built when the cold continuation first needs it; None: built here then. ``stance_gains`` ``(kp, kd)``: the
         stance sole's acceleration row becomes ``a + kd v + kp e = 0`` (``e`` its pose error from where it stands,
         ``v`` its velocity), which holds the sole at the position level against the transcription's drift; None:
@@ -198,7 +201,8 @@ class FlatFootGaitProblem(GaitNlp):
         self.num_nodes = 2 * self.num_intervals + 1
         self.schatten_p = int(schatten_p)
         self.kp, self.kd = (float(g) for g in gains)
-        self.output_constraint = str(self.bounds.get("output_constraint", "dynamics"))
+        self.output_constraint = str(output_constraint or self.bounds.get("output_constraint", "dynamics"))
+        self._dynamics_problem = None
         if self.output_constraint not in OUTPUT_CONSTRAINTS:
             raise ValueError(f"output_constraint must be one of {OUTPUT_CONSTRAINTS}, got {self.output_constraint!r}")
         self.stance_gains = None if stance_gains is None else tuple(float(g) for g in stance_gains)
@@ -574,8 +578,18 @@ class FlatFootGaitProblem(GaitNlp):
             self._torque_problem = FlatFootGaitProblem(self.model, num_intervals=self.num_intervals,
                                                        schatten_p=self.schatten_p, gains=(self.kp, self.kd),
                                                        stance_gains=self.stance_gains,
-                                                       with_saltation=False)
+                                                       with_saltation=False, output_constraint=self.output_constraint)
         return self._torque_problem
+
+    @property
+    def dynamics_problem(self) -> FlatFootGaitProblem:
+        """The same NLP with the outputs' dynamics at the nodes instead of the outputs (built when first used):
+        where a cold solve of imposed outputs starts."""
+        if self._dynamics_problem is None:
+            self._dynamics_problem = FlatFootGaitProblem(
+                self.model, num_intervals=self.num_intervals, schatten_p=self.schatten_p, gains=(self.kp, self.kd),
+                stance_gains=self.stance_gains, with_saltation=self.with_saltation, output_constraint="dynamics")
+        return self._dynamics_problem
 
     def lift(self, start: np.ndarray, multipliers=None, kappa=None):
         """A torque-only solution as a start of this NLP (the same variables and constraints since the impact
@@ -626,6 +640,9 @@ class FlatFootGaitProblem(GaitNlp):
         if guess is not None:
             return self._run(w1, w2, guess, *bounds, time_limit, progress, multipliers,
                              from_neighbour=from_neighbour)
+        if self.output_constraint == "position":
+            return self._through_output_dynamics(w1, w2, bounds, (step_duration, step_length, speed), time_limit,
+                                                 progress)
         length = step_length if step_length is not None else speed * step_duration
         duration = step_duration if step_duration is not None else step_length / speed
         torque = self.torque_problem
@@ -657,6 +674,22 @@ class FlatFootGaitProblem(GaitNlp):
                          "wall_time": run.wall_time} for stage_weights, run in zip(weights, runs, strict=True)]
         final.iterations = sum(run.iterations for run in runs)
         final.wall_time = sum(run.wall_time for run in runs)
+        return final
+
+    def _through_output_dynamics(self, w1, w2, bounds, targets, time_limit, progress) -> GaitSolution:
+        """A cold solve of imposed outputs, from the gait whose output dynamics hold at the nodes: IPOPT took 3130 /
+        3368 iterations from the stepping guess (the exoskeleton at 21 nodes, (1, 1e-3) / (1e-6, 1e6)), and 37
+        from that gait (the same optimum)."""
+        first = self.dynamics_problem._solve(w1, w2, None, *targets, time_limit, progress)
+        final = self._run(w1, w2, first.variables, *bounds, self._time_left(time_limit, [first]),
+                          self._shifted(progress, [first]))
+        earlier = first.stages or [{"weights": [float(w1), float(w2)], "status": first.status,
+                                    "iterations": first.iterations, "wall_time": first.wall_time}]
+        final.stages = [{**stage, "output_constraint": "dynamics"} for stage in earlier] + [
+            {"weights": [float(w1), float(w2)], "status": final.status, "iterations": final.iterations,
+             "wall_time": final.wall_time, "output_constraint": "position"}]
+        final.iterations += first.iterations
+        final.wall_time += first.wall_time
         return final
 
     @staticmethod
