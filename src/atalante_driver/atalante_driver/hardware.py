@@ -1,5 +1,8 @@
 """AtalanteHardware: the exoskeleton's motor-driver bridge as a ``hzd_core.hardware.HardwareInterface``.
 
+The robot behind the bridge is the gait's: the exoskeleton (with the gait's wearer), or a flat-foot robot file's
+biped on the same protocol, its drives' numbers from its derived parameter file (docs/robots.md).
+
 No ROS here: the controller runs this class in its own process and calls ``read()`` /
 ``write()`` every 1 kHz tick (ros2_control style).
 
@@ -26,8 +29,10 @@ import numpy as np
 
 from atalante_driver import protocol
 from atalante_driver.transmission import Transmission
+from hzd_core import robots
 from hzd_core.hardware import HardwareSettings, PacketHardware, RobotState
 from hzd_core.models.atalante import FlatFootModel, build_model
+from hzd_core.models.flat_foot_robot import flat_foot_model
 from hzd_core.udp import UdpEndpoint
 
 DEFAULT_BRIDGE_PORT = 26000
@@ -125,13 +130,33 @@ class AtalanteHardware(PacketHardware):
 
 
 def create(settings: HardwareSettings) -> AtalanteHardware:
-    """The ``atalante_udp`` hardware plugin (entry-point group ``hzd_hardware``): the exoskeleton with the
-    wearer the gait was planned for, else the ``subject`` of the settings (empty: no wearer)."""
+    """The ``atalante_udp`` hardware plugin (entry-point group ``hzd_hardware``), driving :func:`gait_robot_model`."""
     return AtalanteHardware(
         bridge_host=settings.peer_host, bridge_port=settings.peer_port or DEFAULT_BRIDGE_PORT,
         local_host=settings.local_host, local_port=settings.local_port,
-        model=exoskeleton_model(settings.gait, settings.subject), state_timeout=settings.state_timeout,
-        link_key=settings.link_key)
+        model=gait_robot_model(settings), state_timeout=settings.state_timeout, link_key=settings.link_key)
+
+
+def gait_robot_model(settings: HardwareSettings) -> FlatFootModel:
+    """The model of the robot the settings' gait walks, from the controller's model file (default the gait's):
+    for a robot whose gaits carry a wearer (the exoskeleton's), the exoskeleton with that wearer; for another
+    flat-foot robot, its descriptor's model (no wearer). A robot this process has not registered is a robot file's
+    (registered by the process that loaded the file, not by the controller's control process, which creates the
+    hardware): its model is its derived parameter file's. Without a gait: the exoskeleton with the ``subject`` of
+    the settings (empty: no wearer). ValueError for a robot of another family."""
+    gait = settings.gait
+    if gait is None:
+        return exoskeleton_model(None, settings.subject)
+    model_file = settings.model_file or gait.model_file
+    if not robots.is_known(gait.robot):
+        return flat_foot_model(str(model_file))
+    robot = robots.robot(gait.robot)
+    if robot.wearers:
+        return exoskeleton_model(gait)
+    if robot.family != robots.FLAT_FOOT_3D:
+        raise ValueError(f"atalante_udp drives flat-foot 3D robots; the gait's robot {gait.robot!r} is a "
+                         f"{robot.family} one")
+    return robot.build_model(model_file)
 
 
 def exoskeleton_model(gait=None, subject: str = "") -> FlatFootModel:

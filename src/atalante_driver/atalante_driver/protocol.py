@@ -132,6 +132,13 @@ def encode_state(packet: StatePacket) -> bytes:
     return FRAMING.frame(framing.PacketType.STATE, packet.sequence, packet.timestamp_us, body)
 
 
+def check_joints(robot: str, joint_names) -> None:
+    """ValueError in one line unless ``robot`` has as many joints as a packet carries."""
+    if len(joint_names) != NUM_JOINTS:
+        raise ValueError(f"the Atalante protocol carries {NUM_JOINTS} joints; robot {robot!r} has {len(joint_names)} "
+                         f"({', '.join(joint_names)})")
+
+
 def _require_count(name: str, values) -> None:
     if len(values) != NUM_JOINTS:
         raise ValueError(f"{name} needs {NUM_JOINTS} entries, got {len(values)}")

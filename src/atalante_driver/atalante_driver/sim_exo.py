@@ -1,5 +1,9 @@
 """The simulated exoskeleton: MuJoCo (exoskeleton + human inside) behind the bridge's UDP protocol.
 
+``--robot-file FILE`` simulates another flat-foot 3D biped behind the same bridge: the one a robot description
+file describes (docs/robots.md), built from the parameter file derived from its URDF, its drives' numbers
+(currents, encoder counts) from that file's ``transmission``; it carries no wearer.
+
 It plays the motor-driver bridge: every tick (1 kHz) it
 
 1. takes the newest valid COMMAND (motor currents),
@@ -37,6 +41,8 @@ import numpy as np
 
 from atalante_driver import protocol
 from atalante_driver.transmission import Transmission
+from hzd_core.models.robot_file import load_robot_file
+from hzd_core.robots import FLAT_FOOT_3D
 from hzd_core.sim.served import (
     TICK,
     ServedSimulator,
@@ -141,6 +147,7 @@ class SimExo(ServedSimulator):
     def summary(self) -> dict:
         return {
             **super().summary(),
+            "robot": self.sim.model.name,
             "sim_time": self.sim.time,
             "watchdog_trips": self.watchdog_trips,
             "held_ticks": self.held_ticks,
@@ -166,18 +173,39 @@ def parse_arguments(argv=None) -> argparse.Namespace:
     parser.add_argument("--random-subject", type=int, metavar="SEED", help="a seeded random subject instead")
     parser.add_argument("--hold-until-command", action="store_true",
                         help="keep the exoskeleton on its stand (physics frozen) until the first enabled command")
+    parser.add_argument("--robot-file", type=Path, metavar="FILE",
+                        help="simulate the flat-foot 3D biped of this robot description file (YAML over a URDF, "
+                        "docs/robots.md) from its derived parameter file, drives included (default: the exoskeleton)")
     return check_served_arguments(parser, parser.parse_args(argv))
 
 
 def build_sim(arguments: argparse.Namespace):
-    """The simulated exoskeleton (with its wearer) of the command line, in its initial state."""
-    from hzd_core.models.atalante import build_model
+    """The simulated robot of the command line (the exoskeleton with its wearer, or a robot file's), in its
+    initial state."""
     from hzd_core.sim.flat_foot_mujoco import FlatFootMujocoSim
 
-    model = build_model(parse_subject(arguments.subject, arguments.random_subject))
+    model = simulated_model(arguments)
     sim = FlatFootMujocoSim(model)
     sim.reset(*initial_state(model, arguments.initial_gait))
     return sim
+
+
+def simulated_model(arguments: argparse.Namespace):
+    """The exoskeleton with the command line's wearer, or the model of ``--robot-file``'s robot (loaded, checked
+    against Pinocchio on its URDF and registered, so that its gaits load as a packaged robot's)."""
+    from hzd_core.models.atalante import build_model
+
+    if arguments.robot_file is None:
+        return build_model(parse_subject(arguments.subject, arguments.random_subject))
+    if arguments.subject is not None or arguments.random_subject is not None:
+        raise ValueError("a robot file's robot carries no wearer: give --robot-file or --subject/--random-subject")
+    robot = load_robot_file(arguments.robot_file).robot
+    if robot.family != FLAT_FOOT_3D:
+        raise ValueError(f"{arguments.robot_file}: family: sim_exo simulates flat-foot 3D robots; {robot.name!r} is a "
+                         f"{robot.family} one (sim_board --robot-file simulates those)")
+    model = robot.build_model()
+    protocol.check_joints(model.name, model.actuated)
+    return model
 
 
 def initial_state(model, gait_file: Path | None):
@@ -187,8 +215,10 @@ def initial_state(model, gait_file: Path | None):
     from hzd_core.gait import Gait
 
     gait = Gait.load(gait_file)
+    if gait.robot != model.name:
+        raise ValueError(f"{gait_file}: the gait is for robot {gait.robot!r}, this simulator's is {model.name!r}")
     if list(gait.coordinates) != list(model.coordinates):
-        raise ValueError(f"gait coordinates {gait.coordinates} do not match the exoskeleton's {model.coordinates}")
+        raise ValueError(f"gait coordinates {gait.coordinates} do not match {model.name}'s {model.coordinates}")
     return gait.post_impact_q, gait.post_impact_dq
 
 

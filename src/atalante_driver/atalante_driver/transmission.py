@@ -1,7 +1,8 @@
 """Unit conversions between the motor drives' numbers and the model's SI joint quantities.
 
-All numbers come from ``atalante.yaml`` through ``hzd_core.models.atalante`` (``joints`` and
-``drivers``), per joint in the model's actuated order:
+All numbers come from the model's parameter file (``atalante.yaml`` through ``hzd_core.models.atalante``:
+``joints`` and ``drivers``; a flat-foot robot file's derived one: ``actuators`` and ``drivers``), per joint in
+the model's actuated order:
 
 * joint torque = gear_ratio * torque_constant * motor current (efficiency 1: ASSUMPTION);
 * currents are clamped to +-max_current, torques to +-torque limit (both clamps apply);
@@ -15,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from atalante_driver import protocol
 from hzd_core.models.atalante import FlatFootModel, build_model
 
 
@@ -30,6 +32,7 @@ class Transmission:
     @classmethod
     def from_model(cls, model: FlatFootModel | None = None) -> Transmission:
         model = build_model() if model is None else model
+        protocol.check_joints(model.name, model.actuated)
         drivers = model.parameters["drivers"]
         return cls(
             joint_names=tuple(model.actuated),

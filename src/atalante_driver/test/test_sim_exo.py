@@ -1,17 +1,26 @@
 """The simulated exoskeleton behind the bridge protocol, and the driver talking to it over loopback."""
 
+import dataclasses
 import select
 import threading
 import time
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from flat_foot_biped import NAME, write_biped
+from walker_robot import NAME as WALKER
+from walker_robot import write_robot
 
 from atalante_driver import protocol
-from atalante_driver.hardware import AtalanteHardware
-from atalante_driver.sim_exo import SimExo, main, parse_subject
+from atalante_driver.hardware import AtalanteHardware, create
+from atalante_driver.sim_exo import SimExo, build_sim, main, parse_arguments, parse_subject
+from atalante_driver.transmission import Transmission
+from hzd_core import robots
+from hzd_core.hardware import HardwareSettings
 from hzd_core.human import random_subjects
 from hzd_core.models.atalante import build_model
+from hzd_core.models.atalante_gaits import standing_gait
 from hzd_core.sim.flat_foot_mujoco import FlatFootMujocoSim
 from hzd_core.udp import free_udp_port
 
@@ -136,9 +145,9 @@ def test_bad_commands_are_dropped_and_counted(bench):
     np.testing.assert_allclose(exo.applied_current, 1.0)
 
 
-def stand_through_the_driver(hardware, exo_thread, *, kp=3000.0, kd=60.0):
-    """The controller side: joint PD to the standing posture, once per state, until the sim stops."""
-    target = MODEL.standing_configuration()[6:]
+def stand_through_the_driver(hardware, exo_thread, *, kp=3000.0, kd=60.0, model=MODEL):
+    """The controller side: joint PD to ``model``'s standing posture, once per state, until the sim stops."""
+    target = model.standing_configuration()[6:]
     last_sequence = None
     while exo_thread.is_alive():
         readable, _, _ = select.select([hardware.fileno()], [], [], 0.05)
@@ -217,3 +226,103 @@ def test_hold_until_command_keeps_the_exoskeleton_on_its_stand(udp_socket):
         assert exo.sim.q[2] < start[2] - 0.005                          # zero current: it starts to sag
     finally:
         exo.close()
+
+
+# ---------------------------------------------------------------------- a flat-foot robot file's robot
+@pytest.fixture(scope="module")
+def strider_file(tmp_path_factory):
+    """tests/flat_foot_biped.py's robot file in a folder, its derived parameter files there too; the robot is
+    registered by the first test that loads it (as sim_exo does) and unregistered at the end."""
+    folder = tmp_path_factory.mktemp("strider")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("HZD_CACHE_DIR", str(folder / "cache"))
+        yield write_biped(folder / "robot")
+    robots.unregister(NAME)
+
+
+def strider_gait(model_file=None):
+    """What atalante_udp reads of a gait of the robot file's robot: its robot, model file and (no) wearer."""
+    return SimpleNamespace(robot=NAME, model_file=model_file, targets={})
+
+
+def test_sim_exo_simulates_a_robot_files_biped_and_the_driver_stands_it(strider_file):
+    """The strider behind the bridge (sim_exo --robot-file) and atalante_udp driving it: real sockets both ways,
+    lockstep, 1000 ticks of state -> PD -> current -> MuJoCo at the robot file's gains."""
+    sim = build_sim(parse_arguments(["--robot-file", str(strider_file)]))
+    robot = robots.robot(NAME)
+    assert sim.model.name == NAME and sim.model.coordinates == robot.build_model().coordinates
+    driver_port = free_udp_port()
+    exo = SimExo(sim, driver_port=driver_port).open()
+    hardware = create(HardwareSettings(peer_port=exo.endpoint.local_address[1], local_port=driver_port,
+                                       model_file=str(robot.model_file), gait=strider_gait()))
+    model = hardware.model
+    assert model.name == NAME and tuple(hardware.coordinate_names) == model.coordinates
+    # the default drives: the joint torque as the current setpoint, the current limit at the torque limit
+    assert np.all(hardware.transmission.torque_per_amp == 1.0)
+    np.testing.assert_array_equal(hardware.transmission.max_current, model.actuator_array("torque"))
+    hardware.configure()
+    hardware.activate()
+    thread = threading.Thread(target=exo.run, kwargs={"duration": 1.0, "realtime": False, "lockstep_timeout": 0.2})
+    thread.start()
+    try:
+        stand_through_the_driver(hardware, thread, kp=1000.0, kd=50.0, model=model)
+    finally:
+        thread.join()
+        hardware.close()
+        exo.close()
+    summary = exo.summary()
+    assert summary["robot"] == NAME and summary["ticks"] == 1000 and summary["commands_applied"] >= 950
+    assert exo.watchdog_trips == 0 and np.all(exo.sim.foot_contacts())
+    np.testing.assert_allclose(exo.sim.q[6:], model.standing_configuration()[6:], atol=0.03)
+    assert exo.sim.q[2] > 0.95 * model.standing_configuration()[2]
+
+
+def test_the_control_process_builds_the_robot_files_model_without_its_registration(strider_file):
+    """The controller creates its hardware in a control process of its own, where nothing loaded the robot file:
+    atalante_udp builds the robot from the model file the controller gives."""
+    build_sim(parse_arguments(["--robot-file", str(strider_file)]))          # registered, as in the node's process
+    robot = robots.robot(NAME)
+    registered = create(HardwareSettings(model_file=str(robot.model_file), gait=strider_gait())).model
+    robots.unregister(NAME)
+    try:
+        unregistered = create(HardwareSettings(model_file=str(robot.model_file), gait=strider_gait())).model
+    finally:
+        robots.register(robot)
+    assert unregistered == registered and unregistered.name == NAME
+
+
+def test_atalante_udp_refuses_a_robot_of_another_family():
+    with pytest.raises(ValueError, match="atalante_udp drives flat-foot 3D robots; the gait's robot 'amber3m' is a "
+                                         "planar point-foot one"):
+        create(HardwareSettings(gait=SimpleNamespace(robot="amber3m", model_file=None, targets={})))
+
+
+def test_the_protocol_refuses_a_robot_of_another_joint_count():
+    ten = dataclasses.replace(MODEL, actuated=MODEL.actuated[:10], actuators=MODEL.actuators[:10])
+    with pytest.raises(ValueError, match="^the Atalante protocol carries 12 joints; robot 'atalante' has 10 ") as error:
+        Transmission.from_model(ten)
+    assert "\n" not in str(error.value)
+
+
+def refusal(capsys, *arguments) -> str:
+    """sim_exo's command line that must refuse: exit status 2 and one line on stderr, nothing served."""
+    assert main(["--bridge-port", "0", "--duration", "0.01", *arguments]) == 2
+    output = capsys.readouterr()
+    assert output.out == ""
+    (line,) = output.err.strip().splitlines()
+    assert line.startswith("sim_exo: ")
+    return line
+
+
+def test_sim_exo_refuses_what_a_robot_file_cannot_be_given(strider_file, tmp_path, capsys):
+    line = refusal(capsys, "--robot-file", str(strider_file), "--subject", "1.75,70")
+    assert "a robot file's robot carries no wearer" in line
+    exoskeleton_gait = standing_gait().save(tmp_path / "standing.yaml")
+    line = refusal(capsys, "--robot-file", str(strider_file), "--initial-gait", str(exoskeleton_gait))
+    assert f"{exoskeleton_gait}: the gait is for robot 'atalante', this simulator's is {NAME!r}" in line
+    planar = write_robot(tmp_path / "planar")
+    try:
+        line = refusal(capsys, "--robot-file", str(planar))
+    finally:
+        robots.unregister(WALKER)
+    assert f"{planar}: family: sim_exo simulates flat-foot 3D robots" in line

@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from hzd_core import robots
 from hzd_core.gait_consistency import (
     Figure,
     GaitConsistencyError,
@@ -135,7 +136,7 @@ def receiving_model(gait, model_file=None):
     path = Path(model_file) if model_file else Path(local_model_file(gait.robot, gait.model_file))
     family = str(gait.contact.get("type"))
     builders = {"point": lambda: _planar(str(path.resolve()), model_digest(path)),
-                "flat_foot": lambda: _exoskeleton(str(path.resolve()), model_digest(path), _wearer(gait))}
+                "flat_foot": lambda: _flat_foot(gait.robot, str(path.resolve()), model_digest(path), _wearer(gait))}
     if family not in builders:
         raise GaitConsistencyError(f"gait contact type {family!r} has no model to check it on ({', '.join(builders)})")
     try:
@@ -219,6 +220,9 @@ def _planar(path: str, digest: str) -> _PlanarModel:
 
 
 @lru_cache(maxsize=16)
-def _exoskeleton(path: str, digest: str, wearer: tuple) -> _ExoskeletonModel:
-    subject = HumanSubject.from_mapping(dict(wearer)) if wearer else None
-    return _ExoskeletonModel(build_model(subject, parameters=load_parameters(path)))
+def _flat_foot(robot: str, path: str, digest: str, wearer: tuple) -> _ExoskeletonModel:
+    """The gait's robot built from ``path`` by its descriptor (a robot file's has its own schema); with a wearer,
+    the exoskeleton with that wearer strapped in."""
+    if not wearer:
+        return _ExoskeletonModel(robots.robot(robot).build_model(path))
+    return _ExoskeletonModel(build_model(HumanSubject.from_mapping(dict(wearer)), parameters=load_parameters(path)))

@@ -16,6 +16,7 @@ model, NLP or simulator, so no module that the robots' code imports has to impor
 from __future__ import annotations
 
 import importlib
+import threading
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -114,23 +115,29 @@ class Robot:
 
 
 _registered: dict[str, Robot] = {}
+# a node's executor threads register the robot files their requests name at the same time: the check that a name
+# is free and the taking of it are one step, or two robots under one name would both be "registered"
+_registering = threading.Lock()
 
 
 def register(robot: Robot) -> Robot:
     """Add ``robot`` to this process's registry (an installed package uses the entry-point group instead).
-    A name already taken by another descriptor is refused."""
+    A name already taken by another descriptor is refused. Safe to call from several threads at once."""
     if not isinstance(robot, Robot):
         raise TypeError(f"register() takes a hzd_core.robots.Robot, got {type(robot).__name__}")
-    known = _registered.get(robot.name) or _installed().get(robot.name)
-    if known is not None and known != robot:
-        raise ValueError(f"robot {robot.name!r} is already registered (model {known.model_file})")
-    _registered[robot.name] = robot
+    installed = _installed()                # outside the lock: an entry point's module may register a robot
+    with _registering:
+        known = _registered.get(robot.name) or installed.get(robot.name)
+        if known is not None and known != robot:
+            raise ValueError(f"robot {robot.name!r} is already registered (model {known.model_file})")
+        _registered[robot.name] = robot
     return robot
 
 
 def unregister(name: str) -> None:
     """Remove a robot that :func:`register` added (installed robots stay)."""
-    _registered.pop(name, None)
+    with _registering:
+        _registered.pop(name, None)
 
 
 def robot_names() -> tuple[str, ...]:

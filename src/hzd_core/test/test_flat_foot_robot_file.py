@@ -10,8 +10,10 @@ import numpy as np
 import pytest
 from flat_foot_biped import (
     CHEST_COM,
+    EFFORTS,
     NAME,
     PELVIS_COM,
+    ROLES,
     SHAPE,
     SOLE_AHEAD,
     WAIST_HEIGHT,
@@ -24,6 +26,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from hzd_core import robots
+from hzd_core.models.atalante import load_parameters
 from hzd_core.models.flat_foot_robot import flat_foot_model
 from hzd_core.models.robot_file import RobotFileError, load_robot_file
 from hzd_core.planning import PlanRequest, plan_gait
@@ -104,6 +107,41 @@ def test_the_gait_walks_twenty_steps_in_mujoco(biped, torque_gait):
     assert_walks_twenty_steps(torque_gait)
 
 
+# ---------------------------------------------------------------------- the drives (the exoskeleton's protocol)
+def test_the_drives_default_to_the_joint_torque_as_current_on_the_exoskeletons_bridge(biped):
+    loaded, _, _ = biped
+    assert (loaded.robot.hardware, loaded.robot.protocol) == ("atalante_udp", "atalante")
+    model = flat_foot_model(str(loaded.robot.model_file))
+    torque = model.actuator_array("torque")
+    assert torque == pytest.approx([EFFORTS[ROLES[name.split("_", 1)[1]]] for name in model.actuated])   # the URDF's
+    assert model.actuator_array("torque_per_amp") == pytest.approx(np.ones(12))       # 1 N m per A
+    assert model.actuator_array("max_current") == pytest.approx(torque)               # at the torque limit
+    assert model.actuator_array("torque_constant") == pytest.approx(np.full(12, 1.0 / 100.0))    # through the gear
+    exoskeleton = load_parameters()["drivers"]
+    drivers = model.parameters["drivers"]
+    assert drivers["encoder_counts_per_rev"] == exoskeleton["encoder_counts_per_rev"] == 2 ** 19
+    assert drivers["command_watchdog"] == drivers["state_watchdog"] == exoskeleton["state_watchdog"] == 0.05
+    # the exoskeleton's ramp, 2 A a tick to its largest limit of 18 A (9 ticks), to this robot's largest current
+    assert drivers["current_rate_limit"] == pytest.approx(max(EFFORTS.values()) / 9.0)
+
+
+def test_the_drives_numbers_come_from_the_transmission(tmp_path):
+    data = robot_file_data(name="strider_drives")
+    data["transmission"].update({"joint_torque_per_amp": {"r_knee_pitch": 16.0, "l_knee_pitch": 16.0},
+                                 "max_current": 8.0, "encoder_counts_per_rev": 2 ** 17, "current_rate_limit": 0.5})
+    loaded = load_robot_file(write_biped(tmp_path, data), directory=tmp_path / "derived")
+    try:
+        model = flat_foot_model(str(loaded.robot.model_file))
+        per_amp = dict(zip(model.actuated, model.actuator_array("torque_per_amp"), strict=True))
+        assert {joint: value for joint, value in per_amp.items() if value != 1.0} == {"right_knee": 16.0,
+                                                                                     "left_knee": 16.0}
+        assert model.actuator_array("max_current") == pytest.approx(np.full(12, 8.0))     # given: no default
+        assert model.parameters["drivers"]["encoder_counts_per_rev"] == 2 ** 17
+        assert model.parameters["drivers"]["current_rate_limit"] == 0.5
+    finally:
+        robots.unregister("strider_drives")
+
+
 # ---------------------------------------------------------------------- refusals
 def _without(path):
     def change(data):
@@ -178,6 +216,21 @@ BAD_FILES = {
     "default step outside its range": (_setting("optimization_bounds", {"step_length": [0.2, 0.25]}), {},
                                        "optimization_bounds.default_step_length: 0.1536 is outside its range"),
     "gravity too large for a float": (_setting("gravity", 10 ** 400), {}, "gravity: expected a finite number"),
+    "a drive key of another protocol": (_setting("transmission.torque_constant", 0.1), {},
+                                        "transmission.torque_constant: unknown key"),
+    "no torque per ampere": (_setting("transmission.joint_torque_per_amp", 0.0), {},
+                             "transmission.joint_torque_per_amp: must be positive, got 0.0"),
+    "a current limit of no leg joint": (_setting("transmission.max_current", {"waist_yaw": 5.0}), {},
+                                        "transmission.max_current.waist_yaw: unknown key"),
+    "a current limit a word": (_setting("transmission.max_current", {"r_knee_pitch": "high"}), {},
+                               "transmission.max_current.r_knee_pitch: expected a finite number"),
+    "encoder counts not whole": (_setting("transmission.encoder_counts_per_rev", 4096.5), {},
+                                 "transmission.encoder_counts_per_rev: expected a positive whole number of counts"),
+    "encoder counts past 32 bits": (_setting("transmission.encoder_counts_per_rev", 2 ** 33), {},
+                                    "transmission.encoder_counts_per_rev: 8589934592 counts a revolution overflow the "
+                                    "protocol's 32-bit encoder counts at 2.2 rad"),
+    "no current ramp": (_setting("transmission.current_rate_limit", -1.0), {},
+                        "transmission.current_rate_limit: must be positive"),
 }
 
 
@@ -199,7 +252,9 @@ def test_a_bad_robot_file_or_urdf_is_refused_in_one_line_and_registers_nothing(c
 FUZZED_PATHS = ("name", "label", "family", "urdf", "base_link", "legs", "legs.right", "legs.right.knee",
                 "legs.left.hip_transverse", "legs.left.sole_frame", "sole", "sole.length", "sole.width",
                 "sole.forward", "sole.thickness", "locked", "locked.waist_yaw", "transmission.gear_ratio",
-                "transmission.rotor_inertia", "controller.kp", "controller.blend_fraction", "standing.knee",
+                "transmission.rotor_inertia", "transmission.joint_torque_per_amp", "transmission.max_current",
+                "transmission.encoder_counts_per_rev", "transmission.current_rate_limit", "controller.kp",
+                "controller.blend_fraction", "standing.knee",
                 "gravity", "friction_coefficient", "limits.r_knee_pitch.torque", "limits.l_hip_yaw.position",
                 "optimization_bounds.step_time", "optimization_bounds.swing_clearance", "wheels")
 NAMES = ("strider_fuzz", "", "atalante", "hips", "chest", "waist_yaw", "r_knee_pitch", "l_hip_roll", "r_sole",

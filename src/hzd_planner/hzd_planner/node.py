@@ -42,7 +42,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from hzd_core.gait import Gait
-from hzd_core.models.robot_file import RobotFileError, load_robot_files
+from hzd_core.models.robot_file import load_robot_files
 from hzd_interfaces.msg import Gait as GaitMsg
 from hzd_interfaces.msg import PlanProgress
 from hzd_interfaces.srv import PlanGait
@@ -57,6 +57,7 @@ from hzd_planner.plan_requests import (
     checked_request,
     gait_request_fields,
 )
+from hzd_planner.robot_files import check_request_name
 from hzd_planner.worker import prewarm, ready, solve_request
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -118,11 +119,9 @@ class PlannerNode(Node):
         solver processes, which register them too. A request names a robot in lowercase: so must the file."""
         loaded = load_robot_files(paths)
         for robot in loaded:
-            name = robot.robot.name
-            if name != name.lower():
-                raise RobotFileError(f"{robot.source.path}: name: {name!r}: plan requests name robots in lowercase; "
-                                     f"name it {name.lower()!r}")
-            self.get_logger().info(f"robot {name} from robot file {robot.source.path} (URDF {robot.source.urdf_path})")
+            check_request_name(robot)
+            self.get_logger().info(f"robot {robot.robot.name} from robot file {robot.source.path} "
+                                   f"(URDF {robot.source.urdf_path})")
         return tuple(str(robot.source.path) for robot in loaded)
 
     def _preload(self, paths: list[str]) -> None:

@@ -4,17 +4,15 @@ node, the action server and the clients all import it (and not each other)."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from hzd_core import robots
 from hzd_core.gait import Gait
 from hzd_core.human import HumanSubject
 from hzd_core.models import model_digest
-from hzd_core.models.robot_file import load_robot_file
 from hzd_core.planning import PlanRequest, default_num_nodes
 from hzd_planner.cache import request_key
+from hzd_planner.robot_files import MODEL_DIGEST, load_requested, plan_request_arguments
 
 # Reliable like the default service QoS, but a deep queue: a burst of requests (or goals, cancels and
 # result requests) is taken and answered, not dropped by a keep-last-10 history on either side.
@@ -66,33 +64,46 @@ def checked_request(request) -> tuple[dict, str]:
     names a robot file loads it first (and registers its robot in this process), so that its robot's name
     is the request's robot."""
     fields = request_fields(request)
-    refusal = robot_file_refusal(fields)
-    return fields, refusal or invalid_reason(fields)
+    try:
+        refusal = robot_file_refusal(fields) or invalid_reason(fields) or record_model_digest(fields)
+    except OSError as error:          # a loaded robot's parameter file removed from $HZD_CACHE_DIR since
+        refusal = (f"{INVALID_REQUEST}: robot {fields['robot']!r}: cannot read its parameter file: "
+                   f"{error.strerror or error} (name its robot_file in the request: it is derived again)")
+    return fields, refusal
+
+
+# robot name -> the robot file a request registered it from (the first: another file of that name is refused),
+# so that a later request naming the robot alone takes that file to a solver process that never read it
+_request_robot_files: dict[str, str] = {}
 
 
 def robot_file_refusal(fields: dict) -> str:
-    """Load the request's robot file, if it names one, and name its robot in ``fields``; why not, or ""."""
+    """Load the request's robot file, if it names one, and name its robot in ``fields``; why not, or "". A
+    request that names only a robot an earlier request's robot file registered is given that file."""
     path = fields.get("robot_file") or ""
     if not path:
+        fields["robot_file"] = _request_robot_files.get(fields["robot"], "")
         return ""
-    if not Path(path).is_absolute():
-        return (f"{INVALID_REQUEST}: robot_file {path!r} is not an absolute path (the planner reads it on its own "
-                f"machine, whatever its working directory)")
     try:
-        loaded = load_robot_file(path)
-    except (ValueError, OSError) as error:            # RobotFileError is a ValueError naming the file and key
+        loaded = load_requested(path)
+    except ValueError as error:                       # RobotFileError is a ValueError naming the file and key
         return f"{INVALID_REQUEST}: {error}"
     name = loaded.robot.name
     if fields["robot"] and fields["robot"] != name:
         return (f"{INVALID_REQUEST}: robot {fields['robot']!r} and robot_file {path} (robot {name!r}) disagree; "
                 f"leave robot empty or name the file's robot")
     fields["robot"] = name
+    _request_robot_files.setdefault(name, path)       # one step under the GIL: executor threads call this at once
     return ""
 
 
-def plan_request_arguments(fields: dict) -> dict:
-    """PlanRequest keyword arguments of ``fields`` (whose robot file, if any, is already loaded)."""
-    return {key: value for key, value in fields.items() if key != "robot_file"}
+def record_model_digest(fields: dict) -> str:
+    """For a robot from a robot file, record in ``fields`` the hash of the model it is planned on, read once here:
+    its cache key, and what the solver process checks it plans on (:func:`hzd_planner.worker.solve_request`).
+    Always "" (nothing to refuse); OSError when that model's parameter file cannot be read."""
+    if not robots.is_installed(fields["robot"]):
+        fields[MODEL_DIGEST] = model_digest(robots.robot(fields["robot"]).model_file)
+    return ""
 
 
 def gait_request_fields(gait: Gait) -> dict:
@@ -107,6 +118,8 @@ def gait_request_fields(gait: Gait) -> dict:
         "step_duration": targets.get("step_duration"),
         "num_nodes": targets.get("num_nodes") or gait.metrics.get("num_nodes") or len(gait.trajectory.get("t", [])),
         "subject": targets.get("subject"),
+        # a robot file's robot: the model the gait was planned on, which need not be the one its file derives now
+        **({} if robots.is_installed(gait.robot) else {MODEL_DIGEST: gait.planned_model_digest()}),
     }
 
 
@@ -121,10 +134,10 @@ def normalised_request(fields: dict) -> dict:
     for a robot from a robot file, the hash of the model it is planned on."""
     normal = {key: value for key, value in fields.items() if key not in ("time_limit", "robot_file")}
     robot = normal.get("robot", "")
-    if robots.is_known(robot) and not robots.is_installed(robot):
+    if MODEL_DIGEST not in normal and robots.is_known(robot) and not robots.is_installed(robot):
         # a robot from a robot file: its parameter file records the robot file's and its URDF's paths and
         # hashes, so an edited robot file or URDF is another key, as it is another model to the cache
-        normal["model_sha256"] = model_digest(robots.robot(robot).model_file)
+        normal[MODEL_DIGEST] = model_digest(robots.robot(robot).model_file)
     normal["num_nodes"] = int(normal.get("num_nodes") or default_num_nodes(normal.get("robot", "")))
     subject = normal.get("subject")
     if isinstance(subject, dict):

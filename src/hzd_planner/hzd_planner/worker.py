@@ -76,12 +76,13 @@ def serve_one(jobs, answers, progress_queue, robot_files=()) -> None:
 def solve_request(fields: dict, request_id: str, progress_queue) -> dict:
     """Solve one plan request in a worker process; returns a plain dict (picklable).
 
-    ``fields`` are PlanRequest keyword arguments and the request's ``robot_file`` (loaded here first: the node
-    loaded it too, but this process may have started before). The answer holds ``success``, ``status``,
+    ``fields`` are a checked request's (:func:`hzd_planner.plan_requests.checked_request`): PlanRequest keyword
+    arguments, the request's ``robot_file`` (loaded here first: the node loaded it too, but this process may have
+    started before) and its robot's model hash (planned on that model only). The answer holds ``success``, ``status``,
     ``message`` and, on success, ``gait`` (the gait file's dict).
     """
-    from hzd_core.models.robot_file import load_robot_files
     from hzd_core.planning import PlanRequest, plan_gait
+    from hzd_planner.robot_files import check_model_unchanged, load_requested, plan_request_arguments
 
     started = time.monotonic()
 
@@ -89,8 +90,10 @@ def solve_request(fields: dict, request_id: str, progress_queue) -> dict:
         progress_queue.put((request_id, "solving", int(iteration), float(objective), float(inf_pr), float(elapsed)))
 
     try:
-        load_robot_files([fields.get("robot_file") or ""])
-        request = PlanRequest(**{key: value for key, value in fields.items() if key != "robot_file"})
+        if fields.get("robot_file"):
+            load_requested(fields["robot_file"])
+        check_model_unchanged(fields)
+        request = PlanRequest(**plan_request_arguments(fields))
         request.validate()
         progress_queue.put((request_id, "solving", 0, float("nan"), float("nan"), 0.0))
         result = plan_gait(request, progress=progress)

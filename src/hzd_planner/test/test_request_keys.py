@@ -8,7 +8,10 @@ import pytest
 from walker_robot import NAME, robot_file_data, write_robot
 
 from hzd_core import robots
+from hzd_core.control.synthetic import make_synthetic_amber_gait
 from hzd_core.gait import Gait
+from hzd_core.models import model_digest
+from hzd_core.planning import default_num_nodes
 from hzd_interfaces.srv import PlanGait
 from hzd_planner.plan_requests import cache_key_of, checked_request, gait_request_fields, request_fields
 
@@ -87,3 +90,22 @@ def test_a_robot_files_key_changes_when_the_file_does(walker_key):
     stiffer["controller"]["kp"] = 250.0          # not the gait's dynamics, but a gait records the file's hash
     assert walker_key(stiffer) != unchanged
     assert walker_key(w2=0.5) != unchanged
+
+
+def test_a_preloaded_gait_answers_only_requests_for_the_model_it_was_planned_on(tmp_path, monkeypatch):
+    """A gait file of a robot file's robot, preloaded, is keyed by the model it was planned on (its model_sha256),
+    not by the model the robot file derives now: a gait planned before the file was edited is not served for it."""
+    monkeypatch.setenv("HZD_CACHE_DIR", str(tmp_path / "cache"))
+    request = PlanGait.Request(robot_file=str(write_robot(tmp_path / "robot")), w1=1.0, w2=1.0, time_limit=60.0)
+    try:
+        fields, refusal = checked_request(request)
+        assert not refusal, refusal
+        gait = make_synthetic_amber_gait()
+        gait.robot, gait.weights = NAME, {"w1": 1.0, "w2": 1.0}
+        gait.targets = {"num_nodes": default_num_nodes(NAME)}
+        gait.model_sha256 = model_digest(robots.robot(NAME).model_file)
+        assert cache_key_of(gait_request_fields(gait)) == cache_key_of(fields)
+        gait.model_sha256 = "0" * 64                 # planned on the robot file before it was edited
+        assert cache_key_of(gait_request_fields(gait)) != cache_key_of(fields)
+    finally:
+        robots.unregister(NAME)

@@ -2,10 +2,16 @@
 
 from __future__ import annotations
 
+import concurrent.futures
 import multiprocessing
 import queue
 
+from walker_robot import NAME, robot_file_data, write_robot
+
+from hzd_core import robots
 from hzd_core.trajopt.solve import CONVERGED_STATUSES
+from hzd_interfaces.srv import PlanGait
+from hzd_planner.plan_requests import checked_request
 from hzd_planner.worker import serve_one, solve_request
 
 
@@ -45,3 +51,23 @@ def test_a_spare_solver_process_warms_up_then_answers_its_one_job(tmp_path, monk
 def test_an_invalid_request_is_answered_not_raised():
     answer = solve_request({"robot": "amber3m", "w1": -1.0, "w2": 1.0}, "bad", queue.SimpleQueue())
     assert not answer["success"] and answer["status"] == "invalid_request" and "w1" in answer["message"]
+
+
+def test_a_robot_file_edited_after_the_node_checked_the_request_is_not_solved(tmp_path, monkeypatch):
+    """The node checks a request (and keys the cache) on the robot file as it read it; a solver process started
+    since reads the file again: edited meanwhile, the request is refused there, not solved on another model."""
+    monkeypatch.setenv("HZD_CACHE_DIR", str(tmp_path / "cache"))          # inherited by the spawned process
+    robot_file = write_robot(tmp_path / "robot")
+    request = PlanGait.Request(robot_file=str(robot_file), w1=1.0, w2=1.0, time_limit=1e-9)
+    try:
+        fields, refusal = checked_request(request)
+    finally:
+        robots.unregister(NAME)
+    assert not refusal, refusal
+    stiffer = robot_file_data()
+    stiffer["transmission"]["gear_ratio"] = 40.0              # another model: another armature
+    write_robot(tmp_path / "robot", stiffer)
+    context = multiprocessing.get_context("spawn")
+    with context.Manager() as manager, concurrent.futures.ProcessPoolExecutor(1, mp_context=context) as pool:
+        answer = pool.submit(solve_request, fields, "edited", manager.Queue()).result(timeout=300)
+    assert answer["status"] == "invalid_request" and "changed since the planner checked" in answer["message"], answer

@@ -68,12 +68,13 @@ def _body(spec: dict, parent: str, joint: str, axis, limits) -> Body:
 
 
 def actuator(joint: str, spec: dict) -> Actuator:
-    """A joint's actuator: the URDF's limits; gear ratio and rotor inertia from the robot file's transmission.
-    The current limit is the torque limit at one N m per A (no motor model: the simulated robot takes torques)."""
+    """A joint's actuator: the URDF's limits; gear ratio, rotor inertia and the drive (its joint torque per ampere
+    and current limit) from the robot file's transmission. The motor's torque constant is what makes the drive's
+    torque per ampere through the gear."""
     gear = float(spec["gear_ratio"])
     return Actuator(joint=joint, position=tuple(spec["position"]), velocity=float(spec["velocity"]),
-                    torque=float(spec["torque"]), gear_ratio=gear, torque_constant=1.0 / gear,
-                    max_current=float(spec["torque"]), rotor_inertia=float(spec["rotor_inertia"]))
+                    torque=float(spec["torque"]), gear_ratio=gear, torque_constant=float(spec["torque_per_amp"]) / gear,
+                    max_current=float(spec["max_current"]), rotor_inertia=float(spec["rotor_inertia"]))
 
 
 # ---------------------------------------------------------------------- what the descriptor names

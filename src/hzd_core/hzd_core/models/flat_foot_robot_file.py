@@ -26,7 +26,7 @@ import numpy as np
 import pinocchio as pin
 
 from hzd_core import robots
-from hzd_core.models.atalante import JOINT_AXES
+from hzd_core.models.atalante import JOINT_AXES, load_parameters
 from hzd_core.models.atalante_symbolic import AtalanteSymbolic
 from hzd_core.models.flat_foot_robot import actuator, flat_foot_model
 from hzd_core.models.flat_foot_urdf import (
@@ -63,6 +63,14 @@ LEG_KEYS = (*JOINT_AXES, "sole_frame")
 DEFAULT_STANDING = {"hip_sagittal": -0.15, "knee": 0.3, "ankle_sagittal": -0.15}
 DEFAULT_FRICTION = 0.8
 DEFAULT_SOLE_THICKNESS = 0.02
+# Every flat-foot robot file's robot runs on the exoskeleton's motor-driver protocol (12 current-commanded drives and
+# a state estimate of the base): the one flat-foot bridge of the stack, built from the drives' numbers below.
+HARDWARE, PROTOCOL = "atalante_udp", "atalante"
+PER_JOINT_DRIVE_KEYS = ("joint_torque_per_amp", "max_current")          # a number, or URDF joint -> number
+DRIVE_KEYS = (*PER_JOINT_DRIVE_KEYS, "encoder_counts_per_rev", "current_rate_limit")
+TRANSMISSION_KEYS = ("gear_ratio", "rotor_inertia", *DRIVE_KEYS)
+DEFAULT_TORQUE_PER_AMP = 1.0               # N m per A: the setpoint is the joint torque itself
+INT32_MAX = 2**31 - 1                      # the protocol's encoder counts are signed 32-bit
 
 
 @dataclass(frozen=True)
@@ -103,14 +111,16 @@ def read_flat_foot_robot_file(path) -> FlatFootRobotFile:
 
 
 def descriptor(robot_file: FlatFootRobotFile, model_file: Path) -> Robot:
-    """A flat-foot biped like the packaged exoskeleton: its NLP, its MuJoCo simulation and evaluation engine, no
-    hardware plugin of its own (the exoskeleton's drivers carry the exoskeleton's motors)."""
+    """A flat-foot biped like the packaged exoskeleton: its NLP, its MuJoCo simulation and evaluation engine, and
+    the exoskeleton's motor-driver protocol (``atalante_udp``, its lockstep pair ``atalante``), whose drives'
+    numbers are the parameter file's ``actuators`` and ``drivers``."""
     return Robot(
         name=robot_file.name, family=FLAT_FOOT_3D, label=robot_file.label, model_file=model_file,
         planner="hzd_core.trajopt.flat_foot_planning", model="hzd_core.models.flat_foot_robot:model",
         simulation="hzd_core.sim.flat_foot_mujoco:FlatFootMujocoSim",
         engines={"mujoco": "hzd_core.evaluation.engines:AtalanteEngine"},
-        description="hzd_core.models.flat_foot_robot:description", base_link="pelvis", hardware="", protocol="",
+        description="hzd_core.models.flat_foot_robot:description", base_link="pelvis", hardware=HARDWARE,
+        protocol=PROTOCOL,
         controller="hzd_core.models.flat_foot_robot:controller_settings",
         evaluation_controller="hzd_core.models.flat_foot_robot:evaluation_defaults")
 
@@ -153,10 +163,12 @@ def _parameters(keys: Keys, data: dict, name: str, urdf: FlatFootUrdf, source: d
     gravity = keys.number("gravity", data.get("gravity", 9.81), positive=True)
     sole = _sole(keys, data["sole"], urdf)
     lengths = urdf.segment_lengths
+    transmission = keys.mapping("transmission", data.get("transmission") or {}, TRANSMISSION_KEYS)
+    actuators = _actuators(keys, data, urdf, transmission)
     parameters = {
         "name": name, "family": FAMILY, "gravity": gravity, "coordinates": urdf.coordinates, "legs": list(LEGS),
         "joint_types": urdf.joint_types, "bodies": urdf.bodies,
-        "actuators": _actuators(keys, data, urdf),
+        "actuators": actuators, "drivers": _drivers(keys, transmission, actuators),
         "geometry": {"sole": sole, "ankle_height": lengths["ankle_height"],
                      "hip_half_width": lengths["hip_half_width"]},
         "segment_lengths": {key: lengths[key] for key in ("thigh", "shank", "ankle_height", "hip_below_base")},
@@ -204,13 +216,16 @@ def _sole(keys: Keys, value, urdf: FlatFootUrdf) -> dict:
             "centre_forward": urdf.sole_origin[0] + keys.number("sole.forward", value.get("forward", 0.0))}
 
 
-def _actuators(keys: Keys, data: dict, urdf: FlatFootUrdf) -> dict:
+def _actuators(keys: Keys, data: dict, urdf: FlatFootUrdf, transmission: dict) -> dict:
     """Per model joint: the URDF's limits (overridden by ``limits`` per URDF joint), gear ratio and rotor inertia
-    (``transmission``: the URDF has no field for them; armature = gear^2 rotor inertia)."""
-    transmission = keys.mapping("transmission", data.get("transmission") or {}, ("gear_ratio", "rotor_inertia"))
+    (``transmission``: the URDF has no field for them; armature = gear^2 rotor inertia), and its drive's torque per
+    ampere and current limit (``transmission``; by default a drive that takes the joint torque itself as its current
+    setpoint, 1 N m per A, its current limit at the torque limit: a simulated robot needs no more, a real one needs
+    its drives' own numbers)."""
     gear = keys.number("transmission.gear_ratio", transmission.get("gear_ratio", 1.0), positive=True)
     rotor = keys.number("transmission.rotor_inertia", transmission.get("rotor_inertia", 0.0), non_negative=True)
     overrides = keys.mapping("limits", data.get("limits") or {}, tuple(urdf.joints.values()))
+    drives = {key: _per_joint(keys, transmission, key, tuple(urdf.joints.values())) for key in PER_JOINT_DRIVE_KEYS}
     actuators = {}
     for coordinate, joint in urdf.joints.items():
         limits = dict(urdf.limits[coordinate])
@@ -222,13 +237,61 @@ def _actuators(keys: Keys, data: dict, urdf: FlatFootUrdf) -> dict:
                 limits[key] = keys.number(f"limits.{joint}.{key}", given[key], positive=True)
             if not np.isfinite(limits[key]) or limits[key] <= 0:
                 raise keys.error(f"limits.{joint}", f"the URDF gives joint {joint!r} no {key} limit; give one here")
-        actuators[coordinate] = {**limits, "gear_ratio": gear, "rotor_inertia": rotor}
+        torque_per_amp = drives["joint_torque_per_amp"].get(joint, DEFAULT_TORQUE_PER_AMP)
+        max_current = drives["max_current"].get(joint, limits["torque"] / torque_per_amp)
+        if not np.isfinite(max_current):
+            raise keys.error("transmission.joint_torque_per_amp", f"{torque_per_amp!r} N m per A puts joint "
+                             f"{joint!r}'s current limit at {max_current} A; give max_current")
+        actuators[coordinate] = {**limits, "gear_ratio": gear, "rotor_inertia": rotor, "torque_per_amp": torque_per_amp,
+                                 "max_current": max_current}
     asymmetry = limits_asymmetry({coordinate: spec["position"] for coordinate, spec in actuators.items()})
     if asymmetry > 1e-6:
         raise keys.error("limits", f"the legs' joint ranges (the URDF's, with this file's overrides) are not mirror "
                          f"images (by {asymmetry:.3g} rad); the gait swaps the legs every step: give both legs' "
                          "joints mirrored ranges")
     return actuators
+
+
+def default_drivers(largest_current: float) -> dict:
+    """The bridge's numbers a robot file may leave out (``largest_current``: the largest joint current limit, A):
+    the exoskeleton's (atalante.yaml's ``drivers``) -- its joint-side encoders' counts per revolution, its 1 kHz
+    period and both watchdogs -- and its current ramp scaled to the robot's drives: from zero to the largest
+    current limit in as many ticks as the exoskeleton's rate limit takes to its own largest."""
+    exoskeleton = load_parameters()
+    bridge = exoskeleton["drivers"]
+    ramp_ticks = max(joint["max_current"] for joint in exoskeleton["joints"].values()) / bridge["current_rate_limit"]
+    return {**bridge, "current_rate_limit": largest_current / ramp_ticks}
+
+
+def _per_joint(keys: Keys, transmission: dict, key: str, joints: tuple[str, ...]) -> dict:
+    """URDF joint -> ``transmission[key]``: one positive number for every leg joint, or a mapping by URDF joint
+    (the joints it leaves out keep their default); {} when the key is absent."""
+    where, value = f"transmission.{key}", transmission.get(key)
+    if value is None:
+        return {}
+    if isinstance(value, dict):
+        given = keys.mapping(where, value, joints)
+        return {joint: keys.number(f"{where}.{joint}", number, positive=True) for joint, number in given.items()}
+    return dict.fromkeys(joints, keys.number(where, value, positive=True))
+
+
+def _drivers(keys: Keys, transmission: dict, actuators: dict) -> dict:
+    """The bridge's numbers (:func:`default_drivers`, the encoders' counts and the current ramp from
+    ``transmission``); refused when a joint's range would overflow the protocol's 32-bit encoder counts."""
+    drivers = default_drivers(max(spec["max_current"] for spec in actuators.values()))
+    if "current_rate_limit" in transmission:
+        drivers["current_rate_limit"] = keys.number("transmission.current_rate_limit",
+                                                    transmission["current_rate_limit"], positive=True)
+    counts = transmission.get("encoder_counts_per_rev", drivers["encoder_counts_per_rev"])
+    if isinstance(counts, bool) or not isinstance(counts, int) or counts <= 0:
+        raise keys.error("transmission.encoder_counts_per_rev",
+                         f"expected a positive whole number of counts, got {counts!r}")
+    widest = max(abs(angle) for spec in actuators.values() for angle in spec["position"])
+    if widest * counts / (2.0 * np.pi) > INT32_MAX:
+        raise keys.error("transmission.encoder_counts_per_rev", f"{counts} counts a revolution overflow the "
+                         f"protocol's 32-bit encoder counts at {widest:g} rad (a joint's range)")
+    drivers["encoder_counts_per_rev"] = counts
+    return drivers
 
 
 def _standing(keys: Keys, value) -> dict:

@@ -678,8 +678,8 @@ class FlatFootGaitProblem(GaitNlp):
 
     def _through_output_dynamics(self, w1, w2, bounds, targets, time_limit, progress) -> GaitSolution:
         """A cold solve of imposed outputs, from the gait whose output dynamics hold at the nodes: IPOPT took 3130 /
-        3368 iterations from the stepping guess (the exoskeleton at 21 nodes, (1, 1e-3) / (1e-6, 1e6)), and 37
-        from that gait (the same optimum)."""
+        3368 iterations from the stepping guess (the exoskeleton at 21 nodes, (1, 1e-3) / (1e-6, 1e6)), and 37 /
+        229 from that gait after its own 169 / 401 (the same optima)."""
         first = self.dynamics_problem._solve(w1, w2, None, *targets, time_limit, progress)
         final = self._run(w1, w2, first.variables, *bounds, self._time_left(time_limit, [first]),
                           self._shifted(progress, [first]))
