@@ -11,12 +11,14 @@ Thin over hzd_core.planning; no ROS.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from hzd_core.gait import Gait
-from hzd_core.models.robot_file import RobotFileError, load_robot_file
+from hzd_core.models.robot_file import RobotFileError
 from hzd_core.planning import SUPPORTED_ROBOTS, PlanRequest, plan_gait
 from hzd_core.robots import DEFAULT_ROBOT
+from hzd_planner.robot_files import load_regular_file
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -55,7 +57,7 @@ def _robot_name(parser, args) -> str:
     if args.robot_file is None:
         return args.robot
     try:
-        loaded = load_robot_file(args.robot_file)
+        loaded = load_regular_file(os.path.abspath(args.robot_file))
     except RobotFileError as error:
         parser.error(str(error))
     source, dynamics = loaded.source, loaded.dynamics

@@ -28,12 +28,13 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
-from hzd_core.models.robot_file import RobotFileError, load_robot_file
+from hzd_core.models.robot_file import RobotFileError
 from hzd_core.robots import DEFAULT_ROBOT
 from hzd_interfaces.action import PlanGait as PlanGaitAction
 from hzd_interfaces.srv import PlanGait
 from hzd_planner.conversions import msg_to_gait
 from hzd_planner.plan_requests import INVALID_REQUEST, PLANNER_BUSY
+from hzd_planner.robot_files import load_requested
 
 
 def parse_args(argv):
@@ -123,10 +124,11 @@ def main(argv=None) -> int:
     args = parse_args(remove_ros_args(argv)[1:])
     if args.robot_file:
         try:
-            args.robot = args.robot or load_robot_file(args.robot_file).robot.name
+            loaded = load_requested(args.robot_file)       # the gait answered is written with this robot's model
         except RobotFileError as error:
             print(f"error: {error}", file=sys.stderr)
             return EXIT_REFUSED
+        args.robot = args.robot or loaded.robot.name
     # our own Ctrl-C handling: the goal is cancelled before the context goes
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = Node("request_gait")

@@ -65,7 +65,9 @@ def checked_request(request) -> tuple[dict, str]:
     is the request's robot."""
     fields = request_fields(request)
     try:
-        refusal = robot_file_refusal(fields) or invalid_reason(fields) or record_model_digest(fields)
+        refusal = robot_file_refusal(fields) or invalid_reason(fields)
+        if not refusal:
+            record_model_digest(fields)
     except OSError as error:          # a loaded robot's parameter file removed from $HZD_CACHE_DIR since
         refusal = (f"{INVALID_REQUEST}: robot {fields['robot']!r}: cannot read its parameter file: "
                    f"{error.strerror or error} (name its robot_file in the request: it is derived again)")
@@ -97,13 +99,12 @@ def robot_file_refusal(fields: dict) -> str:
     return ""
 
 
-def record_model_digest(fields: dict) -> str:
-    """For a robot from a robot file, record in ``fields`` the hash of the model it is planned on, read once here:
-    its cache key, and what the solver process checks it plans on (:func:`hzd_planner.worker.solve_request`).
-    Always "" (nothing to refuse); OSError when that model's parameter file cannot be read."""
+def record_model_digest(fields: dict) -> None:
+    """For a robot from a robot file, record in a valid request's ``fields`` the hash of the model it is planned
+    on, read once here: its cache key, and what the solver process checks it plans on
+    (:func:`hzd_planner.worker.solve_request`). OSError when that model's parameter file cannot be read."""
     if not robots.is_installed(fields["robot"]):
         fields[MODEL_DIGEST] = model_digest(robots.robot(fields["robot"]).model_file)
-    return ""
 
 
 def gait_request_fields(gait: Gait) -> dict:
