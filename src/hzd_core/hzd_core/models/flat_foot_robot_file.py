@@ -46,6 +46,7 @@ from hzd_core.models.robot_file_common import (
     controller_gains,
     merged,
     read_yaml,
+    resolved_path,
     robot_name,
     source_record,
     urdf_bytes,
@@ -88,7 +89,7 @@ def is_flat_foot(data: dict) -> bool:
 
 def read_flat_foot_robot_file(path) -> FlatFootRobotFile:
     """Validate the robot file at ``path`` and derive its model's parameter file from its URDF."""
-    path = Path(path).resolve()
+    path = resolved_path(path)
     data, raw = read_yaml(path)
     check_keys(path, data, REQUIRED_KEYS, OPTIONAL_KEYS)
     keys = Keys(path)

@@ -46,6 +46,7 @@ from hzd_core.models.robot_file_common import (
     merged,
     model_dir,
     read_yaml,
+    resolved_path,
     robot_name,
     source_record,
     urdf_bytes,
@@ -83,7 +84,7 @@ class RobotFile(ReadRobotFile):
 
 def read_robot_file(path) -> RobotFile:
     """Validate the robot file at ``path`` and derive its planar model's parameters from its URDF."""
-    path = Path(path).resolve()
+    path = resolved_path(path)
     data, raw = _read_yaml(path)
     try:
         return _read(path, data, raw)
@@ -104,7 +105,7 @@ def load_robot_file(path, directory=None) -> LoadedRobot:
     """Read the robot file, write its parameter file (``directory``, default :func:`model_dir`), check the model
     against Pinocchio on its URDF, and register the robot under its name for this process. A flat-foot 3D robot
     file (``family: flat_foot_3d``) is read by :mod:`hzd_core.models.flat_foot_robot_file`."""
-    resolved = Path(path).resolve()
+    resolved = resolved_path(path)
     if flat_foot_robot_file.is_flat_foot(read_yaml(resolved)[0]):
         return _load_flat_foot(resolved, directory)
     robot_file = read_robot_file(resolved)

@@ -12,6 +12,7 @@ import hashlib
 import math
 import os
 import re
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,6 +22,7 @@ from hzd_core import robots
 from hzd_core.files import write_atomic
 
 MAX_FILE_BYTES = 1024 * 1024
+MAX_URDF_BYTES = 64 * 1024 * 1024       # TALOS's reduced URDF is 0.1 MB; with inline meshes a URDF may be more
 DYNAMICS_TOLERANCE = 1e-9                   # relative to the largest entry of M and h
 NAME_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_-]{0,63}")
 
@@ -97,7 +99,11 @@ def robot_name(keys: Keys, value) -> str:
 
 
 def urdf_path(keys: Keys, path: Path, value) -> Path:
-    urdf = (path.parent / keys.string("urdf", value)).resolve()
+    given = path.parent / keys.string("urdf", value)
+    try:
+        urdf = given.resolve()
+    except RuntimeError as error:                   # pathlib's symlink loop
+        raise keys.error("urdf", f"cannot read {given}: {error}") from None
     if not urdf.is_file():
         raise keys.error("urdf", f"{value!r}: no such file ({urdf})")
     return urdf
@@ -105,9 +111,31 @@ def urdf_path(keys: Keys, path: Path, value) -> Path:
 
 def urdf_bytes(keys: Keys, urdf: Path) -> bytes:
     try:
-        return urdf.read_bytes()
-    except OSError as error:
-        raise keys.error("urdf", f"cannot read {urdf}: {error.strerror or error}") from None
+        return read_regular_file(urdf, MAX_URDF_BYTES)
+    except (OSError, ValueError) as error:
+        raise keys.error("urdf", f"cannot read {urdf}: {getattr(error, 'strerror', None) or error}") from None
+
+
+def resolved_path(path) -> Path:
+    """``path`` made absolute through its symlinks; RobotFileError for a symlink loop (pathlib's RuntimeError)."""
+    try:
+        return Path(path).resolve()
+    except RuntimeError as error:
+        raise RobotFileError(f"{path}: cannot read the robot file: {error}") from None
+
+
+def read_regular_file(path: Path, limit: int) -> bytes:
+    """The bytes of ``path``, a regular file of at most ``limit`` bytes; ValueError for anything else. Opened
+    without blocking and read to ``limit`` + 1 bytes at most, so that a FIFO or /dev/zero named in a file (or
+    by a client) is refused at once instead of holding the reader."""
+    descriptor = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    with os.fdopen(descriptor, "rb") as file:
+        if not stat.S_ISREG(os.fstat(descriptor).st_mode):
+            raise ValueError("not a regular file")
+        raw = file.read(limit + 1)
+    if len(raw) > limit:
+        raise ValueError(f"more than {limit} bytes")
+    return raw
 
 
 def merged(keys: Keys, section: str, given: dict, defaults: dict) -> dict:
@@ -183,14 +211,16 @@ def write_model_file(robot_file, directory=None) -> Path:
 def read_yaml(path: Path) -> tuple[dict, bytes]:
     """The robot file's mapping and its bytes (one-line errors: unreadable, too large, not YAML, not a mapping)."""
     try:
-        if path.stat().st_size > MAX_FILE_BYTES:
-            raise RobotFileError(f"{path}: {path.stat().st_size} bytes; a robot file is a few kB")
-        raw = path.read_bytes()
+        raw = read_regular_file(path, MAX_FILE_BYTES)
         data = yaml.safe_load(raw)
     except OSError as error:
         raise RobotFileError(f"{path}: cannot read the robot file: {error.strerror or error}") from None
+    except ValueError as error:
+        raise RobotFileError(f"{path}: {error}; a robot file is a YAML file of a few kB") from None
     except yaml.YAMLError as error:
         raise RobotFileError(f"{path}: not YAML: {' '.join(str(error).split())}") from None
+    except RecursionError:
+        raise RobotFileError(f"{path}: YAML nested too deep for a robot file") from None
     if not isinstance(data, dict):
         raise RobotFileError(f"{path}: a robot file is a YAML mapping of keys, got {type(data).__name__}")
     return data, raw
