@@ -102,8 +102,10 @@ def test_bad_speed_commands_are_refused_or_clamped_counted_and_the_reference_sta
     step_0_55 = next(gait.metrics["step_length"] for gait in library if gait.targets["speed"] == 0.55)
     steps.publish(Float64(data=math.nan))          # refused, counted
     steps.publish(Float64(data=step_0_55))  # the latest finite command wins: the 0.55 m/s gait's step
+    # the flood's last 0.5 m/s may already have chosen the 0.55 m/s gait: wait for the step command itself
+    rig.spin_until(lambda: rig.values.get("step_length_commanded") == f"{step_0_55:.4f}",
+                   what="the step length command")
     rig.spin_until(lambda: rig.values.get("speed_gait") == "0.5500", what="the last command's gait")
-    assert rig.values["step_length_commanded"] == f"{step_0_55:.4f}", rig.values
     rig.walk_to(int(rig.values["speed_gait_step"]) + 3)
     values = dict(rig.values)
     rig.stop()
