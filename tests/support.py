@@ -9,6 +9,7 @@ import pytest
 from hzd_bringup.processes import ProcessGroup, python_module, ros_environment  # noqa: F401 (re-exported)
 
 from hzd_core.udp import free_udp_port
+from hzd_interfaces.srv import PlanGait
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -102,3 +103,8 @@ def start_planner(processes, tmp_path: Path, *parameters: str, **environment):
     planner = processes.start("planner", python_module("hzd_planner.node", *arguments), **environment)
     assert processes.wait_for_log(planner, "serving /plan_gait", timeout=60), planner.log()
     return planner
+
+
+def robot_file_request(robot_file, **fields) -> PlanGait.Request:
+    """A plan_gait request naming a robot file, (1, 1), the time limit only bounding a solve; ``fields`` override."""
+    return PlanGait.Request(**{"robot_file": str(robot_file), "w1": 1.0, "w2": 1.0, "time_limit": 300.0, **fields})

@@ -10,7 +10,7 @@ import subprocess
 
 import pytest
 import rclpy
-from support import ProcessGroup, python_module, ros_environment
+from support import ProcessGroup, python_module, robot_file_request, ros_environment
 from walker_robot import robot_file_data, write_robot
 
 from hzd_interfaces.action import PlanGait as PlanGaitAction
@@ -46,9 +46,6 @@ def client_node():
     rclpy.try_shutdown()
 
 
-def by_file(robot_file, **fields) -> PlanGait.Request:
-    return PlanGait.Request(**{"robot_file": str(robot_file), "w1": 1.0, "w2": 1.0, "time_limit": 60.0, **fields})
-
 
 def refusal(planner, client_node, request) -> str:
     """The planner's answer to ``request``, which must be a refusal, while it keeps running."""
@@ -63,35 +60,35 @@ def test_a_symlink_loop_is_refused(planner, client_node, folder):
     loop = folder / "loop.robot.yaml"
     os.symlink(folder / "loop-back.robot.yaml", loop)
     os.symlink(loop, folder / "loop-back.robot.yaml")
-    assert str(loop) in refusal(planner, client_node, by_file(loop))
+    assert str(loop) in refusal(planner, client_node, robot_file_request(loop))
 
 
 def test_a_fifo_is_refused_without_waiting_for_a_writer(planner, client_node, folder):
     fifo = folder / "fifo.robot.yaml"
     os.mkfifo(fifo)
-    assert "not a regular file" in refusal(planner, client_node, by_file(fifo))
+    assert "not a regular file" in refusal(planner, client_node, robot_file_request(fifo))
 
 
 def test_dev_zero_behind_a_robot_files_name_is_refused(planner, client_node, folder):
     zero = folder / "zero.robot.yaml"
     os.symlink("/dev/zero", zero)
-    assert "not a regular file" in refusal(planner, client_node, by_file(zero))
+    assert "not a regular file" in refusal(planner, client_node, robot_file_request(zero))
 
 
 def test_a_directory_is_refused(planner, client_node, folder):
-    assert str(folder) in refusal(planner, client_node, by_file(folder))
+    assert str(folder) in refusal(planner, client_node, robot_file_request(folder))
 
 
 def test_a_file_too_large_for_a_robot_file_is_refused(planner, client_node, folder):
     large = folder / "large.robot.yaml"
     large.write_bytes(b"#" * (2 * 1024 * 1024))
-    assert "bytes" in refusal(planner, client_node, by_file(large))
+    assert "bytes" in refusal(planner, client_node, robot_file_request(large))
 
 
 def test_yaml_nested_past_the_parsers_recursion_is_refused(planner, client_node, folder):
     deep = folder / "deep.robot.yaml"
     deep.write_text("[" * 100_000)
-    assert str(deep) in refusal(planner, client_node, by_file(deep))
+    assert str(deep) in refusal(planner, client_node, robot_file_request(deep))
 
 
 def test_a_goal_naming_a_symlink_loop_is_answered_and_the_action_keeps_serving(planner, client_node, folder):
@@ -126,7 +123,7 @@ def test_a_robot_named_with_capitals_is_refused_with_the_name_to_give_it(planner
     with capitals is refused with the name to give it, as planner_node's robot_files parameter refuses it,
     whether the request names the robot too or not."""
     capitals = write_robot(folder / "capitals", robot_file_data("CapWalker"))
-    for request in (by_file(capitals, robot="CapWalker"), by_file(capitals)):
+    for request in (robot_file_request(capitals, robot="CapWalker"), robot_file_request(capitals)):
         assert "name it 'capwalker'" in refusal(planner, client_node, request)
 
 
@@ -134,7 +131,8 @@ def test_a_robot_whose_derived_parameter_file_was_removed_is_refused(planner, cl
     """A request by name for a robot an earlier request loaded, after its parameter file was removed from
     $HZD_CACHE_DIR/robots (a cache folder, cleaned by whoever likes): refused, saying what to send."""
     robot_file = write_robot(folder / "derived", robot_file_data("derivedwalker"))
-    assert "w1" in refusal(planner, client_node, by_file(robot_file, w1=-1.0))     # loaded, registered, not solved
+    # loaded, registered, not solved
+    assert "w1" in refusal(planner, client_node, robot_file_request(robot_file, w1=-1.0))
     for derived in (folder / "hzd_cache" / "robots").glob("derivedwalker-*.yaml"):
         derived.unlink()
     by_name = PlanGait.Request(robot="derivedwalker", w1=1.0, w2=1.0, time_limit=60.0)
@@ -147,7 +145,8 @@ def test_a_robot_an_earlier_request_loaded_is_planned_by_name_in_a_solver_proces
     that takes it reads the robot file too. The time limit (1 ns) stops IPOPT before its first iteration: the
     answer says the solve ran on that robot, not that the solver process did not know it."""
     robot_file = write_robot(folder / "named", robot_file_data("namedwalker"))
-    assert "w1" in refusal(planner, client_node, by_file(robot_file, w1=-1.0))     # loaded, registered, not solved
+    # loaded, registered, not solved
+    assert "w1" in refusal(planner, client_node, robot_file_request(robot_file, w1=-1.0))
     by_name = PlanGait.Request(robot="namedwalker", w1=1.0, w2=1.0, time_limit=1e-9)
     answer = call(client_node, "plan_gait", by_name, wait=60, timeout=300)
     assert not answer.success and "Maximum_WallTime_Exceeded" in answer.message, answer.message

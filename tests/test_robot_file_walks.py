@@ -16,13 +16,12 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import UInt32
-from support import python_module, ros_environment, start_planner, start_walking_amber
+from support import python_module, robot_file_request, ros_environment, start_planner, start_walking_amber
 from walker_robot import NAME, robot_file_data, walker_urdf, write_robot
 
 from hzd_core.evaluation.engines import FALL_PITCH
 from hzd_core.gait import Gait
 from hzd_core.udp import free_udp_port
-from hzd_interfaces.srv import PlanGait
 from hzd_planner.client import call
 from hzd_planner.conversions import msg_to_gait
 
@@ -148,9 +147,6 @@ def client_node():
     rclpy.try_shutdown()
 
 
-def by_file(robot_file, **fields) -> PlanGait.Request:
-    return PlanGait.Request(robot_file=str(robot_file), w1=1.0, w2=1.0, time_limit=300.0, **fields)
-
 
 def sha256_of(path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
@@ -169,7 +165,7 @@ def test_a_plan_request_that_names_the_robot_file_plans_its_robot(processes, tmp
     assert gait.robot == NAME and gait.metrics["robot_file"] == {
         "file": str(robot_file), "sha256": sha256_of(robot_file), "urdf": str(urdf), "urdf_sha256": sha256_of(urdf)}
 
-    served = call(client_node, "plan_gait", by_file(robot_file), wait=30, timeout=60)
+    served = call(client_node, "plan_gait", robot_file_request(robot_file), wait=30, timeout=60)
     assert served.success and served.from_cache, served.message       # the same gait: the same key
     message = served.gait
     assert (message.robot, message.robot_file, message.robot_file_sha256, message.urdf, message.urdf_sha256) == (
@@ -178,13 +174,14 @@ def test_a_plan_request_that_names_the_robot_file_plans_its_robot(processes, tmp
 
     malformed = write_robot(tmp_path / "malformed", {**robot_file_data("otherwalker"), "legs": "both"})
     refusals = {
-        "a relative path": (by_file("robot/tmpwalker.robot.yaml"), "not an absolute path"),
-        "no such file": (by_file(tmp_path / "missing.robot.yaml"), "missing.robot.yaml"),
-        "a malformed file": (by_file(malformed), f"{malformed}: legs"),
-        "another robot's name": (by_file(robot_file, robot="amber3m"), "disagree"),
+        "a relative path": (robot_file_request("robot/tmpwalker.robot.yaml"), "not an absolute path"),
+        "no such file": (robot_file_request(tmp_path / "missing.robot.yaml"), "missing.robot.yaml"),
+        "a malformed file": (robot_file_request(malformed), f"{malformed}: legs"),
+        "another robot's name": (robot_file_request(robot_file, robot="amber3m"), "disagree"),
     }
     for case, (request, words) in refusals.items():
         answer = call(client_node, "plan_gait", request, wait=30, timeout=60)
         assert not answer.success and answer.message.startswith("invalid request: ") and words in answer.message, (
             case, answer.message)
-    assert planner.running and call(client_node, "plan_gait", by_file(robot_file), wait=30, timeout=60).success
+    assert planner.running
+    assert call(client_node, "plan_gait", robot_file_request(robot_file), wait=30, timeout=60).success

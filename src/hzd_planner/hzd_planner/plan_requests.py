@@ -131,14 +131,10 @@ def cache_key_of(fields: dict) -> str:
 def normalised_request(fields: dict) -> dict:
     """What determines the gait, in one form for service requests and preloaded gait files alike: no time
     limit (a gait solved with more time is the same gait), the default node count filled in, a
-    wearer's segment lengths filled in from the height as the planner does (Winter's proportions), and
-    for a robot from a robot file, the hash of the model it is planned on."""
+    wearer's segment lengths filled in from the height as the planner does (Winter's proportions)."""
+    # a robot file's robot keeps its model's hash (checked_request, gait_request_fields): its parameter file
+    # records the robot file's and URDF's hashes, so an edited robot file or URDF is another key
     normal = {key: value for key, value in fields.items() if key not in ("time_limit", "robot_file")}
-    robot = normal.get("robot", "")
-    if MODEL_DIGEST not in normal and robots.is_known(robot) and not robots.is_installed(robot):
-        # a robot from a robot file: its parameter file records the robot file's and its URDF's paths and
-        # hashes, so an edited robot file or URDF is another key, as it is another model to the cache
-        normal[MODEL_DIGEST] = model_digest(robots.robot(robot).model_file)
     normal["num_nodes"] = int(normal.get("num_nodes") or default_num_nodes(normal.get("robot", "")))
     subject = normal.get("subject")
     if isinstance(subject, dict):
