@@ -53,7 +53,7 @@ INT32 = (-(2**31), 2**31 - 1)
 
 
 class SimBoard(ServedSimulator):
-    """One simulated board around an ``PlanarMujocoSim``; drive it with ``run()`` or ``tick()``."""
+    """One simulated board around a ``PlanarMujocoSim``; drive it with ``run()`` or ``tick()``."""
 
     def __init__(self, sim, *, board_host: str = "127.0.0.1", board_port: int = 0,
                  driver_host: str = "127.0.0.1", driver_port: int, transmission: Transmission | None = None,

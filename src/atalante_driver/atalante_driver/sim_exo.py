@@ -56,7 +56,7 @@ INT32 = (-(2**31), 2**31 - 1)
 
 
 class SimExo(ServedSimulator):
-    """The bridge around an ``FlatFootMujocoSim``; drive it with ``run()`` or ``tick()``."""
+    """The bridge around a ``FlatFootMujocoSim``; drive it with ``run()`` or ``tick()``."""
 
     def __init__(self, sim, *, bridge_host: str = "127.0.0.1", bridge_port: int = 0,
                  driver_host: str = "127.0.0.1", driver_port: int, hold_until_command: bool = False,

@@ -196,7 +196,7 @@ class _PlanarModel(_Model):
         return np.array(model.mass_matrix(q)) @ ddq + np.array(model.bias(q, dq)).ravel()
 
 
-class _ExoskeletonModel(_Model):
+class _FlatFootModel(_Model):
     """Pinocchio data per call: the planner checks cache entries from several executor threads."""
 
     def __init__(self, model, stance_frame: str = "right_sole"):
@@ -220,9 +220,9 @@ def _planar(path: str, digest: str) -> _PlanarModel:
 
 
 @lru_cache(maxsize=16)
-def _flat_foot(robot: str, path: str, digest: str, wearer: tuple) -> _ExoskeletonModel:
+def _flat_foot(robot: str, path: str, digest: str, wearer: tuple) -> _FlatFootModel:
     """The gait's robot built from ``path`` by its descriptor (a robot file's has its own schema); with a wearer,
     the exoskeleton with that wearer strapped in."""
     if not wearer:
-        return _ExoskeletonModel(robots.robot(robot).build_model(path))
-    return _ExoskeletonModel(build_model(HumanSubject.from_mapping(dict(wearer)), parameters=load_parameters(path)))
+        return _FlatFootModel(robots.robot(robot).build_model(path))
+    return _FlatFootModel(build_model(HumanSubject.from_mapping(dict(wearer)), parameters=load_parameters(path)))
