@@ -34,11 +34,11 @@ bench: $(STAMP)
 
 # rebuild the shipped Atalante gait library (after a change of the NLP; tens of minutes on 2 cores)
 atalante-library: $(STAMP)
-	source ros2_ws/env.sh && python -m hzd_core.trajopt.atalante_library build
+	source ros2_ws/env.sh && python -m hzd_core.atalante.library build
 
 # rebuild the shipped AMBER-3M gait library (after a change of the NLP; about 15 s)
 amber-library: $(STAMP)
-	source ros2_ws/env.sh && python -m hzd_core.trajopt.amber_library build
+	source ros2_ws/env.sh && python -m hzd_core.planar.library build
 
 clean:
 	rm -rf ros2_ws/build ros2_ws/install ros2_ws/log

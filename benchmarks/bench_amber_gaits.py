@@ -50,8 +50,8 @@ def main() -> int:
     start = time.perf_counter()
     import casadi
 
+    from hzd_core.planar.gait import gait_problem
     from hzd_core.planning import PlanRequest, plan_gait
-    from hzd_core.trajopt.planar_gait import gait_problem
 
     problem = gait_problem()
     build = time.perf_counter() - start
@@ -91,7 +91,7 @@ def main() -> int:
         sharp = gait_problem(schatten_p=16)
         reference = results[(1.0, 1.0)][1].metrics
         solution = sharp.solve(w1=1.0, w2=1.0)
-        from hzd_core.trajopt.planar_planning import gait_metrics
+        from hzd_core.planar.planning import gait_metrics
 
         metrics = gait_metrics(sharp, solution)
         print("\nsurrogate check, (1, 1): Schatten p = 8 (used) vs p = 16 (sharper, closer to sigma_max)")

@@ -35,7 +35,7 @@ for package in ("hzd_core", "amber_driver"):
 from machine import describe_machine  # noqa: E402 (benchmarks/machine.py, next to this script)
 
 from amber_driver.hardware import AmberUdpHardware  # noqa: E402
-from hzd_core.sim.planar_mujoco import PlanarMujocoSim  # noqa: E402
+from hzd_core.planar.mujoco import PlanarMujocoSim  # noqa: E402
 
 
 def real_time_factor(terrain: str, *, simulated_seconds: float) -> dict:

@@ -17,8 +17,8 @@ import argparse
 import time
 from pathlib import Path
 
-from hzd_core.models.atalante import build_model
-from hzd_core.trajopt.flat_foot_gait import FlatFootGaitProblem, flat_foot_gait_metrics, solution_to_gait
+from hzd_core.atalante.model import build_model
+from hzd_core.flat_foot.gait import FlatFootGaitProblem, flat_foot_gait_metrics, solution_to_gait
 
 PAPER_WEIGHTS = [(1e-6, 0.0), (1e-6, 1e6), (0.0, 1e6)]
 

@@ -40,11 +40,11 @@ from atalante_driver.hardware import AtalanteHardware  # noqa: E402
 from atalante_driver.lockstep import lockstep_exoskeleton, run_lockstep  # noqa: E402
 from atalante_driver.sim_exo import parse_subject  # noqa: E402
 from hzd_controller.loop import ControlLoop  # noqa: E402
+from hzd_core.atalante.gaits import standing_gait  # noqa: E402
+from hzd_core.atalante.model import build_model  # noqa: E402
 from hzd_core.control.config import ControllerConfig  # noqa: E402
 from hzd_core.control.controller import HzdController  # noqa: E402
 from hzd_core.control.tracker import GaitTracker  # noqa: E402
-from hzd_core.models.atalante import build_model  # noqa: E402
-from hzd_core.models.atalante_gaits import standing_gait  # noqa: E402
 from hzd_core.udp import free_udp_port  # noqa: E402
 
 KP, KD = 3000.0, 60.0

@@ -25,10 +25,10 @@ sys.path.insert(0, str(ROOT / "src" / "hzd_core"))
 import pinocchio as pin  # noqa: E402
 from machine import describe_machine  # noqa: E402 (benchmarks/machine.py, next to this script)
 
+from hzd_core.atalante.model import build_model  # noqa: E402
+from hzd_core.flat_foot.mujoco import FlatFootMujocoSim  # noqa: E402
+from hzd_core.flat_foot.symbolic import AtalanteSymbolic  # noqa: E402
 from hzd_core.human import random_subjects  # noqa: E402
-from hzd_core.models.atalante import build_model  # noqa: E402
-from hzd_core.models.atalante_symbolic import AtalanteSymbolic  # noqa: E402
-from hzd_core.sim.flat_foot_mujoco import FlatFootMujocoSim  # noqa: E402
 
 
 def per_call_us(function, calls: int) -> float:

@@ -39,8 +39,8 @@ from machine import describe_machine  # noqa: E402 (benchmarks/machine.py, next 
 
 from hzd_controller.loop import ControlLoop  # noqa: E402
 from hzd_controller.steady_hardware import SteadyHardware  # noqa: E402
+from hzd_core.amber3m.synthetic import make_synthetic_amber_gait, synthetic_state  # noqa: E402
 from hzd_core.control import ControllerConfig, GaitTracker, HzdController  # noqa: E402
-from hzd_core.control.synthetic import make_synthetic_amber_gait, synthetic_state  # noqa: E402
 from hzd_core.hardware import RobotState  # noqa: E402
 
 
@@ -186,7 +186,7 @@ def walk_gait(gait_file: Path, seconds: float, kp: float, kd: float) -> dict:
     from amber_driver.sim_board import SimBoard, initial_state
     from hzd_controller.hardware_factory import make_hardware
     from hzd_core.gait import Gait
-    from hzd_core.sim.planar_mujoco import PlanarMujocoSim
+    from hzd_core.planar.mujoco import PlanarMujocoSim
 
     gait = Gait.load(gait_file)
     sim = PlanarMujocoSim()

@@ -2,7 +2,7 @@
 
 For each weighting and node count: the cold solve's wall time and iterations, ``||S_e||_2``, the torque cost,
 the outputs' distance from the node trajectory (``metrics.output_error``), the stance sole's drift, Pinocchio's
-figures on the original URDF (:func:`hzd_core.models.flat_foot_robot_file.verify_gait`), and the steps walked
+figures on the original URDF (:func:`hzd_core.flat_foot.robot_file.verify_gait`), and the steps walked
 in MuJoCo (of ``--steps``) at the robot file's controller settings.
 
 Usage: .venv/bin/python benchmarks/bench_flat_foot_gaits.py [--robot-file FILE] [--weights 1,0 1,1e-2]
@@ -27,8 +27,8 @@ sys.path.insert(0, str(ROOT / "src" / "hzd_core"))
 from machine import describe_machine  # noqa: E402 (benchmarks/machine.py, next to this script)
 
 from hzd_core.evaluation.closed_loop import evaluate_gait  # noqa: E402
-from hzd_core.models.flat_foot_robot_file import verify_gait  # noqa: E402
-from hzd_core.models.robot_file import load_robot_file  # noqa: E402
+from hzd_core.flat_foot.robot_file import verify_gait  # noqa: E402
+from hzd_core.models.robot_files import load_robot_file  # noqa: E402
 from hzd_core.planning import PlanRequest, plan_gait  # noqa: E402
 
 TALOS = ROOT / "src" / "hzd_core" / "hzd_core" / "models" / "published" / "talos_legs.robot.yaml"

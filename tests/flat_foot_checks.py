@@ -4,7 +4,7 @@ robot file, verified by Pinocchio on the original URDF, and walked 20 steps in M
 import numpy as np
 
 from hzd_core.evaluation.closed_loop import evaluate_gait
-from hzd_core.models.flat_foot_robot_file import verify_gait
+from hzd_core.flat_foot.robot_file import verify_gait
 
 
 def assert_cold_gait_verified_on_urdf(loaded, gait) -> dict:

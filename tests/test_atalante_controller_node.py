@@ -16,8 +16,8 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import UInt32
 from support import python_module, wait_for
 
-from hzd_core.models.atalante_gaits import standing_gait
-from hzd_core.sim.flat_foot_mujoco import FALL_COM_HEIGHT
+from hzd_core.atalante.gaits import standing_gait
+from hzd_core.flat_foot.mujoco import FALL_COM_HEIGHT
 from hzd_core.udp import free_udp_port
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -34,7 +34,7 @@ def wait_until(condition, timeout=15.0, what="condition"):
 def amber_robot(driver_port):
     from amber_driver.node import AmberDriverNode
     from amber_driver.sim_board import SimBoard
-    from hzd_core.sim.planar_mujoco import PlanarMujocoSim
+    from hzd_core.planar.mujoco import PlanarMujocoSim
 
     sim = PlanarMujocoSim()
     board = SimBoard(sim, driver_port=driver_port, hold_until_enabled=True).open()
@@ -45,8 +45,8 @@ def amber_robot(driver_port):
 def atalante_robot(driver_port):
     from atalante_driver.node import AtalanteDriverNode
     from atalante_driver.sim_exo import SimExo
-    from hzd_core.models.atalante import build_model
-    from hzd_core.sim.flat_foot_mujoco import FlatFootMujocoSim
+    from hzd_core.atalante.model import build_model
+    from hzd_core.flat_foot.mujoco import FlatFootMujocoSim
 
     exo = SimExo(FlatFootMujocoSim(build_model()), driver_port=driver_port, hold_until_command=True).open()
     return AtalanteDriverNode, exo, "bridge", ["x", "y", "z", "roll", "pitch", "yaw"]

@@ -79,7 +79,7 @@ def arguments_for(path: Path, tmp_path: Path) -> list[str]:
     values = {"gait_file": GAIT, "bag": tmp_path / "bag", "board_port": free_udp_port(),
               "local_port": free_udp_port(), "bridge_port": free_udp_port(), "board_host": "127.0.0.1"}
     if path.name == "exo_sim.launch.yaml":
-        from hzd_core.models.atalante_gaits import standing_gait
+        from hzd_core.atalante.gaits import standing_gait
 
         values["gait_file"] = standing_gait().save(tmp_path / "standing.yaml")
     declared = {item["arg"]["name"] for item in yaml.safe_load(path.read_text())["launch"] if "arg" in item}

@@ -15,7 +15,7 @@ import sys
 import pytest
 from support import REPO, ros_environment
 
-from hzd_core.models.atalante_gaits import standing_gait
+from hzd_core.atalante.gaits import standing_gait
 
 GAIT = REPO / "docs" / "results" / "gaits" / "amber3m_w1_1_w2_1.yaml"
 CONTROLLER = ("hzd_controller.node", "-p", f"gait_file:={GAIT}", "-p", "hardware:=steady")

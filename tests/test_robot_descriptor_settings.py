@@ -57,8 +57,8 @@ def test_the_packaged_robots_answer_as_the_tables_did():
         "PlanarSpeeds", "PlanarSpeeds", "ExoskeletonSpeeds"]
     assert speed_library.robot_speeds("atalante").robot == "atalante"
     assert legacy_formats() == {"hzd-atalante-gait-library 1": "atalante"}
-    assert rebuild_command("amber3m") == "python -m hzd_core.trajopt.amber_library build"
-    assert rebuild_command("atalante") == "python -m hzd_core.trajopt.atalante_library build"
+    assert rebuild_command("amber3m") == "python -m hzd_core.planar.library build"
+    assert rebuild_command("atalante") == "python -m hzd_core.atalante.library build"
     assert rebuild_command("rabbit") == rebuild_command("nobot") == "its robot's library build command"
     assert gap_study_robots() == ("amber3m", "atalante")
     assert [name for name in robots.robot_names() if robots.robot(name).wearers] == ["atalante"]

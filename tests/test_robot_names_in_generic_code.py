@@ -23,7 +23,7 @@ ROBOT_HOMES = {
     "hzd_core/hzd_core/trajopt/atalante_*": "Atalante's planner (its wearer) and gait library",
     "hzd_core/hzd_core/sim/planar_mujoco.py": "the planar bipeds' MuJoCo simulator (AMBER-3M by default)",
     "hzd_core/hzd_core/evaluation/atalante_study.py": "the exoskeleton study of the paper",
-    "hzd_core/hzd_core/control/synthetic.py": "an AMBER-3M gait by construction (AMBER's step, lengths, joints)",
+    "hzd_core/hzd_core/amber3m/synthetic.py": "an AMBER-3M gait by construction (AMBER's step, lengths, joints)",
 }
 
 # Generic modules that still name a robot: each is work left, not a licence.

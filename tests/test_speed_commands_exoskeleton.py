@@ -14,10 +14,10 @@ import pytest
 from speed_rig import SpeedRig, check_profile, walk_profile
 from support import REPO, committed_file, start_exoskeleton_controller, start_walking_atalante
 
+from hzd_core.atalante import robot as atalante_robot
+from hzd_core.flat_foot.mujoco import FALL_COM_HEIGHT
 from hzd_core.gait import Gait
 from hzd_core.gait_blend import gait_speed
-from hzd_core.models import atalante_robot
-from hzd_core.sim.flat_foot_mujoco import FALL_COM_HEIGHT
 from hzd_core.trajopt import speed_library
 
 GAITS = REPO / "docs" / "results" / "atalante" / "gaits"

@@ -38,7 +38,7 @@ import numpy as np
 
 from amber_driver import protocol
 from amber_driver.transmission import Transmission, default_model_file
-from hzd_core.models.robot_file import load_robot_file
+from hzd_core.models.robot_files import load_robot_file
 from hzd_core.sim.served import (
     TICK,
     ServedSimulator,
@@ -160,7 +160,7 @@ def parse_arguments(argv=None) -> argparse.Namespace:
 
 def build_sim(arguments: argparse.Namespace):
     """The simulated robot of the command line, in its initial state."""
-    from hzd_core.sim.planar_mujoco import PlanarMujocoSim
+    from hzd_core.planar.mujoco import PlanarMujocoSim
 
     sim = PlanarMujocoSim(terrain=arguments.terrain, timestep=arguments.timestep, friction=arguments.friction,
                          model_file=model_file(arguments.robot_file))

@@ -122,8 +122,8 @@ def test_read_takes_only_the_board_address(rig, udp_socket):
 
 
 def test_a_silent_board_leaves_the_old_state_and_counts_timeouts(rig):
+    from hzd_core.amber3m.synthetic import make_synthetic_amber_gait, synthetic_state
     from hzd_core.control import ControllerConfig, GaitTracker, HzdController, Mode
-    from hzd_core.control.synthetic import make_synthetic_amber_gait, synthetic_state
 
     hardware, board = rig
     gait = make_synthetic_amber_gait()

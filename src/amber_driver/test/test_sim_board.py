@@ -98,7 +98,7 @@ def test_realtime_board_and_hardware_for_one_second(hardware, start_board, tmp_p
 
 def test_lockstep_board_applies_exactly_the_commanded_torque(hardware, start_board, tmp_path):
     """--no-realtime: the board waits for the answer to each state, so the run is reproducible in-process."""
-    from hzd_core.sim.planar_mujoco import PlanarMujocoSim
+    from hzd_core.planar.mujoco import PlanarMujocoSim
 
     summary_file = tmp_path / "summary.json"
     process = start_board("--duration", "0.3", "--no-realtime", "--lockstep-timeout", "1.0",
@@ -163,7 +163,7 @@ def test_board_drops_and_counts_bad_commands(tmp_path, udp_socket, start_board, 
 
 def test_board_starts_at_the_gaits_post_impact_state_and_stops_after_silence(tmp_path, udp_socket, start_board,
                                                                             free_udp_port):
-    from hzd_core.control.synthetic import make_synthetic_amber_gait
+    from hzd_core.amber3m.synthetic import make_synthetic_amber_gait
 
     gait = make_synthetic_amber_gait()
     gait_file = gait.save(tmp_path / "gait.yaml")

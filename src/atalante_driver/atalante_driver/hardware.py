@@ -30,9 +30,10 @@ import numpy as np
 from atalante_driver import protocol
 from atalante_driver.transmission import Transmission
 from hzd_core import robots
+from hzd_core.atalante.model import build_model
+from hzd_core.flat_foot.model import FlatFootModel
+from hzd_core.flat_foot.robot import flat_foot_model
 from hzd_core.hardware import HardwareSettings, PacketHardware, RobotState
-from hzd_core.models.atalante import FlatFootModel, build_model
-from hzd_core.models.flat_foot_robot import flat_foot_model
 from hzd_core.udp import UdpEndpoint
 
 DEFAULT_BRIDGE_PORT = 26000

@@ -19,7 +19,7 @@ from contextlib import contextmanager
 
 from atalante_driver.hardware import DEFAULT_BRIDGE_PORT, AtalanteHardware
 from atalante_driver.sim_exo import SimExo
-from hzd_core.sim.flat_foot_mujoco import FlatFootMujocoSim
+from hzd_core.flat_foot.mujoco import FlatFootMujocoSim
 from hzd_core.udp import free_udp_port
 
 

@@ -41,7 +41,7 @@ import numpy as np
 
 from atalante_driver import protocol
 from atalante_driver.transmission import Transmission
-from hzd_core.models.robot_file import load_robot_file
+from hzd_core.models.robot_files import load_robot_file
 from hzd_core.robots import FLAT_FOOT_3D
 from hzd_core.sim.served import (
     TICK,
@@ -182,7 +182,7 @@ def parse_arguments(argv=None) -> argparse.Namespace:
 def build_sim(arguments: argparse.Namespace):
     """The simulated robot of the command line (the exoskeleton with its wearer, or a robot file's), in its
     initial state."""
-    from hzd_core.sim.flat_foot_mujoco import FlatFootMujocoSim
+    from hzd_core.flat_foot.mujoco import FlatFootMujocoSim
 
     model = simulated_model(arguments)
     sim = FlatFootMujocoSim(model)
@@ -193,7 +193,7 @@ def build_sim(arguments: argparse.Namespace):
 def simulated_model(arguments: argparse.Namespace):
     """The exoskeleton with the command line's wearer, or the model of ``--robot-file``'s robot (loaded, checked
     against Pinocchio on its URDF and registered, so that its gaits load as a packaged robot's)."""
-    from hzd_core.models.atalante import build_model
+    from hzd_core.atalante.model import build_model
 
     if arguments.robot_file is None:
         return build_model(parse_subject(arguments.subject, arguments.random_subject))

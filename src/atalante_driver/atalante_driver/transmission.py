@@ -1,6 +1,6 @@
 """Unit conversions between the motor drives' numbers and the model's SI joint quantities.
 
-All numbers come from the model's parameter file (``atalante.yaml`` through ``hzd_core.models.atalante``:
+All numbers come from the model's parameter file (``atalante.yaml`` through ``hzd_core.atalante.model``:
 ``joints`` and ``drivers``; a flat-foot robot file's derived one: ``actuators`` and ``drivers``), per joint in
 the model's actuated order:
 
@@ -17,7 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from atalante_driver import protocol
-from hzd_core.models.atalante import FlatFootModel, build_model
+from hzd_core.atalante.model import build_model
+from hzd_core.flat_foot.model import FlatFootModel
 
 
 @dataclass(frozen=True)

@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 
 from atalante_driver.lockstep import lockstep_exoskeleton, run_lockstep
+from hzd_core.atalante.gaits import standing_gait
+from hzd_core.atalante.model import build_model
 from hzd_core.control.config import ControllerConfig
 from hzd_core.control.controller import HzdController, Mode
 from hzd_core.control.tracker import GaitTracker
 from hzd_core.human import random_subjects
-from hzd_core.models.atalante import build_model
-from hzd_core.models.atalante_gaits import standing_gait
 
 KP, KD = 3000.0, 60.0          # joint PD for a 75-150 kg exoskeleton (armature 0.3-0.6 kg m^2)
 

@@ -9,8 +9,8 @@ from played_peer import assert_nothing_received, read_state, receive_command
 from atalante_driver import protocol
 from atalante_driver.hardware import AtalanteHardware
 from atalante_driver.transmission import Transmission
+from hzd_core.atalante.model import build_model
 from hzd_core.hardware import NonFiniteCommand
-from hzd_core.models.atalante import build_model
 
 MODEL = build_model()
 TRANSMISSION = Transmission.from_model(MODEL)

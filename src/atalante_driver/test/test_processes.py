@@ -14,8 +14,8 @@ import pytest
 from atalante_driver import protocol
 from atalante_driver.hardware import AtalanteHardware
 from atalante_driver.sim_exo import SimExo
-from hzd_core.models.atalante import build_model
-from hzd_core.sim.flat_foot_mujoco import FlatFootMujocoSim
+from hzd_core.atalante.model import build_model
+from hzd_core.flat_foot.mujoco import FlatFootMujocoSim
 from hzd_core.udp import free_udp_port
 
 ROOT = Path(__file__).resolve().parents[3]

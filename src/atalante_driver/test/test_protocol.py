@@ -144,7 +144,7 @@ def test_the_examples_in_protocol_md_are_what_the_code_sends():
 
 
 def test_the_unit_table_in_protocol_md_follows_the_model():
-    from hzd_core.models.atalante import build_model
+    from hzd_core.atalante.model import build_model
 
     model = build_model()
     rows = [line for line in PROTOCOL_MD.read_text().splitlines() if line.startswith("| hip_") or

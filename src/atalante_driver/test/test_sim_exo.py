@@ -17,11 +17,11 @@ from atalante_driver.hardware import AtalanteHardware, create
 from atalante_driver.sim_exo import SimExo, build_sim, main, parse_arguments, parse_subject
 from atalante_driver.transmission import Transmission
 from hzd_core import robots
+from hzd_core.atalante.gaits import standing_gait
+from hzd_core.atalante.model import build_model
+from hzd_core.flat_foot.mujoco import FlatFootMujocoSim
 from hzd_core.hardware import HardwareSettings
 from hzd_core.human import random_subjects
-from hzd_core.models.atalante import build_model
-from hzd_core.models.atalante_gaits import standing_gait
-from hzd_core.sim.flat_foot_mujoco import FlatFootMujocoSim
 from hzd_core.udp import free_udp_port
 
 MODEL = build_model()

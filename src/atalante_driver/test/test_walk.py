@@ -24,12 +24,13 @@ import numpy as np
 import pytest
 
 from atalante_driver.lockstep import lockstep_exoskeleton, run_lockstep
+from hzd_core.atalante.model import build_model
+from hzd_core.atalante.problem import atalante_gait_problem
 from hzd_core.control.config import ControllerConfig
 from hzd_core.control.controller import HzdController, Mode
 from hzd_core.control.tracker import GaitTracker
-from hzd_core.models.atalante import build_model
-from hzd_core.sim.flat_foot_mujoco import FALL_COM_HEIGHT
-from hzd_core.trajopt.flat_foot_gait import atalante_gait_problem, flat_foot_gait_metrics, solution_to_gait
+from hzd_core.flat_foot.gait import flat_foot_gait_metrics, solution_to_gait
+from hzd_core.flat_foot.mujoco import FALL_COM_HEIGHT
 
 KP, KD = 1000.0, 30.0
 REQUIRED_STEPS = 10

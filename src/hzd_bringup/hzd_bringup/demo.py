@@ -48,7 +48,7 @@ from hzd_bringup.launch_cli import launch_file
 from hzd_bringup.launch_files import LaunchedProcess, load
 from hzd_bringup.processes import ProcessGroup, python_module
 from hzd_core import robots
-from hzd_core.sim.flat_foot_mujoco import FALL_COM_HEIGHT
+from hzd_core.flat_foot.mujoco import FALL_COM_HEIGHT
 from hzd_core.sim.served import board_priority
 from hzd_core.udp import free_udp_port
 from hzd_interfaces.action import PlanGait as PlanGaitAction

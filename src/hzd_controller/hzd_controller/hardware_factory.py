@@ -12,7 +12,8 @@ from __future__ import annotations
 from hzd_core import robots
 from hzd_core.gait import Gait
 from hzd_core.hardware import HardwareSettings, create_hardware
-from hzd_core.models.robot_file import LoadedRobot, check_planned_on, load_robot_file
+from hzd_core.models.robot_file_common import LoadedRobot, check_planned_on
+from hzd_core.models.robot_files import load_robot_file
 
 
 def hardware_for(kind: str, gait: Gait) -> str:

@@ -15,9 +15,9 @@ pytest.importorskip("mujoco")
 
 from amber_driver.sim_board import SimBoard  # noqa: E402
 from hzd_controller.hardware_factory import make_hardware  # noqa: E402
+from hzd_core.amber3m.synthetic import make_synthetic_amber_gait, synthetic_state  # noqa: E402
 from hzd_core.control import ControllerConfig, GaitTracker, HzdController, Mode  # noqa: E402
-from hzd_core.control.synthetic import make_synthetic_amber_gait, synthetic_state  # noqa: E402
-from hzd_core.sim.planar_mujoco import PlanarMujocoSim  # noqa: E402
+from hzd_core.planar.mujoco import PlanarMujocoSim  # noqa: E402
 from hzd_core.udp import free_udp_port
 
 

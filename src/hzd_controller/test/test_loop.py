@@ -9,8 +9,8 @@ from hypothesis import strategies as st
 
 from hzd_controller.loop import ControlLoop, _p50_p99_max
 from hzd_controller.steady_hardware import SteadyHardware
+from hzd_core.amber3m.synthetic import make_synthetic_amber_gait
 from hzd_core.control import ControllerConfig, GaitTracker, HzdController, Mode
-from hzd_core.control.synthetic import make_synthetic_amber_gait
 
 
 @pytest.fixture(scope="module")

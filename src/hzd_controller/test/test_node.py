@@ -17,7 +17,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String, UInt32
 from std_srvs.srv import Trigger
 
-from hzd_core.control.synthetic import make_synthetic_amber_gait
+from hzd_core.amber3m.synthetic import make_synthetic_amber_gait
 
 ROOT = Path(__file__).resolve().parents[3]
 DOMAIN_ID = "33"
@@ -140,8 +140,8 @@ def test_node_damps_and_says_so_when_the_board_goes_quiet(ros, tmp_path):
     import socket
 
     from amber_driver.sim_board import SimBoard
-    from hzd_core.control.synthetic import synthetic_state
-    from hzd_core.sim.planar_mujoco import PlanarMujocoSim
+    from hzd_core.amber3m.synthetic import synthetic_state
+    from hzd_core.planar.mujoco import PlanarMujocoSim
 
     node, executor = ros
     gait = make_synthetic_amber_gait()
@@ -316,7 +316,7 @@ def test_shipped_parameter_files_start_the_node(ros, tmp_path, config):
     assert installed.exists(), "run make setup: config files are installed under share/hzd_controller/config"
     node, executor = ros
     if config == "atalante.yaml":
-        from hzd_core.models.atalante_gaits import standing_gait
+        from hzd_core.atalante.gaits import standing_gait
 
         gait_file = standing_gait().save(tmp_path / "gait.yaml")
     else:

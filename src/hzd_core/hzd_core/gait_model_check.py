@@ -32,6 +32,8 @@ import numpy as np
 import pinocchio as pin
 
 from hzd_core import robots
+from hzd_core.atalante.model import build_model, load_parameters
+from hzd_core.flat_foot.gait import FlatFootKinematics, _impact_event
 from hzd_core.gait_consistency import (
     Figure,
     GaitConsistencyError,
@@ -44,12 +46,10 @@ from hzd_core.gait_consistency import (
 from hzd_core.human import HumanSubject
 from hzd_core.hybrid import impact_event
 from hzd_core.models import local_model_file, model_digest
-from hzd_core.models.amber import PlanarBipedModel
-from hzd_core.models.atalante import build_model, load_parameters
 from hzd_core.plan_result import CHECK_TOLERANCE
+from hzd_core.planar.model import PlanarBipedModel
 from hzd_core.saltation import GrazingImpactError
 from hzd_core.trajopt.assembly import hermite_simpson_interval
-from hzd_core.trajopt.flat_foot_gait import FlatFootKinematics, _impact_event
 
 # Each an NLP constraint (or the planner's own recomputation) held to CHECK_TOLERANCE; on the shipped
 # and planned RABBIT gaits: dynamics <= 2.3e-10 N m (Pinocchio for the exoskeleton), periodicity

@@ -24,7 +24,7 @@ import casadi as ca
 import numpy as np
 
 from hzd_core.impact import Guard, ImpactEvent, PlasticImpact, ResetMap
-from hzd_core.models.amber import PlanarBipedModel
+from hzd_core.planar.model import PlanarBipedModel
 from hzd_core.saltation import SaltationTerms
 
 

@@ -3,7 +3,7 @@
 ``PlanResult.success`` is True only when IPOPT converged AND the solution passes its checks: every
 constraint group and the variable bounds within ``CHECK_TOLERANCE``, and the independent checks the
 robot's metrics carry (periodicity through the reset map, saltation consistency). The robot planners
-(:mod:`hzd_core.trajopt.planar_planning`, :mod:`hzd_core.trajopt.atalante_planning`) build on it;
+(:mod:`hzd_core.planar.planning`, :mod:`hzd_core.atalante.planning`) build on it;
 :mod:`hzd_core.planning` dispatches to them by robot.
 """
 
@@ -16,7 +16,7 @@ import numpy as np
 
 CHECK_TOLERANCE = 1e-6          # feasibility of every constraint / bound of the solved gait
 
-# How a gait NLP holds its outputs at the nodes (:mod:`hzd_core.trajopt.flat_foot_gait`): their dynamics
+# How a gait NLP holds its outputs at the nodes (:mod:`hzd_core.flat_foot.gait`): their dynamics
 # ddy + kd dy + kp y = 0, or y = 0 itself ("position")
 OUTPUT_CONSTRAINTS = ("dynamics", "position")
 

@@ -2,9 +2,9 @@
 
 import pytest
 
-from hzd_core.models.amber import planar_model
-from hzd_core.trajopt.planar_gait import gait_problem
-from hzd_core.trajopt.planar_planning import DEFAULT_NUM_NODES
+from hzd_core.planar.gait import gait_problem
+from hzd_core.planar.model import planar_model
+from hzd_core.planar.planning import DEFAULT_NUM_NODES
 
 
 class SteppingClock:

@@ -9,7 +9,7 @@ from scipy.integrate import solve_ivp
 
 from hzd_core.gait import Gait
 from hzd_core.hybrid import ClosedLoopField, amber_saltation, output_derivatives, reset_map
-from hzd_core.models.amber import amber_model
+from hzd_core.planar.model import amber_model
 from hzd_core.planning import PlanRequest, plan_gait
 from hzd_core.trajopt.solve import CONVERGED_STATUSES
 

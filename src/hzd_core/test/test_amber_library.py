@@ -13,12 +13,13 @@ import math
 import numpy as np
 import pytest
 
-from hzd_core.models.amber import planar_model
+from hzd_core.atalante import library as atalante_library
+from hzd_core.planar import library as amber_library
+from hzd_core.planar.gait import gait_problem
+from hzd_core.planar.model import planar_model
+from hzd_core.planar.planning import DEFAULT_NUM_NODES
 from hzd_core.planning import PlanRequest, plan_gait
-from hzd_core.trajopt import amber_library, atalante_library
 from hzd_core.trajopt import gait_library as shared
-from hzd_core.trajopt.planar_gait import gait_problem
-from hzd_core.trajopt.planar_planning import DEFAULT_NUM_NODES
 from hzd_core.trajopt.solve import CONVERGED_STATUSES
 
 DEFAULTS = dict(amber_library.DEFAULT_TARGETS)
@@ -44,7 +45,7 @@ def test_the_shipped_library_fits_the_nlp_and_covers_the_weightings(problem):
     shipped = shared.GaitLibrary.load(path)
     assert shipped.robot == "amber3m" and path.stat().st_size < 500_000      # 43 gaits: 0.39 MB
     assert shipped.signatures["full"] == shared.signature(problem), (
-        "the AMBER gait library is for another NLP layout: python -m hzd_core.trajopt.amber_library build")
+        "the AMBER gait library is for another NLP layout: python -m hzd_core.planar.library build")
     weights = [(entry.w1, entry.w2) for entry in shipped.entries]
     assert weights == [(pytest.approx(w1), pytest.approx(w2)) for w1, w2 in amber_library.default_weights()]
     assert all(entry.kappa > 0 and entry.targets == DEFAULTS for entry in shipped.entries)

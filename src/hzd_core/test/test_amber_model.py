@@ -6,7 +6,7 @@ import pytest
 from planar_checks import assert_mass_matrix_and_bias_match_pinocchio, random_states, to_pinocchio
 
 from hzd_core.hybrid import impact_event, reset_map, swing_foot_impact
-from hzd_core.models.amber import URDF_FILE, amber_model, amber_urdf, pinocchio_model
+from hzd_core.planar.model import URDF_FILE, amber_model, amber_urdf, pinocchio_model
 
 TOLERANCE = 1e-8
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import yaml
 
-from hzd_core.models.amber import MODEL_FILE, PlanarBipedModel, amber_model
-from hzd_core.trajopt.planar_gait import PlanarGaitProblem
+from hzd_core.planar.gait import PlanarGaitProblem
+from hzd_core.planar.model import MODEL_FILE, PlanarBipedModel, amber_model
 from hzd_core.trajopt.solve import CONVERGED_STATUSES
 
 

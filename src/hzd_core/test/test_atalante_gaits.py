@@ -4,9 +4,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from hzd_core.atalante.gaits import standing_gait
+from hzd_core.atalante.model import build_model
+from hzd_core.flat_foot.model import standing_posture
 from hzd_core.gait import Gait
-from hzd_core.models.atalante import build_model
-from hzd_core.models.atalante_gaits import standing_gait, standing_posture
 
 
 @pytest.fixture(scope="module")

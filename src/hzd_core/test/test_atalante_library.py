@@ -13,10 +13,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from hzd_core.atalante import library
+from hzd_core.atalante.problem import atalante_gait_problem
 from hzd_core.human import HumanSubject
 from hzd_core.planning import PlanRequest, plan_gait
-from hzd_core.trajopt import atalante_library as library
-from hzd_core.trajopt import flat_foot_gait as nlp
 from hzd_core.trajopt import gait_library
 
 # The cheap case: the torque-only NLP on 7 nodes (seconds to build and solve). The library mechanism is the
@@ -85,7 +85,7 @@ def test_a_missing_or_damaged_library_is_not_used_and_says_why(damage, small_lib
     path = _damaged(damage, small_library, tmp_path / "library.npz")
     monkeypatch.setenv(library.ENVIRONMENT_VARIABLE, str(path))
     subject = HumanSubject(**NOT_IN_LIBRARY)
-    problem = nlp.atalante_gait_problem(subject, num_intervals=(NODES - 1) // 2, with_saltation=False)
+    problem = atalante_gait_problem(subject, num_intervals=(NODES - 1) // 2, with_saltation=False)
     with caplog.at_level(logging.INFO, logger=library.__name__):
         start, note = library.warm_start(problem, subject, 1.0, 0.0,
                                          {"step_duration": 0.8, "step_length": 0.2, "speed": None})
@@ -105,7 +105,7 @@ def test_a_damaged_library_falls_back_to_the_cold_path(small_library, tmp_path, 
 
 def test_the_library_is_off_or_skipped_where_it_does_not_fit(small_library, monkeypatch):
     monkeypatch.setenv(library.ENVIRONMENT_VARIABLE, str(small_library))
-    problem = nlp.atalante_gait_problem(HumanSubject(**NOT_IN_LIBRARY), num_intervals=(NODES - 1) // 2,
+    problem = atalante_gait_problem(HumanSubject(**NOT_IN_LIBRARY), num_intervals=(NODES - 1) // 2,
                                         with_saltation=False)
     targets = {"step_duration": 0.8, "step_length": 0.2, "speed": None}
     start, note = library.warm_start(problem, HumanSubject(**NOT_IN_LIBRARY), 1.0, 0.0, targets)
@@ -123,9 +123,9 @@ def test_the_library_is_off_or_skipped_where_it_does_not_fit(small_library, monk
 
 def test_weightings_below_the_minimum_ratio_are_one_problem_for_the_nearest_entry():
     """(0, 1e6) is (1e-6, 1e6) to IPOPT: the same wearer's (1e-6, 1e6) entry is nearer than a neighbour's (0, 1e6)."""
-    assert library.weight_coordinate(0.0, 1e6) == library.weight_coordinate(1e-6, 1e6)
-    assert library.weight_coordinate(1.0, 1e-3) != library.weight_coordinate(1e-6, 1e6)
-    torque = nlp.atalante_gait_problem(HumanSubject(**NOT_IN_LIBRARY), num_intervals=(NODES - 1) // 2,
+    assert gait_library.weight_coordinate(0.0, 1e6) == gait_library.weight_coordinate(1e-6, 1e6)
+    assert gait_library.weight_coordinate(1.0, 1e-3) != gait_library.weight_coordinate(1e-6, 1e6)
+    torque = atalante_gait_problem(HumanSubject(**NOT_IN_LIBRARY), num_intervals=(NODES - 1) // 2,
                                        with_saltation=False)
     stub = type("FullNlpStub", (), {})()            # a full-NLP-kind problem with the torque NLP's signature
     for name in ("layout", "constraints", "lbg", "num_nodes", "schatten_p", "kp", "kd"):
@@ -135,10 +135,10 @@ def test_weightings_below_the_minimum_ratio_are_one_problem_for_the_nearest_entr
     empty = np.zeros(1)
 
     def entry(subject, w1, w2):
-        return library.LibraryEntry("full", subject, w1, w2, targets, 1.0, 1, empty, empty, empty)
+        return gait_library.LibraryEntry("full", subject, w1, w2, targets, 1.0, 1, empty, empty, empty)
 
     same, neighbour = {"height": 1.58, "mass": 55.0}, {"height": 1.70, "mass": 70.0}
-    shelf = library.GaitLibrary({"full": library.signature(stub)},
+    shelf = gait_library.GaitLibrary({"full": gait_library.signature(stub)},
                                 [entry(neighbour, 0.0, 1e6), entry(same, 1e-6, 1e6), entry(same, 1.0, 1e-3)],
                                 robot="atalante")
     best, distance = shelf.nearest(stub, same, 0.0, 1e6, targets)
@@ -151,12 +151,12 @@ def test_weightings_below_the_minimum_ratio_are_one_problem_for_the_nearest_entr
 
 
 def test_the_shipped_library_loads_and_covers_the_issue_weightings():
-    shipped = library.GaitLibrary.load(library.LIBRARY_FILE)
+    shipped = gait_library.GaitLibrary.load(library.LIBRARY_FILE)
     assert library.LIBRARY_FILE.stat().st_size < 1_000_000         # 5 x 5 wearers + the empty one: 0.82 MB
     weights = {(entry.w1, entry.w2) for entry in shipped.entries}
     assert {(1.0, 0.0), (1.0, 1e-3), (1e-6, 1e6)} <= weights
     # (0, 1e6) is at weight distance 0 from the (1e-6, 1e6) entries
-    assert library.weight_coordinate(0.0, 1e6) in {library.weight_coordinate(*w) for w in weights}
+    assert gait_library.weight_coordinate(0.0, 1e6) in {gait_library.weight_coordinate(*w) for w in weights}
     assert any(entry.subject is None for entry in shipped.entries)
     wearers = {(entry.subject["height"], entry.subject["mass"]) for entry in shipped.entries if entry.subject}
     assert len({h for h, _ in wearers}) >= 5 and len({m for _, m in wearers}) >= 5
@@ -164,9 +164,9 @@ def test_the_shipped_library_loads_and_covers_the_issue_weightings():
 
 def test_the_shipped_library_matches_this_nlp():
     """Fails after a change of the NLP's variables or constraints: rebuild the library (see the message)."""
-    shipped = library.GaitLibrary.load(library.LIBRARY_FILE)
-    problem = nlp.atalante_gait_problem(with_saltation=False)
-    assert shipped.signatures["torque"] == library.signature(problem), (
+    shipped = gait_library.GaitLibrary.load(library.LIBRARY_FILE)
+    problem = atalante_gait_problem(with_saltation=False)
+    assert shipped.signatures["torque"] == gait_library.signature(problem), (
         f"the gait library is for another NLP layout: python -m {library.__name__} build")
 
 
@@ -174,25 +174,25 @@ def test_the_shipped_library_matches_this_nlp():
 def _valid_bytes() -> bytes:
     signature = {"variables": 5, "constraints": 3, "num_nodes": 3, "schatten_p": 8, "gains": [1.0, 2.0],
                  "blocks": [["q", 0, 5]], "groups": {"dynamics": 3}}
-    entries = [library.LibraryEntry("torque", None if i == 0 else {"height": 1.7, "mass": 70.0}, 1.0, 0.0,
+    entries = [gait_library.LibraryEntry("torque", None if i == 0 else {"height": 1.7, "mass": 70.0}, 1.0, 0.0,
                                     {"step_duration": 0.8, "step_length": 0.2, "speed": None}, 0.1, 10,
                                     np.arange(5.0), np.zeros(5), np.ones(3)) for i in range(2)]
-    return library.GaitLibrary({"torque": signature}, entries, robot="atalante").to_bytes()
+    return gait_library.GaitLibrary({"torque": signature}, entries, robot="atalante").to_bytes()
 
 
 VALID = _valid_bytes()
 
 
 def test_a_library_round_trips_through_its_file_format():
-    loaded = library.GaitLibrary.from_bytes(VALID)
+    loaded = gait_library.GaitLibrary.from_bytes(VALID)
     assert len(loaded.entries) == 2 and loaded.entries[1].subject["height"] == pytest.approx(1.7)
     np.testing.assert_array_equal(loaded.entries[0].x, np.arange(5.0))
 
 
 def _load_or_library_error(data: bytes):
     try:
-        loaded = library.GaitLibrary.from_bytes(data)
-    except library.LibraryError as error:
+        loaded = gait_library.GaitLibrary.from_bytes(data)
+    except gait_library.LibraryError as error:
         assert str(error)
         return None
     for entry in loaded.entries:        # whatever loads is usable: finite vectors of the declared sizes
@@ -246,5 +246,5 @@ def test_the_loader_refuses_oversized_members_before_reading_them():
     buffer = io.BytesIO()
     with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as archive:
         archive.writestr("header.npy", b"\0" * (gait_library.MAX_MEMBER_BYTES + 1))
-    with pytest.raises(library.LibraryError, match="uncompressed"):
-        library.GaitLibrary.from_bytes(buffer.getvalue())
+    with pytest.raises(gait_library.LibraryError, match="uncompressed"):
+        gait_library.GaitLibrary.from_bytes(buffer.getvalue())

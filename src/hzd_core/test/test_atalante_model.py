@@ -4,8 +4,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from hzd_core.atalante.model import URDF_FILE, build_model, load_parameters
+from hzd_core.flat_foot.model import relabel_matrix
 from hzd_core.human import HumanSubject, random_subjects
-from hzd_core.models.atalante import URDF_FILE, build_model, load_parameters, relabel_matrix
 
 JOINTS = ["hip_sagittal", "hip_frontal", "hip_transverse", "knee", "ankle_sagittal", "ankle_frontal"]
 

@@ -5,9 +5,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from hzd_core.atalante.model import build_model
+from hzd_core.flat_foot.mujoco import FlatFootMujocoSim, build_flat_foot_mjcf
 from hzd_core.human import random_subjects
-from hzd_core.models.atalante import build_model
-from hzd_core.sim.flat_foot_mujoco import FlatFootMujocoSim, build_flat_foot_mjcf
 
 CASES = [None] + random_subjects(2, seed=11)
 

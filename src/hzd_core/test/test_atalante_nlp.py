@@ -14,14 +14,15 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from hzd_core.atalante.model import build_model
+from hzd_core.atalante.planning import subject_from_request
+from hzd_core.atalante.problem import atalante_gait_problem
 from hzd_core.bezier import bezier
+from hzd_core.flat_foot import gait as nlp
 from hzd_core.gait import Gait
 from hzd_core.human import random_subjects
-from hzd_core.models.atalante import build_model
 from hzd_core.plan_result import CHECK_TOLERANCE
 from hzd_core.planning import PlanRequest, plan_gait
-from hzd_core.trajopt import flat_foot_gait as nlp
-from hzd_core.trajopt.atalante_planning import subject_from_request
 from hzd_core.trajopt.solve import CONVERGED_STATUSES
 
 TOLERANCE = 1e-6
@@ -86,7 +87,7 @@ def test_empty_gait_is_periodic_through_the_flat_foot_reset(empty_result):
     """Independent impact: solve the KKT system of the plastic flat-foot impact again, relabel, compare."""
     gait = empty_result.gait
     model = build_model()
-    problem = nlp.atalante_gait_problem(with_saltation=False)
+    problem = atalante_gait_problem(with_saltation=False)
     q_minus, dq_minus = np.asarray(gait.trajectory["q"][-1]), np.asarray(gait.trajectory["dq"][-1])
     dq_plus, impulse = (np.array(v).ravel() for v in problem.kin.sym.impact("left_sole")(q_minus, dq_minus))
     q_plus = np.array(problem.kin.position_reset(q_minus)).ravel()
@@ -112,7 +113,7 @@ def test_gait_file_round_trip(empty_result, tmp_path):
 
 
 def test_reported_saltation_norm_is_the_largest_singular_value(empty_result):
-    problem = nlp.atalante_gait_problem(with_saltation=False)
+    problem = atalante_gait_problem(with_saltation=False)
     gait = empty_result.gait
     solution = _as_solution(gait)
     S_e = nlp.saltation_terms(problem, solution).S_e
@@ -129,7 +130,7 @@ def test_extended_saltation_is_first_order_accurate_in_3d(empty_result):
     The flows are the local vector fields F- / F+ of the trajectory (its own (dq, ddq) at the last
     and first node, as the NLP uses), so this checks J_Delta, J_h and the timing terms of S_e.
     """
-    problem = nlp.atalante_gait_problem(with_saltation=False)
+    problem = atalante_gait_problem(with_saltation=False)
     gait = empty_result.gait
     solution = _as_solution(gait)
     event = nlp.impact_event(problem)

@@ -4,7 +4,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from hzd_core.trajopt.atalante_surrogate import (
+from hzd_core.flat_foot.surrogate import (
     ExplicitSaltation,
     ImplicitSaltation,
     SaltationSurrogateHessian,

@@ -4,9 +4,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from hzd_core.atalante.model import build_model
+from hzd_core.flat_foot.symbolic import AtalanteSymbolic
 from hzd_core.human import random_subjects
-from hzd_core.models.atalante import build_model
-from hzd_core.models.atalante_symbolic import AtalanteSymbolic
 
 CASES = {"empty": None, "subject": random_subjects(1, seed=57)[0]}
 

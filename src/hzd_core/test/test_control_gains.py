@@ -3,8 +3,8 @@
 import numpy as np
 import yaml
 
+from hzd_core.amber3m.synthetic import AMBER_MODEL
 from hzd_core.control import DEFAULT_KD, DEFAULT_KD_DAMPING, DEFAULT_KP
-from hzd_core.control.synthetic import AMBER_MODEL
 
 
 def joint_inertias():

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
+from hzd_core.amber3m.synthetic import make_synthetic_amber_gait, synthetic_state
 from hzd_core.bezier import bezier_derivatives
 from hzd_core.control import ControllerConfig, GaitTracker, HzdController, Mode
-from hzd_core.control.synthetic import make_synthetic_amber_gait, synthetic_state
 from hzd_core.hardware import RobotState
 
 RIGHT_ON_GROUND = np.array([True, False])

@@ -5,8 +5,8 @@ import copy
 import numpy as np
 import pytest
 
+from hzd_core.amber3m.synthetic import make_synthetic_amber_gait, synthetic_state
 from hzd_core.control import ControllerConfig, GaitTracker, HzdController, Mode
-from hzd_core.control.synthetic import make_synthetic_amber_gait, synthetic_state
 from hzd_core.hardware import RobotState
 
 CONTACT = np.array([True, False])

@@ -6,9 +6,9 @@ from math import comb
 import numpy as np
 import pytest
 
+from hzd_core.amber3m.synthetic import amber_relabel, make_synthetic_amber_gait
 from hzd_core.bezier import bezier, bezier_derivatives
 from hzd_core.control import GaitTracker
-from hzd_core.control.synthetic import amber_relabel, make_synthetic_amber_gait
 from hzd_core.gait import Gait
 
 

@@ -152,7 +152,7 @@ def test_cli_runs_a_gait_file_and_refuses_a_missing_one(torque_gait, tmp_path, c
 
 
 def test_atalante_gait_files_run_in_mujoco_and_a_fall_is_the_com_below_0_4_m():
-    from hzd_core.models.atalante_gaits import standing_gait
+    from hzd_core.atalante.gaits import standing_gait
 
     gait = standing_gait()          # the exoskeleton's placeholder (time phase, relabels every 0.6 s)
     standing = evaluate_gait(gait, terrain="flat", steps=2)
@@ -168,8 +168,8 @@ def test_atalante_gait_files_run_in_mujoco_and_a_fall_is_the_com_below_0_4_m():
 def test_atalante_study_plots_time_to_failure_against_torque_per_weighting(tmp_path):
     import dataclasses
 
-    from hzd_core.evaluation.atalante_study import run_atalante_study
-    from hzd_core.models.atalante_gaits import standing_gait
+    from hzd_core.atalante.gaits import standing_gait
+    from hzd_core.atalante.study import run_atalante_study
 
     files = []
     for i, weights in enumerate(({"w1": 1e-6, "w2": 0.0}, {"w1": 1e-6, "w2": 1e6})):
@@ -193,8 +193,8 @@ def test_study_gait_planning_resumes_from_the_files_it_finds(tmp_path):
     """Existing gait files are kept (no solve); the command says how many gaits the folder holds."""
     import dataclasses
 
-    from hzd_core.evaluation.atalante_study import STUDY_WEIGHTS, plan_study_gaits, study_gait_name
-    from hzd_core.models.atalante_gaits import standing_gait
+    from hzd_core.atalante.gaits import standing_gait
+    from hzd_core.atalante.study import STUDY_WEIGHTS, plan_study_gaits, study_gait_name
     from hzd_planner.evaluate_cli import main
 
     for w1, w2 in STUDY_WEIGHTS:

@@ -1,4 +1,4 @@
-"""A flat-foot robot file's gait library: ``python -m hzd_core.trajopt.flat_foot_library build`` writes it next to
+"""A flat-foot robot file's gait library: ``python -m hzd_core.flat_foot.library build`` writes it next to
 the robot's derived parameter file, a nearby request starts from its nearest entry and passes the checks a cold
 solve passes, and a library of another robot, a damaged one or one built before the robot file was edited is
 refused in one logged line and the request solved cold, as successfully.
@@ -20,9 +20,9 @@ import yaml
 from flat_foot_biped import NAME, write_biped
 
 from hzd_core import robots
-from hzd_core.models.robot_file import load_robot_file
+from hzd_core.flat_foot import library
+from hzd_core.models.robot_files import load_robot_file
 from hzd_core.planning import PlanRequest, plan_gait
-from hzd_core.trajopt import flat_foot_library as library
 from hzd_core.trajopt.gait_library import GaitLibrary
 
 NODES = 7

@@ -26,9 +26,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from hzd_core import robots
-from hzd_core.models.atalante import load_parameters
-from hzd_core.models.flat_foot_robot import flat_foot_model
-from hzd_core.models.robot_file import RobotFileError, load_robot_file
+from hzd_core.atalante.model import load_parameters
+from hzd_core.flat_foot.robot import flat_foot_model
+from hzd_core.models.robot_file_common import RobotFileError
+from hzd_core.models.robot_files import load_robot_file
 from hzd_core.planning import PlanRequest, plan_gait
 
 # Two robots: the default (37.6 kg, 0.32 m segments, the chest locked at the URDF's zero) and a heavier one

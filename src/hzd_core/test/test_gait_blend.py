@@ -297,7 +297,7 @@ def test_a_built_library_keeps_one_family_of_gaits_and_loads_back_checked(tmp_pa
 
 
 def test_a_library_without_speed_entries_or_of_another_robot_is_refused(tmp_path):
-    from hzd_core.trajopt import amber_library
+    from hzd_core.planar import library as amber_library
     from hzd_core.trajopt.gait_library import LibraryError
 
     with pytest.raises(LibraryError, match="no entry with a speed target"):

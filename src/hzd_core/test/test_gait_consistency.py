@@ -15,11 +15,11 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from hzd_core.control.synthetic import make_synthetic_amber_gait
+from hzd_core.amber3m.synthetic import make_synthetic_amber_gait
+from hzd_core.atalante.gaits import standing_gait
 from hzd_core.gait import Gait
 from hzd_core.gait_consistency import GaitConsistencyError, check_self_consistency
 from hzd_core.gait_model_check import ALL_FIGURES, check_on_model
-from hzd_core.models.atalante_gaits import standing_gait
 from hzd_core.planning import PlanRequest, plan_gait
 
 DOCS = Path(__file__).resolve().parents[3] / "docs" / "results"

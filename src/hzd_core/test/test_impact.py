@@ -7,7 +7,7 @@ import pytest
 
 from hzd_core.hybrid import impact_event, reset_configuration
 from hzd_core.impact import PlasticImpact, lifted_saltation_top
-from hzd_core.models.amber import amber_model
+from hzd_core.planar.model import amber_model
 from hzd_core.saltation import GrazingImpactError, extended_saltation, saltation_top
 
 

@@ -15,8 +15,8 @@ import pytest
 from support import committed_file
 
 from hzd_core import native
+from hzd_core.amber3m.synthetic import make_synthetic_amber_gait, synthetic_state
 from hzd_core.control import ControllerConfig, GaitTracker, HzdController, Mode
-from hzd_core.control.synthetic import make_synthetic_amber_gait, synthetic_state
 from hzd_core.gait import Gait
 from hzd_core.hardware import RobotState
 

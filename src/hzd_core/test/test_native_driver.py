@@ -28,8 +28,8 @@ from amber_driver.hardware import AmberUdpHardware
 from atalante_driver import protocol as atalante
 from atalante_driver.hardware import AtalanteHardware
 from hzd_core import framing, native
+from hzd_core.atalante.model import build_model
 from hzd_core.hardware import NonFiniteCommand
-from hzd_core.models.atalante import build_model
 from hzd_core.native import NativeUnavailable, layout
 from hzd_core.udp import RESYNC_AFTER, ChecksumError, MalformedPacket, TruncatedPacket
 

@@ -7,10 +7,10 @@ import copy
 import numpy as np
 import pytest
 
+from hzd_core.atalante.model import build_model, load_parameters
+from hzd_core.flat_foot import gait as nlp
 from hzd_core.gait_consistency import GaitConsistencyError, check_self_consistency
 from hzd_core.gait_model_check import check_on_model
-from hzd_core.models.atalante import build_model, load_parameters
-from hzd_core.trajopt import flat_foot_gait as nlp
 
 
 def exoskeleton(output_constraint: str):

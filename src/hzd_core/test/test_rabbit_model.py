@@ -7,7 +7,7 @@ import pytest
 from planar_checks import assert_mass_matrix_and_bias_match_pinocchio, random_states, to_pinocchio
 
 from hzd_core.models import MODEL_FILES, model_file_for
-from hzd_core.models.amber import amber_urdf, load_parameters, pinocchio_model, planar_model, urdf_file_for
+from hzd_core.planar.model import amber_urdf, load_parameters, pinocchio_model, planar_model, urdf_file_for
 
 TOLERANCE = 1e-9
 

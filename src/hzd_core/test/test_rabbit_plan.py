@@ -10,7 +10,7 @@ import pytest
 from hzd_core.gait import Gait
 from hzd_core.hybrid import impact_event
 from hzd_core.models import MODEL_FILES, model_digest
-from hzd_core.models.amber import planar_model
+from hzd_core.planar.model import planar_model
 from hzd_core.planning import PLANNERS, SUPPORTED_ROBOTS, PlanRequest
 from hzd_core.trajopt.solve import CONVERGED_STATUSES
 

@@ -6,7 +6,7 @@ import pytest
 
 from hzd_core.evaluation.closed_loop import evaluate_gait
 from hzd_core.evaluation.engines import MujocoEngine, make_engine
-from hzd_core.models.amber import planar_model
+from hzd_core.planar.model import planar_model
 from hzd_core.planning import PlanRequest, plan_gait
 
 

@@ -36,17 +36,10 @@ from hzd_core.evaluation.closed_loop import evaluate_gait
 from hzd_core.evaluation.engines import make_engine
 from hzd_core.gait import Gait
 from hzd_core.models import MODEL_FILES, model_digest
-from hzd_core.models.amber import amber_model, amber_urdf, load_parameters
-from hzd_core.models.robot_file import (
-    BOARD_KEYS,
-    RobotFileError,
-    check_planned_on,
-    default_board,
-    load_robot_file,
-    measure_dynamics,
-    read_robot_file,
-    write_model_file,
-)
+from hzd_core.models.robot_file_common import RobotFileError, check_planned_on, write_model_file
+from hzd_core.models.robot_files import load_robot_file
+from hzd_core.planar.model import amber_model, amber_urdf, load_parameters
+from hzd_core.planar.robot_file import BOARD_KEYS, default_board, measure_dynamics, read_robot_file
 from hzd_core.planning import PlanRequest, plan_gait
 from hzd_core.trajopt.solve import CONVERGED_STATUSES
 

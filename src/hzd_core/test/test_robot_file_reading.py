@@ -9,8 +9,8 @@ import threading
 import pytest
 from walker_robot import robot_file_data, write_robot
 
-from hzd_core.models.robot_file import RobotFileError, load_robot_file
-from hzd_core.models.robot_file_common import MAX_FILE_BYTES
+from hzd_core.models.robot_file_common import MAX_FILE_BYTES, RobotFileError
+from hzd_core.models.robot_files import load_robot_file
 
 READ_BOUND = 60.0        # s: bounds a reader that blocks (the refusals take milliseconds)
 

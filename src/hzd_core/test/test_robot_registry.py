@@ -50,7 +50,7 @@ def test_every_packaged_robot_resolves_to_its_code(name):
 
 
 def test_the_exoskeleton_descriptor_answers_what_the_controller_needs():
-    from hzd_core.models.atalante_gaits import standing_gait
+    from hzd_core.atalante.gaits import standing_gait
 
     gait = standing_gait()
     settings = robot("atalante").controller_settings(gait)

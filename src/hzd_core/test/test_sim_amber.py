@@ -4,7 +4,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from hzd_core.sim.planar_mujoco import PlanarMujocoSim, build_planar_mjcf, load_planar_parameters
+from hzd_core.planar.mujoco import PlanarMujocoSim, build_planar_mjcf, load_planar_parameters
 from hzd_core.sim.terrain import Terrain, parse_terrain
 
 PARAMETERS = load_planar_parameters()
@@ -46,7 +46,7 @@ def test_standing_straight_height(sim):
 
 def test_mass_matrix_matches_pinocchio_crba(sim):
     pin = pytest.importorskip("pinocchio")
-    amber = pytest.importorskip("hzd_core.models.amber")
+    amber = pytest.importorskip("hzd_core.planar.model")
     pin_model, index = amber.pinocchio_model()
     pin_data = pin_model.createData()
     for q in random_configurations():
@@ -58,7 +58,7 @@ def test_mass_matrix_matches_pinocchio_crba(sim):
 
 
 def test_dynamics_and_feet_match_the_casadi_model(sim):
-    amber = pytest.importorskip("hzd_core.models.amber")
+    amber = pytest.importorskip("hzd_core.planar.model")
     model = amber.amber_model()
     rng = np.random.default_rng(11)
     data = mujoco.MjData(sim.model)

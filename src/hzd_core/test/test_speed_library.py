@@ -9,12 +9,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from hzd_core.flat_foot import gait as flat_foot_gait
+from hzd_core.flat_foot.gait import FlatFootGaitProblem
 from hzd_core.gait_blend import SpeedGaitError, SpeedGaits, gait_speed, interpolate_gaits
 from hzd_core.gait_model_check import check_on_model
-from hzd_core.trajopt import flat_foot_gait, speed_library
-from hzd_core.trajopt.flat_foot_gait import FlatFootGaitProblem
+from hzd_core.planar.gait import PlanarGaitProblem
+from hzd_core.trajopt import speed_library
 from hzd_core.trajopt.gait_library import GaitLibrary, LibraryEntry, LibraryError
-from hzd_core.trajopt.planar_gait import PlanarGaitProblem
 
 WEARER = {"height": 1.75, "mass": 70.0}
 

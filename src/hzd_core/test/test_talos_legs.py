@@ -9,8 +9,8 @@ import pytest
 from flat_foot_checks import assert_cold_gait_verified_on_urdf, assert_walks_twenty_steps
 
 from hzd_core import robots
-from hzd_core.models.flat_foot_robot import flat_foot_model
-from hzd_core.models.robot_file import load_robot_file
+from hzd_core.flat_foot.robot import flat_foot_model
+from hzd_core.models.robot_files import load_robot_file
 from hzd_core.planning import PlanRequest, plan_gait
 
 PUBLISHED = Path(__file__).resolve().parents[1] / "hzd_core" / "models" / "published"

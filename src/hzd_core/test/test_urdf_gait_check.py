@@ -1,7 +1,7 @@
-"""Pinocchio's check of a flat-foot gait on a URDF (hzd_core.models.urdf_gait_check), on real gaits and URDFs.
+"""Pinocchio's check of a flat-foot gait on a URDF (hzd_core.flat_foot.urdf_check), on real gaits and URDFs.
 
 The exoskeleton's gait is planned here by its NLP (torque-optimal, w = (1, 0): seconds) and saved to a gait
-file; its URDF (hzd_core.models.atalante) is rewritten with the pelvis as root link -- the base chain
+file; its URDF (hzd_core.atalante.model) is rewritten with the pelvis as root link -- the base chain
 removed -- so that Pinocchio's own parser builds the floating base from it, as it will for a robot's
 published URDF. Every figure must be at the solver's tolerance on the planned gait, and each perturbation
 must move its figure. TALOS's published URDF (example-robot-data) checks the floating model of a real robot
@@ -19,10 +19,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from hzd_core.atalante.model import build_model
+from hzd_core.atalante.problem import atalante_gait_problem
+from hzd_core.flat_foot.gait import flat_foot_gait_metrics, solution_to_gait
+from hzd_core.flat_foot.model import BASE_COORDINATES
+from hzd_core.flat_foot.urdf_check import floating_model, verify_flat_foot_gait
 from hzd_core.gait import Gait
-from hzd_core.models.atalante import BASE_COORDINATES, build_model
-from hzd_core.models.urdf_gait_check import floating_model, verify_flat_foot_gait
-from hzd_core.trajopt.flat_foot_gait import atalante_gait_problem, flat_foot_gait_metrics, solution_to_gait
 
 TALOS_URDF = Path(__file__).resolve().parents[1] / "hzd_core" / "models" / "published" / "talos_reduced.urdf"
 TALOS_LEGS = [f"leg_{side}_{i}_joint" for side in ("left", "right") for i in range(1, 7)]

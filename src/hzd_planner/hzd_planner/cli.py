@@ -15,7 +15,7 @@ import os
 import sys
 
 from hzd_core.gait import Gait
-from hzd_core.models.robot_file import RobotFileError
+from hzd_core.models.robot_file_common import RobotFileError
 from hzd_core.planning import SUPPORTED_ROBOTS, PlanRequest, plan_gait
 from hzd_core.robots import DEFAULT_ROBOT
 from hzd_planner.robot_files import load_regular_file

@@ -28,7 +28,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
-from hzd_core.models.robot_file import RobotFileError
+from hzd_core.models.robot_file_common import RobotFileError
 from hzd_core.robots import DEFAULT_ROBOT
 from hzd_interfaces.action import PlanGait as PlanGaitAction
 from hzd_interfaces.srv import PlanGait

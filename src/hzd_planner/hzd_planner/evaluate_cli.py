@@ -37,7 +37,7 @@ import sys
 from pathlib import Path
 
 from hzd_core import robots
-from hzd_core.models.robot_file import load_robot_files
+from hzd_core.models.robot_files import load_robot_files
 from hzd_core.progress import Progress
 
 
@@ -143,7 +143,7 @@ def cmd_sweep(args, argv) -> int:
 
 
 def cmd_atalante_study(args, argv) -> int:
-    from hzd_core.evaluation.atalante_study import run_atalante_study
+    from hzd_core.atalante.study import run_atalante_study
 
     _load_gaits(args.gaits)          # clear message for unreadable files before any simulation
     rows = run_atalante_study(args.gaits, args.out, max_time=args.max_time, workers=args.workers,
@@ -154,7 +154,7 @@ def cmd_atalante_study(args, argv) -> int:
 
 
 def cmd_atalante_gaits(args) -> int:
-    from hzd_core.evaluation.atalante_study import STUDY_WEIGHTS, plan_study_gaits
+    from hzd_core.atalante.study import STUDY_WEIGHTS, plan_study_gaits
 
     weights = [_weight_pair(text) for text in args.weights] if args.weights else STUDY_WEIGHTS
     records = plan_study_gaits(args.out, count=args.subjects, seed=args.seed, time_limit=args.time_limit,

@@ -42,7 +42,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from hzd_core.gait import Gait
-from hzd_core.models.robot_file import load_robot_files
+from hzd_core.models.robot_files import load_robot_files
 from hzd_interfaces.msg import Gait as GaitMsg
 from hzd_interfaces.msg import PlanProgress
 from hzd_interfaces.srv import PlanGait

@@ -13,7 +13,8 @@ import stat
 
 from hzd_core import robots
 from hzd_core.models import model_digest
-from hzd_core.models.robot_file import LoadedRobot, RobotFileError, load_robot_file
+from hzd_core.models.robot_file_common import LoadedRobot, RobotFileError
+from hzd_core.models.robot_files import load_robot_file
 
 MODEL_DIGEST = "model_sha256"
 """The field of a checked request that holds the SHA-256 of the model of a robot file's robot (its cache key's)."""

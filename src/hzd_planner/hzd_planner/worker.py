@@ -39,7 +39,7 @@ def prewarm(robot_files=()) -> None:
     priority = os.getpriority(os.PRIO_PROCESS, 0)
     os.setpriority(os.PRIO_PROCESS, 0, min(priority + WARM_UP_NICE, 19))
     try:
-        from hzd_core.models.robot_file import load_robot_files
+        from hzd_core.models.robot_files import load_robot_files
         from hzd_core.planning import warm_up
         from hzd_core.robots import DEFAULT_ROBOT
 

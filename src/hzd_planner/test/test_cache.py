@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import yaml
 
-from hzd_core.control.synthetic import make_synthetic_amber_gait
+from hzd_core.amber3m.synthetic import make_synthetic_amber_gait
 from hzd_core.gait import Gait
 from hzd_planner.cache import GaitCache, request_key
 

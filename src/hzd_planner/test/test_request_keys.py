@@ -8,7 +8,7 @@ import pytest
 from walker_robot import NAME, robot_file_data, write_robot
 
 from hzd_core import robots
-from hzd_core.control.synthetic import make_synthetic_amber_gait
+from hzd_core.amber3m.synthetic import make_synthetic_amber_gait
 from hzd_core.gait import Gait
 from hzd_core.models import model_digest
 from hzd_core.planning import default_num_nodes

@@ -5,7 +5,7 @@ An engine advances the robot by one control tick (1 ms, torque held: zero-order 
 exactly what the driver gives the 1 kHz controller. It also says when the robot has left what
 the engine can represent (``failure()``), e.g. the stance foot lifting off in the hybrid model.
 
-* :class:`MujocoEngine`: :class:`hzd_core.sim.planar_mujoco.PlanarMujocoSim` (soft contacts,
+* :class:`MujocoEngine`: :class:`hzd_core.planar.mujoco.PlanarMujocoSim` (soft contacts,
   friction, the torso and knees collide with the ground), two physics steps per tick.
 * :class:`HybridEngine`: the model the planner optimises: one stance domain with the stance foot
   pinned (``D ddq + H = B u + J^T lambda``, ``J ddq + dJ dq = 0``), integrated by one classical RK4
@@ -28,7 +28,7 @@ import numpy as np
 
 from hzd_core import robots
 from hzd_core.impact import contact_kkt
-from hzd_core.models.amber import PlanarBipedModel, planar_model
+from hzd_core.planar.model import PlanarBipedModel, planar_model
 from hzd_core.sim.terrain import Terrain, parse_terrain
 
 CONTROL_PERIOD = 0.001      # s: the controller's tick
@@ -339,8 +339,8 @@ class AtalanteEngine:
     name = "mujoco"
 
     def __init__(self, gait, terrain: Terrain):
-        from hzd_core.models.atalante import build_model
-        from hzd_core.sim.flat_foot_mujoco import FlatFootMujocoSim
+        from hzd_core.atalante.model import build_model
+        from hzd_core.flat_foot.mujoco import FlatFootMujocoSim
 
         if terrain.kind != "flat":
             raise ValueError("the Atalante simulation has flat ground only (the paper's exoskeleton study)")

@@ -423,19 +423,6 @@ class GapConfig:
         return None if self.stale_timeout is None else {"stale_timeout": self.stale_timeout}
 
 
-# Defaults of a study of Atalante gaits (every gait file robot: atalante): the paper's 20 s cap, the
-# exoskeleton bridge's 50 ms state watchdog as the stale limit (as the real-time demo runs it), and levels
-# for a robot that falls earlier than AMBER-3M (quantisation: the axis knows AMBER-3M's encoders only).
-ATALANTE_STUDY = {
-    "max_time": 20.0, "stale_timeout": 0.05,
-    "levels": {"inertial": (0.1, 0.2, 0.3), "torque_scale": (0.1, 0.2, 0.3), "friction": (2.0, 5.0, 10.0),
-               "velocity_noise": (0.1, 0.3, 0.5), "delay": (0.001, 0.002, 0.005), "lag": (0.002, 0.005, 0.01),
-               "loss": (0.05, 0.1), "jitter": (0.001, 0.002), "combined": (1.0, 2.0, 3.0)},
-    "axes": ("inertial", "torque_scale", "friction", "velocity_noise", "delay", "lag", "combined", "protocol",
-             "loss", "jitter"),
-}
-
-
 def axis_protocol(axis: str, level: float) -> bool | None:
     """Whether a study run goes through the driver protocol: the ``protocol`` axis at level 1 does with a
     perfect network; None (loss or jitter decide) otherwise."""

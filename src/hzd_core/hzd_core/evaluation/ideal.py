@@ -41,7 +41,7 @@ class IdealController:
 
     def __init__(self, gait, *, torque_limit: float | None = None, gains: tuple[float, float] | None = None):
         from hzd_core.hybrid import ClosedLoopField
-        from hzd_core.models.amber import planar_model
+        from hzd_core.planar.model import planar_model
 
         if gait.phase.get("type") != "state_linear":
             raise ValueError("the ideal controller needs a state-phase (HZD) gait")

@@ -67,7 +67,7 @@ def _finite(value):
 def _closed_loop_rk4(degree: int, kp: float, kd: float, robot: str = DEFAULT_ROBOT) -> ca.Function:
     """One RK4 step of the IO-linearised stance closed loop of ``robot``: (x, alpha, theta, h) -> x."""
     from hzd_core.hybrid import _closed_loop_function
-    from hzd_core.models.amber import planar_model
+    from hzd_core.planar.model import planar_model
 
     model = planar_model(robot)
     system = _closed_loop_function(model, degree, kp, kd)
@@ -93,7 +93,7 @@ class ReturnMap:
     def __init__(self, gait: Gait):
         from hzd_core.hybrid import impact_event
         from hzd_core.models import is_planar_biped
-        from hzd_core.models.amber import planar_model
+        from hzd_core.planar.model import planar_model
 
         if not is_planar_biped(gait.robot) or gait.phase.get("type") != "state_linear":
             raise ValueError("the return map uses the exact hybrid model of a planar biped and a state-phase gait")

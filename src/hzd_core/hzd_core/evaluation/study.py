@@ -123,7 +123,7 @@ def _nominal_safety_violation(gait: Gait) -> str | None:
 def planned_diagnostics(gait: Gait) -> dict:
     """Numbers of the planned trajectory itself, computed here from its nodes (independent of the planner's
     metrics): the step's torque integral, the lowest interior swing-foot height, the lowest normal force."""
-    from hzd_core.models.amber import amber_model
+    from hzd_core.planar.model import amber_model
 
     trajectory = gait.trajectory
     t, u, q = (np.asarray(trajectory[key]) for key in ("t", "u", "q"))

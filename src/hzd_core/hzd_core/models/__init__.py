@@ -1,4 +1,6 @@
-"""Robot descriptions (YAML parameter files) and the model builders generated from them.
+"""The packaged robots' descriptions (YAML parameter files, URDFs, gait libraries) and what every robot file shares.
+
+The model builders are in the families' folders (:mod:`hzd_core.planar`, :mod:`hzd_core.flat_foot`).
 
 ``MODEL_FILES`` is every known robot's parameter file, by the name gait files carry in ``robot.name``
 (a view of the robot registry, :mod:`hzd_core.robots`); ``model_digest`` names a model by its content

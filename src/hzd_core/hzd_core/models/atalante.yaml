@@ -1,7 +1,7 @@
 # Atalante-like lower-body exoskeleton (after Wandercraft's Atalante), 3D, flat feet.
 #
 # The single source of the exoskeleton's numbers: the Pinocchio/URDF model
-# (hzd_core.models.atalante), the MuJoCo model (hzd_core.sim.flat_foot_mujoco) and the
+# (hzd_core.atalante.model), the MuJoCo model (hzd_core.flat_foot.mujoco) and the
 # motor-driver bridge (atalante_driver) are all generated from this file.
 # No public model of Atalante exists. The only public hints (shared/reference/robots.md):
 # total mass around 75 kg, thigh ~6.4 kg, shank ~4.2 kg, segment lengths ~0.415 m,

@@ -3,7 +3,7 @@
 #
 # The single source of the robot's numbers, in the schema of amber3m.yaml (the same conventions, below);
 # the CasADi dynamics, the Pinocchio/URDF model and the MuJoCo simulation are all generated from it by the
-# planar-biped code (hzd_core.models.amber.PlanarBipedModel, hzd_core.sim.planar_mujoco).
+# planar-biped code (hzd_core.planar.model.PlanarBipedModel, hzd_core.planar.mujoco).
 #
 # Sources:
 #   [W07] E. R. Westervelt, J. W. Grizzle, C. Chevallereau, J. H. Choi, B. Morris, "Feedback Control of

@@ -2,7 +2,7 @@
 and the key, the checks of plain values, the derived parameter file named by its content, and the refusal of a
 gait planned on another version of the file or of its URDF (docs/robots.md).
 
-:mod:`hzd_core.models.robot_file` reads planar point-foot bipeds and :mod:`hzd_core.models.flat_foot_robot_file`
+:mod:`hzd_core.planar.robot_file` reads planar point-foot bipeds and :mod:`hzd_core.flat_foot.robot_file`
 floating-base bipeds on flat feet; both build on this module.
 """
 
@@ -46,6 +46,15 @@ class ReadRobotFile:
 
     def model_text(self) -> str:
         return yaml.safe_dump(self.parameters, sort_keys=False)
+
+
+@dataclass(frozen=True)
+class LoadedRobot:
+    """A registered robot file's robot, what it was read from, and how its model matched Pinocchio's."""
+
+    robot: robots.Robot
+    source: ReadRobotFile              # the family's validated robot file
+    dynamics: dict                     # {mass_matrix, bias, scale}: the model against Pinocchio on the URDF
 
 
 class Keys:

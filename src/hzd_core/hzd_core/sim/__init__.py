@@ -1,9 +1,9 @@
-"""Simulation of the robots.
+"""Simulation shared by the robots: ground profiles and simulated hardware served over UDP.
 
-Modules are imported explicitly (``from hzd_core.sim.planar_mujoco import PlanarMujocoSim``) so that
-importing this package never pulls in a physics engine a user does not need.
+Each family's MuJoCo simulation is in its own folder (:mod:`hzd_core.planar.mujoco`,
+:mod:`hzd_core.flat_foot.mujoco`). Modules are imported explicitly so that importing this package never pulls
+in a physics engine a user does not need.
 
 * ``terrain``: flat / sloped / stepped / rough ground profiles (pure numpy), also as MJCF geoms;
-* ``planar_mujoco``: AMBER-3M in MuJoCo, generated from ``models/amber3m.yaml``;
-* ``flat_foot_mujoco``: the Atalante exoskeleton in MuJoCo.
+* ``served``: the 1 kHz UDP loop of a simulated board (AMBER-3M's) or drives (the exoskeleton's).
 """

@@ -5,8 +5,8 @@ weighting, the step targets, the wearer (the exoskeleton's; None otherwise) and 
 new request starts IPOPT (warm-started, primal and dual) from the solved gait of a *nearby* problem instead
 of walking the long way from the torque-only gait. The solve is the same NLP with the same convergence
 tests, so what comes back is checked exactly as a cold solve's result is. What "nearby" means and how a
-robot's library is built are the robot's modules: :mod:`hzd_core.trajopt.atalante_library` (wearers and
-weightings, the nearest entry) and :mod:`hzd_core.trajopt.amber_library` (weightings, the entries on either
+robot's library is built are the robot's modules: :mod:`hzd_core.atalante.library` (wearers and
+weightings, the nearest entry) and :mod:`hzd_core.planar.library` (weightings, the entries on either
 side of the request's).
 
 Candidates are only the entries of the same NLP kind (torque-only or full), layout (:func:`signature`),

@@ -1,7 +1,7 @@
 """The steps every robot's planner takes the same way, whatever its NLP: the request's solve (from its
 ``initial_guess``, else the planner's own start), timed, and the solved orbit written as a Gait.
 
-The planners (:mod:`hzd_core.trajopt.planar_planning`, :mod:`hzd_core.trajopt.atalante_planning`) say what
+The planners (:mod:`hzd_core.planar.planning`, :mod:`hzd_core.atalante.planning`) say what
 differs: how a gait becomes a guess, where a solve without one starts, the contact, the phase.
 """
 

@@ -7,8 +7,9 @@ that neighbours are one family of gaits; an entry is kept only when it converged
 checks (constraint groups, bounds, the independent periodicity and saltation checks), and the library ends
 where the blend of an entry with its inner neighbour fails the interpolation's checks
 (:mod:`hzd_core.gait_blend`). Each left-out speed is said. The robots differ only in the recipe their
-descriptor's ``speed_library`` names (:class:`PlanarSpeeds`, :class:`ExoskeletonSpeeds`: the NLP, its speed
-range and targets, its first start, its checks and its gait files):
+descriptor's ``speed_library`` names (:class:`hzd_core.planar.speeds.PlanarSpeeds`,
+:class:`hzd_core.atalante.speeds.ExoskeletonSpeeds`: the NLP, its speed range and targets, its first start, its
+checks and its gait files):
 
 * AMBER-3M / RABBIT (planar, point feet): free step duration, speeds within the parameter file's
   ``hip_forward_velocity`` bounds, 0.05 m/s apart, weighting (1, 1), the middle speed first by the
@@ -20,7 +21,7 @@ range and targets, its first start, its checks and its gait files):
   command (0.02 m of step length per 0.025 m/s, the default spacing); speeds within the NLP's speed range
   and its step-length range over 0.8 s, weighting (1, 1e-3) (the exoskeleton demo's), the 0.25 m/s gait
   (the default 0.2 m step) first, from the wearer's nearest entry of the packaged exoskeleton library
-  (:mod:`hzd_core.trajopt.atalante_library`). The empty exoskeleton: 0.075-0.4 m/s (6-32 cm steps), 14
+  (:mod:`hzd_core.atalante.library`). The empty exoskeleton: 0.075-0.4 m/s (6-32 cm steps), 14
   gaits, each 6-14 IPOPT iterations from its neighbour, 195 kB, built in 9 s.
 
 File: :mod:`hzd_core.trajopt.gait_library`'s format with the speed as the entries' ``speed`` target (and the
@@ -48,15 +49,9 @@ from hzd_core import robots
 from hzd_core.gait import Gait
 from hzd_core.gait_blend import SpeedGaitError, interpolate_gaits
 from hzd_core.human import HumanSubject
-from hzd_core.models.amber import planar_model
 from hzd_core.plan_result import check_failures
-from hzd_core.planning import PlanRequest
-from hzd_core.trajopt import atalante_library, planar_planning
-from hzd_core.trajopt import flat_foot_gait as exo
 from hzd_core.trajopt import gait_library as shared
 from hzd_core.trajopt.gait_library import GaitLibrary, LibraryEntry, LibraryError
-from hzd_core.trajopt.planar_gait import gait_problem
-from hzd_core.trajopt.planar_metrics import DEFAULT_NUM_NODES, INDEPENDENT_CHECKS, gait_metrics
 from hzd_core.trajopt.solve import GaitSolution, IpoptRun, gait_solution
 
 MODULE = "hzd_core.trajopt.speed_library"       # how to run it (``__name__`` is __main__ then)
@@ -78,112 +73,6 @@ class Start:
     @classmethod
     def of(cls, solution: GaitSolution) -> Start:
         return cls(solution.variables, solution.multipliers, solution.kappa)
-
-
-class PlanarSpeeds:
-    """AMBER-3M and RABBIT: the planar NLP, free step duration, the continuation's start."""
-
-    default_weights = (1.0, 1.0)
-    default_spacing = DEFAULT_SPACING
-    wearers = False
-    # the fraction of a step's speed error the next step keeps on a fixed gait (gait_blend.SpeedRegulator):
-    # AMBER-3M in MuJoCo 0.5-0.7 after a switch to a faster gait; RABBIT's is not measured (ASSUMPTION: as AMBER's)
-    step_carry = 0.65
-
-    def __init__(self, robot: str):
-        self.robot = robot
-
-    def speed_bounds(self) -> tuple[float, float]:
-        low, high = planar_model(self.robot).bounds["hip_forward_velocity"]
-        return float(low), float(high)
-
-    def first_speed(self, speeds) -> float:
-        return sorted(speeds)[len(speeds) // 2]
-
-    def targets(self, speed: float) -> dict:
-        return {"step_duration": None, "step_length": None, "speed": float(speed)}
-
-    def problem(self, subject, w2: float):
-        return gait_problem(planar_model(self.robot), num_intervals=(DEFAULT_NUM_NODES - 1) // 2)
-
-    def first_start(self, problem, subject, w1: float, w2: float) -> Start | None:
-        return None             # the continuation from the torque-only gait
-
-    def solve(self, problem, w1: float, w2: float, targets: dict, start: Start | None) -> GaitSolution:
-        if start is None:
-            return problem.solve(w1=w1, w2=w2, **targets)
-        return problem.solve(w1=w1, w2=w2, **targets, guess=start.guess, multipliers=start.multipliers,
-                             kappa=start.kappa)
-
-    def metrics(self, problem, solution) -> dict:
-        return gait_metrics(problem, solution)
-
-    def independent_checks(self, metrics: dict):
-        return INDEPENDENT_CHECKS
-
-    def measures(self, problem, x) -> dict:
-        theta = problem.layout.get(x, "theta")
-        return {"theta_range": (float(theta[0]), float(theta[1]))}
-
-    def gait(self, problem, solution, w1: float, w2: float, targets: dict, metrics: dict) -> Gait:
-        request = PlanRequest(robot=self.robot, w1=w1, w2=w2, **targets)
-        return planar_planning.solution_to_gait(problem, solution, request, metrics)
-
-
-class ExoskeletonSpeeds:
-    """Atalante per wearer: the 3D NLP at the default step duration, from the packaged exoskeleton library."""
-
-    default_weights = (1.0, 1e-3)
-    default_spacing = 0.025         # m/s between entries: 0.02 m of step length at 0.8 s
-    wearers = True
-    # the empty exoskeleton in MuJoCo overshoots a new speed rather than lags (0.294 then 0.369 m/s after a
-    # switch from 0.25 to 0.35): no carry-over to correct, and AMBER's 0.65 made it fall in 3 of 3 runs
-    step_carry = 0.0
-    step_duration = exo.DEFAULT_STEP_DURATION
-
-    def __init__(self, robot: str):
-        self.robot = robot
-
-    def speed_bounds(self) -> tuple[float, float]:
-        (v_low, v_high), (l_low, l_high) = exo.SPEED_RANGE, exo.STEP_LENGTH_RANGE
-        return max(v_low, l_low / self.step_duration), min(v_high, l_high / self.step_duration)
-
-    def first_speed(self, speeds) -> float:
-        """The speed of the packaged library's gaits (its default step), where the first start is nearest."""
-        default = exo.DEFAULT_STEP_LENGTH / exo.DEFAULT_STEP_DURATION
-        return min(speeds, key=lambda speed: abs(speed - default))
-
-    def targets(self, speed: float) -> dict:
-        return {"step_duration": self.step_duration, "step_length": None, "speed": float(speed)}
-
-    def problem(self, subject, w2: float):
-        # spelled as the planner asks for it: one cached NLP per wearer in a process that also plans
-        return exo.atalante_gait_problem(subject, num_intervals=exo.DEFAULT_INTERVALS, with_saltation=w2 > 0)
-
-    def first_start(self, problem, subject, w1: float, w2: float) -> Start | None:
-        duration, length, speed = problem.default_targets()
-        warm, _ = atalante_library.warm_start(problem, subject, w1, w2,
-                                              {"step_duration": duration, "step_length": length, "speed": speed})
-        return None if warm is None else Start(warm.guess, warm.multipliers)
-
-    def solve(self, problem, w1: float, w2: float, targets: dict, start: Start | None) -> GaitSolution:
-        if start is None:
-            return problem.solve(w1=w1, w2=w2, **targets)       # the planner's cold path
-        return problem.solve(w1=w1, w2=w2, **targets, guess=start.guess, multipliers=start.multipliers,
-                             from_neighbour=True)
-
-    def metrics(self, problem, solution) -> dict:
-        return exo.flat_foot_gait_metrics(problem, solution)
-
-    def independent_checks(self, metrics: dict):
-        return exo.independent_checks(metrics)
-
-    def measures(self, problem, x) -> dict:
-        return {"step_length": float(problem.step_length_fn(x))}
-
-    def gait(self, problem, solution, w1: float, w2: float, targets: dict, metrics: dict) -> Gait:
-        given = {key: value for key, value in targets.items() if value is not None}
-        return exo.solution_to_gait(problem, solution, weights={"w1": w1, "w2": w2}, metrics=metrics, targets=given)
 
 
 def speed_robots() -> tuple[str, ...]:

@@ -1,4 +1,5 @@
-"""The Schatten surrogate of sigma_max(S_e)^2 for the 37 x 37 Atalante saltation matrix, and its exact Hessian.
+"""The Schatten surrogate of sigma_max(S_e)^2 for a flat-foot biped's saltation matrix, and its exact Hessian
+(37 x 37 for the exoskeleton).
 
 Same surrogate as AMBER's (:mod:`hzd_core.trajopt.schatten`): ``phi = trace((S^T S)^p)^(1/p)``
 with ``S = [S_top; e_last^T / kappa]`` and only ``S_top`` variable.

@@ -1,11 +1,11 @@
-"""``plan_gait`` for a flat-foot biped of a robot file (:mod:`hzd_core.models.flat_foot_robot_file`): the exoskeleton's
-3D NLP (:mod:`hzd_core.trajopt.flat_foot_gait`) on the robot's own model and bounds.
+"""``plan_gait`` for a flat-foot biped of a robot file (:mod:`hzd_core.flat_foot.robot_file`): the exoskeleton's
+3D NLP (:mod:`hzd_core.flat_foot.gait`) on the robot's own model and bounds.
 
     load_robot_file("talos_legs.robot.yaml")
     plan_gait(PlanRequest(robot="talos_legs", w1=1.0, w2=1.0))
 
 From the nearest entry of the robot's gait library when one was built for its model as it reads now
-(:mod:`hzd_core.trajopt.flat_foot_library`); cold when none fits, there is none, or that solve fails a check: the
+(:mod:`hzd_core.flat_foot.library`); cold when none fits, there is none, or that solve fails a check: the
 torque-only gait from a kinematic stepping guess, then the requested weights warm-started from it, through the
 balanced gait for saltation-heavy weightings. ``metrics.initial_point`` says which. The same success rule as every
 robot's: IPOPT converged AND every constraint, bound and independent check passes. The gait's
@@ -18,12 +18,12 @@ from __future__ import annotations
 import time
 
 from hzd_core import robots
-from hzd_core.models.flat_foot_robot import flat_foot_model
+from hzd_core.flat_foot import gait as nlp
+from hzd_core.flat_foot import library as flat_foot_library
+from hzd_core.flat_foot.library import DEFAULT_NUM_NODES, gait_problem
+from hzd_core.flat_foot.plan_steps import plan_on, solve_from_library, target_problems
+from hzd_core.flat_foot.robot import flat_foot_model
 from hzd_core.plan_result import PlanResult
-from hzd_core.trajopt import flat_foot_gait as nlp
-from hzd_core.trajopt import flat_foot_library
-from hzd_core.trajopt.atalante_planning import plan_on, solve_from_library, target_problems
-from hzd_core.trajopt.flat_foot_library import DEFAULT_NUM_NODES, gait_problem
 
 __all__ = ["DEFAULT_NUM_NODES", "gait_problem", "plan", "request_problems", "warm_up"]
 

@@ -1,7 +1,7 @@
 """What the planner reports of a planar-biped gait, and checks, computed apart from the NLP's own variables.
 
-Shared by the planner (:mod:`hzd_core.trajopt.planar_planning`) and the gait library's build
-(:mod:`hzd_core.trajopt.amber_library`), which the planner starts its solves from: a module below both.
+Shared by the planner (:mod:`hzd_core.planar.planning`) and the gait library's build
+(:mod:`hzd_core.planar.library`), which the planner starts its solves from: a module below both.
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ INDEPENDENT_CHECKS = ("periodicity_error", "saltation_consistency")     # metric
 def gait_metrics(problem, solution) -> dict:
     """Metrics computed independently of the NLP's own lifted variables where possible."""
     from hzd_core.hybrid import impact_event
+    from hzd_core.planar.gait import TORQUE_REFERENCE
     from hzd_core.saltation import schatten_norm
-    from hzd_core.trajopt.planar_gait import TORQUE_REFERENCE
 
     model, K = problem.model, problem.num_nodes
     event = impact_event(model)

@@ -1,6 +1,6 @@
 """A planar point-foot biped's links from its URDF, read with Pinocchio: the chain is checked, then measured.
 
-The planar model (:class:`hzd_core.models.amber.PlanarBipedModel`) is a torso and two identical legs of a
+The planar model (:class:`hzd_core.planar.model.PlanarBipedModel`) is a torso and two identical legs of a
 thigh and a shin, every joint about the plane's normal, both hips on one axis, every link's COM on the line
 between its joints, the foot a point on the shin's line. :func:`read_planar_urdf` checks that the URDF is
 such a chain and derives the model's numbers from it:

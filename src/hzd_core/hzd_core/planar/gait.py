@@ -1,4 +1,4 @@
-"""The HZD gait NLP for AMBER-3M (paper eq. NLP with the cost w1 ||U||^2 + w2 ||S_e||_2^2).
+"""The HZD gait NLP of a planar point-foot biped (paper eq. NLP, cost w1 ||U||^2 + w2 ||S_e||_2^2).
 
 Transcription (FROST-like, Hermite-Simpson in separated form, ``N`` intervals, ``2N + 1`` nodes
 with the interval midpoints): at every node the decision variables are ``q, dq, ddq, u, lambda``
@@ -31,7 +31,7 @@ implicit-function equations ``K(q_N) M = -dG/dx`` (no inverse, no finite differe
 minimises the squared Schatten-2p norm ``trace((S_e^T S_e)^p)^(1/p) >= sigma_max^2`` (p = 8), whose
 exact Hessian is supplied in closed form (:mod:`hzd_core.trajopt.schatten`); everything else is
 differentiated by CasADi. The true largest singular value of the result is reported
-(:func:`hzd_core.trajopt.planar_planning.gait_metrics`); the benchmark shows p = 16 moves the optimum by < 1 %.
+(:func:`hzd_core.planar.planning.gait_metrics`); the benchmark shows p = 16 moves the optimum by < 1 %.
 
 Accuracy. As in FROST, ``y = dy = 0`` and the stance-foot position/velocity are imposed at the first
 node and their second derivatives at every node, so between nodes they drift by the collocation error
@@ -67,7 +67,7 @@ import numpy as np
 
 from hzd_core.hybrid import output_derivatives, reset_configuration, swing_foot_impact
 from hzd_core.impact import lifted_saltation_top
-from hzd_core.models.amber import PlanarBipedModel, amber_model
+from hzd_core.planar.model import PlanarBipedModel, amber_model
 from hzd_core.trajopt.assembly import NOT_A_CONSTRAINT, ConstraintRows, PieceAssembly, add_collocation_intervals, split
 from hzd_core.trajopt.layout import VariableLayout
 from hzd_core.trajopt.schatten import schatten_squared

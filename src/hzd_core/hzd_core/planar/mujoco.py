@@ -1,4 +1,5 @@
-"""AMBER-3M in MuJoCo, generated from ``models/amber3m.yaml``.
+"""A planar point-foot biped in MuJoCo, generated from its parameter file (AMBER-3M's ``models/amber3m.yaml`` by
+default).
 
 The simulated robot is the same planar model the planner and controller use:
 
@@ -28,9 +29,10 @@ import numpy as np
 import yaml
 
 from hzd_core.models import MODEL_FILES
+from hzd_core.robots import DEFAULT_ROBOT
 from hzd_core.sim.terrain import Terrain, parse_terrain
 
-DEFAULT_MODEL_FILE = MODEL_FILES["amber3m"]
+DEFAULT_MODEL_FILE = MODEL_FILES[DEFAULT_ROBOT]
 FOOT_RADIUS = 0.01          # m: the "point" foot's sphere
 KNEE_RADIUS = 0.03          # m: knee collision sphere (only a fallen robot touches the ground there)
 DEFAULT_FRICTION = 0.8      # ground-foot Coulomb friction (the planner assumes 0.6)
@@ -49,7 +51,7 @@ def load_planar_parameters(model_file: str | Path = DEFAULT_MODEL_FILE) -> dict:
 
 def build_planar_mjcf(parameters: dict | None = None, *, terrain: Terrain | str | None = None,
                      timestep: float = DEFAULT_TIMESTEP, friction: float = DEFAULT_FRICTION) -> str:
-    """The MJCF text of AMBER-3M on ``terrain``."""
+    """The MJCF text of the planar biped of ``parameters`` (default AMBER-3M's) on ``terrain``."""
     p = load_planar_parameters() if parameters is None else parameters
     terrain = parse_terrain(terrain)
     if not 0.0 < timestep <= 0.002:
@@ -137,7 +139,7 @@ def _inertia(link: dict) -> str:
 
 
 class PlanarMujocoSim:
-    """AMBER-3M simulated in MuJoCo. ``q``/``dq`` in the model's coordinate order.
+    """A planar biped simulated in MuJoCo. ``q``/``dq`` in the model's coordinate order.
 
     ``model`` is the compiled (treat as immutable) ``MjModel``; ``data`` holds the state.
     """

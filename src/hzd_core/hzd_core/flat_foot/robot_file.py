@@ -12,7 +12,7 @@
 Every joint outside the legs is locked (at 0, or at ``locked``'s angle): a humanoid's upper body becomes part of
 the base. :func:`read_flat_foot_robot_file` validates the file (a one-line
 :class:`~hzd_core.models.robot_file_common.RobotFileError` naming the key), derives the body tree with
-:mod:`hzd_core.models.flat_foot_urdf`, and returns the parameter file :mod:`hzd_core.models.flat_foot_robot`
+:mod:`hzd_core.flat_foot.urdf`, and returns the parameter file :mod:`hzd_core.flat_foot.robot`
 builds the model from; :func:`load_flat_foot_robot_file` writes it (named by its content), checks the model's
 CasADi dynamics against Pinocchio on the original URDF, and registers the robot for this process.
 """
@@ -26,10 +26,11 @@ import numpy as np
 import pinocchio as pin
 
 from hzd_core import robots
-from hzd_core.models.atalante import JOINT_AXES, load_parameters
-from hzd_core.models.atalante_symbolic import AtalanteSymbolic
-from hzd_core.models.flat_foot_robot import actuator, flat_foot_model
-from hzd_core.models.flat_foot_urdf import (
+from hzd_core.atalante.model import load_parameters
+from hzd_core.flat_foot.model import JOINT_AXES
+from hzd_core.flat_foot.robot import actuator, flat_foot_model
+from hzd_core.flat_foot.symbolic import AtalanteSymbolic
+from hzd_core.flat_foot.urdf import (
     LEGS,
     FlatFootLegs,
     FlatFootUrdf,
@@ -37,8 +38,10 @@ from hzd_core.models.flat_foot_urdf import (
     limits_asymmetry,
     read_flat_foot_urdf,
 )
+from hzd_core.flat_foot.urdf_check import floating_model, verify_flat_foot_gait
 from hzd_core.models.robot_file_common import (
     Keys,
+    LoadedRobot,
     ReadRobotFile,
     RobotFileError,
     check_keys,
@@ -51,8 +54,8 @@ from hzd_core.models.robot_file_common import (
     source_record,
     urdf_bytes,
     urdf_path,
+    write_model_file,
 )
-from hzd_core.models.urdf_gait_check import floating_model, verify_flat_foot_gait
 from hzd_core.plan_result import OUTPUT_CONSTRAINTS
 from hzd_core.robots import FLAT_FOOT_3D, Robot
 
@@ -77,14 +80,9 @@ INT32_MAX = 2**31 - 1                      # the protocol's encoder counts are s
 @dataclass(frozen=True)
 class FlatFootRobotFile(ReadRobotFile):
     """A validated flat-foot robot file and what was derived from its URDF (``parameters``: the derived parameter
-    file of :mod:`hzd_core.models.flat_foot_robot`)."""
+    file of :mod:`hzd_core.flat_foot.robot`)."""
 
     urdf: FlatFootUrdf
-
-
-def is_flat_foot(data: dict) -> bool:
-    """Whether a robot file's mapping names this family."""
-    return data.get("family") == FAMILY
 
 
 def read_flat_foot_robot_file(path) -> FlatFootRobotFile:
@@ -117,13 +115,23 @@ def descriptor(robot_file: FlatFootRobotFile, model_file: Path) -> Robot:
     numbers are the parameter file's ``actuators`` and ``drivers``."""
     return Robot(
         name=robot_file.name, family=FLAT_FOOT_3D, label=robot_file.label, model_file=model_file,
-        planner="hzd_core.trajopt.flat_foot_planning", model="hzd_core.models.flat_foot_robot:model",
-        simulation="hzd_core.sim.flat_foot_mujoco:FlatFootMujocoSim",
+        planner="hzd_core.flat_foot.planning", model="hzd_core.flat_foot.robot:model",
+        simulation="hzd_core.flat_foot.mujoco:FlatFootMujocoSim",
         engines={"mujoco": "hzd_core.evaluation.engines:AtalanteEngine"},
-        description="hzd_core.models.flat_foot_robot:description", base_link="pelvis", hardware=HARDWARE,
+        description="hzd_core.flat_foot.robot:description", base_link="pelvis", hardware=HARDWARE,
         protocol=PROTOCOL,
-        controller="hzd_core.models.flat_foot_robot:controller_settings",
-        evaluation_controller="hzd_core.models.flat_foot_robot:evaluation_defaults")
+        controller="hzd_core.flat_foot.robot:controller_settings",
+        evaluation_controller="hzd_core.flat_foot.robot:evaluation_defaults")
+
+
+def load(path, directory=None) -> LoadedRobot:
+    """Read the flat-foot robot file, write its parameter file (``directory``, default
+    :func:`~hzd_core.models.robot_file_common.model_dir`), check the model against Pinocchio on its URDF, and
+    register the robot under its name for this process."""
+    robot_file = read_flat_foot_robot_file(path)
+    model_file = write_model_file(robot_file, directory)
+    dynamics = check_dynamics(robot_file, model_file)
+    return LoadedRobot(robot=register(robot_file, model_file), source=robot_file, dynamics=dynamics)
 
 
 def register(robot_file: FlatFootRobotFile, model_file: Path) -> Robot:
@@ -358,7 +366,7 @@ def _urdf_joint(source: dict, coordinate: str) -> str:
 
 
 def verify_gait(robot_file: FlatFootRobotFile, gait) -> dict:
-    """Pinocchio's figures of ``gait`` on the robot file's ORIGINAL URDF (:func:`hzd_core.models.urdf_gait_check.
+    """Pinocchio's figures of ``gait`` on the robot file's ORIGINAL URDF (:func:`hzd_core.flat_foot.urdf_check.
     verify_flat_foot_gait`): the file's joint map, locked joints, sole frames and centre, and the armature its
     transmission adds."""
     parameters = robot_file.parameters

@@ -1,6 +1,6 @@
 """A floating-base biped on flat feet from its own URDF, read with Pinocchio: the legs are checked, then measured.
 
-The 3D flat-foot model (:class:`hzd_core.models.atalante.FlatFootModel`: the body tree the gait NLP, the
+The 3D flat-foot model (:class:`hzd_core.atalante.model.FlatFootModel`: the body tree the gait NLP, the
 MuJoCo simulation and the controller read) is a base body on six single-DoF joints and two legs of six
 revolute joints each -- a hip's sagittal, frontal and transverse joints, a knee, an ankle's sagittal and
 frontal joints, in any order along the leg -- ending in a flat sole. :func:`read_flat_foot_urdf` takes a URDF
@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from hzd_core.models.atalante import BASE_COORDINATES, JOINT_AXES, MIRRORED_JOINT_TYPES
+from hzd_core.flat_foot.model import BASE_COORDINATES, JOINT_AXES, MIRRORED_JOINT_TYPES
 
 JOINT_TYPES = tuple(JOINT_AXES)
 LEGS = ("right", "left")
@@ -312,7 +312,7 @@ def _body_differences(bodies: list) -> list[tuple[dict, dict]]:
 
 def _checked_mirror(bodies: list, limits: dict, sole_origin: dict, joints: dict) -> dict:
     """:func:`mirror_asymmetry`, refused beyond MIRROR_TOLERANCE (the joint ranges are checked on the robot file's
-    final ranges, :mod:`hzd_core.models.flat_foot_robot_file`)."""
+    final ranges, :mod:`hzd_core.flat_foot.robot_file`)."""
     asymmetry = mirror_asymmetry(bodies, limits, sole_origin)
     for key, tolerance in MIRROR_TOLERANCE.items():
         if asymmetry[key] > tolerance:

@@ -1,6 +1,6 @@
 """The Atalante-like exoskeleton (human inside or empty) in MuJoCo, from the same numbers.
 
-The MJCF is written from :class:`hzd_core.models.atalante.FlatFootModel`'s body tree, the
+The MJCF is written from :class:`hzd_core.flat_foot.model.FlatFootModel`'s body tree, the
 same one the Pinocchio model is built from:
 
 * the floating base is six joints of the pelvis body, in order slide x, y, z, hinge x, y, z,
@@ -26,7 +26,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from hzd_core.models.atalante import FlatFootModel, build_model
+from hzd_core.flat_foot.model import FlatFootModel
 
 DEFAULT_TIMESTEP = 0.001     # s: one physics step per 1 kHz control tick
 # Contact softness (MuJoCo solref: time constant, damping ratio). ASSUMPTION: a stiff rubber sole.
@@ -126,14 +126,14 @@ def _vector(values) -> str:
 
 
 class FlatFootMujocoSim:
-    """A compiled exoskeleton (``mjmodel``, immutable) and its state (``data``).
+    """A compiled flat-foot biped (``mjmodel``, immutable) and its state (``data``).
 
-    ``q``/``dq`` are the model's coordinates (qpos/qvel directly); ``torque`` is the 12 joint
-    torques in the model's actuated order.
+    ``q``/``dq`` are the model's coordinates (qpos/qvel directly); ``torque`` is the joint torques in the
+    model's actuated order.
     """
 
-    def __init__(self, model: FlatFootModel | None = None, *, timestep: float = DEFAULT_TIMESTEP):
-        self.model = build_model() if model is None else model
+    def __init__(self, model: FlatFootModel, *, timestep: float = DEFAULT_TIMESTEP):
+        self.model = model
         self.mjmodel = mujoco.MjModel.from_xml_string(build_flat_foot_mjcf(self.model, timestep=timestep))
         self.data = mujoco.MjData(self.mjmodel)
         self._foot_bodies = [self.mjmodel.body(f"{leg}_foot").id for leg in self.model.parameters["legs"]]

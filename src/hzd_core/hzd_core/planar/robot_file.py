@@ -1,12 +1,9 @@
-"""Robot description files: a planar point-foot biped from its own URDF (the format: docs/robots.md).
-
-    from hzd_core.models.robot_file import load_robot_file
-    loaded = load_robot_file("mybot.robot.yaml")    # checked, derived, measured, registered as its ``name``
-    plan_gait(PlanRequest(robot=loaded.robot.name))
+"""Robot description files of the planar point-foot family: a planar biped from its own URDF (the format:
+docs/robots.md; any family's file is loaded by :func:`hzd_core.models.robot_files.load_robot_file`).
 
 :func:`read_robot_file` validates the file (a one-line :class:`RobotFileError` naming the key) and reads
-the URDF with :mod:`hzd_core.models.planar_urdf`, which derives the planar model's numbers from its
-inertials and joint origins. :func:`load_robot_file` writes them as a parameter file in the schema of the
+the URDF with :mod:`hzd_core.planar.urdf`, which derives the planar model's numbers from its
+inertials and joint origins. :func:`load` writes them as a parameter file in the schema of the
 packaged robots' (``amber3m.yaml``), so that the planar model, its NLP, its MuJoCo simulation and the
 controller read it unchanged; checks the model built from it against Pinocchio on the URDF itself; and
 registers the robot for this process (:func:`hzd_core.robots.register`), on AMBER-3M's motor-board protocol
@@ -31,20 +28,16 @@ import numpy as np
 import yaml
 
 from hzd_core import robots
-from hzd_core.models import flat_foot_robot_file
-from hzd_core.models.amber import amber_model
 from hzd_core.models.packaged import planar_biped
-from hzd_core.models.planar_urdf import Leg, PlanarUrdf, PlaneFrame, UrdfError, dynamics_difference, read_planar_urdf
 from hzd_core.models.robot_file_common import (
     Keys,
+    LoadedRobot,
     ReadRobotFile,
     RobotFileError,
     check_keys,
-    check_planned_on,
     checked_dynamics,
     controller_gains,
     merged,
-    model_dir,
     read_yaml,
     resolved_path,
     robot_name,
@@ -53,10 +46,8 @@ from hzd_core.models.robot_file_common import (
     urdf_path,
     write_model_file,
 )
-
-# the shared layer's names that callers of a robot file import from here
-__all__ = ["LoadedRobot", "RobotFile", "RobotFileError", "check_planned_on", "load_robot_file", "load_robot_files",
-           "measure_dynamics", "model_dir", "read_robot_file", "write_model_file"]
+from hzd_core.planar.model import amber_model
+from hzd_core.planar.urdf import Leg, PlanarUrdf, PlaneFrame, UrdfError, dynamics_difference, read_planar_urdf
 
 FAMILY = "planar_point_foot"
 COORDINATES = ("x", "z", "pitch", "q_hipR", "q_kneeR", "q_hipL", "q_kneeL")
@@ -92,23 +83,10 @@ def read_robot_file(path) -> RobotFile:
         raise RobotFileError(f"{path}: urdf {data['urdf']}: {error}") from None
 
 
-@dataclass(frozen=True)
-class LoadedRobot:
-    """A registered robot file's robot, what it was read from, and how its model matched Pinocchio's."""
-
-    robot: robots.Robot
-    source: RobotFile | flat_foot_robot_file.FlatFootRobotFile
-    dynamics: dict                     # {mass_matrix, bias, scale} of :func:`measure_dynamics`
-
-
-def load_robot_file(path, directory=None) -> LoadedRobot:
-    """Read the robot file, write its parameter file (``directory``, default :func:`model_dir`), check the model
-    against Pinocchio on its URDF, and register the robot under its name for this process. A flat-foot 3D robot
-    file (``family: flat_foot_3d``) is read by :mod:`hzd_core.models.flat_foot_robot_file`."""
-    resolved = resolved_path(path)
-    if flat_foot_robot_file.is_flat_foot(read_yaml(resolved)[0]):
-        return _load_flat_foot(resolved, directory)
-    robot_file = read_robot_file(resolved)
+def load(path, directory=None) -> LoadedRobot:
+    """Read the planar robot file, write its parameter file (``directory``, default :func:`model_dir`), check the
+    model against Pinocchio on its URDF, and register the robot under its name for this process."""
+    robot_file = read_robot_file(path)
     model_file = write_model_file(robot_file, directory)
     dynamics = check_dynamics(robot_file, model_file)
     try:
@@ -116,19 +94,6 @@ def load_robot_file(path, directory=None) -> LoadedRobot:
     except ValueError as error:
         raise RobotFileError(f"{robot_file.path}: name: {error}") from None
     return LoadedRobot(robot=robot, source=robot_file, dynamics=dynamics)
-
-
-def _load_flat_foot(path: Path, directory) -> LoadedRobot:
-    robot_file = flat_foot_robot_file.read_flat_foot_robot_file(path)
-    model_file = write_model_file(robot_file, directory)
-    dynamics = flat_foot_robot_file.check_dynamics(robot_file, model_file)
-    return LoadedRobot(robot=flat_foot_robot_file.register(robot_file, model_file), source=robot_file,
-                       dynamics=dynamics)
-
-
-def load_robot_files(paths, directory=None) -> list[LoadedRobot]:
-    """:func:`load_robot_file` of each path (empty entries skipped: a ROS list parameter's default is [""])."""
-    return [load_robot_file(path, directory) for path in paths if path]
 
 
 def check_dynamics(robot_file: RobotFile, model_file) -> dict:
@@ -161,10 +126,6 @@ def evaluation_defaults(gait) -> dict:
 # ---------------------------------------------------------------------- reading
 def _read_yaml(path: Path) -> tuple[dict, bytes]:
     data, raw = read_yaml(path)
-    families = (FAMILY, flat_foot_robot_file.FAMILY)
-    if "family" in data and data["family"] not in families:
-        raise RobotFileError(f"{path}: family: {data['family']!r} is not a family robot files describe (one of "
-                             f"{', '.join(families)})")
     check_keys(path, data, REQUIRED_KEYS, OPTIONAL_KEYS)
     return data, raw
 
@@ -361,4 +322,4 @@ def _descriptor(robot_file: RobotFile, model_file: Path) -> robots.Robot:
     numbers are the parameter file's ``transmission``). No lockstep protocol pair: AMBER's builds its driver
     from amber3m.yaml, not from this robot's parameter file."""
     return planar_biped(robot_file.name, robot_file.label, model_file, hardware=HARDWARE, protocol="",
-                        evaluation_controller="hzd_core.models.robot_file:evaluation_defaults")
+                        evaluation_controller="hzd_core.planar.robot_file:evaluation_defaults")

@@ -1,7 +1,7 @@
 """The exoskeleton's rigid-body dynamics and sole kinematics as CasADi functions (for the 3D gait NLP).
 
 ``pinocchio.casadi`` is not available in this environment, so the equations are built here from
-the same body tree (:class:`hzd_core.models.atalante.FlatFootModel.bodies`) that Pinocchio and
+the same body tree (:class:`hzd_core.atalante.model.FlatFootModel.bodies`) that Pinocchio and
 MuJoCo are generated from, and checked against Pinocchio by ``test_atalante_symbolic.py``:
 
 * ``rnea(q, dq, ddq)``: inverse dynamics ``M(q) ddq + h(q, dq)`` by the recursive Newton-Euler
@@ -27,8 +27,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from hzd_core.flat_foot.model import FlatFootModel
 from hzd_core.impact import PlasticImpact
-from hzd_core.models.atalante import FlatFootModel
 
 GRAVITY_DIRECTION = np.array([0.0, 0.0, -1.0])
 

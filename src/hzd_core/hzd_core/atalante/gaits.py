@@ -13,26 +13,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from hzd_core.atalante.model import MODEL_FILE, build_model
+from hzd_core.flat_foot.model import FlatFootModel, standing_posture
 from hzd_core.gait import Gait
-from hzd_core.models.atalante import MODEL_FILE, FlatFootModel, build_model
 
 DEGREE = 7          # the paper's Atalante gaits: 7th-order Bezier polynomials
-
-
-def standing_posture(model: FlatFootModel, *, hip_abduction: float = 0.04) -> np.ndarray:
-    """The yaml's sagittal posture plus a symmetric hip abduction, the lowest sole corner at z = 0.
-
-    The ankle's frontal joint undoes the abduction; with the hip flexed the sole normal is then
-    vertical to within 1e-4 rad (corners within 0.1 mm of the floor) and the foot toes in by
-    2.5e-3 rad, which the sole contact absorbs.
-    """
-    q = model.standing_configuration()
-    index = {name: i for i, name in enumerate(model.coordinates)}
-    # right leg: abduction is negative about +x (see atalante.yaml); left leg: positive.
-    for leg, sign in (("right", -1.0), ("left", 1.0)):
-        q[index[f"{leg}_hip_frontal"]] = sign * hip_abduction
-        q[index[f"{leg}_ankle_frontal"]] = -sign * hip_abduction      # keeps the sole parallel to the floor
-    return model.place_on_ground(q)
 
 
 def standing_gait(model: FlatFootModel | None = None, *, step_duration: float = 0.6, hip_abduction: float = 0.04,

@@ -1,7 +1,7 @@
 """A shipped library of solved planar-biped gaits over the weighting, the start of a new solve.
 
 Why: a new weighting solved from the torque-only gait (the continuation of
-:meth:`hzd_core.trajopt.planar_gait.PlanarGaitProblem.solve`) takes 14-57 IPOPT iterations (0.2-0.9 s) and
+:meth:`hzd_core.planar.gait.PlanarGaitProblem.solve`) takes 14-57 IPOPT iterations (0.2-0.9 s) and
 the longest ones are near w2 / w1 = 0.3, where the optimum moves from a low-torque gait (torque cost ~3)
 to a low-saltation one (~5.5) and IPOPT wanders between the two. From the solved gait of a nearby
 weighting the same optimum takes 4-11 iterations (0.06-0.15 s).
@@ -20,7 +20,7 @@ continuation's first stage solves from the reference guess.
 
 File: :mod:`hzd_core.trajopt.gait_library`'s format, ``models/<robot>_gait_library.npz``.
 ``$HZD_AMBER_LIBRARY``: another library file, or ``off``. Build (or rebuild after a change of the NLP) with
-``python -m hzd_core.trajopt.amber_library build`` or ``make amber-library`` (about 15 s).
+``python -m hzd_core.planar.library build`` or ``make amber-library`` (about 15 s).
 """
 
 from __future__ import annotations
@@ -34,12 +34,12 @@ from pathlib import Path
 
 import numpy as np
 
+from hzd_core.robots import DEFAULT_ROBOT
 from hzd_core.trajopt import gait_library as shared
 from hzd_core.trajopt.gait_library import GaitLibrary, LibraryEntry, LibraryError
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
-ENVIRONMENT_VARIABLE = "HZD_AMBER_LIBRARY"      # AMBER-3M's file; another planar robot's is only the shipped one
-AMBER = "amber3m"
+ENVIRONMENT_VARIABLE = "HZD_AMBER_LIBRARY"      # the default robot's file; other planar robots: the shipped one
 STEPS_PER_DECADE = 10
 DECADES = 2                   # w2 / w1 from 10^-2 to 10^2
 DEFAULT_TARGETS = {"step_duration": None, "step_length": None, "speed": None}
@@ -74,8 +74,9 @@ class Start:
 
 
 def library_path(robot: str) -> Path | None:
-    """The robot's library file: ``$HZD_AMBER_LIBRARY`` for AMBER-3M when set (None: off), else the shipped one."""
-    if robot == AMBER:
+    """The robot's library file: ``$HZD_AMBER_LIBRARY`` for the default robot (AMBER-3M) when set (None: off), else
+    the shipped one."""
+    if robot == DEFAULT_ROBOT:
         return shared.library_path(ENVIRONMENT_VARIABLE, library_file(robot))
     return library_file(robot)
 
@@ -120,14 +121,14 @@ def _start(problem, entry: LibraryEntry, weight_scale: float) -> Start:
 
 
 # ---------------------------------------------------------------------- build
-def build_library(out, *, robot: str = AMBER, weights=None, verbose: bool = True) -> GaitLibrary:
+def build_library(out, *, robot: str = DEFAULT_ROBOT, weights=None, verbose: bool = True) -> GaitLibrary:
     """Solve every weighting by the continuation (default targets and nodes) and write the library to ``out``.
 
     Every entry converged and passed the planner's checks; a weighting that does not is left out (said)."""
-    from hzd_core.models.amber import planar_model
     from hzd_core.plan_result import check_failures
-    from hzd_core.trajopt.planar_gait import gait_problem
-    from hzd_core.trajopt.planar_metrics import DEFAULT_NUM_NODES, INDEPENDENT_CHECKS, gait_metrics
+    from hzd_core.planar.gait import gait_problem
+    from hzd_core.planar.metrics import DEFAULT_NUM_NODES, INDEPENDENT_CHECKS, gait_metrics
+    from hzd_core.planar.model import planar_model
 
     problem = gait_problem(planar_model(robot), num_intervals=(DEFAULT_NUM_NODES - 1) // 2)
     library = GaitLibrary({"full": shared.signature(problem)}, [],
@@ -155,11 +156,11 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog=f"python -m {__name__}", description=__doc__.split("\n\n")[0])
     commands = parser.add_subparsers(dest="command", required=True)
     build = commands.add_parser("build", help="solve the weightings and write the library (about 15 s)")
-    build.add_argument("--robot", default=AMBER)
+    build.add_argument("--robot", default=DEFAULT_ROBOT)
     build.add_argument("--out", type=Path, default=None,
                        help="default: the shipped file, models/<robot>_gait_library.npz")
     show = commands.add_parser("show", help="list a library's entries")
-    show.add_argument("path", type=Path, nargs="?", default=library_file("amber3m"))
+    show.add_argument("path", type=Path, nargs="?", default=library_file(DEFAULT_ROBOT))
     args = parser.parse_args(argv)
     if args.command == "show":
         library = GaitLibrary.load(args.path)

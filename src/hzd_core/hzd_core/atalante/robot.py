@@ -4,8 +4,8 @@ joint gains of simulated runs."""
 
 from __future__ import annotations
 
+from hzd_core.atalante.model import build_model, load_parameters
 from hzd_core.human import HumanSubject
-from hzd_core.models.atalante import build_model, load_parameters
 
 GAINS = (3000.0, 60.0)     # joint PD for the 75-150 kg exoskeleton + wearer (atalante_driver's tests)
 KD_DAMPING = 20.0          # N m s/rad of the controller's damping mode
@@ -56,3 +56,16 @@ def controller_settings(gait) -> dict:
 def evaluation_defaults(gait) -> dict:
     kp, kd = GAINS
     return {"kp": kp, "kd": kd, "kd_damping": KD_DAMPING, "torque_limit": build_model().actuator_array("torque")}
+
+
+# Defaults of a study of Atalante gaits (every gait file robot: atalante): the paper's 20 s cap, the
+# exoskeleton bridge's 50 ms state watchdog as the stale limit (as the real-time demo runs it), and levels
+# for a robot that falls earlier than AMBER-3M (quantisation: the axis knows AMBER-3M's encoders only).
+GAP_STUDY = {
+    "max_time": 20.0, "stale_timeout": 0.05,
+    "levels": {"inertial": (0.1, 0.2, 0.3), "torque_scale": (0.1, 0.2, 0.3), "friction": (2.0, 5.0, 10.0),
+               "velocity_noise": (0.1, 0.3, 0.5), "delay": (0.001, 0.002, 0.005), "lag": (0.002, 0.005, 0.01),
+               "loss": (0.05, 0.1), "jitter": (0.001, 0.002), "combined": (1.0, 2.0, 3.0)},
+    "axes": ("inertial", "torque_scale", "friction", "velocity_noise", "delay", "lag", "combined", "protocol",
+             "loss", "jitter"),
+}

@@ -1,6 +1,6 @@
 """An independent check of a planned flat-foot 3D gait: Pinocchio on the robot's ORIGINAL URDF.
 
-The planner's dynamics are CasADi code of this project (:mod:`hzd_core.models.atalante_symbolic`); a gait it
+The planner's dynamics are CasADi code of this project (:mod:`hzd_core.flat_foot.symbolic`); a gait it
 plans is re-measured here with Pinocchio's own URDF parser and algorithms only (no CasADi, no NLP, no body
 tree of this project), so an error in the planner's model shows as a figure off its solver tolerance.
 

@@ -1,11 +1,11 @@
 """A flat-foot robot file's NLPs and its gait library: solved gaits a new request starts from.
 
-    python -m hzd_core.trajopt.flat_foot_library build --robot-file talos_legs.robot.yaml --weights 1,0 1,1e-2
+    python -m hzd_core.flat_foot.library build --robot-file talos_legs.robot.yaml --weights 1,0 1,1e-2
 
 Why: cold, a request for such a robot solves the torque-only gait from a stepping guess and then the requested
 weighting (TALOS's legs: ~22 s, then 80-120 s for (1, 1e-2) on two cores); from the solved gait of a nearby
 weighting -- primal point and multipliers, IPOPT's warm start -- the same NLP takes a handful of iterations.
-The planner (:mod:`hzd_core.trajopt.flat_foot_planning`) takes the nearest entry of the same NLP kind, layout
+The planner (:mod:`hzd_core.flat_foot.planning`) takes the nearest entry of the same NLP kind, layout
 and node count, weighted as the exoskeleton's (:func:`hzd_core.trajopt.gait_library.weight_coordinate`), and
 goes the cold way when none fits or the warm solve fails a check, as the exoskeleton's planner does.
 
@@ -28,11 +28,11 @@ from functools import lru_cache, partial
 from pathlib import Path
 
 from hzd_core import robots
-from hzd_core.models.flat_foot_robot import flat_foot_model
-from hzd_core.models.robot_file import load_robot_file
-from hzd_core.trajopt import flat_foot_gait as nlp
+from hzd_core.flat_foot import gait as nlp
+from hzd_core.flat_foot.plan_steps import solve_from_library
+from hzd_core.flat_foot.robot import flat_foot_model
+from hzd_core.models.robot_files import load_robot_file
 from hzd_core.trajopt import gait_library as shared
-from hzd_core.trajopt.atalante_planning import solve_from_library
 from hzd_core.trajopt.gait_library import GaitLibrary, LibraryError, LibraryMissing, LibraryOff, WarmStart
 
 ENVIRONMENT_VARIABLE = "HZD_FLAT_FOOT_LIBRARY"
@@ -121,7 +121,7 @@ def build_library(robot: str, *, weights=DEFAULT_WEIGHTS, num_nodes: int = DEFAU
     Each gait starts from the nearest one of its NLP kind already solved; a full NLP's first from the torque-only
     gait when the weighting is not saltation-heavy (the cold path's second stage; above ``BALANCED_RATIO`` the
     cold path goes through the balanced gait), else cold. A warm solve that fails a check is redone cold
-    (:func:`hzd_core.trajopt.atalante_planning.solve_from_library`). ``report``: one line per weighting.
+    (:func:`hzd_core.flat_foot.plan_steps.solve_from_library`). ``report``: one line per weighting.
     """
     out = Path(out) if out is not None else library_file(robot)
     library = GaitLibrary({}, [], {"command": " ".join(sys.argv), "time": time.strftime("%Y-%m-%d %H:%M:%S"),

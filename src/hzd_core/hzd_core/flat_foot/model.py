@@ -1,31 +1,26 @@
-"""The Atalante-like exoskeleton (optionally with a human inside) as an immutable model.
+"""The flat-foot 3D family's model: a floating-base biped on flat soles as one immutable body tree.
 
-``build_model(subject)`` reads every number from ``atalante.yaml`` (conventions documented
-there), attaches the human subject's segments (``hzd_core.human``) rigidly to the
-exoskeleton's, and returns an :class:`FlatFootModel`: the rigid bodies as one neutral
-kinematic tree, from which both the URDF (Pinocchio) and the MJCF (MuJoCo,
-``hzd_core.sim.flat_foot_mujoco``) are written, so the two simulators see the same numbers.
+A :class:`FlatFootModel` holds the rigid bodies as one neutral kinematic tree, from which both the URDF
+(Pinocchio) and the MJCF (MuJoCo, :mod:`hzd_core.flat_foot.mujoco`) are written, so the two simulators see the
+same numbers. Its builders: the packaged exoskeleton's (:func:`hzd_core.atalante.model.build_model`, from
+``atalante.yaml`` and a wearer) and a robot file's (:func:`hzd_core.flat_foot.robot.flat_foot_model`, from its
+URDF).
 
-Floating base: six joints in a chain (prismatic x, y, z, then revolute roll, pitch, yaw,
-intrinsic X-Y'-Z''), so nq = nv = 18 and q, dq are the same vectors in Pinocchio and MuJoCo.
+Floating base: six joints in a chain (prismatic x, y, z, then revolute roll, pitch, yaw, intrinsic X-Y'-Z''),
+so nq = nv = 6 + the leg joints, and q, dq are the same vectors in Pinocchio and MuJoCo.
 """
 
 from __future__ import annotations
 
-import copy
 import functools
 from dataclasses import dataclass, field
-from pathlib import Path
 from types import MappingProxyType
 
 import numpy as np
-import yaml
 
 from hzd_core import human
-from hzd_core.models import MODEL_FILES, urdf_visuals
+from hzd_core.models import urdf_visuals
 
-MODEL_FILE = MODEL_FILES["atalante"]
-URDF_FILE = Path(__file__).with_name("atalante.urdf")      # the empty exoskeleton: build_model().urdf
 BASE_COORDINATES = ("x", "y", "z", "roll", "pitch", "yaw")
 LATERAL_BASE_COORDINATES = ("y", "roll", "yaw")
 MIRRORED_JOINT_TYPES = ("hip_frontal", "hip_transverse", "ankle_frontal")
@@ -35,8 +30,6 @@ NO_INERTIA = ((0.0,) * 3,) * 3
 JOINT_AXES = {"hip_sagittal": "y", "hip_frontal": "x", "hip_transverse": "z",
               "knee": "y", "ankle_sagittal": "y", "ankle_frontal": "x"}
 # The exoskeleton segment that each joint moves (its child body).
-JOINT_CHILD = {"hip_sagittal": "hip_sagittal_link", "hip_frontal": "hip_frontal_link", "hip_transverse": "thigh",
-               "knee": "shank", "ankle_sagittal": "ankle_link", "ankle_frontal": "foot"}
 
 
 @dataclass(frozen=True)
@@ -99,13 +92,13 @@ class FlatFootModel:
     sole: MappingProxyType                    # length, width, centre (in the foot frame), thickness
     segment_lengths: MappingProxyType         # thigh, shank, ankle_height
     human_segments: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
-    model_file: str = str(MODEL_FILE)           # the parameter file the model was built from (gaits name it)
+    model_file: str = ""                          # the parameter file the model was built from (gaits name it)
 
     # ---------------------------------------------------------------- sizes
     @property
     def name(self) -> str:
         """The robot's name (the registry's, which its gaits carry)."""
-        return str(self.parameters.get("name", "atalante"))
+        return str(self.parameters["name"])
 
     @property
     def nq(self) -> int:
@@ -173,7 +166,7 @@ class FlatFootModel:
         import pinocchio as pin
 
         model = pin.Model()
-        model.name = "atalante"
+        model.name = self.name
         model.gravity.linear = np.array([0.0, 0.0, -self.gravity])
         joint_of = {"world": 0}
         frame_of = {"world": 0}
@@ -203,41 +196,6 @@ class FlatFootModel:
         if list(model.names)[1:] != list(self.coordinates):
             raise RuntimeError(f"Pinocchio joint order {list(model.names)[1:]} differs from the coordinates")
         return model
-
-
-# ====================================================================== building
-def load_parameters(path: str | Path = MODEL_FILE) -> dict:
-    with open(path) as handle:
-        return yaml.safe_load(handle)
-
-
-def build_model(subject: human.HumanSubject | None = None, *, parameters: dict | None = None) -> FlatFootModel:
-    """The exoskeleton with ``subject`` strapped in (None: the empty exoskeleton)."""
-    # A private copy: later changes to the caller's dict cannot reach the built model.
-    parameters = load_parameters() if parameters is None else copy.deepcopy(parameters)
-    lengths = _segment_lengths(parameters, subject)
-    human_parts = human.segments(subject)
-    bodies = _base_bodies(parameters, human_parts) + [
-        body for leg in parameters["legs"] for body in _leg_bodies(parameters, leg, lengths, human_parts)
-    ]
-    coordinates = tuple(parameters["coordinates"])
-    joint_names = tuple(body.joint for body in bodies if body.joint_type in ("prismatic", "revolute"))
-    if joint_names != coordinates:
-        raise ValueError(f"the tree's joints {joint_names} do not follow the yaml coordinates {coordinates}")
-    sole = sole_geometry(parameters)
-    return FlatFootModel(
-        parameters=MappingProxyType(parameters),
-        subject=subject,
-        coordinates=coordinates,
-        actuated=coordinates[len(BASE_COORDINATES):],
-        bodies=tuple(bodies),
-        actuators=tuple(_actuators(parameters)),
-        relabel=read_only(relabel_matrix(coordinates)),
-        contact_frames=contact_frame_map(parameters["legs"]),
-        sole=MappingProxyType(sole),
-        segment_lengths=MappingProxyType(lengths),
-        human_segments=MappingProxyType(human_parts),
-    )
 
 
 def contact_frame_map(legs) -> MappingProxyType:
@@ -270,49 +228,12 @@ def relabel_matrix(coordinates) -> np.ndarray:
     return matrix
 
 
-def _segment_lengths(parameters: dict, subject: human.HumanSubject | None) -> dict:
-    """Exoskeleton thigh/shank tubes: the defaults, or adjusted to the subject's lengths."""
-    geometry = parameters["geometry"]
-    lengths = {"thigh": geometry["thigh_length"], "shank": geometry["shank_length"],
-               "ankle_height": geometry["ankle_height"]}
-    if subject is None:
-        return lengths
-    for segment in ("thigh", "shank"):
-        value = getattr(subject, f"{segment}_length")
-        low, high = geometry[f"{segment}_length_range"]
-        if not low <= value <= high:
-            raise ValueError(f"the subject's {segment} length {value:.3f} m is outside the exoskeleton's "
-                             f"adjustment range {low}..{high} m")
-        lengths[segment] = float(value)
-    return lengths
-
-
 def sole_geometry(parameters: dict) -> dict:
     """The sole rectangle (length, width, thickness) and its centre in the foot's frame."""
     sole = parameters["geometry"]["sole"]
     centre = (float(sole["centre_forward"]), 0.0, -float(parameters["geometry"]["ankle_height"]))
     return {"length": float(sole["length"]), "width": float(sole["width"]),
             "thickness": float(sole["thickness"]), "centre": centre}
-
-
-def _actuators(parameters: dict):
-    for leg in parameters["legs"]:
-        for joint_type in parameters["joint_types"]:
-            spec = parameters["joints"][joint_type]
-            yield Actuator(
-                joint=f"{leg}_{joint_type}",
-                position=_mirrored_range(spec["range"], leg, joint_type),
-                velocity=float(spec["velocity"]), torque=float(spec["torque"]),
-                gear_ratio=float(spec["gear_ratio"]), torque_constant=float(spec["torque_constant"]),
-                max_current=float(spec["max_current"]), rotor_inertia=float(spec["rotor_inertia"]),
-            )
-
-
-def _mirrored_range(right_range, leg: str, joint_type: str) -> tuple[float, float]:
-    low, high = (float(value) for value in right_range)
-    if leg == "left" and joint_type in MIRRORED_JOINT_TYPES:
-        return (-high, -low)
-    return (low, high)
 
 
 def base_chain() -> tuple[list[Body], str]:
@@ -336,38 +257,6 @@ def sole_bodies(leg: str, foot: str, sole: dict) -> list[Body]:
                  (0.0, 0.0, 0.0), NO_INERTIA) for point in SOLE_POINTS]
 
 
-def _base_bodies(parameters: dict, human_parts: dict) -> list[Body]:
-    """world -> x -> y -> z -> roll -> pitch -> pelvis (yaw joint). Intermediate links are massless."""
-    bodies, parent = base_chain()
-    mass, com, inertia = _combine(_exo_segment(parameters, "pelvis", "left", None), _human_part(human_parts, "pelvis"))
-    bodies.append(Body("pelvis", parent, "yaw", "revolute", AXES["z"], (0.0, 0.0, 0.0), mass, com, inertia))
-    return bodies
-
-
-def _leg_bodies(parameters: dict, leg: str, lengths: dict, human_parts: dict) -> list[Body]:
-    side = -1.0 if leg == "right" else 1.0
-    origins = {
-        "hip_sagittal": (0.0, side * parameters["geometry"]["hip_half_width"], 0.0),
-        "hip_frontal": (0.0, 0.0, 0.0),
-        "hip_transverse": (0.0, 0.0, 0.0),
-        "knee": (0.0, 0.0, -lengths["thigh"]),
-        "ankle_sagittal": (0.0, 0.0, -lengths["shank"]),
-        "ankle_frontal": (0.0, 0.0, 0.0),
-    }
-    bodies = []
-    parent = "pelvis"
-    for joint_type in parameters["joint_types"]:
-        segment = JOINT_CHILD[joint_type]
-        exo = _exo_segment(parameters, segment, leg, lengths.get(segment))
-        mass, com, inertia = _combine(exo, _human_part(human_parts, segment))
-        actuator_range = _mirrored_range(parameters["joints"][joint_type]["range"], leg, joint_type)
-        name = f"{leg}_{segment}"
-        bodies.append(Body(name, parent, f"{leg}_{joint_type}", "revolute", AXES[JOINT_AXES[joint_type]],
-                           origins[joint_type], mass, com, inertia, limits=actuator_range))
-        parent = name
-    return bodies + sole_bodies(leg, parent, sole_geometry(parameters))
-
-
 def sole_point(sole: dict, point: str) -> tuple[float, float, float]:
     x, y, z = sole["centre"]
     if point == "centre":
@@ -378,33 +267,20 @@ def sole_point(sole: dict, point: str) -> tuple[float, float, float]:
     return (x, y, z)
 
 
-def _exo_segment(parameters: dict, segment: str, leg: str, length: float | None):
-    """(mass, com, inertia) of an exoskeleton segment in its body frame, mirrored for the right leg."""
-    spec = parameters["segments"][segment]
-    outward = -1.0 if leg == "right" else 1.0
-    com = np.array([spec["com"]["forward"], outward * spec["com"]["outward"], spec["com"]["up"]], dtype=float)
-    if "com_fraction" in spec:
-        com[2] -= spec["com_fraction"] * length
-    return float(spec["mass"]), com, np.diag(np.asarray(spec["inertia"], dtype=float))
+def standing_posture(model: FlatFootModel, *, hip_abduction: float = 0.04) -> np.ndarray:
+    """The yaml's sagittal posture plus a symmetric hip abduction, the lowest sole corner at z = 0.
 
-
-def _human_part(human_parts: dict, segment: str):
-    for part in human_parts.values():
-        if part.attached_to == segment:
-            return part.mass, part.com, part.inertia
-    return None
-
-
-def _combine(first, second):
-    """Two rigid bodies in one frame -> mass, COM, inertia about the combined COM (parallel axes)."""
-    parts = [part for part in (first, second) if part is not None]
-    mass = sum(part[0] for part in parts)
-    com = sum(part[0] * np.asarray(part[1]) for part in parts) / mass
-    inertia = np.zeros((3, 3))
-    for part_mass, part_com, part_inertia in parts:
-        offset = np.asarray(part_com) - com
-        inertia += part_inertia + part_mass * (offset @ offset * np.eye(3) - np.outer(offset, offset))
-    return float(mass), tuple(float(value) for value in com), tuple(tuple(float(v) for v in row) for row in inertia)
+    The ankle's frontal joint undoes the abduction; with the hip flexed the sole normal is then
+    vertical to within 1e-4 rad (corners within 0.1 mm of the floor) and the foot toes in by
+    2.5e-3 rad, which the sole contact absorbs.
+    """
+    q = model.standing_configuration()
+    index = {name: i for i, name in enumerate(model.coordinates)}
+    # right leg: abduction is negative about +x (see atalante.yaml); left leg: positive.
+    for leg, sign in (("right", -1.0), ("left", 1.0)):
+        q[index[f"{leg}_hip_frontal"]] = sign * hip_abduction
+        q[index[f"{leg}_ankle_frontal"]] = -sign * hip_abduction      # keeps the sole parallel to the floor
+    return model.place_on_ground(q)
 
 
 def read_only(array: np.ndarray) -> np.ndarray:
@@ -415,7 +291,7 @@ def read_only(array: np.ndarray) -> np.ndarray:
 
 # ====================================================================== URDF
 def _urdf(model: FlatFootModel) -> str:
-    lines = ['<?xml version="1.0"?>', '<robot name="atalante">', *urdf_visuals.materials()]
+    lines = ['<?xml version="1.0"?>', f'<robot name="{model.name}">', *urdf_visuals.materials()]
     visuals = _urdf_visuals(model)
     for body in model.bodies:
         lines.append(f'  <link name="{body.name}">{_urdf_inertial(body)}{visuals.get(body.name, "")}</link>')

@@ -1,8 +1,8 @@
-"""A flat-foot biped of a robot file (:mod:`hzd_core.models.flat_foot_robot_file`) as the 3D model every part reads.
+"""A flat-foot biped of a robot file (:mod:`hzd_core.flat_foot.robot_file`) as the 3D model every part reads.
 
-Its derived parameter file holds the body tree :mod:`hzd_core.models.flat_foot_urdf` measured on the URDF, the
+Its derived parameter file holds the body tree :mod:`hzd_core.flat_foot.urdf` measured on the URDF, the
 actuators, the sole, the NLP's bounds and the controller's gains; :func:`flat_foot_model` builds the same
-:class:`~hzd_core.models.atalante.FlatFootModel` the packaged exoskeleton is (its CasADi dynamics, its MuJoCo
+:class:`~hzd_core.atalante.model.FlatFootModel` the packaged exoskeleton is (its CasADi dynamics, its MuJoCo
 simulation, the gait NLP and the controller read nothing else). The other functions are what the registry's
 descriptor of such a robot names.
 """
@@ -16,7 +16,7 @@ from types import MappingProxyType
 import yaml
 
 from hzd_core import robots
-from hzd_core.models.atalante import (
+from hzd_core.flat_foot.model import (
     AXES,
     Actuator,
     Body,

@@ -7,7 +7,7 @@ is a far better start: :func:`warm_start` picks the nearest entry and the solve 
 primal point and its multipliers (IPOPT's warm start). The solve is the same NLP with the same
 convergence tests, so what comes back is checked exactly as a cold solve's result is; when no entry
 fits (another number of nodes, other step targets, another NLP layout, no file) or the warm solve
-does not converge, :func:`hzd_core.trajopt.atalante_planning.plan_atalante` goes the cold way.
+does not converge, :func:`hzd_core.atalante.planning.plan_atalante` goes the cold way.
 
 Distance to an entry (only entries of the same NLP kind -- torque-only or full -- of the same
 layout, node count and step targets, and of the same wearer kind -- empty exoskeleton or wearer --
@@ -28,7 +28,7 @@ weights asked for is taken.
 The file format and its checks: :mod:`hzd_core.trajopt.gait_library` (shared with AMBER's library).
 
 ``$HZD_ATALANTE_LIBRARY``: another library file, or ``off``. Build (or rebuild after a change of the
-NLP) with ``python -m hzd_core.trajopt.atalante_library build`` (see :func:`build_library`).
+NLP) with ``python -m hzd_core.atalante.library build`` (see :func:`build_library`).
 """
 
 from __future__ import annotations
@@ -43,18 +43,12 @@ from pathlib import Path
 import numpy as np
 
 from hzd_core.trajopt import gait_library as shared
-from hzd_core.trajopt.gait_library import (  # noqa: F401 -- re-exported: this module's API since the first library
-    KINDS,
-    MIN_RATIO,
-    WEIGHT_DECADES,
+from hzd_core.trajopt.gait_library import (
     GaitLibrary,
-    LibraryEntry,
-    LibraryError,
     WarmStart,
     problem_kind,
     same_targets,
     signature,
-    wearer_coordinates,
     weight_coordinate,
 )
 
@@ -115,8 +109,9 @@ def build_library(out, *, subjects=None, weights=DEFAULT_WEIGHTS, time_limit: fl
     Every entry passed the planner's checks (IPOPT converged, every constraint and the independent
     periodicity and saltation checks within CHECK_TOLERANCE).
     """
+    from hzd_core.atalante.problem import atalante_gait_problem
+    from hzd_core.flat_foot import gait as nlp
     from hzd_core.human import HumanSubject
-    from hzd_core.trajopt import flat_foot_gait as nlp
 
     subjects = grid_subjects() if subjects is None else subjects
     library = GaitLibrary({}, [], {"command": " ".join(sys.argv), "time": time.strftime("%Y-%m-%d %H:%M:%S")},
@@ -126,7 +121,7 @@ def build_library(out, *, subjects=None, weights=DEFAULT_WEIGHTS, time_limit: fl
     for subject in subjects:
         human = HumanSubject.from_mapping(subject)
         for w1, w2 in weights:
-            problem = nlp.atalante_gait_problem(human, num_intervals=num_intervals or nlp.DEFAULT_INTERVALS,
+            problem = atalante_gait_problem(human, num_intervals=num_intervals or nlp.DEFAULT_INTERVALS,
                                                 with_saltation=w2 > 0)
             kind = problem_kind(problem)
             library.signatures[kind] = signature(problem)
@@ -160,7 +155,7 @@ def build_library(out, *, subjects=None, weights=DEFAULT_WEIGHTS, time_limit: fl
                 print(f"{label}: {solution.iterations} it, {solution.wall_time:.1f} s, objective "
                       f"{solution.objective:.10g}, {source}; {time.perf_counter() - start:.0f} s so far", flush=True)
             library.save(out)             # a partial library survives an interrupted build
-        nlp.atalante_gait_problem.cache_clear()          # one wearer's NLPs at a time in memory
+        atalante_gait_problem.cache_clear()          # one wearer's NLPs at a time in memory
     library.built["seconds"] = round(time.perf_counter() - start, 1)
     library.save(out)
     return library

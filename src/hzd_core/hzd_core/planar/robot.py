@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from hzd_core.models.amber import amber_urdf, load_parameters
+from hzd_core.planar.model import amber_urdf, load_parameters
 
 
 def description(gait, model_file=None) -> str:

@@ -20,8 +20,8 @@ from hzd_core.plan_result import (
     is_number,
     request_targets,
 )
+from hzd_core.planar.metrics import DEFAULT_NUM_NODES, INDEPENDENT_CHECKS, gait_metrics
 from hzd_core.robots import DEFAULT_ROBOT
-from hzd_core.trajopt.planar_metrics import DEFAULT_NUM_NODES, INDEPENDENT_CHECKS, gait_metrics
 from hzd_core.trajopt.planner_steps import orbit_gait, solve_request
 
 MAX_STEP_LENGTH = 0.8          # m: the leg's reach
@@ -31,7 +31,7 @@ log = logging.getLogger(__name__)
 
 def request_problems(request) -> list[str]:
     """What is wrong with a planar-biped request: targets within the model file's bounds, no wearer."""
-    from hzd_core.models.amber import planar_model
+    from hzd_core.planar.model import planar_model
 
     bounds = planar_model(request.robot).bounds
     v_low, v_high = bounds["hip_forward_velocity"]
@@ -69,11 +69,11 @@ def plan(request, progress=None) -> PlanResult:
     """Solve the planar gait NLP for a validated request; a PlanResult (a gait only when every check passes).
 
     Without an ``initial_guess`` the solve starts from the shipped gait library's entries on either side of
-    the request's weighting (:mod:`hzd_core.trajopt.amber_library`); where none fits, or no start gives a
+    the request's weighting (:mod:`hzd_core.planar.library`); where none fits, or no start gives a
     gait that passes the checks, by the continuation from the torque-only gait.
     """
-    from hzd_core.models.amber import planar_model
-    from hzd_core.trajopt.planar_gait import gait_problem
+    from hzd_core.planar.gait import gait_problem
+    from hzd_core.planar.model import planar_model
 
     start = time.perf_counter()
     problem = gait_problem(planar_model(request.robot),
@@ -88,7 +88,7 @@ def plan(request, progress=None) -> PlanResult:
 
 
 def _robot_file(params: dict) -> dict:
-    """The robot file and URDF a model derived from them was planned on, by content (hzd_core.models.robot_file);
+    """The robot file and URDF a model derived from them was planned on, by content (hzd_core.planar.robot_file);
     nothing for a packaged parameter file."""
     source = params.get("robot_file")
     return {"robot_file": {key: source[key] for key in ("file", "sha256", "urdf", "urdf_sha256")}} if source else {}
@@ -96,11 +96,11 @@ def _robot_file(params: dict) -> dict:
 
 def solve_from_library(problem, time_limit: float, solve: dict):
     """(solution, where it started): the best checked gait from the library's starts
-    (:func:`hzd_core.trajopt.amber_library.starts`), else the continuation from the torque-only gait."""
-    from hzd_core.trajopt import amber_library
+    (:func:`hzd_core.planar.library.starts`), else the continuation from the torque-only gait."""
+    from hzd_core.planar import library as planar_library
 
     targets = {key: solve[key] for key in ("step_duration", "step_length", "speed")}
-    starts, source = amber_library.starts(problem, solve["w1"], solve["w2"], targets)
+    starts, source = planar_library.starts(problem, solve["w1"], solve["w2"], targets)
     runs = _solve_from_starts(problem, starts, time_limit, solve)
     if runs.best is not None:
         return runs.totalled(runs.best), source if len(starts) == 1 else f"{source}; kept the gait from {runs.kept}"
@@ -175,15 +175,15 @@ class _Runs:
 def warm_up(robot: str = DEFAULT_ROBOT) -> str:
     """Load (or build) the default NLP, read the gait library, and solve the first continuation stage (the
     torque-only gait from the reference guess, which requests with step targets start from)."""
-    from hzd_core.models.amber import planar_model
-    from hzd_core.trajopt import amber_library
+    from hzd_core.planar import library as planar_library
+    from hzd_core.planar.gait import gait_problem
+    from hzd_core.planar.model import planar_model
     from hzd_core.trajopt.gait_library import LibraryError
-    from hzd_core.trajopt.planar_gait import gait_problem
 
     problem = gait_problem(planar_model(robot), num_intervals=(DEFAULT_NUM_NODES - 1) // 2)
     status = problem.warm_up()
     try:
-        library = f"gait library of {len(amber_library.load_library(robot).entries)} gaits"
+        library = f"gait library of {len(planar_library.load_library(robot).entries)} gaits"
     except LibraryError as error:
         library = f"no gait library ({error})"
     return f"{robots.robot(robot).label} NLP cache {problem.cache_status}, {library}, torque-only stage {status}"

@@ -1,51 +1,17 @@
-"""``plan_gait`` for the exoskeleton: request checks and the solve -> checked Gait path (see hzd_core.planning).
-
-    PlanRequest(robot="atalante", w1=1e-6, w2=1e6, subject={"height": 1.75, "mass": 70.0})
-
-``subject`` is the wearer: ``height`` (m) and ``mass`` (kg), optionally ``thigh_length`` and
-``shank_length`` (m; default Winter's proportions of the height); None is the empty exoskeleton.
-The same success rule as AMBER's: IPOPT converged AND every constraint/bound and the independent
-periodicity (and, when the surrogate is in the NLP, saltation-consistency) checks pass.
-"""
+"""The steps of every flat-foot biped's planner (the exoskeleton's, a robot file's): a request's targets against
+the NLP's bounds, the solve from a gait library's nearest entry or cold, and the checked result."""
 
 from __future__ import annotations
 
 import logging
-import time
 
 import numpy as np
 
+from hzd_core.flat_foot import gait as nlp
 from hzd_core.plan_result import PlanResult, checked_result, guess_from_nodes, request_targets
-from hzd_core.trajopt import atalante_library
-from hzd_core.trajopt import flat_foot_gait as nlp
 from hzd_core.trajopt.planner_steps import solve_request
 
-DEFAULT_NUM_NODES = 2 * nlp.DEFAULT_INTERVALS + 1
-SUBJECT_KEYS = ("height", "mass", "thigh_length", "shank_length")
-
 log = logging.getLogger(__name__)
-
-
-def subject_from_request(subject: dict | None):
-    """The HumanSubject of a request's ``subject`` dict (ValueError naming what is wrong), checked against
-    the exoskeleton's adjustment range."""
-    from hzd_core.human import HumanSubject
-    from hzd_core.models.atalante import build_model
-
-    human = HumanSubject.from_mapping(subject)
-    if human is not None:
-        build_model(human)      # the exoskeleton's adjustment range refuses out-of-range segment lengths
-    return human
-
-
-def request_problems(request) -> list[str]:
-    """What is wrong with an Atalante request (targets within the slow-walking ranges, subject)."""
-    problems = target_problems(request, nlp.EXOSKELETON_BOUNDS, "Atalante slow walking")
-    try:
-        subject_from_request(request.subject)
-    except ValueError as error:
-        problems.append(str(error))
-    return problems
 
 
 def target_problems(request, bounds: dict, label: str) -> list[str]:
@@ -67,22 +33,6 @@ def target_problems(request, bounds: dict, label: str) -> list[str]:
     return problems
 
 
-def plan_atalante(request, progress=None) -> PlanResult:
-    """Solve the 3D NLP for a validated request; a PlanResult (gait only when every check passes).
-
-    Without an ``initial_guess`` the solve starts from the nearest entry of the shipped gait library
-    (:mod:`hzd_core.trajopt.atalante_library`); when none fits, the file is missing or damaged (logged), or
-    that solve does not give a gait that passes the checks, it is solved cold (torque-only gait first).
-    """
-    start = time.perf_counter()
-    subject = subject_from_request(request.subject)
-    num_intervals = ((request.num_nodes or DEFAULT_NUM_NODES) - 1) // 2
-    problem = nlp.atalante_gait_problem(subject, num_intervals=num_intervals, with_saltation=request.w2 > 0)
-    return plan_on(problem, request, progress, start, lambda solve: solve_from_library(
-        problem, request.time_limit, solve,
-        lambda w1, w2, targets: atalante_library.warm_start(problem, subject, w1, w2, targets)))
-
-
 def plan_on(problem, request, progress, start: float, solve_without_guess, metrics_extra=None) -> PlanResult:
     """The request solved on ``problem`` (from its ``initial_guess``, else ``solve_without_guess(solve
     arguments) -> (solution, where it started)``), measured and checked: a PlanResult."""
@@ -95,7 +45,7 @@ def plan_on(problem, request, progress, start: float, solve_without_guess, metri
         times["wall_time"])
 
 
-def solve_from_library(problem, time_limit: float, solve: dict, find_start, robot_label: str = "Atalante"):
+def solve_from_library(problem, time_limit: float, solve: dict, find_start, robot_label: str):
     """(solution, where it started): from ``find_start(w1, w2, targets) -> (WarmStart or None, where or why
     not)``, a library's nearest entry, else (none fits, or that solve fails a check) cold from the torque-only
     gait."""
@@ -114,14 +64,6 @@ def solve_from_library(problem, time_limit: float, solve: dict, find_start, robo
     solution = problem.solve(time_limit=max(time_limit - warm_wall, 1e-3), **solve)
     solution.wall_time += warm_wall
     return solution, f"torque-only gait (cold; the {source} failed: {failures[0]})"
-
-
-plan = plan_atalante        # the registry's name (hzd_core.planning.PLANNERS)
-
-
-def warm_up(robot: str = "atalante") -> str:
-    """Nothing: the exoskeleton's NLP depends on the wearer, which only a request names."""
-    return "nothing to warm up"
 
 
 def guess_from_gait(problem, gait) -> np.ndarray:

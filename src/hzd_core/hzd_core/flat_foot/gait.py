@@ -1,10 +1,10 @@
-"""The 3D gait NLP for the Atalante exoskeleton (partial HZD, paper Sec. IV-B), cost w1 ||U||^2 + w2 ||S_e||_2^2.
+"""The 3D gait NLP of a flat-foot biped (partial HZD, paper Sec. IV-B), cost w1 ||U||^2 + w2 ||S_e||_2^2.
 
 One domain: the right sole flat on the ground (6 holonomic constraints), the left leg swinging,
 then a flat-foot plastic impact of the left sole and the mirror relabelling R (swap the legs,
 negate the lateral coordinates), so a periodic orbit is a two-step gait with mirrored legs.
 
-Transcription: as AMBER's (:mod:`hzd_core.trajopt.planar_gait`), Hermite-Simpson in separated form
+Transcription: as AMBER's (:mod:`hzd_core.planar.gait`), Hermite-Simpson in separated form
 with ``N`` intervals (``2N + 1`` nodes), decision variables ``q, dq, ddq`` (18 each), ``u`` (12)
 and the stance wrench ``lambda`` (force and moment at the sole centre, world axes) at every node,
 the step time ``T`` and ``alpha`` (12 x 8, degree 7). At every node
@@ -32,8 +32,8 @@ Saltation: ``J_Delta`` uses the exact impact Jacobian ``X = d(dq+, Lambda)/dx-``
 ``(dq, ddq)`` at the last / first node. ``S_e`` is a function of the 96 variables it depends on (the
 last node's ``q, dq, ddq``, the first node's ``dq, ddq``, the impulse) with ``X`` solved inside it, and
 the Schatten-2p surrogate of ``sigma_max^2`` is minimised; its exact Hessian (dense over those 96) is
-evaluated numerically by :class:`hzd_core.trajopt.atalante_surrogate.SaltationSurrogateHessian` with
-:class:`~hzd_core.trajopt.atalante_surrogate.ImplicitSaltation`. Lifted as 864
+evaluated numerically by :class:`hzd_core.flat_foot.surrogate.SaltationSurrogateHessian` with
+:class:`~hzd_core.flat_foot.surrogate.ImplicitSaltation`. Lifted as 864
 variables with 864 constraints (as AMBER's is), ``X`` made ``S_e`` depend on ~740 variables, MUMPS
 factorised a dense front of ~1140 rows twice an iteration (0.17 s) and a paper-weight gait took 30-44 s;
 solved inside, the factorisations take 25 ms an iteration, a paper-weight process 6-16 s from the gait
@@ -48,7 +48,7 @@ are the surrogate's derivatives (the impact's residual Jacobian differentiated t
 the mass matrix). Not cached on disk: the model, so every Function, depends on the wearer.
 
 Solving: IPOPT, exact Hessian, MUMPS; from the nearest gait of the shipped library
-(:mod:`hzd_core.trajopt.atalante_library`), else a continuation: the torque-only gait (1, 0) from a
+(:mod:`hzd_core.atalante.library`), else a continuation: the torque-only gait (1, 0) from a
 kinematic stepping guess, then, for weightings with w2 / w1 above BALANCED_RATIO, the balanced (1, 1e-3)
 gait, then the requested weights, each warm-started from the stage before.
 """
@@ -65,14 +65,13 @@ import casadi as ca
 import numpy as np
 
 from hzd_core.bezier import bezier_derivatives
+from hzd_core.flat_foot.model import FlatFootModel, standing_posture
+from hzd_core.flat_foot.surrogate import ImplicitSaltation, SaltationSurrogateHessian, schatten_value
+from hzd_core.flat_foot.symbolic import AtalanteSymbolic
 from hzd_core.impact import Guard, ImpactEvent, PlasticImpact, ResetMap, lifted_saltation_top
-from hzd_core.models.atalante import FlatFootModel, build_model
-from hzd_core.models.atalante_gaits import standing_posture
-from hzd_core.models.atalante_symbolic import AtalanteSymbolic
 from hzd_core.plan_result import OUTPUT_CONSTRAINTS, common_metrics
 from hzd_core.saltation import SaltationTerms, largest_singular_value, schatten_norm
 from hzd_core.trajopt.assembly import NOT_A_CONSTRAINT, ConstraintRows, PieceAssembly, add_collocation_intervals, split
-from hzd_core.trajopt.atalante_surrogate import ImplicitSaltation, SaltationSurrogateHessian, schatten_value
 from hzd_core.trajopt.layout import VariableLayout
 from hzd_core.trajopt.planner_steps import orbit_gait
 from hzd_core.trajopt.solve import GaitNlp, GaitSolution, IterationReporter, gait_solution, run_ipopt
@@ -107,7 +106,7 @@ BALANCED_RATIO = 1e-3                 # w2 / w1 of the balanced gait, the cold p
 # (the exoskeleton's shipped gaits: up to 5.8e-2 rad at 11 nodes); "position", y = 0 at every node (dy = ddy = 0
 # at the first), so the Bezier outputs the controller tracks pass through every node of the verified orbit
 # The exoskeleton's bounds by name; a robot file's robot gives its own (its parameter file's
-# ``optimization_bounds``, hzd_core.models.flat_foot_robot_file.default_bounds)
+# ``optimization_bounds``, hzd_core.flat_foot.robot_file.default_bounds)
 EXOSKELETON_BOUNDS = {
     "step_time": STEP_TIME_RANGE, "speed": SPEED_RANGE, "step_length": STEP_LENGTH_RANGE,
     "default_step_length": DEFAULT_STEP_LENGTH, "default_step_duration": DEFAULT_STEP_DURATION,
@@ -785,24 +784,6 @@ def flat_foot_gait_metrics(problem: FlatFootGaitProblem, solution: GaitSolution)
         min_normal_force=float(solution.contact_force[2].min()),
         stance_sole_drift=float(np.abs(stance - stance[0]).max()))
     return metrics
-
-
-@lru_cache(maxsize=8)
-def atalante_gait_problem(subject=None, *, num_intervals: int = DEFAULT_INTERVALS, schatten_p: int = SCHATTEN_P,
-                          with_saltation: bool = True) -> FlatFootGaitProblem:
-    """The gait NLP for the exoskeleton with ``subject`` (a HumanSubject; None: empty), built once per process.
-
-    ``with_saltation=False``: the torque-only NLP (seconds to build; enough for w2 = 0). The full NLP
-    shares the cached torque-only one for its first continuation stage (built when first needed).
-    """
-    model = build_model(subject)
-    if not with_saltation:
-        return FlatFootGaitProblem(model, num_intervals=num_intervals, schatten_p=schatten_p, with_saltation=False)
-    # the torque-only NLP is built on first use (the cold continuation's first stage), not for a warm start
-    return FlatFootGaitProblem(model, num_intervals=num_intervals, schatten_p=schatten_p,
-                               torque_factory=lambda: atalante_gait_problem(subject, num_intervals=num_intervals,
-                                                                            schatten_p=schatten_p,
-                                                                            with_saltation=False))
 
 
 def solution_to_gait(problem: FlatFootGaitProblem, solution: GaitSolution, *, weights: dict,
