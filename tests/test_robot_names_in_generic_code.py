@@ -18,12 +18,9 @@ GENERIC_PACKAGES = ("hzd_core/hzd_core", "hzd_controller/hzd_controller", "hzd_p
 # A robot's own modules and the registry: naming the robot is their job.
 ROBOT_HOMES = {
     "hzd_core/hzd_core/robots.py": "the registry (the default robot of a request that names none)",
-    "hzd_core/hzd_core/models/*": "the robots' parameter files, model builders and descriptors",
-    "hzd_core/hzd_core/trajopt/amber_*": "AMBER-3M's gait library",
-    "hzd_core/hzd_core/trajopt/atalante_*": "Atalante's planner (its wearer) and gait library",
-    "hzd_core/hzd_core/sim/planar_mujoco.py": "the planar bipeds' MuJoCo simulator (AMBER-3M by default)",
-    "hzd_core/hzd_core/evaluation/atalante_study.py": "the exoskeleton study of the paper",
-    "hzd_core/hzd_core/amber3m/synthetic.py": "an AMBER-3M gait by construction (AMBER's step, lengths, joints)",
+    "hzd_core/hzd_core/models/*": "the packaged robots' parameter files and descriptors",
+    "hzd_core/hzd_core/amber3m/*": "AMBER-3M's own modules (its descriptor's settings, a synthetic AMBER-3M gait)",
+    "hzd_core/hzd_core/atalante/*": "the exoskeleton's own modules (its model, planner, libraries, study)",
 }
 
 # Generic modules that still name a robot: each is work left, not a licence.
@@ -67,4 +64,5 @@ def test_the_scan_sees_a_robot_name_and_ignores_prose(tmp_path):
     sample = tmp_path / "sample.py"
     sample.write_text('"""Walks amber3m gaits."""\nif gait.robot == "atalante":\n    label = f"{gait.robot}"\n')
     assert robot_literals(sample, {"amber3m", "atalante"}) == ["2: 'atalante'"]
-    assert is_home("hzd_core/hzd_core/models/atalante.py") and not is_home("hzd_core/hzd_core/evaluation/gap.py")
+    assert is_home("hzd_core/hzd_core/atalante/model.py") and not is_home("hzd_core/hzd_core/evaluation/gap.py")
+    assert not is_home("hzd_core/hzd_core/flat_foot/gait.py") and not is_home("hzd_core/hzd_core/planar/model.py")

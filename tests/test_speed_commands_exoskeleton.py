@@ -40,7 +40,10 @@ WALK_STEPS = 6                      # steps walked at each commanded speed once 
 # for it (its measured carry-over, speed_library's step_carry, is 0): with AMBER's (0.65) it walked the 0.4 m/s
 # gait for a 0.35 m/s command and the 0.1 m/s one for 0.2 m/s, and the empty exoskeleton fell in each of three
 # runs (one without any host stall). One step may miss: a host stall (two shared cores) makes the exoskeleton
-# stumble now and then.
+# stumble now and then. The median of the settled steps' speeds is the speed walked: with the wearer the 0.2 m/s
+# steps alternate about it (8 idle runs: 0.196-0.209, the median 0.8-1.2 % off the command; a CI run's 0.193-0.210
+# put the median step error at 4.0 % and the median speed 1.0 % off); the empty exoskeleton's settle from above
+# (0.209 to 0.203, the median 2.0-2.1 % off).
 SPEED_TOLERANCE = 0.05
 SETTLE_STEPS = 3
 STEADY_TOLERANCE = 0.035

@@ -136,7 +136,7 @@ def test_either_side_picks_the_neighbours_in_the_weighting(problem):
     assert sides(1e-3, 1.0) == [(1.0, 1.0)]
     assert "no entry" in sides(1.0, 0.5, dict(DEFAULTS, step_duration=0.5))
     shelf.signatures["full"] = dict(shelf.signatures["full"], num_nodes=99)
-    assert "another NLP layout" in sides(1.0, 0.5) and "amber_library build" in sides(1.0, 0.5)
+    assert "another NLP layout" in sides(1.0, 0.5) and "planar.library build" in sides(1.0, 0.5)
 
 
 def test_a_torque_only_request_starts_from_the_torque_only_entry(monkeypatch):

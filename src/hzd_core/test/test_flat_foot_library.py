@@ -74,7 +74,7 @@ def test_without_a_library_the_request_is_solved_cold_and_says_how_to_build_one(
         gait = _plan(1.0, 0.0)
     point = gait.metrics["initial_point"]
     assert point.startswith(COLD) and "no gait library of strider yet" in point, point
-    assert f"flat_foot_library build --robot-file {biped}" in point
+    assert f"flat_foot.library build --robot-file {biped}" in point
     # the usual case of a robot file: said, not warned about
     assert [record.levelno for record in caplog.records if record.name == library.__name__] == [logging.INFO]
 
@@ -174,7 +174,7 @@ def test_a_library_built_before_the_robot_file_was_edited_is_refused(biped, buil
             gait = _plan(1.0, 0.0)
         point = gait.metrics["initial_point"]
         assert point.startswith(COLD) and "was built on another model of strider" in point, point
-        assert "flat_foot_library build --robot-file" in point
+        assert "flat_foot.library build --robot-file" in point
         assert [record.levelno for record in caplog.records if record.name == library.__name__] == [logging.WARNING]
     finally:
         _reload(biped, original)

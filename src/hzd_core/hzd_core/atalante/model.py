@@ -30,10 +30,10 @@ from hzd_core.flat_foot.model import (
     sole_bodies,
     sole_geometry,
 )
-from hzd_core.models import MODEL_FILES
+from hzd_core.models import MODEL_FILES, MODELS_DIR
 
 MODEL_FILE = MODEL_FILES["atalante"]
-URDF_FILE = Path(__file__).with_name("atalante.urdf")      # the empty exoskeleton: build_model().urdf
+URDF_FILE = MODELS_DIR / "atalante.urdf"      # the empty exoskeleton: build_model().urdf
 JOINT_CHILD = {"hip_sagittal": "hip_sagittal_link", "hip_frontal": "hip_frontal_link", "hip_transverse": "thigh",
                "knee": "shank", "ankle_sagittal": "ankle_link", "ankle_frontal": "foot"}
 

@@ -39,6 +39,7 @@ from hzd_core.flat_foot.urdf import (
     read_flat_foot_urdf,
 )
 from hzd_core.flat_foot.urdf_check import floating_model, verify_flat_foot_gait
+from hzd_core.models.packaged import ATALANTE
 from hzd_core.models.robot_file_common import (
     Keys,
     LoadedRobot,
@@ -69,7 +70,7 @@ DEFAULT_FRICTION = 0.8
 DEFAULT_SOLE_THICKNESS = 0.02
 # Every flat-foot robot file's robot runs on the exoskeleton's motor-driver protocol (12 current-commanded drives and
 # a state estimate of the base): the one flat-foot bridge of the stack, built from the drives' numbers below.
-HARDWARE, PROTOCOL = "atalante_udp", "atalante"
+HARDWARE, PROTOCOL = ATALANTE.hardware, ATALANTE.protocol
 PER_JOINT_DRIVE_KEYS = ("joint_torque_per_amp", "max_current")          # a number, or URDF joint -> number
 DRIVE_KEYS = (*PER_JOINT_DRIVE_KEYS, "encoder_counts_per_rev", "current_rate_limit")
 TRANSMISSION_KEYS = ("gear_ratio", "rotor_inertia", *DRIVE_KEYS)

@@ -57,6 +57,7 @@ only the second.
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import threading
 from functools import lru_cache
@@ -84,11 +85,11 @@ IPOPT_TOLERANCE = 1e-8       # overall NLP error; constraints are held to 1e-9 (
 # The NLP's CasADi Functions are cached on disk by the content of the model file and of the code that
 # builds them (these modules), so an edit of either is a new entry; bump the version for anything else.
 FORMULATION_VERSION = 1
-_HERE = Path(__file__).resolve().parent
-_FORMULATION_SOURCES = (Path(__file__).resolve(), _HERE / "assembly.py", _HERE / "layout.py", _HERE / "schatten.py",
-                        _HERE.parent / "hybrid.py", _HERE.parent / "impact.py", _HERE.parent / "saltation.py",
-                        _HERE.parent / "bezier.py", _HERE.parent / "dynamics.py",
-                        _HERE.parent / "models" / "amber.py")
+_FORMULATION_MODULES = ("hzd_core.trajopt.assembly", "hzd_core.trajopt.layout", "hzd_core.trajopt.schatten",
+                        "hzd_core.hybrid", "hzd_core.impact", "hzd_core.saltation", "hzd_core.bezier",
+                        "hzd_core.dynamics", "hzd_core.planar.model")
+_FORMULATION_SOURCES = (Path(__file__).resolve(), *(Path(importlib.util.find_spec(name).origin).resolve()
+                                                     for name in _FORMULATION_MODULES))
 MAX_KEPT_STAGES = 8          # torque-only continuation stages kept per problem (one per distinct targets)
 FUNCTION_NAMES = ("nlp", "jac_g", "grad_f", "hess_lag", "torque_cost", "surrogate", "constraints", "lifted_values")
 

@@ -36,7 +36,7 @@ URDF_FILE = MODELS_DIR / f"{DEFAULT_ROBOT}.urdf"
 
 def urdf_file_for(robot: str) -> Path:
     """The committed URDF beside a planar biped's parameter file (``<robot>.urdf``)."""
-    return Path(__file__).resolve().parent / f"{robot}.urdf"
+    return MODELS_DIR / f"{robot}.urdf"
 
 
 def load_parameters(path=MODEL_FILE) -> dict:
