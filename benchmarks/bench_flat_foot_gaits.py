@@ -29,6 +29,7 @@ from machine import describe_machine  # noqa: E402 (benchmarks/machine.py, next 
 from hzd_core.evaluation.closed_loop import evaluate_gait  # noqa: E402
 from hzd_core.flat_foot.robot_file import verify_gait  # noqa: E402
 from hzd_core.models.robot_files import load_robot_file  # noqa: E402
+from hzd_core.plan_result import OUTPUT_CONSTRAINTS  # noqa: E402
 from hzd_core.planning import PlanRequest, plan_gait  # noqa: E402
 
 TALOS = ROOT / "src" / "hzd_core" / "hzd_core" / "models" / "published" / "talos_legs.robot.yaml"
@@ -72,7 +73,7 @@ def main(argv=None) -> int:
     parser.add_argument("--robot-file", type=Path, default=TALOS)
     parser.add_argument("--weights", type=weights, nargs="+", default=[(1.0, 0.0), (1.0, 1e-2)])
     parser.add_argument("--nodes", type=int, nargs="+", default=[11, 21])
-    parser.add_argument("--output-constraint", choices=("dynamics", "position"),
+    parser.add_argument("--output-constraint", choices=OUTPUT_CONSTRAINTS,
                         help="override the robot file's optimization_bounds.output_constraint")
     parser.add_argument("--steps", type=int, default=20)
     parser.add_argument("--json", type=Path)

@@ -38,6 +38,20 @@ def cpu_ticks_of_children(pid: int) -> int:
     return total
 
 
+def children_go_quiet(pid: int, timeout: float, window: float = 1.0, ticks: int = 5) -> bool:
+    """Whether, within ``timeout``, the planner's child processes use at most ``ticks`` CPU ticks (10 ms each) in
+    one ``window``: a cancelled solve left running burns a core (100 ticks a second) in every window, while the
+    spare solver process the planner starts in its place goes quiet once it has imported, however slow the
+    machine."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        before = cpu_ticks_of_children(pid)
+        time.sleep(window)
+        if cpu_ticks_of_children(pid) - before <= ticks:
+            return True
+    return False
+
+
 def spin_until(node, predicate, timeout: float) -> bool:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline and not predicate():
@@ -66,10 +80,7 @@ def test_an_atalante_goal_is_cancelled_then_an_amber_goal_succeeds(processes, tm
         outcome = handle.get_result_async()
         assert spin_until(node, outcome.done, 10)
         assert outcome.result().status == GoalStatus.STATUS_CANCELED, outcome.result()
-        time.sleep(1.0)
-        before = cpu_ticks_of_children(planner.popen.pid)
-        time.sleep(1.0)
-        assert cpu_ticks_of_children(planner.popen.pid) - before <= 5, "a solver process still uses the CPU"
+        assert children_go_quiet(planner.popen.pid, timeout=30.0), "a solver process still uses the CPU"
 
         amber = client.send_goal_async(PlanGait.Goal(robot="amber3m", w1=1.0, w2=1.0, time_limit=120.0))
         assert spin_until(node, amber.done, 30) and amber.result().accepted

@@ -27,7 +27,8 @@ SAMPLES = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
 GAIT = REPO / "docs" / "results" / "gaits" / "amber3m_w1_1_w2_1.yaml"      # walks 0.377 m/s
 # The demo's 50 ms limit tripped in 3 of 8 runs here with the machine's two cores shared (load 5): stalls of
 # 51-105 ms, before and during the flood alike. These tests measure speed commands, not the host's timing
-# (as test_two_robots), so they allow 100 ms.
+# (as test_two_robots), so they allow 100 ms, the most the controller takes (a full run here once saw a state
+# 101 ms old).
 STALE_TIMEOUT = "0.1"
 EXACT_SPEED = 0.57                  # m/s: between the library's 0.55 and 0.6 m/s entries
 PROFILE = (0.45, 0.6, 0.45)         # m/s; 0.6 - 0.45 is more than one step's change: two steps to reach it
@@ -97,6 +98,10 @@ def test_bad_speed_commands_are_refused_or_clamped_counted_and_the_reference_sta
     flood.start()
     rig.walk_to(rig.steps + 4)
     flood.stop()
+    # the step length goes on another topic, which the node may take before the flood's last speeds: wait until
+    # they are in (the node's count of cmd_vel messages stands still over three diagnostics)
+    stopped = len(rig.records)
+    rig.spin_until(lambda: _count_settled(rig.records[stopped:]), what="the flood's last commands taken")
     rig.spin_until(lambda: steps.get_subscription_count() > 0, what="cmd_step_length matched")
     library = speed_library.load_speed_gaits("amber3m")
     step_0_55 = next(gait.metrics["step_length"] for gait in library if gait.targets["speed"] == 0.55)
@@ -150,6 +155,12 @@ def test_a_speed_between_entries_walks_the_planners_exact_gait_once_it_arrives(p
     assert values["speed_exact_sent"] == "1" and values["speed_exact_refused"] == "0", values
     assert values["speed_exact_failed"] == "0" and values["speed_exact_unreachable"] == "0", values
     print(f"exact {EXACT_SPEED} m/s gait adopted {values['speed_exact_last_s']} s after the command")
+
+
+def _count_settled(records, repeats: int = 3) -> bool:
+    """Whether the last ``repeats`` diagnostics of ``records`` give the same count of cmd_vel messages received."""
+    counts = [record.get("cmd_vel_received") for record in records[-repeats:]]
+    return len(counts) == repeats and len(set(counts)) == 1
 
 
 class _Flood:

@@ -14,7 +14,8 @@ scaled, one node moved) shows as a disagreement with the others, whatever hash s
 ``output_start``     max(|y|, |dy|) at the first node: the orbit starts on the output surface;
                      a gait whose planner imposed the outputs (``metrics.output_constraint``: "position")
                      is checked on that instead: ``output_error`` to the solver's tolerance (y = 0 at every
-                     node) and ``output_start`` max(|dy|, |ddy|) at the first node;
+                     node) and ``output_start`` max(|dy|, |ddy|) at the first node; one whose joints are
+                     the polynomial ("exact") also on ``output_rates``, max(|dy|, |ddy|) over every node;
 ``post_impact``      max |(q+, dq+) - (q, dq) of the first node|: the state the controller starts from
                      is the trajectory's;
 ``step_duration``    |T - (t_last - t_first)|: the step the controller times is the trajectory's.
@@ -33,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hzd_core.bezier import bezier_derivatives
-from hzd_core.plan_result import CHECK_TOLERANCE
+from hzd_core.plan_result import CHECK_TOLERANCE, IMPOSED_OUTPUTS
 
 # max |q_a - b(tau)| at the nodes, by contact type (the robot family: planar point-foot bipeds, the
 # flat-foot exoskeleton). Measured on the shipped gaits (docs/results) and planned RABBIT gaits: point
@@ -121,6 +122,9 @@ def _figures(gait, outputs: NodeOutputs) -> list[Figure]:
         figures.append(Figure("output_error", float(np.abs(outputs.y).max()), OUTPUT_START_TOLERANCE, "rad"))
         start = max(float(np.abs(outputs.dy[0]).max()), float(np.abs(outputs.ddy[0]).max()))
         figures.append(Figure("output_start", start, OUTPUT_START_TOLERANCE))
+        if outputs_exact(gait):
+            rates = max(float(np.abs(outputs.dy).max()), float(np.abs(outputs.ddy).max()))
+            figures.append(Figure("output_rates", rates, OUTPUT_START_TOLERANCE))
         return figures
     tolerance = output_error_tolerance(family, len(t))
     figures.append(Figure("output_error", float(np.abs(outputs.y).max()), tolerance, "rad"))
@@ -135,8 +139,15 @@ def _figures(gait, outputs: NodeOutputs) -> list[Figure]:
 
 
 def outputs_imposed(gait) -> bool:
-    """Whether the planner imposed the outputs at every node (``metrics.output_constraint``: "position")."""
-    return isinstance(gait.metrics, dict) and gait.metrics.get("output_constraint") == "position"
+    """Whether the planner imposed the outputs at every node (``metrics.output_constraint``: "position" or
+    "exact")."""
+    return isinstance(gait.metrics, dict) and gait.metrics.get("output_constraint") in IMPOSED_OUTPUTS
+
+
+def outputs_exact(gait) -> bool:
+    """Whether the planner made the actuated joints the outputs' polynomial at every node (``"exact"``): their
+    velocities and accelerations too, and only the other coordinates are collocated."""
+    return isinstance(gait.metrics, dict) and gait.metrics.get("output_constraint") == "exact"
 
 
 def planned(gait) -> bool:

@@ -38,6 +38,7 @@ from hzd_core.gait_consistency import (
     Figure,
     GaitConsistencyError,
     node_rows,
+    outputs_exact,
     outputs_imposed,
     planned,
     refuse_failures,
@@ -101,13 +102,17 @@ def model_figures(gait, model_file=None) -> list[Figure]:
 
 
 def collocation_figures(gait) -> list[Figure]:
-    """The Hermite-Simpson defects of the trajectory ([] unless 2N + 1 evenly spaced nodes, as planned)."""
+    """The Hermite-Simpson defects of the trajectory ([] unless 2N + 1 evenly spaced nodes, as planned): of the
+    coordinates the NLP collocated (all, or the unactuated ones when the joints are the outputs' polynomial)."""
     t = np.asarray(gait.trajectory["t"], dtype=float)
     intervals = (t.size - 1) // 2
     duration = t[-1] - t[0]
     if t.size % 2 == 0 or not np.allclose(np.diff(t), duration / (t.size - 1), rtol=1e-9, atol=1e-12):
         return []
     q, dq, ddq = (node_rows(gait, key) for key in ("q", "dq", "ddq"))
+    if outputs_exact(gait):
+        free = [i for i, name in enumerate(gait.coordinates) if name not in gait.actuated]
+        q, dq, ddq = q[:, free], dq[:, free], ddq[:, free]
     defects = _interval_function(q.shape[1], intervals)
     worst = 0.0
     for i in range(intervals):

@@ -17,8 +17,10 @@ import numpy as np
 CHECK_TOLERANCE = 1e-6          # feasibility of every constraint / bound of the solved gait
 
 # How a gait NLP holds its outputs at the nodes (:mod:`hzd_core.flat_foot.gait`): their dynamics
-# ddy + kd dy + kp y = 0, or y = 0 itself ("position")
-OUTPUT_CONSTRAINTS = ("dynamics", "position")
+# ddy + kd dy + kp y = 0, y = 0 itself ("position"), or y = dy = ddy = 0 ("exact": the actuated joints are the
+# Bezier polynomial at every node, only the unactuated coordinates are collocated)
+OUTPUT_CONSTRAINTS = ("dynamics", "position", "exact")
+IMPOSED_OUTPUTS = ("position", "exact")
 
 
 @dataclass
@@ -105,7 +107,8 @@ def common_metrics(problem, solution, *, saltation_norm, consistency, periodicit
         "stages": solution.stages,
         # how the NLP held the outputs (gait_consistency checks the gait by it): their dynamics and its gains,
         # or the outputs themselves at every node
-        **({"output_constraint": "position"} if getattr(problem, "output_constraint", "dynamics") == "position"
+        **({"output_constraint": problem.output_constraint}
+           if getattr(problem, "output_constraint", "dynamics") in IMPOSED_OUTPUTS
            else {"output_gains": {"kp": problem.kp, "kd": problem.kd}}),
     }
 

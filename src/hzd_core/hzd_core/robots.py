@@ -129,7 +129,9 @@ def register(robot: Robot) -> Robot:
     with _registering:
         known = _registered.get(robot.name) or installed.get(robot.name)
         if known is not None and known != robot:
-            raise ValueError(f"robot {robot.name!r} is already registered (model {known.model_file})")
+            raise ValueError(f"robot {robot.name!r} is already registered (model {known.model_file}); a process keeps "
+                             "the first robot of a name: restart it to load an edited robot file, or rename the "
+                             "robot")
         _registered[robot.name] = robot
     return robot
 

@@ -1,6 +1,7 @@
-"""The 3D NLP's two ways of holding the outputs at the nodes: their dynamics (ddy + kd dy + kp y = 0, the outputs
-drift by the transcription's error) or the outputs themselves (y = 0 at every node): the exoskeleton's torque-only
-gait planned both ways, checked by the figures each way promises, and a bad choice refused."""
+"""The 3D NLP's three ways of holding the outputs at the nodes: their dynamics (ddy + kd dy + kp y = 0, the outputs
+drift by the transcription's error), the outputs themselves (y = 0 at every node), or the joints as the outputs'
+polynomial (y = dy = ddy = 0 at every node, the floating base collocated): the exoskeleton's torque-only gait
+planned each way, checked by the figures each way promises, and a bad choice refused."""
 
 import copy
 
@@ -9,7 +10,7 @@ import pytest
 
 from hzd_core.atalante.model import build_model, load_parameters
 from hzd_core.flat_foot import gait as nlp
-from hzd_core.gait_consistency import GaitConsistencyError, check_self_consistency
+from hzd_core.gait_consistency import GaitConsistencyError, NodeOutputs, check_self_consistency
 from hzd_core.gait_model_check import check_on_model
 
 
@@ -29,7 +30,7 @@ def planned_gait(output_constraint: str):
 
 @pytest.fixture(scope="module")
 def gaits():
-    return {mode: planned_gait(mode) for mode in ("dynamics", "position")}
+    return {mode: planned_gait(mode) for mode in ("dynamics", "position", "exact")}
 
 
 def test_imposed_outputs_pass_through_every_node(gaits):
@@ -42,6 +43,35 @@ def test_imposed_outputs_pass_through_every_node(gaits):
     assert figures["output_error"].tolerance <= 1e-6 and "output_dynamics" not in figures
     assert {figure.name for figure in check_on_model(gait, complete=True)} >= {"collocation", "dynamics_residual",
                                                                                "periodicity", "output_start"}
+
+
+def test_imposed_positions_leave_the_velocities_off_the_nodes(gaits):
+    # the controller's reference velocity b'(t) against the planned joints' before the impact: off by 1.9 rad/s
+    outputs = NodeOutputs(gaits["position"])
+    assert np.abs(outputs.y).max() < 1e-9 and np.abs(outputs.dy[-1]).max() > 0.1
+
+
+def test_exact_outputs_are_the_joints_velocities_and_accelerations_at_every_node(gaits):
+    gait = gaits["exact"]
+    outputs = NodeOutputs(gait)
+    figures = {figure.name: figure for figure in check_self_consistency(gait)}
+    assert gait.metrics["output_constraint"] == "exact" and "output_gains" not in gait.metrics
+    assert [stage["output_constraint"] for stage in gait.metrics["stages"]] == ["dynamics", "exact"]
+    assert max(np.abs(outputs.y).max(), np.abs(outputs.dy).max(), np.abs(outputs.ddy).max() * 1e-2) < 1e-7
+    assert figures["output_rates"].passed and "output_dynamics" not in figures
+    # the floating base is collocated, the joints are not (a degree-7 polynomial is not Hermite-Simpson's cubic)
+    checked = {figure.name: figure for figure in check_on_model(gait, complete=True)}
+    assert {"collocation", "dynamics_residual", "periodicity", "output_start"} <= set(checked)
+    assert checked["collocation"].value < 1e-6
+
+
+def test_an_edited_velocity_fails_the_exact_outputs(gaits):
+    edited = copy.deepcopy(gaits["exact"])
+    dq = np.array(edited.trajectory["dq"], dtype=float)
+    dq[5, 8] += 1e-3                  # a joint's velocity at a middle node
+    edited.trajectory["dq"] = dq
+    with pytest.raises(GaitConsistencyError, match="output_rates"):
+        check_self_consistency(edited)
 
 
 def test_output_dynamics_leave_the_transcriptions_drift(gaits):

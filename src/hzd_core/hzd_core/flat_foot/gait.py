@@ -69,7 +69,7 @@ from hzd_core.flat_foot.model import FlatFootModel, standing_posture
 from hzd_core.flat_foot.surrogate import ImplicitSaltation, SaltationSurrogateHessian, schatten_value
 from hzd_core.flat_foot.symbolic import AtalanteSymbolic
 from hzd_core.impact import Guard, ImpactEvent, PlasticImpact, ResetMap, lifted_saltation_top
-from hzd_core.plan_result import OUTPUT_CONSTRAINTS, common_metrics
+from hzd_core.plan_result import IMPOSED_OUTPUTS, OUTPUT_CONSTRAINTS, common_metrics
 from hzd_core.saltation import SaltationTerms, largest_singular_value, schatten_norm
 from hzd_core.trajopt.assembly import NOT_A_CONSTRAINT, ConstraintRows, PieceAssembly, add_collocation_intervals, split
 from hzd_core.trajopt.layout import VariableLayout
@@ -104,7 +104,11 @@ BALANCED_RATIO = 1e-3                 # w2 / w1 of the balanced gait, the cold p
 # How the NLP holds the outputs y = q_joints - b_alpha(t / T) at the nodes (plan_result.OUTPUT_CONSTRAINTS):
 # "dynamics", ddy + kd dy + kp y = 0 from y = dy = 0 at the first node, so y drifts by the transcription's error
 # (the exoskeleton's shipped gaits: up to 5.8e-2 rad at 11 nodes); "position", y = 0 at every node (dy = ddy = 0
-# at the first), so the Bezier outputs the controller tracks pass through every node of the verified orbit
+# at the first), so the Bezier outputs the controller tracks pass through every node of the verified orbit (but
+# their velocities need not: 1.9 rad/s off the nodes' before the impact on an 11-node exoskeleton gait); "exact",
+# y = dy = ddy = 0 at every node: the joints ARE the polynomial (its value, velocity and acceleration at each node),
+# the Hermite-Simpson collocation holds the floating base only, so the orbit verified at the nodes is the one the
+# controller's reference describes, velocities included
 # The exoskeleton's bounds by name; a robot file's robot gives its own (its parameter file's
 # ``optimization_bounds``, hzd_core.flat_foot.robot_file.default_bounds)
 EXOSKELETON_BOUNDS = {
@@ -267,8 +271,7 @@ class FlatFootGaitProblem(GaitNlp):
         minimum_normal = bounds["min_normal_force_fraction"] * self.model.total_mass * self.model.gravity
         for k in range(K):
             block = [rows.add("dynamics", n), rows.add("stance_acceleration", 6)]
-            output_rows.append(rows.add("output_dynamics", m) if self.output_constraint == "dynamics"
-                               else rows.add("output_position", 2 * m if k == 0 else m))
+            output_rows.append(self._output_rows(rows, k))
             block += [rows.add("wrench_normal", 1, minimum_normal, ca.inf), rows.add("wrench_cone", 10, -ca.inf, 0.0),
                       rows.add("foot_separation", 1, bounds["min_foot_separation"], ca.inf)]
             block.append(rows.add("swing_corners", 4, 0.0, ca.inf) if 0 < k < K - 1
@@ -286,8 +289,12 @@ class FlatFootGaitProblem(GaitNlp):
             columns = np.concatenate([index[name][6:, k] for name in ("q", "dq", "ddq")] + [alpha_columns, index["T"]])
             assembly.add(f"outputs_{k}", self._output_piece(k), columns=[columns], rows=[output_rows[k]])
 
-        # every interval: Hermite-Simpson collocation and midpoint interpolation of q and dq
-        add_collocation_intervals(assembly, rows, index, n=n, intervals=N)
+        # every interval: Hermite-Simpson collocation and midpoint interpolation of q and dq (of the floating base
+        # only when the joints are the outputs' polynomial)
+        collocated = {name: index[name][:6] if self.output_constraint == "exact" else index[name]
+                      for name in ("q", "dq", "ddq")}
+        add_collocation_intervals(assembly, rows, {**collocated, "T": index["T"]},
+                                  n=collocated["q"].shape[0], intervals=N)
 
         # the step's ends: outputs at the start, guard, reset and periodicity, impulse, step, impact Jacobian
         boundary, boundary_groups = self._boundary_piece()
@@ -377,17 +384,29 @@ class FlatFootGaitProblem(GaitNlp):
                                  *corners, swing[2])
         return ca.Function("node_constraints", [w, parameters], [constraints])
 
+    def _output_rows(self, rows: ConstraintRows, k: int):
+        """Node k's output rows (:meth:`_output_piece`'s, by ``output_constraint``)."""
+        m = self.kin.n - 6
+        if self.output_constraint == "dynamics":
+            return rows.add("output_dynamics", m)
+        if self.output_constraint == "exact":
+            return rows.add("output_exact", 3 * m)
+        return rows.add("output_position", 2 * m if k == 0 else m)
+
     def _output_piece(self, k: int) -> ca.Function:
         """Node k's outputs: w = (q, dq, ddq of the joints, vec(alpha), T) -> ``ddy + kd dy + kp y`` (the output
         dynamics), or ``y`` (the outputs imposed; and ``ddy`` at the first node, which with ``dy = 0`` there fixes
-        the joints' velocities and accelerations that the collocation leaves to the first node)."""
+        the joints' velocities and accelerations that the collocation leaves to the first node), or ``(y, dy, ddy)``
+        (the joints are the polynomial)."""
         m = self.kin.n - 6
         w, parameters = ca.SX.sym("w", 3 * m + m * (DEGREE + 1) + 1), ca.SX.sym("p", 3)
         qa, dqa, ddqa, alpha, T = split(w, [m, m, m, m * (DEGREE + 1), 1])
         alpha = ca.reshape(alpha, m, DEGREE + 1)
         b0, b1, b2 = _basis(k / (self.num_nodes - 1))
         y, dy, ddy = qa - alpha @ b0, dqa - alpha @ b1 / T, ddqa - alpha @ b2 / T**2
-        if self.output_constraint == "position":
+        if self.output_constraint == "exact":
+            rows = ca.vertcat(y, dy, ddy)
+        elif self.output_constraint == "position":
             rows = ca.vertcat(y, ddy) if k == 0 else y
         else:
             rows = ddy + self.kd * dy + self.kp * y
@@ -411,8 +430,10 @@ class FlatFootGaitProblem(GaitNlp):
 
         b0, b1, _ = _basis(0.0)
         start = dq0[6:] - alpha @ b1 / T                   # y = 0 there is every node's output row when imposed
-        add("zero_dynamics_start", start if self.output_constraint == "position"
-            else ca.vertcat(q0[6:] - alpha @ b0, start))
+        if self.output_constraint == "dynamics":
+            add("zero_dynamics_start", ca.vertcat(q0[6:] - alpha @ b0, start))
+        elif self.output_constraint == "position":
+            add("zero_dynamics_start", start)              # (exact: the first node's output rows hold both)
         # guard: the swing sole lands flat, moving down
         add("guard", kin.sole_position[SWING](qN)[2])
         add("guard_flat", kin.flatness(kin.rotation[SWING](qN)))
@@ -639,7 +660,7 @@ class FlatFootGaitProblem(GaitNlp):
         if guess is not None:
             return self._run(w1, w2, guess, *bounds, time_limit, progress, multipliers,
                              from_neighbour=from_neighbour)
-        if self.output_constraint == "position":
+        if self.output_constraint in IMPOSED_OUTPUTS:
             return self._through_output_dynamics(w1, w2, bounds, (step_duration, step_length, speed), time_limit,
                                                  progress)
         length = step_length if step_length is not None else speed * step_duration
@@ -686,7 +707,7 @@ class FlatFootGaitProblem(GaitNlp):
                                     "iterations": first.iterations, "wall_time": first.wall_time}]
         final.stages = [{**stage, "output_constraint": "dynamics"} for stage in earlier] + [
             {"weights": [float(w1), float(w2)], "status": final.status, "iterations": final.iterations,
-             "wall_time": final.wall_time, "output_constraint": "position"}]
+             "wall_time": final.wall_time, "output_constraint": self.output_constraint}]
         final.iterations += first.iterations
         final.wall_time += first.wall_time
         return final

@@ -292,10 +292,8 @@ def _drivers(keys: Keys, transmission: dict, actuators: dict) -> dict:
     if "current_rate_limit" in transmission:
         drivers["current_rate_limit"] = keys.number("transmission.current_rate_limit",
                                                     transmission["current_rate_limit"], positive=True)
-    counts = transmission.get("encoder_counts_per_rev", drivers["encoder_counts_per_rev"])
-    if isinstance(counts, bool) or not isinstance(counts, int) or counts <= 0:
-        raise keys.error("transmission.encoder_counts_per_rev",
-                         f"expected a positive whole number of counts, got {counts!r}")
+    counts = keys.counts("transmission.encoder_counts_per_rev",
+                         transmission.get("encoder_counts_per_rev", drivers["encoder_counts_per_rev"]))
     widest = max(abs(angle) for spec in actuators.values() for angle in spec["position"])
     if widest * counts / (2.0 * np.pi) > INT32_MAX:
         raise keys.error("transmission.encoder_counts_per_rev", f"{counts} counts a revolution overflow the "

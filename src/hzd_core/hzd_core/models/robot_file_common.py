@@ -77,6 +77,12 @@ class Keys:
             raise self.error(key, f"must be {'positive' if positive else '>= 0'}, got {value!r}")
         return float(value)
 
+    def counts(self, key: str, value) -> int:
+        """A positive whole number of encoder counts (a float or a bool is refused)."""
+        if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
+            raise self.error(key, f"expected a positive whole number of counts, got {str(value)[:40]!r}")
+        return value
+
     def pair(self, key: str, value) -> list[float]:
         if not isinstance(value, (list, tuple)) or len(value) != 2:
             raise self.error(key, f"expected [low, high], got {value!r}")

@@ -262,11 +262,7 @@ def default_board(torque_limit: float) -> dict:
 
 def _board_number(keys: Keys, key: str, value):
     where = f"transmission.{key}"
-    if key not in COUNT_KEYS:
-        return keys.number(where, value, positive=True)
-    if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
-        raise keys.error(where, f"expected a positive whole number of counts, got {value!r}")
-    return value
+    return keys.counts(where, value) if key in COUNT_KEYS else keys.number(where, value, positive=True)
 
 
 def _limits(keys: Keys, value, urdf: PlanarUrdf, joints: dict) -> dict:
