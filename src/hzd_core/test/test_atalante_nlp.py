@@ -274,7 +274,9 @@ def test_the_cold_path_of_a_saltation_heavy_weighting_goes_through_the_balanced_
     """Without a start, (0, 1) is solved torque-only -> balanced (w2 / w1 = 1e-3) -> (0, 1), each stage from the
     one before (the direct path reached worse local optima; 5 nodes, ~35 s). Each stage converged, to either
     IPOPT status: which one is the iteration path's, and the path the host's BLAS kernels'."""
-    problem = nlp.FlatFootGaitProblem(build_model(), num_intervals=2, with_saltation=True)
+    # the output dynamics' path (the exact outputs' cold path is this one, then a stage of its own)
+    problem = nlp.FlatFootGaitProblem(build_model(), num_intervals=2, with_saltation=True,
+                                      output_constraint="dynamics")
     heavy = problem.solve(w1=0.0, w2=1.0, time_limit=600.0)        # bounds a hang, never the solve
     assert [stage["weights"] for stage in heavy.stages] == [[1.0, 0.0], [1.0 / nlp.BALANCED_RATIO, 1.0], [0.0, 1.0]]
     assert heavy.converged and all(stage["status"] in CONVERGED_STATUSES for stage in heavy.stages), heavy.stages

@@ -10,7 +10,7 @@ header states the coordinate conventions, which every planar biped's file shares
   ``mass_matrix(q)``, ``bias(q, dq)`` (Coriolis + gravity), stance / swing foot positions,
   Jacobians and acceleration drifts;
 * :func:`planar_model`: the model of a registered planar biped by name (``amber_model`` for AMBER-3M);
-* :func:`amber_urdf` (also ``planar_urdf``): a URDF written from the same numbers (prismatic x, prismatic z and
+* :func:`amber_urdf`: a URDF written from the same numbers (prismatic x, prismatic z and
   revolute pitch base, so nq = nv = 7), used for the Pinocchio cross-check;
 * :func:`pinocchio_model`: the Pinocchio model of that URDF with the reflected rotor inertia
   as ``model.armature``, and the index map between Pinocchio's and our coordinate order.
@@ -274,4 +274,3 @@ def pinocchio_model(model: PlanarBipedModel | None = None):
     return pin_model, index
 
 
-planar_urdf = amber_urdf

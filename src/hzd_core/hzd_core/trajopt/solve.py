@@ -1,6 +1,6 @@
 """What every gait NLP shares around IPOPT: the progress reporter, the solution type, one IPOPT run,
-the targets as bounds and the residual checks (robot-agnostic; the NLPs are ``planar_gait`` and
-``flat_foot_gait``).
+the targets as bounds and the residual checks (robot-agnostic; the NLPs are ``planar.gait`` and
+``flat_foot.gait``).
 
 A problem (a :class:`GaitNlp`: targets as bounds, residuals) holds its built solvers (a cold one and a
 warm-started one) and an :class:`IterationReporter`; :func:`run_ipopt` runs one of them from a guess and
