@@ -76,8 +76,11 @@ def check_on_model(gait, model_file=None, *, complete: bool = False) -> list[Fig
 
 def required_figures(gait) -> tuple[str, ...]:
     """Every figure a planner's gait carries: all of them, but the output dynamics when the outputs were imposed
-    instead (``metrics.output_constraint``)."""
-    return tuple(name for name in ALL_FIGURES if not (name == "output_dynamics" and outputs_imposed(gait)))
+    instead (``metrics.output_constraint``), and the collocation when the joints are the outputs' polynomial."""
+    skipped = {"output_dynamics"} if outputs_imposed(gait) else set()
+    if outputs_exact(gait):
+        skipped.add("collocation")          # no collocation: the joints are the polynomial, the stance fixes the base
+    return tuple(name for name in ALL_FIGURES if name not in skipped)
 
 
 def model_figures(gait, model_file=None) -> list[Figure]:
@@ -102,17 +105,15 @@ def model_figures(gait, model_file=None) -> list[Figure]:
 
 
 def collocation_figures(gait) -> list[Figure]:
-    """The Hermite-Simpson defects of the trajectory ([] unless 2N + 1 evenly spaced nodes, as planned): of the
-    coordinates the NLP collocated (all, or the unactuated ones when the joints are the outputs' polynomial)."""
+    """The Hermite-Simpson defects of the trajectory ([] unless 2N + 1 evenly spaced nodes, as planned, and the NLP
+    collocated them: not when the joints are the outputs' polynomial)."""
     t = np.asarray(gait.trajectory["t"], dtype=float)
     intervals = (t.size - 1) // 2
     duration = t[-1] - t[0]
-    if t.size % 2 == 0 or not np.allclose(np.diff(t), duration / (t.size - 1), rtol=1e-9, atol=1e-12):
+    if outputs_exact(gait) or t.size % 2 == 0 or not np.allclose(np.diff(t), duration / (t.size - 1), rtol=1e-9,
+                                                                atol=1e-12):
         return []
     q, dq, ddq = (node_rows(gait, key) for key in ("q", "dq", "ddq"))
-    if outputs_exact(gait):
-        free = [i for i, name in enumerate(gait.coordinates) if name not in gait.actuated]
-        q, dq, ddq = q[:, free], dq[:, free], ddq[:, free]
     defects = _interval_function(q.shape[1], intervals)
     worst = 0.0
     for i in range(intervals):

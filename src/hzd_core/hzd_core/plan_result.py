@@ -18,7 +18,7 @@ CHECK_TOLERANCE = 1e-6          # feasibility of every constraint / bound of the
 
 # How a gait NLP holds its outputs at the nodes (:mod:`hzd_core.flat_foot.gait`): their dynamics
 # ddy + kd dy + kp y = 0, y = 0 itself ("position"), or y = dy = ddy = 0 ("exact": the actuated joints are the
-# Bezier polynomial at every node, only the unactuated coordinates are collocated)
+# Bezier polynomial at every node and the stance holds the rest, nothing is collocated)
 OUTPUT_CONSTRAINTS = ("dynamics", "position", "exact")
 IMPOSED_OUTPUTS = ("position", "exact")
 

@@ -1,7 +1,7 @@
 """The 3D NLP's three ways of holding the outputs at the nodes: their dynamics (ddy + kd dy + kp y = 0, the outputs
 drift by the transcription's error), the outputs themselves (y = 0 at every node), or the joints as the outputs'
-polynomial (y = dy = ddy = 0 at every node, the floating base collocated): the exoskeleton's torque-only gait
-planned each way, checked by the figures each way promises, and a bad choice refused."""
+polynomial (y = dy = ddy = 0 at every node, the stance sole's pose fixing the floating base): the exoskeleton's
+torque-only gait planned each way, checked by the figures each way promises, and a bad choice refused."""
 
 import copy
 
@@ -59,10 +59,10 @@ def test_exact_outputs_are_the_joints_velocities_and_accelerations_at_every_node
     assert [stage["output_constraint"] for stage in gait.metrics["stages"]] == ["dynamics", "exact"]
     assert max(np.abs(outputs.y).max(), np.abs(outputs.dy).max(), np.abs(outputs.ddy).max() * 1e-2) < 1e-7
     assert figures["output_rates"].passed and "output_dynamics" not in figures
-    # the floating base is collocated, the joints are not (a degree-7 polynomial is not Hermite-Simpson's cubic)
+    # nothing is collocated: the joints are the polynomial, the stance sole's pose fixes the floating base
     checked = {figure.name: figure for figure in check_on_model(gait, complete=True)}
-    assert {"collocation", "dynamics_residual", "periodicity", "output_start"} <= set(checked)
-    assert checked["collocation"].value < 1e-6
+    assert {"dynamics_residual", "periodicity", "output_start"} <= set(checked) and "collocation" not in checked
+    assert gait.metrics["stance_sole_drift"] < 1e-9
 
 
 def test_an_edited_velocity_fails_the_exact_outputs(gaits):

@@ -106,9 +106,10 @@ BALANCED_RATIO = 1e-3                 # w2 / w1 of the balanced gait, the cold p
 # (the exoskeleton's shipped gaits: up to 5.8e-2 rad at 11 nodes); "position", y = 0 at every node (dy = ddy = 0
 # at the first), so the Bezier outputs the controller tracks pass through every node of the verified orbit (but
 # their velocities need not: 1.9 rad/s off the nodes' before the impact on an 11-node exoskeleton gait); "exact",
-# y = dy = ddy = 0 at every node: the joints ARE the polynomial (its value, velocity and acceleration at each node),
-# the Hermite-Simpson collocation holds the floating base only, so the orbit verified at the nodes is the one the
-# controller's reference describes, velocities included
+# y = dy = ddy = 0 at every node: the joints ARE the polynomial (its value, velocity and acceleration at each node)
+# and the stance sole's pose and velocity are held at every node, which makes the floating base a function of the
+# joints: no collocation at all, and the orbit verified at the nodes is the one the controller's reference
+# describes, velocities included
 # The exoskeleton's bounds by name; a robot file's robot gives its own (its parameter file's
 # ``optimization_bounds``, hzd_core.flat_foot.robot_file.default_bounds)
 EXOSKELETON_BOUNDS = {
@@ -269,8 +270,12 @@ class FlatFootGaitProblem(GaitNlp):
         node_rows, output_rows = [], []
         bounds = self.bounds
         minimum_normal = bounds["min_normal_force_fraction"] * self.model.total_mass * self.model.gravity
+        exact = self.output_constraint == "exact"
         for k in range(K):
             block = [rows.add("dynamics", n), rows.add("stance_acceleration", 6)]
+            if exact:       # the first node's stance pose and velocity: the reset's and the impact's rows
+                block += [rows.add("stance_pose", 6) if k > 0 else np.full(6, NOT_A_CONSTRAINT),
+                          rows.add("stance_velocity", 6) if k > 0 else np.full(6, NOT_A_CONSTRAINT)]
             output_rows.append(self._output_rows(rows, k))
             block += [rows.add("wrench_normal", 1, minimum_normal, ca.inf), rows.add("wrench_cone", 10, -ca.inf, 0.0),
                       rows.add("foot_separation", 1, bounds["min_foot_separation"], ca.inf)]
@@ -289,12 +294,10 @@ class FlatFootGaitProblem(GaitNlp):
             columns = np.concatenate([index[name][6:, k] for name in ("q", "dq", "ddq")] + [alpha_columns, index["T"]])
             assembly.add(f"outputs_{k}", self._output_piece(k), columns=[columns], rows=[output_rows[k]])
 
-        # every interval: Hermite-Simpson collocation and midpoint interpolation of q and dq (of the floating base
-        # only when the joints are the outputs' polynomial)
-        collocated = {name: index[name][:6] if self.output_constraint == "exact" else index[name]
-                      for name in ("q", "dq", "ddq")}
-        add_collocation_intervals(assembly, rows, {**collocated, "T": index["T"]},
-                                  n=collocated["q"].shape[0], intervals=N)
+        # every interval: Hermite-Simpson collocation and midpoint interpolation of q and dq; none when the joints
+        # are the outputs' polynomial, whose stance pose then fixes the floating base at every node
+        if not exact:
+            add_collocation_intervals(assembly, rows, index, n=n, intervals=N)
 
         # the step's ends: outputs at the start, guard, reset and periodicity, impulse, step, impact Jacobian
         boundary, boundary_groups = self._boundary_piece()
@@ -379,8 +382,9 @@ class FlatFootGaitProblem(GaitNlp):
         if self.stance_gains is not None:
             kp, kd = self.stance_gains
             stance_acceleration = stance_acceleration + kd * (J @ dq) + kp * kin.stance_error(q)
+        holonomic = [kin.stance_error(q), J @ dq] if self.output_constraint == "exact" else []
         constraints = ca.vertcat(kin.sym.rnea(q, dq, ddq) - (ca.vertcat(ca.SX.zeros(6), u) + J.T @ lam),
-                                 stance_acceleration, normal, cone, swing[1] - stance[1],
+                                 stance_acceleration, *holonomic, normal, cone, swing[1] - stance[1],
                                  *corners, swing[2])
         return ca.Function("node_constraints", [w, parameters], [constraints])
 
