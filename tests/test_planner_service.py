@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 import pytest
 import rclpy
@@ -100,6 +101,7 @@ def test_node_answers_while_a_long_solve_runs(planner, client_node):
     """A bad request sent during a solve is answered at once, before the solve finishes."""
     slow = client_node.create_client(PlanGait, "plan_gait")
     assert slow.wait_for_service(timeout_sec=30)
+    assert_answer_path_matched(client_node, slow)
     solve = slow.call_async(amber_request(w1=0.5, w2=1.0, num_nodes=41, time_limit=120.0))
     quick = call(client_node, "plan_gait", amber_request(w1=-1.0), wait=5, timeout=30)
     assert not quick.success and "w1" in quick.message
@@ -126,16 +128,28 @@ def test_cache_survives_a_restart_and_preloaded_gaits_are_served(processes, tmp_
     assert preloaded.success and preloaded.from_cache, preloaded.message
 
 
+def assert_answer_path_matched(node, client, *, timeout=30.0):
+    """Resend a cheap invalid request on ``client`` until one is answered. wait_for_service can succeed
+    before the server's response writer has matched this client, and Fast DDS then drops the answer (see
+    ``hzd_planner.client.call``); the flood's "never dropped" is about the planner, not about discovery."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        future = client.call_async(amber_request(robot="cassie"))
+        rclpy.spin_until_future_complete(node, future, timeout_sec=1.0)
+        if future.done():
+            return
+    raise AssertionError(f"no answer on the flood's client within {timeout:.0f} s")
+
+
 def test_a_flood_of_requests_is_answered_busy_never_dropped(processes, tmp_path, client_node):
     """Twelve distinct solves at once against max_queued_solves 2: every request gets an answer (a gait,
     or "busy" at once), and a cheap request sent in the middle of the flood is answered at once."""
-    import time
-
-    start_planner(processes, "planner_flood", f"cache_dir:={tmp_path / 'cache'}", "max_queued_solves:=2")
+    planner = start_planner(processes, "planner_flood", f"cache_dir:={tmp_path / 'cache'}", "max_queued_solves:=2")
     from hzd_planner.plan_requests import SERVICE_QOS
 
     client = client_node.create_client(PlanGait, "plan_gait", qos_profile=SERVICE_QOS)   # room for 13 answers
     assert client.wait_for_service(timeout_sec=30)
+    assert_answer_path_matched(client_node, client)
     futures = [client.call_async(amber_request(w1=1.0, w2=0.1 + 0.05 * i, time_limit=120.0)) for i in range(12)]
     sent = time.monotonic()
     quick = client.call_async(amber_request(robot="cassie"))
@@ -145,7 +159,8 @@ def test_a_flood_of_requests_is_answered_busy_never_dropped(processes, tmp_path,
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not all(future.done() for future in futures):
         rclpy.spin_once(client_node, timeout_sec=0.1)
-    assert all(future.done() for future in futures), f"{sum(not f.done() for f in futures)} never answered"
+    assert all(future.done() for future in futures), (f"{sum(not f.done() for f in futures)} never answered",
+                                                     planner.log())
     answers = [future.result() for future in futures]
     busy = [answer for answer in answers if "planner busy" in answer.message]
     solved = [answer for answer in answers if answer.success]
@@ -157,7 +172,6 @@ def test_a_lost_answer_is_recovered_by_sending_the_request_again(client_node):
     matched yet): ``call`` sends the request again and returns the first answer that arrives; a server that
     never answers ends in TimeoutError saying how often it was asked."""
     import threading
-    import time
 
     from rclpy.callback_groups import ReentrantCallbackGroup
     from rclpy.executors import MultiThreadedExecutor

@@ -10,27 +10,23 @@ periodicity (and, when the surrogate is in the NLP, saltation-consistency) check
 
 from __future__ import annotations
 
-import logging
 import time
 
 from hzd_core.atalante import library as atalante_library
+from hzd_core.atalante.model import build_model
 from hzd_core.atalante.problem import atalante_gait_problem
 from hzd_core.flat_foot import gait as nlp
 from hzd_core.flat_foot.plan_steps import plan_on, solve_from_library, target_problems
+from hzd_core.human import HumanSubject
 from hzd_core.plan_result import PlanResult
 
 DEFAULT_NUM_NODES = 2 * nlp.DEFAULT_INTERVALS + 1
 SUBJECT_KEYS = ("height", "mass", "thigh_length", "shank_length")
 
-log = logging.getLogger(__name__)
-
 
 def subject_from_request(subject: dict | None):
     """The HumanSubject of a request's ``subject`` dict (ValueError naming what is wrong), checked against
     the exoskeleton's adjustment range."""
-    from hzd_core.atalante.model import build_model
-    from hzd_core.human import HumanSubject
-
     human = HumanSubject.from_mapping(subject)
     if human is not None:
         build_model(human)      # the exoskeleton's adjustment range refuses out-of-range segment lengths
