@@ -7,6 +7,8 @@ from pathlib import Path
 
 import pytest
 from hzd_bringup.processes import ProcessGroup, python_module, ros_environment  # noqa: F401 (re-exported)
+from rcl_interfaces.srv import GetParameters
+from rclpy.parameter import parameter_value_to_python
 
 from hzd_core.udp import free_udp_port
 from hzd_interfaces.srv import PlanGait
@@ -108,3 +110,13 @@ def start_planner(processes, tmp_path: Path, *parameters: str, **environment):
 def robot_file_request(robot_file, **fields) -> PlanGait.Request:
     """A plan_gait request naming a robot file, (1, 1), the time limit only bounding a solve; ``fields`` override."""
     return PlanGait.Request(**{"robot_file": str(robot_file), "w1": 1.0, "w2": 1.0, "time_limit": 300.0, **fields})
+
+
+def ros_parameter(node, executor, name: str, server: str = "/controller"):
+    """``server``'s parameter ``name``, asked through ROS as any client would."""
+    client = node.create_client(GetParameters, f"{server}/get_parameters")
+    assert client.wait_for_service(timeout_sec=30)
+    future = client.call_async(GetParameters.Request(names=[name]))
+    executor.spin_until_future_complete(future, timeout_sec=30)
+    node.destroy_client(client)
+    return parameter_value_to_python(future.result().values[0])

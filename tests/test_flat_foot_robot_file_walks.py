@@ -20,8 +20,8 @@ from hzd_core.gait import Gait
 from hzd_core.sim.served import board_priority
 from hzd_core.udp import free_udp_port
 
-# The robot file's gains (tests/flat_foot_biped.py: measured there in MuJoCo for this biped), given to the node as a
-# user would: the controller node's own defaults are the planar bipeds'.
+# The robot file's gains (tests/flat_foot_biped.py: measured there in MuJoCo for this biped): the controller node's
+# defaults for its robot, not given as parameters (its own defaults are the planar bipeds').
 GAINS = {key: robot_file_data()["controller"][key] for key in ("kp", "kd", "blend_fraction")}
 PRIORITY = 50                 # the demo's SCHED_FIFO priority of the control loop
 EXIT_TIMEOUT = 120.0          # s: bounds a hang only (a program that refuses its input exits within seconds)
@@ -51,7 +51,7 @@ def start_walking_robot_file(processes, tmp_path, robot_file, gait_file):
     cpu = default_realtime_cpu()
     parameters = (f"gait_file:={gait_file}", f"robot_file:={robot_file}", f"board_port:={bridge_port}",
                   f"local_port:={driver_port}", f"stale_timeout:={DEMO_STALE_TIMEOUT}", f"control_cpu:={cpu}",
-                  f"realtime_priority:={PRIORITY}", *(f"{key}:={value!r}" for key, value in GAINS.items()))
+                  f"realtime_priority:={PRIORITY}")
     controller = processes.start("controller", python_module(
         "hzd_controller.node", "--ros-args", *(argument for parameter in parameters for argument in ("-p", parameter))))
     sim = processes.start("sim_exo", python_module(
@@ -72,6 +72,8 @@ def test_controller_node_drives_the_robot_file_biped_on_sim_exo(processes, tmp_p
     assert gait.robot == NAME and gait.metrics["robot_file"]["file"] == str(robot_file)
 
     controller, sim = start_walking_robot_file(processes, tmp_path, robot_file, tmp_path / "gait.yaml")
+    assert processes.wait_for_log(controller, f"controller defaults from the robot file: {GAINS}", timeout=60), (
+        controller.log()[-3000:])
     # activation is said in the log (a /diagnostics mode could already read damping after a host pause)
     assert processes.wait_for_log(controller, "controlling atalante_udp hardware", timeout=120), (
         controller.log()[-3000:], sim.log()[-2000:])       # the descriptor's plugin: hardware:= was not given

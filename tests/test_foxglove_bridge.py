@@ -20,14 +20,13 @@ import subprocess
 import time
 
 import pytest
-from rcl_interfaces.srv import GetParameters, SetParameters
+from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter as RosParameter
-from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from std_msgs.msg import String, UInt32
 from std_srvs.srv import Trigger
-from support import DEMO_STALE_TIMEOUT, REPO, python_module, start_walking_amber
+from support import DEMO_STALE_TIMEOUT, REPO, python_module, ros_parameter, start_walking_amber
 
 from hzd_controller.parameters import RUNTIME
 from hzd_logging.foxglove_steering import (
@@ -273,16 +272,6 @@ class FoxgloveClient:
              "schemaEncoding": "ros2msg", "schema": "string data"}]}))
         self.ws.send(struct.pack("<BI", 0x01, channel_id) + serialize_message(message))
 
-
-
-def ros_parameter(node, executor, name: str):
-    """/controller's ``name``, asked through ROS, not through the bridge."""
-    client = node.create_client(GetParameters, "/controller/get_parameters")
-    assert client.wait_for_service(timeout_sec=30)
-    future = client.call_async(GetParameters.Request(names=[name]))
-    executor.spin_until_future_complete(future, timeout_sec=30)
-    node.destroy_client(client)
-    return parameter_value_to_python(future.result().values[0])
 
 
 def set_ros_parameter(node, executor, name: str, value: float) -> None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import rclpy
@@ -41,59 +42,80 @@ STALE_TIMEOUT = os.environ.get("HZD_TWO_ROBOTS_STALE", "0.1")
 # activated", stalls of 20-50 ms); at normal scheduling the loops share the cores fairly instead.
 PRIORITY = os.environ.get("HZD_TWO_ROBOTS_PRIORITY", "0")
 ROBOTS = ("r1", "r2")
+# walks after a stale trip (a host stall of more than STALE_TIMEOUT: one CI run saw a 105 ms old state)
+STALL_RETRIES = 2
 
 
-def start_robot(processes, name: str, cpu: int, tmp_path: Path):
+def start_robot(processes, label: str, name: str, cpu: int, tmp_path: Path):
     board_port, driver_port = free_udp_port(), free_udp_port()
-    controller = processes.start(f"{name}_controller", python_module(
+    controller = processes.start(f"{label}_controller", python_module(
         "hzd_controller.node", "--ros-args", "-r", f"__ns:=/{name}", "-p", f"gait_file:={GAIT}",
         "-p", f"board_port:={board_port}", "-p", f"local_port:={driver_port}", "-p", f"realtime_priority:={PRIORITY}",
         "-p", f"control_cpu:={cpu}", "-p", f"stale_timeout:={STALE_TIMEOUT}"))
     summary = tmp_path / f"{name}_sim.json"
-    board = processes.start(f"{name}_sim", python_module(
+    board = processes.start(f"{label}_sim", python_module(
         "amber_driver.sim_board", "--board-port", board_port, "--driver-port", driver_port, "--initial-gait", GAIT,
         "--summary", summary, "--realtime-priority", board_priority(int(PRIORITY)), "--cpu", cpu))
     return controller, board, summary
 
 
-def test_two_namespaced_robots_walk_side_by_side(processes, tmp_path):
+@dataclass
+class Walk:
+    """What one walk of the two robots showed: each robot's processes and summary file, and what the graph said."""
+
+    robots: dict
+    steps: dict = field(default_factory=lambda: dict.fromkeys(ROBOTS, 0))
+    statuses: dict = field(default_factory=dict)
+    parents: dict = field(default_factory=dict)
+    descriptions: dict = field(default_factory=dict)
+    joint_states: dict = field(default_factory=dict)
+
+    def stale_trip(self) -> bool:
+        """A robot stopped short in damping because its state came late: the host stalled a loop for longer
+        than the stale limit (a VM's CPU taken away), which the controller answers as it must."""
+        short = min(self.steps.values()) < WALK_STEPS
+        return short and any(values.get("mode") == "damping" and values.get("reason", "").startswith("stale state")
+                             for _, values in self.statuses.values())
+
+
+def walk_two_robots(processes, tmp_path: Path, attempt: int) -> Walk:
     # one core per robot, its board beside its control process (as the demo places them)
     cpus = sorted(os.sched_getaffinity(0))
-    robots = {name: start_robot(processes, name, cpus[i % len(cpus)], tmp_path) for i, name in enumerate(ROBOTS)}
+    folder = tmp_path / f"walk_{attempt}"
+    folder.mkdir()
+    walk = Walk({name: start_robot(processes, f"{name}_{attempt}", name, cpus[i % len(cpus)], folder)
+                 for i, name in enumerate(ROBOTS)})
     rclpy.init()
     node = Node("two_robots_probe")
-    steps = dict.fromkeys(ROBOTS, 0)
-    statuses = {}
     for name in ROBOTS:
         node.create_subscription(UInt32, f"/{name}/controller/step_count",
-                                 lambda message, name=name: steps.__setitem__(name, message.data), LATCHED)
+                                 lambda message, name=name: walk.steps.__setitem__(name, message.data), LATCHED)
 
     def on_diagnostics(message):
         for status in message.status:
-            statuses[status.name] = (status.hardware_id, {item.key: item.value for item in status.values})
+            walk.statuses[status.name] = (status.hardware_id, {item.key: item.value for item in status.values})
 
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
-    parents, descriptions, joint_states = {}, {}, {}
 
     def on_tf(message):
         for transform in message.transforms:
-            parents.setdefault(transform.child_frame_id, set()).add(transform.header.frame_id)
+            walk.parents.setdefault(transform.child_frame_id, set()).add(transform.header.frame_id)
 
     node.create_subscription(TFMessage, "/tf", on_tf, 100)
     node.create_subscription(TFMessage, "/tf_static", on_tf, STATIC_TF)
     for name in ROBOTS:
         node.create_subscription(String, f"/{name}/robot_description",
-                                 lambda message, name=name: descriptions.__setitem__(name, message.data), LATCHED)
+                                 lambda message, name=name: walk.descriptions.__setitem__(name, message.data), LATCHED)
         node.create_subscription(JointState, f"/{name}/joint_states",
-                                 lambda message, name=name: joint_states.__setitem__(name, message), 10)
+                                 lambda message, name=name: walk.joint_states.__setitem__(name, message), 10)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
 
     def all_walked():
         executor.spin_once(timeout_sec=0.05)
-        stopped = any(not process.running for robot in robots.values() for process in robot[:2])
-        damping = any(values.get("mode") == "damping" for _, values in statuses.values())
-        return min(steps.values()) >= WALK_STEPS or stopped or damping
+        stopped = any(not process.running for robot in walk.robots.values() for process in robot[:2])
+        damping = any(values.get("mode") == "damping" for _, values in walk.statuses.values())
+        return min(walk.steps.values()) >= WALK_STEPS or stopped or damping
 
     try:
         wait_for(all_walked, timeout=60 + WALK_STEPS)
@@ -101,11 +123,23 @@ def test_two_namespaced_robots_walk_side_by_side(processes, tmp_path):
         executor.remove_node(node)
         node.destroy_node()
         rclpy.try_shutdown()
-    for controller, board, _ in robots.values():      # controller first: no stale trip at the end
+    for controller, board, _ in walk.robots.values():      # controller first: no stale trip at the end
         assert controller.stop() == 0, controller.log()[-3000:]
         assert board.stop() == 0, board.log()[-3000:]
+    return walk
+
+
+def test_two_namespaced_robots_walk_side_by_side(processes, tmp_path):
+    """Walked again (fresh processes) only after a stale trip, at most STALL_RETRIES times: a host stall of
+    more than the stale limit is this VM's, and the controller's damping is the right answer to it."""
+    for attempt in range(1 + STALL_RETRIES):
+        walk = walk_two_robots(processes, tmp_path, attempt)
+        if not walk.stale_trip():
+            break
+    robots, steps, statuses = walk.robots, walk.steps, walk.statuses
+    parents, descriptions, joint_states = walk.parents, walk.descriptions, walk.joint_states
     logs = "\n".join(process.log()[-1500:] for robot in robots.values() for process in robot[:2])
-    assert min(steps.values()) >= WALK_STEPS, f"steps {steps}; diagnostics {statuses}\n{logs}"
+    assert min(steps.values()) >= WALK_STEPS, f"steps {steps} (attempts {attempt + 1}); diagnostics {statuses}\n{logs}"
     # each robot's tf tree is complete under its own prefix, and the two share no frame
     for name in ROBOTS:
         check_tf_tree(parents, descriptions[name], frame_prefix=f"{name}/", base_link="torso")

@@ -12,8 +12,8 @@ from __future__ import annotations
 from hzd_core import robots
 from hzd_core.gait import Gait
 from hzd_core.hardware import HardwareSettings, create_hardware
-from hzd_core.models.robot_file_common import LoadedRobot, check_planned_on
-from hzd_core.models.robot_files import load_robot_file
+from hzd_core.models.robot_file_common import LoadedRobot, RobotFileError, check_planned_on
+from hzd_core.models.robot_files import controller_defaults, load_robot_file
 
 
 def hardware_for(kind: str, gait: Gait) -> str:
@@ -67,6 +67,20 @@ def check_names(hardware, gait: Gait) -> None:
 def robot_description(gait: Gait, model_file: str | None = None) -> tuple[str, str]:
     """(URDF with visual geometry, floating-base link) of the robot a gait walks, with its wearer if any."""
     return robots.robot(gait.robot).robot_description(gait, model_file)
+
+
+ROBOT_FILE_SETTINGS = ("kp", "kd", "blend_fraction")    # a robot file's ``controller`` keys: the node's defaults
+
+
+def robot_file_defaults(robot_file: str) -> dict:
+    """The controller parameters' defaults a robot file gives (its ``controller`` section); nothing for a packaged
+    robot, or for a file that cannot be read (configure loads it, and says what is wrong)."""
+    if not robot_file:
+        return {}
+    try:
+        return {key: value for key, value in controller_defaults(robot_file).items() if key in ROBOT_FILE_SETTINGS}
+    except (RobotFileError, OSError):
+        return {}
 
 
 def load_robot(robot_file: str, robot_model: str) -> LoadedRobot | None:

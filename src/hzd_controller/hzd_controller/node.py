@@ -74,7 +74,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist
 from hzd_ros.managed_node import ManagedNode
-from hzd_ros.parameters import check_changes, declare_parameters
+from hzd_ros.parameters import check_changes, declare_parameters, override, with_defaults
 from hzd_ros.robot_view import RobotView
 from hzd_ros.startup import run_managed_node
 from rcl_interfaces.msg import SetParametersResult
@@ -92,6 +92,7 @@ from hzd_controller.hardware_factory import (
     load_robot,
     make_hardware,
     robot_description,
+    robot_file_defaults,
     robot_settings,
 )
 from hzd_controller.loop_process import ControlProcess, ControlProcessError, ControlProcessGone, LoopSpec
@@ -267,8 +268,12 @@ class ControllerNode(ManagedNode):
             control.stop()
 
     def _declare_parameters(self) -> dict:
-        """Declare every parameter of the table with its descriptor; the checked values by name."""
-        values = declare_parameters(self, PARAMETERS)
+        """Declare every parameter of the table with its descriptor; the checked values by name. A robot file's
+        ``controller`` gains are the defaults of kp, kd and blend_fraction (a ``-p`` or params file still wins)."""
+        defaults = robot_file_defaults(override(self, "robot_file", ""))
+        values = declare_parameters(self, with_defaults(PARAMETERS, defaults))
+        if defaults:
+            self.get_logger().info(f"controller defaults from the robot file: {defaults}")
         check_control_cpu(values["control_cpu"])
         self.add_on_set_parameters_callback(self._on_set_parameters)
         return values

@@ -22,8 +22,9 @@ PARAMETERS = (
                   "(content hash) are refused"),
     ParameterSpec("robot_file", "", "robot description file (YAML over a URDF, docs/robots.md) of the robot "
                   "the gait walks: loaded, checked against Pinocchio and registered before the gait is read; its "
-                  "derived parameter file is the robot model. Gaits planned before the robot file or its URDF "
-                  "changed are refused. Empty: a packaged robot; not with robot_model"),
+                  "derived parameter file is the robot model, its controller section the defaults of kp, kd and "
+                  "blend_fraction. Gaits planned before the robot file or its URDF changed are refused. Empty: a "
+                  "packaged robot; not with robot_model"),
     ParameterSpec("hardware", "", "hardware interface (entry-point group hzd_hardware); empty: the gait's robot's "
                   "own (its registry descriptor's: amber_udp for the planar bipeds, atalante_udp for the exoskeleton)",
                   choices=("", *hardware_names())),

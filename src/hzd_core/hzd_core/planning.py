@@ -11,7 +11,7 @@
 (periodicity through the reset map, collocation defects, guard, every bound; :mod:`hzd_core.plan_result`).
 A failed or unconverged solve is ``success=False`` with ``gait=None``: a half-solved gait is never returned.
 
-Each robot's planner is the module its registry descriptor names (:mod:`hzd_core.robots`; ``DEFAULT_NUM_NODES``,
+Each robot's planner is the module its registry descriptor names (:mod:`hzd_core.robots`; ``default_num_nodes(robot)``,
 ``request_problems(request)``, ``plan(request, progress)``, ``warm_up(robot)``); this module knows no robot.
 """
 
@@ -101,4 +101,5 @@ def warm_up(robot: str = DEFAULT_ROBOT) -> str:
 def default_num_nodes(robot: str) -> int:
     """Collocation nodes of a request that names none (one definition for solves, caches and preloads); a robot
     without a planner gets the default robot's (its request is refused later, by validation)."""
-    return robot_planner(robot if robots.is_known(robot) else DEFAULT_ROBOT).DEFAULT_NUM_NODES
+    known = robot if robots.is_known(robot) else DEFAULT_ROBOT
+    return robot_planner(known).default_num_nodes(known)

@@ -49,7 +49,7 @@ class Robot:
     family: str                     # one of FAMILIES
     label: str                      # for people: tables, figures, messages
     model_file: Path                # the parameter file its model is built from (hzd_core.models.model_digest)
-    planner: str                    # module: DEFAULT_NUM_NODES, request_problems, plan, warm_up (hzd_core.planning)
+    planner: str                    # module: default_num_nodes, request_problems, plan, warm_up (hzd_core.planning)
     model: str                      # callable(model_file: str) -> the robot's model
     simulation: str                 # its MuJoCo simulator class
     engines: Mapping[str, str] = field(hash=False)   # engine name -> class(gait, terrain) (evaluation.engines)

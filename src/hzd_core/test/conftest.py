@@ -3,8 +3,8 @@
 import pytest
 
 from hzd_core.planar.gait import gait_problem
+from hzd_core.planar.metrics import DEFAULT_NUM_NODES
 from hzd_core.planar.model import planar_model
-from hzd_core.planar.planning import DEFAULT_NUM_NODES
 
 
 class SteppingClock:

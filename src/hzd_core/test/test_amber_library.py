@@ -16,8 +16,8 @@ import pytest
 from hzd_core.atalante import library as atalante_library
 from hzd_core.planar import library as amber_library
 from hzd_core.planar.gait import gait_problem
+from hzd_core.planar.metrics import DEFAULT_NUM_NODES
 from hzd_core.planar.model import planar_model
-from hzd_core.planar.planning import DEFAULT_NUM_NODES
 from hzd_core.planning import PlanRequest, plan_gait
 from hzd_core.trajopt import gait_library as shared
 from hzd_core.trajopt.solve import CONVERGED_STATUSES

@@ -10,7 +10,7 @@ import pytest
 from hzd_core.gait import Gait
 from hzd_core.hybrid import impact_event
 from hzd_core.models import MODEL_FILES, model_digest
-from hzd_core.planar.model import planar_model
+from hzd_core.planar.model import load_parameters, planar_model
 from hzd_core.planning import PLANNERS, SUPPORTED_ROBOTS, PlanRequest
 from hzd_core.trajopt.solve import CONVERGED_STATUSES
 
@@ -44,6 +44,9 @@ def test_hzd_plan_rabbit_torque_only_and_robust(gaits):
         assert gait.metrics["status"] in CONVERGED_STATUSES
         assert gait.metrics["periodicity_error"] < 1e-6
         assert abs(gait.metrics["max_torque"]) <= 150.0 + 1e-6          # rabbit.yaml's torque limit
+        # rabbit.yaml's num_nodes: the nodes a request that names none gets, so that the outputs hold to 1e-3
+        assert len(gait.trajectory["t"]) == load_parameters(MODEL_FILES["rabbit"])["num_nodes"] != 21
+        assert gait.metrics["output_error"] <= 1e-3
     # the saltation term does what it is for: a much smaller ||S_e||_2 than the torque-only gait's
     assert gaits[1].metrics["saltation_norm"] < 0.2 * gaits[0].metrics["saltation_norm"]
 

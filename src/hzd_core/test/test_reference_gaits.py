@@ -26,8 +26,8 @@ STATE_ATOL = 1e-4
 SLOW = {"atalante_1_1e-3_7_nodes"}       # ~25 s idle, up to 100 s on a loaded 2-core machine
 OUTPUT_TOLERANCE = 1e-3                  # rad: Bezier outputs against the actuated joints at every node
 # Outputs that drift further, measured (rad): the exoskeleton's NLP holds their dynamics at 11 (7) nodes only
-# (imposing them costs 12x the solve time, docs/performance.md); RABBIT (1, 1) is at 1.003e-3.
-OUTPUT_DRIFT = {"atalante_1_0": 1.05e-2, "atalante_1_1e-3_7_nodes": 1.21e-1, "rabbit_1_1": 1.003e-3}
+# (its ``output_constraint: exact`` mode holds the outputs, not yet its default: docs/robots.md).
+OUTPUT_DRIFT = {"atalante_1_0": 1.05e-2, "atalante_1_1e-3_7_nodes": 1.21e-1}
 
 
 def _generator():

@@ -268,7 +268,8 @@ def test_a_packaged_robot_through_its_urdf_plans_the_packaged_gait(robot, tmp_pa
     robot: both plan cold (no gait library) to the same gait."""
     monkeypatch.setenv("HZD_AMBER_LIBRARY", "off")
     parameters = load_parameters(MODEL_FILES[robot])
-    keys = {key: parameters[key] for key in ("optimization_bounds", "reference_gait", "safety") if key in parameters}
+    keys = {key: parameters[key] for key in ("optimization_bounds", "reference_gait", "safety", "num_nodes")
+            if key in parameters}
     loaded = load_robot_file(packaged_robot_file(robot, tmp_path, **keys), directory=tmp_path / "derived")
     try:
         packaged, ours = (plan_gait(PlanRequest(robot=name, w1=1.0, w2=1.0)) for name in (robot, loaded.robot.name))
@@ -317,6 +318,9 @@ BAD_FILES = {
     "bad number": (_setting("transmission.gear_ratio", -3), None, "transmission.gear_ratio: must be positive"),
     "fractional counts": (_setting("transmission.encoder_counts_per_rev", 8192.5), None,
                           "transmission.encoder_counts_per_rev: expected a positive whole number"),
+    "even nodes": (_setting("num_nodes", 24), None, "num_nodes: expected an odd whole number of collocation nodes"),
+    "too many nodes": (_setting("num_nodes", 101), None, "num_nodes: expected an odd whole number .* in 5..61"),
+    "fractional nodes": (_setting("num_nodes", 21.0), None, "num_nodes: expected an odd whole number"),
     "knee ranges differ": (_setting("limits", {"position": {"l_knee": [0.0, 1.2]}}), None, "ranges must be equal"),
     "non-planar axis": (None, walker_urdf(left_knee_axis="1 0 0"), "'l_knee' turns about .* not about the plane"),
     "not XML": (None, "<robot><link name='body'>", "the URDF does not parse as XML"),

@@ -35,8 +35,9 @@ def test_every_packaged_robot_resolves_to_its_code(name):
     assert descriptor.name == name and descriptor.family in FAMILIES and descriptor.model_file.is_file()
     assert {descriptor, robot(name)} == {descriptor}         # hashable: a set of the robots of some gaits
     planner = descriptor.planner_module()
-    assert all(callable(getattr(planner, hook)) for hook in ("plan", "request_problems", "warm_up"))
-    assert planner.DEFAULT_NUM_NODES % 2 == 1
+    hooks = ("plan", "request_problems", "warm_up", "default_num_nodes")
+    assert all(callable(getattr(planner, hook)) for hook in hooks)
+    assert planner.default_num_nodes(name) % 2 == 1
     model = descriptor.build_model()
     assert list(model.coordinates)[-len(model.actuated):] == list(model.actuated)
     assert isinstance(descriptor.simulation_class(), type)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import difflib
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
@@ -106,6 +106,19 @@ def declare_parameters(node, specs) -> dict:
 # Parameters every rclpy node has, and the QoS overrides rclpy reads by prefix.
 BUILT_IN = ("use_sim_time", "start_type_description_service")
 BUILT_IN_PREFIXES = ("qos_overrides.",)
+
+
+def override(node, name: str, default=None):
+    """The value given for ``name`` on the command line or in a params file (``default`` when none), before it is
+    declared: a node whose defaults depend on one parameter (a file it names) reads it first."""
+    given = node._parameter_overrides.get(name)
+    return default if given is None else given.value
+
+
+def with_defaults(specs, defaults: dict) -> tuple[ParameterSpec, ...]:
+    """The rows with ``defaults`` (by name) in place of their own defaults; an override still wins."""
+    return tuple(replace(spec, default=type(spec.default)(defaults[spec.name])) if spec.name in defaults else spec
+                 for spec in specs)
 
 
 def unknown_overrides(node, specs) -> list[str]:

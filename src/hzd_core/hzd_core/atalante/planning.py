@@ -62,6 +62,11 @@ def plan_atalante(request, progress=None) -> PlanResult:
 plan = plan_atalante        # the registry's name (hzd_core.planning.PLANNERS)
 
 
+def default_num_nodes(robot: str = "atalante") -> int:
+    """Collocation nodes of a request that names none."""
+    return DEFAULT_NUM_NODES
+
+
 def warm_up(robot: str = "atalante") -> str:
     """Nothing: the exoskeleton's NLP depends on the wearer, which only a request names."""
     return "nothing to warm up"

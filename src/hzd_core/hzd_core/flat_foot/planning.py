@@ -25,7 +25,7 @@ from hzd_core.flat_foot.plan_steps import plan_on, solve_from_library, target_pr
 from hzd_core.flat_foot.robot import flat_foot_model
 from hzd_core.plan_result import PlanResult
 
-__all__ = ["DEFAULT_NUM_NODES", "gait_problem", "plan", "request_problems", "warm_up"]
+__all__ = ["DEFAULT_NUM_NODES", "default_num_nodes", "gait_problem", "plan", "request_problems", "warm_up"]
 
 
 def request_problems(request) -> list[str]:
@@ -48,6 +48,11 @@ def plan(request, progress=None) -> PlanResult:
         problem, request.time_limit, solve,
         lambda w1, w2, targets: flat_foot_library.warm_start(problem, robot, w1, w2, targets), robot_label=robot),
         metrics_extra=planned_on)
+
+
+def default_num_nodes(robot: str) -> int:
+    """Collocation nodes of a request that names none: the family's."""
+    return DEFAULT_NUM_NODES
 
 
 def warm_up(robot: str) -> str:

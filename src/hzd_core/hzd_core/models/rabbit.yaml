@@ -69,6 +69,11 @@ limits:
 # No `safety` section: AMBER's hardware clamps are its controller's; the gait NLP and the controller skip
 # a missing section.
 
+# Collocation nodes of a request that names none (AMBER's 21 when left out). At 21 the Bezier outputs of
+# the (1, 1) gait are 1.003e-3 rad off the node trajectory and the 0.4 m/s speed gait's 1.33e-3, over the
+# 1e-3 the planner holds them to; at 25 they are 5.8e-4 and 7.7e-4 (the (1, 1) solve: 47 iterations, not 41).
+num_nodes: 25
+
 # Bounds of the gait optimisation. ASSUMPTION, all of them: chosen like AMBER's (amber3m.yaml), scaled to
 # RABBIT's heavier, faster legs; none is published for RABBIT.
 optimization_bounds:

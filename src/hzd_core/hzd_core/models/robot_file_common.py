@@ -83,6 +83,13 @@ class Keys:
             raise self.error(key, f"expected a positive whole number of counts, got {str(value)[:40]!r}")
         return value
 
+    def node_count(self, key: str, value, most: int) -> int:
+        """An odd number of collocation nodes (Hermite-Simpson knots and midpoints) in 5..``most``."""
+        if isinstance(value, bool) or not isinstance(value, int) or not 5 <= value <= most or value % 2 == 0:
+            raise self.error(key, f"expected an odd whole number of collocation nodes in 5..{most}, "
+                                  f"got {str(value)[:40]!r}")
+        return value
+
     def pair(self, key: str, value) -> list[float]:
         if not isinstance(value, (list, tuple)) or len(value) != 2:
             raise self.error(key, f"expected [low, high], got {value!r}")

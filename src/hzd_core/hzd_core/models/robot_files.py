@@ -12,7 +12,14 @@ the URDF and registers the robot for this process (:func:`hzd_core.robots.regist
 from __future__ import annotations
 
 from hzd_core.flat_foot import robot_file as flat_foot_file
-from hzd_core.models.robot_file_common import LoadedRobot, RobotFileError, read_yaml, resolved_path
+from hzd_core.models.robot_file_common import (
+    Keys,
+    LoadedRobot,
+    RobotFileError,
+    controller_gains,
+    read_yaml,
+    resolved_path,
+)
 from hzd_core.planar import robot_file as planar_file
 
 # family key of a robot file -> its family's loader(path, directory) -> LoadedRobot
@@ -29,6 +36,14 @@ def load_robot_file(path, directory=None) -> LoadedRobot:
         raise RobotFileError(f"{resolved}: family: {family!r} is not a family robot files describe (one of "
                              f"{', '.join(LOADERS)})")
     return LOADERS[family](resolved, directory)
+
+
+def controller_defaults(path) -> dict:
+    """The robot file's ``controller`` settings (``kp``, ``kd``, ``blend_fraction``, each optional), checked, without
+    loading its URDF: what a controller node takes as its defaults. RobotFileError names a bad one."""
+    resolved = resolved_path(path)
+    data = read_yaml(resolved)[0]
+    return controller_gains(Keys(resolved), data.get("controller") or {})
 
 
 def load_robot_files(paths, directory=None) -> list[LoadedRobot]:

@@ -127,10 +127,11 @@ def build_library(out, *, robot: str = DEFAULT_ROBOT, weights=None, verbose: boo
     Every entry converged and passed the planner's checks; a weighting that does not is left out (said)."""
     from hzd_core.plan_result import check_failures
     from hzd_core.planar.gait import gait_problem
-    from hzd_core.planar.metrics import DEFAULT_NUM_NODES, INDEPENDENT_CHECKS, gait_metrics
+    from hzd_core.planar.metrics import INDEPENDENT_CHECKS, gait_metrics, model_num_nodes
     from hzd_core.planar.model import planar_model
 
-    problem = gait_problem(planar_model(robot), num_intervals=(DEFAULT_NUM_NODES - 1) // 2)
+    model = planar_model(robot)
+    problem = gait_problem(model, num_intervals=(model_num_nodes(model) - 1) // 2)
     library = GaitLibrary({"full": shared.signature(problem)}, [],
                           {"command": " ".join(sys.argv), "time": time.strftime("%Y-%m-%d %H:%M:%S")}, robot=robot)
     start = time.perf_counter()

@@ -10,8 +10,14 @@ import numpy as np
 
 from hzd_core.plan_result import common_metrics
 
-DEFAULT_NUM_NODES = 21
+DEFAULT_NUM_NODES = 21          # a parameter file without ``num_nodes``
 INDEPENDENT_CHECKS = ("periodicity_error", "saltation_consistency")     # metrics held to CHECK_TOLERANCE
+
+
+def model_num_nodes(model) -> int:
+    """Collocation nodes of a request for ``model`` that names none: its parameter file's ``num_nodes``
+    (a robot whose outputs drift more than the tolerance between 21 nodes takes more), else 21."""
+    return int(model.params.get("num_nodes", DEFAULT_NUM_NODES))
 
 
 def gait_metrics(problem, solution) -> dict:

@@ -20,7 +20,7 @@ from hzd_core.plan_result import (
     is_number,
     request_targets,
 )
-from hzd_core.planar.metrics import DEFAULT_NUM_NODES, INDEPENDENT_CHECKS, gait_metrics
+from hzd_core.planar.metrics import INDEPENDENT_CHECKS, gait_metrics, model_num_nodes
 from hzd_core.robots import DEFAULT_ROBOT
 from hzd_core.trajopt.planner_steps import orbit_gait, solve_request
 
@@ -76,8 +76,8 @@ def plan(request, progress=None) -> PlanResult:
     from hzd_core.planar.model import planar_model
 
     start = time.perf_counter()
-    problem = gait_problem(planar_model(request.robot),
-                           num_intervals=((request.num_nodes or DEFAULT_NUM_NODES) - 1) // 2)
+    model = planar_model(request.robot)
+    problem = gait_problem(model, num_intervals=((request.num_nodes or model_num_nodes(model)) - 1) // 2)
     solution, source, times = solve_request(problem, request, progress, start, guess_from_gait,
                                             lambda solve: solve_from_library(problem, request.time_limit, solve))
     metrics = gait_metrics(problem, solution)
@@ -172,6 +172,13 @@ class _Runs:
         return solution
 
 
+def default_num_nodes(robot: str) -> int:
+    """Collocation nodes of a request for ``robot`` that names none (its parameter file's ``num_nodes``)."""
+    from hzd_core.planar.model import planar_model
+
+    return model_num_nodes(planar_model(robot))
+
+
 def warm_up(robot: str = DEFAULT_ROBOT) -> str:
     """Load (or build) the default NLP, read the gait library, and solve the first continuation stage (the
     torque-only gait from the reference guess, which requests with step targets start from)."""
@@ -180,7 +187,7 @@ def warm_up(robot: str = DEFAULT_ROBOT) -> str:
     from hzd_core.planar.model import planar_model
     from hzd_core.trajopt.gait_library import LibraryError
 
-    problem = gait_problem(planar_model(robot), num_intervals=(DEFAULT_NUM_NODES - 1) // 2)
+    problem = gait_problem(planar_model(robot), num_intervals=(default_num_nodes(robot) - 1) // 2)
     status = problem.warm_up()
     try:
         library = f"gait library of {len(planar_library.load_library(robot).entries)} gaits"

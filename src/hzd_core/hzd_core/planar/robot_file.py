@@ -48,6 +48,7 @@ from hzd_core.models.robot_file_common import (
 )
 from hzd_core.planar.model import amber_model
 from hzd_core.planar.urdf import Leg, PlanarUrdf, PlaneFrame, UrdfError, dynamics_difference, read_planar_urdf
+from hzd_core.planning import MAX_NODES
 
 FAMILY = "planar_point_foot"
 COORDINATES = ("x", "z", "pitch", "q_hipR", "q_kneeR", "q_hipL", "q_kneeL")
@@ -56,7 +57,7 @@ FEET = ("right_foot", "left_foot")          # the model's stance and swing feet 
 LEGS = ("right", "left")
 REQUIRED_KEYS = ("name", "family", "urdf", "base_link", "legs", "stance_leg")
 OPTIONAL_KEYS = ("label", "frame", "gravity", "transmission", "limits", "optimization_bounds", "reference_gait",
-                 "controller", "safety")
+                 "num_nodes", "controller", "safety")
 HARDWARE = "amber_udp"                      # every planar robot file's: the board for four joints and a boom
 BOARD_KEYS = ("joint_torque_per_amp", "max_current", "encoder_counts_per_rev", "torso_encoder_counts_per_rev",
               "torso_encoder_reduction")          # the motor board's (amber_udp) numbers, amber3m.yaml's keys
@@ -204,6 +205,8 @@ def _parameters(keys: Keys, data: dict, name: str, gravity: float, urdf: PlanarU
                                   default_reference_gait(leg_length)),
         "robot_file": source,
     }
+    if "num_nodes" in data:
+        parameters["num_nodes"] = keys.node_count("num_nodes", data["num_nodes"], MAX_NODES)
     if data.get("controller"):
         parameters["controller"] = controller_gains(keys, data["controller"])
     if data.get("safety"):

@@ -6,7 +6,7 @@ from __future__ import annotations
 from hzd_core.gait import Gait
 from hzd_core.planar import planning as planar_planning
 from hzd_core.planar.gait import gait_problem
-from hzd_core.planar.metrics import DEFAULT_NUM_NODES, INDEPENDENT_CHECKS, gait_metrics
+from hzd_core.planar.metrics import INDEPENDENT_CHECKS, gait_metrics, model_num_nodes
 from hzd_core.planar.model import planar_model
 from hzd_core.planning import PlanRequest
 from hzd_core.trajopt.solve import GaitSolution
@@ -37,7 +37,8 @@ class PlanarSpeeds:
         return {"step_duration": None, "step_length": None, "speed": float(speed)}
 
     def problem(self, subject, w2: float):
-        return gait_problem(planar_model(self.robot), num_intervals=(DEFAULT_NUM_NODES - 1) // 2)
+        model = planar_model(self.robot)
+        return gait_problem(model, num_intervals=(model_num_nodes(model) - 1) // 2)
 
     def first_start(self, problem, subject, w1: float, w2: float) -> Start | None:
         return None             # the continuation from the torque-only gait
