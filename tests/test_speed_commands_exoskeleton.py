@@ -32,8 +32,10 @@ PROFILE = (0.35, 0.2)
 MAX_CHANGE = 0.1                    # m/s per step (the default)
 WALK_STEPS = 6                      # steps walked at each commanded speed once its gait is in force
 # The pelvis's mean speed over a step against the command, from the third step walked under the new gaits
-# (the first takes over at the footstrike after the command's step) to the end of the walk. On the library's
-# gaits alone the empty exoskeleton is there (measured through the graph: 0.35 m/s 0.346-0.364 from the third
+# (the first takes over at the footstrike after the command's step) to the end of the walk. The library's exact
+# outputs' gaits at the steering settings, three runs: empty 0.35 m/s 0.347-0.350, 0.2 m/s 0.200-0.206; the
+# wearer 0.343-0.352 and 0.195-0.205. What follows was measured on its gaits of the output dynamics. On the
+# library's gaits alone the empty exoskeleton is there (measured through the graph: 0.35 m/s 0.346-0.364 from the third
 # step, 0.2 m/s 0.203-0.210; in a lockstep MuJoCo loop without the graph, 0.345-0.362 and 0.200-0.206), and so
 # is the one with the wearer at the wearer's settings (below; its error after a change overshoots, -0.4 to
 # -0.65 of it carried into the next step, rather than lags), so the controller's step-to-step regulator is off
@@ -67,14 +69,14 @@ def start_gait(folder, wearer):
 STEERING = tuple(f"{name}:={value}" for name, value in atalante_robot.STEERING_CONTROL.items())
 
 
-# The exoskeleton walks speed commands at atalante_robot.STEERING_CONTROL (5000 / 150, a 0.1 post-impact
-# blend), not at the stack's gains (2000 / 45) and blend (0.25), which walk one gait: with the 1.75 m, 66 kg
-# wearer those let every gait's per-step speed swing by up to 15 % and fall sideways within 5 steps, and the
-# empty exoskeleton fell 1 m to the side in 1 of 3 CI runs of this profile. At the steering settings the
-# wearer's walk through the graph settles (three runs: 0.35 m/s 0.341-0.356 from the third step, 0.2 m/s
-# 0.198-0.203). Both changes are needed (one run each): at 3000 / 60 with the 0.1 blend the 0.35 and 0.2 m/s
-# gaits ring (0.319-0.384, 0.179-0.251); at 5000 / 150 with the 0.25 blend the 0.35 m/s gait walked
-# 0.288-0.497 and fell.
+# The exoskeleton walks speed commands at atalante_robot.STEERING_CONTROL (5000 / 250, a 0.1 post-impact
+# blend, where its exact outputs' gaits step most evenly; measured there), not at the stack's gains (2000 / 45)
+# and blend (0.25), which walk one gait: with the 1.75 m, 66 kg wearer those let every gait's per-step speed swing
+# by up to 15 % and fall sideways within 5 steps, and the empty exoskeleton fell 1 m to the side in 1 of 3 CI runs
+# of this profile. At the steering settings the wearer's walk through the graph settled (three runs of the output
+# dynamics' gaits at 5000 / 150: 0.35 m/s 0.341-0.356 from the third step, 0.2 m/s 0.198-0.203). Both changes are
+# needed (one run each, the output dynamics' gaits): at 3000 / 60 with the 0.1 blend the 0.35 and 0.2 m/s gaits
+# ring (0.319-0.384, 0.179-0.251); at 5000 / 150 with the 0.25 blend the 0.35 m/s gait walked 0.288-0.497 and fell.
 @pytest.mark.parametrize("wearer_gait", [None, WEARER_GAIT], ids=["empty", "wearer"])
 def test_speed_commands_take_over_at_the_next_footstrike_and_the_exoskeleton_walks_them(processes, graph, tmp_path,
                                                                                         wearer_gait):

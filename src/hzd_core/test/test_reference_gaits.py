@@ -25,9 +25,6 @@ OBJECTIVE_RTOL = 1e-5
 STATE_ATOL = 1e-4
 SLOW = {"atalante_1_1e-3_7_nodes"}       # ~25 s idle, up to 100 s on a loaded 2-core machine
 OUTPUT_TOLERANCE = 1e-3                  # rad: Bezier outputs against the actuated joints at every node
-# Outputs that drift further, measured (rad): the exoskeleton's NLP holds their dynamics at 11 (7) nodes only
-# (its ``output_constraint: exact`` mode holds the outputs, not yet its default: docs/robots.md).
-OUTPUT_DRIFT = {"atalante_1_0": 1.05e-2, "atalante_1_1e-3_7_nodes": 1.21e-1}
 
 
 def _generator():
@@ -64,6 +61,5 @@ def test_replanned_gait_matches_its_reference(name):
     for field in ("q", "dq"):
         deviation = np.abs(np.array(replanned[field]) - np.array(reference[field])).max()
         assert deviation <= STATE_ATOL, f"{field} differs by {deviation:.2e} at the nodes; {path}"
-    bound = 1.1 * OUTPUT_DRIFT[name] if name in OUTPUT_DRIFT else OUTPUT_TOLERANCE
-    assert result.gait.metrics["output_error"] <= bound, (
-        f"the outputs are {result.gait.metrics['output_error']:.3e} rad off the nodes (bound {bound:.3e})")
+    assert result.gait.metrics["output_error"] <= OUTPUT_TOLERANCE, (
+        f"the outputs are {result.gait.metrics['output_error']:.3e} rad off the nodes (bound {OUTPUT_TOLERANCE:.0e})")

@@ -191,15 +191,11 @@ def _without_ipopt(monkeypatch, problem_class, load):
 
 
 OUTPUT_TOLERANCE = 1e-3                  # rad: Bezier outputs against the actuated joints at every node
-# The exoskeleton's NLP holds the output dynamics at its 11 nodes, not the outputs (docs/robots.md); measured
-# 1.65e-2..2.47e-2 rad over its empty library.
-SPEED_OUTPUT_DRIFT = {"atalante": 2.5e-2}
 
 
 @pytest.mark.parametrize("robot", speed_library.speed_robots())
 def test_every_packaged_speed_gait_holds_its_bezier_outputs_at_the_nodes(robot):
     """cmd_vel walks the library's gaits as stored: their outputs hold at every node as a planned gait's do."""
-    bound = SPEED_OUTPUT_DRIFT.get(robot, OUTPUT_TOLERANCE)
     errors = {round(gait_speed(gait), 3): output_error(gait) for gait in speed_library.load_speed_gaits(robot)}
     worst = max(errors, key=errors.get)
-    assert errors[worst] <= bound, f"the {worst} m/s gait's outputs are {errors[worst]:.3e} rad off its nodes"
+    assert errors[worst] <= OUTPUT_TOLERANCE, f"the {worst} m/s gait's outputs are {errors[worst]:.3e} rad off"

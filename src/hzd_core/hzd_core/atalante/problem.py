@@ -8,6 +8,11 @@ from functools import lru_cache
 from hzd_core.atalante.model import build_model
 from hzd_core.flat_foot.gait import DEFAULT_INTERVALS, SCHATTEN_P, FlatFootGaitProblem
 
+# The joints are the Bezier polynomial at every node and the stance sole holds the base (hzd_core.flat_foot.gait):
+# the orbit verified at the nodes is the one the controller tracks. The output dynamics' gaits were 1.05e-2 to
+# 2.47e-2 rad off their nodes at 11 nodes (the empty exoskeleton's references and speed library).
+OUTPUT_CONSTRAINT = "exact"
+
 
 @lru_cache(maxsize=8)
 def atalante_gait_problem(subject=None, *, num_intervals: int = DEFAULT_INTERVALS, schatten_p: int = SCHATTEN_P,
@@ -19,9 +24,11 @@ def atalante_gait_problem(subject=None, *, num_intervals: int = DEFAULT_INTERVAL
     """
     model = build_model(subject)
     if not with_saltation:
-        return FlatFootGaitProblem(model, num_intervals=num_intervals, schatten_p=schatten_p, with_saltation=False)
+        return FlatFootGaitProblem(model, num_intervals=num_intervals, schatten_p=schatten_p, with_saltation=False,
+                                   output_constraint=OUTPUT_CONSTRAINT)
     # the torque-only NLP is built on first use (the cold continuation's first stage), not for a warm start
     return FlatFootGaitProblem(model, num_intervals=num_intervals, schatten_p=schatten_p,
+                               output_constraint=OUTPUT_CONSTRAINT,
                                torque_factory=lambda: atalante_gait_problem(subject, num_intervals=num_intervals,
                                                                             schatten_p=schatten_p,
                                                                             with_saltation=False))

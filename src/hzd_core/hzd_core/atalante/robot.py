@@ -19,7 +19,15 @@ KD_DAMPING = 20.0          # N m s/rad of the controller's damping mode
 # gait is within 4.2 %. The 1.83 m, 91 kg wearer's planned gait walks within 1.6 % at these settings too. The
 # empty exoskeleton through the graph: its 0.25 m/s gait walks 0.2494 m/s a step (0.255 at 2000 / 45, blend
 # 0.25), and the speed profile passed 6 of 6 runs (at 2000 / 45 it fell 1 m to the side in 1 of 3 CI runs).
-STEERING_CONTROL = {"kp": 5000.0, "kd": 150.0, "blend_fraction": 0.1}
+# Those figures are of the gaits planned with the output dynamics. The exact outputs' gaits (atalante.problem),
+# the same profile in the same loop, blend 0.1, from the 5th step of each speed: the wearer's 0.2 m/s steps
+# alternate 0.195-0.206 at 5000 / 150, 0.192-0.210 at 5000 / 175 and 6000 / 150, 0.198-0.204 at 5000 / 250
+# (0.35 m/s: 0.347-0.351); the empty exoskeleton's are within 0.3 % at 4500-5000 / 250. Through the graph
+# (tests/test_speed_commands_exoskeleton.py, from the 3rd step): at 5000 / 150 the wearer's 0.2 m/s steps
+# alternated 0.19 / 0.212 (out of 5 % in 2 of 3 runs); the wearer's 0.35 m/s steps start 0.328-0.338 at 4000-4500
+# / 200-300 (one step out of 5 %, the most the test allows); at 5000 / 250, three runs: the wearer 0.343-0.352 and
+# 0.195-0.205, the empty exoskeleton 0.347-0.350 and 0.200-0.206.
+STEERING_CONTROL = {"kp": 5000.0, "kd": 250.0, "blend_fraction": 0.1}
 FOOT_ORDER = ("right_sole", "left_sole")
 # atalante.yaml's empty-exoskeleton segment lengths (hip to knee, knee to ankle): hzd_logging's synthetic run
 SYNTHETIC_RUN = {"thigh": 0.415, "shin": 0.415}
