@@ -11,6 +11,7 @@ import time
 import pytest
 
 rclpy = pytest.importorskip("rclpy")
+import yaml  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from lifecycle_msgs.msg import Transition  # noqa: E402
 from lifecycle_msgs.srv import ChangeState  # noqa: E402
@@ -19,6 +20,7 @@ from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray, UInt8  # noqa: E402
 
+from hzd_core import robots  # noqa: E402
 from hzd_core.udp import free_udp_port  # noqa: E402
 
 
@@ -31,32 +33,52 @@ def wait_until(condition, timeout=15.0, what="condition"):
     raise AssertionError(f"timed out waiting for {what}")
 
 
-def amber_robot(driver_port):
+def amber_robot(driver_port, robot_file=None):
     from amber_driver.node import AmberDriverNode
-    from amber_driver.sim_board import SimBoard
+    from amber_driver.sim_board import SimBoard, model_file
     from hzd_core.planar.mujoco import PlanarMujocoSim
 
-    sim = PlanarMujocoSim()
+    sim = PlanarMujocoSim(model_file=model_file(robot_file))
     board = SimBoard(sim, driver_port=driver_port, hold_until_enabled=True).open()
     sim.reset(sim.standing_configuration(), [0.0] * sim.model.nv)
     return AmberDriverNode, board, "board", ["x", "z", "pitch"]
 
 
-def atalante_robot(driver_port):
+def atalante_robot(driver_port, robot_file=None):
     from atalante_driver.node import AtalanteDriverNode
     from atalante_driver.sim_exo import SimExo
     from hzd_core.atalante.model import build_model
     from hzd_core.flat_foot.mujoco import FlatFootMujocoSim
+    from hzd_core.models.robot_files import load_robot_file
 
-    exo = SimExo(FlatFootMujocoSim(build_model()), driver_port=driver_port, hold_until_command=True).open()
+    model = build_model() if robot_file is None else load_robot_file(robot_file).robot.build_model()
+    exo = SimExo(FlatFootMujocoSim(model), driver_port=driver_port, hold_until_command=True).open()
     return AtalanteDriverNode, exo, "bridge", ["x", "y", "z", "roll", "pitch", "yaw"]
 
 
-@pytest.fixture(params=["amber", "atalante"])
-def running(request):
+def robot_file_of(kind: str, folder):
+    """A robot file this test writes (no packaged robot) for the driver of its family; None for a packaged robot."""
+    if kind == "walker":
+        from walker_robot import write_robot
+
+        return write_robot(folder)
+    if kind == "strider":
+        from flat_foot_biped import write_biped
+
+        return write_biped(folder)
+    return None
+
+
+# amber, atalante: the packaged robots; walker, strider: robot files of each family (robot_file:=), whose
+# simulated hardware is built from the same file
+@pytest.fixture(params=["amber", "atalante", "walker", "strider"])
+def running(request, tmp_path, monkeypatch):
     """(driver node, client node, simulator, peer name, base coordinates, namespace), spinning in threads."""
+    monkeypatch.setenv("HZD_CACHE_DIR", str(tmp_path / "hzd_cache"))       # the derived parameter files
     driver_port = free_udp_port()
-    node_class, simulator, peer, base = (amber_robot if request.param == "amber" else atalante_robot)(driver_port)
+    robot_file = robot_file_of(request.param, tmp_path / "robot")
+    make_robot = amber_robot if request.param in ("amber", "walker") else atalante_robot
+    node_class, simulator, peer, base = make_robot(driver_port, robot_file)
     stop = threading.Event()
     sim_thread = threading.Thread(target=simulator.run, kwargs={"realtime": True, "should_stop": stop.is_set})
     sim_thread.start()
@@ -66,7 +88,7 @@ def running(request):
     node = node_class(context=context, namespace=namespace, parameter_overrides=[
         Parameter(f"{peer}_port", value=simulator.endpoint.local_address[1]),
         Parameter("local_port", value=driver_port), Parameter("publish_rate", value=200.0),
-        Parameter("diagnostics_period", value=0.2)])
+        Parameter("diagnostics_period", value=0.2), Parameter("robot_file", value=str(robot_file or ""))])
     client = rclpy.create_node("driver_test_client", context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
@@ -89,6 +111,14 @@ def running(request):
     stop.set()
     sim_thread.join(timeout=5)
     simulator.close()
+    forget_robot(robot_file)
+
+
+def forget_robot(robot_file) -> None:
+    """Unregister a robot file's robot: the next test's file of the same name derives its model elsewhere
+    (its own HZD_CACHE_DIR), which this process's registry would refuse as another robot of that name."""
+    if robot_file is not None:
+        robots.unregister(yaml.safe_load(robot_file.read_text())["name"])
 
 
 def change_state(client, node_name: str, transition_id: int) -> bool:
@@ -146,3 +176,28 @@ def test_lifecycle_topics_commands_and_bad_input(running):
     wait_until(lambda: not simulator._command.enable, timeout=2.0, what="the disabling command")
     assert change_state(client, name, Transition.TRANSITION_CLEANUP)
     assert node.hardware is None and node.loop is None
+
+
+def test_a_robot_file_of_another_drivers_hardware_is_refused_at_configure(tmp_path, monkeypatch):
+    """A planar robot file given to the exoskeleton's driver: configure fails saying which hardware it runs on,
+    and the node stays unconfigured (no socket, no drive)."""
+    from rclpy.lifecycle import TransitionCallbackReturn
+
+    from atalante_driver.node import AtalanteDriverNode
+
+    monkeypatch.setenv("HZD_CACHE_DIR", str(tmp_path / "hzd_cache"))
+    robot_file = robot_file_of("walker", tmp_path / "robot")
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    # a namespace of its own: a later test's client must not take this node's services for its node's
+    node = AtalanteDriverNode(context=context, namespace="/refusing_driver",
+                              parameter_overrides=[Parameter("robot_file", value=str(robot_file))])
+    try:
+        assert node.on_configure(None) == TransitionCallbackReturn.FAILURE
+        assert "runs on amber_udp hardware, this node drives atalante_udp" in node.last_transition_error, (
+            node.last_transition_error)
+        assert node.hardware is None and node.loop is None
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+        forget_robot(robot_file)

@@ -44,6 +44,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout, UInt8
 
 from hzd_core.hardware import HardwareSettings, create_hardware, hardware_names
+from hzd_core.models.robot_files import load_robot_file
 from hzd_core.timing import PeriodicDeadlines
 from hzd_ros.managed_node import ManagedNode
 from hzd_ros.parameters import ParameterSpec, check_changes, declare_parameters
@@ -71,6 +72,9 @@ def driver_parameters(*, hardware: str, peer: str, port: int, state_timeout: flo
         ParameterSpec("state_timeout", state_timeout, "a state older than this (s) disables the drives",
                       low=0.001, high=0.5),
         ParameterSpec("model_file", "", "robot model file (empty: the packaged model)"),
+        ParameterSpec("robot_file", "", "robot description file (YAML over a URDF, docs/robots.md) of the robot "
+                      "driven: loaded, checked against Pinocchio and registered at configure; its derived parameter "
+                      "file is the model (not with model_file), and its robot must run on this node's hardware"),
         ParameterSpec("subject", "", "the wearer inside an exoskeleton, HEIGHT,MASS[,THIGH,SHANK] in m and kg "
                       "(empty: none; robots without a wearer ignore it)"),
         ParameterSpec("autostart", False, "configure and activate at start; off by default, unlike the "
@@ -195,7 +199,7 @@ class DriverNode(ManagedNode):
         try:
             self.hardware = create_hardware(p["hardware"], HardwareSettings(
                 peer_host=p[f"{self.peer}_host"], peer_port=p[f"{self.peer}_port"], local_host=p["local_host"],
-                local_port=p["local_port"], state_timeout=p["state_timeout"], model_file=p["model_file"] or None,
+                local_port=p["local_port"], state_timeout=p["state_timeout"], model_file=self._model_file(),
                 subject=p["subject"]))
             self.hardware.configure()
         except (ValueError, OSError) as error:       # a bad model or wearer, a port in use: say so, stay unconfigured
@@ -218,6 +222,24 @@ class DriverNode(ManagedNode):
         self.get_logger().info(f"{p['hardware']}: listening on {host}:{port} for the {self.peer} at "
                                f"{p[f'{self.peer}_host']}:{p[f'{self.peer}_port']}")
         return TransitionCallbackReturn.SUCCESS
+
+    def _model_file(self) -> str | None:
+        """The model the hardware converts with: ``robot_file``'s derived parameter file, ``model_file``, or None
+        (the packaged one). ValueError for both given, a bad robot file, or a robot of other hardware."""
+        p = self.parameters
+        if not p["robot_file"]:
+            return p["model_file"] or None
+        if p["subject"]:
+            raise ValueError(f"robot_file {p['robot_file']} and subject {p['subject']}: a robot file's robot carries "
+                             "no wearer")
+        if p["model_file"]:
+            raise ValueError(f"robot_file {p['robot_file']} and model_file {p['model_file']}: give one (a robot "
+                             "file's model is the parameter file derived from it)")
+        robot = load_robot_file(p["robot_file"]).robot
+        if robot.hardware != p["hardware"]:
+            raise ValueError(f"{p['robot_file']}: robot {robot.name!r} runs on {robot.hardware} hardware, this node "
+                             f"drives {p['hardware']}")
+        return str(robot.model_file)
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         if not self.loop.set_active(True):
