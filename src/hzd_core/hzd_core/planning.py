@@ -52,7 +52,7 @@ class PlanRequest:
     speed: float | None = None           # mean forward speed (step length / step duration), m/s
     step_length: float | None = None     # m
     step_duration: float | None = None   # s
-    num_nodes: int | None = None         # collocation nodes 2N + 1 (odd), default 21
+    num_nodes: int | None = None         # collocation nodes 2N + 1 (odd), default the robot's (default_num_nodes)
     time_limit: float = 600.0            # s of solver wall time (the paper's Atalante weights take 121-203 s cold)
     subject: dict | None = None          # exoskeleton wearer; not used by AMBER
     initial_guess: Gait | None = None    # warm start from a previous gait (same robot and nodes)

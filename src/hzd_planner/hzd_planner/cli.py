@@ -34,7 +34,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--step-length", type=float, help="step length target, m (default free)")
     parser.add_argument("--step-duration", type=float, help="step duration target, s (default free)")
     parser.add_argument("--num-nodes", type=int,
-                        help="collocation nodes, odd (default: 21 for the planar bipeds, 11 for the flat-foot ones)")
+                        help="collocation nodes, odd (default: the robot's; 21 for AMBER-3M and planar robot "
+                             "files, 25 for RABBIT, 11 for the flat-foot ones)")
     # long enough for the paper's Atalante weights cold (121-203 s measured): a default must not fail them
     parser.add_argument("--time-limit", type=float, default=600.0, help="solver wall-time limit, s (default 600)")
     parser.add_argument("--initial-guess", help="warm start from this gait file")
