@@ -11,6 +11,10 @@ model file given, e.g. the controller's ``robot_model``; by default the one the 
 ``dynamics_residual``  max |M(q) ddq + h(q, dq) - B u - J_st^T lambda| over the nodes (N m, N): the
                        planar model's own functions for point-foot bipeds, Pinocchio's RNEA for the
                        flat-foot exoskeleton (as its NLP test checks it);
+``stance``             max over the nodes of the stance foot's displacement from the first node (m; and, for a
+                       flat sole, its rotation, rad): on gaits whose joints are the outputs' polynomial
+                       (``exact``), where no collocation ties a node to its neighbours but the NLP holds the
+                       stance foot's pose at every node;
 ``periodicity``        max |Delta(x-) - x+|: the last node through the model's reset map (impact,
                        relabelling, shift) is the first node;
 ``saltation_norm``     |reported - recomputed| / max(1, recomputed) of ``||S_e||_2``, ``J_Delta`` by AD
@@ -59,8 +63,9 @@ DYNAMICS_TOLERANCE = CHECK_TOLERANCE
 PERIODICITY_TOLERANCE = CHECK_TOLERANCE
 SALTATION_TOLERANCE = CHECK_TOLERANCE
 COLLOCATION_TOLERANCE = CHECK_TOLERANCE
-ALL_FIGURES = ("post_impact", "step_duration", "output_error", "output_dynamics", "output_start", "collocation",
-               "dynamics_residual", "periodicity", "saltation_norm")
+STANCE_TOLERANCE = CHECK_TOLERANCE
+ALL_FIGURES = ("post_impact", "step_duration", "output_error", "output_dynamics", "output_start", "output_rates",
+               "collocation", "stance", "dynamics_residual", "periodicity", "saltation_norm")
 
 __all__ = ["ALL_FIGURES", "GaitConsistencyError", "check_on_model", "model_figures"]
 
@@ -76,10 +81,13 @@ def check_on_model(gait, model_file=None, *, complete: bool = False) -> list[Fig
 
 def required_figures(gait) -> tuple[str, ...]:
     """Every figure a planner's gait carries: all of them, but the output dynamics when the outputs were imposed
-    instead (``metrics.output_constraint``), and the collocation when the joints are the outputs' polynomial."""
+    instead (``metrics.output_constraint``), and the collocation when the joints are the outputs' polynomial (whose
+    rates at every node, and the stance foot's pose, are then figures of their own)."""
     skipped = {"output_dynamics"} if outputs_imposed(gait) else set()
     if outputs_exact(gait):
         skipped.add("collocation")          # no collocation: the joints are the polynomial, the stance fixes the base
+    else:
+        skipped.update({"output_rates", "stance"})
     return tuple(name for name in ALL_FIGURES if name not in skipped)
 
 
@@ -97,6 +105,8 @@ def model_figures(gait, model_file=None) -> list[Figure]:
     if orbit:
         figures.append(Figure("dynamics_residual", model.dynamics_residual(gait), DYNAMICS_TOLERANCE, "N m"))
         figures.append(Figure("periodicity", model.periodicity(gait), PERIODICITY_TOLERANCE))
+        if outputs_exact(gait):
+            figures.append(Figure("stance", model.stance_drift(gait), STANCE_TOLERANCE, "m, rad"))
     if reported is not None:
         recomputed = model.saltation_norm(gait)
         figures.append(Figure("saltation_norm", abs(reported - recomputed) / max(1.0, abs(recomputed)),
@@ -201,6 +211,10 @@ class _PlanarModel(_Model):
         model = self.model
         return np.array(model.mass_matrix(q)) @ ddq + np.array(model.bias(q, dq)).ravel()
 
+    def stance_drift(self, gait) -> float:
+        feet = np.array([np.array(self.model.stance_foot(q)).ravel() for q in node_rows(gait, "q")])
+        return float(np.abs(feet - feet[0]).max())
+
 
 class _FlatFootModel(_Model):
     """Pinocchio data per call: the planner checks cache entries from several executor threads."""
@@ -218,6 +232,16 @@ class _FlatFootModel(_Model):
 
     def inverse_dynamics(self, q, dq, ddq) -> np.ndarray:
         return pin.rnea(self.pinocchio, self.pinocchio.createData(), q, dq, ddq)
+
+    def stance_drift(self, gait) -> float:
+        data = self.pinocchio.createData()
+        poses = []
+        for q in node_rows(gait, "q"):
+            pin.framesForwardKinematics(self.pinocchio, data, q)
+            poses.append(data.oMf[self.stance].copy())
+        first = poses[0]
+        return float(max(max(np.abs(pose.translation - first.translation).max(),
+                             np.abs(pin.log3(first.rotation.T @ pose.rotation)).max()) for pose in poses))
 
 
 @lru_cache(maxsize=8)

@@ -22,6 +22,10 @@ from hzd_core.gait_consistency import GaitConsistencyError, check_self_consisten
 from hzd_core.gait_model_check import ALL_FIGURES, check_on_model
 from hzd_core.planning import PlanRequest, plan_gait
 
+# the exoskeleton's gaits hold the joints on the outputs' polynomial (no collocation); the planar ones collocate them
+COLLOCATED = set(ALL_FIGURES) - {"output_rates", "stance"}
+EXACT = set(ALL_FIGURES) - {"output_dynamics", "collocation"}
+
 DOCS = Path(__file__).resolve().parents[3] / "docs" / "results"
 SHIPPED = sorted(DOCS.glob("gaits/*.yaml")) + sorted(DOCS.glob("atalante/gaits/*.yaml"))
 AMBER = DOCS / "gaits" / "amber3m_w1_1_w2_1.yaml"
@@ -35,8 +39,9 @@ def test_every_family_is_shipped():
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda path: path.stem)
 def test_a_shipped_gait_passes_every_figure(path):
-    figures = check_on_model(Gait.load(path), complete=True)
-    assert {figure.name for figure in figures} == set(ALL_FIGURES)
+    gait = Gait.load(path)
+    figures = check_on_model(gait, complete=True)
+    assert {figure.name for figure in figures} == (EXACT if gait.robot == "atalante" else COLLOCATED)
     assert all(figure.passed for figure in figures)
 
 
@@ -50,7 +55,7 @@ def rabbit_gaits():
 def test_planned_rabbit_gaits_pass_every_figure(rabbit_gaits, tmp_path):
     for i, gait in enumerate(rabbit_gaits):
         loaded = Gait.load(gait.save(tmp_path / f"rabbit_{i}.yaml"))
-        assert {figure.name for figure in check_on_model(loaded, complete=True)} == set(ALL_FIGURES)
+        assert {figure.name for figure in check_on_model(loaded, complete=True)} == COLLOCATED
 
 
 def test_synthetic_gaits_are_checked_on_what_they_carry():
@@ -112,6 +117,10 @@ EDITS = {
     "the step shifted 1 cm": (_shift_step, "periodicity"),
     "step_duration +10 %": (_longer_step, "step_duration"),
 }
+# where the joints are the outputs' polynomial (the exoskeleton's gaits) no output dynamics and no collocation are
+# checked: these edits fail the outputs themselves, or the stance sole that the NLP holds at every node
+EXACT_EDITS = {**EDITS, "one coefficient +0.05 rad": (_move_coefficient, "output_error"),
+               "a node's x +1 cm": (_move_node, "stance"), "a node's joint +0.01 rad": (_move_joint, "output_error")}
 
 
 def edited(path: Path, edit, tmp_path: Path) -> Path:
@@ -129,7 +138,7 @@ def load_and_check(path: Path) -> None:
 @pytest.mark.parametrize("source", [AMBER, ATALANTE], ids=["amber", "atalante"])
 @pytest.mark.parametrize("name", list(EDITS))
 def test_an_edit_is_refused_naming_the_figure(source, name, tmp_path):
-    edit, figure = EDITS[name]
+    edit, figure = (EXACT_EDITS if source == ATALANTE else EDITS)[name]
     with pytest.raises(GaitConsistencyError, match=f"{figure} = "):
         load_and_check(edited(source, edit, tmp_path))
 

@@ -16,11 +16,11 @@ from hzd_core.atalante import library as atalante_library
 from hzd_core.atalante.model import build_model
 from hzd_core.atalante.problem import atalante_gait_problem
 from hzd_core.flat_foot import gait as nlp
+from hzd_core.flat_foot.library import DEFAULT_NUM_NODES
 from hzd_core.flat_foot.plan_steps import plan_on, solve_from_library, target_problems
 from hzd_core.human import HumanSubject
 from hzd_core.plan_result import PlanResult
 
-DEFAULT_NUM_NODES = 2 * nlp.DEFAULT_INTERVALS + 1
 SUBJECT_KEYS = ("height", "mass", "thigh_length", "shank_length")
 
 

@@ -42,7 +42,7 @@ ENVIRONMENT_VARIABLE = "HZD_FLAT_FOOT_LIBRARY"
 # off over the step, the outputs 5.1e-2 rad off the nodes; it fell at the 4th step); at 21 nodes 0.22 mm and
 # 2.3e-3 rad, and it walks, but the cold torque-only stage takes 75 s for TALOS and 164-327 s for the tests' smaller
 # bipeds (576 IPOPT iterations and more). Plan robust gaits with num_nodes 21 (hzd-plan --num-nodes 21).
-DEFAULT_NUM_NODES = 11
+DEFAULT_NUM_NODES = 2 * nlp.DEFAULT_INTERVALS + 1
 DEFAULT_WEIGHTS = ((1.0, 0.0), (1.0, 1e-2))
 BUILD_TIME_LIMIT = 1800.0
 
