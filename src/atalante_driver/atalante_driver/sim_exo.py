@@ -42,7 +42,7 @@ import numpy as np
 from atalante_driver import protocol
 from atalante_driver.transmission import Transmission
 from hzd_core.models.robot_files import load_robot_file
-from hzd_core.robots import FLAT_FOOT_3D
+from hzd_core.robots import FLAT_FOOT_3D, PLANAR_POINT_FOOT
 from hzd_core.sim.served import (
     TICK,
     ServedSimulator,
@@ -201,8 +201,10 @@ def simulated_model(arguments: argparse.Namespace):
         raise ValueError("a robot file's robot carries no wearer: give --robot-file or --subject/--random-subject")
     robot = load_robot_file(arguments.robot_file).robot
     if robot.family != FLAT_FOOT_3D:
+        boards = {PLANAR_POINT_FOOT: " (sim_board --robot-file simulates those)"}
+        elsewhere = boards.get(robot.family, " (no simulated board has it)")
         raise ValueError(f"{arguments.robot_file}: family: sim_exo simulates flat-foot 3D robots; {robot.name!r} is a "
-                         f"{robot.family} one (sim_board --robot-file simulates those)")
+                         f"{robot.family} one{elsewhere}")
     model = robot.build_model()
     protocol.check_joints(model.name, model.actuated)
     return model

@@ -4,6 +4,7 @@ import dataclasses
 import select
 import threading
 import time
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -12,6 +13,7 @@ from flat_foot_biped import NAME, write_biped
 from walker_robot import NAME as WALKER
 from walker_robot import write_robot
 
+import hzd_core
 from atalante_driver import protocol
 from atalante_driver.hardware import AtalanteHardware, create
 from atalante_driver.sim_exo import SimExo, build_sim, main, parse_arguments, parse_subject
@@ -326,3 +328,9 @@ def test_sim_exo_refuses_what_a_robot_file_cannot_be_given(strider_file, tmp_pat
     finally:
         robots.unregister(WALKER)
     assert f"{planar}: family: sim_exo simulates flat-foot 3D robots" in line
+    bolt = Path(hzd_core.__file__).parent / "models" / "published" / "bolt.robot.yaml"
+    try:
+        line = refusal(capsys, "--robot-file", str(bolt))
+    finally:
+        robots.unregister("bolt")
+    assert "'bolt' is a point-foot 3D one (no simulated board has it)" in line      # six joints, not twelve

@@ -151,8 +151,9 @@ def receiving_model(gait, model_file=None):
     """The model of ``gait``'s robot family built from ``model_file`` (default: the gait's own, resolved here)."""
     path = Path(model_file) if model_file else Path(local_model_file(gait.robot, gait.model_file))
     family = str(gait.contact.get("type"))
+    flat_foot = lambda: _flat_foot(gait.robot, str(path.resolve()), model_digest(path), _wearer(gait))  # noqa: E731
     builders = {"point": lambda: _planar(str(path.resolve()), model_digest(path)),
-                "flat_foot": lambda: _flat_foot(gait.robot, str(path.resolve()), model_digest(path), _wearer(gait))}
+                "flat_foot": flat_foot, "point_foot_3d": flat_foot}
     if family not in builders:
         raise GaitConsistencyError(f"gait contact type {family!r} has no model to check it on ({', '.join(builders)})")
     try:
@@ -222,13 +223,15 @@ class _FlatFootModel(_Model):
     def __init__(self, model, stance_frame: str = "right_sole"):
         self.pinocchio = model.pinocchio_model()
         self.stance = self.pinocchio.getFrameId(stance_frame)
-        super().__init__(_impact_event(FlatFootKinematics(model)), self._sole_jacobian)
+        kinematics = FlatFootKinematics(model)
+        self.contact_size = kinematics.contact_size          # a sole's pose (6), a point's position (3)
+        super().__init__(_impact_event(kinematics), self._sole_jacobian)
 
     def _sole_jacobian(self, q) -> np.ndarray:
         data = self.pinocchio.createData()
         pin.computeJointJacobians(self.pinocchio, data, q)
         pin.framesForwardKinematics(self.pinocchio, data, q)
-        return pin.getFrameJacobian(self.pinocchio, data, self.stance, pin.LOCAL_WORLD_ALIGNED)
+        return pin.getFrameJacobian(self.pinocchio, data, self.stance, pin.LOCAL_WORLD_ALIGNED)[:self.contact_size]
 
     def inverse_dynamics(self, q, dq, ddq) -> np.ndarray:
         return pin.rnea(self.pinocchio, self.pinocchio.createData(), q, dq, ddq)
@@ -240,8 +243,10 @@ class _FlatFootModel(_Model):
             pin.framesForwardKinematics(self.pinocchio, data, q)
             poses.append(data.oMf[self.stance].copy())
         first = poses[0]
+        held_rotation = self.contact_size == 6            # a point foot turns about its contact
         return float(max(max(np.abs(pose.translation - first.translation).max(),
-                             np.abs(pin.log3(first.rotation.T @ pose.rotation)).max()) for pose in poses))
+                             np.abs(pin.log3(first.rotation.T @ pose.rotation)).max() if held_rotation else 0.0)
+                         for pose in poses))
 
 
 @lru_cache(maxsize=8)

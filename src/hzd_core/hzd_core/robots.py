@@ -29,7 +29,8 @@ DEFAULT_ROBOT = "amber3m"                   # what a request or a command line t
 
 PLANAR_POINT_FOOT = "planar point-foot"     # sagittal-plane biped on point feet (x, z, pitch, joints)
 FLAT_FOOT_3D = "flat-foot 3D"               # floating-base biped on flat soles
-FAMILIES = (PLANAR_POINT_FOOT, FLAT_FOOT_3D)
+POINT_FOOT_3D = "point-foot 3D"             # floating-base biped on point feet (underactuated by three)
+FAMILIES = (PLANAR_POINT_FOOT, FLAT_FOOT_3D, POINT_FOOT_3D)
 ENGINE_LABELS = {"mujoco": "MuJoCo", "hybrid": "the exact hybrid model"}
 
 

@@ -2,34 +2,23 @@
 matches Pinocchio on the original URDF, a cold solve plans the paper's cost, the gait passes Pinocchio's check on the
 original URDF, and it walks 20 steps in MuJoCo through the controller code every robot uses."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest
-from flat_foot_checks import assert_cold_gait_verified_on_urdf, assert_walks_twenty_steps
+from flat_foot_checks import (
+    PUBLISHED,
+    assert_cold_gait_verified_on_urdf,
+    assert_walks_twenty_steps,
+    planned_gait,
+    published_robot,
+)
 
-from hzd_core import robots
 from hzd_core.flat_foot.robot import flat_foot_model
-from hzd_core.models.robot_files import load_robot_file
-from hzd_core.planning import PlanRequest, plan_gait
 
-PUBLISHED = Path(__file__).resolve().parents[1] / "hzd_core" / "models" / "published"
 ROBOT_FILE = PUBLISHED / "talos_legs.robot.yaml"
 NAME = "talos_legs"
-
-
-@pytest.fixture(scope="module")
-def loaded(tmp_path_factory):
-    loaded = load_robot_file(ROBOT_FILE, directory=tmp_path_factory.mktemp("derived"))
-    yield loaded
-    robots.unregister(NAME)
-
-
-@pytest.fixture(scope="module")
-def torque_gait(loaded):
-    result = plan_gait(PlanRequest(robot=NAME, w1=1.0, w2=0.0))
-    assert result.success, result.message
-    return result.gait
+loaded = published_robot(ROBOT_FILE.name, NAME)
+torque_gait = planned_gait(NAME, 1.0, 0.0)
 
 
 def test_the_legs_are_the_urdfs_with_the_upper_body_locked(loaded):

@@ -182,7 +182,7 @@ def test_a_swing_sole_five_millimetres_up_at_impact_fails(gait, urdf_file, exosk
     """The whole robot 5 mm higher at the last node (base z): the swing sole misses the ground by 5 mm."""
     figures = verify(with_trajectory(gait, "q", -1, gait.coordinates.index("z"), 5e-3), urdf_file, exoskeleton)
     assert figures["guard_height"] == pytest.approx(5e-3, abs=KINEMATICS_TOLERANCE)
-    assert figures["stance_drift"] >= 5e-3
+    assert figures["stance_drift"] >= 5e-3 - KINEMATICS_TOLERANCE      # the stance sole moves with the base
 
 
 def test_a_stance_sole_moving_at_a_node_fails(gait, urdf_file, exoskeleton):

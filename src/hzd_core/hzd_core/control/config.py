@@ -23,6 +23,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from hzd_core.control.step_feedback import StepFeedback
+
 DEFAULT_KP = 200.0
 DEFAULT_KD = 20.0
 DEFAULT_KD_DAMPING = 10.0
@@ -100,6 +102,7 @@ class ControllerConfig:
     foot_order: tuple[str, ...] | None = None    # foot names in RobotState.contact's order; None: the gait's
                                                  # (stance_foot, swing_foot), i.e. [right, left] as the drivers send
     check_status: bool = True                    # a non-zero driver status word -> damping
+    step_feedback: StepFeedback | None = None    # event-based update of the outputs at each footstrike
 
     def __post_init__(self):
         if self.filter_reference not in ("actual", "command"):

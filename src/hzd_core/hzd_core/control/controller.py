@@ -70,6 +70,7 @@ class ControllerData:
     swing_contact_before: bool = True
     tau: float = float("nan")
     last_impact_phase: float = float("nan")   # phase at the last footstrike: < 1 early, > 1 late
+    step_offset: np.ndarray | None = None     # the step feedback's joint offsets for this step (gait frame)
     last_position: np.ndarray = field(default_factory=lambda: np.zeros(0))  # robot frame
     last_velocity: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
@@ -202,7 +203,7 @@ class HzdController:
         data.mirrored = stance != tracker.stance_foot
         data.step_start = now
         data.swing_contact_before = self._swing_contact(state)
-        data.offset = None
+        data.offset = data.step_offset = None
         data.mode, data.reason = Mode.WALKING, ""
         if config.filter_enabled and config.startup_blend_time > 0:
             q_gait, dq_gait = self._to_gait_frame(state)
@@ -234,6 +235,14 @@ class HzdController:
 
         position, slope = self._desired(tracker, tau)
         velocity = slope * dtau
+        feedback = config.step_feedback
+        if feedback is not None:
+            if data.step_offset is None and tau >= feedback.phase:
+                data.step_offset = feedback.offsets(q_gait, dq_gait)
+            if data.step_offset is not None:
+                share, rate = feedback.share(tau)
+                position = position + share * data.step_offset
+                velocity = velocity + rate * dtau * data.step_offset
         if data.offset is not None:
             position, velocity = self._apply_offset(position, velocity, tau, dtau, now)
 
@@ -306,6 +315,7 @@ class HzdController:
         q_gait, dq_gait = self._to_gait_frame(state)
         tau, dtau = tracker.phase(q_gait, dq_gait, 0.0)
         data.offset = None
+        data.step_offset = None           # measured again at the step feedback's phase
         if config.filter_enabled:
             index = tracker.joint_index
             # Velocities jump at impact (the new stance leg reverses), so the blend always starts from the

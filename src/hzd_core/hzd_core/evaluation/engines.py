@@ -70,7 +70,6 @@ class TerrainProfile:
 
 FALL_HIP_HEIGHT = 0.55      # m above the ground under the hip (nominal 0.82-0.86 m for AMBER-3M)
 FALL_PITCH = 1.0            # rad of torso pitch
-ATALANTE_FALL_COM_HEIGHT = 0.4   # m: the paper's failure criterion for the exoskeleton
 
 
 def planar_fallen(q: np.ndarray, profile: TerrainProfile) -> str | None:
@@ -331,16 +330,17 @@ class HybridEngine(PlanarZeroDynamics):
 class AtalanteEngine:
     """The Atalante exoskeleton (with a wearer model if the gait names one) in MuJoCo, flat ground.
 
-    Failure = the whole-body COM below 0.4 m (the paper's criterion). The zero-dynamics coordinates
-    are the pelvis' forward position and velocity relative to the stance sole (the paper's
-    ``p_torso``), as the exoskeleton's gaits use a time phase.
+    Failure = the whole-body COM below 0.4 m (the paper's criterion; half its standing height for a robot
+    whose COM stands below 0.8 m: :attr:`hzd_core.flat_foot.mujoco.FlatFootMujocoSim.fall_height`). The
+    zero-dynamics coordinates are the pelvis' forward position and velocity relative to the stance sole (the
+    paper's ``p_torso``), as the exoskeleton's gaits use a time phase.
     """
 
     name = "mujoco"
 
     def __init__(self, gait, terrain: Terrain):
         from hzd_core.atalante.model import build_model
-        from hzd_core.flat_foot.mujoco import FlatFootMujocoSim
+        from hzd_core.flat_foot.mujoco import FlatFootMujocoSim, foot_body
 
         if terrain.kind != "flat":
             raise ValueError("the Atalante simulation has flat ground only (the paper's exoskeleton study)")
@@ -355,7 +355,8 @@ class AtalanteEngine:
         self.profile = TerrainProfile(terrain)
         self.substeps = max(1, int(round(CONTROL_PERIOD / self.sim.timestep)))
         self.sim.reset(np.asarray(gait.post_impact_q, dtype=float), np.asarray(gait.post_impact_dq, dtype=float))
-        self._feet = [self.sim.mjmodel.body(f"{leg}_foot").id for leg in self.sim.model.parameters["legs"]]
+        self._feet = [self.sim.mjmodel.body(foot_body(self.sim.model, leg)).id
+                      for leg in self.sim.model.parameters["legs"]]
         self.impacted = False
 
     @property
@@ -384,9 +385,9 @@ class AtalanteEngine:
         return float(q[0] - self.sim.data.xpos[stance][0]), float(dq[0])
 
     def failure(self) -> str | None:
-        height = float(self.sim.center_of_mass()[2])
-        if height < ATALANTE_FALL_COM_HEIGHT:
-            return f"fell: COM {height:.2f} m high (< {ATALANTE_FALL_COM_HEIGHT} m)"
+        height, fall = float(self.sim.center_of_mass()[2]), self.sim.fall_height
+        if height < fall:
+            return f"fell: COM {height:.2f} m high (< {fall:.2g} m)"
         return None
 
 

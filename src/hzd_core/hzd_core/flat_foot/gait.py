@@ -117,7 +117,9 @@ EXOSKELETON_BOUNDS = {
     "default_step_length": DEFAULT_STEP_LENGTH, "default_step_duration": DEFAULT_STEP_DURATION,
     "swing_clearance": SWING_CLEARANCE, "min_foot_separation": MIN_FOOT_SEPARATION, "base_height": BASE_BOUNDS["z"],
     "base_tilt": BASE_BOUNDS["roll"][1], "min_impact_speed": MIN_IMPACT_SPEED, "cop_margin": COP_MARGIN,
-    "torsion_coefficient": TORSION_COEFFICIENT, "min_normal_force_fraction": MIN_NORMAL_FORCE_FRACTION}
+    "torsion_coefficient": TORSION_COEFFICIENT, "min_normal_force_fraction": MIN_NORMAL_FORCE_FRACTION,
+    "torque_reference": TORQUE_REFERENCE, "max_impact_speed": WIDE, "max_landing_slide": WIDE,
+    "min_lift_off_speed": 0.0}
 
 
 def gait_bounds(model: FlatFootModel) -> dict:
@@ -145,7 +147,14 @@ class FlatFootKinematics:
         positions = self.sym.frame_position(q)
         self.sole_position = {name: ca.Function(f"p_{name}", [q], [positions[:, self.sym.frame_index(name)]])
                               for name in self.sym.frame_names}
-        self.jacobian = {foot: self.sym.sole_jacobian(foot) for foot in (STANCE, SWING)}
+        # a flat sole holds its pose (6 rows: linear, then angular velocity), a point foot its position (3)
+        self.point_foot = model.foot == "point"
+        self.contact_size = 3 if self.point_foot else 6
+        self.jacobian = {foot: self._contact_jacobian(foot, q) for foot in (STANCE, SWING)}
+        # the points of the swing foot kept above the floor between the ends of the step
+        self.clearance_frames = ((SWING,) if self.point_foot else
+                                 tuple(f"{SWING}_{corner}" for corner in ("front_left", "front_right", "back_left",
+                                                                           "back_right")))
         self.drift = {foot: ca.Function(f"drift_{foot}", [q, dq],
                                         [ca.jtimes(self.jacobian[foot](q) @ dq, q, dq)]) for foot in (STANCE, SWING)}
         self.rotation = {foot: self.sym.frame_rotation(foot) for foot in (STANCE, SWING)}
@@ -159,6 +168,12 @@ class FlatFootKinematics:
         # the flat-foot impact of the swing sole (before relabelling): residual, KKT matrix, explicit solution
         self.impact = PlasticImpact(self.sym.mass_matrix, self.jacobian[SWING], name="flat_foot_impact")
 
+    def _contact_jacobian(self, foot: str, q) -> ca.Function:
+        jacobian = self.sym.sole_jacobian(foot)
+        if not self.point_foot:
+            return jacobian
+        return ca.Function(f"point_jacobian_{foot}", [q], [jacobian(q)[:3, :]])
+
     def _stance_reference(self) -> np.ndarray:
         """Where the stance sole centre sits: the standing posture's right sole (x shifted to 0)."""
         q = standing_posture(self.model)
@@ -168,9 +183,11 @@ class FlatFootKinematics:
     def stance_error(self, q):
         """The stance sole's pose error from where it stands (its position from the reference point; its rotation
         from the identity, as the small-angle rotation vector whose rate is the sole's angular velocity)."""
+        position = self.sole_position[STANCE](q) - ca.DM(self.stance_reference)
+        if self.point_foot:
+            return position
         rotation = self.rotation[STANCE](q)
-        return ca.vertcat(self.sole_position[STANCE](q) - ca.DM(self.stance_reference),
-                          rotation[2, 1], -rotation[2, 0], rotation[1, 0])
+        return ca.vertcat(position, rotation[2, 1], -rotation[2, 0], rotation[1, 0])
 
     @staticmethod
     def flatness(rotation):
@@ -209,6 +226,9 @@ class FlatFootGaitProblem(GaitNlp):
         self._dynamics_problem = None
         if self.output_constraint not in OUTPUT_CONSTRAINTS:
             raise ValueError(f"output_constraint must be one of {OUTPUT_CONSTRAINTS}, got {self.output_constraint!r}")
+        if self.output_constraint == "exact" and self.kin.point_foot:
+            raise ValueError("output_constraint 'exact' needs a flat foot: a point foot leaves the base's rotation "
+                             "about it to the zero dynamics, which only collocation integrates (use 'position')")
         self.stance_gains = None if stance_gains is None else tuple(float(g) for g in stance_gains)
         self._build()
         self._lock = threading.Lock()
@@ -243,14 +263,14 @@ class FlatFootGaitProblem(GaitNlp):
 
     # ------------------------------------------------------------------ build
     def _variable_layout(self) -> VariableLayout:
-        n, K = self.kin.n, self.num_nodes
+        n, K, c = self.kin.n, self.num_nodes, self.kin.contact_size
         m = n - 6
         layout = VariableLayout()
-        for name, rows in (("q", n), ("dq", n), ("ddq", n), ("u", m), ("lambda", 6)):
+        for name, rows in (("q", n), ("dq", n), ("ddq", n), ("u", m), ("lambda", c)):
             layout.add(name, rows, K)
         layout.add("T", 1)
         layout.add("alpha", m, DEGREE + 1)
-        layout.add("impulse", 6)
+        layout.add("impulse", c)
         return layout
 
     def _build(self):
@@ -271,16 +291,18 @@ class FlatFootGaitProblem(GaitNlp):
         bounds = self.bounds
         minimum_normal = bounds["min_normal_force_fraction"] * self.model.total_mass * self.model.gravity
         exact = self.output_constraint == "exact"
+        c, cone, clearance = kin.contact_size, self._cone_size(), len(kin.clearance_frames)
         for k in range(K):
-            block = [rows.add("dynamics", n), rows.add("stance_acceleration", 6)]
+            block = [rows.add("dynamics", n), rows.add("stance_acceleration", c)]
             if exact:       # the first node's stance pose and velocity: the reset's and the impact's rows
-                block += [rows.add("stance_pose", 6) if k > 0 else np.full(6, NOT_A_CONSTRAINT),
-                          rows.add("stance_velocity", 6) if k > 0 else np.full(6, NOT_A_CONSTRAINT)]
+                block += [rows.add("stance_pose", c) if k > 0 else np.full(c, NOT_A_CONSTRAINT),
+                          rows.add("stance_velocity", c) if k > 0 else np.full(c, NOT_A_CONSTRAINT)]
             output_rows.append(self._output_rows(rows, k))
-            block += [rows.add("wrench_normal", 1, minimum_normal, ca.inf), rows.add("wrench_cone", 10, -ca.inf, 0.0),
+            block += [rows.add("wrench_normal", 1, minimum_normal, ca.inf),
+                      rows.add("wrench_cone", cone, -ca.inf, 0.0),
                       rows.add("foot_separation", 1, bounds["min_foot_separation"], ca.inf)]
-            block.append(rows.add("swing_corners", 4, 0.0, ca.inf) if 0 < k < K - 1
-                         else np.full(4, NOT_A_CONSTRAINT))
+            block.append(rows.add("swing_corners", clearance, 0.0, ca.inf) if 0 < k < K - 1
+                         else np.full(clearance, NOT_A_CONSTRAINT))
             block.append(rows.add("swing_clearance", 1, bounds["swing_clearance"], ca.inf) if k == K // 2
                          else np.full(1, NOT_A_CONSTRAINT))
             node_rows.append(np.concatenate(block))
@@ -314,9 +336,10 @@ class FlatFootGaitProblem(GaitNlp):
         weights /= 6.0 * N                                    # Simpson: (1/T) int dt
         u_index = index["u"].ravel(order="F")
         U = ca.reshape(x[u_index.tolist()], m, K)
-        torque_cost = ca.mtimes(ca.sum1(U**2), ca.DM(weights)) / (m * TORQUE_REFERENCE**2)
+        torque_reference = float(bounds["torque_reference"])
+        torque_cost = ca.mtimes(ca.sum1(U**2), ca.DM(weights)) / (m * torque_reference**2)
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", rows.size)
-        curvature = np.repeat(2.0 * weights / (m * TORQUE_REFERENCE**2), m)      # d2 cost / du2, column-major U
+        curvature = np.repeat(2.0 * weights / (m * torque_reference**2), m)      # d2 cost / du2, column-major U
         order = np.argsort(u_index)
         torque_hessian = ca.MX(ca.Sparsity.triplet(layout.size, layout.size, u_index[order].tolist(),
                                                    u_index[order].tolist()), lam_f * w1 * ca.DM(curvature[order]))
@@ -324,7 +347,7 @@ class FlatFootGaitProblem(GaitNlp):
         surrogate_squared = ca.MX(0)
         if self.with_saltation:
             salt_syms = [ca.SX.sym(name, n) for name in ("qN", "dqN", "ddqN", "dq0", "ddq0")]
-            sensitivity = ca.SX.sym("sensitivity", n + 6, 2 * n)
+            sensitivity = ca.SX.sym("sensitivity", n + kin.contact_size, 2 * n)
             S_top = self._saltation(*salt_syms, sensitivity)
             self.saltation_top_fn = ca.Function("saltation_top", [*salt_syms, sensitivity], [S_top])
             # S_top as a function of the decision entries it depends on, w = x[salt_index] (sorted), through the
@@ -370,14 +393,13 @@ class FlatFootGaitProblem(GaitNlp):
 
     def _node_piece(self) -> ca.Function:
         """One node: w = (q, dq, ddq, u, lambda) -> dynamics, stance, wrench, separation, corners, clearance."""
-        kin, n = self.kin, self.kin.n
-        w, parameters = ca.SX.sym("w", 3 * n + (n - 6) + 6), ca.SX.sym("p", 3)
-        q, dq, ddq, u, lam = split(w, [n, n, n, n - 6, 6])
+        kin, n, c = self.kin, self.kin.n, self.kin.contact_size
+        w, parameters = ca.SX.sym("w", 3 * n + (n - 6) + c), ca.SX.sym("p", 3)
+        q, dq, ddq, u, lam = split(w, [n, n, n, n - 6, c])
         J = kin.jacobian[STANCE](q)
         normal, cone = self._wrench_rows(lam)
         swing, stance = kin.sole_position[SWING](q), kin.sole_position[STANCE](q)
-        corners = [kin.sole_position[f"{SWING}_{corner}"](q)[2]
-                   for corner in ("front_left", "front_right", "back_left", "back_right")]
+        corners = [kin.sole_position[frame](q)[2] for frame in kin.clearance_frames]
         stance_acceleration = J @ ddq + kin.drift[STANCE](q, dq)
         if self.stance_gains is not None:
             kp, kd = self.stance_gains
@@ -420,7 +442,7 @@ class FlatFootGaitProblem(GaitNlp):
         """The step's ends -> (Function, [(group, size, lower, upper)] in output order)."""
         kin, n = self.kin, self.kin.n
         m = n - 6
-        sizes = [n, n, n, n, 1, m * (DEGREE + 1), 6]
+        sizes = [n, n, n, n, 1, m * (DEGREE + 1), kin.contact_size]
         w, parameters = ca.SX.sym("w", int(sum(sizes))), ca.SX.sym("p", 3)
         pieces = split(w, sizes)
         q0, dq0, qN, dqN, T, alpha, impulse = pieces
@@ -440,8 +462,13 @@ class FlatFootGaitProblem(GaitNlp):
             add("zero_dynamics_start", start)              # (exact: the first node's output rows hold both)
         # guard: the swing sole lands flat, moving down
         add("guard", kin.sole_position[SWING](qN)[2])
-        add("guard_flat", kin.flatness(kin.rotation[SWING](qN)))
-        add("guard_crossing", (kin.jacobian[SWING](qN) @ dqN)[2], -ca.inf, -self.bounds["min_impact_speed"])
+        if not kin.point_foot:
+            add("guard_flat", kin.flatness(kin.rotation[SWING](qN)))
+        landing = kin.jacobian[SWING](qN)[:3, :] @ dqN
+        add("guard_crossing", landing[2], -self.bounds["max_impact_speed"], -self.bounds["min_impact_speed"])
+        if self.bounds["max_landing_slide"] < WIDE:          # the foot set down, not swung into the floor
+            slide = self.bounds["max_landing_slide"]
+            add("landing_slide", landing[:2], -slide, slide)
         # reset and periodicity x_0 = Delta(x_N), without an inverse
         add("periodicity_q", q0 - kin.position_reset(qN))
         residual, _ = kin.impact.residual(qN, dqN, ca.DM(kin.relabel) @ dq0, impulse)
@@ -449,16 +476,24 @@ class FlatFootGaitProblem(GaitNlp):
         normal, cone = self._wrench_rows(impulse)
         add("impulse_normal", normal, 0.0, ca.inf)
         add("impulse_cone", cone, -ca.inf, 0.0)
-        add("lift_off", (kin.jacobian[SWING](q0) @ dq0)[2], 0.0, ca.inf)
+        add("lift_off", (kin.jacobian[SWING](q0) @ dq0)[2], self.bounds["min_lift_off_speed"], ca.inf)
         step_length = kin.sole_position[SWING](qN)[0] - kin.sole_position[STANCE](qN)[0]
         add("step_length", step_length, *self.bounds["step_length"])
         add("mean_speed", step_length / T, *self.bounds["speed"])
         return ca.Function("boundary_constraints", [w, parameters], [ca.vertcat(*outputs)]), groups
 
+    def _cone_size(self) -> int:
+        """The rows of :meth:`_wrench_rows`' cone: the friction pyramid's 4 (a point foot), and a sole's centre of
+        pressure and torsion 6 more."""
+        return 4 if self.kin.point_foot else 10
+
     def _wrench_rows(self, wrench):
         """(normal force, the friction pyramid / centre of pressure / torsion rows, each <= 0) of a wrench
-        (force, moment at the sole centre)."""
+        (force, moment at the sole centre; a point foot's force only)."""
         mu = float(self.model.parameters["contact"]["friction_coefficient"])
+        if self.kin.point_foot:
+            fx, fy, fz = (wrench[i] for i in range(3))
+            return fz, ca.vertcat(fx - mu * fz, -fx - mu * fz, fy - mu * fz, -fy - mu * fz)
         margin = self.bounds["cop_margin"]
         half_length = margin * self.model.sole["length"] / 2
         half_width = margin * self.model.sole["width"] / 2
@@ -484,7 +519,8 @@ class FlatFootGaitProblem(GaitNlp):
         kin, n = self.kin, self.kin.n
         w = ca.SX.sym("w", salt_index.size)
         qN, dqN, ddqN, dq0, ddq0, impulse = ca.vertsplit(w[np.searchsorted(salt_index, natural).tolist()],
-                                                         [0, n, 2 * n, 3 * n, 4 * n, 5 * n, 5 * n + 6])
+                                                         [0, n, 2 * n, 3 * n, 4 * n, 5 * n,
+                                                          5 * n + kin.contact_size])
         _, residual_jacobian = kin.impact.residual(qN, dqN, ca.DM(kin.relabel) @ dq0, impulse)
         x = ca.SX.sym("X", *residual_jacobian.shape)
         kkt = ca.Function("impact_kkt_of_w", [w], [kin.impact.kkt(qN)])
@@ -537,11 +573,12 @@ class FlatFootGaitProblem(GaitNlp):
         ddq_fine = np.gradient(dq_fine, t_fine, axis=0)
         pick = np.rint(np.linspace(0.0, 1.0, K) * 400).astype(int)
         q, dq, ddq = q_fine[pick].T, dq_fine[pick].T, ddq_fine[pick].T
-        u, lam = np.zeros((self.model.nq - 6, K)), np.zeros((6, K))
+        u, lam = np.zeros((self.model.nq - 6, K)), np.zeros((self.kin.contact_size, K))
         for k in range(K):
             need = np.array(self.kin.sym.rnea(q[:, k], dq[:, k], ddq[:, k])).ravel()
             J = np.array(self.kin.jacobian[STANCE](q[:, k]))
-            lam[:, k] = np.linalg.solve(J[:, :6].T, need[:6])       # the base is unactuated
+            # the base is unactuated: the contact carries its forces (a point foot's in least squares)
+            lam[:, k] = np.linalg.lstsq(J[:, :6].T, need[:6], rcond=None)[0]
             u[:, k] = need[6:] - J[:, 6:].T @ lam[:, k]
         flat = np.zeros(layout.size)
         for name, value in (("q", q), ("dq", dq), ("ddq", ddq), ("u", u), ("lambda", lam)):
@@ -560,14 +597,16 @@ class FlatFootGaitProblem(GaitNlp):
         lengths = model.segment_lengths
         ankle_forward = model.sole["centre"][0]
         leg_height = 0.92 * (lengths["thigh"] + lengths["shank"])    # knees bent: reach for the step
+        knee_sign = math.copysign(1.0, model.parameters["standing"].get("knee", 1.0))   # which way the knees bend
         pelvis = -step_length / 2 + step_length * tau
         swing = -step_length + step_length * (1 - math.cos(math.pi * tau))
         index = model.coordinates.index
         for leg, sole_x, height in (("right", 0.0, 0.0), ("left", swing, lift * math.sin(math.pi * tau))):
             hip, knee = _planar_leg_ik(sole_x - ankle_forward - pelvis, -leg_height + height,
-                                       lengths["thigh"], lengths["shank"])
+                                       lengths["thigh"], lengths["shank"], knee_sign)
             q[index(f"{leg}_hip_sagittal")], q[index(f"{leg}_knee")] = hip, knee
-            q[index(f"{leg}_ankle_sagittal")] = -(hip + knee)
+            if f"{leg}_ankle_sagittal" in model.coordinates:        # the sole flat (a point foot has no ankle)
+                q[index(f"{leg}_ankle_sagittal")] = -(hip + knee)
         q[:3] = 0.0
         sole = np.array(self.kin.sole_position[STANCE](q)).ravel()
         q[:3] = self.kin.stance_reference - sole
@@ -749,11 +788,12 @@ class FlatFootGaitProblem(GaitNlp):
                              residuals=self.residuals(z, parameters, bounds), kappa=float(kappa))
 
 
-def _planar_leg_ik(dx: float, dz: float, thigh: float, shank: float) -> tuple[float, float]:
-    """(hip, knee) sagittal angles putting the ankle at (dx, dz) from the hip (hip > 0: thigh back)."""
+def _planar_leg_ik(dx: float, dz: float, thigh: float, shank: float, knee_sign: float = 1.0) -> tuple[float, float]:
+    """(hip, knee) sagittal angles putting the ankle at (dx, dz) from the hip (hip > 0: thigh back; the knee's sign
+    ``knee_sign``: positive for a knee that bends like a human's about +y)."""
     reach = math.hypot(dx, dz)
     cos_knee = (reach**2 - thigh**2 - shank**2) / (2 * thigh * shank)
-    knee = math.acos(min(max(cos_knee, -1.0), 1.0))
+    knee = knee_sign * math.acos(min(max(cos_knee, -1.0), 1.0))
     direction = math.atan2(-dx, -dz)
     return direction - math.atan2(shank * math.sin(knee), thigh + shank * math.cos(knee)), knee
 
@@ -801,7 +841,7 @@ def flat_foot_gait_metrics(problem: FlatFootGaitProblem, solution: GaitSolution)
         sigma = consistency = float("nan")
     stance = np.array([np.array(problem.kin.sole_position[STANCE](solution.q[:, k])).ravel() for k in range(K)])
     metrics = common_metrics(problem, solution, saltation_norm=sigma, consistency=consistency,
-                             periodicity=periodicity, torque_reference=TORQUE_REFERENCE)
+                             periodicity=periodicity, torque_reference=problem.bounds["torque_reference"])
     metrics.update(
         solver="IPOPT (MUMPS; METIS ordering with the saltation term), exact Hessian; CasADi SX + numeric "
                "surrogate Hessian",
@@ -813,12 +853,13 @@ def flat_foot_gait_metrics(problem: FlatFootGaitProblem, solution: GaitSolution)
 
 def solution_to_gait(problem: FlatFootGaitProblem, solution: GaitSolution, *, weights: dict,
                      metrics: dict, targets: dict | None = None):
-    """The solved orbit as a Gait (time phase, degree 7, 12 x 8), in the same file format as AMBER's."""
+    """The solved orbit as a Gait (time phase, degree 7, a row per joint), in the same file format as AMBER's."""
     model = problem.model
     targets = dict(targets or {})
     if model.subject is not None:
         targets["subject"] = asdict(model.subject)
-    return orbit_gait(model, solution, contact={"stance_foot": STANCE, "swing_foot": SWING, "type": "flat_foot"},
+    contact_type = "point_foot_3d" if problem.kin.point_foot else "flat_foot"
+    return orbit_gait(model, solution, contact={"stance_foot": STANCE, "swing_foot": SWING, "type": contact_type},
                       weights=weights, phase={"type": "time"}, metrics=metrics, targets=targets)
 
 

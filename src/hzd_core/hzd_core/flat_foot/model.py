@@ -105,6 +105,12 @@ class FlatFootModel:
         return len(self.coordinates)
 
     @property
+    def foot(self) -> str:
+        """How a foot touches the ground (the parameter file's ``contact.foot``): ``flat``, a sole whose pose the
+        stance holds (six constraints, a wrench), or ``point``, a point whose position it holds (three, a force)."""
+        return str(self.parameters["contact"].get("foot", "flat"))
+
+    @property
     def total_mass(self) -> float:
         return float(sum(body.mass for body in self.bodies))
 
@@ -231,7 +237,9 @@ def relabel_matrix(coordinates) -> np.ndarray:
 def sole_geometry(parameters: dict) -> dict:
     """The sole rectangle (length, width, thickness) and its centre in the foot's frame."""
     sole = parameters["geometry"]["sole"]
-    centre = (float(sole["centre_forward"]), 0.0, -float(parameters["geometry"]["ankle_height"]))
+    # the right foot's centre (a point foot's contact may sit to the side of its last joint; the left is its mirror)
+    centre = (float(sole["centre_forward"]), float(sole.get("centre_lateral", 0.0)),
+              -float(parameters["geometry"]["ankle_height"]))
     return {"length": float(sole["length"]), "width": float(sole["width"]),
             "thickness": float(sole["thickness"]), "centre": centre}
 
@@ -253,7 +261,10 @@ def base_chain() -> tuple[list[Body], str]:
 
 def sole_bodies(leg: str, foot: str, sole: dict) -> list[Body]:
     """The contact frames of a sole (its centre and corners) as frames of the foot body."""
-    return [Body(sole_frame_name(leg, point), foot, None, "fixed", AXES["x"], sole_point(sole, point), 0.0,
+    x, y, z = sole["centre"]
+    lateral = (-y if leg == "left" else y) + 0.0            # the right foot's centre, mirrored (+ 0.0: no -0.0)
+    side = {**sole, "centre": (x, lateral, z)}
+    return [Body(sole_frame_name(leg, point), foot, None, "fixed", AXES["x"], sole_point(side, point), 0.0,
                  (0.0, 0.0, 0.0), NO_INERTIA) for point in SOLE_POINTS]
 
 
@@ -279,7 +290,8 @@ def standing_posture(model: FlatFootModel, *, hip_abduction: float = 0.04) -> np
     # right leg: abduction is negative about +x (see atalante.yaml); left leg: positive.
     for leg, sign in (("right", -1.0), ("left", 1.0)):
         q[index[f"{leg}_hip_frontal"]] = sign * hip_abduction
-        q[index[f"{leg}_ankle_frontal"]] = -sign * hip_abduction      # keeps the sole parallel to the floor
+        if f"{leg}_ankle_frontal" in index:         # a point foot has no ankle
+            q[index[f"{leg}_ankle_frontal"]] = -sign * hip_abduction      # keeps the sole parallel to the floor
     return model.place_on_ground(q)
 
 

@@ -10,9 +10,10 @@ same one the Pinocchio model is built from:
 * every other body carries its combined (exoskeleton + human segment) mass, COM and inertia as
   an explicit ``<inertial>``; geoms add no mass;
 * each foot is a box under the sole (bottom face = the sole plane, the model's contact frames
-  are sites at its 4 corners and centre); the feet collide with the floor and each other; the
-  pelvis (box) and the thighs and shanks (capsules) collide with the floor only, so a fall ends
-  on the ground (collision bits: feet 1/1, body 2/0, floor 1/3);
+  are sites at its 4 corners and centre), a point foot a small sphere resting on its contact point;
+  the feet collide with the floor and each other; the pelvis (box) and the thighs and shanks
+  (capsules) collide with the floor only, so a fall ends on the ground (collision bits: feet 1/1,
+  body 2/0, floor 1/3);
 * armature of each actuated joint = reflected rotor inertia; torque actuators clamped to the
   joint's torque limit. The drivers' current -> torque conversion lives in the driver
   (``atalante_driver``), not here.
@@ -23,6 +24,8 @@ same one the Pinocchio model is built from:
 
 from __future__ import annotations
 
+import functools
+
 import mujoco
 import numpy as np
 
@@ -32,8 +35,13 @@ DEFAULT_TIMESTEP = 0.001     # s: one physics step per 1 kHz control tick
 # Contact softness (MuJoCo solref: time constant, damping ratio). ASSUMPTION: a stiff rubber sole.
 CONTACT_SOLREF = (0.005, 1.0)
 CONTACT_FORCE_THRESHOLD = 20.0   # N of normal force on a foot to call it "in contact"
+CONTACT_WEIGHT_FRACTION = 0.25   # of the robot's weight, where that is less (a 1.25 kg robot weighs 12 N)
 FALL_COM_HEIGHT = 0.4            # m: the paper's failure criterion (COM height below 0.4 m)
+FALL_STANDING_FRACTION = 0.5     # of the standing COM height, where that is lower (a robot shorter than a person)
+POINT_FOOT_RADIUS = 0.005        # m: a point foot's sphere (ASSUMPTION: small, so its rolling moves the contact
+                                 # by at most ~3 mm at the legs' angles)
 VISUAL_RADIUS = {"thigh": 0.04, "shank": 0.035}    # m: thigh/shank capsules (visual and floor collision)
+CAPSULE_FRACTION = 0.15          # the capsules' radius at most this fraction of the segment's length
 
 
 def build_flat_foot_mjcf(model: FlatFootModel, *, timestep: float = DEFAULT_TIMESTEP, floor: bool = True) -> str:
@@ -102,17 +110,32 @@ def _body_xml(model: FlatFootModel, body, children: dict, *, depth: int) -> str:
 
 def _geoms(model: FlatFootModel, body) -> list[str]:
     segment = body.name.split("_", 1)[1]
+    geoms = []
+    leg = body.name.split("_", 1)[0]
+    on_point = model.foot == "point" and body.name == foot_body(model, leg)
     if segment in VISUAL_RADIUS:
         length = model.segment_lengths[segment]
-        return [f'<geom name="{body.name}" class="body" type="capsule" fromto="0 0 0 0 0 {-length!r}" '
-                f'size="{VISUAL_RADIUS[segment]}"/>']
-    if segment == "foot":
-        sole = model.sole
-        x, y, z = sole["centre"]
-        half = (0.5 * sole["length"], 0.5 * sole["width"], 0.5 * sole["thickness"])
-        return [f'<geom name="{body.name}" class="sole" type="box" size="{_vector(half)}" '
-                f'pos="{_vector((x, y, z + half[2]))}"/>']
-    return []
+        radius = min(VISUAL_RADIUS[segment], CAPSULE_FRACTION * length)     # a small robot's legs are thin
+        # a capsule that reached the foot point would stand on the floor in its place: it ends two radii above
+        reach = length - 2.0 * radius if on_point else length
+        geoms.append(f'<geom name="{body.name}" class="body" type="capsule" fromto="0 0 0 0 0 {-reach!r}" '
+                     f'size="{radius!r}"/>')
+    if body.name != foot_body(model, leg):
+        return geoms
+    if on_point:
+        x, y, z = next(child.joint_origin for child in model.bodies if child.name == f"{leg}_sole")
+        return [*geoms, f'<geom name="{leg}_foot_point" class="sole" type="sphere" size="{POINT_FOOT_RADIUS!r}" '
+                        f'pos="{_vector((x, y, z + POINT_FOOT_RADIUS))}"/>']
+    sole = model.sole
+    x, y, z = sole["centre"]
+    half = (0.5 * sole["length"], 0.5 * sole["width"], 0.5 * sole["thickness"])
+    return [*geoms, f'<geom name="{body.name}" class="sole" type="box" size="{_vector(half)}" '
+                    f'pos="{_vector((x, y, z + half[2]))}"/>']
+
+
+def foot_body(model: FlatFootModel, leg: str) -> str:
+    """The body that carries a leg's contact frames (a flat sole's foot, a point foot's shank)."""
+    return next(body.parent for body in model.bodies if body.name == f"{leg}_sole")
 
 
 def _inertial(body) -> str:
@@ -136,7 +159,9 @@ class FlatFootMujocoSim:
         self.model = model
         self.mjmodel = mujoco.MjModel.from_xml_string(build_flat_foot_mjcf(self.model, timestep=timestep))
         self.data = mujoco.MjData(self.mjmodel)
-        self._foot_bodies = [self.mjmodel.body(f"{leg}_foot").id for leg in self.model.parameters["legs"]]
+        self._foot_bodies = [self.mjmodel.body(foot_body(model, leg)).id for leg in self.model.parameters["legs"]]
+        self.contact_threshold = min(CONTACT_FORCE_THRESHOLD,
+                                     CONTACT_WEIGHT_FRACTION * model.total_mass * model.gravity)
         self._floor = self.mjmodel.geom("floor").id
         self.reset()
 
@@ -171,9 +196,19 @@ class FlatFootMujocoSim:
     def center_of_mass(self) -> np.ndarray:
         return self.data.subtree_com[self.mjmodel.body("pelvis").id].copy()
 
-    def has_fallen(self, threshold: float = FALL_COM_HEIGHT) -> bool:
-        """The paper's failure test: the whole-body COM below ``threshold`` (m)."""
-        return bool(self.center_of_mass()[2] < threshold)
+    @functools.cached_property
+    def fall_height(self) -> float:
+        """The COM height below which the robot has fallen: the paper's 0.4 m, or half the standing COM height of
+        a robot whose COM stands lower than 0.8 m."""
+        data = mujoco.MjData(self.mjmodel)
+        data.qpos[:] = self.model.standing_configuration()
+        mujoco.mj_forward(self.mjmodel, data)
+        standing = float(data.subtree_com[self.mjmodel.body("pelvis").id][2])
+        return min(FALL_COM_HEIGHT, FALL_STANDING_FRACTION * standing)
+
+    def has_fallen(self, threshold: float | None = None) -> bool:
+        """The paper's failure test: the whole-body COM below ``threshold`` (m; default :attr:`fall_height`)."""
+        return bool(self.center_of_mass()[2] < (self.fall_height if threshold is None else threshold))
 
     def foot_normal_forces(self) -> np.ndarray:
         """Floor normal force on each foot (N), legs in the model's order."""
@@ -192,4 +227,4 @@ class FlatFootMujocoSim:
         return forces
 
     def foot_contacts(self) -> np.ndarray:
-        return self.foot_normal_forces() > CONTACT_FORCE_THRESHOLD
+        return self.foot_normal_forces() > self.contact_threshold

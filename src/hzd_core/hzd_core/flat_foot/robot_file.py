@@ -9,6 +9,10 @@
       left: {...}
     sole: {length: 0.21, width: 0.138}    # the flat sole around the sole frame (forward: its centre's offset)
 
+A floating-base biped on point feet (``family: point_foot_3d``: each leg its hip's joints and a knee, the
+``sole_frame`` its contact point, no ``sole``) is read by the same code: the gait NLP, the model and the checks
+take the foot's contact (:attr:`hzd_core.flat_foot.model.FlatFootModel.foot`).
+
 Every joint outside the legs is locked (at 0, or at ``locked``'s angle): a humanoid's upper body becomes part of
 the base. :func:`read_flat_foot_robot_file` validates the file (a one-line
 :class:`~hzd_core.models.robot_file_common.RobotFileError` naming the key), derives the body tree with
@@ -31,6 +35,7 @@ from hzd_core.flat_foot.model import JOINT_AXES
 from hzd_core.flat_foot.robot import actuator, flat_foot_model
 from hzd_core.flat_foot.symbolic import AtalanteSymbolic
 from hzd_core.flat_foot.urdf import (
+    HIP_JOINTS,
     LEGS,
     FlatFootLegs,
     FlatFootUrdf,
@@ -58,10 +63,13 @@ from hzd_core.models.robot_file_common import (
     write_model_file,
 )
 from hzd_core.plan_result import OUTPUT_CONSTRAINTS
-from hzd_core.robots import FLAT_FOOT_3D, Robot
+from hzd_core.robots import FLAT_FOOT_3D, POINT_FOOT_3D, Robot
 
 FAMILY = "flat_foot_3d"
-REQUIRED_KEYS = ("name", "family", "urdf", "base_link", "legs", "sole")
+POINT_FAMILY = "point_foot_3d"
+FOOT = {FAMILY: "flat", POINT_FAMILY: "point"}            # a robot file's family -> its feet
+DESCRIPTOR_FAMILY = {"flat": FLAT_FOOT_3D, "point": POINT_FOOT_3D}
+REQUIRED_KEYS = ("name", "family", "urdf", "base_link", "legs")
 OPTIONAL_KEYS = ("label", "gravity", "locked", "transmission", "limits", "standing", "friction_coefficient",
                  "optimization_bounds", "controller")
 LEG_KEYS = (*JOINT_AXES, "sole_frame")
@@ -90,12 +98,15 @@ def read_flat_foot_robot_file(path) -> FlatFootRobotFile:
     """Validate the robot file at ``path`` and derive its model's parameter file from its URDF."""
     path = resolved_path(path)
     data, raw = read_yaml(path)
-    check_keys(path, data, REQUIRED_KEYS, OPTIONAL_KEYS)
     keys = Keys(path)
+    foot = FOOT.get(data.get("family"), "flat")
+    if foot == "point" and "sole" in data:
+        raise keys.error("sole", "a point foot has no sole (its sole_frame is the contact point)")
+    check_keys(path, data, (*REQUIRED_KEYS, "sole") if foot == "flat" else REQUIRED_KEYS, OPTIONAL_KEYS)
     name = robot_name(keys, data["name"])
     urdf_file = urdf_path(keys, path, data["urdf"])
     urdf_raw = urdf_bytes(keys, urdf_file)
-    legs = _legs(keys, data["legs"])
+    legs = _legs(keys, data["legs"], foot)
     base_link = keys.string("base_link", data["base_link"])
     locked = _locked(keys, data.get("locked") or {})
     try:
@@ -114,8 +125,9 @@ def descriptor(robot_file: FlatFootRobotFile, model_file: Path) -> Robot:
     """A flat-foot biped like the packaged exoskeleton: its NLP, its MuJoCo simulation and evaluation engine, and
     the exoskeleton's motor-driver protocol (``atalante_udp``, its lockstep pair ``atalante``), whose drives'
     numbers are the parameter file's ``actuators`` and ``drivers``."""
+    foot = FOOT[robot_file.parameters["family"]]
     return Robot(
-        name=robot_file.name, family=FLAT_FOOT_3D, label=robot_file.label, model_file=model_file,
+        name=robot_file.name, family=DESCRIPTOR_FAMILY[foot], label=robot_file.label, model_file=model_file,
         planner="hzd_core.flat_foot.planning", model="hzd_core.flat_foot.robot:model",
         simulation="hzd_core.flat_foot.mujoco:FlatFootMujocoSim",
         engines={"mujoco": "hzd_core.evaluation.engines:AtalanteEngine"},
@@ -143,24 +155,29 @@ def register(robot_file: FlatFootRobotFile, model_file: Path) -> Robot:
 
 
 # ---------------------------------------------------------------------- reading
-def _legs(keys: Keys, value) -> FlatFootLegs:
+def _legs(keys: Keys, value, foot: str = "flat") -> FlatFootLegs:
     value = keys.mapping("legs", value, LEGS)
     joints, soles = {}, {}
+    required = (*FlatFootLegs({}, {}, foot).required_joints, "sole_frame")
+    allowed = LEG_KEYS if foot == "flat" else (*HIP_JOINTS, "knee", "sole_frame")
     for leg in LEGS:
         if leg not in value:
-            raise keys.error("legs", f"missing leg {leg!r} (legs: right and left, each with {', '.join(LEG_KEYS)})")
-        spec = keys.mapping(f"legs.{leg}", value[leg], LEG_KEYS)
-        missing = [key for key in LEG_KEYS if key not in spec]
+            raise keys.error("legs", f"missing leg {leg!r} (legs: right and left, each with {', '.join(required)})")
+        spec = keys.mapping(f"legs.{leg}", value[leg], allowed)
+        missing = [key for key in required if key not in spec]
         if missing:
-            raise keys.error(f"legs.{leg}", f"missing {missing[0]!r} (a leg names {', '.join(LEG_KEYS)})")
+            raise keys.error(f"legs.{leg}", f"missing {missing[0]!r} (a leg names {', '.join(required)})")
         joints[leg] = {joint_type: keys.string(f"legs.{leg}.{joint_type}", spec[joint_type])
-                       for joint_type in JOINT_AXES}
+                       for joint_type in JOINT_AXES if joint_type in spec}
         soles[leg] = keys.string(f"legs.{leg}.sole_frame", spec["sole_frame"])
     names = [name for leg in LEGS for name in joints[leg].values()]
     repeated = sorted({name for name in names if names.count(name) > 1})
     if repeated:
         raise keys.error("legs", f"joint {repeated[0]!r} is named for two roles")
-    return FlatFootLegs(joints=joints, sole_frames=soles)
+    if foot == "point" and set(joints["right"]) != set(joints["left"]):
+        raise keys.error("legs", f"the legs name different joints ({sorted(joints['right'])} and "
+                         f"{sorted(joints['left'])}); the gait swaps them every step")
+    return FlatFootLegs(joints=joints, sole_frames=soles, foot=foot)
 
 
 def _locked(keys: Keys, value) -> dict:
@@ -171,19 +188,21 @@ def _locked(keys: Keys, value) -> dict:
 
 def _parameters(keys: Keys, data: dict, name: str, urdf: FlatFootUrdf, source: dict) -> dict:
     gravity = keys.number("gravity", data.get("gravity", 9.81), positive=True)
-    sole = _sole(keys, data["sole"], urdf)
+    foot = FOOT[data["family"]]
+    sole = _sole(keys, data["sole"], urdf) if foot == "flat" else _point(urdf)
     lengths = urdf.segment_lengths
     transmission = keys.mapping("transmission", data.get("transmission") or {}, TRANSMISSION_KEYS)
     actuators = _actuators(keys, data, urdf, transmission)
     parameters = {
-        "name": name, "family": FAMILY, "gravity": gravity, "coordinates": urdf.coordinates, "legs": list(LEGS),
+        "name": name, "family": data["family"], "gravity": gravity, "coordinates": urdf.coordinates, "legs": list(LEGS),
         "joint_types": urdf.joint_types, "bodies": urdf.bodies,
         "actuators": actuators, "drivers": _drivers(keys, transmission, actuators),
-        "geometry": {"sole": sole, "ankle_height": lengths["ankle_height"],
+        "geometry": {"sole": sole, "ankle_height": -urdf.sole_origin[2],
                      "hip_half_width": lengths["hip_half_width"]},
         "segment_lengths": {key: lengths[key] for key in ("thigh", "shank", "ankle_height", "hip_below_base")},
-        "standing": _standing(keys, data.get("standing") or {}),
-        "contact": {"type": "flat_foot", "stance_foot": "right_sole", "swing_foot": "left_sole",
+        "standing": _standing(keys, data.get("standing") or {}, urdf.joint_types),
+        "contact": {"type": "flat_foot" if foot == "flat" else "point_foot_3d", "foot": foot,
+                    "stance_foot": "right_sole", "swing_foot": "left_sole",
                     "friction_coefficient": keys.number("friction_coefficient",
                                                         data.get("friction_coefficient", DEFAULT_FRICTION),
                                                         positive=True)},
@@ -224,6 +243,12 @@ def _sole(keys: Keys, value, urdf: FlatFootUrdf) -> dict:
             "width": keys.number("sole.width", value["width"], positive=True),
             "thickness": keys.number("sole.thickness", value.get("thickness", DEFAULT_SOLE_THICKNESS), positive=True),
             "centre_forward": urdf.sole_origin[0] + keys.number("sole.forward", value.get("forward", 0.0))}
+
+
+def _point(urdf: FlatFootUrdf) -> dict:
+    """A point foot as a sole of no size at the contact frame (its lateral offset the right leg's; mirrored)."""
+    return {"length": 0.0, "width": 0.0, "thickness": 0.0, "centre_forward": urdf.sole_origin[0],
+            "centre_lateral": urdf.sole_origin[1]}
 
 
 def _actuators(keys: Keys, data: dict, urdf: FlatFootUrdf, transmission: dict) -> dict:
@@ -302,9 +327,11 @@ def _drivers(keys: Keys, transmission: dict, actuators: dict) -> dict:
     return drivers
 
 
-def _standing(keys: Keys, value) -> dict:
-    value = keys.mapping("standing", value, tuple(DEFAULT_STANDING))
-    return {key: keys.number(f"standing.{key}", value.get(key, default)) for key, default in DEFAULT_STANDING.items()}
+def _standing(keys: Keys, value, joint_types) -> dict:
+    """The sagittal standing posture (hip, knee, ankle), of the joints the legs have."""
+    present = tuple(key for key in DEFAULT_STANDING if key in joint_types)
+    value = keys.mapping("standing", value, present)
+    return {key: keys.number(f"standing.{key}", value.get(key, DEFAULT_STANDING[key])) for key in present}
 
 
 def default_bounds(lengths: dict, sole: dict) -> dict:
@@ -319,7 +346,8 @@ def default_bounds(lengths: dict, sole: dict) -> dict:
             "min_foot_separation": max(1.75 * lengths["hip_half_width"], sole["width"] + 0.01),
             "base_height": [hip_to_sole + 0.7 * leg, hip_to_sole + leg + 0.02],
             "base_tilt": 0.1, "min_impact_speed": 0.05, "cop_margin": 0.8, "torsion_coefficient": 0.05,
-            "min_normal_force_fraction": 0.1, "output_constraint": "dynamics"}
+            "min_normal_force_fraction": 0.1, "output_constraint": "dynamics", "torque_reference": 50.0,
+            "max_impact_speed": 1e3, "max_landing_slide": 1e3, "min_lift_off_speed": 0.0}
 
 
 
@@ -345,7 +373,7 @@ def measure_dynamics(robot_file: FlatFootRobotFile, model_file, count: int = 6, 
     rng = np.random.default_rng(seed)
     worst = {"mass_matrix": 0.0, "bias": 0.0, "scale": 0.0}
     for _ in range(count):
-        q = np.concatenate([rng.uniform(-0.5, 0.5, 3), rng.uniform(-0.3, 0.3, 3), rng.uniform(-0.5, 0.5, 12)])
+        q = np.concatenate([rng.uniform(-0.5, 0.5, 3), rng.uniform(-0.3, 0.3, 3), rng.uniform(-0.5, 0.5, model.nq - 6)])
         dq = rng.uniform(-2.0, 2.0, model.nq)
         q_pin, dq_pin = np.zeros(model.nq), np.zeros(model.nq)
         q_pin[order], dq_pin[order] = q, dq

@@ -33,6 +33,7 @@ JOINT_TYPES = tuple(JOINT_AXES)
 LEGS = ("right", "left")
 HIP_JOINTS = ("hip_sagittal", "hip_frontal", "hip_transverse")
 ANKLE_JOINTS = ("ankle_sagittal", "ankle_frontal")
+POINT_FOOT_JOINTS = ("hip_sagittal", "knee")
 MIRRORED = np.diag([1.0, -1.0, 1.0])           # y -> -y
 PLACEMENT_TOLERANCE = 1e-9                     # |R - I| of a joint or sole placement "parallel to its parent"
 # relative to the leg's mass / m / relative to the leg's largest inertia entry / m
@@ -46,10 +47,18 @@ class UrdfError(ValueError):
 
 @dataclass(frozen=True)
 class FlatFootLegs:
-    """What the robot file says of the legs: per leg, each joint role's URDF joint, and the sole frame."""
+    """What the robot file says of the legs: per leg, each joint role's URDF joint, and the sole frame (a point
+    foot's contact point)."""
 
     joints: dict            # leg -> {joint type -> URDF joint name}
     sole_frames: dict       # leg -> URDF frame name of the sole (its centre, before ``sole.offset``)
+    foot: str = "flat"      # "flat": six joints a leg, ending in a sole; "point": a hip and a knee, on a point
+
+    @property
+    def required_joints(self) -> tuple[str, ...]:
+        """The roles every leg has: all six above a flat sole; the hip's sagittal joint and the knee above a point
+        (its hip's frontal and transverse joints optional, no ankle: a point carries no moment)."""
+        return JOINT_TYPES if self.foot == "flat" else POINT_FOOT_JOINTS
 
 
 @dataclass(frozen=True)
@@ -80,7 +89,7 @@ def read_flat_foot_urdf(urdf_path, base_link: str, legs: FlatFootLegs, locked: d
     postures = _lock_postures(full, leg_joints, locked or {})
     reduced = pin.buildReducedModel(full, [full.getJointId(name) for name in postures],
                                     _reference_configuration(full, postures))
-    chains = {leg: _leg_chain(reduced, legs.joints[leg], leg) for leg in LEGS}
+    chains = {leg: _leg_chain(reduced, legs.joints[leg], leg, legs) for leg in LEGS}
     joint_types = [joint_type for joint_type, _ in chains["right"]]
     if [joint_type for joint_type, _ in chains["left"]] != joint_types:
         raise UrdfError(f"the legs' joints follow different orders: right {joint_types}, left "
@@ -100,7 +109,7 @@ def read_flat_foot_urdf(urdf_path, base_link: str, legs: FlatFootLegs, locked: d
             limits[coordinate] = _joint_limits(reduced, joint_id)
             parent = name
     sole_origin = {leg: _sole_origin(reduced, legs.sole_frames[leg], chains[leg][-1][1]) for leg in LEGS}
-    lengths = _segment_lengths(reduced, chains["right"], sole_origin["right"])
+    lengths = _segment_lengths(reduced, chains["right"], sole_origin["right"], legs.foot)
     return FlatFootUrdf(
         bodies=bodies, coordinates=coordinates, joint_types=joint_types, joints=joints, limits=limits,
         sole_origin=sole_origin["right"], segment_lengths=lengths,
@@ -159,11 +168,12 @@ def _reference_configuration(full: pin.Model, postures: dict) -> np.ndarray:
     return q
 
 
-def _leg_chain(model: pin.Model, roles: dict, leg: str) -> list[tuple[str, int]]:
+def _leg_chain(model: pin.Model, roles: dict, leg: str, legs: FlatFootLegs) -> list[tuple[str, int]]:
     """[(joint type, joint id)] of one leg from the base down; each joint the parent of the next."""
-    missing = [joint_type for joint_type in JOINT_TYPES if joint_type not in roles]
+    missing = [joint_type for joint_type in legs.required_joints if joint_type not in roles]
     if missing:
-        raise UrdfError(f"leg {leg}: no joint given for {missing[0]} (a leg has {', '.join(JOINT_TYPES)})")
+        raise UrdfError(f"leg {leg}: no joint given for {missing[0]} (a leg on a {legs.foot} foot has "
+                        f"{', '.join(legs.required_joints)})")
     ids = {joint_type: model.getJointId(name) for joint_type, name in roles.items()}
     role_of = {joint_id: joint_type for joint_type, joint_id in ids.items()}
     top = [joint_id for joint_id in ids.values() if model.parents[joint_id] == 0]
@@ -177,10 +187,10 @@ def _leg_chain(model: pin.Model, roles: dict, leg: str) -> list[tuple[str, int]]
         if not below:
             break
         joint_id = below[0]
-    if len(chain) != len(JOINT_TYPES):
-        raise UrdfError(f"leg {leg}: its joints are not one chain ({len(chain)} of 6 follow each other from the "
-                        f"base: {[model.names[joint] for _, joint in chain]})")
-    _check_order(chain, leg)
+    if len(chain) != len(roles):
+        raise UrdfError(f"leg {leg}: its joints are not one chain ({len(chain)} of {len(roles)} follow each other "
+                        f"from the base: {[model.names[joint] for _, joint in chain]})")
+    _check_order(chain, leg, legs.foot)
     return chain
 
 
@@ -197,10 +207,17 @@ def _check_joint(model: pin.Model, joint_id: int, joint_type: str, leg: str) -> 
                         "needs every frame parallel to the base's at zero angles")
 
 
-def _check_order(chain: list, leg: str) -> None:
-    """Hip joints first, then the knee, then the ankle joints (any order within the hip and the ankle)."""
+def _check_order(chain: list, leg: str, foot: str = "flat") -> None:
+    """Hip joints first, then the knee, then the ankle joints (any order within the hip and the ankle); above a
+    point foot, the hip's joints then the knee, the last."""
     types = [joint_type for joint_type, _ in chain]
-    if set(types[:3]) != set(HIP_JOINTS) or types[3] != "knee" or set(types[4:]) != set(ANKLE_JOINTS):
+    knee = types.index("knee")
+    if foot == "point":
+        if knee != len(types) - 1 or not set(types[:knee]) <= set(HIP_JOINTS):
+            raise UrdfError(f"leg {leg}: joints in the order {types}; a leg on a point foot is its hip's joints, then "
+                            "the knee")
+        return
+    if set(types[:3]) != set(HIP_JOINTS) or knee != 3 or set(types[4:]) != set(ANKLE_JOINTS):
         raise UrdfError(f"leg {leg}: joints in the order {types}; a leg is three hip joints, the knee, then two "
                         "ankle joints")
 
@@ -208,10 +225,10 @@ def _check_order(chain: list, leg: str) -> None:
 def _segment(joint_types: list, position: int) -> str:
     """The body a joint moves: the thigh below the hip, the shank below the knee, the foot below the ankle."""
     joint_type = joint_types[position]
-    if position == 2:
-        return "thigh"
     if joint_type == "knee":
         return "shank"
+    if position == joint_types.index("knee") - 1:
+        return "thigh"
     if position == len(joint_types) - 1:
         return "foot"
     return f"{joint_type}_link"
@@ -242,12 +259,17 @@ def _sole_origin(model: pin.Model, frame_name: str, last_joint: int) -> list:
     return [float(value) for value in frame.placement.translation]
 
 
-def _segment_lengths(model: pin.Model, chain: list, sole_origin: list) -> dict:
+def _segment_lengths(model: pin.Model, chain: list, sole_origin: list, foot: str = "flat") -> dict:
     """Thigh, shank and ankle height (the sole's depth below the ankle), the hip centre's depth below the base
-    and its half-width: the stepping guess's planar leg and the visuals' sizes."""
+    and its half-width: the stepping guess's planar leg and the visuals' sizes. Above a point foot the shank ends at
+    the foot (no ankle), and the hip's axes may be apart (its stepping guess is a guess)."""
     ids = [joint_id for _, joint_id in chain]
-    hip = sum((model.jointPlacements[joint_id].translation for joint_id in ids[:3]), np.zeros(3))
-    knee = model.jointPlacements[ids[3]].translation
+    knee_at = [joint_type for joint_type, _ in chain].index("knee")
+    hip = sum((model.jointPlacements[joint_id].translation for joint_id in ids[:knee_at]), np.zeros(3))
+    knee = model.jointPlacements[ids[knee_at]].translation
+    if foot == "point":
+        return {"thigh": float(abs(knee[2])), "shank": float(abs(sole_origin[2])), "ankle_height": 0.0,
+                "hip_below_base": float(-hip[2]), "hip_half_width": float(abs(hip[1]))}
     ankle = sum((model.jointPlacements[joint_id].translation for joint_id in ids[4:]), np.zeros(3))
     for what, offset in (("the hip's joints", ids[1:3]), ("the ankle's joints", ids[5:])):
         apart = sum(np.linalg.norm(model.jointPlacements[joint_id].translation) for joint_id in offset)

@@ -1,4 +1,4 @@
-"""An independent check of a planned flat-foot 3D gait: Pinocchio on the robot's ORIGINAL URDF.
+"""An independent check of a planned flat-foot (or point-foot) 3D gait: Pinocchio on the robot's ORIGINAL URDF.
 
 The planner's dynamics are CasADi code of this project (:mod:`hzd_core.flat_foot.symbolic`); a gait it
 plans is re-measured here with Pinocchio's own URDF parser and algorithms only (no CasADi, no NLP, no body
@@ -27,6 +27,10 @@ AD of its own expression), the guard gradient from the swing sole's Jacobian (he
 the gait's ``(dq, ddq)`` at its last/first node, and is assembled by :func:`hzd_core.saltation.
 extended_saltation`, the one definition every planner uses.
 
+A point-foot gait (contact type ``point_foot_3d``) is measured alike with the contact's three linear rows only:
+its ``lambda`` is a force at the point, its impact holds the landing point (not a sole's pose), and its guard has
+no flatness (``guard_flatness`` is None).
+
 The URDF format has no rotor inertia: a planner whose mass matrix adds the reflected rotor inertia on the
 joints' diagonal (the packaged exoskeleton's does) passes it as ``armature``.
 """
@@ -43,6 +47,7 @@ from hzd_core.saltation import extended_saltation, largest_singular_value
 BASE_COORDINATES = ("x", "y", "z", "roll", "pitch", "yaw")
 _BASE_JOINT_MODELS = (pin.JointModelPX, pin.JointModelPY, pin.JointModelPZ,
                       pin.JointModelRX, pin.JointModelRY, pin.JointModelRZ)
+CONTACT_ROWS = {"flat_foot": 6, "point_foot_3d": 3}     # a sole's pose, a point's position
 SOLE_CENTRE_PREFIX = "gait_check_"      # the frames added at the soles' centres: distinct from any URDF name
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 # Central differences of the reset map: truncation ~ h^2 |Delta'''| / 6, rounding ~ eps |Delta| / h; the state is
@@ -123,8 +128,9 @@ class _GaitModel:
     """The floating model in the gait's coordinate order, with its sole centres as frames."""
 
     def __init__(self, model: pin.Model, pinocchio_names: list[str], soles: dict[str, tuple[str, tuple]],
-                 urdf_path):
+                 urdf_path, contact_rows: int = 6):
         self.model = model
+        self.contact_rows = contact_rows
         self.n = len(pinocchio_names)
         # gait coordinate i is Pinocchio's velocity (and position: every joint is single-DoF) index order[i]
         self.order = np.array([model.joints[model.getJointId(name)].idx_v for name in pinocchio_names])
@@ -163,8 +169,9 @@ class _GaitModel:
         return full[np.ix_(self.order, self.order)]
 
     def jacobian(self, q, sole: str) -> np.ndarray:
-        """6 x n, rows (linear velocity, angular velocity) of the sole centre in world axes."""
-        return self.from_pin(pin.computeFrameJacobian(self.model, self.data, self.to_pin(q), self.frames[sole], LWA))
+        """6 x n, rows (linear velocity, angular velocity) of the sole centre in world axes; a point's 3 x n."""
+        full = pin.computeFrameJacobian(self.model, self.data, self.to_pin(q), self.frames[sole], LWA)
+        return self.from_pin(full[:self.contact_rows])
 
     def placement(self, q, sole: str) -> pin.SE3:
         """The sole centre's pose in the world (a copy: the next kinematics call overwrites ``data``)."""
@@ -175,7 +182,8 @@ class _GaitModel:
         """d/dt (J dq) = J ddq + dJ dq of the sole centre: the classical linear and the angular acceleration."""
         pin.forwardKinematics(self.model, self.data, self.to_pin(q), self.to_pin(dq), self.to_pin(ddq))
         pin.updateFramePlacements(self.model, self.data)
-        return pin.getFrameClassicalAcceleration(self.model, self.data, self.frames[sole], LWA).vector
+        acceleration = pin.getFrameClassicalAcceleration(self.model, self.data, self.frames[sole], LWA)
+        return acceleration.vector[:self.contact_rows]
 
 
 class _FlatFootReset:
@@ -191,8 +199,9 @@ class _FlatFootReset:
         """dq+ of ``[M, -J^T; J, 0] [dq+; Lambda] = [M dq-; 0]`` (before relabelling)."""
         n = self.robot.n
         mass, jacobian = self.robot.mass_matrix(q), self.robot.jacobian(q, self.swing)
-        kkt = np.block([[mass, -jacobian.T], [jacobian, np.zeros((6, 6))]])
-        return np.linalg.solve(kkt, np.concatenate([mass @ dq_minus, np.zeros(6)]))[:n]
+        rows = jacobian.shape[0]
+        kkt = np.block([[mass, -jacobian.T], [jacobian, np.zeros((rows, rows))]])
+        return np.linalg.solve(kkt, np.concatenate([mass @ dq_minus, np.zeros(rows)]))[:n]
 
     def positions(self, q) -> np.ndarray:
         q_next = self.relabel @ q
@@ -252,7 +261,8 @@ def verify_flat_foot_gait(gait, urdf_path, *, joints: dict[str, str], locked: di
     at_zero = sorted(name for name in list(urdf.names)[1:] if name not in mapped and name not in locked)
     model = floating_model(urdf_path, locked={**locked, **dict.fromkeys(at_zero, 0.0)}, gravity=gravity,
                            armature=armature)
-    robot = _GaitModel(model, [joints.get(name, name) for name in gait.coordinates], soles, urdf_path)
+    robot = _GaitModel(model, [joints.get(name, name) for name in gait.coordinates], soles, urdf_path,
+                       CONTACT_ROWS[gait.contact["type"]])
     figures = _stance_figures(robot, gait)
     figures.update(_impact_figures(robot, gait, fd_step))
     figures["locked_at_zero"] = at_zero
@@ -273,13 +283,13 @@ def _check_gait(gait, joints: dict[str, str], soles: dict) -> None:
         raise ValueError(f"a flat-foot gait actuates every joint coordinate; its actuated {list(gait.actuated)} "
                          f"differ from {model_coordinates}")
     contact = dict(gait.contact)
-    if contact.get("type") != "flat_foot":
-        raise ValueError(f"the gait's contact type is {contact.get('type')!r}, not 'flat_foot'")
+    if contact.get("type") not in CONTACT_ROWS:
+        raise ValueError(f"the gait's contact type is {contact.get('type')!r}, not one of {', '.join(CONTACT_ROWS)}")
     feet = [contact.get("stance_foot"), contact.get("swing_foot")]
     if any(foot not in soles for foot in feet):
         raise ValueError(f"soles must name the URDF frames of the gait's feet {feet}; it has {sorted(soles)}")
     n, nodes = len(gait.coordinates), gait.trajectory["t"].size
-    expected = {"q": n, "dq": n, "ddq": n, "u": len(gait.actuated), "contact_force": 6}
+    expected = {"q": n, "dq": n, "ddq": n, "u": len(gait.actuated), "contact_force": CONTACT_ROWS[contact["type"]]}
     for key, width in expected.items():
         if key not in gait.trajectory:
             raise ValueError(f"the gait's trajectory has no {key}; a planned flat-foot gait records it at every node")
@@ -308,7 +318,8 @@ def _stance_figures(robot: _GaitModel, gait) -> dict:
     return {"dynamics_residual": residual, "stance_acceleration": acceleration, "stance_velocity": velocity,
             "stance_drift": float(np.linalg.norm(positions - positions[0], axis=1).max()),
             "guard_height": abs(float(landing.translation[2])),
-            "guard_flatness": float(np.linalg.norm(pin.log3(landing.rotation)))}
+            "guard_flatness": (float(np.linalg.norm(pin.log3(landing.rotation))) if robot.contact_rows == 6
+                               else None)}
 
 
 def _impact_figures(robot: _GaitModel, gait, fd_step: float) -> dict:

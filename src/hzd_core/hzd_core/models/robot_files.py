@@ -23,7 +23,8 @@ from hzd_core.models.robot_file_common import (
 from hzd_core.planar import robot_file as planar_file
 
 # family key of a robot file -> its family's loader(path, directory) -> LoadedRobot
-LOADERS = {planar_file.FAMILY: planar_file.load, flat_foot_file.FAMILY: flat_foot_file.load}
+LOADERS = {planar_file.FAMILY: planar_file.load, flat_foot_file.FAMILY: flat_foot_file.load,
+           flat_foot_file.POINT_FAMILY: flat_foot_file.load}
 
 
 def load_robot_file(path, directory=None) -> LoadedRobot:

@@ -1,0 +1,42 @@
+# ODRI Bolt (Open Dynamic Robot Initiative), from the published bolt.urdf of example-robot-data, unchanged:
+# a 1.25 kg biped on point feet, hip abduction, hip flexion and knee per leg. The URDF's limits are
+# placeholders (+-10 rad, 1000 N m, 1000 rad/s), so they are given here. ASSUMPTIONS: the ODRI actuator's
+# torque (12 A through 0.025 N m/A and 9:1, 2.7 N m) and a 30 rad/s joint speed; the ranges; the knees bent
+# backward (hip flexion 0.3 rad, knee -0.6 rad standing); steps of 0.2-0.5 s; no rotor inertia (the URDF
+# has none, so the independent check on it sees the same mass matrix).
+name: bolt
+label: ODRI Bolt
+family: point_foot_3d
+urdf: bolt.urdf
+base_link: base_link
+legs:
+  right: {hip_frontal: FR_HAA, hip_sagittal: FR_HFE, knee: FR_KFE, sole_frame: FR_FOOT}
+  left: {hip_frontal: FL_HAA, hip_sagittal: FL_HFE, knee: FL_KFE, sole_frame: FL_FOOT}
+limits:
+  FR_HAA: {position: [-0.5, 0.5], velocity: 30.0, torque: 2.7}
+  FL_HAA: {position: [-0.5, 0.5], velocity: 30.0, torque: 2.7}
+  FR_HFE: {position: [-1.5, 1.5], velocity: 30.0, torque: 2.7}
+  FL_HFE: {position: [-1.5, 1.5], velocity: 30.0, torque: 2.7}
+  FR_KFE: {position: [-2.8, 0.0], velocity: 30.0, torque: 2.7}
+  FL_KFE: {position: [-2.8, 0.0], velocity: 30.0, torque: 2.7}
+standing: {hip_sagittal: 0.3, knee: -0.6}
+friction_coefficient: 0.8
+optimization_bounds:
+  step_time: [0.2, 0.5]
+  speed: [0.05, 0.6]
+  step_length: [0.03, 0.2]
+  default_step_length: 0.1
+  default_step_duration: 0.3
+  swing_clearance: 0.02
+  min_foot_separation: 0.12
+  base_height: [0.2, 0.5]
+  base_tilt: 0.15
+  min_impact_speed: 0.02
+  max_impact_speed: 0.3
+  max_landing_slide: 0.2
+  min_lift_off_speed: 0.05
+  torque_reference: 1.0
+  output_constraint: position
+# Simulated runs: a joint PD soft enough for 2.7 N m actuators on 0.2 m links (the feed-forward torques carry
+# the gait); the joints then track a planned step to 1e-3 rad in MuJoCo.
+controller: {kp: 30.0, kd: 0.5, blend_fraction: 0.1}
