@@ -5,6 +5,7 @@ loaded, checked against Pinocchio on that URDF, planned, and walked in MuJoCo; t
 URDFs read back to their parameter files; bad files refused in one line."""
 
 import hashlib
+import json
 import os
 import subprocess
 import sys
@@ -219,6 +220,18 @@ def test_hzd_evaluate_walks_its_gait_in_a_new_process_given_the_robot_file(loade
     unknown = subprocess.run(command, capture_output=True, text=True, env=environment, timeout=300)
     assert unknown.returncode == 2 and NAME in unknown.stderr, unknown.stdout + unknown.stderr
     assert "Traceback" not in unknown.stderr and len(unknown.stderr.strip().splitlines()) == 1, unknown.stderr
+
+
+def test_hzd_evaluate_gap_takes_the_robot_file_too(loaded, gait, tmp_path):
+    """The reality gap's single runs (``--mismatch``) of a robot file's gait, in a new process given the file."""
+    gait_file = gait.save(tmp_path / "gait.yaml")
+    environment = {**os.environ, "HZD_CACHE_DIR": str(tmp_path / "cache")}
+    command = [sys.executable, "-m", "hzd_planner.evaluate_cli", "gap", str(gait_file), "--mismatch",
+               "inertial=0.05", "--steps", "3", "--robot-file", str(loaded.source.path)]
+    run = subprocess.run(command, capture_output=True, text=True, env=environment, timeout=300)
+    assert run.returncode == 0, run.stdout + run.stderr
+    summary = json.loads(run.stdout.strip().splitlines()[-1])
+    assert summary["mismatch"] == "inertial=0.05" and summary["walked"] and summary["steps"] == 3
 
 
 def test_hzd_plan_robot_file_plans_it_cold_with_progress(tmp_path, capsys, monkeypatch):

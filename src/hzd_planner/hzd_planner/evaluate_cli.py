@@ -74,7 +74,6 @@ def _globbed(argv) -> list[str]:
 def cmd_run(args) -> int:
     from hzd_core.evaluation import evaluate_gait
 
-    load_robot_files(args.robot_file)         # registered before the gaits that name them are read
     summaries = []
     for path, gait in _load_gaits(args.gaits):
         for terrain in args.terrain or ["flat"]:
@@ -334,10 +333,13 @@ def build_parser() -> argparse.ArgumentParser:
     reported.add_argument("--progress-every", type=_seconds, default=1.0, metavar="SECONDS",
                           help="at most one progress line on stderr per SECONDS (0: one per finished run)")
 
-    run = commands.add_parser("run", help="closed-loop runs of gait files")
+    described = argparse.ArgumentParser(add_help=False)     # the options of every command that reads gait files
+    described.add_argument("--robot-file", action="append", default=[], metavar="FILE",
+                           help="a robot description file (docs/robots.md) whose robot the gaits are for "
+                                "(repeatable)")
+
+    run = commands.add_parser("run", help="closed-loop runs of gait files", parents=[described])
     run.add_argument("gaits", nargs="+")
-    run.add_argument("--robot-file", action="append", default=[], metavar="FILE",
-                     help="a robot description file (docs/robots.md) whose robot the gaits are for (repeatable)")
     run.add_argument("--terrain", action="append",
                      help="flat | slope:DEG | step:HEIGHT@X | rough:AMP:SEED (repeatable; default flat)")
     run.add_argument("--engine", choices=("mujoco", "hybrid"), default="mujoco")
@@ -348,13 +350,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-safety", action="store_true", help="do not apply the hardware safety clamps")
     run.add_argument("--json", default=None)
 
-    poincare = commands.add_parser("poincare", help="spectral radius of the step-to-step map")
+    poincare = commands.add_parser("poincare", help="spectral radius of the step-to-step map", parents=[described])
     poincare.add_argument("gaits", nargs="+")
     poincare.add_argument("--epsilon", type=float, default=1e-6)
     poincare.add_argument("--json", default=None)
 
     passage = commands.add_parser("first-passage", help="mean steps to failure on rough terrain",
-                                  parents=[reported])
+                                  parents=[reported, described])
     passage.add_argument("gaits", nargs="+")
     passage.add_argument("--amplitudes", type=float, nargs="+", default=None, help="m (default 0.01 0.02 0.03 0.04)")
     passage.add_argument("--seeds", type=int, nargs="+", default=None, help="default 0 1 2 3 4")
@@ -399,7 +401,7 @@ def build_parser() -> argparse.ArgumentParser:
     exo.add_argument("--workers", type=_positive_int, default=1)
 
     gap = commands.add_parser("gap", help="the reality gap: survival when the simulated robot differs from the model",
-                              parents=[reported])
+                              parents=[reported, described])
     gap.add_argument("gaits", nargs="+")
     gap.add_argument("--out", default="docs/results/gap")
     gap.add_argument("--seeds", type=_positive_int, default=12, help="seeds per random-axis level (default 12)")
@@ -428,7 +430,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="with --mismatch: through the driver protocol even with no loss or jitter")
 
     sens = commands.add_parser("sensitivity", help="gait sensitivity norm vs rho vs ||S_e||_2 against survival",
-                               parents=[reported])
+                               parents=[reported, described])
     sens.add_argument("gaits", nargs="+")
     sens.add_argument("--out", default="docs/results/gap")
     sens.add_argument("--tradeoff", default=None, help="tradeoff.json of the sweep (rough-terrain survival)")
@@ -466,6 +468,8 @@ def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
     try:
+        # registered before the gaits that name them are read (study workers are forked: they inherit them)
+        load_robot_files(getattr(args, "robot_file", []))
         if args.command == "run":
             return cmd_run(args)
         if args.command == "poincare":

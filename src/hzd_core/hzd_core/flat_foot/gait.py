@@ -4,6 +4,11 @@ One domain: the right sole flat on the ground (6 holonomic constraints), the lef
 then a flat-foot plastic impact of the left sole and the mirror relabelling R (swap the legs,
 negate the lateral coordinates), so a periodic orbit is a two-step gait with mirrored legs.
 
+On point feet (``FlatFootModel.foot == "point"``, ODRI Bolt) the same NLP holds the stance point's position only
+(3 constraints, ``lambda`` a force in the friction pyramid), the guard has no flatness and the impact holds the
+landing point; the base's rotation about the stance point is then left to the zero dynamics, so the outputs are
+held by ``dynamics`` or ``position`` (``exact``, which drops the collocation, needs a flat foot).
+
 Transcription: as AMBER's (:mod:`hzd_core.planar.gait`), Hermite-Simpson in separated form
 with ``N`` intervals (``2N + 1`` nodes), decision variables ``q, dq, ddq`` (18 each), ``u`` (12)
 and the stance wrench ``lambda`` (force and moment at the sole centre, world axes) at every node,
