@@ -10,9 +10,11 @@ from flat_foot_checks import PUBLISHED, assert_cold_gait_verified_on_urdf, plann
 from hzd_core import robots
 from hzd_core.flat_foot.gait import FlatFootGaitProblem
 from hzd_core.flat_foot.robot import flat_foot_model
+from hzd_core.flat_foot.robot_file import verify_gait
 from hzd_core.gait_model_check import ALL_FIGURES, check_on_model
 from hzd_core.models.robot_file_common import RobotFileError
 from hzd_core.models.robot_files import load_robot_file
+from hzd_core.trajopt.assembly import COLLOCATION_GROUPS
 
 ROBOT_FILE = PUBLISHED / "bolt.robot.yaml"
 NAME = "bolt"
@@ -50,17 +52,26 @@ def test_a_cold_solve_plans_a_point_foot_gait_that_pinocchio_verifies(loaded, ba
     assert 1.0 < balanced_gait.metrics["saltation_norm"] < 50.0
 
 
-def test_the_outputs_pass_through_every_node(balanced_gait):
-    assert balanced_gait.metrics["output_constraint"] == "position"
+def test_the_joints_are_the_outputs_polynomial_and_the_stance_point_stays_put(loaded, balanced_gait):
+    """Exact outputs on a point foot: the joints are the Bezier polynomial at every node, velocities too, and the
+    stance point is held at every node; Pinocchio sees it not move."""
+    assert balanced_gait.metrics["output_constraint"] == "exact"
     assert balanced_gait.metrics["output_error"] < 1e-9
     figures = {figure.name for figure in check_on_model(balanced_gait, complete=True)}
-    assert figures == set(ALL_FIGURES) - {"output_dynamics", "output_rates", "stance"}
+    assert figures == set(ALL_FIGURES) - {"output_dynamics", "collocation"}
+    urdf = verify_gait(loaded.source, balanced_gait)
+    assert urdf["stance_drift"] < 1e-9 and urdf["stance_velocity"] < 1e-9
 
 
-def test_exact_outputs_are_refused_for_a_point_foot(loaded):
-    with pytest.raises(ValueError, match="needs a flat foot"):
-        FlatFootGaitProblem(flat_foot_model(str(loaded.robot.model_file)), output_constraint="exact",
-                            with_saltation=False)
+def test_a_point_foot_collocates_the_base_rotation_alone(loaded):
+    """With the joints the polynomial and the stance point held, only roll, pitch and yaw are integrated."""
+    model = flat_foot_model(str(loaded.robot.model_file))
+    exact = FlatFootGaitProblem(model, output_constraint="exact", with_saltation=False)
+    position = FlatFootGaitProblem(model, output_constraint="position", with_saltation=False)
+    intervals = exact.num_intervals
+    for group in COLLOCATION_GROUPS:
+        assert exact.constraints.indices(group).size == 3 * intervals
+        assert position.constraints.indices(group).size == model.nq * intervals
 
 
 @pytest.mark.parametrize(("edit", "message"), [

@@ -6,8 +6,9 @@ negate the lateral coordinates), so a periodic orbit is a two-step gait with mir
 
 On point feet (``FlatFootModel.foot == "point"``, ODRI Bolt) the same NLP holds the stance point's position only
 (3 constraints, ``lambda`` a force in the friction pyramid), the guard has no flatness and the impact holds the
-landing point; the base's rotation about the stance point is then left to the zero dynamics, so the outputs are
-held by ``dynamics`` or ``position`` (``exact``, which drops the collocation, needs a flat foot).
+landing point; the base's rotation about the stance point is then left to the zero dynamics, so it is
+collocated: with ``exact`` outputs (the joints the outputs' polynomial, the stance point held at every node) the
+base's roll, pitch and yaw alone, the rest of the state a function of them and of the joints.
 
 Transcription: as AMBER's (:mod:`hzd_core.planar.gait`), Hermite-Simpson in separated form
 with ``N`` intervals (``2N + 1`` nodes), decision variables ``q, dq, ddq`` (18 each), ``u`` (12)
@@ -103,6 +104,7 @@ TORSION_COEFFICIENT = 0.05            # m: |n_z| <= this * f_z (ASSUMPTION)
 MIN_NORMAL_FORCE_FRACTION = 0.1       # of the weight, on the stance sole
 BASE_BOUNDS = {"z": (0.6, 1.1), "roll": (-0.3, 0.3), "pitch": (-0.3, 0.3), "yaw": (-0.3, 0.3)}
 STANCE, SWING = "right_sole", "left_sole"
+BASE_ROTATION = (3, 4, 5)             # roll, pitch, yaw in q: what a point foot leaves to the zero dynamics
 WIDE = 1e3
 NEIGHBOUR_BOUND_PUSH = 1e-3           # IPOPT's warm-start bound pushes from a gait library entry (see __init__)
 BALANCED_RATIO = 1e-3                 # w2 / w1 of the balanced gait, the cold path's middle stage above it
@@ -231,9 +233,6 @@ class FlatFootGaitProblem(GaitNlp):
         self._dynamics_problem = None
         if self.output_constraint not in OUTPUT_CONSTRAINTS:
             raise ValueError(f"output_constraint must be one of {OUTPUT_CONSTRAINTS}, got {self.output_constraint!r}")
-        if self.output_constraint == "exact" and self.kin.point_foot:
-            raise ValueError("output_constraint 'exact' needs a flat foot: a point foot leaves the base's rotation "
-                             "about it to the zero dynamics, which only collocation integrates (use 'position')")
         self.stance_gains = None if stance_gains is None else tuple(float(g) for g in stance_gains)
         self._build()
         self._lock = threading.Lock()
@@ -321,10 +320,13 @@ class FlatFootGaitProblem(GaitNlp):
             columns = np.concatenate([index[name][6:, k] for name in ("q", "dq", "ddq")] + [alpha_columns, index["T"]])
             assembly.add(f"outputs_{k}", self._output_piece(k), columns=[columns], rows=[output_rows[k]])
 
-        # every interval: Hermite-Simpson collocation and midpoint interpolation of q and dq; none when the joints
-        # are the outputs' polynomial, whose stance pose then fixes the floating base at every node
+        # every interval: Hermite-Simpson collocation and midpoint interpolation of q and dq; when the joints are the
+        # outputs' polynomial, the stance pose fixes the floating base at every node on a flat sole (nothing is
+        # collocated) and its position on a point foot, whose rotation about the point is collocated alone
         if not exact:
             add_collocation_intervals(assembly, rows, index, n=n, intervals=N)
+        elif kin.point_foot:
+            add_collocation_intervals(assembly, rows, index, n=n, intervals=N, coordinates=BASE_ROTATION)
 
         # the step's ends: outputs at the start, guard, reset and periodicity, impulse, step, impact Jacobian
         boundary, boundary_groups = self._boundary_piece()

@@ -216,13 +216,17 @@ def hermite_simpson_interval(n: int, intervals: int) -> ca.Function:
 
 
 def add_collocation_intervals(assembly: PieceAssembly, rows: ConstraintRows, index: dict, *, n: int,
-                              intervals: int) -> None:
+                              intervals: int, coordinates=None) -> None:
     """The Hermite-Simpson intervals of a gait NLP with ``n`` coordinates, one copy each: interval ``i``
     reads nodes ``2i, 2i+1, 2i+2`` of ``q``, ``dq``, ``ddq`` (column-major) and the step time ``T`` from
-    ``index`` (variable name -> indices in x) and fills ``n`` new rows of each of ``COLLOCATION_GROUPS``."""
+    ``index`` (variable name -> indices in x) and fills a new row per coordinate of each of
+    ``COLLOCATION_GROUPS``. ``coordinates``: the rows of ``q`` collocated (default all ``n``)."""
+    coordinates = np.arange(n) if coordinates is None else np.asarray(coordinates, dtype=int)
     interval_rows, interval_columns = [], []
     for i in range(intervals):
-        interval_rows.append(np.concatenate([rows.add(group, n) for group in COLLOCATION_GROUPS]))
-        interval_columns.append(np.concatenate([index[name][:, [2 * i, 2 * i + 1, 2 * i + 2]].ravel(order="F")
-                                                for name in ("q", "dq", "ddq")] + [index["T"]]))
-    assembly.add("interval", hermite_simpson_interval(n, intervals), columns=interval_columns, rows=interval_rows)
+        interval_rows.append(np.concatenate([rows.add(group, coordinates.size) for group in COLLOCATION_GROUPS]))
+        interval_columns.append(np.concatenate(
+            [index[name][coordinates][:, [2 * i, 2 * i + 1, 2 * i + 2]].ravel(order="F")
+             for name in ("q", "dq", "ddq")] + [index["T"]]))
+    assembly.add("interval", hermite_simpson_interval(coordinates.size, intervals), columns=interval_columns,
+                 rows=interval_rows)

@@ -4,6 +4,8 @@
 # torque (12 A through 0.025 N m/A and 9:1, 2.7 N m) and a 30 rad/s joint speed; the ranges; the knees bent
 # backward (hip flexion 0.3 rad, knee -0.6 rad standing); steps of 0.2-0.5 s; no rotor inertia (the URDF
 # has none, so the independent check on it sees the same mass matrix).
+# Exact outputs: the joints are the Bezier polynomial at every node (the base's rotation about the stance
+# point collocated), so the controller's reference is the verified orbit, velocities included.
 name: bolt
 label: ODRI Bolt
 family: point_foot_3d
@@ -36,7 +38,7 @@ optimization_bounds:
   max_landing_slide: 0.2
   min_lift_off_speed: 0.05
   torque_reference: 1.0
-  output_constraint: position
+  output_constraint: exact
 # Simulated runs: a joint PD soft enough for 2.7 N m actuators on 0.2 m links (the feed-forward torques carry
 # the gait); the joints then track a planned step to 1e-3 rad in MuJoCo.
 controller: {kp: 30.0, kd: 0.5, blend_fraction: 0.1}
