@@ -340,7 +340,7 @@ class AtalanteEngine:
 
     def __init__(self, gait, terrain: Terrain):
         from hzd_core.atalante.model import build_model
-        from hzd_core.flat_foot.mujoco import FlatFootMujocoSim, foot_body
+        from hzd_core.flat_foot.mujoco import FlatFootMujocoSim
 
         if terrain.kind != "flat":
             raise ValueError("the Atalante simulation has flat ground only (the paper's exoskeleton study)")
@@ -355,8 +355,6 @@ class AtalanteEngine:
         self.profile = TerrainProfile(terrain)
         self.substeps = max(1, int(round(CONTROL_PERIOD / self.sim.timestep)))
         self.sim.reset(np.asarray(gait.post_impact_q, dtype=float), np.asarray(gait.post_impact_dq, dtype=float))
-        self._feet = [self.sim.mjmodel.body(foot_body(self.sim.model, leg)).id
-                      for leg in self.sim.model.parameters["legs"]]
         self.impacted = False
 
     @property
@@ -381,7 +379,7 @@ class AtalanteEngine:
         self.sim.data.qvel[[0, 2, 4]] += (dx, dz, dpitch)
 
     def zero_dynamics(self, q, dq, mirrored: bool) -> tuple[float, float]:
-        stance = self._feet[1 if mirrored else 0]
+        stance = self.sim.foot_bodies[1 if mirrored else 0]
         return float(q[0] - self.sim.data.xpos[stance][0]), float(dq[0])
 
     def failure(self) -> str | None:

@@ -865,8 +865,8 @@ def solution_to_gait(problem: FlatFootGaitProblem, solution: GaitSolution, *, we
     targets = dict(targets or {})
     if model.subject is not None:
         targets["subject"] = asdict(model.subject)
-    contact_type = "point_foot_3d" if problem.kin.point_foot else "flat_foot"
-    return orbit_gait(model, solution, contact={"stance_foot": STANCE, "swing_foot": SWING, "type": contact_type},
+    return orbit_gait(model, solution, contact={"stance_foot": STANCE, "swing_foot": SWING,
+                                                "type": model.contact_type},
                       weights=weights, phase={"type": "time"}, metrics=metrics, targets=targets)
 
 

@@ -25,6 +25,7 @@ BASE_COORDINATES = ("x", "y", "z", "roll", "pitch", "yaw")
 LATERAL_BASE_COORDINATES = ("y", "roll", "yaw")
 MIRRORED_JOINT_TYPES = ("hip_frontal", "hip_transverse", "ankle_frontal")
 SOLE_POINTS = ("centre", "front_left", "front_right", "back_left", "back_right")
+CONTACT_TYPES = {"flat": "flat_foot", "point": "point_foot_3d"}     # a foot -> its gaits' contact type
 AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 NO_INERTIA = ((0.0,) * 3,) * 3
 JOINT_AXES = {"hip_sagittal": "y", "hip_frontal": "x", "hip_transverse": "z",
@@ -103,6 +104,11 @@ class FlatFootModel:
     @property
     def nq(self) -> int:
         return len(self.coordinates)
+
+    @property
+    def contact_type(self) -> str:
+        """The ``contact.type`` its gaits carry (the family of checks a receiving side runs on them)."""
+        return CONTACT_TYPES[self.foot]
 
     @property
     def foot(self) -> str:

@@ -112,7 +112,8 @@ def _geoms(model: FlatFootModel, body) -> list[str]:
     segment = body.name.split("_", 1)[1]
     geoms = []
     leg = body.name.split("_", 1)[0]
-    on_point = model.foot == "point" and body.name == foot_body(model, leg)
+    on_foot = body.name == foot_body(model, leg)
+    on_point = on_foot and model.foot == "point"
     if segment in VISUAL_RADIUS:
         length = model.segment_lengths[segment]
         radius = min(VISUAL_RADIUS[segment], CAPSULE_FRACTION * length)     # a small robot's legs are thin
@@ -120,7 +121,7 @@ def _geoms(model: FlatFootModel, body) -> list[str]:
         reach = length - 2.0 * radius if on_point else length
         geoms.append(f'<geom name="{body.name}" class="body" type="capsule" fromto="0 0 0 0 0 {-reach!r}" '
                      f'size="{radius!r}"/>')
-    if body.name != foot_body(model, leg):
+    if not on_foot:
         return geoms
     if on_point:
         x, y, z = next(child.joint_origin for child in model.bodies if child.name == f"{leg}_sole")
@@ -159,7 +160,8 @@ class FlatFootMujocoSim:
         self.model = model
         self.mjmodel = mujoco.MjModel.from_xml_string(build_flat_foot_mjcf(self.model, timestep=timestep))
         self.data = mujoco.MjData(self.mjmodel)
-        self._foot_bodies = [self.mjmodel.body(foot_body(model, leg)).id for leg in self.model.parameters["legs"]]
+        # the body carrying each leg's contact frames, legs in the model's order
+        self.foot_bodies = [self.mjmodel.body(foot_body(model, leg)).id for leg in self.model.parameters["legs"]]
         self.contact_threshold = min(CONTACT_FORCE_THRESHOLD,
                                      CONTACT_WEIGHT_FRACTION * model.total_mass * model.gravity)
         self._floor = self.mjmodel.geom("floor").id
@@ -212,7 +214,7 @@ class FlatFootMujocoSim:
 
     def foot_normal_forces(self) -> np.ndarray:
         """Floor normal force on each foot (N), legs in the model's order."""
-        forces = np.zeros(len(self._foot_bodies))
+        forces = np.zeros(len(self.foot_bodies))
         wrench = np.zeros(6)
         for index in range(self.data.ncon):
             contact = self.data.contact[index]
@@ -221,9 +223,9 @@ class FlatFootMujocoSim:
                 continue
             other = geoms[1] if geoms[0] == self._floor else geoms[0]
             body = self.mjmodel.geom_bodyid[other]
-            if body in self._foot_bodies:
+            if body in self.foot_bodies:
                 mujoco.mj_contactForce(self.mjmodel, self.data, index, wrench)
-                forces[self._foot_bodies.index(body)] += abs(wrench[0])
+                forces[self.foot_bodies.index(body)] += abs(wrench[0])
         return forces
 
     def foot_contacts(self) -> np.ndarray:

@@ -31,7 +31,7 @@ import pinocchio as pin
 
 from hzd_core import robots
 from hzd_core.atalante.model import load_parameters
-from hzd_core.flat_foot.model import JOINT_AXES
+from hzd_core.flat_foot.model import CONTACT_TYPES, JOINT_AXES
 from hzd_core.flat_foot.robot import actuator, flat_foot_model
 from hzd_core.flat_foot.symbolic import AtalanteSymbolic
 from hzd_core.flat_foot.urdf import (
@@ -115,7 +115,7 @@ def read_flat_foot_robot_file(path) -> FlatFootRobotFile:
         raise RobotFileError(f"{path}: urdf {data['urdf']}: {error}") from None
     source = {**source_record(path, raw, urdf_file, urdf_raw), "base_link": base_link, "joints": urdf.joints,
               "locked": urdf.locked, "sole_frames": legs.sole_frames}
-    parameters = _parameters(keys, data, name, urdf, source)
+    parameters = _parameters(keys, data, name, urdf, source, foot)
     return FlatFootRobotFile(path=path, sha256=source["sha256"], urdf_path=urdf_file,
                              urdf_sha256=source["urdf_sha256"], name=name, label=str(data.get("label") or name),
                              parameters=parameters, urdf=urdf)
@@ -125,9 +125,9 @@ def descriptor(robot_file: FlatFootRobotFile, model_file: Path) -> Robot:
     """A flat-foot biped like the packaged exoskeleton: its NLP, its MuJoCo simulation and evaluation engine, and
     the exoskeleton's motor-driver protocol (``atalante_udp``, its lockstep pair ``atalante``), whose drives'
     numbers are the parameter file's ``actuators`` and ``drivers``."""
-    foot = FOOT[robot_file.parameters["family"]]
+    family = DESCRIPTOR_FAMILY[robot_file.parameters["contact"]["foot"]]
     return Robot(
-        name=robot_file.name, family=DESCRIPTOR_FAMILY[foot], label=robot_file.label, model_file=model_file,
+        name=robot_file.name, family=family, label=robot_file.label, model_file=model_file,
         planner="hzd_core.flat_foot.planning", model="hzd_core.flat_foot.robot:model",
         simulation="hzd_core.flat_foot.mujoco:FlatFootMujocoSim",
         engines={"mujoco": "hzd_core.evaluation.engines:AtalanteEngine"},
@@ -186,9 +186,8 @@ def _locked(keys: Keys, value) -> dict:
     return {keys.string("locked", joint): keys.number(f"locked.{joint}", angle) for joint, angle in value.items()}
 
 
-def _parameters(keys: Keys, data: dict, name: str, urdf: FlatFootUrdf, source: dict) -> dict:
+def _parameters(keys: Keys, data: dict, name: str, urdf: FlatFootUrdf, source: dict, foot: str) -> dict:
     gravity = keys.number("gravity", data.get("gravity", 9.81), positive=True)
-    foot = FOOT[data["family"]]
     sole = _sole(keys, data["sole"], urdf) if foot == "flat" else _point(urdf)
     lengths = urdf.segment_lengths
     transmission = keys.mapping("transmission", data.get("transmission") or {}, TRANSMISSION_KEYS)
@@ -201,7 +200,7 @@ def _parameters(keys: Keys, data: dict, name: str, urdf: FlatFootUrdf, source: d
                      "hip_half_width": lengths["hip_half_width"]},
         "segment_lengths": {key: lengths[key] for key in ("thigh", "shank", "ankle_height", "hip_below_base")},
         "standing": _standing(keys, data.get("standing") or {}, urdf.joint_types),
-        "contact": {"type": "flat_foot" if foot == "flat" else "point_foot_3d", "foot": foot,
+        "contact": {"type": CONTACT_TYPES[foot], "foot": foot,
                     "stance_foot": "right_sole", "swing_foot": "left_sole",
                     "friction_coefficient": keys.number("friction_coefficient",
                                                         data.get("friction_coefficient", DEFAULT_FRICTION),
