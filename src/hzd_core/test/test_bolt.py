@@ -1,19 +1,27 @@
 """ODRI Bolt from the published bolt.urdf (example-robot-data), through a point-foot robot file: the model matches
 Pinocchio on the original URDF, a cold solve plans the paper's cost with the contact a point (three rows, a force),
-the gait's outputs pass through its nodes, and Pinocchio verifies it on the original URDF."""
+the gait's outputs pass through its nodes, Pinocchio verifies it on the original URDF, and the controller's
+point-foot balance walks it in MuJoCo, where the outputs alone fall."""
 
+import math
 
+import numpy as np
+import pinocchio as pin
 import pytest
 import yaml
 from flat_foot_checks import PUBLISHED, assert_cold_gait_verified_on_urdf, planned_gait, published_robot
 
 from hzd_core import robots
+from hzd_core.control import ControllerConfig, GaitTracker
+from hzd_core.control.point_foot_balance import base_rotation
+from hzd_core.evaluation.closed_loop import evaluate_gait
 from hzd_core.flat_foot.gait import FlatFootGaitProblem
 from hzd_core.flat_foot.robot import flat_foot_model
 from hzd_core.flat_foot.robot_file import verify_gait
 from hzd_core.gait_model_check import ALL_FIGURES, check_on_model
 from hzd_core.models.robot_file_common import RobotFileError
 from hzd_core.models.robot_files import load_robot_file
+from hzd_core.native.controller import config_struct
 from hzd_core.trajopt.assembly import COLLOCATION_GROUPS
 
 ROBOT_FILE = PUBLISHED / "bolt.robot.yaml"
@@ -79,7 +87,10 @@ def test_a_point_foot_collocates_the_base_rotation_alone(loaded):
     (lambda data: data["legs"]["right"].pop("knee"), "missing 'knee'"),
     (lambda data: data["legs"]["left"].pop("hip_frontal"), "the legs name different joints"),
     (lambda data: data["legs"]["right"].update(ankle_sagittal="FR_KFE"), "ankle_sagittal"),
-], ids=["a sole", "no knee", "legs differ", "an ankle"])
+    (lambda data: data["controller"]["balance"].update(gain=1.0), "controller.balance.gain: unknown key"),
+    (lambda data: data["controller"]["balance"].update(placement_window=[0.7, 0.1]), "placement_window must be"),
+    (lambda data: data["controller"]["balance"].update(placement_gain=-1.0), "placement_gain must be"),
+], ids=["a sole", "no knee", "legs differ", "an ankle", "balance key", "balance window", "balance gain"])
 def test_a_point_foot_robot_file_that_cannot_be_is_refused_naming_the_key(tmp_path, edit, message):
     data = yaml.safe_load(ROBOT_FILE.read_text())
     data["urdf"] = str(PUBLISHED / "bolt.urdf")
@@ -88,3 +99,90 @@ def test_a_point_foot_robot_file_that_cannot_be_is_refused_naming_the_key(tmp_pa
     path.write_text(yaml.safe_dump(data))
     with pytest.raises(RobotFileError, match=message):
         load_robot_file(path, directory=tmp_path)
+
+
+# ---------------------------------------------------------------------- the point-foot balance
+def _balance(gait):
+    return robots.robot(NAME).evaluation_defaults(gait)["balance"]
+
+
+def _node_state(gait, k):
+    return np.asarray(gait.trajectory["q"][k], dtype=float), np.asarray(gait.trajectory["dq"][k], dtype=float)
+
+
+def test_the_swing_point_clears_the_floor_by_the_robot_files_arc(loaded, balanced_gait):
+    """``swing_arc``: at every interior node the swing point is at least swing_arc sin(pi tau) over the floor."""
+    arc = loaded.source.parameters["optimization_bounds"]["swing_arc"]
+    model = flat_foot_model(str(loaded.robot.model_file)).pinocchio_model()
+    data, swing = model.createData(), model.getFrameId("left_sole")
+    times = np.asarray(balanced_gait.trajectory["t"])
+    for k in range(1, len(times) - 1):
+        pin.framesForwardKinematics(model, data, _node_state(balanced_gait, k)[0])
+        assert data.oMf[swing].translation[2] >= arc * math.sin(math.pi * times[k] / times[-1]) - 1e-6
+
+
+def test_on_the_planned_orbit_the_balance_tracks_the_bezier_outputs(loaded, balanced_gait):
+    """At every node of the orbit the base's rotation and height and the swing foot are the plan's, so the
+    balance's targets are the gait's outputs (its inverse kinematics and tables agree with the planner)."""
+    balance, tracker = _balance(balanced_gait), GaitTracker.from_gait(balanced_gait)
+    lift_off = balance.lift_off(tracker, np.asarray(balanced_gait.post_impact_q))
+    assert np.abs(lift_off).max() < 1e-6
+    times = np.asarray(balanced_gait.trajectory["t"])
+    for k, time in enumerate(times):
+        tau = time / times[-1]
+        outputs = tracker.desired(tau)[0]
+        targets = balance.targets(tracker, *_node_state(balanced_gait, k), tau, outputs, lift_off)
+        assert np.abs(targets - outputs).max() < 1e-5, k
+
+
+@pytest.mark.parametrize(("axis", "name"), [(0, "forward"), (1, "sideways")])
+def test_a_faster_centre_of_mass_moves_the_swing_foot_further_that_way(loaded, balanced_gait, axis, name):
+    """The ALIP placement: more momentum than the orbit's at mid-step puts the swing foot further in its
+    direction (and a deadbeat gain of 0 leaves it where the plan has it)."""
+    balance, tracker = _balance(balanced_gait), GaitTracker.from_gait(balanced_gait)
+    middle = len(balanced_gait.trajectory["t"]) // 2
+    tau = balanced_gait.trajectory["t"][middle] / balanced_gait.trajectory["t"][-1]
+    q, dq = _node_state(balanced_gait, middle)
+    faster = dq.copy()
+    faster[axis] += 0.1
+    model = flat_foot_model(str(loaded.robot.model_file)).pinocchio_model()
+    data, swing = model.createData(), model.getFrameId("left_sole")
+
+    def swing_foot(targets):
+        moved = q.copy()
+        moved[tracker.joint_index] = targets
+        pin.framesForwardKinematics(model, data, moved)
+        return data.oMf[swing].translation.copy()
+
+    outputs = tracker.desired(tau)[0]
+    planned = swing_foot(balance.targets(tracker, q, dq, tau, outputs, np.zeros(3)))
+    placed = swing_foot(balance.targets(tracker, q, faster, tau, outputs, np.zeros(3)))
+    assert placed[axis] - planned[axis] > 0.005, name
+
+
+def test_the_base_rotation_is_the_base_joints_chain():
+    model = flat_foot_model(str(robots.robot(NAME).model_file)).pinocchio_model()
+    data, rng = model.createData(), np.random.default_rng(3)
+    for _ in range(5):
+        q = np.zeros(model.nq)
+        q[3:6] = rng.uniform(-0.5, 0.5, 3)
+        pin.forwardKinematics(model, data, q)
+        assert np.abs(data.oMi[6].rotation - base_rotation(*q[3:6])).max() < 1e-12
+
+
+def test_bolt_walks_in_mujoco_with_the_balance_and_falls_without_it(loaded, balanced_gait):
+    """Through the product's path (the robot file's controller, evaluate_gait, MuJoCo): 30 steps, and 20 after a
+    0.1 m/s push either way; the same controller without the balance falls."""
+    assert evaluate_gait(balanced_gait, engine="mujoco", steps=30).walked
+    for push in ("push:0.1@5", "push:-0.1@5"):
+        assert evaluate_gait(balanced_gait, engine="mujoco", steps=20, perturbation=push).walked, push
+    unbalanced = evaluate_gait(balanced_gait, engine="mujoco", steps=30, controller_options={"balance": None})
+    assert not unbalanced.walked and unbalanced.failure.startswith("fell")
+
+
+def test_the_compiled_controller_refuses_the_balance(loaded, balanced_gait):
+    tracker = GaitTracker.from_gait(balanced_gait)
+    config = ControllerConfig.for_tracker(tracker, **robots.robot(NAME).controller_settings(balanced_gait))
+    assert config.balance is not None
+    with pytest.raises(ValueError, match="no point-foot balance"):
+        config_struct(config)

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from hzd_core.control.step_feedback import StepFeedback
+from hzd_core.control.point_foot_balance import PointFootBalance
 
 DEFAULT_KP = 200.0
 DEFAULT_KD = 20.0
@@ -102,7 +102,7 @@ class ControllerConfig:
     foot_order: tuple[str, ...] | None = None    # foot names in RobotState.contact's order; None: the gait's
                                                  # (stance_foot, swing_foot), i.e. [right, left] as the drivers send
     check_status: bool = True                    # a non-zero driver status word -> damping
-    step_feedback: StepFeedback | None = None    # event-based update of the outputs at each footstrike
+    balance: PointFootBalance | None = None      # a point-foot robot's task-space outputs and foot placement
 
     def __post_init__(self):
         if self.filter_reference not in ("actual", "command"):

@@ -70,7 +70,7 @@ class ControllerData:
     swing_contact_before: bool = True
     tau: float = float("nan")
     last_impact_phase: float = float("nan")   # phase at the last footstrike: < 1 early, > 1 late
-    step_offset: np.ndarray | None = None     # the step feedback's joint offsets for this step (gait frame)
+    lift_off: np.ndarray | None = None        # the balance's swing foot off the plan at this step's start (m)
     last_position: np.ndarray = field(default_factory=lambda: np.zeros(0))  # robot frame
     last_velocity: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
@@ -203,8 +203,10 @@ class HzdController:
         data.mirrored = stance != tracker.stance_foot
         data.step_start = now
         data.swing_contact_before = self._swing_contact(state)
-        data.offset = data.step_offset = None
+        data.offset = None
         data.mode, data.reason = Mode.WALKING, ""
+        if config.balance is not None:
+            data.lift_off = config.balance.lift_off(tracker, self._to_gait_frame(state)[0])
         if config.filter_enabled and config.startup_blend_time > 0:
             q_gait, dq_gait = self._to_gait_frame(state)
             tau, dtau = tracker.phase(q_gait, dq_gait, 0.0)
@@ -235,14 +237,8 @@ class HzdController:
 
         position, slope = self._desired(tracker, tau)
         velocity = slope * dtau
-        feedback = config.step_feedback
-        if feedback is not None:
-            if data.step_offset is None and tau >= feedback.phase:
-                data.step_offset = feedback.offsets(q_gait, dq_gait)
-            if data.step_offset is not None:
-                share, rate = feedback.share(tau)
-                position = position + share * data.step_offset
-                velocity = velocity + rate * dtau * data.step_offset
+        if config.balance is not None:
+            position = config.balance.targets(tracker, q_gait, dq_gait, tau, position, data.lift_off)
         if data.offset is not None:
             position, velocity = self._apply_offset(position, velocity, tau, dtau, now)
 
@@ -315,8 +311,9 @@ class HzdController:
         q_gait, dq_gait = self._to_gait_frame(state)
         tau, dtau = tracker.phase(q_gait, dq_gait, 0.0)
         data.offset = None
-        data.step_offset = None           # measured again at the step feedback's phase
-        if config.filter_enabled:
+        if config.balance is not None:    # the balance's lift-off fade is its post-impact filter
+            data.lift_off = config.balance.lift_off(tracker, q_gait)
+        elif config.filter_enabled:
             index = tracker.joint_index
             # Velocities jump at impact (the new stance leg reverses), so the blend always starts from the
             # measured velocity; the position starts from the measured outputs or from the last command.

@@ -126,7 +126,7 @@ EXOSKELETON_BOUNDS = {
     "base_tilt": BASE_BOUNDS["roll"][1], "min_impact_speed": MIN_IMPACT_SPEED, "cop_margin": COP_MARGIN,
     "torsion_coefficient": TORSION_COEFFICIENT, "min_normal_force_fraction": MIN_NORMAL_FORCE_FRACTION,
     "torque_reference": TORQUE_REFERENCE, "max_impact_speed": WIDE, "max_landing_slide": WIDE,
-    "min_lift_off_speed": 0.0}
+    "min_lift_off_speed": 0.0, "swing_arc": 0.0}
 
 
 def gait_bounds(model: FlatFootModel) -> dict:
@@ -305,7 +305,10 @@ class FlatFootGaitProblem(GaitNlp):
             block += [rows.add("wrench_normal", 1, minimum_normal, ca.inf),
                       rows.add("wrench_cone", cone, -ca.inf, 0.0),
                       rows.add("foot_separation", 1, bounds["min_foot_separation"], ca.inf)]
-            block.append(rows.add("swing_corners", clearance, 0.0, ca.inf) if 0 < k < K - 1
+            # the swing sole off the floor at every interior node, by swing_arc sin(pi tau) where that is set: a
+            # bound of zero lets the optimum graze the floor just after lift-off, which a simulated foot scuffs
+            lowest = bounds["swing_arc"] * math.sin(math.pi * k / (K - 1))
+            block.append(rows.add("swing_corners", clearance, lowest, ca.inf) if 0 < k < K - 1
                          else np.full(clearance, NOT_A_CONSTRAINT))
             block.append(rows.add("swing_clearance", 1, bounds["swing_clearance"], ca.inf) if k == K // 2
                          else np.full(1, NOT_A_CONSTRAINT))

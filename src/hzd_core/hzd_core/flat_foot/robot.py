@@ -13,9 +13,11 @@ from functools import lru_cache
 from pathlib import Path
 from types import MappingProxyType
 
+import numpy as np
 import yaml
 
 from hzd_core import robots
+from hzd_core.control.point_foot_balance import BalanceSettings, PointFootBalance
 from hzd_core.flat_foot.model import (
     AXES,
     Actuator,
@@ -92,12 +94,28 @@ def description(gait, model_file=None) -> str:
 
 
 def controller_settings(gait) -> dict:
-    return {"torque_limit": gait_model(gait).actuator_array("torque"), "foot_order": FOOT_ORDER}
+    """The per-joint torque limits, the foot order and, on a point-foot robot file that asks for it, the balance."""
+    robot_model = gait_model(gait)
+    return {"torque_limit": robot_model.actuator_array("torque"), "foot_order": FOOT_ORDER,
+            **_balance(gait, robot_model)}
 
 
 def evaluation_defaults(gait) -> dict:
-    """The robot file's controller gains (``controller``), its damping and its per-joint torque limits."""
+    """The robot file's controller gains (``controller``), its damping, its per-joint torque limits and balance."""
     robot_model = gait_model(gait)
     gains = dict(robot_model.parameters.get("controller") or {})
     return {**gains, "kd_damping": gains.get("kd_damping", KD_DAMPING),
-            "torque_limit": robot_model.actuator_array("torque")}
+            "torque_limit": robot_model.actuator_array("torque"), **_balance(gait, robot_model)}
+
+
+def _balance(gait, robot_model: FlatFootModel) -> dict:
+    settings = robot_model.parameters.get("balance")
+    if settings is None:
+        return {}
+    contact = robot_model.parameters["contact"]
+    coordinates = list(gait.coordinates)
+    settings = {**settings, **({"placement_window": tuple(settings["placement_window"])}
+                               if "placement_window" in settings else {})}
+    return {"balance": PointFootBalance(robot_model.pinocchio_model(), contact["stance_foot"], contact["swing_foot"],
+                                        joint_index=np.array([coordinates.index(name) for name in gait.actuated]),
+                                        settings=BalanceSettings(**settings))}

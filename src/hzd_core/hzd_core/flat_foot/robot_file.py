@@ -31,6 +31,7 @@ import pinocchio as pin
 
 from hzd_core import robots
 from hzd_core.atalante.model import load_parameters
+from hzd_core.control.point_foot_balance import BALANCE_KEYS, BalanceSettings
 from hzd_core.flat_foot.model import CONTACT_TYPES, JOINT_AXES
 from hzd_core.flat_foot.robot import actuator, flat_foot_model
 from hzd_core.flat_foot.symbolic import AtalanteSymbolic
@@ -46,6 +47,7 @@ from hzd_core.flat_foot.urdf import (
 from hzd_core.flat_foot.urdf_check import floating_model, verify_flat_foot_gait
 from hzd_core.models.packaged import ATALANTE
 from hzd_core.models.robot_file_common import (
+    CONTROLLER_GAINS,
     Keys,
     LoadedRobot,
     ReadRobotFile,
@@ -210,8 +212,32 @@ def _parameters(keys: Keys, data: dict, name: str, urdf: FlatFootUrdf, source: d
         "robot_file": source,
     }
     if data.get("controller"):
-        parameters["controller"] = controller_gains(keys, data["controller"])
+        controller = dict(keys.mapping("controller", data["controller"], (*CONTROLLER_GAINS, "balance")))
+        balance = controller.pop("balance", None)
+        parameters["controller"] = controller_gains(keys, controller)
+        if balance is not None:
+            parameters["balance"] = _balance(keys, balance, foot)
     return parameters
+
+
+def _balance(keys: Keys, value, foot: str) -> dict:
+    """The point-foot balance's settings (hzd_core.control.point_foot_balance.BalanceSettings)."""
+    if foot != "point":
+        raise keys.error("controller.balance", "only a point-foot robot balances (a flat sole's stance holds the base "
+                         "itself): remove it")
+    value = keys.mapping("controller.balance", value, BALANCE_KEYS)
+    settings = {key: keys.number(f"controller.balance.{key}", value[key]) for key in BALANCE_KEYS
+                if key in value and key != "placement_window"}
+    if "placement_window" in value:
+        window = value["placement_window"]
+        if not isinstance(window, list) or len(window) != 2:
+            raise keys.error("controller.balance.placement_window", f"expected [start, end] (phases), got {window!r}")
+        settings["placement_window"] = [keys.number("controller.balance.placement_window", phase) for phase in window]
+    try:
+        BalanceSettings(**{**settings, "placement_window": tuple(settings.get("placement_window", (0.1, 0.7)))})
+    except ValueError as error:
+        raise keys.error("controller.balance", str(error)) from None
+    return settings
 
 
 def _bounds(keys: Keys, given: dict, defaults: dict) -> dict:
@@ -346,7 +372,7 @@ def default_bounds(lengths: dict, sole: dict) -> dict:
             "base_height": [hip_to_sole + 0.7 * leg, hip_to_sole + leg + 0.02],
             "base_tilt": 0.1, "min_impact_speed": 0.05, "cop_margin": 0.8, "torsion_coefficient": 0.05,
             "min_normal_force_fraction": 0.1, "output_constraint": "dynamics", "torque_reference": 50.0,
-            "max_impact_speed": 1e3, "max_landing_slide": 1e3, "min_lift_off_speed": 0.0}
+            "max_impact_speed": 1e3, "max_landing_slide": 1e3, "min_lift_off_speed": 0.0, "swing_arc": 0.0}
 
 
 

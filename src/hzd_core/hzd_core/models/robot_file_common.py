@@ -179,10 +179,13 @@ def merged(keys: Keys, section: str, given: dict, defaults: dict) -> dict:
     return result
 
 
+CONTROLLER_GAINS = ("kp", "kd", "blend_fraction")     # a robot file's controller gains (a family may add keys)
+
+
 def controller_gains(keys: Keys, value) -> dict:
     """The controller settings of simulated runs: joint gains, and the post-impact blend's span (a fraction of the
     step's phase)."""
-    value = keys.mapping("controller", value, ("kp", "kd", "blend_fraction"))
+    value = keys.mapping("controller", value, CONTROLLER_GAINS)
     settings = {key: keys.number(f"controller.{key}", value[key], non_negative=True)
                 for key in ("kp", "kd") if key in value}
     if "blend_fraction" in value:

@@ -72,8 +72,8 @@ def _contact_index(feet: dict[str, int], name: str) -> int:
 
 def config_struct(config: ControllerConfig) -> layout.Config:
     """ControllerConfig flattened into ``hzd_config``; a setting the C controller does not implement is refused."""
-    if config.step_feedback is not None:
-        raise ValueError("the compiled controller has no step feedback (ControllerConfig.step_feedback): run "
+    if config.balance is not None:
+        raise ValueError("the compiled controller has no point-foot balance (ControllerConfig.balance): run "
                          "hzd_core.control.HzdController, the Python one")
     safety = config.safety
     _fits("safety ranges", len(safety.index), layout.MAX_COORDINATES)
