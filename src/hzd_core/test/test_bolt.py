@@ -3,7 +3,9 @@ Pinocchio on the original URDF, a cold solve plans the paper's cost with the con
 the gait's outputs pass through its nodes, Pinocchio verifies it on the original URDF, and the controller's
 point-foot balance walks it in MuJoCo, where the outputs alone fall."""
 
+import dataclasses
 import math
+import pickle
 
 import numpy as np
 import pinocchio as pin
@@ -12,15 +14,17 @@ import yaml
 from flat_foot_checks import PUBLISHED, assert_cold_gait_verified_on_urdf, planned_gait, published_robot
 
 from hzd_core import robots
-from hzd_core.control import ControllerConfig, GaitTracker
-from hzd_core.control.point_foot_balance import base_rotation
+from hzd_core.control import ControllerConfig, GaitTracker, HzdController
+from hzd_core.control.point_foot_balance import BalanceSettings, base_rotation
 from hzd_core.evaluation.closed_loop import evaluate_gait
 from hzd_core.flat_foot.gait import FlatFootGaitProblem
 from hzd_core.flat_foot.robot import flat_foot_model
 from hzd_core.flat_foot.robot_file import verify_gait
 from hzd_core.gait_model_check import ALL_FIGURES, check_on_model
+from hzd_core.hardware import RobotState
 from hzd_core.models.robot_file_common import RobotFileError
 from hzd_core.models.robot_files import load_robot_file
+from hzd_core.native import NativeUnavailable
 from hzd_core.native.controller import config_struct
 from hzd_core.trajopt.assembly import COLLOCATION_GROUPS
 
@@ -43,6 +47,12 @@ def test_the_robot_is_the_urdfs_on_point_feet(loaded):
     frames = {body.name: body.joint_origin for body in model.bodies if body.joint_type == "fixed"}
     assert frames["right_sole"] == pytest.approx((0.0, -0.008, -0.2)) and frames["left_sole"] == pytest.approx(
         (0.0, 0.008, -0.2))
+
+
+def test_no_driver_is_named_for_a_point_foot_robot(loaded):
+    """No hardware speaks to a point-foot robot: the descriptor names none (the controller node's factory then
+    says that it is a simulation-only robot) rather than the exoskeleton's drives."""
+    assert (loaded.robot.hardware, loaded.robot.protocol) == ("", "")
 
 
 def test_the_model_is_pinocchios_on_the_original_urdf(loaded):
@@ -125,7 +135,7 @@ def test_on_the_planned_orbit_the_balance_tracks_the_bezier_outputs(loaded, bala
     """At every node of the orbit the base's rotation and height and the swing foot are the plan's, so the
     balance's targets are the gait's outputs (its inverse kinematics and tables agree with the planner)."""
     balance, tracker = _balance(balanced_gait), GaitTracker.from_gait(balanced_gait)
-    lift_off = balance.lift_off(tracker, np.asarray(balanced_gait.post_impact_q))
+    lift_off = balance.lift_off_offset(tracker, np.asarray(balanced_gait.post_impact_q))
     assert np.abs(lift_off).max() < 1e-6
     times = np.asarray(balanced_gait.trajectory["t"])
     for k, time in enumerate(times):
@@ -138,7 +148,7 @@ def test_on_the_planned_orbit_the_balance_tracks_the_bezier_outputs(loaded, bala
 @pytest.mark.parametrize(("axis", "name"), [(0, "forward"), (1, "sideways")])
 def test_a_faster_centre_of_mass_moves_the_swing_foot_further_that_way(loaded, balanced_gait, axis, name):
     """The ALIP placement: more momentum than the orbit's at mid-step puts the swing foot further in its
-    direction (and a deadbeat gain of 0 leaves it where the plan has it)."""
+    direction, and a placement gain of 0 leaves it where the plan has it."""
     balance, tracker = _balance(balanced_gait), GaitTracker.from_gait(balanced_gait)
     middle = len(balanced_gait.trajectory["t"]) // 2
     tau = balanced_gait.trajectory["t"][middle] / balanced_gait.trajectory["t"][-1]
@@ -158,6 +168,8 @@ def test_a_faster_centre_of_mass_moves_the_swing_foot_further_that_way(loaded, b
     planned = swing_foot(balance.targets(tracker, q, dq, tau, outputs, np.zeros(3)))
     placed = swing_foot(balance.targets(tracker, q, faster, tau, outputs, np.zeros(3)))
     assert placed[axis] - planned[axis] > 0.005, name
+    unplaced = dataclasses.replace(balance, settings=BalanceSettings(placement_gain=0.0))
+    assert np.abs(swing_foot(unplaced.targets(tracker, q, faster, tau, outputs, np.zeros(3))) - planned).max() < 1e-6
 
 
 def test_the_base_rotation_is_the_base_joints_chain():
@@ -180,9 +192,61 @@ def test_bolt_walks_in_mujoco_with_the_balance_and_falls_without_it(loaded, bala
     assert not unbalanced.walked and unbalanced.failure.startswith("fell")
 
 
-def test_the_compiled_controller_refuses_the_balance(loaded, balanced_gait):
+def test_the_compiled_controller_leaves_the_balance_to_the_python_one(loaded, balanced_gait):
+    """The node's robot settings carry the balance; the compiled tick says it is unavailable (so the control
+    process runs the Python one), and the setting crosses into a spawned process (pickled) unchanged."""
     tracker = GaitTracker.from_gait(balanced_gait)
     config = ControllerConfig.for_tracker(tracker, **robots.robot(NAME).controller_settings(balanced_gait))
     assert config.balance is not None
-    with pytest.raises(ValueError, match="no point-foot balance"):
+    with pytest.raises(NativeUnavailable, match="no point-foot balance"):
         config_struct(config)
+    copy = pickle.loads(pickle.dumps(config)).balance
+    middle = len(balanced_gait.trajectory["t"]) // 2
+    q, dq = _node_state(balanced_gait, middle)
+    dq = dq + 0.05
+    tau, outputs = 0.5, tracker.desired(0.5)[0]
+    assert np.array_equal(copy.targets(tracker, q, dq, tau, outputs, np.zeros(3)),
+                          config.balance.targets(tracker, q, dq, tau, outputs, np.zeros(3)))
+
+
+def _turned(q, stance_point, heading):
+    """The configuration ``q`` turned by ``heading`` about the vertical through ``stance_point``."""
+    rotation = base_rotation(0.0, 0.0, heading) @ base_rotation(*q[3:6])
+    turned = q.copy()
+    turned[4] = math.asin(rotation[0, 2])
+    turned[3] = math.atan2(-rotation[1, 2], rotation[2, 2])
+    turned[5] = math.atan2(-rotation[0, 1], rotation[0, 0])
+    turned[:3] = stance_point + base_rotation(0.0, 0.0, heading) @ (q[:3] - stance_point)
+    return turned
+
+
+def test_a_turned_robot_on_the_orbit_still_tracks_the_bezier_outputs(loaded, balanced_gait):
+    """The plan turns with the measured heading about the stance point: the orbit's configurations turned by
+    0.3 rad give the outputs as targets and no lift-off offset (the placement off: velocities are not turned)."""
+    balance = dataclasses.replace(_balance(balanced_gait), settings=BalanceSettings(placement_gain=0.0))
+    tracker = GaitTracker.from_gait(balanced_gait)
+    model = flat_foot_model(str(loaded.robot.model_file)).pinocchio_model()
+    data, stance = model.createData(), model.getFrameId("right_sole")
+    times = np.asarray(balanced_gait.trajectory["t"])
+    for k, time in enumerate(times):
+        q, dq = _node_state(balanced_gait, k)
+        pin.framesForwardKinematics(model, data, q)
+        turned = _turned(q, data.oMf[stance].translation.copy(), 0.3)
+        if k == 0:
+            assert np.abs(balance.lift_off_offset(tracker, turned)).max() < 1e-9
+        outputs = tracker.desired(time / times[-1])[0]
+        targets = balance.targets(tracker, turned, dq, time / times[-1], outputs, np.zeros(3))
+        assert np.abs(targets - outputs).max() < 1e-5, k
+
+
+def test_a_start_off_the_orbit_commands_the_measured_joints_first(loaded, balanced_gait):
+    """The startup blend starts from what the balance asks, so the first command is the measured pose (the
+    balance is not counted twice) and the blend then fades onto the balance's targets."""
+    tracker = GaitTracker.from_gait(balanced_gait)
+    config = ControllerConfig.for_tracker(tracker, **robots.robot(NAME).evaluation_defaults(balanced_gait))
+    controller = HzdController(tracker, config)
+    q, dq = (np.asarray(balanced_gait.post_impact_q, dtype=float).copy(),
+             np.asarray(balanced_gait.post_impact_dq, dtype=float))
+    q[tracker.joint_index] += np.array([0.05, -0.04, -0.1, 0.03, 0.06, -0.08])
+    controller.update(RobotState(q=q, dq=dq, contact=np.array([True, False]), stamp=0.0, status=0), 0.0)
+    assert np.abs(controller.data.last_position - q[tracker.joint_index]).max() < 1e-9

@@ -210,6 +210,8 @@ BAD_FILES = {
     "sole length a word": (_setting("sole.length", "long"), {}, "sole.length: expected a finite number"),
     "blend of a whole step": (_setting("controller.blend_fraction", 1.0), {}, "controller.blend_fraction: must be "
                               "below 1"),
+    "a balance on flat soles": (_setting("controller.balance", {"placement_gain": 1.0}), {},
+                                "controller.balance: only a point-foot robot balances"),
     "upper body locked askew": (_setting("locked", {"waist_yaw": 0.8}), {},
                                 "the base .* is not its own mirror image: its COM is 0.0082 m to the side"),
     "one knee's range overridden": (_setting("limits", {"r_knee_pitch": {"position": [0.0, 2.5]}}), {},

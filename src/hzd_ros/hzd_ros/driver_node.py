@@ -237,8 +237,8 @@ class DriverNode(ManagedNode):
                              "file's model is the parameter file derived from it)")
         robot = load_robot_file(p["robot_file"]).robot
         if robot.hardware != p["hardware"]:
-            raise ValueError(f"{p['robot_file']}: robot {robot.name!r} runs on {robot.hardware} hardware, this node "
-                             f"drives {p['hardware']}")
+            runs_on = f"runs on {robot.hardware} hardware" if robot.hardware else "has no hardware (simulation only)"
+            raise ValueError(f"{p['robot_file']}: robot {robot.name!r} {runs_on}, this node drives {p['hardware']}")
         return str(robot.model_file)
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:

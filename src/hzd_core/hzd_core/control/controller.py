@@ -70,7 +70,7 @@ class ControllerData:
     swing_contact_before: bool = True
     tau: float = float("nan")
     last_impact_phase: float = float("nan")   # phase at the last footstrike: < 1 early, > 1 late
-    lift_off: np.ndarray | None = None        # the balance's swing foot off the plan at this step's start (m)
+    lift_off_offset: np.ndarray | None = None  # the balance's swing foot off the plan at this step's start (m)
     last_position: np.ndarray = field(default_factory=lambda: np.zeros(0))  # robot frame
     last_velocity: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
@@ -92,6 +92,8 @@ class HzdController:
         self._joints = _selector(tracker.joint_index)   # a slice when the joints are contiguous in q (faster)
         self._nan_joints = np.full(tracker.joint_count, np.nan)
         self._nan_joints.setflags(write=False)
+        if config.balance is not None:
+            config.balance.orbit(tracker)        # its tables now, not in the first tick
 
     # ------------------------------------------------------------------ requests (any thread)
     @property
@@ -112,6 +114,8 @@ class HzdController:
                        and tracker.joint_names == current.joint_names)
         if not same_layout:
             raise ValueError("the new gait must have the same coordinates and actuated joints as the current one")
+        if self.config.balance is not None:
+            self.config.balance.orbit(tracker)   # in the requester's thread, not at the footstrike that takes it
         self._pending_gait.append(tracker)
 
     def reset(self) -> None:
@@ -205,12 +209,14 @@ class HzdController:
         data.swing_contact_before = self._swing_contact(state)
         data.offset = None
         data.mode, data.reason = Mode.WALKING, ""
+        q_gait, dq_gait = self._to_gait_frame(state)
         if config.balance is not None:
-            data.lift_off = config.balance.lift_off(tracker, self._to_gait_frame(state)[0])
+            data.lift_off_offset = config.balance.lift_off_offset(tracker, q_gait)
         if config.filter_enabled and config.startup_blend_time > 0:
-            q_gait, dq_gait = self._to_gait_frame(state)
             tau, dtau = tracker.phase(q_gait, dq_gait, 0.0)
             desired, slope = self._desired(tracker, tau)
+            if config.balance is not None:       # the blend starts from what the balance will ask
+                desired = config.balance.targets(tracker, q_gait, dq_gait, tau, desired, data.lift_off_offset)
             index = tracker.joint_index
             data.offset = OutputOffset.matching(
                 position_error=q_gait[index] - desired,
@@ -238,7 +244,7 @@ class HzdController:
         position, slope = self._desired(tracker, tau)
         velocity = slope * dtau
         if config.balance is not None:
-            position = config.balance.targets(tracker, q_gait, dq_gait, tau, position, data.lift_off)
+            position = config.balance.targets(tracker, q_gait, dq_gait, tau, position, data.lift_off_offset)
         if data.offset is not None:
             position, velocity = self._apply_offset(position, velocity, tau, dtau, now)
 
@@ -311,8 +317,8 @@ class HzdController:
         q_gait, dq_gait = self._to_gait_frame(state)
         tau, dtau = tracker.phase(q_gait, dq_gait, 0.0)
         data.offset = None
-        if config.balance is not None:    # the balance's lift-off fade is its post-impact filter
-            data.lift_off = config.balance.lift_off(tracker, q_gait)
+        if config.balance is not None:    # the balance's lift-off fade is its post-impact filter (no blend_fraction)
+            data.lift_off_offset = config.balance.lift_off_offset(tracker, q_gait)
         elif config.filter_enabled:
             index = tracker.joint_index
             # Velocities jump at impact (the new stance leg reverses), so the blend always starts from the

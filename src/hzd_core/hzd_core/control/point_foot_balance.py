@@ -23,7 +23,7 @@ The joint velocities tracked are still the outputs', and the feed-forward torque
 
 :class:`PointFootBalance` holds the robot's kinematics (a Pinocchio model) and the settings; its tables of the
 planned orbit are built per gait, once (``GaitTracker.gait``). The controller
-(:class:`hzd_core.control.controller.HzdController`) calls :meth:`PointFootBalance.lift_off` at each footstrike
+(:class:`hzd_core.control.controller.HzdController`) calls :meth:`PointFootBalance.lift_off_offset` at each footstrike
 and :meth:`PointFootBalance.targets` every tick.
 """
 
@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 import threading
+from collections import OrderedDict
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -41,10 +42,11 @@ IK_TOLERANCE = 1e-5              # rad: a smaller Gauss-Newton step ends the inv
 IK_STEP = 0.2                    # rad: the largest joint change of one step
 IK_REGULARISATION = 1e-3         # m^2 / rad^2: the pull of the inverse kinematics towards the Bezier outputs
 ORBIT_SAMPLES = 101              # phases the orbit's tables hold (interpolated linearly between)
+CACHED_GAITS = 16                # gaits whose tables a balance keeps (a speed library's, a switch's)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a x b`` of two 3-vectors (numpy's cross costs ~20 us a call, a tenth of a 1 kHz tick's budget here)."""
+    """``a x b`` of two 3-vectors (numpy's cross costs ~20 us a call, and a tick calls it several times)."""
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
@@ -52,6 +54,18 @@ def _solve_3x3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``a^-1 b`` for a symmetric positive definite 3 x 3 ``a``, by its adjugate (numpy's solve: ~20 us a call)."""
     cofactors = np.array([_cross(a[1], a[2]), _cross(a[2], a[0]), _cross(a[0], a[1])])
     return cofactors @ b / float(a[0] @ cofactors[0])
+
+
+def _heading(yaw: float) -> np.ndarray:
+    """The rotation by ``yaw`` about the vertical."""
+    return base_rotation(0.0, 0.0, yaw)
+
+
+def heading(q: np.ndarray) -> float:
+    """Where the base's x axis points on the floor (rad about the vertical): turning the robot about the
+    vertical by an angle adds it here, which the chain's innermost yaw does not do once the base is tilted."""
+    rotation = base_rotation(q[3], q[4], q[5])
+    return math.atan2(rotation[1, 0], rotation[0, 0])
 
 
 def smoothstep(x: float) -> float:
@@ -111,7 +125,7 @@ class _Orbit:
     """A gait's planned orbit at its nodes (gait frame): what the balance holds the robot to."""
 
     phase: np.ndarray                    # N, increasing in [0, 1]
-    base: np.ndarray                     # N x 4: roll, pitch, yaw, base height over the stance point
+    base: np.ndarray                     # N x 5: roll, pitch, yaw, height over the stance point, heading
     swing: np.ndarray                    # N x 3: swing foot minus stance point, world
     pendulum: np.ndarray                 # N x 4: centre of mass over the stance point (x, y), L / (m H) (x, y)
     omega: float                         # sqrt(g / H), H the mean height of the centre of mass
@@ -134,46 +148,63 @@ class PointFootBalance:
     swing_frame: str
     joint_index: np.ndarray              # the actuated joints' indices in q (the controller's order)
     settings: BalanceSettings = field(default_factory=BalanceSettings)
-    _orbits: dict = field(default_factory=dict, init=False, repr=False, compare=False)
-    _lock: threading.Lock = field(default_factory=threading.Lock, init=False, repr=False, compare=False)
 
     def __post_init__(self):
+        self._derive()
+
+    def _derive(self) -> None:
+        """Check the model and keep what every tick needs (also after unpickling: a spawned control process)."""
         model = self.model
         for name in (self.stance_frame, self.swing_frame):
             if not model.existFrame(name):
                 raise ValueError(f"the balance's frame {name!r} is not in the robot's model")
         chains = [list(model.supports[model.frames[model.getFrameId(name)].parentJoint])
                   for name in (self.stance_frame, self.swing_frame)]
-        base = 0
-        while base < min(map(len, chains)) and chains[0][base] == chains[1][base]:
-            base += 1
-        if base != 7 or not all(model.joints[j].nq == 1 for j in range(1, model.njoints)):
+        shared_depth = 0                 # the joints both legs hang from: the universe and the base's six
+        while shared_depth < min(map(len, chains)) and chains[0][shared_depth] == chains[1][shared_depth]:
+            shared_depth += 1
+        if shared_depth != 7 or not all(model.joints[j].nq == 1 for j in range(1, model.njoints)):
             raise ValueError("the balance needs a base on six one-degree-of-freedom joints (x y z roll pitch yaw) "
                              "and one-degree-of-freedom leg joints")
         joint_index = list(np.asarray(self.joint_index))
         legs = []
         for chain in chains:
-            rows = [int(model.idx_qs[j]) for j in chain[base:]]
+            rows = [int(model.idx_qs[j]) for j in chain[shared_depth:]]
             if len(rows) != 3 or any(row not in joint_index for row in rows):
                 raise ValueError("the balance needs three actuated joints per point-foot leg")
             legs.append((np.array(rows), np.array([joint_index.index(row) for row in rows])))
-        object.__setattr__(self, "_legs", tuple(legs))      # (q rows, controller rows) of stance, swing
-        object.__setattr__(self, "_frames", (model.getFrameId(self.stance_frame), model.getFrameId(self.swing_frame)))
-        object.__setattr__(self, "_mass", float(pin.computeTotalMass(model)))
-        object.__setattr__(self, "_local", threading.local())
+        derived = {"_legs": tuple(legs),        # (q rows, controller rows) of the stance and the swing leg
+                   "_frames": (model.getFrameId(self.stance_frame), model.getFrameId(self.swing_frame)),
+                   "_mass": float(pin.computeTotalMass(model)), "_local": threading.local(),
+                   "_orbits": OrderedDict(), "_lock": threading.Lock()}
+        for name, value in derived.items():
+            object.__setattr__(self, name, value)
+
+    def __getstate__(self) -> dict:
+        return {name: getattr(self, name) for name in ("model", "stance_frame", "swing_frame", "joint_index",
+                                                       "settings")}
+
+    def __setstate__(self, state: dict) -> None:
+        for name, value in state.items():
+            object.__setattr__(self, name, value)
+        self._derive()
 
     # ------------------------------------------------------------------ per gait
     def orbit(self, tracker) -> _Orbit:
-        """The tables of ``tracker``'s gait (built on first use, then kept with the gait, so that an id a
-        collected gait leaves to another is never taken for it)."""
+        """The tables of ``tracker``'s gait: built on first use (~10 ms: the controller asks when a gait is
+        given to it, not at the footstrike that takes it), then kept for the last ``CACHED_GAITS`` gaits."""
         gait = tracker.gait
-        entry = self._orbits.get(id(gait))
-        if entry is None or entry[0] is not gait:
-            with self._lock:
-                entry = self._orbits.get(id(gait))
-                if entry is None or entry[0] is not gait:
-                    entry = self._orbits[id(gait)] = (gait, self._build_orbit(tracker))
-        return entry[1]
+        with self._lock:
+            entry = self._orbits.get(id(gait))
+            if entry is not None and entry[0] is gait:       # an id a collected gait left is not its gait
+                self._orbits.move_to_end(id(gait))
+                return entry[1]
+        orbit = self._build_orbit(tracker)
+        with self._lock:
+            self._orbits[id(gait)] = (gait, orbit)
+            while len(self._orbits) > CACHED_GAITS:
+                self._orbits.popitem(last=False)
+        return orbit
 
     def _build_orbit(self, tracker) -> _Orbit:
         """The orbit the controller's reference describes, on a fine grid of phases: the joints the Bezier
@@ -189,7 +220,7 @@ class PointFootBalance:
         for tau in phases:
             q, dq = self._orbit_state(tracker, tau, *_hermite(node_phase, rotation, rotation_slope, tau), duration)
             stance_point, swing_point = self._feet(q)
-            base.append([q[3], q[4], q[5], q[2] - stance_point[2]])
+            base.append([q[3], q[4], q[5], q[2] - stance_point[2], heading(q)])
             swing.append(swing_point - stance_point)
             state, height = self._pendulum(q, dq)
             pendulum.append(state)
@@ -260,41 +291,52 @@ class PointFootBalance:
         return np.clip(trial[rows], reference - limit, reference + limit)
 
     # ------------------------------------------------------------------ the controller's calls
-    def lift_off(self, tracker, q_gait: np.ndarray) -> np.ndarray:
-        """At a footstrike: how far the new swing foot is from the plan's (world, m), which fades out."""
+    def lift_off_offset(self, tracker, q_gait: np.ndarray) -> np.ndarray:
+        """At a footstrike: how far the new swing foot is from the plan's over the stance point (m, the gait's
+        heading frame); the swing target starts there and fades onto the plan."""
+        orbit = self.orbit(tracker)
         stance_point, swing_point = self._feet(q_gait)
-        return swing_point - stance_point - self.orbit(tracker).swing[0]
+        turn = _heading(heading(q_gait) - orbit.at(orbit.base, 0.0)[4])
+        return turn.T @ (swing_point - stance_point) - orbit.swing[0]
 
     def targets(self, tracker, q_gait: np.ndarray, dq_gait: np.ndarray, tau: float, outputs: np.ndarray,
-                lift_off: np.ndarray) -> np.ndarray:
+                lift_off_offset: np.ndarray) -> np.ndarray:
         """Joint position targets (controller order) at phase ``tau`` from the measured state (gait frame), the
-        Bezier outputs there, and the step's :meth:`lift_off` offset."""
-        orbit, settings = self.orbit(tracker), self.settings
-        base = orbit.at(orbit.base, tau)
+        Bezier outputs there, and the step's :meth:`lift_off_offset`. The plan is turned about the stance point
+        by the base's measured heading off the plan's."""
+        orbit = self.orbit(tracker)
         stance_point, _ = self._feet(q_gait)
-        heading = q_gait[5] - base[2]
-        turn = base_rotation(0.0, 0.0, heading)
-        (stance_rows, stance_out), (_, swing_out) = self._legs
+        base = orbit.at(orbit.base, tau)
+        turn = _heading(heading(q_gait) - base[4])
         targets = np.array(outputs, dtype=float)
-        # stance: the planned roll, pitch and height, the measured yaw, where the base is horizontally
-        wanted = base_rotation(base[0], base[1], q_gait[5])
+        (_, stance), (_, swing) = self._legs
+        targets[stance] = self._stance_targets(q_gait, stance_point, base, turn, targets[stance])
+        targets[swing] = self._swing_targets(orbit, q_gait, dq_gait, tau, stance_point, turn, lift_off_offset,
+                                             targets[swing])
+        return targets
+
+    def _stance_targets(self, q_gait, stance_point, base, turn, outputs) -> np.ndarray:
+        """The stance leg's joints holding the base at its planned rotation (turned) and height over the point,
+        where the base is measured horizontally."""
+        wanted = turn @ base_rotation(base[0], base[1], base[2])
         base_position = np.array([q_gait[0], q_gait[1], stance_point[2] + base[3]])
-        targets[stance_out] = self._leg_joints(q_gait, 0, wanted.T @ (stance_point - base_position),
-                                               targets[stance_out])
-        # swing: the planned foot over the stance point, turned to the heading, off by the lift-off (fading)
-        # and by the placement (growing)
-        relative = turn @ orbit.at(orbit.swing, tau) + lift_off * (1.0 - smoothstep(tau / settings.lift_off_fade))
+        return self._leg_joints(q_gait, 0, wanted.T @ (stance_point - base_position), outputs)
+
+    def _swing_targets(self, orbit, q_gait, dq_gait, tau, stance_point, turn, lift_off_offset,
+                       outputs) -> np.ndarray:
+        """The swing leg's joints putting the foot at the plan's place over the stance point (turned), off by the
+        lift-off offset (fading out) and by the placement (growing in), from the measured base."""
+        settings = self.settings
+        relative = orbit.at(orbit.swing, tau) + lift_off_offset * (1.0 - smoothstep(tau / settings.lift_off_fade))
         if settings.placement_gain:
             start, end = settings.placement_window
             share = smoothstep((tau - start) / (end - start))
-            relative[:2] += share * (turn[:2, :2] @ self._placement(orbit, q_gait, dq_gait, tau, turn))
+            relative[:2] += share * self._placement(orbit, q_gait, dq_gait, tau, turn)
         measured = base_rotation(q_gait[3], q_gait[4], q_gait[5])
-        targets[swing_out] = self._leg_joints(q_gait, 1, measured.T @ (stance_point + relative - q_gait[:3]),
-                                              targets[swing_out])
-        return targets
+        return self._leg_joints(q_gait, 1, measured.T @ (stance_point + turn @ relative - q_gait[:3]), outputs)
 
     def _placement(self, orbit: _Orbit, q_gait, dq_gait, tau: float, turn: np.ndarray) -> np.ndarray:
-        """The foot offset (x, y, the gait's heading) that returns the pendulum to the orbit a step later."""
+        """The foot offset (x, y, the gait's heading frame) that returns the pendulum to the orbit a step later."""
         state, _ = self._pendulum(q_gait, dq_gait)
         back = turn[:2, :2].T
         deviation = np.concatenate([back @ state[:2], back @ state[2:]]) - orbit.at(orbit.pendulum, tau)

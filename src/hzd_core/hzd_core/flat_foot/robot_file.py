@@ -126,15 +126,17 @@ def read_flat_foot_robot_file(path) -> FlatFootRobotFile:
 def descriptor(robot_file: FlatFootRobotFile, model_file: Path) -> Robot:
     """A flat-foot biped like the packaged exoskeleton: its NLP, its MuJoCo simulation and evaluation engine, and
     the exoskeleton's motor-driver protocol (``atalante_udp``, its lockstep pair ``atalante``), whose drives'
-    numbers are the parameter file's ``actuators`` and ``drivers``."""
+    numbers are the parameter file's ``actuators`` and ``drivers``. A point-foot biped has the same NLP,
+    simulation and engine, and no hardware: no driver here speaks to one (the controller node then says so)."""
     family = DESCRIPTOR_FAMILY[robot_file.parameters["contact"]["foot"]]
+    hardware, protocol = (HARDWARE, PROTOCOL) if family == FLAT_FOOT_3D else ("", "")
     return Robot(
         name=robot_file.name, family=family, label=robot_file.label, model_file=model_file,
         planner="hzd_core.flat_foot.planning", model="hzd_core.flat_foot.robot:model",
         simulation="hzd_core.flat_foot.mujoco:FlatFootMujocoSim",
         engines={"mujoco": "hzd_core.evaluation.engines:AtalanteEngine"},
-        description="hzd_core.flat_foot.robot:description", base_link="pelvis", hardware=HARDWARE,
-        protocol=PROTOCOL,
+        description="hzd_core.flat_foot.robot:description", base_link="pelvis", hardware=hardware,
+        protocol=protocol,
         controller="hzd_core.flat_foot.robot:controller_settings",
         evaluation_controller="hzd_core.flat_foot.robot:evaluation_defaults")
 
@@ -234,7 +236,8 @@ def _balance(keys: Keys, value, foot: str) -> dict:
             raise keys.error("controller.balance.placement_window", f"expected [start, end] (phases), got {window!r}")
         settings["placement_window"] = [keys.number("controller.balance.placement_window", phase) for phase in window]
     try:
-        BalanceSettings(**{**settings, "placement_window": tuple(settings.get("placement_window", (0.1, 0.7)))})
+        BalanceSettings(**{**settings, "placement_window": tuple(settings.get("placement_window",
+                                                                              BalanceSettings().placement_window))})
     except ValueError as error:
         raise keys.error("controller.balance", str(error)) from None
     return settings

@@ -72,9 +72,9 @@ def _contact_index(feet: dict[str, int], name: str) -> int:
 
 def config_struct(config: ControllerConfig) -> layout.Config:
     """ControllerConfig flattened into ``hzd_config``; a setting the C controller does not implement is refused."""
-    if config.balance is not None:
-        raise ValueError("the compiled controller has no point-foot balance (ControllerConfig.balance): run "
-                         "hzd_core.control.HzdController, the Python one")
+    if config.balance is not None:       # unavailable, not wrong: the control process then runs the Python tick
+        raise NativeUnavailable("the compiled controller has no point-foot balance (ControllerConfig.balance): "
+                                "run hzd_core.control.HzdController, the Python one")
     safety = config.safety
     _fits("safety ranges", len(safety.index), layout.MAX_COORDINATES)
     struct = layout.Config()

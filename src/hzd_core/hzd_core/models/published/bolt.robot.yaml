@@ -50,8 +50,8 @@ optimization_bounds:
 # base's planned roll, pitch and height, the swing foot goes where the plan puts it over the stance point, moved
 # by the pendulum's foot placement at 1.2 x the deadbeat gain (1.0 walks 9-60 steps of 60, 1.2 and 1.4 the
 # gaits of w2 <= 1e-3 60, pushed 0.1 m/s either way too: benchmarks/bench_point_foot_balance.py).
+# (The balance's lift-off fade is its post-impact filter: no blend_fraction.)
 controller:
   kp: 30.0
   kd: 0.5
-  blend_fraction: 0.1
   balance: {placement_gain: 1.2}
