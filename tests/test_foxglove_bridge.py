@@ -48,6 +48,8 @@ WANTED = {"/tf": TFMessage, "/controller/state": JointState}
 GAIT = REPO / "docs" / "results" / "gaits" / "amber3m_w1_1_w2_1.yaml"
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
+STALE_TRIP = "outcome: controller fell back to damping: stale state"   # the demo's summary line
+
 
 def free_tcp_port(host: str = "127.0.0.1") -> int:
     with socket.socket() as probe:
@@ -114,7 +116,11 @@ def test_a_websocket_client_receives_live_tf_and_joint_states_from_the_demo(proc
                 subscribe(client, silent)
     received = {topic: [deserialize_message(data, WANTED[topic]) for data in data_list[-50:]]
                 for topic, data_list in payloads.items()}
-    assert demo.popen.wait(timeout=180) == 0, demo.log()[-3000:]
+    # A host stall longer than the stale limit (one CI run saw a 101 ms tick) ends the demo's walk in the damping
+    # mode, as it must: that is the controller's timing, which this test does not judge, so that failure alone is
+    # let by; the bridge must still have carried what it carried while the robot walked
+    code = demo.popen.wait(timeout=180)
+    assert code == 0 or (code == 1 and STALE_TRIP in demo.log()), demo.log()[-3000:]
     assert all(len(messages) >= 20 for messages in received.values()), {t: len(m) for t, m in received.items()}
     by_topic = {channel["topic"]: channel for channel in channels.values()}
     assert by_topic["/tf"]["encoding"] == "cdr" and by_topic["/tf"]["schemaEncoding"] == "ros2msg"
