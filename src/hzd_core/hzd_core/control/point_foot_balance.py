@@ -61,10 +61,11 @@ def _heading(yaw: float) -> np.ndarray:
     return base_rotation(0.0, 0.0, yaw)
 
 
-def heading(q: np.ndarray) -> float:
+def heading(q: np.ndarray, rotation: np.ndarray | None = None) -> float:
     """Where the base's x axis points on the floor (rad about the vertical): turning the robot about the
-    vertical by an angle adds it here, which the chain's innermost yaw does not do once the base is tilted."""
-    rotation = base_rotation(q[3], q[4], q[5])
+    vertical by an angle adds it here, which the chain's innermost yaw does not do once the base is tilted.
+    ``rotation``: the base's, when the caller has it already."""
+    rotation = base_rotation(q[3], q[4], q[5]) if rotation is None else rotation
     return math.atan2(rotation[1, 0], rotation[0, 0])
 
 
@@ -106,6 +107,7 @@ class BalanceSettings:
     max_joint_offset: float = 0.6        # rad: the targets stay this close to the Bezier outputs
 
     def __post_init__(self):
+        object.__setattr__(self, "placement_window", tuple(self.placement_window))    # a robot file's list
         low, high = self.placement_window
         if not (math.isfinite(self.placement_gain) and self.placement_gain >= 0.0):
             raise ValueError(f"placement_gain must be finite and non-negative, got {self.placement_gain!r}")
@@ -307,12 +309,13 @@ class PointFootBalance:
         orbit = self.orbit(tracker)
         stance_point, _ = self._feet(q_gait)
         base = orbit.at(orbit.base, tau)
-        turn = _heading(heading(q_gait) - base[4])
+        measured = base_rotation(q_gait[3], q_gait[4], q_gait[5])
+        turn = _heading(heading(q_gait, measured) - base[4])
         targets = np.array(outputs, dtype=float)
         (_, stance), (_, swing) = self._legs
         targets[stance] = self._stance_targets(q_gait, stance_point, base, turn, targets[stance])
-        targets[swing] = self._swing_targets(orbit, q_gait, dq_gait, tau, stance_point, turn, lift_off_offset,
-                                             targets[swing])
+        targets[swing] = self._swing_targets(orbit, q_gait, dq_gait, tau, stance_point, measured, turn,
+                                             lift_off_offset, targets[swing])
         return targets
 
     def _stance_targets(self, q_gait, stance_point, base, turn, outputs) -> np.ndarray:
@@ -322,7 +325,7 @@ class PointFootBalance:
         base_position = np.array([q_gait[0], q_gait[1], stance_point[2] + base[3]])
         return self._leg_joints(q_gait, 0, wanted.T @ (stance_point - base_position), outputs)
 
-    def _swing_targets(self, orbit, q_gait, dq_gait, tau, stance_point, turn, lift_off_offset,
+    def _swing_targets(self, orbit, q_gait, dq_gait, tau, stance_point, measured, turn, lift_off_offset,
                        outputs) -> np.ndarray:
         """The swing leg's joints putting the foot at the plan's place over the stance point (turned), off by the
         lift-off offset (fading out) and by the placement (growing in), from the measured base."""
@@ -332,7 +335,6 @@ class PointFootBalance:
             start, end = settings.placement_window
             share = smoothstep((tau - start) / (end - start))
             relative[:2] += share * self._placement(orbit, q_gait, dq_gait, tau, turn)
-        measured = base_rotation(q_gait[3], q_gait[4], q_gait[5])
         return self._leg_joints(q_gait, 1, measured.T @ (stance_point + turn @ relative - q_gait[:3]), outputs)
 
     def _placement(self, orbit: _Orbit, q_gait, dq_gait, tau: float, turn: np.ndarray) -> np.ndarray:

@@ -114,8 +114,6 @@ def _balance(gait, robot_model: FlatFootModel) -> dict:
         return {}
     contact = robot_model.parameters["contact"]
     coordinates = list(gait.coordinates)
-    settings = {**settings, **({"placement_window": tuple(settings["placement_window"])}
-                               if "placement_window" in settings else {})}
     return {"balance": PointFootBalance(robot_model.pinocchio_model(), contact["stance_foot"], contact["swing_foot"],
                                         joint_index=np.array([coordinates.index(name) for name in gait.actuated]),
                                         settings=BalanceSettings(**settings))}

@@ -236,8 +236,7 @@ def _balance(keys: Keys, value, foot: str) -> dict:
             raise keys.error("controller.balance.placement_window", f"expected [start, end] (phases), got {window!r}")
         settings["placement_window"] = [keys.number("controller.balance.placement_window", phase) for phase in window]
     try:
-        BalanceSettings(**{**settings, "placement_window": tuple(settings.get("placement_window",
-                                                                              BalanceSettings().placement_window))})
+        BalanceSettings(**settings)
     except ValueError as error:
         raise keys.error("controller.balance", str(error)) from None
     return settings
